@@ -1,0 +1,315 @@
+//! The serial-chain model: revolute joints, each a fixed placement plus a rotation about its
+//! local z axis, with fixed joints folded into the placements.
+//!
+//! Every joint i has an *axis frame* (origin on the joint axis, z along it) and a *link frame*
+//! (the frame of the body the joint moves, the one users see in [`Chain::frames`]):
+//!
+//! ```text
+//! base_from_link[i] = base_from_link[i-1] · parent_from_axis[i] · Rz(q[i]) · axis_from_link[i]
+//! ```
+//!
+//! For a standard D-H row the link frame is D-H frame i; for a URDF joint it is the child link.
+//! Internally the transforms between consecutive axis frames are pre-multiplied (`fused`), so
+//! the forward pass is one rigid product and one cheap z rotation per joint.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::error::ModelError;
+use crate::se3::{Pose, rot_x, rot_z, rotation, translation};
+
+/// Mass properties of one body, in that body's frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Inertial {
+    /// kg
+    pub mass: f64,
+    /// Centre of mass in the body frame (m).
+    pub com: Vector3<f64>,
+    /// Rotational inertia about the centre of mass, body-frame axes (kg·m²).
+    pub inertia: Matrix3<f64>,
+}
+
+impl Inertial {
+    pub const ZERO: Inertial = Inertial { mass: 0.0, com: Vector3::new(0.0, 0.0, 0.0), inertia: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) };
+
+    /// This body's inertial seen from a frame F with `f_from_body`.
+    pub fn transformed(&self, f_from_body: &Pose) -> Inertial {
+        let r = f_from_body.rotation.matrix();
+        let com = (f_from_body * nalgebra::Point3::from(self.com)).coords;
+        Inertial { mass: self.mass, com, inertia: r * self.inertia * r.transpose() }
+    }
+
+    /// The composite of two bodies rigidly joined, both given in the same frame.
+    pub fn combined(&self, other: &Inertial) -> Inertial {
+        let m = self.mass + other.mass;
+        if m <= 0.0 {
+            return Inertial::ZERO;
+        }
+        let com = (self.com * self.mass + other.com * other.mass) / m;
+        // Parallel-axis theorem moves each inertia to the common centre of mass.
+        let shift = |i: &Inertial| {
+            let d = i.com - com;
+            i.inertia + (Matrix3::identity() * d.dot(&d) - d * d.transpose()) * i.mass
+        };
+        Inertial { mass: m, com, inertia: shift(self) + shift(other) }
+    }
+}
+
+/// Limits and name of one revolute joint.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointSpec {
+    pub name: String,
+    /// rad; `-inf` for a continuous joint.
+    pub lower: f64,
+    /// rad; `+inf` for a continuous joint.
+    pub upper: f64,
+    /// rad/s; `inf` when unknown.
+    pub velocity_limit: f64,
+    /// N·m; `inf` when unknown.
+    pub effort_limit: f64,
+}
+
+impl JointSpec {
+    pub fn new(name: impl Into<String>, lower: f64, upper: f64) -> Self {
+        JointSpec { name: name.into(), lower, upper, velocity_limit: f64::INFINITY, effort_limit: f64::INFINITY }
+    }
+}
+
+/// One revolute joint as the chain builder takes it.
+#[derive(Debug, Clone)]
+pub struct JointDef {
+    pub spec: JointSpec,
+    /// From the previous link frame (the chain base for the first joint) to this joint's axis
+    /// frame at q = 0.
+    pub parent_from_axis: Pose,
+    /// From this joint's axis frame (after the rotation) to the frame of the link it moves.
+    pub axis_from_link: Pose,
+    /// Mass properties of the moved link and everything rigidly fixed to it, in the link frame.
+    pub inertial: Inertial,
+}
+
+/// A named frame rigidly attached to one link of the chain (sensor, hand, tool, ...).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FixedFrame {
+    pub name: String,
+    /// 0 for the chain base, i for the link moved by joint i (1-based).
+    pub link: usize,
+    pub link_from_frame: Pose,
+}
+
+/// D-H convention of a table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DhConvention {
+    /// `T_i = Rz(θ_i) · Tz(d_i) · Tx(a_i) · Rx(α_i)`
+    Standard,
+    /// Craig's: `T_i = Rx(α_{i-1}) · Tx(a_{i-1}) · Rz(θ_i) · Tz(d_i)`; row i holds
+    /// `(a_{i-1}, α_{i-1}, d_i, θ0_i)`.
+    Modified,
+}
+
+/// One D-H row: `a` (m), `alpha` (rad), `d` (m), `theta0` (rad, the joint offset so that the
+/// D-H angle is `q + theta0`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DhRow {
+    pub a: f64,
+    pub alpha: f64,
+    pub d: f64,
+    pub theta0: f64,
+}
+
+/// A serial chain of revolute joints from a base frame to a tool frame.
+#[derive(Debug, Clone)]
+pub struct Chain {
+    pub(crate) base_name: String,
+    pub(crate) tool_name: String,
+    pub(crate) joints: Vec<JointSpec>,
+    /// n + 1 transforms between consecutive axis frames; see the module docs.
+    pub(crate) fused: Vec<Pose>,
+    pub(crate) axis_from_link: Vec<Pose>,
+    pub(crate) inertials: Vec<Inertial>,
+    pub(crate) fixed_frames: Vec<FixedFrame>,
+    pub(crate) lower: Vec<f64>,
+    pub(crate) upper: Vec<f64>,
+}
+
+impl Chain {
+    /// Builds a chain. `last_link_from_tool` places the tool frame on the last link.
+    pub fn new(
+        base_name: impl Into<String>,
+        tool_name: impl Into<String>,
+        joints: Vec<JointDef>,
+        last_link_from_tool: Pose,
+        fixed_frames: Vec<FixedFrame>,
+    ) -> Result<Chain, ModelError> {
+        let tool_name = tool_name.into();
+        if joints.is_empty() {
+            return Err(ModelError::invalid(format!("chain to '{tool_name}'"), "has no revolute joints"));
+        }
+        for (i, j) in joints.iter().enumerate() {
+            let s = &j.spec;
+            if s.lower.is_nan() || s.upper.is_nan() || s.lower > s.upper {
+                return Err(ModelError::invalid(
+                    format!("joint '{}'", s.name),
+                    format!("limits [{}, {}] rad are not an interval", s.lower, s.upper),
+                ));
+            }
+            if !(s.velocity_limit > 0.0) || !(s.effort_limit >= 0.0) {
+                return Err(ModelError::invalid(
+                    format!("joint '{}'", s.name),
+                    format!("velocity limit {} rad/s and effort limit {} N·m must be positive", s.velocity_limit, s.effort_limit),
+                ));
+            }
+            if joints[..i].iter().any(|o| o.spec.name == s.name) {
+                return Err(ModelError::invalid(format!("joint '{}'", s.name), "name is used twice"));
+            }
+            let finite = |p: &Pose| p.rotation.matrix().iter().chain(p.translation.vector.iter()).all(|v| v.is_finite());
+            if !finite(&j.parent_from_axis) || !finite(&j.axis_from_link) {
+                return Err(ModelError::invalid(format!("joint '{}'", s.name), "placement contains NaN or infinity"));
+            }
+        }
+        let n = joints.len();
+        let mut fused = Vec::with_capacity(n + 1);
+        fused.push(joints[0].parent_from_axis);
+        for i in 1..n {
+            fused.push(joints[i - 1].axis_from_link * joints[i].parent_from_axis);
+        }
+        fused.push(joints[n - 1].axis_from_link * last_link_from_tool);
+        Ok(Chain {
+            base_name: base_name.into(),
+            tool_name,
+            lower: joints.iter().map(|j| j.spec.lower).collect(),
+            upper: joints.iter().map(|j| j.spec.upper).collect(),
+            axis_from_link: joints.iter().map(|j| j.axis_from_link).collect(),
+            inertials: joints.iter().map(|j| j.inertial).collect(),
+            joints: joints.into_iter().map(|j| j.spec).collect(),
+            fused,
+            fixed_frames,
+        })
+    }
+
+    /// Builds a chain from a D-H table. `base` places D-H frame 0 in the chain's base frame,
+    /// `tool` places the tool on the last D-H frame. `specs` gives names and limits (defaults:
+    /// `joint1..n`, unlimited).
+    pub fn from_dh(
+        rows: &[DhRow],
+        convention: DhConvention,
+        base: Pose,
+        tool: Pose,
+        specs: Option<Vec<JointSpec>>,
+    ) -> Result<Chain, ModelError> {
+        if rows.is_empty() {
+            return Err(ModelError::invalid("D-H table", "has no rows"));
+        }
+        for (i, r) in rows.iter().enumerate() {
+            if ![r.a, r.alpha, r.d, r.theta0].iter().all(|v| v.is_finite()) {
+                return Err(ModelError::invalid(format!("D-H row {i}"), format!("{r:?} contains NaN or infinity")));
+            }
+        }
+        let specs = match specs {
+            Some(s) if s.len() != rows.len() => {
+                return Err(ModelError::invalid("D-H joint specs", format!("{} given for {} rows", s.len(), rows.len())));
+            }
+            Some(s) => s,
+            None => (1..=rows.len())
+                .map(|i| JointSpec::new(format!("joint{i}"), f64::NEG_INFINITY, f64::INFINITY))
+                .collect(),
+        };
+        let joints = rows
+            .iter()
+            .zip(specs)
+            .enumerate()
+            .map(|(i, (r, spec))| {
+                let (parent_from_axis, axis_from_link) = match convention {
+                    DhConvention::Standard => (
+                        rotation(rot_z(r.theta0)),
+                        translation(0.0, 0.0, r.d) * translation(r.a, 0.0, 0.0) * rotation(rot_x(r.alpha)),
+                    ),
+                    DhConvention::Modified => (
+                        rotation(rot_x(r.alpha)) * translation(r.a, 0.0, 0.0) * translation(0.0, 0.0, r.d) * rotation(rot_z(r.theta0)),
+                        Pose::identity(),
+                    ),
+                };
+                let parent_from_axis = if i == 0 { base * parent_from_axis } else { parent_from_axis };
+                JointDef { spec, parent_from_axis, axis_from_link, inertial: Inertial::ZERO }
+            })
+            .collect();
+        Chain::new("base", "tool", joints, tool, Vec::new())
+    }
+
+    /// Number of revolute joints.
+    #[inline]
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    pub fn joints(&self) -> &[JointSpec] {
+        &self.joints
+    }
+
+    pub fn joint_names(&self) -> impl Iterator<Item = &str> {
+        self.joints.iter().map(|j| j.name.as_str())
+    }
+
+    /// Lower joint limits (rad).
+    pub fn lower(&self) -> &[f64] {
+        &self.lower
+    }
+
+    /// Upper joint limits (rad).
+    pub fn upper(&self) -> &[f64] {
+        &self.upper
+    }
+
+    /// Name of the frame Jacobians and poses are expressed in.
+    pub fn base_name(&self) -> &str {
+        &self.base_name
+    }
+
+    /// Name of the tool frame.
+    pub fn tool_name(&self) -> &str {
+        &self.tool_name
+    }
+
+    /// Mass properties of link i (moved by joint i, 0-based here), in its link frame.
+    pub fn inertials(&self) -> &[Inertial] {
+        &self.inertials
+    }
+
+    /// Named frames fixed to links of this chain.
+    pub fn fixed_frames(&self) -> &[FixedFrame] {
+        &self.fixed_frames
+    }
+
+    /// The fixed frame of that name.
+    pub fn fixed_frame(&self, name: &str) -> Option<&FixedFrame> {
+        self.fixed_frames.iter().find(|f| f.name == name)
+    }
+
+    /// From the last link frame to the tool frame.
+    pub fn last_link_from_tool(&self) -> Pose {
+        let n = self.dof();
+        self.axis_from_link[n - 1].inverse() * self.fused[n]
+    }
+
+    /// Transform from the axis frame of joint i (after its rotation) to its link frame.
+    pub fn axis_from_link(&self, i: usize) -> &Pose {
+        &self.axis_from_link[i]
+    }
+
+    /// Midpoint of the joint limits (0 for unlimited sides).
+    pub fn limit_centre(&self) -> Vec<f64> {
+        self.lower
+            .iter()
+            .zip(&self.upper)
+            .map(|(&l, &u)| if l.is_finite() && u.is_finite() { 0.5 * (l + u) } else { 0.0 })
+            .collect()
+    }
+
+    /// Replace the mass properties of the links (in link frames), e.g. for a D-H model.
+    pub fn set_inertials(&mut self, inertials: Vec<Inertial>) -> Result<(), ModelError> {
+        if inertials.len() != self.dof() {
+            return Err(ModelError::invalid("inertials", format!("{} given for {} links", inertials.len(), self.dof())));
+        }
+        self.inertials = inertials;
+        Ok(())
+    }
+}

@@ -48,7 +48,9 @@ pub struct IkReport {
     pub restarts: usize,
 }
 
-const LAMBDA_START: f64 = 1e-3;
+/// The first damping of a start is the squared error, clamped to this (Sugihara's choice of
+/// λ ∝ |e|² gives quadratic convergence near the solution and caution far from it).
+const LAMBDA_START_MAX: f64 = 1e-2;
 const LAMBDA_MIN: f64 = 1e-12;
 const LAMBDA_MAX: f64 = 1e4;
 /// A joint within this of a limit counts as resting on it.
@@ -161,7 +163,7 @@ where
         };
         let mut e = pose_error(target, &tool);
         let mut cost = e.norm_squared();
-        let mut lambda = LAMBDA_START;
+        let mut lambda = cost.clamp(LAMBDA_MIN, LAMBDA_START_MAX);
         let norms = |e: &Vector6<f64>| (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
         for it in 0..opts.max_iterations {
             let (em, er) = norms(&e);

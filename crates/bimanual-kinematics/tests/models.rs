@@ -147,5 +147,5 @@ fn urdf_errors_name_the_problem() {
     let two_parents = TWO_LINK.replace("</robot>", r#"<joint name="j3" type="fixed"><parent link="base"/><child link="b"/></joint></robot>"#);
     assert_eq!(err(&two_parents, "base", "b"), "URDF link 'b': is the child of two joints, 'j2' and 'j3'");
     let only_fixed = r#"<robot name="r"><link name="base"/><link name="a"/><joint name="f" type="fixed"><parent link="base"/><child link="a"/></joint></robot>"#;
-    assert_eq!(err(only_fixed, "base", "a"), "URDF chain 'base' → 'a' has no revolute joints");
+    assert_eq!(err(only_fixed, "base", "a"), "URDF chain 'base' → 'a': has no revolute joints");
 }

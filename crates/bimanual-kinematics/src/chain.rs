@@ -29,13 +29,21 @@ pub struct Inertial {
 }
 
 impl Inertial {
-    pub const ZERO: Inertial = Inertial { mass: 0.0, com: Vector3::new(0.0, 0.0, 0.0), inertia: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) };
+    pub const ZERO: Inertial = Inertial {
+        mass: 0.0,
+        com: Vector3::new(0.0, 0.0, 0.0),
+        inertia: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
 
     /// This body's inertial seen from a frame F with `f_from_body`.
     pub fn transformed(&self, f_from_body: &Pose) -> Inertial {
         let r = f_from_body.rotation.matrix();
         let com = (f_from_body * nalgebra::Point3::from(self.com)).coords;
-        Inertial { mass: self.mass, com, inertia: r * self.inertia * r.transpose() }
+        Inertial {
+            mass: self.mass,
+            com,
+            inertia: r * self.inertia * r.transpose(),
+        }
     }
 
     /// The composite of two bodies rigidly joined, both given in the same frame.
@@ -50,7 +58,11 @@ impl Inertial {
             let d = i.com - com;
             i.inertia + (Matrix3::identity() * d.dot(&d) - d * d.transpose()) * i.mass
         };
-        Inertial { mass: m, com, inertia: shift(self) + shift(other) }
+        Inertial {
+            mass: m,
+            com,
+            inertia: shift(self) + shift(other),
+        }
     }
 }
 
@@ -70,7 +82,13 @@ pub struct JointSpec {
 
 impl JointSpec {
     pub fn new(name: impl Into<String>, lower: f64, upper: f64) -> Self {
-        JointSpec { name: name.into(), lower, upper, velocity_limit: f64::INFINITY, effort_limit: f64::INFINITY }
+        JointSpec {
+            name: name.into(),
+            lower,
+            upper,
+            velocity_limit: f64::INFINITY,
+            effort_limit: f64::INFINITY,
+        }
     }
 }
 
@@ -142,7 +160,10 @@ impl Chain {
     ) -> Result<Chain, ModelError> {
         let tool_name = tool_name.into();
         if joints.is_empty() {
-            return Err(ModelError::invalid(format!("chain to '{tool_name}'"), "has no revolute joints"));
+            return Err(ModelError::invalid(
+                format!("chain to '{tool_name}'"),
+                "has no revolute joints",
+            ));
         }
         for (i, j) in joints.iter().enumerate() {
             let s = &j.spec;
@@ -155,15 +176,30 @@ impl Chain {
             if !(s.velocity_limit > 0.0) || !(s.effort_limit >= 0.0) {
                 return Err(ModelError::invalid(
                     format!("joint '{}'", s.name),
-                    format!("velocity limit {} rad/s and effort limit {} N·m must be positive", s.velocity_limit, s.effort_limit),
+                    format!(
+                        "velocity limit {} rad/s and effort limit {} N·m must be positive",
+                        s.velocity_limit, s.effort_limit
+                    ),
                 ));
             }
             if joints[..i].iter().any(|o| o.spec.name == s.name) {
-                return Err(ModelError::invalid(format!("joint '{}'", s.name), "name is used twice"));
+                return Err(ModelError::invalid(
+                    format!("joint '{}'", s.name),
+                    "name is used twice",
+                ));
             }
-            let finite = |p: &Pose| p.rotation.matrix().iter().chain(p.translation.vector.iter()).all(|v| v.is_finite());
+            let finite = |p: &Pose| {
+                p.rotation
+                    .matrix()
+                    .iter()
+                    .chain(p.translation.vector.iter())
+                    .all(|v| v.is_finite())
+            };
             if !finite(&j.parent_from_axis) || !finite(&j.axis_from_link) {
-                return Err(ModelError::invalid(format!("joint '{}'", s.name), "placement contains NaN or infinity"));
+                return Err(ModelError::invalid(
+                    format!("joint '{}'", s.name),
+                    "placement contains NaN or infinity",
+                ));
             }
         }
         let n = joints.len();
@@ -201,12 +237,18 @@ impl Chain {
         }
         for (i, r) in rows.iter().enumerate() {
             if ![r.a, r.alpha, r.d, r.theta0].iter().all(|v| v.is_finite()) {
-                return Err(ModelError::invalid(format!("D-H row {i}"), format!("{r:?} contains NaN or infinity")));
+                return Err(ModelError::invalid(
+                    format!("D-H row {i}"),
+                    format!("{r:?} contains NaN or infinity"),
+                ));
             }
         }
         let specs = match specs {
             Some(s) if s.len() != rows.len() => {
-                return Err(ModelError::invalid("D-H joint specs", format!("{} given for {} rows", s.len(), rows.len())));
+                return Err(ModelError::invalid(
+                    "D-H joint specs",
+                    format!("{} given for {} rows", s.len(), rows.len()),
+                ));
             }
             Some(s) => s,
             None => (1..=rows.len())
@@ -221,15 +263,29 @@ impl Chain {
                 let (parent_from_axis, axis_from_link) = match convention {
                     DhConvention::Standard => (
                         rotation(rot_z(r.theta0)),
-                        translation(0.0, 0.0, r.d) * translation(r.a, 0.0, 0.0) * rotation(rot_x(r.alpha)),
+                        translation(0.0, 0.0, r.d)
+                            * translation(r.a, 0.0, 0.0)
+                            * rotation(rot_x(r.alpha)),
                     ),
                     DhConvention::Modified => (
-                        rotation(rot_x(r.alpha)) * translation(r.a, 0.0, 0.0) * translation(0.0, 0.0, r.d) * rotation(rot_z(r.theta0)),
+                        rotation(rot_x(r.alpha))
+                            * translation(r.a, 0.0, 0.0)
+                            * translation(0.0, 0.0, r.d)
+                            * rotation(rot_z(r.theta0)),
                         Pose::identity(),
                     ),
                 };
-                let parent_from_axis = if i == 0 { base * parent_from_axis } else { parent_from_axis };
-                JointDef { spec, parent_from_axis, axis_from_link, inertial: Inertial::ZERO }
+                let parent_from_axis = if i == 0 {
+                    base * parent_from_axis
+                } else {
+                    parent_from_axis
+                };
+                JointDef {
+                    spec,
+                    parent_from_axis,
+                    axis_from_link,
+                    inertial: Inertial::ZERO,
+                }
             })
             .collect();
         Chain::new("base", "tool", joints, tool, Vec::new())
@@ -300,14 +356,23 @@ impl Chain {
         self.lower
             .iter()
             .zip(&self.upper)
-            .map(|(&l, &u)| if l.is_finite() && u.is_finite() { 0.5 * (l + u) } else { 0.0 })
+            .map(|(&l, &u)| {
+                if l.is_finite() && u.is_finite() {
+                    0.5 * (l + u)
+                } else {
+                    0.0
+                }
+            })
             .collect()
     }
 
     /// Replace the mass properties of the links (in link frames), e.g. for a D-H model.
     pub fn set_inertials(&mut self, inertials: Vec<Inertial>) -> Result<(), ModelError> {
         if inertials.len() != self.dof() {
-            return Err(ModelError::invalid("inertials", format!("{} given for {} links", inertials.len(), self.dof())));
+            return Err(ModelError::invalid(
+                "inertials",
+                format!("{} given for {} links", inertials.len(), self.dof()),
+            ));
         }
         self.inertials = inertials;
         Ok(())

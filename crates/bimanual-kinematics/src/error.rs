@@ -15,7 +15,9 @@ pub enum ModelError {
     MissingLink(String),
     #[error("URDF link '{link}' is not below '{base}': no chain joins them")]
     NotAChain { base: String, link: String },
-    #[error("URDF joint '{joint}' has type {kind}, which bimanual does not support (only revolute, continuous and fixed)")]
+    #[error(
+        "URDF joint '{joint}' has type {kind}, which bimanual does not support (only revolute, continuous and fixed)"
+    )]
     UnsupportedJoint { joint: String, kind: String },
     #[error("{element}: {problem}")]
     Invalid { element: String, problem: String },
@@ -23,7 +25,10 @@ pub enum ModelError {
 
 impl ModelError {
     pub fn invalid(element: impl Into<String>, problem: impl Into<String>) -> Self {
-        ModelError::Invalid { element: element.into(), problem: problem.into() }
+        ModelError::Invalid {
+            element: element.into(),
+            problem: problem.into(),
+        }
     }
 }
 
@@ -31,19 +36,42 @@ impl ModelError {
 #[derive(Debug, Clone, Error, PartialEq)]
 pub enum KinematicsError {
     #[error("{what} has length {got}, expected {expected}")]
-    WrongLength { what: &'static str, expected: usize, got: usize },
+    WrongLength {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
     #[error("{what}[{index}] is {value}, which is not a finite number")]
-    NonFinite { what: &'static str, index: usize, value: f64 },
+    NonFinite {
+        what: &'static str,
+        index: usize,
+        value: f64,
+    },
     #[error(
         "{what}: joint '{joint}' is at {value:.6} rad, outside its limits [{lower:.6}, {upper:.6}] rad"
     )]
-    OutsideLimits { what: &'static str, joint: String, value: f64, lower: f64, upper: f64 },
+    OutsideLimits {
+        what: &'static str,
+        joint: String,
+        value: f64,
+        lower: f64,
+        upper: f64,
+    },
     #[error(
         "inverse kinematics did not converge after {iterations} iterations: residual {residual_m:.3e} m, {residual_rad:.3e} rad (tolerance {tol_m:.1e} m, {tol_rad:.1e} rad)"
     )]
-    IkNotConverged { iterations: usize, residual_m: f64, residual_rad: f64, tol_m: f64, tol_rad: f64 },
+    IkNotConverged {
+        iterations: usize,
+        residual_m: f64,
+        residual_rad: f64,
+        tol_m: f64,
+        tol_rad: f64,
+    },
     #[error("{what}: {problem}")]
-    InvalidArgument { what: &'static str, problem: &'static str },
+    InvalidArgument {
+        what: &'static str,
+        problem: &'static str,
+    },
 }
 
 /// Checks that `values` has `expected` entries, all finite.
@@ -53,7 +81,11 @@ pub fn check_finite_slice(
     expected: usize,
 ) -> Result<(), KinematicsError> {
     if values.len() != expected {
-        return Err(KinematicsError::WrongLength { what, expected, got: values.len() });
+        return Err(KinematicsError::WrongLength {
+            what,
+            expected,
+            got: values.len(),
+        });
     }
     check_finite(what, values)
 }
@@ -61,7 +93,11 @@ pub fn check_finite_slice(
 /// Checks that every entry of `values` is finite.
 pub fn check_finite(what: &'static str, values: &[f64]) -> Result<(), KinematicsError> {
     match values.iter().position(|v| !v.is_finite()) {
-        Some(index) => Err(KinematicsError::NonFinite { what, index, value: values[index] }),
+        Some(index) => Err(KinematicsError::NonFinite {
+            what,
+            index,
+            value: values[index],
+        }),
         None => Ok(()),
     }
 }

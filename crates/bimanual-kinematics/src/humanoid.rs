@@ -17,13 +17,48 @@ use crate::se3::{Pose, rot_x, rot_y, rot_z, rotation, to_rpy, translation};
 
 /// The standard D-H table of each arm, `T_i = Rz(q_i + θ0_i) · Tz(d_i) · Tx(a_i) · Rx(α_i)`.
 pub const DH_TABLE: [DhRow; 7] = [
-    DhRow { a: 0.0, alpha: FRAC_PI_2, d: 0.0, theta0: 0.0 },
-    DhRow { a: 0.0, alpha: FRAC_PI_2, d: 0.0, theta0: FRAC_PI_2 },
-    DhRow { a: 0.50, alpha: 0.0, d: 0.0, theta0: 0.0 },
-    DhRow { a: 0.50, alpha: 0.0, d: 0.0, theta0: 0.0 },
-    DhRow { a: 0.0, alpha: FRAC_PI_2, d: 0.0, theta0: 0.0 },
-    DhRow { a: 0.0, alpha: -FRAC_PI_2, d: 0.0, theta0: 0.0 },
-    DhRow { a: 0.0, alpha: 0.0, d: 0.15, theta0: 0.0 },
+    DhRow {
+        a: 0.0,
+        alpha: FRAC_PI_2,
+        d: 0.0,
+        theta0: 0.0,
+    },
+    DhRow {
+        a: 0.0,
+        alpha: FRAC_PI_2,
+        d: 0.0,
+        theta0: FRAC_PI_2,
+    },
+    DhRow {
+        a: 0.50,
+        alpha: 0.0,
+        d: 0.0,
+        theta0: 0.0,
+    },
+    DhRow {
+        a: 0.50,
+        alpha: 0.0,
+        d: 0.0,
+        theta0: 0.0,
+    },
+    DhRow {
+        a: 0.0,
+        alpha: FRAC_PI_2,
+        d: 0.0,
+        theta0: 0.0,
+    },
+    DhRow {
+        a: 0.0,
+        alpha: -FRAC_PI_2,
+        d: 0.0,
+        theta0: 0.0,
+    },
+    DhRow {
+        a: 0.0,
+        alpha: 0.0,
+        d: 0.15,
+        theta0: 0.0,
+    },
 ];
 
 /// Joint limits, ± degrees, joints 1..7.
@@ -104,13 +139,25 @@ impl Body {
     pub fn inertial(&self) -> Inertial {
         let m = self.mass_kg;
         let diag = match self.shape {
-            Shape::Cylinder { radius: r, length: l } => {
+            Shape::Cylinder {
+                radius: r,
+                length: l,
+            } => {
                 let perp = m * (3.0 * r * r + l * l) / 12.0;
                 Vector3::new(perp, perp, 0.5 * m * r * r)
             }
-            Shape::Box { size: [x, y, z] } => Vector3::new(m * (y * y + z * z) / 12.0, m * (x * x + z * z) / 12.0, m * (x * x + y * y) / 12.0),
+            Shape::Box { size: [x, y, z] } => Vector3::new(
+                m * (y * y + z * z) / 12.0,
+                m * (x * x + z * z) / 12.0,
+                m * (x * x + y * y) / 12.0,
+            ),
         };
-        Inertial { mass: m, com: Vector3::zeros(), inertia: Matrix3::from_diagonal(&diag) }.transformed(&self.link_from_shape)
+        Inertial {
+            mass: m,
+            com: Vector3::zeros(),
+            inertia: Matrix3::from_diagonal(&diag),
+        }
+        .transformed(&self.link_from_shape)
     }
 }
 
@@ -122,13 +169,48 @@ fn along_x(centre_x: f64) -> Pose {
 pub fn link_bodies() -> [Body; 7] {
     let cyl = |radius, length| Shape::Cylinder { radius, length };
     [
-        Body { mass_kg: 2.0, shape: cyl(0.06, 0.10), link_from_shape: Pose::identity(), reach_m: 0.0 },
-        Body { mass_kg: 2.0, shape: cyl(0.06, 0.10), link_from_shape: Pose::identity(), reach_m: 0.0 },
-        Body { mass_kg: 3.5, shape: cyl(0.05, 0.50), link_from_shape: along_x(0.25), reach_m: 0.25 },
-        Body { mass_kg: 2.5, shape: cyl(0.045, 0.50), link_from_shape: along_x(0.25), reach_m: 0.75 },
-        Body { mass_kg: 1.2, shape: cyl(0.045, 0.08), link_from_shape: Pose::identity(), reach_m: 1.0 },
-        Body { mass_kg: 1.0, shape: cyl(0.04, 0.08), link_from_shape: Pose::identity(), reach_m: 1.0 },
-        Body { mass_kg: 0.5, shape: cyl(0.04, FLANGE_Z_M), link_from_shape: translation(0.0, 0.0, 0.5 * FLANGE_Z_M), reach_m: 1.0 + 0.5 * FLANGE_Z_M },
+        Body {
+            mass_kg: 2.0,
+            shape: cyl(0.06, 0.10),
+            link_from_shape: Pose::identity(),
+            reach_m: 0.0,
+        },
+        Body {
+            mass_kg: 2.0,
+            shape: cyl(0.06, 0.10),
+            link_from_shape: Pose::identity(),
+            reach_m: 0.0,
+        },
+        Body {
+            mass_kg: 3.5,
+            shape: cyl(0.05, 0.50),
+            link_from_shape: along_x(0.25),
+            reach_m: 0.25,
+        },
+        Body {
+            mass_kg: 2.5,
+            shape: cyl(0.045, 0.50),
+            link_from_shape: along_x(0.25),
+            reach_m: 0.75,
+        },
+        Body {
+            mass_kg: 1.2,
+            shape: cyl(0.045, 0.08),
+            link_from_shape: Pose::identity(),
+            reach_m: 1.0,
+        },
+        Body {
+            mass_kg: 1.0,
+            shape: cyl(0.04, 0.08),
+            link_from_shape: Pose::identity(),
+            reach_m: 1.0,
+        },
+        Body {
+            mass_kg: 0.5,
+            shape: cyl(0.04, FLANGE_Z_M),
+            link_from_shape: translation(0.0, 0.0, 0.5 * FLANGE_Z_M),
+            reach_m: 1.0 + 0.5 * FLANGE_Z_M,
+        },
     ]
 }
 
@@ -137,7 +219,9 @@ pub fn hand_body() -> Body {
     let length = DH_TABLE[6].d - FLANGE_Z_M;
     Body {
         mass_kg: 1.0,
-        shape: Shape::Box { size: [0.08, 0.08, length] },
+        shape: Shape::Box {
+            size: [0.08, 0.08, length],
+        },
         link_from_shape: translation(0.0, 0.0, 0.5 * length),
         reach_m: 1.0 + FLANGE_Z_M + 0.5 * length,
     }
@@ -145,7 +229,14 @@ pub fn hand_body() -> Body {
 
 /// The torso: a fixed box, in the torso frame.
 pub fn torso_body() -> Body {
-    Body { mass_kg: 30.0, shape: Shape::Box { size: [0.30, 0.44, 0.80] }, link_from_shape: Pose::identity(), reach_m: 0.0 }
+    Body {
+        mass_kg: 30.0,
+        shape: Shape::Box {
+            size: [0.30, 0.44, 0.80],
+        },
+        link_from_shape: Pose::identity(),
+        reach_m: 0.0,
+    }
 }
 
 /// Effort limit of each joint (N·m): [`EFFORT_MARGIN`] times the static torque that holds the
@@ -186,7 +277,13 @@ fn joint_specs(side: Side) -> Vec<JointSpec> {
 
 /// One arm built directly from the D-H table, base in the torso frame, tool = D-H frame 7.
 pub fn dh_arm(side: Side) -> Result<Chain, ModelError> {
-    let mut chain = Chain::from_dh(&DH_TABLE, DhConvention::Standard, torso_from_arm_base(side), Pose::identity(), Some(joint_specs(side)))?;
+    let mut chain = Chain::from_dh(
+        &DH_TABLE,
+        DhConvention::Standard,
+        torso_from_arm_base(side),
+        Pose::identity(),
+        Some(joint_specs(side)),
+    )?;
     chain.base_name = "torso".into();
     chain.tool_name = format!("{}_tool", side.name());
     Ok(chain)
@@ -197,24 +294,48 @@ pub const URDF: &str = include_str!("../../../assets/robots/humanoid.urdf");
 
 /// The humanoid from its URDF: arms "left" and "right", from `torso` to `<side>_tool`.
 pub fn robot() -> Result<Robot, ModelError> {
-    Robot::from_urdf_str(URDF, &[("left", "torso", "left_tool"), ("right", "torso", "right_tool")])
+    Robot::from_urdf_str(
+        URDF,
+        &[
+            ("left", "torso", "left_tool"),
+            ("right", "torso", "right_tool"),
+        ],
+    )
 }
 
 /// Formats a number for the URDF: shortest round-trip text, rounding noise below 1e-15 to 0.
 fn num(v: f64) -> String {
-    if v.abs() < 1e-15 { "0".to_string() } else { format!("{v}") }
+    if v.abs() < 1e-15 {
+        "0".to_string()
+    } else {
+        format!("{v}")
+    }
 }
 
 fn origin(p: &Pose) -> String {
     let t = p.translation.vector;
     let [r, pi, y] = to_rpy(&p.rotation);
-    format!(r#"<origin xyz="{} {} {}" rpy="{} {} {}"/>"#, num(t.x), num(t.y), num(t.z), num(r), num(pi), num(y))
+    format!(
+        r#"<origin xyz="{} {} {}" rpy="{} {} {}"/>"#,
+        num(t.x),
+        num(t.y),
+        num(t.z),
+        num(r),
+        num(pi),
+        num(y)
+    )
 }
 
 fn geometry(shape: &Shape) -> String {
     match *shape {
-        Shape::Cylinder { radius, length } => format!(r#"<cylinder radius="{}" length="{}"/>"#, num(radius), num(length)),
-        Shape::Box { size: [x, y, z] } => format!(r#"<box size="{} {} {}"/>"#, num(x), num(y), num(z)),
+        Shape::Cylinder { radius, length } => format!(
+            r#"<cylinder radius="{}" length="{}"/>"#,
+            num(radius),
+            num(length)
+        ),
+        Shape::Box { size: [x, y, z] } => {
+            format!(r#"<box size="{} {} {}"/>"#, num(x), num(y), num(z))
+        }
     }
 }
 
@@ -228,7 +349,13 @@ fn write_link(out: &mut String, name: &str, body: Option<(&Body, &str)>) {
     let m = i.inertia;
     let _ = writeln!(out, r#"  <link name="{name}">"#);
     let _ = writeln!(out, "    <inertial>");
-    let _ = writeln!(out, r#"      <origin xyz="{} {} {}" rpy="0 0 0"/>"#, num(c.x), num(c.y), num(c.z));
+    let _ = writeln!(
+        out,
+        r#"      <origin xyz="{} {} {}" rpy="0 0 0"/>"#,
+        num(c.x),
+        num(c.y),
+        num(c.z)
+    );
     let _ = writeln!(out, r#"      <mass value="{}"/>"#, num(b.mass_kg));
     let _ = writeln!(
         out,
@@ -253,7 +380,13 @@ fn write_link(out: &mut String, name: &str, body: Option<(&Body, &str)>) {
     let _ = writeln!(out, "  </link>");
 }
 
-fn write_fixed_joint(out: &mut String, name: &str, parent: &str, child: &str, parent_from_child: &Pose) {
+fn write_fixed_joint(
+    out: &mut String,
+    name: &str,
+    parent: &str,
+    child: &str,
+    parent_from_child: &Pose,
+) {
     let _ = writeln!(out, r#"  <joint name="{name}" type="fixed">"#);
     let _ = writeln!(out, "    {}", origin(parent_from_child));
     let _ = writeln!(out, r#"    <parent link="{parent}"/>"#);
@@ -269,21 +402,49 @@ pub fn urdf() -> String {
     let efforts = effort_limits();
     let _ = writeln!(out, r#"<?xml version="1.0"?>"#);
     // XML comments may not contain "--", so the regeneration command is spelled out in words.
-    let _ = writeln!(out, "<!-- Generated by bimanual_kinematics::humanoid::urdf() from the D-H table. Do not edit;");
-    let _ = writeln!(out, "     regenerate with the write_humanoid_urdf example of the bimanual-kinematics crate. -->");
+    let _ = writeln!(
+        out,
+        "<!-- Generated by bimanual_kinematics::humanoid::urdf() from the D-H table. Do not edit;"
+    );
+    let _ = writeln!(
+        out,
+        "     regenerate with the write_humanoid_urdf example of the bimanual-kinematics crate. -->"
+    );
     let _ = writeln!(out, r#"<robot name="bimanual_humanoid">"#);
-    for (name, rgba) in [("torso_grey", "0.55 0.57 0.60 1"), ("left_blue", "0.20 0.45 0.80 1"), ("right_orange", "0.90 0.50 0.15 1"), ("hand_dark", "0.15 0.15 0.17 1")] {
-        let _ = writeln!(out, r#"  <material name="{name}"><color rgba="{rgba}"/></material>"#);
+    for (name, rgba) in [
+        ("torso_grey", "0.55 0.57 0.60 1"),
+        ("left_blue", "0.20 0.45 0.80 1"),
+        ("right_orange", "0.90 0.50 0.15 1"),
+        ("hand_dark", "0.15 0.15 0.17 1"),
+    ] {
+        let _ = writeln!(
+            out,
+            r#"  <material name="{name}"><color rgba="{rgba}"/></material>"#
+        );
     }
     write_link(&mut out, "torso", Some((&torso_body(), "torso_grey")));
     let bodies = link_bodies();
     for side in Side::BOTH {
         let s = side.name();
-        let material = if side == Side::Left { "left_blue" } else { "right_orange" };
-        write_fixed_joint(&mut out, &format!("{s}_base_joint"), "torso", &format!("{s}_base"), &torso_from_arm_base(side));
+        let material = if side == Side::Left {
+            "left_blue"
+        } else {
+            "right_orange"
+        };
+        write_fixed_joint(
+            &mut out,
+            &format!("{s}_base_joint"),
+            "torso",
+            &format!("{s}_base"),
+            &torso_from_arm_base(side),
+        );
         write_link(&mut out, &format!("{s}_base"), None);
         for i in 0..7 {
-            let parent = if i == 0 { format!("{s}_base") } else { format!("{s}_link{i}") };
+            let parent = if i == 0 {
+                format!("{s}_base")
+            } else {
+                format!("{s}_link{i}")
+            };
             let prev = if i == 0 {
                 Pose::identity()
             } else {
@@ -292,22 +453,60 @@ pub fn urdf() -> String {
             };
             let joint_origin = prev * rotation(rot_z(DH_TABLE[i].theta0));
             let lim = LIMITS_DEG[i].to_radians();
-            let _ = writeln!(out, r#"  <joint name="{}" type="revolute">"#, joint_name(side, i));
+            let _ = writeln!(
+                out,
+                r#"  <joint name="{}" type="revolute">"#,
+                joint_name(side, i)
+            );
             let _ = writeln!(out, "    {}", origin(&joint_origin));
             let _ = writeln!(out, r#"    <parent link="{parent}"/>"#);
             let _ = writeln!(out, r#"    <child link="{s}_link{}"/>"#, i + 1);
             let _ = writeln!(out, r#"    <axis xyz="0 0 1"/>"#);
-            let _ = writeln!(out, r#"    <limit lower="{}" upper="{}" effort="{}" velocity="{}"/>"#, num(-lim), num(lim), num(efforts[i]), num(VELOCITY_LIMITS[i]));
+            let _ = writeln!(
+                out,
+                r#"    <limit lower="{}" upper="{}" effort="{}" velocity="{}"/>"#,
+                num(-lim),
+                num(lim),
+                num(efforts[i]),
+                num(VELOCITY_LIMITS[i])
+            );
             let _ = writeln!(out, "  </joint>");
-            write_link(&mut out, &format!("{s}_link{}", i + 1), Some((&bodies[i], material)));
+            write_link(
+                &mut out,
+                &format!("{s}_link{}", i + 1),
+                Some((&bodies[i], material)),
+            );
         }
         let last = DH_TABLE[6];
-        write_fixed_joint(&mut out, &format!("{s}_ft_joint"), &format!("{s}_link7"), &format!("{s}_ft_sensor"), &translation(0.0, 0.0, FLANGE_Z_M));
+        write_fixed_joint(
+            &mut out,
+            &format!("{s}_ft_joint"),
+            &format!("{s}_link7"),
+            &format!("{s}_ft_sensor"),
+            &translation(0.0, 0.0, FLANGE_Z_M),
+        );
         write_link(&mut out, &format!("{s}_ft_sensor"), None);
-        write_fixed_joint(&mut out, &format!("{s}_hand_joint"), &format!("{s}_ft_sensor"), &format!("{s}_hand"), &Pose::identity());
-        write_link(&mut out, &format!("{s}_hand"), Some((&hand_body(), "hand_dark")));
-        let sensor_from_tool = translation(last.a, 0.0, last.d - FLANGE_Z_M) * rotation(rot_x(last.alpha));
-        write_fixed_joint(&mut out, &format!("{s}_tool_joint"), &format!("{s}_hand"), &format!("{s}_tool"), &sensor_from_tool);
+        write_fixed_joint(
+            &mut out,
+            &format!("{s}_hand_joint"),
+            &format!("{s}_ft_sensor"),
+            &format!("{s}_hand"),
+            &Pose::identity(),
+        );
+        write_link(
+            &mut out,
+            &format!("{s}_hand"),
+            Some((&hand_body(), "hand_dark")),
+        );
+        let sensor_from_tool =
+            translation(last.a, 0.0, last.d - FLANGE_Z_M) * rotation(rot_x(last.alpha));
+        write_fixed_joint(
+            &mut out,
+            &format!("{s}_tool_joint"),
+            &format!("{s}_hand"),
+            &format!("{s}_tool"),
+            &sensor_from_tool,
+        );
         write_link(&mut out, &format!("{s}_tool"), None);
     }
     let _ = writeln!(out, "</robot>");

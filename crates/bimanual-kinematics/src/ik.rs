@@ -6,7 +6,9 @@
 //! The solver owns its work buffers, so repeated solves (RMPC) do not allocate; it is generic
 //! over the column dimension so a 7-joint arm uses stack matrices.
 
-use nalgebra::{DefaultAllocator, Dim, Matrix6, OMatrix, OVector, U6, Vector6, allocator::Allocator};
+use nalgebra::{
+    DefaultAllocator, Dim, Matrix6, OMatrix, OVector, U6, Vector6, allocator::Allocator,
+};
 
 use crate::chain::Chain;
 use crate::error::{KinematicsError, check_finite};
@@ -31,7 +33,13 @@ pub struct IkOptions {
 
 impl Default for IkOptions {
     fn default() -> Self {
-        IkOptions { tol_position_m: 1e-10, tol_rotation_rad: 1e-10, max_iterations: 100, restarts: 20, seed: 0x5eed_1c0d }
+        IkOptions {
+            tol_position_m: 1e-10,
+            tol_rotation_rad: 1e-10,
+            max_iterations: 100,
+            restarts: 20,
+            seed: 0x5eed_1c0d,
+        }
     }
 }
 
@@ -102,22 +110,38 @@ where
     ) -> Result<IkReport, KinematicsError> {
         let n = chain.dof();
         if self.q.len() != n {
-            return Err(KinematicsError::WrongLength { what: "IK solver size", expected: n, got: self.q.len() });
+            return Err(KinematicsError::WrongLength {
+                what: "IK solver size",
+                expected: n,
+                got: self.q.len(),
+            });
         }
         if q_out.len() != n {
-            return Err(KinematicsError::WrongLength { what: "IK output", expected: n, got: q_out.len() });
+            return Err(KinematicsError::WrongLength {
+                what: "IK output",
+                expected: n,
+                got: q_out.len(),
+            });
         }
         let target_values: [f64; 12] = {
             let r = target.rotation.matrix();
             let t = target.translation.vector;
-            [r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], t.x, t.y, t.z]
+            [
+                r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], t.x, t.y, t.z,
+            ]
         };
         check_finite("target pose", &target_values)?;
         if !(opts.tol_position_m > 0.0 && opts.tol_rotation_rad > 0.0) {
-            return Err(KinematicsError::InvalidArgument { what: "tol", problem: "tolerances must be positive" });
+            return Err(KinematicsError::InvalidArgument {
+                what: "tol",
+                problem: "tolerances must be positive",
+            });
         }
         if opts.max_iterations == 0 {
-            return Err(KinematicsError::InvalidArgument { what: "max_iters", problem: "must be at least 1" });
+            return Err(KinematicsError::InvalidArgument {
+                what: "max_iters",
+                problem: "must be at least 1",
+            });
         }
         chain.check_within_limits("q0", q0, 1e-9)?;
 
@@ -130,21 +154,38 @@ where
                 self.q[i] = if start == 0 {
                     q0[i].clamp(lo, hi)
                 } else {
-                    rng.range(if lo.is_finite() { lo } else { -std::f64::consts::PI }, if hi.is_finite() { hi } else { std::f64::consts::PI })
+                    rng.range(
+                        if lo.is_finite() {
+                            lo
+                        } else {
+                            -std::f64::consts::PI
+                        },
+                        if hi.is_finite() {
+                            hi
+                        } else {
+                            std::f64::consts::PI
+                        },
+                    )
                 };
             }
             let a = self.attempt(chain, target, opts);
             total += a.iterations;
             if a.converged {
                 q_out.copy_from_slice(self.q.as_slice());
-                return Ok(IkReport { iterations: total, residual_m: a.residual_m, residual_rad: a.residual_rad, restarts: start });
+                return Ok(IkReport {
+                    iterations: total,
+                    residual_m: a.residual_m,
+                    residual_rad: a.residual_rad,
+                    restarts: start,
+                });
             }
             let cost = a.residual_m.powi(2) + a.residual_rad.powi(2);
             if best.is_none_or(|(c, _, _)| cost < c) {
                 best = Some((cost, a.residual_m, a.residual_rad));
             }
         }
-        let (_, residual_m, residual_rad) = best.unwrap_or((f64::INFINITY, f64::INFINITY, f64::INFINITY));
+        let (_, residual_m, residual_rad) =
+            best.unwrap_or((f64::INFINITY, f64::INFINITY, f64::INFINITY));
         Err(KinematicsError::IkNotConverged {
             iterations: total,
             residual_m,
@@ -158,8 +199,14 @@ where
         let n = chain.dof();
         let (lower, upper) = (chain.lower(), chain.upper());
         // q was checked finite and of the right length, so the Jacobian cannot fail.
-        let Ok(tool) = chain.jacobian_into(self.q.as_slice(), JacobianFrame::Base, &mut self.j) else {
-            return Attempt { converged: false, iterations: 0, residual_m: f64::INFINITY, residual_rad: f64::INFINITY };
+        let Ok(tool) = chain.jacobian_into(self.q.as_slice(), JacobianFrame::Base, &mut self.j)
+        else {
+            return Attempt {
+                converged: false,
+                iterations: 0,
+                residual_m: f64::INFINITY,
+                residual_rad: f64::INFINITY,
+            };
         };
         let mut e = pose_error(target, &tool);
         let mut cost = e.norm_squared();
@@ -168,14 +215,21 @@ where
         for it in 0..opts.max_iterations {
             let (em, er) = norms(&e);
             if em <= opts.tol_position_m && er <= opts.tol_rotation_rad {
-                return Attempt { converged: true, iterations: it, residual_m: em, residual_rad: er };
+                return Attempt {
+                    converged: true,
+                    iterations: it,
+                    residual_m: em,
+                    residual_rad: er,
+                };
             }
             // Active set: a joint resting on a limit that the step pushes further out is frozen
             // and the step recomputed without it.
             self.free.fill(1.0);
             let mut dq_ok = false;
             for _ in 0..=n {
-                let Some(y) = damped_solve(&self.j, &self.free, lambda, &e) else { break };
+                let Some(y) = damped_solve(&self.j, &self.free, lambda, &e) else {
+                    break;
+                };
                 let mut changed = false;
                 for i in 0..n {
                     if self.free[i] == 0.0 {
@@ -184,7 +238,9 @@ where
                     }
                     let dqi = self.j.column(i).dot(&y);
                     let qi = self.q[i];
-                    if (qi - lower[i] <= AT_LIMIT && dqi < 0.0) || (upper[i] - qi <= AT_LIMIT && dqi > 0.0) {
+                    if (qi - lower[i] <= AT_LIMIT && dqi < 0.0)
+                        || (upper[i] - qi <= AT_LIMIT && dqi > 0.0)
+                    {
                         self.free[i] = 0.0;
                         changed = true;
                     }
@@ -202,7 +258,11 @@ where
                 }
                 continue;
             }
-            let Ok(tool_try) = chain.jacobian_into(self.q_try.as_slice(), JacobianFrame::Base, &mut self.j_try) else { break };
+            let Ok(tool_try) =
+                chain.jacobian_into(self.q_try.as_slice(), JacobianFrame::Base, &mut self.j_try)
+            else {
+                break;
+            };
             let e_try = pose_error(target, &tool_try);
             let cost_try = e_try.norm_squared();
             if cost_try < cost {
@@ -216,18 +276,33 @@ where
                 if lambda > LAMBDA_MAX {
                     // No descent direction left: a local minimum (unreachable, or stuck at limits).
                     let (em, er) = norms(&e);
-                    return Attempt { converged: false, iterations: it + 1, residual_m: em, residual_rad: er };
+                    return Attempt {
+                        converged: false,
+                        iterations: it + 1,
+                        residual_m: em,
+                        residual_rad: er,
+                    };
                 }
             }
         }
         let (em, er) = norms(&e);
         let converged = em <= opts.tol_position_m && er <= opts.tol_rotation_rad;
-        Attempt { converged, iterations: opts.max_iterations, residual_m: em, residual_rad: er }
+        Attempt {
+            converged,
+            iterations: opts.max_iterations,
+            residual_m: em,
+            residual_rad: er,
+        }
     }
 }
 
 /// `y = (J F Jᵀ + λ I)⁻¹ e` with F = diag(free); `None` if the system is not positive definite.
-fn damped_solve<C: Dim>(j: &OMatrix<f64, U6, C>, free: &OVector<f64, C>, lambda: f64, e: &Vector6<f64>) -> Option<Vector6<f64>>
+fn damped_solve<C: Dim>(
+    j: &OMatrix<f64, U6, C>,
+    free: &OVector<f64, C>,
+    lambda: f64,
+    e: &Vector6<f64>,
+) -> Option<Vector6<f64>>
 where
     DefaultAllocator: Allocator<U6, C> + Allocator<C>,
 {

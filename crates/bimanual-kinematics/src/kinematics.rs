@@ -39,7 +39,12 @@ impl Chain {
     }
 
     /// Checks that `q` is within the joint limits (with `slack` rad of tolerance).
-    pub fn check_within_limits(&self, what: &'static str, q: &[f64], slack: f64) -> Result<(), KinematicsError> {
+    pub fn check_within_limits(
+        &self,
+        what: &'static str,
+        q: &[f64],
+        slack: f64,
+    ) -> Result<(), KinematicsError> {
         self.check_q(what, q)?;
         for (i, &v) in q.iter().enumerate() {
             if v < self.lower[i] - slack || v > self.upper[i] + slack {
@@ -59,7 +64,11 @@ impl Chain {
     /// frame (after its rotation, z = joint axis) in the base frame, and returns the tool pose.
     /// `q` must have been checked.
     #[inline(always)]
-    pub(crate) fn forward<F: FnMut(usize, &Matrix3<f64>, &Vector3<f64>)>(&self, q: &[f64], mut axis: F) -> Pose {
+    pub(crate) fn forward<F: FnMut(usize, &Matrix3<f64>, &Vector3<f64>)>(
+        &self,
+        q: &[f64],
+        mut axis: F,
+    ) -> Pose {
         let f0 = &self.fused[0];
         let mut r = *f0.rotation.matrix();
         let mut p = f0.translation.vector;
@@ -85,7 +94,11 @@ impl Chain {
     pub fn frames_into(&self, q: &[f64], out: &mut [Pose]) -> Result<Pose, KinematicsError> {
         self.check_q("q", q)?;
         if out.len() != self.dof() {
-            return Err(KinematicsError::WrongLength { what: "frames output", expected: self.dof(), got: out.len() });
+            return Err(KinematicsError::WrongLength {
+                what: "frames output",
+                expected: self.dof(),
+                got: out.len(),
+            });
         }
         Ok(self.forward(q, |i, r, p| {
             out[i] = pose(Rotation3::from_matrix_unchecked(*r), *p) * self.axis_from_link[i];
@@ -94,7 +107,9 @@ impl Chain {
 
     /// Pose in the base frame of a named fixed frame (sensor, hand, ...) of this chain.
     pub fn fixed_frame_pose(&self, name: &str, q: &[f64]) -> Result<Option<Pose>, KinematicsError> {
-        let Some(frame) = self.fixed_frame(name) else { return Ok(None) };
+        let Some(frame) = self.fixed_frame(name) else {
+            return Ok(None);
+        };
         self.check_q("q", q)?;
         if frame.link == 0 {
             return Ok(Some(frame.link_from_frame));
@@ -110,7 +125,11 @@ impl Chain {
 
     fn check_cols(&self, what: &'static str, ncols: usize) -> Result<(), KinematicsError> {
         if ncols != self.dof() {
-            return Err(KinematicsError::WrongLength { what, expected: self.dof(), got: ncols });
+            return Err(KinematicsError::WrongLength {
+                what,
+                expected: self.dof(),
+                got: ncols,
+            });
         }
         Ok(())
     }
@@ -178,7 +197,8 @@ impl Chain {
             let p: Vector3<f64> = jd.fixed_view::<3, 1>(0, i).into_owned();
             pdot += w.cross(&(p - p_prev));
             let zdot = w.cross(&z);
-            jd.fixed_view_mut::<3, 1>(0, i).copy_from(&(zdot.cross(&(pe - p)) + z.cross(&(ve - pdot))));
+            jd.fixed_view_mut::<3, 1>(0, i)
+                .copy_from(&(zdot.cross(&(pe - p)) + z.cross(&(ve - pdot))));
             jd.fixed_view_mut::<3, 1>(3, i).copy_from(&zdot);
             w += z * qd[i];
             p_prev = p;
@@ -201,12 +221,22 @@ impl Chain {
 
     /// The bias acceleration `J̇ q̇` (base frame, tool origin): the tool's classical linear
     /// acceleration over its angular acceleration when q̈ = 0. One pass, no storage.
-    pub fn bias_acceleration(&self, q: &[f64], qd: &[f64]) -> Result<(Vector6<f64>, Pose), KinematicsError> {
+    pub fn bias_acceleration(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+    ) -> Result<(Vector6<f64>, Pose), KinematicsError> {
         self.check_q("q", q)?;
         check_finite_slice("qd", qd, self.dof())?;
         // With W = Σ q̇ᵢ zᵢ, S = Σ q̇ᵢ zᵢ × pᵢ, A = Σ q̇ᵢ żᵢ, B = Σ q̇ᵢ żᵢ × pᵢ and
         // D = Σ q̇ᵢ zᵢ × ṗᵢ:  J̇q̇ = [A × pₑ − B + W × vₑ − D ; A],  vₑ = W × pₑ − S.
-        let (mut w, mut s, mut a, mut b, mut d) = (Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
+        let (mut w, mut s, mut a, mut b, mut d) = (
+            Vector3::zeros(),
+            Vector3::zeros(),
+            Vector3::zeros(),
+            Vector3::zeros(),
+            Vector3::zeros(),
+        );
         let mut p_prev = Vector3::zeros();
         let mut pdot = Vector3::zeros();
         let tool = self.forward(q, |i, r, p| {
@@ -229,7 +259,11 @@ impl Chain {
     }
 
     /// The twist `J q̇` of the tool (base frame, tool origin) and the tool pose.
-    pub fn tool_twist(&self, q: &[f64], qd: &[f64]) -> Result<(Vector6<f64>, Pose), KinematicsError> {
+    pub fn tool_twist(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+    ) -> Result<(Vector6<f64>, Pose), KinematicsError> {
         self.check_q("q", q)?;
         check_finite_slice("qd", qd, self.dof())?;
         let (mut w, mut s) = (Vector3::zeros(), Vector3::zeros());
@@ -243,7 +277,11 @@ impl Chain {
     }
 
     /// Heap-allocated Jacobian, for callers that do not care about allocation.
-    pub fn jacobian(&self, q: &[f64], frame: JacobianFrame) -> Result<OMatrix<f64, U6, nalgebra::Dyn>, KinematicsError> {
+    pub fn jacobian(
+        &self,
+        q: &[f64],
+        frame: JacobianFrame,
+    ) -> Result<OMatrix<f64, U6, nalgebra::Dyn>, KinematicsError> {
         let mut j = OMatrix::<f64, U6, nalgebra::Dyn>::zeros(self.dof());
         self.jacobian_into(q, frame, &mut j)?;
         Ok(j)
@@ -252,7 +290,12 @@ impl Chain {
     /// Singular values of the base-frame Jacobian, largest first.
     pub fn singular_values(&self, q: &[f64]) -> Result<Vec<f64>, KinematicsError> {
         let j = self.jacobian(q, JacobianFrame::Base)?;
-        let mut sv: Vec<f64> = j.svd(false, false).singular_values.iter().copied().collect();
+        let mut sv: Vec<f64> = j
+            .svd(false, false)
+            .singular_values
+            .iter()
+            .copied()
+            .collect();
         sv.sort_by(|a, b| b.total_cmp(a));
         Ok(sv)
     }
@@ -267,7 +310,10 @@ impl Chain {
 
 /// Rotates both 3-row blocks of every column by `r`.
 #[inline]
-fn rotate_columns<C: Dim, S: StorageMut<f64, U6, C>>(j: &mut Matrix<f64, U6, C, S>, r: &Matrix3<f64>) {
+fn rotate_columns<C: Dim, S: StorageMut<f64, U6, C>>(
+    j: &mut Matrix<f64, U6, C, S>,
+    r: &Matrix3<f64>,
+) {
     for i in 0..j.ncols() {
         for block in [0, 3] {
             let x = r * j.fixed_view::<3, 1>(block, i);

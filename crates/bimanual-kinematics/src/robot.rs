@@ -25,14 +25,25 @@ impl Robot {
             if c.base_name() != root {
                 return Err(ModelError::invalid(
                     format!("arm '{arm_name}'"),
-                    format!("starts at '{}' but the first arm starts at '{root}'; all arms need one base frame", c.base_name()),
+                    format!(
+                        "starts at '{}' but the first arm starts at '{root}'; all arms need one base frame",
+                        c.base_name()
+                    ),
                 ));
             }
             if arms.iter().filter(|(n, _)| n == arm_name).count() > 1 {
-                return Err(ModelError::invalid(format!("arm '{arm_name}'"), "name is used twice"));
+                return Err(ModelError::invalid(
+                    format!("arm '{arm_name}'"),
+                    "name is used twice",
+                ));
             }
         }
-        Ok(Robot { name: name.into(), root_link: root, arms, urdf: None })
+        Ok(Robot {
+            name: name.into(),
+            root_link: root,
+            arms,
+            urdf: None,
+        })
     }
 
     /// Builds the arms `(name, base_link, tip_link)` from URDF text.
@@ -40,7 +51,9 @@ impl Robot {
         let model = urdf::parse(text)?;
         let chains = arms
             .iter()
-            .map(|(name, base, tip)| Ok((name.to_string(), urdf::chain_from_urdf(&model, base, tip)?)))
+            .map(|(name, base, tip)| {
+                Ok((name.to_string(), urdf::chain_from_urdf(&model, base, tip)?))
+            })
             .collect::<Result<Vec<_>, ModelError>>()?;
         let mut robot = Robot::new(model.name.clone(), chains)?;
         robot.urdf = Some(text.to_string());

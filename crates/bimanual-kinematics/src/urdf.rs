@@ -11,7 +11,8 @@ use crate::se3::{Pose, from_rpy, pose, rot_x};
 
 /// Parses URDF text; errors name the problem (urdf-rs reports XML positions).
 pub fn parse(text: &str) -> Result<urdf_rs::Robot, ModelError> {
-    let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::UrdfParse(e.to_string()))?;
+    let robot =
+        urdf_rs::read_from_string(text).map_err(|e| ModelError::UrdfParse(e.to_string()))?;
     validate(&robot)?;
     Ok(robot)
 }
@@ -23,16 +24,28 @@ fn finite3(v: &[f64; 3]) -> bool {
 /// Structural checks urdf-rs does not make: every joint names existing links, each link has at
 /// most one parent, numbers are finite.
 fn validate(robot: &urdf_rs::Robot) -> Result<(), ModelError> {
-    let links: HashMap<&str, &urdf_rs::Link> = robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
+    let links: HashMap<&str, &urdf_rs::Link> =
+        robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
     if links.len() != robot.links.len() {
-        let dup = robot.links.iter().find(|l| robot.links.iter().filter(|m| m.name == l.name).count() > 1).map(|l| l.name.clone()).unwrap_or_default();
-        return Err(ModelError::invalid(format!("URDF link '{dup}'"), "is defined more than once"));
+        let dup = robot
+            .links
+            .iter()
+            .find(|l| robot.links.iter().filter(|m| m.name == l.name).count() > 1)
+            .map(|l| l.name.clone())
+            .unwrap_or_default();
+        return Err(ModelError::invalid(
+            format!("URDF link '{dup}'"),
+            "is defined more than once",
+        ));
     }
     let mut parent_of: HashMap<&str, &str> = HashMap::new();
     for j in &robot.joints {
         for (role, link) in [("parent", &j.parent.link), ("child", &j.child.link)] {
             if !links.contains_key(link.as_str()) {
-                return Err(ModelError::invalid(format!("URDF joint '{}'", j.name), format!("{role} link '{link}' does not exist")));
+                return Err(ModelError::invalid(
+                    format!("URDF joint '{}'", j.name),
+                    format!("{role} link '{link}' does not exist"),
+                ));
             }
         }
         if let Some(other) = parent_of.insert(j.child.link.as_str(), j.name.as_str()) {
@@ -42,17 +55,37 @@ fn validate(robot: &urdf_rs::Robot) -> Result<(), ModelError> {
             ));
         }
         if !finite3(&j.origin.xyz.0) || !finite3(&j.origin.rpy.0) || !finite3(&j.axis.xyz.0) {
-            return Err(ModelError::invalid(format!("URDF joint '{}'", j.name), "origin or axis contains NaN or infinity"));
+            return Err(ModelError::invalid(
+                format!("URDF joint '{}'", j.name),
+                "origin or axis contains NaN or infinity",
+            ));
         }
     }
     for l in &robot.links {
         let i = &l.inertial;
-        let values = [i.mass.value, i.inertia.ixx, i.inertia.ixy, i.inertia.ixz, i.inertia.iyy, i.inertia.iyz, i.inertia.izz];
-        if !values.iter().all(|v| v.is_finite()) || !finite3(&i.origin.xyz.0) || !finite3(&i.origin.rpy.0) {
-            return Err(ModelError::invalid(format!("URDF link '{}'", l.name), "inertial contains NaN or infinity"));
+        let values = [
+            i.mass.value,
+            i.inertia.ixx,
+            i.inertia.ixy,
+            i.inertia.ixz,
+            i.inertia.iyy,
+            i.inertia.iyz,
+            i.inertia.izz,
+        ];
+        if !values.iter().all(|v| v.is_finite())
+            || !finite3(&i.origin.xyz.0)
+            || !finite3(&i.origin.rpy.0)
+        {
+            return Err(ModelError::invalid(
+                format!("URDF link '{}'", l.name),
+                "inertial contains NaN or infinity",
+            ));
         }
         if i.mass.value < 0.0 {
-            return Err(ModelError::invalid(format!("URDF link '{}'", l.name), format!("mass {} kg is negative", i.mass.value)));
+            return Err(ModelError::invalid(
+                format!("URDF link '{}'", l.name),
+                format!("mass {} kg is negative", i.mass.value),
+            ));
         }
     }
     Ok(())
@@ -68,19 +101,37 @@ pub fn origin_pose(o: &urdf_rs::Pose) -> Pose {
 pub fn link_inertial(link: &urdf_rs::Link) -> Inertial {
     let i = &link.inertial;
     let t = &i.inertia;
-    let inertia = Matrix3::new(t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz);
-    let body = Inertial { mass: i.mass.value, com: Vector3::zeros(), inertia };
+    let inertia = Matrix3::new(
+        t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
+    );
+    let body = Inertial {
+        mass: i.mass.value,
+        com: Vector3::zeros(),
+        inertia,
+    };
     body.transformed(&origin_pose(&i.origin))
 }
 
 /// The link with no parent joint.
 pub fn root_link(robot: &urdf_rs::Robot) -> Result<String, ModelError> {
-    let children: std::collections::HashSet<&str> = robot.joints.iter().map(|j| j.child.link.as_str()).collect();
-    let roots: Vec<&str> = robot.links.iter().map(|l| l.name.as_str()).filter(|n| !children.contains(n)).collect();
+    let children: std::collections::HashSet<&str> =
+        robot.joints.iter().map(|j| j.child.link.as_str()).collect();
+    let roots: Vec<&str> = robot
+        .links
+        .iter()
+        .map(|l| l.name.as_str())
+        .filter(|n| !children.contains(n))
+        .collect();
     match roots.as_slice() {
         [one] => Ok(one.to_string()),
-        [] => Err(ModelError::invalid("URDF", "has no root link (the joints form a loop)")),
-        many => Err(ModelError::invalid("URDF", format!("has several root links: {}", many.join(", ")))),
+        [] => Err(ModelError::invalid(
+            "URDF",
+            "has no root link (the joints form a loop)",
+        )),
+        many => Err(ModelError::invalid(
+            "URDF",
+            format!("has several root links: {}", many.join(", ")),
+        )),
     }
 }
 
@@ -104,7 +155,11 @@ impl<'a> Tree<'a> {
         Tree {
             robot,
             links: robot.links.iter().map(|l| (l.name.as_str(), l)).collect(),
-            parent_joint: robot.joints.iter().map(|j| (j.child.link.as_str(), j)).collect(),
+            parent_joint: robot
+                .joints
+                .iter()
+                .map(|j| (j.child.link.as_str(), j))
+                .collect(),
         }
     }
 
@@ -115,7 +170,12 @@ impl<'a> Tree<'a> {
         let mut k = 0;
         while k < out.len() {
             let (name, here) = out[k];
-            for j in self.robot.joints.iter().filter(|j| j.parent.link == name && j.joint_type == urdf_rs::JointType::Fixed) {
+            for j in self
+                .robot
+                .joints
+                .iter()
+                .filter(|j| j.parent.link == name && j.joint_type == urdf_rs::JointType::Fixed)
+            {
                 out.push((j.child.link.as_str(), here * origin_pose(&j.origin)));
             }
             k += 1;
@@ -126,12 +186,18 @@ impl<'a> Tree<'a> {
     fn composite_inertial(&self, link: &'a str) -> Inertial {
         self.fixed_subtree(link)
             .iter()
-            .fold(Inertial::ZERO, |acc, (name, link_from)| acc.combined(&link_inertial(self.links[name]).transformed(link_from)))
+            .fold(Inertial::ZERO, |acc, (name, link_from)| {
+                acc.combined(&link_inertial(self.links[name]).transformed(link_from))
+            })
     }
 }
 
 /// The chain of revolute joints from `base_link` to `tip_link`; the tool frame is `tip_link`.
-pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) -> Result<Chain, ModelError> {
+pub fn chain_from_urdf(
+    robot: &urdf_rs::Robot,
+    base_link: &str,
+    tip_link: &str,
+) -> Result<Chain, ModelError> {
     validate(robot)?;
     let tree = Tree::new(robot);
     for l in [base_link, tip_link] {
@@ -148,7 +214,12 @@ pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) 
                 path.push(j);
                 at = j.parent.link.as_str();
             }
-            None => return Err(ModelError::NotAChain { base: base_link.to_string(), link: tip_link.to_string() }),
+            None => {
+                return Err(ModelError::NotAChain {
+                    base: base_link.to_string(),
+                    link: tip_link.to_string(),
+                });
+            }
         }
     }
     path.reverse();
@@ -160,7 +231,11 @@ pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) 
     let add_fixed_frames = |link: &'_ str, index: usize, frames: &mut Vec<FixedFrame>| {
         let (key, _) = tree.links.get_key_value(link).expect("link checked above");
         for (name, link_from) in tree.fixed_subtree(key) {
-            frames.push(FixedFrame { name: name.to_string(), link: index, link_from_frame: link_from });
+            frames.push(FixedFrame {
+                name: name.to_string(),
+                link: index,
+                link_from_frame: link_from,
+            });
         }
     };
     add_fixed_frames(base_link, 0, &mut fixed_frames);
@@ -171,14 +246,20 @@ pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) 
             T::Revolute | T::Continuous => {
                 let axis = Vector3::from(j.axis.xyz.0);
                 let Some(axis) = Unit::try_new(axis, 1e-9) else {
-                    return Err(ModelError::invalid(format!("URDF joint '{}'", j.name), "axis has zero length"));
+                    return Err(ModelError::invalid(
+                        format!("URDF joint '{}'", j.name),
+                        "axis has zero length",
+                    ));
                 };
                 let (lower, upper) = if j.joint_type == T::Continuous {
                     (f64::NEG_INFINITY, f64::INFINITY)
                 } else {
                     let (l, u) = (j.limit.lower, j.limit.upper);
                     if !(l <= u) {
-                        return Err(ModelError::invalid(format!("URDF joint '{}'", j.name), format!("limit lower {l} rad > upper {u} rad")));
+                        return Err(ModelError::invalid(
+                            format!("URDF joint '{}'", j.name),
+                            format!("limit lower {l} rad > upper {u} rad"),
+                        ));
                     }
                     if l == 0.0 && u == 0.0 {
                         return Err(ModelError::invalid(
@@ -200,7 +281,9 @@ pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) 
                 let child = j.child.link.as_str();
                 joints.push(JointDef {
                     spec,
-                    parent_from_axis: acc * origin_pose(&j.origin) * Pose::from_parts(Default::default(), r_a),
+                    parent_from_axis: acc
+                        * origin_pose(&j.origin)
+                        * Pose::from_parts(Default::default(), r_a),
                     axis_from_link: Pose::from_parts(Default::default(), r_a.inverse()),
                     inertial: tree.composite_inertial(child),
                 });
@@ -209,12 +292,18 @@ pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) 
                 acc = Pose::identity();
             }
             ref other => {
-                return Err(ModelError::UnsupportedJoint { joint: j.name.clone(), kind: format!("{other:?}").to_lowercase() });
+                return Err(ModelError::UnsupportedJoint {
+                    joint: j.name.clone(),
+                    kind: format!("{other:?}").to_lowercase(),
+                });
             }
         }
     }
     if joints.is_empty() {
-        return Err(ModelError::invalid(format!("URDF chain '{base_link}' → '{tip_link}'"), "has no revolute joints"));
+        return Err(ModelError::invalid(
+            format!("URDF chain '{base_link}' → '{tip_link}'"),
+            "has no revolute joints",
+        ));
     }
     Chain::new(base_link, tip_link, joints, acc, fixed_frames)
 }

@@ -22,7 +22,10 @@ fn dh_model_and_urdf_model_agree() {
     for side in Side::BOTH {
         let dh = dh_arm(side);
         let urdf = humanoid_arm(side.name());
-        assert_eq!(dh.joint_names().collect::<Vec<_>>(), urdf.joint_names().collect::<Vec<_>>());
+        assert_eq!(
+            dh.joint_names().collect::<Vec<_>>(),
+            urdf.joint_names().collect::<Vec<_>>()
+        );
         assert_eq!(dh.lower(), urdf.lower());
         assert_eq!(dh.upper(), urdf.upper());
         for (a, b) in dh.joints().iter().zip(urdf.joints()) {
@@ -34,7 +37,10 @@ fn dh_model_and_urdf_model_agree() {
             let q = random_q(&dh, &mut rng);
             let (a, b) = (dh.fk(&q).unwrap(), urdf.fk(&q).unwrap());
             worst = worst.max((a.to_homogeneous() - b.to_homogeneous()).amax());
-            let (ja, jb) = (dh.jacobian(&q, JacobianFrame::Base).unwrap(), urdf.jacobian(&q, JacobianFrame::Base).unwrap());
+            let (ja, jb) = (
+                dh.jacobian(&q, JacobianFrame::Base).unwrap(),
+                urdf.jacobian(&q, JacobianFrame::Base).unwrap(),
+            );
             worst = worst.max((ja - jb).amax());
             // URDF link i is D-H frame i-1 turned by joint i; D-H frame i follows by Tz Tx Rx.
             let mut fa = vec![Pose::identity(); 7];
@@ -44,11 +50,18 @@ fn dh_model_and_urdf_model_agree() {
             for i in 0..7 {
                 let r = humanoid::DH_TABLE[i];
                 use bimanual_kinematics::se3::{rot_x, rotation, translation};
-                let expect = fb[i] * translation(0.0, 0.0, r.d) * translation(r.a, 0.0, 0.0) * rotation(rot_x(r.alpha));
+                let expect = fb[i]
+                    * translation(0.0, 0.0, r.d)
+                    * translation(r.a, 0.0, 0.0)
+                    * rotation(rot_x(r.alpha));
                 worst = worst.max((fa[i].to_homogeneous() - expect.to_homogeneous()).amax());
             }
         }
-        assert!(worst <= 1e-12, "{}: D-H vs URDF differ by {worst:e}", side.name());
+        assert!(
+            worst <= 1e-12,
+            "{}: D-H vs URDF differ by {worst:e}",
+            side.name()
+        );
     }
 }
 
@@ -62,7 +75,10 @@ fn humanoid_has_sensor_hand_and_tool_frames() {
     let sensor = arm.fixed_frame_pose("left_ft_sensor", &q).unwrap().unwrap();
     // The sensor sits on joint 7's axis, 0.11 m before the tool, with the same orientation.
     let sensor_from_tool = sensor.inverse() * tool;
-    assert!((sensor_from_tool.translation.vector - nalgebra::Vector3::new(0.0, 0.0, 0.11)).amax() < 1e-15);
+    assert!(
+        (sensor_from_tool.translation.vector - nalgebra::Vector3::new(0.0, 0.0, 0.11)).amax()
+            < 1e-15
+    );
     assert!((sensor_from_tool.rotation.matrix() - nalgebra::Matrix3::identity()).amax() < 1e-15);
     let fixed = arm.fixed_frame("left_tool").unwrap();
     assert_eq!(fixed.link, 7);
@@ -79,7 +95,9 @@ fn humanoid_arm_base_points_joint_one_forward() {
         let mut frames = vec![Pose::identity(); 7];
         arm.frames_into(&[0.0; 7], &mut frames).unwrap();
         let y = if side == Side::Left { 0.30 } else { -0.30 };
-        assert!((frames[0].translation.vector - nalgebra::Vector3::new(0.0, y, 0.25)).amax() < 1e-15);
+        assert!(
+            (frames[0].translation.vector - nalgebra::Vector3::new(0.0, y, 0.25)).amax() < 1e-15
+        );
     }
 }
 
@@ -112,40 +130,85 @@ const TWO_LINK: &str = r#"<robot name="r">
 fn urdf_with_arbitrary_axes_matches_closed_form() {
     let r = load(TWO_LINK, "base", "b").unwrap();
     let arm = r.arm("arm").unwrap();
-    assert_eq!(arm.lower()[1], f64::NEG_INFINITY, "continuous joint is unlimited");
+    assert_eq!(
+        arm.lower()[1],
+        f64::NEG_INFINITY,
+        "continuous joint is unlimited"
+    );
     let (q1, q2) = (0.3, -0.8);
     let t = arm.fk(&[q1, q2]).unwrap();
     // Rotation about +y by q1 moves (0.5, 0, 0) to (0.5 cos q1, 0, -0.5 sin q1).
-    assert!((t.translation.vector - nalgebra::Vector3::new(0.5 * q1.cos(), 0.0, -0.5 * q1.sin())).amax() < 1e-15);
+    assert!(
+        (t.translation.vector - nalgebra::Vector3::new(0.5 * q1.cos(), 0.0, -0.5 * q1.sin()))
+            .amax()
+            < 1e-15
+    );
     let expect_rot = bimanual_kinematics::se3::rot_y(q1) * bimanual_kinematics::se3::rot_z(-q2);
     assert!((t.rotation.matrix() - expect_rot.matrix()).amax() < 1e-15);
     let mut frames = vec![Pose::identity(); 2];
     arm.frames_into(&[q1, q2], &mut frames).unwrap();
-    assert!((frames[1].to_homogeneous() - t.to_homogeneous()).amax() < 1e-15, "link b is the tool");
+    assert!(
+        (frames[1].to_homogeneous() - t.to_homogeneous()).amax() < 1e-15,
+        "link b is the tool"
+    );
 }
 
 #[test]
 fn urdf_errors_name_the_problem() {
     let err = |text: &str, base: &str, tip: &str| load(text, base, tip).unwrap_err().to_string();
-    assert_eq!(err(TWO_LINK, "base", "nope"), "URDF link 'nope' does not exist");
-    assert!(err("<robot name='x'><link name='a'>", "a", "a").starts_with("URDF could not be parsed"));
+    assert_eq!(
+        err(TWO_LINK, "base", "nope"),
+        "URDF link 'nope' does not exist"
+    );
+    assert!(
+        err("<robot name='x'><link name='a'>", "a", "a").starts_with("URDF could not be parsed")
+    );
     assert!(err("not xml at all", "a", "a").starts_with("URDF could not be parsed"));
-    let prismatic = TWO_LINK.replace(r#"type="continuous""#, r#"type="prismatic""#).replace("<axis xyz=\"0 0 -1\"/>", "<axis xyz=\"0 0 -1\"/><limit lower='0' upper='1' effort='1' velocity='1'/>");
+    let prismatic = TWO_LINK
+        .replace(r#"type="continuous""#, r#"type="prismatic""#)
+        .replace(
+            "<axis xyz=\"0 0 -1\"/>",
+            "<axis xyz=\"0 0 -1\"/><limit lower='0' upper='1' effort='1' velocity='1'/>",
+        );
     assert_eq!(
         err(&prismatic, "base", "b"),
         "URDF joint 'j2' has type prismatic, which bimanual does not support (only revolute, continuous and fixed)"
     );
     let dangling = TWO_LINK.replace(r#"<child link="b"/>"#, r#"<child link="ghost"/>"#);
-    assert_eq!(err(&dangling, "base", "a"), "URDF joint 'j2': child link 'ghost' does not exist");
-    assert_eq!(err(TWO_LINK, "b", "a"), "URDF link 'a' is not below 'b': no chain joins them");
+    assert_eq!(
+        err(&dangling, "base", "a"),
+        "URDF joint 'j2': child link 'ghost' does not exist"
+    );
+    assert_eq!(
+        err(TWO_LINK, "b", "a"),
+        "URDF link 'a' is not below 'b': no chain joins them"
+    );
     let zero_axis = TWO_LINK.replace(r#"<axis xyz="0 1 0"/>"#, r#"<axis xyz="0 0 0"/>"#);
-    assert_eq!(err(&zero_axis, "base", "b"), "URDF joint 'j1': axis has zero length");
+    assert_eq!(
+        err(&zero_axis, "base", "b"),
+        "URDF joint 'j1': axis has zero length"
+    );
     let bad_limits = TWO_LINK.replace(r#"lower="-1" upper="1""#, r#"lower="1" upper="-1""#);
-    assert_eq!(err(&bad_limits, "base", "b"), "URDF joint 'j1': limit lower 1 rad > upper -1 rad");
+    assert_eq!(
+        err(&bad_limits, "base", "b"),
+        "URDF joint 'j1': limit lower 1 rad > upper -1 rad"
+    );
     let nan = TWO_LINK.replace(r#"<origin xyz="0.5 0 0"/>"#, r#"<origin xyz="nan 0 0"/>"#);
-    assert_eq!(err(&nan, "base", "b"), "URDF joint 'j2': origin or axis contains NaN or infinity");
-    let two_parents = TWO_LINK.replace("</robot>", r#"<joint name="j3" type="fixed"><parent link="base"/><child link="b"/></joint></robot>"#);
-    assert_eq!(err(&two_parents, "base", "b"), "URDF link 'b': is the child of two joints, 'j2' and 'j3'");
+    assert_eq!(
+        err(&nan, "base", "b"),
+        "URDF joint 'j2': origin or axis contains NaN or infinity"
+    );
+    let two_parents = TWO_LINK.replace(
+        "</robot>",
+        r#"<joint name="j3" type="fixed"><parent link="base"/><child link="b"/></joint></robot>"#,
+    );
+    assert_eq!(
+        err(&two_parents, "base", "b"),
+        "URDF link 'b': is the child of two joints, 'j2' and 'j3'"
+    );
     let only_fixed = r#"<robot name="r"><link name="base"/><link name="a"/><joint name="f" type="fixed"><parent link="base"/><child link="a"/></joint></robot>"#;
-    assert_eq!(err(only_fixed, "base", "a"), "URDF chain 'base' → 'a': has no revolute joints");
+    assert_eq!(
+        err(only_fixed, "base", "a"),
+        "URDF chain 'base' → 'a': has no revolute joints"
+    );
 }

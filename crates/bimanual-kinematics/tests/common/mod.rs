@@ -1,10 +1,14 @@
 #![allow(dead_code)]
+use bimanual_kinematics::Chain;
 use bimanual_kinematics::humanoid::{self, Side};
 use bimanual_kinematics::rng::SplitMix64;
-use bimanual_kinematics::Chain;
 
 pub fn humanoid_arm(side: &str) -> Chain {
-    humanoid::robot().expect("humanoid URDF loads").arm(side).expect("arm exists").clone()
+    humanoid::robot()
+        .expect("humanoid URDF loads")
+        .arm(side)
+        .expect("arm exists")
+        .clone()
 }
 
 pub fn dh_arm(side: Side) -> Chain {
@@ -13,7 +17,12 @@ pub fn dh_arm(side: Side) -> Chain {
 
 /// Uniform random joint vector within the limits.
 pub fn random_q(chain: &Chain, rng: &mut SplitMix64) -> Vec<f64> {
-    chain.lower().iter().zip(chain.upper()).map(|(&l, &u)| rng.range(l, u)).collect()
+    chain
+        .lower()
+        .iter()
+        .zip(chain.upper())
+        .map(|(&l, &u)| rng.range(l, u))
+        .collect()
 }
 
 pub fn random_vec(n: usize, scale: f64, rng: &mut SplitMix64) -> Vec<f64> {

@@ -1,0 +1,135 @@
+//! Mapping of core errors to the Python exception classes of `bimanual._errors`.
+//!
+//! The classes are defined in Python (they need multiple inheritance, e.g. `ShapeError` is both
+//! a `BimanualError` and a `ValueError`) and looked up once.
+
+use bimanual_kinematics::{KinematicsError, ModelError};
+use pyo3::IntoPyObjectExt;
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::PyType;
+
+/// The exception classes Rust raises.
+#[derive(Debug, Clone, Copy)]
+pub enum Kind {
+    Model,
+    Argument,
+    Shape,
+    NonFinite,
+    Limit,
+    ArgumentType,
+    Ik,
+    Scenario,
+    Simulation,
+    Log,
+    LogExists,
+}
+
+impl Kind {
+    fn class_name(self) -> &'static str {
+        match self {
+            Kind::Model => "ModelError",
+            Kind::Argument => "ArgumentError",
+            Kind::Shape => "ShapeError",
+            Kind::NonFinite => "NonFiniteError",
+            Kind::Limit => "LimitError",
+            Kind::ArgumentType => "ArgumentTypeError",
+            Kind::Ik => "IkError",
+            Kind::Scenario => "ScenarioError",
+            Kind::Simulation => "SimulationError",
+            Kind::Log => "LogError",
+            Kind::LogExists => "LogExistsError",
+        }
+    }
+
+    fn cell(self) -> &'static PyOnceLock<Py<PyType>> {
+        static CELLS: [PyOnceLock<Py<PyType>>; 11] = [const { PyOnceLock::new() }; 11];
+        &CELLS[self as usize]
+    }
+}
+
+/// An exception instance of `kind` with `message` and extra attributes.
+pub fn error_with(
+    py: Python<'_>,
+    kind: Kind,
+    message: String,
+    attrs: &[(&str, Py<PyAny>)],
+) -> PyErr {
+    let build = || -> PyResult<PyErr> {
+        let cls = kind
+            .cell()
+            .import(py, "bimanual._errors", kind.class_name())?;
+        let exc = cls.call1((message.clone(),))?;
+        for (name, value) in attrs {
+            exc.setattr(*name, value)?;
+        }
+        Ok(PyErr::from_value(exc))
+    };
+    // If the Python package is broken, still raise something that carries the message.
+    build().unwrap_or_else(|e| {
+        pyo3::exceptions::PyRuntimeError::new_err(format!(
+            "{message} (and bimanual._errors failed: {e})"
+        ))
+    })
+}
+
+pub fn error(kind: Kind, message: impl Into<String>) -> PyErr {
+    let message = message.into();
+    Python::attach(|py| error_with(py, kind, message, &[]))
+}
+
+fn obj<'py, T: IntoPyObjectExt<'py>>(py: Python<'py>, v: T) -> Py<PyAny> {
+    v.into_py_any(py).unwrap_or_else(|_| py.None())
+}
+
+/// Converts a kinematics error; `context` (e.g. "arm 'left'") prefixes the message when given.
+pub fn kinematics(e: KinematicsError, context: &str) -> PyErr {
+    Python::attach(|py| {
+        let msg = if context.is_empty() {
+            e.to_string()
+        } else {
+            format!("{context}: {e}")
+        };
+        match &e {
+            KinematicsError::WrongLength { .. } => error_with(py, Kind::Shape, msg, &[]),
+            KinematicsError::NonFinite { .. } => error_with(py, Kind::NonFinite, msg, &[]),
+            KinematicsError::OutsideLimits {
+                joint,
+                value,
+                lower,
+                upper,
+                ..
+            } => error_with(
+                py,
+                Kind::Limit,
+                msg,
+                &[
+                    ("joint", obj(py, joint.as_str())),
+                    ("value_rad", obj(py, *value)),
+                    ("lower_rad", obj(py, *lower)),
+                    ("upper_rad", obj(py, *upper)),
+                ],
+            ),
+            KinematicsError::IkNotConverged {
+                iterations,
+                residual_m,
+                residual_rad,
+                ..
+            } => error_with(
+                py,
+                Kind::Ik,
+                msg,
+                &[
+                    ("residual_m", obj(py, *residual_m)),
+                    ("residual_rad", obj(py, *residual_rad)),
+                    ("iterations", obj(py, *iterations)),
+                ],
+            ),
+            KinematicsError::InvalidArgument { .. } => error_with(py, Kind::Argument, msg, &[]),
+        }
+    })
+}
+
+pub fn model(e: ModelError) -> PyErr {
+    error(Kind::Model, e.to_string())
+}

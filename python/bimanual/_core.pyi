@@ -1,0 +1,122 @@
+"""Type stubs of the Rust extension module ``bimanual._core``."""
+
+from os import PathLike
+from typing import Final
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__version__: Final[str]
+
+FloatArray = NDArray[np.float64]
+
+class IkResult:
+    """Result of :meth:`Arm.ik_result`."""
+
+    @property
+    def q(self) -> FloatArray:
+        """Joint angles (rad), shape (n,)."""
+    @property
+    def residual_m(self) -> float: ...
+    @property
+    def residual_rad(self) -> float: ...
+    @property
+    def iterations(self) -> int: ...
+    @property
+    def restarts(self) -> int: ...
+
+class Arm:
+    """A serial arm: revolute joints from a base frame to a tool frame (m, rad)."""
+
+    @staticmethod
+    def from_dh(
+        rows: ArrayLike,
+        *,
+        base: ArrayLike | None = None,
+        tool: ArrayLike | None = None,
+        limits: ArrayLike | None = None,
+        convention: str = "standard",
+        joint_names: list[str] | None = None,
+    ) -> Arm: ...
+    @property
+    def dof(self) -> int: ...
+    @property
+    def name(self) -> str | None: ...
+    @property
+    def joint_names(self) -> list[str]: ...
+    @property
+    def limits(self) -> FloatArray:
+        """(n, 2) [lower, upper] in rad."""
+    @property
+    def velocity_limits(self) -> FloatArray: ...
+    @property
+    def effort_limits(self) -> FloatArray: ...
+    @property
+    def base_frame(self) -> str: ...
+    @property
+    def tool_frame(self) -> str: ...
+    @property
+    def fixed_frames(self) -> list[str]: ...
+    def fk(self, q: ArrayLike) -> FloatArray:
+        """``base_from_tool``, 4x4."""
+    def frames(self, q: ArrayLike) -> FloatArray:
+        """Link frames in the base frame, (n, 4, 4)."""
+    def frame_pose(self, name: str, q: ArrayLike) -> FloatArray: ...
+    def jacobian(self, q: ArrayLike, *, frame: str = "base") -> FloatArray:
+        """(6, n), linear over angular rows, reference point at the tool origin."""
+    def jacobian_dot(self, q: ArrayLike, qd: ArrayLike, *, frame: str = "base") -> FloatArray: ...
+    def bias_acceleration(self, q: ArrayLike, qd: ArrayLike) -> FloatArray:
+        """``J̇ q̇``, (6,)."""
+    def twist(self, q: ArrayLike, qd: ArrayLike) -> FloatArray:
+        """``J q̇``, (6,)."""
+    def manipulability(self, q: ArrayLike) -> float: ...
+    def singular_values(self, q: ArrayLike) -> FloatArray: ...
+    def ik(
+        self,
+        pose: ArrayLike,
+        q0: ArrayLike,
+        *,
+        tol: float = 1e-10,
+        rot_tol: float | None = None,
+        max_iters: int = 100,
+        restarts: int = 20,
+        seed: int = ...,
+    ) -> FloatArray: ...
+    def ik_result(
+        self,
+        pose: ArrayLike,
+        q0: ArrayLike,
+        *,
+        tol: float = 1e-10,
+        rot_tol: float | None = None,
+        max_iters: int = 100,
+        restarts: int = 20,
+        seed: int = ...,
+    ) -> IkResult: ...
+    def fk_batch(self, Q: ArrayLike) -> FloatArray:
+        """(N, 4, 4)."""
+    def jacobian_batch(self, Q: ArrayLike, *, frame: str = "base") -> FloatArray:
+        """(N, 6, n)."""
+
+class Robot:
+    """Named arms sharing one base frame."""
+
+    @staticmethod
+    def humanoid() -> Robot: ...
+    @staticmethod
+    def from_urdf(path: str | PathLike[str], *, arms: dict[str, tuple[str, str]]) -> Robot: ...
+    @staticmethod
+    def from_urdf_string(text: str, *, arms: dict[str, tuple[str, str]]) -> Robot: ...
+    def arm(self, name: str) -> Arm: ...
+    def __getitem__(self, name: str) -> Arm: ...
+    @property
+    def arm_names(self) -> list[str]: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def root_frame(self) -> str: ...
+    @property
+    def urdf(self) -> str | None: ...
+
+def asset_text(name: str) -> str: ...
+def asset_names() -> list[str]: ...

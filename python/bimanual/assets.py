@@ -1,0 +1,56 @@
+"""Bundled assets (robot URDFs, scenarios, the Foxglove layout).
+
+They are compiled into the extension module, so they work from an installed wheel. Tools that
+need a file on disk (Pinocchio, MuJoCo, Foxglove) get one from :func:`path`.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from . import _core
+
+__all__ = ["names", "text", "path"]
+
+
+def names() -> list[str]:
+    """Names of the bundled assets, e.g. ``"robots/humanoid.urdf"``."""
+    return list(_core.asset_names())
+
+
+def text(name: str) -> str:
+    """Contents of a bundled asset."""
+    return _core.asset_text(name)
+
+
+def _cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "bimanual" / _core.__version__
+
+
+def path(name: str, *, directory: str | os.PathLike[str] | None = None) -> Path:
+    """A file holding the bundled asset ``name``.
+
+    Written once into ``directory`` (default: ``~/.cache/bimanual/<version>/``) and rewritten
+    only if its contents differ, atomically, so concurrent callers never see a partial file.
+    """
+    content = text(name)
+    root = Path(directory) if directory is not None else _cache_dir()
+    target = root / name
+    try:
+        if target.read_text(encoding="utf-8") == content:
+            return target
+    except OSError:
+        pass
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=target.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(content)
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return target

@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# Installs bimanual with its test extras, then runs the Rust and the Python tests.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+python3 -m pip install --quiet ".[test]"
+cargo test --locked
+python3 -m pytest -q

@@ -70,6 +70,11 @@ def test_batch_equals_single_calls(robot, rng):
         np.testing.assert_array_equal(T[k], arm.fk(Q[k]))
         np.testing.assert_array_equal(J[k], arm.jacobian(Q[k], frame="body"))
     assert arm.fk_batch(np.zeros((0, 7))).shape == (0, 4, 4)
+    # Large batches are split over threads: every slot must still hold its own answer.
+    Q = random_q(arm, rng, 50_001)
+    J = arm.jacobian_batch(Q)
+    for k in list(range(0, 50_001, 997)) + [50_000]:
+        np.testing.assert_array_equal(J[k], arm.jacobian(Q[k]))
 
 
 def test_ik_result_and_warm_start(robot):

@@ -9,7 +9,7 @@ use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
 use pyo3::prelude::*;
 
 use crate::convert::{
-    self, array1, fresh_slice, jacobian_view, pose_array, write_pose, zeros2, zeros3,
+    self, array1, fresh_slice, jacobian_view, pose_array, uninit3, write_pose, zeros2, zeros3,
 };
 use crate::errors::{self, Kind, error};
 
@@ -41,8 +41,19 @@ fn parse_frame(frame: &str) -> PyResult<JacobianFrame> {
 
 /// A raw output pointer handed to a detached (GIL-free) loop. Only used on arrays this module
 /// has just created and not yet shared, so nothing else can touch them meanwhile.
+#[derive(Clone, Copy)]
 struct OutPtr(*mut f64);
 unsafe impl Send for OutPtr {}
+unsafe impl Sync for OutPtr {}
+
+impl OutPtr {
+    /// Pointer to element `offset` (a method, so closures capture the Sync wrapper, not the raw
+    /// pointer field).
+    fn at(&self, offset: usize) -> *mut f64 {
+        // SAFETY: callers stay within the array they created.
+        unsafe { self.0.add(offset) }
+    }
+}
 
 impl PyArm {
     pub fn new(chain: Chain, name: Option<String>) -> Self {
@@ -547,7 +558,7 @@ impl PyArm {
     ) -> PyResult<Bound<'py, PyArray3<f64>>> {
         let n = self.chain.dof();
         let (qs, count) = convert::batch(Q, "Q", &[n])?;
-        let out = zeros3(py, count, 4, 4);
+        let out = uninit3(py, count, 4, 4);
         let ptr = OutPtr(fresh_slice(&out).as_mut_ptr());
         self.run_batch(py, count, ptr, 16, |chain, k, dst| {
             let t = chain.fk(&qs[k * n..(k + 1) * n])?;
@@ -569,7 +580,7 @@ impl PyArm {
         let frame = parse_frame(frame)?;
         let n = self.chain.dof();
         let (qs, count) = convert::batch(Q, "Q", &[n])?;
-        let out = zeros3(py, count, 6, n);
+        let out = uninit3(py, count, 6, n);
         let ptr = OutPtr(fresh_slice(&out).as_mut_ptr());
         self.run_batch(py, count, ptr, 6 * n, |chain, k, dst| {
             chain.jacobian_into(&qs[k * n..(k + 1) * n], frame, &mut jacobian_view(dst, n))?;
@@ -594,8 +605,8 @@ impl PyArm {
 }
 
 impl PyArm {
-    /// Runs `f` for items 0..count in chunks, each chunk without the GIL, checking for Ctrl-C
-    /// between chunks. `f` writes `stride` values per item at `out + k·stride`.
+    /// Runs `f` for items 0..count without the GIL, split over the machine's cores, checking
+    /// for Ctrl-C between chunks. `f` writes `stride` values per item at `out + k·stride`.
     fn run_batch<F>(
         &self,
         py: Python<'_>,
@@ -608,35 +619,50 @@ impl PyArm {
         F: Fn(&Chain, usize, &mut [f64]) -> Result<(), bimanual_kinematics::KinematicsError> + Sync,
     {
         let chain = &*self.chain;
+        let cores = std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1);
+        // Small batches are not worth a thread.
+        let threads = cores.min(count.div_ceil(BATCH_CHUNK / 4)).max(1);
+        let run = |range: std::ops::Range<usize>| -> Result<(), (usize, bimanual_kinematics::KinematicsError)> {
+            for k in range {
+                // SAFETY: the output array has count·stride elements and item k owns
+                // [k·stride, (k+1)·stride), disjoint between threads; Python cannot see the array
+                // before this call returns.
+                let dst = unsafe { std::slice::from_raw_parts_mut(out.at(k * stride), stride) };
+                f(chain, k, dst).map_err(|e| (k, e))?;
+            }
+            Ok(())
+        };
         let mut start = 0;
         while start < count {
-            let end = (start + BATCH_CHUNK).min(count);
-            let base = OutPtr(out.0);
+            let end = (start + BATCH_CHUNK * threads).min(count);
             let result = py.detach(|| {
-                let base = base;
-                for k in start..end {
-                    // SAFETY: the output array has count·stride elements and item k owns
-                    // [k·stride, (k+1)·stride); the array is not visible to Python yet.
-                    let dst =
-                        unsafe { std::slice::from_raw_parts_mut(base.0.add(k * stride), stride) };
-                    if let Err(e) = f(chain, k, dst) {
-                        return Err((k, e));
-                    }
+                if threads == 1 {
+                    return run(start..end);
                 }
-                Ok(())
+                let per = (end - start).div_ceil(threads);
+                std::thread::scope(|s| {
+                    let handles: Vec<_> = (0..threads)
+                        .map(|t| {
+                            let a = (start + t * per).min(end);
+                            let b = (a + per).min(end);
+                            s.spawn(move || run(a..b))
+                        })
+                        .collect();
+                    handles
+                        .into_iter()
+                        .map(|h| h.join().unwrap_or(Ok(())))
+                        .collect::<Result<(), _>>()
+                })
             });
             if let Err((k, e)) = result {
-                return Err(errors::kinematics(
-                    e,
-                    &format!(
-                        "{}Q[{k}]",
-                        if self.name.is_some() {
-                            format!("{}, ", self.context())
-                        } else {
-                            String::new()
-                        }
-                    ),
-                ));
+                let ctx = if self.name.is_some() {
+                    format!("{}, Q[{k}]", self.context())
+                } else {
+                    format!("Q[{k}]")
+                };
+                return Err(errors::kinematics(e, &ctx));
             }
             py.check_signals()?;
             start = end;

@@ -233,6 +233,14 @@ pub fn zeros3<'py>(py: Python<'py>, a: usize, b: usize, c: usize) -> Bound<'py, 
     PyArray3::<f64>::zeros(py, [a, b, c], false)
 }
 
+/// An output array every element of which the caller writes before returning it; skips the
+/// zero fill that would double the memory traffic of large batches.
+pub fn uninit3<'py>(py: Python<'py>, a: usize, b: usize, c: usize) -> Bound<'py, PyArray3<f64>> {
+    // SAFETY: f64 has no invalid bit patterns; batch writers fill every element, and on error the
+    // array is dropped without being returned.
+    unsafe { PyArray3::<f64>::new(py, [a, b, c], false) }
+}
+
 pub fn array1<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, v)
 }

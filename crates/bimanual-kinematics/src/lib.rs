@@ -5,6 +5,7 @@
 //! Pure math on nalgebra in f64: no I/O, no physics engine, no Python.
 
 pub mod chain;
+pub mod closed_chain;
 pub mod error;
 pub mod humanoid;
 pub mod ik;
@@ -12,6 +13,7 @@ pub mod kinematics;
 pub mod rng;
 pub mod robot;
 pub mod se3;
+pub mod trajectory;
 pub mod urdf;
 
 pub use chain::{Chain, DhConvention, DhRow, FixedFrame, Inertial, JointDef, JointSpec};

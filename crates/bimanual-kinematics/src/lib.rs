@@ -6,6 +6,8 @@
 
 pub mod chain;
 pub mod closed_chain;
+pub mod control;
+pub mod coordination;
 pub mod error;
 pub mod humanoid;
 pub mod ik;

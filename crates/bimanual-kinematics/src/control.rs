@@ -1,0 +1,545 @@
+//! Resolved-motion control of one arm at position (RMPC), velocity (RMRC) or acceleration
+//! (RMAC) level, with fixed-size matrices and no allocation per step.
+//!
+//! - RMPC: `q ← IK(x_d)`, warm-started from the last command.
+//! - RMRC: `q̇ = J⁺ (v_d + K_p e) + (I − J⁺J) z`, then `q ← q + q̇ Δt`.
+//! - RMAC: `q̈ = J⁺ (a_d − J̇q̇ + K_d ė + K_p e) + (I − J⁺J)(k_z z − k_n q̇)`, then
+//!   `q ← q + q̇ Δt + ½ q̈ Δt²`, `q̇ ← q̇ + q̈ Δt`.
+//!
+//! `e` is the pose error of [`crate::se3::pose_error`] and `ė = v_d − J q̇`, both measured from
+//! the engine's joint state; the command state (q, q̇) is integrated by the controller. `J⁺` is
+//! the damped least-squares inverse `Jᵀ (J Jᵀ + λ² I)⁻¹` whose damping rises from 0 when the
+//! smallest singular value of J falls below a threshold (Nakamura and Hanafusa's schedule).
+
+use nalgebra::{Const, Matrix6, SMatrix, SVector, U6, Vector3, Vector6};
+
+use crate::chain::Chain;
+use crate::closed_chain::HandTarget;
+use crate::error::KinematicsError;
+use crate::ik::{IkOptions, IkSolver};
+use crate::kinematics::JacobianFrame;
+use crate::se3::pose_error;
+
+/// The level at which the payload motion is resolved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Level {
+    /// RMPC: position IK every control period.
+    Position,
+    /// RMRC: resolved rate.
+    Velocity,
+    /// RMAC: resolved acceleration.
+    Acceleration,
+}
+
+impl Level {
+    /// Accepts `position|velocity|acceleration` and `rmpc|rmrc|rmac` (any case).
+    pub fn parse(text: &str) -> Option<Level> {
+        match text.to_ascii_lowercase().as_str() {
+            "position" | "rmpc" => Some(Level::Position),
+            "velocity" | "rmrc" => Some(Level::Velocity),
+            "acceleration" | "rmac" => Some(Level::Acceleration),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Level::Position => "position",
+            Level::Velocity => "velocity",
+            Level::Acceleration => "acceleration",
+        }
+    }
+
+    pub fn acronym(self) -> &'static str {
+        match self {
+            Level::Position => "RMPC",
+            Level::Velocity => "RMRC",
+            Level::Acceleration => "RMAC",
+        }
+    }
+}
+
+/// What the redundant joint (7 joints, 6 task rows) is used for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NullSpace {
+    None,
+    /// Pull every joint towards the middle of its range.
+    JointCentring,
+    /// Climb the gradient of log manipulability, away from singularities.
+    Manipulability,
+}
+
+impl NullSpace {
+    pub fn parse(text: &str) -> Option<NullSpace> {
+        match text.to_ascii_lowercase().replace('-', "_").as_str() {
+            "none" => Some(NullSpace::None),
+            "joint_centring" | "joint_centering" | "centring" | "centering" => {
+                Some(NullSpace::JointCentring)
+            }
+            "manipulability" => Some(NullSpace::Manipulability),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            NullSpace::None => "none",
+            NullSpace::JointCentring => "joint_centring",
+            NullSpace::Manipulability => "manipulability",
+        }
+    }
+}
+
+/// Feedback gains. `Gains::default()` keeps the kinematic-engine errors far below 1e-3 mm;
+/// `Gains::open_loop()` is the paper's pure resolution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gains {
+    /// RMRC pose-error gain K_p (1/s).
+    pub velocity_kp: f64,
+    /// RMAC pose-error gain K_p (1/s²).
+    pub acceleration_kp: f64,
+    /// RMAC velocity-error gain K_d (1/s).
+    pub acceleration_kd: f64,
+    /// Null-space objective gain (1/s for RMRC, 1/s² for RMAC).
+    pub null_gain: f64,
+    /// RMAC null-space joint-velocity damping k_n (1/s).
+    pub null_damping: f64,
+}
+
+impl Default for Gains {
+    fn default() -> Self {
+        // K_p Δt = 0.05 at 1 kHz; RMAC critically damped at ω = 20 rad/s.
+        Gains {
+            velocity_kp: 50.0,
+            acceleration_kp: 400.0,
+            acceleration_kd: 40.0,
+            null_gain: 0.5,
+            null_damping: 10.0,
+        }
+    }
+}
+
+impl Gains {
+    /// All gains zero: the payload motion resolved with no correction of integration drift.
+    pub fn open_loop() -> Self {
+        Gains {
+            velocity_kp: 0.0,
+            acceleration_kp: 0.0,
+            acceleration_kd: 0.0,
+            null_gain: 0.0,
+            null_damping: 0.0,
+        }
+    }
+}
+
+/// Damped least squares: λ² = λ_max² (1 − (σ_min/ε)²) below ε, zero above.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Damping {
+    /// ε: smallest singular value (m or rad per rad) at which damping starts.
+    pub sigma_threshold: f64,
+    /// λ_max: damping at an exact singularity.
+    pub max_damping: f64,
+}
+
+impl Default for Damping {
+    fn default() -> Self {
+        Damping {
+            sigma_threshold: 0.04,
+            max_damping: 0.04,
+        }
+    }
+}
+
+/// Everything a controller needs besides the chain.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlSettings {
+    pub level: Level,
+    pub gains: Gains,
+    pub null_space: NullSpace,
+    pub damping: Damping,
+    pub ik: IkOptions,
+}
+
+impl ControlSettings {
+    pub fn new(level: Level) -> Self {
+        ControlSettings {
+            level,
+            gains: Gains::default(),
+            null_space: NullSpace::JointCentring,
+            damping: Damping::default(),
+            // Warm starts converge in a few iterations; restarts would jump branches mid-run.
+            ik: IkOptions {
+                restarts: 0,
+                max_iterations: 50,
+                ..IkOptions::default()
+            },
+        }
+    }
+}
+
+/// The joint command of one arm for the coming control period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmCommand<const N: usize> {
+    /// rad
+    pub q: SVector<f64, N>,
+    /// rad/s
+    pub qd: SVector<f64, N>,
+    /// rad/s²
+    pub qdd: SVector<f64, N>,
+}
+
+/// What one step did, for the run record.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepInfo {
+    /// Smallest singular value of J at the measured configuration.
+    pub sigma_min: f64,
+    /// λ used in the damped inverse (0 away from singularities).
+    pub damping: f64,
+    /// A joint speed limit scaled the command down.
+    pub velocity_saturated: bool,
+    /// A joint position limit clipped the command.
+    pub position_saturated: bool,
+    /// IK iterations (RMPC only).
+    pub ik_iterations: usize,
+}
+
+/// Resolved-motion controller of one arm with `N` joints.
+#[derive(Debug, Clone)]
+pub struct ArmController<const N: usize> {
+    chain: Chain,
+    lower: SVector<f64, N>,
+    upper: SVector<f64, N>,
+    speed: SVector<f64, N>,
+    mid: SVector<f64, N>,
+    inv_half_range_sq: SVector<f64, N>,
+    command: ArmCommand<N>,
+    j: SMatrix<f64, 6, N>,
+    jd: SMatrix<f64, 6, N>,
+    /// Warm start of the inverse iteration for J Jᵀ's smallest eigenvector.
+    v_min: Vector6<f64>,
+    ik: IkSolver<Const<N>>,
+}
+
+/// Factorisation of `J Jᵀ + λ² I` and what went into it.
+struct Factor {
+    chol: nalgebra::Cholesky<f64, U6>,
+    sigma_min: f64,
+    damping: f64,
+}
+
+impl<const N: usize> ArmController<N> {
+    /// A controller starting at rest at `q0`, which must be within the joint limits.
+    pub fn new(chain: &Chain, q0: &SVector<f64, N>) -> Result<Self, KinematicsError> {
+        if chain.dof() != N {
+            return Err(KinematicsError::WrongLength {
+                what: "controller joints",
+                expected: chain.dof(),
+                got: N,
+            });
+        }
+        chain.check_within_limits("q0", q0.as_slice(), 1e-9)?;
+        let lower = SVector::<f64, N>::from_column_slice(chain.lower());
+        let upper = SVector::<f64, N>::from_column_slice(chain.upper());
+        let speed =
+            SVector::<f64, N>::from_iterator(chain.joints().iter().map(|j| j.velocity_limit));
+        let mid = SVector::<f64, N>::from_column_slice(&chain.limit_centre());
+        let inv_half_range_sq = SVector::<f64, N>::from_fn(|i, _| {
+            let half = 0.5 * (upper[i] - lower[i]);
+            if half.is_finite() && half > 0.0 {
+                1.0 / (half * half)
+            } else {
+                0.0
+            }
+        });
+        Ok(ArmController {
+            chain: chain.clone(),
+            lower,
+            upper,
+            speed,
+            mid,
+            inv_half_range_sq,
+            command: ArmCommand {
+                q: *q0,
+                qd: SVector::zeros(),
+                qdd: SVector::zeros(),
+            },
+            j: SMatrix::zeros(),
+            jd: SMatrix::zeros(),
+            v_min: Vector6::repeat(1.0 / 6f64.sqrt()),
+            ik: IkSolver::new(Const::<N>),
+        })
+    }
+
+    pub fn chain(&self) -> &Chain {
+        &self.chain
+    }
+
+    /// The current command (for the coming control period).
+    pub fn command(&self) -> &ArmCommand<N> {
+        &self.command
+    }
+
+    /// One control period. `target` is the hand's desired motion: at the end of the period for
+    /// RMPC, at its start for RMRC and RMAC. `q`, `qd` are the measured joint state.
+    pub fn step(
+        &mut self,
+        settings: &ControlSettings,
+        target: &HandTarget,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        dt: f64,
+    ) -> Result<StepInfo, KinematicsError> {
+        if !(dt > 0.0 && dt.is_finite()) {
+            return Err(KinematicsError::InvalidArgument {
+                what: "dt",
+                problem: "must be positive and finite",
+            });
+        }
+        self.chain.check_q("measured q", q.as_slice())?;
+        self.chain.check_q("measured qd", qd.as_slice())?;
+        match settings.level {
+            Level::Position => self.rmpc(settings, target, dt),
+            Level::Velocity => self.rmrc(settings, target, q, dt),
+            Level::Acceleration => self.rmac(settings, target, q, qd, dt),
+        }
+    }
+
+    fn rmpc(
+        &mut self,
+        s: &ControlSettings,
+        target: &HandTarget,
+        dt: f64,
+    ) -> Result<StepInfo, KinematicsError> {
+        let previous = self.command.q;
+        let mut next = previous;
+        let report = self.ik.solve(
+            &self.chain,
+            &target.pose,
+            previous.as_slice(),
+            &s.ik,
+            next.as_mut_slice(),
+        )?;
+        let mut info = StepInfo {
+            ik_iterations: report.iterations,
+            ..StepInfo::default()
+        };
+        // Keep joint speeds within limits by shortening the step (the pose then lags, visibly).
+        let scale = ((next - previous) / dt).component_div(&self.speed).amax();
+        if scale > 1.0 {
+            next = previous + (next - previous) / scale;
+            info.velocity_saturated = true;
+        }
+        // Velocity and acceleration that go with the new pose, for motor feed-forward.
+        self.chain
+            .jacobian_into(next.as_slice(), JacobianFrame::Base, &mut self.j)?;
+        let f = self.factor(&s.damping);
+        let qd_new = self.j.transpose() * f.chol.solve(&target.twist);
+        let (bias, _) = self
+            .chain
+            .bias_acceleration(next.as_slice(), qd_new.as_slice())?;
+        let qdd_new = self.j.transpose() * f.chol.solve(&(target.acceleration - bias));
+        info.sigma_min = f.sigma_min;
+        info.damping = f.damping;
+        self.command = ArmCommand {
+            q: next,
+            qd: qd_new,
+            qdd: qdd_new,
+        };
+        Ok(info)
+    }
+
+    fn rmrc(
+        &mut self,
+        s: &ControlSettings,
+        target: &HandTarget,
+        q: &SVector<f64, N>,
+        dt: f64,
+    ) -> Result<StepInfo, KinematicsError> {
+        let tool = self
+            .chain
+            .jacobian_into(q.as_slice(), JacobianFrame::Base, &mut self.j)?;
+        let e = pose_error(&target.pose, &tool);
+        let f = self.factor(&s.damping);
+        let x = target.twist + e * s.gains.velocity_kp;
+        let mut qd_new = self.j.transpose() * f.chol.solve(&x);
+        if s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
+            let z = self.objective_gradient(s.null_space, q) * s.gains.null_gain;
+            qd_new += self.project_null(&f, &z);
+        }
+        let mut info = StepInfo {
+            sigma_min: f.sigma_min,
+            damping: f.damping,
+            ..StepInfo::default()
+        };
+        info.velocity_saturated = limit_speed(&mut qd_new, &self.speed);
+        let mut q_new = self.command.q + qd_new * dt;
+        info.position_saturated = self.clamp_position(&mut q_new, &mut qd_new);
+        let qdd = (qd_new - self.command.qd) / dt;
+        self.command = ArmCommand {
+            q: q_new,
+            qd: qd_new,
+            qdd,
+        };
+        Ok(info)
+    }
+
+    fn rmac(
+        &mut self,
+        s: &ControlSettings,
+        target: &HandTarget,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        dt: f64,
+    ) -> Result<StepInfo, KinematicsError> {
+        let tool = self.chain.jacobian_dot_into(
+            q.as_slice(),
+            qd.as_slice(),
+            JacobianFrame::Base,
+            &mut self.j,
+            &mut self.jd,
+        )?;
+        let e = pose_error(&target.pose, &tool);
+        let ed = target.twist - self.j * qd;
+        let bias = self.jd * qd;
+        let f = self.factor(&s.damping);
+        let x =
+            target.acceleration - bias + ed * s.gains.acceleration_kd + e * s.gains.acceleration_kp;
+        let mut qdd = self.j.transpose() * f.chol.solve(&x);
+        let mut z = -qd * s.gains.null_damping;
+        if s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
+            z += self.objective_gradient(s.null_space, q) * s.gains.null_gain;
+        }
+        if z.iter().any(|v| *v != 0.0) {
+            qdd += self.project_null(&f, &z);
+        }
+        let mut info = StepInfo {
+            sigma_min: f.sigma_min,
+            damping: f.damping,
+            ..StepInfo::default()
+        };
+        let ArmCommand {
+            q: q_cmd,
+            qd: qd_cmd,
+            ..
+        } = self.command;
+        let mut q_new = q_cmd + qd_cmd * dt + qdd * (0.5 * dt * dt);
+        let mut qd_new = qd_cmd + qdd * dt;
+        info.velocity_saturated = limit_speed(&mut qd_new, &self.speed);
+        info.position_saturated = self.clamp_position(&mut q_new, &mut qd_new);
+        let qdd_applied = (qd_new - qd_cmd) / dt;
+        self.command = ArmCommand {
+            q: q_new,
+            qd: qd_new,
+            qdd: qdd_applied,
+        };
+        Ok(info)
+    }
+
+    /// Factorises `J Jᵀ + λ² I` for the current `self.j`, estimating σ_min by three steps of
+    /// inverse iteration warm-started from the last step (the eigenvector moves slowly).
+    fn factor(&mut self, d: &Damping) -> Factor {
+        let a: Matrix6<f64> = self.j * self.j.transpose();
+        let sigma_min = match a.cholesky() {
+            Some(c) => {
+                let mut v = self.v_min;
+                for _ in 0..3 {
+                    let y = c.solve(&v);
+                    let n = y.norm();
+                    if !(n > 0.0 && n.is_finite()) {
+                        break;
+                    }
+                    v = y / n;
+                }
+                self.v_min = v;
+                v.dot(&(a * v)).max(0.0).sqrt()
+            }
+            None => 0.0,
+        };
+        let damping = if sigma_min < d.sigma_threshold {
+            let r = sigma_min / d.sigma_threshold;
+            d.max_damping * (1.0 - r * r).max(0.0).sqrt()
+        } else {
+            0.0
+        };
+        let chol = (a + Matrix6::identity() * (damping * damping))
+            .cholesky()
+            // Only reachable with λ = 0 and a numerically singular J J ᵀ; tiny damping fixes it.
+            .or_else(|| (a + Matrix6::identity() * 1e-12).cholesky())
+            .unwrap_or_else(|| nalgebra::Cholesky::new_unchecked(Matrix6::identity()));
+        Factor {
+            chol,
+            sigma_min,
+            damping,
+        }
+    }
+
+    /// `(I − J⁺J) z` with the same damped inverse.
+    fn project_null(&self, f: &Factor, z: &SVector<f64, N>) -> SVector<f64, N> {
+        z - self.j.transpose() * f.chol.solve(&(self.j * z))
+    }
+
+    /// Gradient of the null-space objective at `q` (uses `self.j` at `q`).
+    fn objective_gradient(&self, which: NullSpace, q: &SVector<f64, N>) -> SVector<f64, N> {
+        match which {
+            NullSpace::None => SVector::zeros(),
+            // −∇ of ½ Σ ((q − mid)/half_range)²
+            NullSpace::JointCentring => -(q - self.mid).component_mul(&self.inv_half_range_sq),
+            NullSpace::Manipulability => log_manipulability_gradient(&self.j),
+        }
+    }
+
+    /// Clips `q` to the limits; a clipped joint stops (its q̇ becomes 0).
+    fn clamp_position(&self, q: &mut SVector<f64, N>, qd: &mut SVector<f64, N>) -> bool {
+        let mut hit = false;
+        for i in 0..N {
+            if q[i] < self.lower[i] || q[i] > self.upper[i] {
+                q[i] = q[i].clamp(self.lower[i], self.upper[i]);
+                qd[i] = 0.0;
+                hit = true;
+            }
+        }
+        hit
+    }
+}
+
+/// Scales `qd` down uniformly so no joint exceeds its speed limit; true if it had to.
+fn limit_speed<const N: usize>(qd: &mut SVector<f64, N>, speed: &SVector<f64, N>) -> bool {
+    let ratio = qd.abs().component_div(speed).amax();
+    if ratio > 1.0 {
+        *qd /= ratio;
+        true
+    } else {
+        false
+    }
+}
+
+/// ∇ log w of Yoshikawa's manipulability w = sqrt(det(J Jᵀ)), from the geometric Jacobian
+/// alone: ∂ log w / ∂q_i = Σ_j M_j · ∂J_j/∂q_i with M = (J Jᵀ)⁻¹ J and, for revolute joints,
+/// ∂J_j/∂q_i = [z_i × Jv_j ; z_i × z_j] for i ≤ j and [z_j × Jv_i ; 0] for i > j.
+pub fn log_manipulability_gradient<const N: usize>(j: &SMatrix<f64, 6, N>) -> SVector<f64, N> {
+    let a: Matrix6<f64> = j * j.transpose();
+    let Some(chol) = a.cholesky() else {
+        return SVector::zeros();
+    };
+    let m: SMatrix<f64, 6, N> = chol.solve(j);
+    let lin = |k: usize| -> Vector3<f64> { j.fixed_view::<3, 1>(0, k).into_owned() };
+    let ang = |k: usize| -> Vector3<f64> { j.fixed_view::<3, 1>(3, k).into_owned() };
+    let mut g = SVector::<f64, N>::zeros();
+    for i in 0..N {
+        let zi = ang(i);
+        let mut sum = 0.0;
+        for k in 0..N {
+            let (mv, mw) = (
+                m.fixed_view::<3, 1>(0, k).into_owned(),
+                m.fixed_view::<3, 1>(3, k).into_owned(),
+            );
+            if i <= k {
+                sum += mv.dot(&zi.cross(&lin(k))) + mw.dot(&zi.cross(&ang(k)));
+            } else {
+                sum += mv.dot(&ang(k).cross(&lin(i)));
+            }
+        }
+        g[i] = sum;
+    }
+    g
+}

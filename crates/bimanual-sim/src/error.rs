@@ -1,0 +1,46 @@
+//! Errors of a run: bad scenarios, failed controllers, diverging simulations.
+
+use bimanual_kinematics::KinematicsError;
+use thiserror::Error;
+
+#[derive(Debug, Clone, Error, PartialEq)]
+pub enum SimError {
+    /// A scenario file or setting is invalid; `key` is the dotted TOML path.
+    #[error("{source_name}: {key}: {problem}")]
+    Scenario {
+        source_name: String,
+        key: String,
+        problem: String,
+    },
+    /// The controller of an arm failed (e.g. IK could not reach the target).
+    #[error("at t = {time_s:.4} s, {arm} arm: {error}")]
+    Control {
+        time_s: f64,
+        arm: &'static str,
+        error: KinematicsError,
+    },
+    /// The simulation left the physically meaningful range.
+    #[error("at t = {time_s:.4} s: {cause}")]
+    Diverged { time_s: f64, cause: String },
+    /// The run was configured inconsistently.
+    #[error("{0}")]
+    Setup(String),
+}
+
+impl SimError {
+    pub fn scenario(source_name: &str, key: &str, problem: impl Into<String>) -> Self {
+        SimError::Scenario {
+            source_name: source_name.to_string(),
+            key: key.to_string(),
+            problem: problem.into(),
+        }
+    }
+
+    /// Simulation time of the failure, if it happened during a run.
+    pub fn time_s(&self) -> Option<f64> {
+        match self {
+            SimError::Control { time_s, .. } | SimError::Diverged { time_s, .. } => Some(*time_s),
+            _ => None,
+        }
+    }
+}

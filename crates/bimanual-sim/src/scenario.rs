@@ -1,0 +1,606 @@
+//! Scenario files: TOML with unit-suffixed keys, validated with errors that name the key.
+//!
+//! ```toml
+//! name = "paper-rmrc"
+//! level = "velocity"                       # default level for `bimanual run`
+//! [payload]
+//! size_m = [0.4, 0.4, 0.4]
+//! mass_kg = 10.0
+//! inertia_kg_m2 = [0.013418, 0.013418, 0.013418]   # principal moments about the centre
+//! [trajectory]
+//! duration_s = 10.0
+//! orientation = "euler_xyz"                # or "geodesic"
+//! start = { position_mm = [600, 0, 272], euler_xyz_deg = [0, 0, 0] }
+//! end = { position_mm = [800, 0, 0], euler_xyz_deg = [5, 10, 0] }
+//! [grasp]
+//! kind = "side_faces"
+//! [initial]
+//! seed = "natural"                         # or q_left_deg / q_right_deg
+//! [control]
+//! control_rate_hz = 1000
+//! ```
+
+use bimanual_kinematics::control::{Gains, Level, NullSpace};
+use bimanual_kinematics::se3::{Pose, from_euler_xyz, pose};
+use bimanual_kinematics::trajectory::{OrientationPath, QuinticPose};
+use nalgebra::{Matrix3, Rotation3, Vector3};
+use serde::Deserialize;
+
+use crate::error::SimError;
+
+/// The built-in scenarios, compiled in from `assets/scenarios/`.
+pub const BUILT_IN: [(&str, &str); 3] = [
+    (
+        "paper-rmpc",
+        include_str!("../../../assets/scenarios/paper-rmpc.toml"),
+    ),
+    (
+        "paper-rmrc",
+        include_str!("../../../assets/scenarios/paper-rmrc.toml"),
+    ),
+    (
+        "paper-rmac",
+        include_str!("../../../assets/scenarios/paper-rmac.toml"),
+    ),
+];
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    name: String,
+    #[serde(default)]
+    description: String,
+    level: Option<String>,
+    payload: PayloadFile,
+    trajectory: TrajectoryFile,
+    #[serde(default)]
+    grasp: GraspFile,
+    #[serde(default)]
+    initial: InitialFile,
+    #[serde(default)]
+    control: ControlFile,
+    #[serde(default)]
+    simulation: SimulationFile,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PayloadFile {
+    size_m: [f64; 3],
+    mass_kg: f64,
+    inertia_kg_m2: [f64; 3],
+    #[serde(default)]
+    products_of_inertia_kg_m2: [f64; 3],
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WaypointFile {
+    position_mm: [f64; 3],
+    euler_xyz_deg: [f64; 3],
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TrajectoryFile {
+    duration_s: f64,
+    #[serde(default = "default_orientation")]
+    orientation: String,
+    start: WaypointFile,
+    end: WaypointFile,
+    #[serde(default)]
+    hold_s: f64,
+}
+
+fn default_orientation() -> String {
+    "euler_xyz".into()
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GraspFile {
+    #[serde(default = "default_grasp")]
+    kind: String,
+}
+
+impl Default for GraspFile {
+    fn default() -> Self {
+        GraspFile {
+            kind: default_grasp(),
+        }
+    }
+}
+
+fn default_grasp() -> String {
+    "side_faces".into()
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct InitialFile {
+    seed: Option<String>,
+    q_left_deg: Option<[f64; 7]>,
+    q_right_deg: Option<[f64; 7]>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ControlFile {
+    control_rate_hz: Option<f64>,
+    null_space: Option<String>,
+    open_loop: Option<bool>,
+    velocity_kp: Option<f64>,
+    acceleration_kp: Option<f64>,
+    acceleration_kd: Option<f64>,
+    null_gain: Option<f64>,
+    null_damping: Option<f64>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SimulationFile {
+    physics_rate_hz: Option<f64>,
+    solver_iterations: Option<usize>,
+    pgs_iterations: Option<usize>,
+}
+
+/// The payload: a box with its mass properties about its centre, in its own frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Payload {
+    pub size_m: Vector3<f64>,
+    pub mass_kg: f64,
+    /// About the centre, payload axes (kg·m²).
+    pub inertia_kg_m2: Matrix3<f64>,
+}
+
+/// How the hands hold the payload.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GraspKind {
+    /// Tool frames at the centres of the ±y faces, z (approach) into the face, x along +x.
+    SideFaces,
+}
+
+/// Where the arms start.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Initial {
+    /// Solved by IK from the grasp at the initial payload pose, from [`natural_seed`].
+    Natural,
+    /// Given in the file (rad).
+    Given { left: [f64; 7], right: [f64; 7] },
+}
+
+/// A validated scenario, in SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    pub name: String,
+    pub description: String,
+    /// Source text (for logs and reproducibility).
+    pub source_text: String,
+    pub default_level: Option<Level>,
+    pub payload: Payload,
+    pub trajectory: QuinticPose,
+    /// Extra time at the end pose after the motion (s).
+    pub hold_s: f64,
+    pub grasp: GraspKind,
+    pub initial: Initial,
+    pub control_rate_hz: f64,
+    pub null_space: NullSpace,
+    pub gains: Gains,
+    pub physics_rate_hz: Option<f64>,
+    pub solver_iterations: Option<usize>,
+    pub pgs_iterations: Option<usize>,
+}
+
+/// The natural-posture IK seeds (deg): elbow bent, hand in front of the shoulder. Both arms use
+/// the same (unmirrored) D-H table, so the two seeds are not mirror images.
+pub const NATURAL_SEED_LEFT_DEG: [f64; 7] = [-30.0, 0.0, -60.0, 105.0, 45.0, -60.0, -90.0];
+pub const NATURAL_SEED_RIGHT_DEG: [f64; 7] = [95.0, 5.0, 50.0, -105.0, 10.0, 5.0, 45.0];
+
+/// The natural seed of arm 0 (left) or 1 (right), rad.
+pub fn natural_seed(arm: usize) -> [f64; 7] {
+    let deg = if arm == 0 {
+        NATURAL_SEED_LEFT_DEG
+    } else {
+        NATURAL_SEED_RIGHT_DEG
+    };
+    deg.map(f64::to_radians)
+}
+
+impl Scenario {
+    /// A built-in scenario by name, or a file path.
+    pub fn load(name_or_path: &str) -> Result<Scenario, SimError> {
+        if let Some((_, text)) = BUILT_IN.iter().find(|(n, _)| *n == name_or_path) {
+            return Scenario::parse(text, name_or_path);
+        }
+        let path = std::path::Path::new(name_or_path);
+        if path.extension().is_none() && !path.exists() {
+            let names: Vec<&str> = BUILT_IN.iter().map(|(n, _)| *n).collect();
+            return Err(SimError::scenario(
+                name_or_path,
+                "name",
+                format!(
+                    "no built-in scenario of that name (built in: {})",
+                    names.join(", ")
+                ),
+            ));
+        }
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| SimError::scenario(name_or_path, "file", format!("cannot read: {e}")))?;
+        Scenario::parse(&text, name_or_path)
+    }
+
+    /// Parses and validates scenario text; `source` names it in errors.
+    pub fn parse(text: &str, source: &str) -> Result<Scenario, SimError> {
+        let f: File = toml::from_str(text).map_err(|e| {
+            let msg = e.message().to_string();
+            let at = e
+                .span()
+                .map(|s| line_col(text, s.start))
+                .unwrap_or_default();
+            SimError::scenario(source, &at, msg)
+        })?;
+        let bad = |key: &str, problem: String| SimError::scenario(source, key, problem);
+        let finite = |key: &str, v: &[f64]| -> Result<(), SimError> {
+            match v.iter().find(|x| !x.is_finite()) {
+                Some(x) => Err(bad(key, format!("{x} is not a finite number"))),
+                None => Ok(()),
+            }
+        };
+
+        let p = &f.payload;
+        finite("payload.size_m", &p.size_m)?;
+        if p.size_m.iter().any(|v| *v <= 0.0) {
+            return Err(bad(
+                "payload.size_m",
+                format!("sides must be positive, got {:?}", p.size_m),
+            ));
+        }
+        finite("payload.mass_kg", &[p.mass_kg])?;
+        if p.mass_kg <= 0.0 {
+            return Err(bad(
+                "payload.mass_kg",
+                format!("must be positive, got {}", p.mass_kg),
+            ));
+        }
+        finite("payload.inertia_kg_m2", &p.inertia_kg_m2)?;
+        finite(
+            "payload.products_of_inertia_kg_m2",
+            &p.products_of_inertia_kg_m2,
+        )?;
+        let [ixx, iyy, izz] = p.inertia_kg_m2;
+        let [ixy, ixz, iyz] = p.products_of_inertia_kg_m2;
+        let inertia = Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
+        let eig = inertia.symmetric_eigenvalues();
+        let (a, b, c) = (eig[0], eig[1], eig[2]);
+        if a <= 0.0 || b <= 0.0 || c <= 0.0 || a + b < c || a + c < b || b + c < a {
+            return Err(bad(
+                "payload.inertia_kg_m2",
+                format!(
+                    "principal moments {:?} are not those of a rigid body (positive, triangle inequality)",
+                    [a, b, c]
+                ),
+            ));
+        }
+
+        let t = &f.trajectory;
+        finite("trajectory.duration_s", &[t.duration_s])?;
+        if t.duration_s <= 0.0 {
+            return Err(bad(
+                "trajectory.duration_s",
+                format!("must be positive, got {}", t.duration_s),
+            ));
+        }
+        finite("trajectory.hold_s", &[t.hold_s])?;
+        if t.hold_s < 0.0 {
+            return Err(bad(
+                "trajectory.hold_s",
+                format!("must not be negative, got {}", t.hold_s),
+            ));
+        }
+        let path = match t.orientation.as_str() {
+            "euler_xyz" => OrientationPath::EulerXyz,
+            "geodesic" => OrientationPath::Geodesic,
+            other => {
+                return Err(bad(
+                    "trajectory.orientation",
+                    format!("expected \"euler_xyz\" or \"geodesic\", got {other:?}"),
+                ));
+            }
+        };
+        let waypoint = |key: &str, w: &WaypointFile| -> Result<(Pose, Vector3<f64>), SimError> {
+            finite(&format!("trajectory.{key}.position_mm"), &w.position_mm)?;
+            finite(&format!("trajectory.{key}.euler_xyz_deg"), &w.euler_xyz_deg)?;
+            let e = Vector3::from(w.euler_xyz_deg).map(f64::to_radians);
+            let r: Rotation3<f64> = from_euler_xyz(e.x, e.y, e.z);
+            Ok((pose(r, Vector3::from(w.position_mm) * 1e-3), e))
+        };
+        let (start, e0) = waypoint("start", &t.start)?;
+        let (end, e1) = waypoint("end", &t.end)?;
+        let trajectory = QuinticPose::new(start, end, t.duration_s, path, Some((e0, e1)))
+            .map_err(|e| bad("trajectory.duration_s", e.to_string()))?;
+
+        let grasp = match f.grasp.kind.as_str() {
+            "side_faces" => GraspKind::SideFaces,
+            other => {
+                return Err(bad(
+                    "grasp.kind",
+                    format!("expected \"side_faces\", got {other:?}"),
+                ));
+            }
+        };
+        let initial = match (&f.initial.seed, f.initial.q_left_deg, f.initial.q_right_deg) {
+            (None, None, None) => Initial::Natural,
+            (Some(s), None, None) if s == "natural" => Initial::Natural,
+            (Some(s), None, None) => {
+                return Err(bad(
+                    "initial.seed",
+                    format!("expected \"natural\", got {s:?}"),
+                ));
+            }
+            (None, Some(l), Some(r)) => {
+                finite("initial.q_left_deg", &l)?;
+                finite("initial.q_right_deg", &r)?;
+                Initial::Given {
+                    left: l.map(f64::to_radians),
+                    right: r.map(f64::to_radians),
+                }
+            }
+            (Some(_), _, _) => {
+                return Err(bad(
+                    "initial",
+                    "give either seed or q_left_deg and q_right_deg, not both".into(),
+                ));
+            }
+            _ => {
+                return Err(bad(
+                    "initial",
+                    "q_left_deg and q_right_deg go together".into(),
+                ));
+            }
+        };
+
+        let c = &f.control;
+        let control_rate_hz = c.control_rate_hz.unwrap_or(1000.0);
+        if !(control_rate_hz.is_finite() && control_rate_hz > 0.0) {
+            return Err(bad(
+                "control.control_rate_hz",
+                format!("must be positive, got {control_rate_hz}"),
+            ));
+        }
+        let null_space = match &c.null_space {
+            None => NullSpace::JointCentring,
+            Some(s) => NullSpace::parse(s).ok_or_else(|| {
+                bad(
+                    "control.null_space",
+                    format!(
+                        "expected \"none\", \"joint_centring\" or \"manipulability\", got {s:?}"
+                    ),
+                )
+            })?,
+        };
+        let mut gains = if c.open_loop.unwrap_or(false) {
+            Gains::open_loop()
+        } else {
+            Gains::default()
+        };
+        for (key, value, slot) in [
+            ("velocity_kp", c.velocity_kp, &mut gains.velocity_kp),
+            (
+                "acceleration_kp",
+                c.acceleration_kp,
+                &mut gains.acceleration_kp,
+            ),
+            (
+                "acceleration_kd",
+                c.acceleration_kd,
+                &mut gains.acceleration_kd,
+            ),
+            ("null_gain", c.null_gain, &mut gains.null_gain),
+            ("null_damping", c.null_damping, &mut gains.null_damping),
+        ] {
+            if let Some(v) = value {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(bad(
+                        &format!("control.{key}"),
+                        format!("must be a non-negative number, got {v}"),
+                    ));
+                }
+                *slot = v;
+            }
+        }
+        let default_level = match &f.level {
+            None => None,
+            Some(s) => Some(Level::parse(s).ok_or_else(|| bad("level", format!("expected \"position\", \"velocity\" or \"acceleration\" (or RMPC/RMRC/RMAC), got {s:?}")))?),
+        };
+        let s = &f.simulation;
+        if let Some(r) = s.physics_rate_hz
+            && !(r.is_finite() && r >= control_rate_hz)
+        {
+            return Err(bad(
+                "simulation.physics_rate_hz",
+                format!("must be at least control.control_rate_hz ({control_rate_hz}), got {r}"),
+            ));
+        }
+        for (key, v) in [
+            ("solver_iterations", s.solver_iterations),
+            ("pgs_iterations", s.pgs_iterations),
+        ] {
+            if v == Some(0) {
+                return Err(bad(
+                    &format!("simulation.{key}"),
+                    "must be at least 1".into(),
+                ));
+            }
+        }
+        Ok(Scenario {
+            name: f.name,
+            description: f.description,
+            source_text: text.to_string(),
+            default_level,
+            payload: Payload {
+                size_m: Vector3::from(p.size_m),
+                mass_kg: p.mass_kg,
+                inertia_kg_m2: inertia,
+            },
+            trajectory,
+            hold_s: t.hold_s,
+            grasp,
+            initial,
+            control_rate_hz,
+            null_space,
+            gains,
+            physics_rate_hz: s.physics_rate_hz,
+            solver_iterations: s.solver_iterations,
+            pgs_iterations: s.pgs_iterations,
+        })
+    }
+
+    /// Total simulated time: the motion plus the hold (s).
+    pub fn duration_s(&self) -> f64 {
+        self.trajectory.duration_s() + self.hold_s
+    }
+
+    /// `payload_from_hand` of the left (0) and right (1) tool frames for this grasp.
+    pub fn grasp_frames(&self) -> [Pose; 2] {
+        match self.grasp {
+            GraspKind::SideFaces => {
+                let half = 0.5 * self.payload.size_m.y;
+                // Left hand on the +y face: z = -y (into the face), x = +x, so y = z × x = +z.
+                let left = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[
+                    Vector3::x(),
+                    Vector3::z(),
+                    -Vector3::y(),
+                ]));
+                let right = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[
+                    Vector3::x(),
+                    -Vector3::z(),
+                    Vector3::y(),
+                ]));
+                [
+                    pose(left, Vector3::new(0.0, half, 0.0)),
+                    pose(right, Vector3::new(0.0, -half, 0.0)),
+                ]
+            }
+        }
+    }
+}
+
+fn line_col(text: &str, offset: usize) -> String {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before
+        .rsplit('\n')
+        .next()
+        .map(|l| l.chars().count() + 1)
+        .unwrap_or(1);
+    format!("line {line}, column {col}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn built_in_scenarios_parse() {
+        for (name, _) in BUILT_IN {
+            let s = Scenario::load(name).unwrap();
+            assert_eq!(s.name, name);
+            assert_eq!(s.payload.mass_kg, 10.0);
+            assert!((s.payload.inertia_kg_m2[(0, 0)] - 1.3418e-2).abs() < 1e-15);
+            assert_eq!(s.trajectory.duration_s(), 10.0);
+        }
+        let s = Scenario::load("paper-rmac").unwrap();
+        let end = s.trajectory.sample(10.0).pose;
+        assert!((end.translation.vector - Vector3::new(0.8, 0.2, 0.0)).amax() < 1e-15);
+        let e = bimanual_kinematics::se3::to_euler_xyz(&end.rotation).map(f64::to_degrees);
+        assert!((e - Vector3::new(5.0, 10.0, 15.0)).amax() < 1e-12);
+    }
+
+    #[test]
+    fn grasp_frames_point_into_the_faces() {
+        let s = Scenario::load("paper-rmpc").unwrap();
+        let [l, r] = s.grasp_frames();
+        // Tool z (third column) points from the face centre towards the payload centre.
+        assert_eq!(l.rotation.matrix().column(2), -Vector3::y());
+        assert_eq!(r.rotation.matrix().column(2), Vector3::y());
+        assert_eq!(l.rotation.matrix().column(0), Vector3::x());
+        assert!((l.rotation.matrix().determinant() - 1.0).abs() < 1e-15);
+        assert!((r.rotation.matrix().determinant() - 1.0).abs() < 1e-15);
+        assert_eq!(l.translation.vector, Vector3::new(0.0, 0.2, 0.0));
+    }
+
+    fn err(text: &str) -> String {
+        Scenario::parse(text, "test.toml").unwrap_err().to_string()
+    }
+
+    const GOOD: &str = r#"
+name = "t"
+[payload]
+size_m = [0.4, 0.4, 0.4]
+mass_kg = 10.0
+inertia_kg_m2 = [0.1, 0.1, 0.1]
+[trajectory]
+duration_s = 2.0
+start = { position_mm = [600, 0, 272], euler_xyz_deg = [0, 0, 0] }
+end = { position_mm = [700, 0, 272], euler_xyz_deg = [0, 0, 10] }
+"#;
+
+    #[test]
+    fn bad_files_name_the_key() {
+        assert!(Scenario::parse(GOOD, "t").is_ok());
+        assert_eq!(
+            err(&GOOD.replace("mass_kg = 10.0", "mass_kg = -1.0")),
+            "test.toml: payload.mass_kg: must be positive, got -1"
+        );
+        assert_eq!(
+            err(&GOOD.replace("duration_s = 2.0", "duration_s = 0.0")),
+            "test.toml: trajectory.duration_s: must be positive, got 0"
+        );
+        assert!(err(&GOOD.replace("duration_s", "duration")).contains("unknown field `duration`"));
+        assert!(err(&GOOD.replace("mass_kg = 10.0\n", "")).contains("missing field `mass_kg`"));
+        assert!(
+            err(&GOOD.replace("mass_kg = 10.0", "mass_kg = \"heavy\""))
+                .starts_with("test.toml: line 5, column 11:")
+        );
+        assert_eq!(
+            err(&GOOD.replace(
+                "inertia_kg_m2 = [0.1, 0.1, 0.1]",
+                "inertia_kg_m2 = [0.1, 0.1, 0.5]"
+            )),
+            "test.toml: payload.inertia_kg_m2: principal moments [0.1, 0.1, 0.5] are not those of a rigid body (positive, triangle inequality)"
+        );
+        assert_eq!(
+            err(&format!("{GOOD}[control]\nnull_space = \"elbow_up\"\n")),
+            "test.toml: control.null_space: expected \"none\", \"joint_centring\" or \"manipulability\", got \"elbow_up\""
+        );
+        assert_eq!(
+            err(&format!("level = \"torque\"\n{GOOD}"))
+                .split(": ")
+                .nth(1),
+            Some("level")
+        );
+        assert_eq!(
+            err(&format!(
+                "{GOOD}[initial]\nq_left_deg = [0, 0, 0, 0, 0, 0, 0]\n"
+            )),
+            "test.toml: initial: q_left_deg and q_right_deg go together"
+        );
+        assert_eq!(
+            err(&format!(
+                "{GOOD}[initial]\nq_left_deg = [0, 0, 0]\nq_right_deg = [0, 0, 0]\n"
+            )),
+            "test.toml: line 12, column 14: invalid length 3, expected an array of length 7"
+        );
+        assert_eq!(
+            err(&GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4, nan, 0.4]")),
+            "test.toml: payload.size_m: NaN is not a finite number"
+        );
+        assert!(Scenario::load("paper-xyz").unwrap_err().to_string().contains("no built-in scenario of that name (built in: paper-rmpc, paper-rmrc, paper-rmac)"));
+        assert!(
+            Scenario::load("/nonexistent/s.toml")
+                .unwrap_err()
+                .to_string()
+                .contains("file: cannot read")
+        );
+    }
+}

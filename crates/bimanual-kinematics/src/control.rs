@@ -15,6 +15,14 @@ use nalgebra::{Const, Matrix6, SMatrix, SVector, U6, Vector3, Vector6};
 
 use crate::chain::Chain;
 use crate::closed_chain::HandTarget;
+
+/// A hand's desired motion at the start, middle and end of one control period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HandTargets {
+    pub start: HandTarget,
+    pub mid: HandTarget,
+    pub end: HandTarget,
+}
 use crate::error::KinematicsError;
 use crate::ik::{IkOptions, IkSolver};
 use crate::kinematics::JacobianFrame;
@@ -150,6 +158,15 @@ impl Default for Damping {
     }
 }
 
+/// How the continuous RMRC/RMAC laws are discretised over one control period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Discretization {
+    /// Feed-forward and Jacobians at the predicted middle of the period: O(Δt³) per step.
+    Midpoint,
+    /// Everything at the start of the period, as the paper integrates: O(Δt²) per step.
+    Euler,
+}
+
 /// Everything a controller needs besides the chain.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControlSettings {
@@ -157,6 +174,7 @@ pub struct ControlSettings {
     pub gains: Gains,
     pub null_space: NullSpace,
     pub damping: Damping,
+    pub discretization: Discretization,
     pub ik: IkOptions,
 }
 
@@ -167,6 +185,7 @@ impl ControlSettings {
             gains: Gains::default(),
             null_space: NullSpace::JointCentring,
             damping: Damping::default(),
+            discretization: Discretization::Midpoint,
             // Warm starts converge in a few iterations; restarts would jump branches mid-run.
             ik: IkOptions {
                 restarts: 0,
@@ -279,12 +298,12 @@ impl<const N: usize> ArmController<N> {
         &self.command
     }
 
-    /// One control period. `target` is the hand's desired motion: at the end of the period for
-    /// RMPC, at its start for RMRC and RMAC. `q`, `qd` are the measured joint state.
+    /// One control period of `dt` seconds. `target` holds the hand's desired motion at the start,
+    /// the middle and the end of the period; `q`, `qd` are the measured joint state.
     pub fn step(
         &mut self,
         settings: &ControlSettings,
-        target: &HandTarget,
+        target: &HandTargets,
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
         dt: f64,
@@ -298,7 +317,7 @@ impl<const N: usize> ArmController<N> {
         self.chain.check_q("measured q", q.as_slice())?;
         self.chain.check_q("measured qd", qd.as_slice())?;
         match settings.level {
-            Level::Position => self.rmpc(settings, target, dt),
+            Level::Position => self.rmpc(settings, &target.end, dt),
             Level::Velocity => self.rmrc(settings, target, q, dt),
             Level::Acceleration => self.rmac(settings, target, q, qd, dt),
         }
@@ -351,19 +370,25 @@ impl<const N: usize> ArmController<N> {
     fn rmrc(
         &mut self,
         s: &ControlSettings,
-        target: &HandTarget,
+        target: &HandTargets,
         q: &SVector<f64, N>,
         dt: f64,
     ) -> Result<StepInfo, KinematicsError> {
-        let tool = self
-            .chain
-            .jacobian_into(q.as_slice(), JacobianFrame::Base, &mut self.j)?;
-        let e = pose_error(&target.pose, &tool);
+        // Feedback on the measured pose now; feed-forward through the Jacobian at the predicted
+        // middle of the period (midpoint rule), unless the paper's Euler form is asked for.
+        let (feed_forward, q_lin) = match s.discretization {
+            Discretization::Midpoint => (&target.mid, q + self.command.qd * (0.5 * dt)),
+            Discretization::Euler => (&target.start, *q),
+        };
+        let tool = self.chain.fk(q.as_slice())?;
+        let e = pose_error(&target.start.pose, &tool);
+        self.chain
+            .jacobian_into(q_lin.as_slice(), JacobianFrame::Base, &mut self.j)?;
         let f = self.factor(&s.damping);
-        let x = target.twist + e * s.gains.velocity_kp;
+        let x = feed_forward.twist + e * s.gains.velocity_kp;
         let mut qd_new = self.j.transpose() * f.chol.solve(&x);
         if s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
-            let z = self.objective_gradient(s.null_space, q) * s.gains.null_gain;
+            let z = self.objective_gradient(s.null_space, &q_lin) * s.gains.null_gain;
             qd_new += self.project_null(&f, &z);
         }
         let mut info = StepInfo {
@@ -386,28 +411,40 @@ impl<const N: usize> ArmController<N> {
     fn rmac(
         &mut self,
         s: &ControlSettings,
-        target: &HandTarget,
+        target: &HandTargets,
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
         dt: f64,
     ) -> Result<StepInfo, KinematicsError> {
-        let tool = self.chain.jacobian_dot_into(
-            q.as_slice(),
-            qd.as_slice(),
-            JacobianFrame::Base,
-            &mut self.j,
-            &mut self.jd,
-        )?;
-        let e = pose_error(&target.pose, &tool);
-        let ed = target.twist - self.j * qd;
-        let bias = self.jd * qd;
+        // Errors from the measured state now; J, J̇q̇ and the desired acceleration at the
+        // predicted middle of the period, where a constant q̈ best matches the motion.
+        let (twist, tool) = self.chain.tool_twist(q.as_slice(), qd.as_slice())?;
+        let e = pose_error(&target.start.pose, &tool);
+        let ed = target.start.twist - twist;
+        let (feed_forward, q_lin, qd_lin) = match s.discretization {
+            Discretization::Midpoint => {
+                let qdd_prev = self.command.qdd;
+                (
+                    &target.mid,
+                    q + qd * (0.5 * dt) + qdd_prev * (0.125 * dt * dt),
+                    qd + qdd_prev * (0.5 * dt),
+                )
+            }
+            Discretization::Euler => (&target.start, *q, *qd),
+        };
+        self.chain
+            .jacobian_into(q_lin.as_slice(), JacobianFrame::Base, &mut self.j)?;
+        let (bias, _) = self
+            .chain
+            .bias_acceleration(q_lin.as_slice(), qd_lin.as_slice())?;
         let f = self.factor(&s.damping);
-        let x =
-            target.acceleration - bias + ed * s.gains.acceleration_kd + e * s.gains.acceleration_kp;
+        let x = feed_forward.acceleration - bias
+            + ed * s.gains.acceleration_kd
+            + e * s.gains.acceleration_kp;
         let mut qdd = self.j.transpose() * f.chol.solve(&x);
-        let mut z = -qd * s.gains.null_damping;
+        let mut z = -qd_lin * s.gains.null_damping;
         if s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
-            z += self.objective_gradient(s.null_space, q) * s.gains.null_gain;
+            z += self.objective_gradient(s.null_space, &q_lin) * s.gains.null_gain;
         }
         if z.iter().any(|v| *v != 0.0) {
             qdd += self.project_null(&f, &z);

@@ -6,7 +6,7 @@ use nalgebra::SVector;
 
 use crate::chain::Chain;
 use crate::closed_chain::{Grasp, HandTarget};
-use crate::control::{ArmCommand, ArmController, ControlSettings, Level, StepInfo};
+use crate::control::{ArmCommand, ArmController, ControlSettings, HandTargets, Level, StepInfo};
 use crate::error::KinematicsError;
 use crate::trajectory::MotionState;
 
@@ -70,27 +70,38 @@ impl<const N: usize> Coordinator<N> {
         &self.targets
     }
 
-    /// One control period of length `dt`. `now` and `next` are the payload's desired motion at
-    /// the start and the end of the period (RMPC aims at `next`, RMRC and RMAC act on `now`).
+    /// One control period of length `dt`. `start`, `mid` and `end` are the payload's desired
+    /// motion at the start, middle and end of the period (RMPC aims at `end`; RMRC and RMAC
+    /// correct errors against `start` and feed forward `mid`).
     pub fn step(
         &mut self,
-        now: &MotionState,
-        next: &MotionState,
+        start: &MotionState,
+        mid: &MotionState,
+        end: &MotionState,
         measured: &[JointState<N>; 2],
         dt: f64,
     ) -> Result<[StepInfo; 2], (usize, KinematicsError)> {
-        let desired = if self.settings.level == Level::Position {
-            next
+        let (a, b, c) = (
+            self.grasp.resolve(start),
+            self.grasp.resolve(mid),
+            self.grasp.resolve(end),
+        );
+        self.targets = if self.settings.level == Level::Position {
+            c
         } else {
-            now
+            a
         };
-        self.targets = self.grasp.resolve(desired);
         let mut info = [StepInfo::default(); 2];
         for i in 0..2 {
+            let targets = HandTargets {
+                start: a[i],
+                mid: b[i],
+                end: c[i],
+            };
             info[i] = self.arms[i]
                 .step(
                     &self.settings,
-                    &self.targets[i],
+                    &targets,
                     &measured[i].q,
                     &measured[i].qd,
                     dt,

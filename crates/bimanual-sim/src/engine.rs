@@ -1,0 +1,91 @@
+//! Engines the runner drives: they take each control period's joint commands and report the
+//! measured joint state (and, for physics engines, the payload and the wrist sensors).
+
+use bimanual_kinematics::Pose;
+use bimanual_kinematics::control::ArmCommand;
+use bimanual_kinematics::coordination::JointState;
+use nalgebra::{SVector, Vector6};
+
+use crate::error::SimError;
+
+/// Joints per arm the runner handles.
+pub const DOF: usize = 7;
+
+/// Wrist force/torque readings of one arm: the wrench the hand side exerts on the arm side at
+/// the sensor frame origin, `[f; τ]` (N, N·m).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct WristWrench {
+    /// In the sensor frame's axes.
+    pub in_sensor: Vector6<f64>,
+    /// In the torso frame's axes (same point, the sensor origin).
+    pub in_torso: Vector6<f64>,
+}
+
+/// What a physics engine measures beyond the joints.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sensing {
+    pub payload_pose: Pose,
+    pub wrist: [WristWrench; 2],
+    /// Wrench each hand applies to the payload at the payload centre, torso axes, `[f; τ]`.
+    pub on_payload: [Vector6<f64>; 2],
+    /// Joint torques applied by the actuators (N·m).
+    pub joint_torque: [SVector<f64, DOF>; 2],
+}
+
+/// A simulated or ideal plant for the two arms.
+pub trait Engine: Send {
+    /// Short name: "kinematic", "rapier".
+    fn name(&self) -> &'static str;
+
+    /// Measured joint state of arm 0 (left) and 1 (right).
+    fn joint_states(&self) -> [JointState<DOF>; 2];
+
+    /// Applies the commands for one control period of `dt` seconds starting at time `t`.
+    fn advance(&mut self, commands: [&ArmCommand<DOF>; 2], t: f64, dt: f64)
+    -> Result<(), SimError>;
+
+    /// Payload pose and sensor readings, for engines that simulate them.
+    fn sensing(&self) -> Option<Sensing> {
+        None
+    }
+}
+
+/// The ideal plant: the joints do exactly what is commanded.
+#[derive(Debug, Clone)]
+pub struct KinematicEngine {
+    state: [JointState<DOF>; 2],
+}
+
+impl KinematicEngine {
+    pub fn new(q0: [SVector<f64, DOF>; 2]) -> Self {
+        KinematicEngine {
+            state: q0.map(|q| JointState {
+                q,
+                qd: SVector::zeros(),
+            }),
+        }
+    }
+}
+
+impl Engine for KinematicEngine {
+    fn name(&self) -> &'static str {
+        "kinematic"
+    }
+
+    fn joint_states(&self) -> [JointState<DOF>; 2] {
+        self.state
+    }
+
+    fn advance(
+        &mut self,
+        commands: [&ArmCommand<DOF>; 2],
+        _t: f64,
+        _dt: f64,
+    ) -> Result<(), SimError> {
+        for (s, c) in self.state.iter_mut().zip(commands) {
+            s.q = c.q;
+            s.qd = c.qd;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,164 @@
+//! The run record: columnar, preallocated for every sample, so recording never allocates.
+
+use bimanual_kinematics::Pose;
+use bimanual_kinematics::control::{ArmCommand, StepInfo};
+use bimanual_kinematics::coordination::JointState;
+use nalgebra::Vector6;
+
+use crate::engine::{DOF, Sensing};
+
+/// Samples of a run at t = 0 and after every control period. Arrays are row-major: one row per
+/// sample, arms interleaved as `[left..., right...]` where a field is per arm.
+#[derive(Debug, Clone, Default)]
+pub struct Record {
+    pub time_s: Vec<f64>,
+    /// Measured joint angles (rad), velocities (rad/s), accelerations (rad/s², from the engine
+    /// state differences): samples × 2 × 7.
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    pub qdd: Vec<f64>,
+    /// Commanded joint angles, velocities, accelerations: samples × 2 × 7.
+    pub q_cmd: Vec<f64>,
+    pub qd_cmd: Vec<f64>,
+    pub qdd_cmd: Vec<f64>,
+    /// Payload pose desired, actual (engine body, or the two arms' FK midpoint), and as seen
+    /// through each arm's FK: samples × 16 (row-major 4x4), the last samples × 2 × 16.
+    pub payload_desired: Vec<f64>,
+    pub payload_actual: Vec<f64>,
+    pub payload_by_arm: Vec<f64>,
+    /// Pose error desired − actual `[Δp; Δθ]` (m, rad), torso frame: samples × 6.
+    pub error: Vec<f64>,
+    /// Closed-chain residual `[Δp; Δθ]` (m, rad) in the left hand frame: samples × 6.
+    pub residual: Vec<f64>,
+    /// Smallest singular value of each arm's J and the damping used: samples × 2.
+    pub sigma_min: Vec<f64>,
+    pub damping: Vec<f64>,
+    /// Per-step saturation flags (1.0 or 0.0): samples × 2.
+    pub velocity_saturated: Vec<f64>,
+    pub position_saturated: Vec<f64>,
+    /// Wrist wrenches `[f; τ]` at the sensor origin, in sensor and torso axes: samples × 2 × 6
+    /// (physics engines only; empty otherwise).
+    pub wrench_sensor: Vec<f64>,
+    pub wrench_torso: Vec<f64>,
+    /// Wrench each hand applies to the payload at its centre (torso axes): samples × 2 × 6.
+    pub on_payload: Vec<f64>,
+    /// Actuator joint torques (N·m): samples × 2 × 7.
+    pub joint_torque: Vec<f64>,
+}
+
+fn push_pose(v: &mut Vec<f64>, p: &Pose) {
+    let r = p.rotation.matrix();
+    let t = p.translation.vector;
+    for i in 0..3 {
+        v.extend_from_slice(&[r[(i, 0)], r[(i, 1)], r[(i, 2)], t[i]]);
+    }
+    v.extend_from_slice(&[0.0, 0.0, 0.0, 1.0]);
+}
+
+/// The pose stored at row `k` of a samples × 16 array.
+pub fn pose_at(v: &[f64], k: usize) -> Pose {
+    let m = nalgebra::Matrix4::from_row_slice(&v[16 * k..16 * k + 16]);
+    let r = nalgebra::Rotation3::from_matrix_unchecked(m.fixed_view::<3, 3>(0, 0).into_owned());
+    bimanual_kinematics::se3::pose(r, m.fixed_view::<3, 1>(0, 3).into_owned())
+}
+
+/// One sample's worth of data.
+pub struct Sample<'a> {
+    pub t: f64,
+    pub state: &'a [JointState<DOF>; 2],
+    pub qdd: &'a [nalgebra::SVector<f64, DOF>; 2],
+    pub command: [&'a ArmCommand<DOF>; 2],
+    pub desired: &'a Pose,
+    pub actual: &'a Pose,
+    pub by_arm: &'a [Pose; 2],
+    pub residual: &'a Vector6<f64>,
+    pub info: &'a [StepInfo; 2],
+    pub sensing: Option<&'a Sensing>,
+}
+
+impl Record {
+    pub fn with_capacity(samples: usize, sensing: bool) -> Record {
+        let c = |per: usize| Vec::with_capacity(samples * per);
+        let s = |per: usize| {
+            if sensing {
+                Vec::with_capacity(samples * per)
+            } else {
+                Vec::new()
+            }
+        };
+        Record {
+            time_s: c(1),
+            q: c(2 * DOF),
+            qd: c(2 * DOF),
+            qdd: c(2 * DOF),
+            q_cmd: c(2 * DOF),
+            qd_cmd: c(2 * DOF),
+            qdd_cmd: c(2 * DOF),
+            payload_desired: c(16),
+            payload_actual: c(16),
+            payload_by_arm: c(32),
+            error: c(6),
+            residual: c(6),
+            sigma_min: c(2),
+            damping: c(2),
+            velocity_saturated: c(2),
+            position_saturated: c(2),
+            wrench_sensor: s(12),
+            wrench_torso: s(12),
+            on_payload: s(12),
+            joint_torque: s(2 * DOF),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.time_s.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.time_s.is_empty()
+    }
+
+    pub fn push(&mut self, s: &Sample<'_>) {
+        self.time_s.push(s.t);
+        for i in 0..2 {
+            self.q.extend_from_slice(s.state[i].q.as_slice());
+            self.qd.extend_from_slice(s.state[i].qd.as_slice());
+            self.qdd.extend_from_slice(s.qdd[i].as_slice());
+            self.q_cmd.extend_from_slice(s.command[i].q.as_slice());
+            self.qd_cmd.extend_from_slice(s.command[i].qd.as_slice());
+            self.qdd_cmd.extend_from_slice(s.command[i].qdd.as_slice());
+            self.sigma_min.push(s.info[i].sigma_min);
+            self.damping.push(s.info[i].damping);
+            self.velocity_saturated
+                .push(if s.info[i].velocity_saturated {
+                    1.0
+                } else {
+                    0.0
+                });
+            self.position_saturated
+                .push(if s.info[i].position_saturated {
+                    1.0
+                } else {
+                    0.0
+                });
+            push_pose(&mut self.payload_by_arm, &s.by_arm[i]);
+        }
+        push_pose(&mut self.payload_desired, s.desired);
+        push_pose(&mut self.payload_actual, s.actual);
+        self.error
+            .extend_from_slice(bimanual_kinematics::pose_error(s.desired, s.actual).as_slice());
+        self.residual.extend_from_slice(s.residual.as_slice());
+        if let Some(sense) = s.sensing {
+            for i in 0..2 {
+                self.wrench_sensor
+                    .extend_from_slice(sense.wrist[i].in_sensor.as_slice());
+                self.wrench_torso
+                    .extend_from_slice(sense.wrist[i].in_torso.as_slice());
+                self.on_payload
+                    .extend_from_slice(sense.on_payload[i].as_slice());
+                self.joint_torque
+                    .extend_from_slice(sense.joint_torque[i].as_slice());
+            }
+        }
+    }
+}

@@ -1,0 +1,155 @@
+//! From a robot and a scenario to everything a run starts from: the arms' initial joint angles,
+//! the grasp, the control settings and the step count.
+
+use bimanual_kinematics::control::{ControlSettings, Level};
+use bimanual_kinematics::{Chain, IkOptions, IkSolver, Pose, Robot, closed_chain::Grasp};
+use nalgebra::{Const, SVector};
+
+use crate::engine::DOF;
+use crate::error::SimError;
+use crate::scenario::{Initial, Scenario, natural_seed};
+
+/// Choices a user makes per run, on top of the scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunOptions {
+    pub level: Level,
+    /// Overrides the scenario's control rate (Hz).
+    pub control_rate_hz: Option<f64>,
+    /// Replaces the scenario's gains with all zeros (the paper's pure resolution).
+    pub open_loop: bool,
+}
+
+/// A run's starting point.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    pub arm_names: [String; 2],
+    pub chains: [Chain; 2],
+    pub scenario: Scenario,
+    pub settings: ControlSettings,
+    pub q0: [SVector<f64, DOF>; 2],
+    pub grasp: Grasp,
+    pub payload_start: Pose,
+    /// Control period (s).
+    pub dt: f64,
+    pub n_steps: usize,
+}
+
+/// The two arms of the robot the runner drives: "left" and "right" if present, else the first
+/// two.
+fn pick_arms(robot: &Robot) -> Result<[(String, Chain); 2], SimError> {
+    let names: Vec<&str> = robot.arm_names().collect();
+    let pair = if names.contains(&"left") && names.contains(&"right") {
+        ["left", "right"]
+    } else if names.len() == 2 {
+        [names[0], names[1]]
+    } else {
+        return Err(SimError::Setup(format!(
+            "a run needs two arms (\"left\" and \"right\"), the robot has {}",
+            names.join(", ")
+        )));
+    };
+    let get = |n: &str| -> Result<(String, Chain), SimError> {
+        let c = robot
+            .arm(n)
+            .cloned()
+            .ok_or_else(|| SimError::Setup(format!("robot has no arm {n:?}")))?;
+        if c.dof() != DOF {
+            return Err(SimError::Setup(format!(
+                "arm {n:?} has {} joints; the runner drives {DOF}-joint arms",
+                c.dof()
+            )));
+        }
+        Ok((n.to_string(), c))
+    };
+    Ok([get(pair[0])?, get(pair[1])?])
+}
+
+impl Setup {
+    pub fn new(
+        robot: &Robot,
+        scenario: &Scenario,
+        options: &RunOptions,
+    ) -> Result<Setup, SimError> {
+        let [(n0, c0), (n1, c1)] = pick_arms(robot)?;
+        let rate = options.control_rate_hz.unwrap_or(scenario.control_rate_hz);
+        if !(rate.is_finite() && rate > 0.0) {
+            return Err(SimError::Setup(format!(
+                "control_rate_hz must be positive, got {rate}"
+            )));
+        }
+        let dt = 1.0 / rate;
+        let n_steps = (scenario.duration_s() * rate).round() as usize;
+        if n_steps == 0 {
+            return Err(SimError::Setup(
+                "the scenario is shorter than one control period".into(),
+            ));
+        }
+        let mut settings = ControlSettings::new(options.level);
+        settings.gains = if options.open_loop {
+            bimanual_kinematics::control::Gains::open_loop()
+        } else {
+            scenario.gains
+        };
+        // Open loop is the paper's pure resolution, integrated as the paper does.
+        if options.open_loop {
+            settings.discretization = bimanual_kinematics::control::Discretization::Euler;
+        }
+        settings.null_space = if options.open_loop {
+            bimanual_kinematics::control::NullSpace::None
+        } else {
+            scenario.null_space
+        };
+        let payload_start = *scenario.trajectory.start();
+        let grasp_frames = scenario.grasp_frames();
+        let chains = [c0, c1];
+        let q0: [SVector<f64, DOF>; 2] = match &scenario.initial {
+            Initial::Given { left, right } => {
+                let q = [SVector::from(*left), SVector::from(*right)];
+                for i in 0..2 {
+                    chains[i]
+                        .check_within_limits("initial joint angles", q[i].as_slice(), 1e-9)
+                        .map_err(|e| {
+                            SimError::scenario(&scenario.name, "initial", e.to_string())
+                        })?;
+                }
+                q
+            }
+            Initial::Natural => {
+                let mut out = [SVector::<f64, DOF>::zeros(); 2];
+                let mut solver = IkSolver::new(Const::<DOF>);
+                // No random restarts: the answer must be the branch the natural posture leads to.
+                let opts = IkOptions {
+                    restarts: 0,
+                    max_iterations: 200,
+                    ..IkOptions::default()
+                };
+                for i in 0..2 {
+                    let hand = payload_start * grasp_frames[i];
+                    solver.solve(&chains[i], &hand, &natural_seed(i), &opts, out[i].as_mut_slice()).map_err(|e| {
+                        SimError::scenario(&scenario.name, "initial", format!("{} hand cannot reach its grasp at the start pose from the natural posture: {e}", if i == 0 { &n0 } else { &n1 }))
+                    })?;
+                }
+                out
+            }
+        };
+        // Fix the grasp from the arms' actual FK, so the chain closes exactly.
+        let hand = |i: usize| {
+            chains[i]
+                .fk(q0[i].as_slice())
+                .map_err(|e| SimError::Setup(e.to_string()))
+        };
+        let hands = [hand(0)?, hand(1)?];
+        let grasp = Grasp::from_poses(&payload_start, &hands);
+        Ok(Setup {
+            arm_names: [n0, n1],
+            chains,
+            scenario: scenario.clone(),
+            settings,
+            q0,
+            grasp,
+            payload_start,
+            dt,
+            n_steps,
+        })
+    }
+}

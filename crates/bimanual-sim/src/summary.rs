@@ -1,0 +1,161 @@
+//! The paper's table for a run: maximum payload errors per axis, mean position error, the
+//! closed-chain residual, saturation counts.
+
+use bimanual_kinematics::se3::{to_euler_xyz, to_euler_zyx};
+use nalgebra::Vector3;
+
+use crate::record::{Record, pose_at};
+
+/// Summary of a run (mm and degrees, as the paper reports).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Summary {
+    /// max |p_d − p| per torso axis x, y, z (mm).
+    pub max_position_error_mm: [f64; 3],
+    /// Mean of |p_d − p| over the run (mm).
+    pub mean_position_error_mm: f64,
+    /// max |Δ| of x-y-z Euler angles, desired − actual (deg).
+    pub max_euler_xyz_error_deg: [f64; 3],
+    /// max |Δ| of z-y-x Euler angles (yaw, pitch, roll) (deg).
+    pub max_euler_zyx_error_deg: [f64; 3],
+    /// max rotation angle between desired and actual attitude (deg).
+    pub max_attitude_error_deg: f64,
+    /// max closed-chain residual: relative hand position (mm) and angle (deg).
+    pub max_residual_mm: f64,
+    pub max_residual_deg: f64,
+    /// Control steps in which a speed or a position limit was active, per arm.
+    pub velocity_saturated_steps: [usize; 2],
+    pub position_saturated_steps: [usize; 2],
+    /// Smallest σ_min(J) seen, per arm.
+    pub min_sigma: [f64; 2],
+    pub samples: usize,
+}
+
+fn wrap_deg(a: f64) -> f64 {
+    let w = (a + 180.0).rem_euclid(360.0) - 180.0;
+    if w == -180.0 { 180.0 } else { w }
+}
+
+impl Summary {
+    pub fn of(r: &Record) -> Summary {
+        let n = r.len();
+        let mut s = Summary {
+            samples: n,
+            min_sigma: [f64::INFINITY; 2],
+            ..Default::default()
+        };
+        let mut sum = 0.0;
+        for k in 0..n {
+            let e = &r.error[6 * k..6 * k + 6];
+            for a in 0..3 {
+                s.max_position_error_mm[a] = s.max_position_error_mm[a].max(e[a].abs() * 1e3);
+            }
+            let ep = Vector3::new(e[0], e[1], e[2]).norm() * 1e3;
+            sum += ep;
+            s.max_attitude_error_deg = s
+                .max_attitude_error_deg
+                .max(Vector3::new(e[3], e[4], e[5]).norm().to_degrees());
+            let (d, a) = (
+                pose_at(&r.payload_desired, k),
+                pose_at(&r.payload_actual, k),
+            );
+            let dx = to_euler_xyz(&d.rotation) - to_euler_xyz(&a.rotation);
+            let dz = to_euler_zyx(&d.rotation) - to_euler_zyx(&a.rotation);
+            for i in 0..3 {
+                s.max_euler_xyz_error_deg[i] =
+                    s.max_euler_xyz_error_deg[i].max(wrap_deg(dx[i].to_degrees()).abs());
+                s.max_euler_zyx_error_deg[i] =
+                    s.max_euler_zyx_error_deg[i].max(wrap_deg(dz[i].to_degrees()).abs());
+            }
+            let res = &r.residual[6 * k..6 * k + 6];
+            s.max_residual_mm = s
+                .max_residual_mm
+                .max(Vector3::new(res[0], res[1], res[2]).norm() * 1e3);
+            s.max_residual_deg = s
+                .max_residual_deg
+                .max(Vector3::new(res[3], res[4], res[5]).norm().to_degrees());
+            for i in 0..2 {
+                s.velocity_saturated_steps[i] += (r.velocity_saturated[2 * k + i] != 0.0) as usize;
+                s.position_saturated_steps[i] += (r.position_saturated[2 * k + i] != 0.0) as usize;
+                // Sample 0 has no controller step yet.
+                if k > 0 {
+                    s.min_sigma[i] = s.min_sigma[i].min(r.sigma_min[2 * k + i]);
+                }
+            }
+        }
+        s.mean_position_error_mm = if n > 0 { sum / n as f64 } else { 0.0 };
+        s
+    }
+
+    /// The summary as a plain-text table.
+    pub fn table(&self) -> String {
+        let f3 = |v: [f64; 3]| format!("{:>12} {:>12} {:>12}", fmt(v[0]), fmt(v[1]), fmt(v[2]));
+        let mut out = String::new();
+        out.push_str(&format!("{:<38} {:>12} {:>12} {:>12}\n", "", "x", "y", "z"));
+        out.push_str(&format!(
+            "{:<38} {}\n",
+            "max |position error| (mm)",
+            f3(self.max_position_error_mm)
+        ));
+        out.push_str(&format!(
+            "{:<38} {}\n",
+            "max |x-y-z Euler error| (deg)",
+            f3(self.max_euler_xyz_error_deg)
+        ));
+        out.push_str(&format!(
+            "{:<38} {:>12} {:>12} {:>12}\n",
+            "", "z (yaw)", "y (pitch)", "x (roll)"
+        ));
+        out.push_str(&format!(
+            "{:<38} {}\n",
+            "max |z-y-x Euler error| (deg)",
+            f3(self.max_euler_zyx_error_deg)
+        ));
+        out.push_str(&format!(
+            "{:<38} {:>12}\n",
+            "mean |position error| (mm)",
+            fmt(self.mean_position_error_mm)
+        ));
+        out.push_str(&format!(
+            "{:<38} {:>12}\n",
+            "max attitude error (deg)",
+            fmt(self.max_attitude_error_deg)
+        ));
+        out.push_str(&format!(
+            "{:<38} {:>12} {:>12}\n",
+            "max closed-chain residual (mm, deg)",
+            fmt(self.max_residual_mm),
+            fmt(self.max_residual_deg)
+        ));
+        out.push_str(&format!("{:<38} {:>12} {:>12}\n", "", "left", "right"));
+        out.push_str(&format!(
+            "{:<38} {:>12} {:>12}\n",
+            "speed-limited steps",
+            self.velocity_saturated_steps[0],
+            self.velocity_saturated_steps[1]
+        ));
+        out.push_str(&format!(
+            "{:<38} {:>12} {:>12}\n",
+            "position-limited steps",
+            self.position_saturated_steps[0],
+            self.position_saturated_steps[1]
+        ));
+        out.push_str(&format!(
+            "{:<38} {:>12} {:>12}\n",
+            "min singular value of J",
+            fmt(self.min_sigma[0]),
+            fmt(self.min_sigma[1])
+        ));
+        out
+    }
+}
+
+/// Numbers that span 1e-12 to 1e3 stay readable: fixed point when moderate, else scientific.
+pub fn fmt(v: f64) -> String {
+    if v == 0.0 {
+        "0".into()
+    } else if (1e-3..1e4).contains(&v.abs()) {
+        format!("{v:.4}")
+    } else {
+        format!("{v:.3e}")
+    }
+}

@@ -1,0 +1,210 @@
+//! Resolved-motion controllers of one arm: the manipulability gradient, singular and limited
+//! motions, and the velocity-level null space.
+
+mod common;
+
+use bimanual_kinematics::closed_chain::HandTarget;
+use bimanual_kinematics::control::{
+    ArmController, ControlSettings, HandTargets, Level, NullSpace, log_manipulability_gradient,
+};
+use bimanual_kinematics::rng::SplitMix64;
+use bimanual_kinematics::trajectory::{OrientationPath, QuinticPose};
+use bimanual_kinematics::{JacobianFrame, Pose, pose_error};
+use common::*;
+use nalgebra::{SMatrix, SVector, Vector6};
+
+#[test]
+fn log_manipulability_gradient_matches_differences() {
+    let arm = humanoid_arm("left");
+    let mut rng = SplitMix64::new(41);
+    for _ in 0..100 {
+        let q = random_q(&arm, &mut rng);
+        let mut j = SMatrix::<f64, 6, 7>::zeros();
+        arm.jacobian_into(&q, JacobianFrame::Base, &mut j).unwrap();
+        let g = log_manipulability_gradient(&j);
+        let w0 = arm.manipulability(&q).unwrap();
+        if w0 < 1e-3 {
+            continue;
+        }
+        for i in 0..7 {
+            let h = 1e-6;
+            let mut qp = q.clone();
+            qp[i] += h;
+            let mut qm = q.clone();
+            qm[i] -= h;
+            let fd = (arm.manipulability(&qp).unwrap().ln()
+                - arm.manipulability(&qm).unwrap().ln())
+                / (2.0 * h);
+            assert!(
+                (fd - g[i]).abs() < 1e-6 * (1.0 + fd.abs()),
+                "joint {i}: {} vs {fd}",
+                g[i]
+            );
+        }
+    }
+}
+
+fn rest(pose: Pose) -> HandTarget {
+    HandTarget {
+        pose,
+        twist: Vector6::zeros(),
+        acceleration: Vector6::zeros(),
+    }
+}
+
+/// Drives one arm's controller through `traj` on an ideal plant; returns the final joint angles,
+/// the steps with damping active and the steps with limits active.
+fn drive(
+    level: Level,
+    null: NullSpace,
+    q0: [f64; 7],
+    traj: &QuinticPose,
+    steps: usize,
+) -> (SVector<f64, 7>, usize, usize, f64) {
+    let arm = humanoid_arm("left");
+    let mut settings = ControlSettings::new(level);
+    settings.null_space = null;
+    let mut c = ArmController::<7>::new(&arm, &SVector::from(q0)).unwrap();
+    let dt = traj.duration_s() / steps as f64;
+    let (mut q, mut qd) = (SVector::from(q0), SVector::zeros());
+    let (mut damped, mut limited, mut min_sigma) = (0, 0, f64::INFINITY);
+    let hand = |s: bimanual_kinematics::trajectory::MotionState| HandTarget {
+        pose: s.pose,
+        twist: Vector6::new(
+            s.linear_velocity.x,
+            s.linear_velocity.y,
+            s.linear_velocity.z,
+            s.angular_velocity.x,
+            s.angular_velocity.y,
+            s.angular_velocity.z,
+        ),
+        acceleration: Vector6::new(
+            s.linear_acceleration.x,
+            s.linear_acceleration.y,
+            s.linear_acceleration.z,
+            s.angular_acceleration.x,
+            s.angular_acceleration.y,
+            s.angular_acceleration.z,
+        ),
+    };
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let targets = HandTargets {
+            start: hand(traj.sample(t)),
+            mid: hand(traj.sample(t + dt / 2.0)),
+            end: hand(traj.sample(t + dt)),
+        };
+        let info = c.step(&settings, &targets, &q, &qd, dt).unwrap();
+        damped += (info.damping > 0.0) as usize;
+        limited += (info.velocity_saturated || info.position_saturated) as usize;
+        min_sigma = min_sigma.min(info.sigma_min);
+        q = c.command().q;
+        qd = c.command().qd;
+    }
+    (q, damped, limited, min_sigma)
+}
+
+#[test]
+fn motion_into_the_stretched_singularity_is_damped_and_stays_finite() {
+    // Pull the hand straight out to (and beyond) full reach: the elbow straightens, σ_min → 0.
+    let arm = humanoid_arm("left");
+    let q0 = [0.0, 0.0, 0.0, 1.2, 0.0, 0.3, 0.0];
+    let start = arm.fk(&q0).unwrap();
+    let shoulder = nalgebra::Vector3::new(0.0, 0.3, 0.25);
+    let dir = (start.translation.vector - shoulder).normalize();
+    let mut end = start;
+    end.translation.vector = shoulder + dir * 1.3; // beyond the 1.15 m reach
+    let traj = QuinticPose::new(start, end, 2.0, OrientationPath::Geodesic, None).unwrap();
+    for level in [Level::Velocity, Level::Acceleration] {
+        let (q, damped, _, min_sigma) = drive(level, NullSpace::None, q0, &traj, 2000);
+        assert!(q.iter().all(|v| v.is_finite()));
+        assert!(
+            damped > 0,
+            "{level:?}: damping never engaged (σ_min {min_sigma})"
+        );
+        assert!(min_sigma < 0.04, "{level:?}: σ_min {min_sigma}");
+        // The arm ends (nearly) stretched: the wrist centre, 0.15 m behind the tool along its z
+        // axis, as far from the shoulder as the 0.5 + 0.5 m links allow.
+        let tool = arm.fk(q.as_slice()).unwrap();
+        let wrist = tool.translation.vector - tool.rotation * nalgebra::Vector3::z() * 0.15;
+        let reach = (wrist - shoulder).norm();
+        assert!(
+            reach > 0.99 && reach <= 1.0 + 1e-12,
+            "{level:?}: wrist reach {reach}"
+        );
+    }
+}
+
+#[test]
+fn joint_limits_are_respected_and_counted() {
+    // Ask the wrist to roll 4 rad about the tool axis: joint 7's ±π limit must stop it.
+    let arm = humanoid_arm("left");
+    let q0 = [0.2, 0.1, -0.3, 1.2, 0.2, 0.3, 2.5];
+    let start = arm.fk(&q0).unwrap();
+    let roll = bimanual_kinematics::se3::so3_exp(&(start.rotation * nalgebra::Vector3::z() * 2.0));
+    let end = bimanual_kinematics::se3::pose(roll * start.rotation, start.translation.vector);
+    let traj = QuinticPose::new(start, end, 2.0, OrientationPath::Geodesic, None).unwrap();
+    for level in [Level::Velocity, Level::Acceleration] {
+        let (q, _, limited, _) = drive(level, NullSpace::None, q0, &traj, 2000);
+        arm.check_within_limits("final q", q.as_slice(), 1e-12)
+            .unwrap();
+        assert!(limited > 0, "{level:?}: no saturation reported");
+    }
+}
+
+#[test]
+fn joint_centring_moves_the_null_space_without_moving_the_hand() {
+    let arm = humanoid_arm("left");
+    let q0 = [1.5, 0.3, -1.2, 1.0, 0.8, -0.5, 1.0];
+    let hold = arm.fk(&q0).unwrap();
+    let traj = QuinticPose::new(hold, hold, 5.0, OrientationPath::Geodesic, None).unwrap();
+    let dist = |q: &SVector<f64, 7>| {
+        q.iter()
+            .zip(arm.limit_centre())
+            .map(|(a, m)| (a - m).powi(2))
+            .sum::<f64>()
+    };
+    let (q, _, _, _) = drive(Level::Velocity, NullSpace::JointCentring, q0, &traj, 5000);
+    // Gradient descent restricted to the one-dimensional self-motion: the offsets shrink.
+    // (Observed: 6.67 → 6.26 rad² in 5 s at the default gain.)
+    assert!(
+        dist(&q) < 0.97 * dist(&SVector::from(q0)),
+        "centring did not reduce the joint offsets"
+    );
+    let e = pose_error(&hold, &arm.fk(q.as_slice()).unwrap());
+    assert!(e.amax() < 1e-9, "hand moved by {e}");
+    let w0 = arm.manipulability(&q0).unwrap();
+    let (q, _, _, _) = drive(Level::Velocity, NullSpace::Manipulability, q0, &traj, 5000);
+    assert!(arm.manipulability(q.as_slice()).unwrap() > 1.05 * w0);
+    assert!(pose_error(&hold, &arm.fk(q.as_slice()).unwrap()).amax() < 1e-9);
+}
+
+#[test]
+fn rmpc_reports_unreachable_targets() {
+    let arm = humanoid_arm("left");
+    let q0 = [0.2, 0.1, -0.3, 1.2, 0.2, 0.3, 0.5];
+    let mut c = ArmController::<7>::new(&arm, &SVector::from(q0)).unwrap();
+    let mut far = arm.fk(&q0).unwrap();
+    far.translation.x += 2.0;
+    let t = HandTargets {
+        start: rest(far),
+        mid: rest(far),
+        end: rest(far),
+    };
+    let err = c
+        .step(
+            &ControlSettings::new(Level::Position),
+            &t,
+            &SVector::from(q0),
+            &SVector::zeros(),
+            1e-3,
+        )
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            bimanual_kinematics::KinematicsError::IkNotConverged { .. }
+        ),
+        "{err}"
+    );
+}

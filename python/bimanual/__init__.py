@@ -17,7 +17,8 @@ Units are SI throughout (m, rad, s, N, N·m); poses are 4x4 homogeneous transfor
 from __future__ import annotations
 
 from . import assets
-from ._core import Arm, IkResult, Robot, __version__
+from ._core import Arm, IkResult, Robot, Scenario, __version__
+from ._run import ArmTrace, RunResult, Summary, run, scenarios
 from ._errors import (
     ArgumentError,
     ArgumentTypeError,
@@ -37,6 +38,12 @@ __all__ = [
     "Arm",
     "IkResult",
     "Robot",
+    "Scenario",
+    "run",
+    "scenarios",
+    "RunResult",
+    "ArmTrace",
+    "Summary",
     "assets",
     "__version__",
     "BimanualError",

@@ -28,12 +28,47 @@ def _cmd_humanoid(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from ._run import scenarios
+
+    for name, description in scenarios().items():
+        print(f"{name:<14} {description}")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from ._run import run
+
+    result = run(
+        args.scenario,
+        level=args.level,
+        engine=args.engine,
+        control_rate_hz=args.rate,
+        open_loop=args.open_loop,
+        progress=not args.no_progress,
+    )
+    print(f"{result.scenario}: {result.level} level, {result.engine} engine, {result.control_rate_hz:g} Hz, "
+          f"{result.time_s[-1]:g} s{', open loop' if result.open_loop else ''}")
+    print(result.summary())
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bimanual", description="Coordinated dual-arm manipulation.")
     parser.add_argument("--version", action="version", version=f"bimanual {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("humanoid", help="print the bundled humanoid model")
     p.set_defaults(func=_cmd_humanoid)
+    p = sub.add_parser("scenarios", help="list the built-in scenarios")
+    p.set_defaults(func=_cmd_scenarios)
+    p = sub.add_parser("run", help="run a scenario and print the paper's error table")
+    p.add_argument("scenario", help="built-in name (see `bimanual scenarios`) or a TOML file")
+    p.add_argument("--level", help="position | velocity | acceleration (or RMPC | RMRC | RMAC); default: the scenario's")
+    p.add_argument("--engine", default="kinematic", help="kinematic (default)")
+    p.add_argument("--rate", type=float, metavar="HZ", help="control rate, overriding the scenario's")
+    p.add_argument("--open-loop", action="store_true", help="no feedback: the paper's pure resolution")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_run)
     return parser
 
 

@@ -233,7 +233,6 @@ pub struct ArmController<const N: usize> {
     inv_half_range_sq: SVector<f64, N>,
     command: ArmCommand<N>,
     j: SMatrix<f64, 6, N>,
-    jd: SMatrix<f64, 6, N>,
     /// Warm start of the inverse iteration for J Jᵀ's smallest eigenvector.
     v_min: Vector6<f64>,
     ik: IkSolver<Const<N>>,
@@ -283,7 +282,6 @@ impl<const N: usize> ArmController<N> {
                 qdd: SVector::zeros(),
             },
             j: SMatrix::zeros(),
-            jd: SMatrix::zeros(),
             v_min: Vector6::repeat(1.0 / 6f64.sqrt()),
             ik: IkSolver::new(Const::<N>),
         })

@@ -6,12 +6,23 @@ mod arm;
 mod convert;
 mod errors;
 mod robot;
+mod sim;
 
 /// Text of a bundled asset (URDF, scenario, layout) by its path under `assets/`.
 #[pyfunction]
 fn asset_text(name: &str) -> PyResult<&'static str> {
     match name {
         "robots/humanoid.urdf" => Ok(bimanual_kinematics::humanoid::URDF),
+        other if other.starts_with("scenarios/") => bimanual_sim::scenario::BUILT_IN
+            .iter()
+            .find(|(n, _)| other == format!("scenarios/{n}.toml"))
+            .map(|(_, t)| *t)
+            .ok_or_else(|| {
+                errors::error(
+                    errors::Kind::Argument,
+                    format!("name: no bundled asset {other:?}; see bimanual.assets.names()"),
+                )
+            }),
         other => Err(errors::error(
             errors::Kind::Argument,
             format!("name: no bundled asset {other:?}; see bimanual.assets.names()"),
@@ -21,8 +32,14 @@ fn asset_text(name: &str) -> PyResult<&'static str> {
 
 /// Names of the bundled assets.
 #[pyfunction]
-fn asset_names() -> Vec<&'static str> {
-    vec!["robots/humanoid.urdf"]
+fn asset_names() -> Vec<String> {
+    let mut names = vec!["robots/humanoid.urdf".to_string()];
+    names.extend(
+        bimanual_sim::scenario::BUILT_IN
+            .iter()
+            .map(|(n, _)| format!("scenarios/{n}.toml")),
+    );
+    names
 }
 
 #[pymodule(gil_used = false)]
@@ -30,6 +47,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<arm::PyArm>()?;
     m.add_class::<arm::PyIkResult>()?;
     m.add_class::<robot::PyRobot>()?;
+    m.add_class::<sim::PyScenario>()?;
+    m.add_class::<sim::PySimulation>()?;
     m.add_function(wrap_pyfunction!(asset_text, m)?)?;
     m.add_function(wrap_pyfunction!(asset_names, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

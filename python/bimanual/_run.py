@@ -1,0 +1,245 @@
+"""Running a scenario: :func:`run` and its :class:`RunResult`."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from ._core import Robot, Scenario, Simulation
+
+__all__ = ["run", "RunResult", "ArmTrace", "Summary", "scenarios"]
+
+_LEVELS = {"position": "position", "rmpc": "position", "velocity": "velocity", "rmrc": "velocity",
+           "acceleration": "acceleration", "rmac": "acceleration"}
+
+
+def scenarios() -> dict[str, str]:
+    """The built-in scenarios: name → description."""
+    return {name: Scenario.load(name).description for name in Scenario.builtin_names()}
+
+
+@dataclass(frozen=True)
+class Summary:
+    """The paper's table for a run (mm and degrees). ``str(summary)`` prints it."""
+
+    max_position_error_mm: tuple[float, float, float]
+    mean_position_error_mm: float
+    max_euler_xyz_error_deg: tuple[float, float, float]
+    max_euler_zyx_error_deg: tuple[float, float, float]
+    max_attitude_error_deg: float
+    max_residual_mm: float
+    max_residual_deg: float
+    velocity_saturated_steps: tuple[int, int]
+    position_saturated_steps: tuple[int, int]
+    min_sigma: tuple[float, float]
+    samples: int
+    table: str = field(repr=False, compare=False)
+
+    @classmethod
+    def _from(cls, values: Mapping[str, Any], table: str) -> "Summary":
+        tup = lambda k: tuple(values[k])  # noqa: E731
+        return cls(
+            max_position_error_mm=tup("max_position_error_mm"),
+            mean_position_error_mm=float(values["mean_position_error_mm"]),
+            max_euler_xyz_error_deg=tup("max_euler_xyz_error_deg"),
+            max_euler_zyx_error_deg=tup("max_euler_zyx_error_deg"),
+            max_attitude_error_deg=float(values["max_attitude_error_deg"]),
+            max_residual_mm=float(values["max_residual_mm"]),
+            max_residual_deg=float(values["max_residual_deg"]),
+            velocity_saturated_steps=tup("velocity_saturated_steps"),
+            position_saturated_steps=tup("position_saturated_steps"),
+            min_sigma=tup("min_sigma"),
+            samples=int(values["samples"]),
+            table=table,
+        )
+
+    def __str__(self) -> str:
+        return self.table
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "table"}
+
+
+@dataclass(frozen=True)
+class ArmTrace:
+    """One arm's samples: shape (K, 7) joint arrays in rad, rad/s, rad/s²."""
+
+    name: str
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    q_cmd: np.ndarray
+    qd_cmd: np.ndarray
+    qdd_cmd: np.ndarray
+    #: Smallest singular value of the arm's Jacobian at each step, and the DLS damping used.
+    sigma_min: np.ndarray
+    damping: np.ndarray
+    velocity_saturated: np.ndarray
+    position_saturated: np.ndarray
+    #: Wrist wrench [f; τ] (N, N·m) at the sensor origin in sensor / torso axes, (K, 6), or None.
+    wrench_sensor: np.ndarray | None
+    wrench_torso: np.ndarray | None
+    #: Actuator torques (N·m), (K, 7), or None for the kinematic engine.
+    joint_torque: np.ndarray | None
+
+
+class RunResult:
+    """Everything a run recorded, as NumPy arrays (SI units, torso frame).
+
+    Samples are taken at t = 0 and after every control period (K = steps + 1 rows).
+
+    Attributes:
+        time_s: (K,) sample times.
+        q, qd, qdd, q_cmd, qd_cmd, qdd_cmd: (K, 2, 7) measured and commanded joint states,
+            arms in ``arm_names`` order.
+        payload_desired, payload_actual: (K, 4, 4) ``torso_from_payload``; the actual pose is
+            the physics body for physics engines, the midpoint of both arms' FK otherwise.
+        payload_by_arm: (K, 2, 4, 4) the payload pose seen through each arm's FK.
+        error: (K, 6) pose error desired − actual ``[Δp (m); Δθ (rad)]``, torso frame.
+        residual: (K, 6) closed-chain residual ``[Δp; Δθ]`` of the right hand relative to the
+            left against the grasp, in the left hand frame.
+        grasp: (2, 4, 4) ``payload_from_hand`` fixed at grasp time.
+    """
+
+    def __init__(self, data: dict[str, Any]):
+        self._data = data
+        self.scenario: str = data["scenario"]
+        self.level: str = data["level"]
+        self.engine: str = data["engine"]
+        self.control_rate_hz: float = data["control_rate_hz"]
+        self.open_loop: bool = data["open_loop"]
+        self.arm_names: list[str] = list(data["arm_names"])
+        self.time_s: np.ndarray = data["time_s"]
+        for key in ("q", "qd", "qdd", "q_cmd", "qd_cmd", "qdd_cmd", "payload_desired", "payload_actual",
+                    "payload_by_arm", "error", "residual", "grasp"):
+            setattr(self, key, data[key])
+        self._summary = Summary._from(data["summary"], data["summary_table"])
+
+    def arm(self, name: str) -> ArmTrace:
+        """One arm's samples by name (``"left"``, ``"right"``)."""
+        if name not in self.arm_names:
+            from ._errors import ArgumentError
+
+            raise ArgumentError(f"name: the run has arms {self.arm_names}, not {name!r}")
+        i = self.arm_names.index(name)
+        d = self._data
+        has_wrench = d["wrench_sensor"].shape[0] > 0
+        return ArmTrace(
+            name=name,
+            q=d["q"][:, i], qd=d["qd"][:, i], qdd=d["qdd"][:, i],
+            q_cmd=d["q_cmd"][:, i], qd_cmd=d["qd_cmd"][:, i], qdd_cmd=d["qdd_cmd"][:, i],
+            sigma_min=d["sigma_min"][:, i], damping=d["damping"][:, i],
+            velocity_saturated=d["velocity_saturated"][:, i] != 0, position_saturated=d["position_saturated"][:, i] != 0,
+            wrench_sensor=d["wrench_sensor"][:, i] if has_wrench else None,
+            wrench_torso=d["wrench_torso"][:, i] if has_wrench else None,
+            joint_torque=d["joint_torque"][:, i] if has_wrench else None,
+        )
+
+    def __getitem__(self, name: str) -> ArmTrace:
+        return self.arm(name)
+
+    @property
+    def saturation(self) -> dict[str, dict[str, int]]:
+        """Control steps with an active speed or position limit, per arm."""
+        s = self._summary
+        return {n: {"velocity": s.velocity_saturated_steps[i], "position": s.position_saturated_steps[i]}
+                for i, n in enumerate(self.arm_names)}
+
+    def summary(self) -> Summary:
+        """The paper's table: max |error| per axis (mm, x-y-z and z-y-x Euler deg), mean position
+        error, max closed-chain residual."""
+        return self._summary
+
+    def __len__(self) -> int:
+        return len(self.time_s)
+
+    def __repr__(self) -> str:
+        return (f"RunResult(scenario={self.scenario!r}, level={self.level!r}, engine={self.engine!r}, "
+                f"samples={len(self)}, duration_s={self.time_s[-1]:.3f})")
+
+
+class _Progress:
+    """tqdm when available, else a one-line text bar on stderr."""
+
+    def __init__(self, total: int, description: str, enabled: bool):
+        self.total, self.done, self.enabled = total, 0, enabled and total > 0
+        self._bar = None
+        if self.enabled:
+            try:
+                from tqdm.auto import tqdm
+
+                self._bar = tqdm(total=total, desc=description, unit="step", leave=False)
+            except ImportError:
+                self._description = description
+
+    def update(self, n: int) -> None:
+        self.done += n
+        if not self.enabled:
+            return
+        if self._bar is not None:
+            self._bar.update(n)
+        else:
+            frac = self.done / self.total
+            filled = int(30 * frac)
+            sys.stderr.write(f"\r{self._description} [{'#' * filled}{'.' * (30 - filled)}] {100 * frac:5.1f}%")
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        if not self.enabled:
+            return
+        if self._bar is not None:
+            self._bar.close()
+        else:
+            sys.stderr.write("\r" + " " * 60 + "\r")
+            sys.stderr.flush()
+
+
+def run(
+    scenario: str | Scenario,
+    *,
+    level: str | None = None,
+    engine: str = "kinematic",
+    control_rate_hz: float | None = None,
+    open_loop: bool = False,
+    robot: Robot | None = None,
+    progress: bool = True,
+) -> RunResult:
+    """Run a scenario: resolve the payload motion into both hands and control the arms.
+
+    Args:
+        scenario: a built-in name (``"paper-rmrc"``), a TOML path, or a :class:`Scenario`.
+        level: ``"position"``, ``"velocity"`` or ``"acceleration"`` (``"RMPC"``, ``"RMRC"``,
+            ``"RMAC"`` accepted too); default: the scenario's own level, else position.
+        engine: ``"kinematic"`` (the joints do exactly what is commanded).
+        control_rate_hz: overrides the scenario's control rate.
+        open_loop: all feedback gains zero and Euler integration: the paper's pure resolution,
+            which shows its integration drift.
+        robot: defaults to :meth:`Robot.humanoid`.
+        progress: show a progress bar.
+
+    Returns:
+        The :class:`RunResult`. The run releases the GIL while it steps; Ctrl-C stops it
+        between chunks and raises ``KeyboardInterrupt``.
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = Scenario.load(str(scenario))
+    if level is None:
+        level = scenario.default_level or "position"
+    if not isinstance(level, str) or level.lower() not in _LEVELS:
+        from ._errors import ArgumentError
+
+        raise ArgumentError(f"level: expected 'position', 'velocity' or 'acceleration' (or RMPC, RMRC, RMAC), got {level!r}")
+    sim = Simulation(robot or Robot.humanoid(), scenario, level=_LEVELS[level.lower()], engine=engine,
+                     control_rate_hz=control_rate_hz, open_loop=open_loop)
+    total = sim.steps_total
+    chunk = max(1, total // 200)
+    bar = _Progress(total, f"{scenario.name} {_LEVELS[level.lower()]}", progress)
+    try:
+        while not sim.done:
+            bar.update(sim.advance(chunk))
+    finally:
+        bar.close()
+    return RunResult(sim.result())

@@ -1,0 +1,185 @@
+"""Coordinated runs on the kinematic engine: the paper's three cases at all three levels."""
+
+import _thread
+import threading
+
+import numpy as np
+import pytest
+
+import bimanual
+
+SCENARIOS = ["paper-rmpc", "paper-rmrc", "paper-rmac"]
+LEVELS = ["position", "velocity", "acceleration"]
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {(s, lv): bimanual.run(s, level=lv, progress=False) for s in SCENARIOS for lv in LEVELS}
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("level", LEVELS)
+def test_tracking_accuracy(runs, scenario, level):
+    s = runs[(scenario, level)].summary()
+    tol_mm, tol_deg = (1e-6, 1e-6) if level == "position" else (1e-3, 1e-4)
+    assert max(s.max_position_error_mm) <= tol_mm
+    assert max(s.max_euler_xyz_error_deg) <= tol_deg
+    assert max(s.max_euler_zyx_error_deg) <= tol_deg
+    assert s.max_residual_mm <= 1e-6
+    assert s.velocity_saturated_steps == (0, 0) and s.position_saturated_steps == (0, 0)
+
+
+def rot_x(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def rot_y(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def rot_z(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def test_recorded_values_are_consistent_with_independent_kinematics(runs, robot):
+    """Desired poses follow the quintic in x-y-z Euler angles; actual poses are FK through the
+    grasp; errors are desired minus actual."""
+    r = runs[("paper-rmac", "velocity")]
+    T = 10.0
+    tau = r.time_s / T
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    p = np.array([0.6, 0, 0]) + np.outer(s, [0.2, 0.2, 0.0])
+    np.testing.assert_allclose(r.payload_desired[:, :3, 3], p, atol=1e-15)
+    for k in (0, 2500, 5000, 10000):
+        a, b, c = np.radians([5, 10, 15]) * s[k]
+        np.testing.assert_allclose(r.payload_desired[k, :3, :3], rot_x(a) @ rot_y(b) @ rot_z(c), atol=1e-15)
+        left = robot.arm("left").fk(r.q[k, 0])
+        right = robot.arm("right").fk(r.q[k, 1])
+        by_left = left @ np.linalg.inv(r.grasp[0])
+        by_right = right @ np.linalg.inv(r.grasp[1])
+        np.testing.assert_allclose(r.payload_by_arm[k, 0], by_left, atol=1e-14)
+        np.testing.assert_allclose(r.payload_by_arm[k, 1], by_right, atol=1e-14)
+        np.testing.assert_allclose(r.payload_actual[k, :3, 3], 0.5 * (by_left[:3, 3] + by_right[:3, 3]), atol=1e-14)
+    np.testing.assert_allclose(r.error[:, :3], r.payload_desired[:, :3, 3] - r.payload_actual[:, :3, 3], atol=1e-16)
+    # The grasp is the one the scenario asks for: hands at the side-face centres.
+    np.testing.assert_allclose(r.grasp, bimanual.Scenario.load("paper-rmac").grasp_frames, atol=1e-9)
+
+
+def test_joint_trajectories_are_smooth_and_the_hands_end_at_rest(runs, robot):
+    for lv in LEVELS:
+        r = runs[("paper-rmrc", lv)]
+        assert r.q.shape == (10001, 2, 7)
+        # The hands stop with the payload; the null-space objective may still move the elbows
+        # (~0.02 rad/s), which the midpoint Jacobian leaks into the hand at the 1e-8 m/s level.
+        for i, name in enumerate(r.arm_names):
+            np.testing.assert_allclose(robot.arm(name).twist(r.q[-1, i], r.qd[-1, i]), 0, atol=1e-7)
+        if lv == "position":
+            np.testing.assert_allclose(r.qd_cmd[-1], 0, atol=1e-12)
+        # Joint steps per ms stay small: no branch flips.
+        assert np.abs(np.diff(r.q, axis=0)).max() < 1e-3
+
+
+def test_open_loop_drift_is_reported_not_hidden():
+    for name, level in [("paper-rmrc", "velocity"), ("paper-rmac", "acceleration")]:
+        open_ = bimanual.run(name, level=level, open_loop=True, progress=False).summary()
+        closed = bimanual.run(name, level=level, progress=False).summary()
+        assert 1e-3 < max(open_.max_position_error_mm) < 1.0
+        assert max(open_.max_position_error_mm) > 1e3 * max(closed.max_position_error_mm)
+
+
+def test_summary_and_result_api(runs):
+    r = runs[("paper-rmpc", "position")]
+    text = str(r.summary())
+    assert "max |position error| (mm)" in text and "z-y-x" in text
+    assert r.summary().to_dict()["samples"] == 10001
+    assert repr(r) == "RunResult(scenario='paper-rmpc', level='position', engine='kinematic', samples=10001, duration_s=10.000)"
+    left = r["left"]
+    assert left.q.shape == (10001, 7) and left.wrench_sensor is None
+    assert r.saturation == {"left": {"velocity": 0, "position": 0}, "right": {"velocity": 0, "position": 0}}
+    with pytest.raises(bimanual.ArgumentError, match="not 'middle'"):
+        r.arm("middle")
+
+
+def test_level_aliases_and_rates():
+    a = bimanual.run("paper-rmrc", level="RMRC", control_rate_hz=250, progress=False)
+    assert a.level == "velocity" and len(a) == 2501
+    assert max(a.summary().max_position_error_mm) < 1e-3
+    assert bimanual.run("paper-rmrc", progress=False).level == "velocity"  # the scenario's default
+
+
+def test_unreachable_target_raises_with_time():
+    text = bimanual.Scenario.load("paper-rmpc").text.replace("position_mm = [700, 0, 372]", "position_mm = [2000, 0, 372]")
+    sc = bimanual.Scenario.from_string(text, source="far.toml")
+    with pytest.raises(bimanual.SimulationError) as info:
+        bimanual.run(sc, level="position", progress=False)
+    assert 0 < info.value.time_s < 10 and info.value.arm in ("left", "right")
+    assert "inverse kinematics did not converge" in str(info.value)
+    # Velocity and acceleration level cannot reach it either: they stretch the arms into the
+    # singularity, saturate, and say so; the hands part (the kinematic engine has no payload).
+    for level in ("velocity", "acceleration"):
+        s = bimanual.run(sc, level=level, progress=False).summary()
+        assert max(s.max_position_error_mm) > 900
+        assert min(s.velocity_saturated_steps) > 100
+        assert max(s.min_sigma) < 1e-6
+        assert s.max_residual_mm > 100
+
+
+def test_bad_scenarios_name_the_key(tmp_path):
+    good = bimanual.Scenario.load("paper-rmpc").text
+    with pytest.raises(bimanual.ScenarioError, match=r"bad.toml: payload.mass_kg: must be positive, got -10") as info:
+        bimanual.Scenario.from_string(good.replace("mass_kg = 10.0", "mass_kg = -10.0"), source="bad.toml")
+    assert info.value.key == "payload.mass_kg"
+    with pytest.raises(bimanual.ScenarioError, match="unknown field `duration`"):
+        bimanual.Scenario.from_string(good.replace("duration_s = 10.0", "duration = 10.0"))
+    with pytest.raises(bimanual.ScenarioError, match="trajectory.orientation"):
+        bimanual.Scenario.from_string(good.replace('orientation = "euler_xyz"', 'orientation = "slerp"'))
+    with pytest.raises(bimanual.ScenarioError, match="no built-in scenario"):
+        bimanual.Scenario.load("paper-xyz")
+    path = tmp_path / "mine.toml"
+    path.write_text(good.replace('name = "paper-rmpc"', 'name = "mine"'))
+    assert bimanual.Scenario.load(path).name == "mine"
+    with pytest.raises(bimanual.ArgumentError, match="level"):
+        bimanual.run("paper-rmpc", level="jerk", progress=False)
+    with pytest.raises(bimanual.ArgumentError, match="engine"):
+        bimanual.run("paper-rmpc", engine="ode", progress=False)
+
+
+def test_scenario_api():
+    sc = bimanual.Scenario.load("paper-rmac")
+    assert sc.duration_s == 10.0 and sc.orientation == "euler_xyz" and sc.default_level == "acceleration"
+    assert sc.payload["mass_kg"] == 10.0
+    np.testing.assert_allclose(sc.payload["inertia_kg_m2"], np.eye(3) * 0.013418)
+    np.testing.assert_allclose(sc.end_pose[:3, 3], [0.8, 0.2, 0.0])
+    out = sc.sample(np.array([0.0, 5.0, 10.0]))
+    np.testing.assert_allclose(out["velocity"][[0, 2]], 0, atol=1e-15)
+    # At mid-motion the quintic's speed is 1.875 / T times the distance.
+    np.testing.assert_allclose(out["velocity"][1, :3], 1.875 / 10 * np.array([0.2, 0.2, 0]), atol=1e-15)
+    assert "paper-rmrc" in bimanual.scenarios()
+    assert repr(sc).startswith('Scenario(name="paper-rmac"')
+
+
+def test_ctrl_c_stops_a_run():
+    timer = threading.Timer(0.2, _thread.interrupt_main)
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            # Long enough (300 s simulated at 1 kHz) that the interrupt lands mid-run.
+            sc = bimanual.Scenario.from_string(bimanual.Scenario.load("paper-rmrc").text.replace("duration_s = 10.0", "duration_s = 300.0"))
+            bimanual.run(sc, progress=False)
+    finally:
+        timer.cancel()
+
+
+def test_cli_run(capsys):
+    from bimanual.cli import main
+
+    assert main(["run", "paper-rmrc", "--level", "velocity", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "paper-rmrc: velocity level, kinematic engine, 1000 Hz, 10 s" in out
+    assert "max closed-chain residual" in out
+    assert main(["scenarios"]) == 0
+    assert "paper-rmac" in capsys.readouterr().out
+    assert main(["run", "paper-nope", "--no-progress"]) == 2

@@ -346,9 +346,14 @@ impl<const N: usize> ArmController<N> {
             next = previous + (next - previous) / scale;
             info.velocity_saturated = true;
         }
-        // Velocity and acceleration that go with the new pose, for motor feed-forward.
-        self.chain
-            .jacobian_into(next.as_slice(), JacobianFrame::Base, &mut self.j)?;
+        // Velocity and acceleration that go with the new pose, for motor feed-forward. The
+        // solver already holds the Jacobian at its answer unless the step was shortened.
+        if info.velocity_saturated {
+            self.chain
+                .jacobian_into(next.as_slice(), JacobianFrame::Base, &mut self.j)?;
+        } else {
+            self.j.copy_from(self.ik.jacobian());
+        }
         let f = self.factor(&s.damping);
         let qd_new = self.j.transpose() * f.chol.solve(&target.twist);
         let (bias, _) = self
@@ -474,7 +479,8 @@ impl<const N: usize> ArmController<N> {
     /// inverse iteration warm-started from the last step (the eigenvector moves slowly).
     fn factor(&mut self, d: &Damping) -> Factor {
         let a: Matrix6<f64> = self.j * self.j.transpose();
-        let sigma_min = match a.cholesky() {
+        let undamped = a.cholesky();
+        let sigma_min = match &undamped {
             Some(c) => {
                 let mut v = self.v_min;
                 for _ in 0..3 {
@@ -496,11 +502,14 @@ impl<const N: usize> ArmController<N> {
         } else {
             0.0
         };
-        let chol = (a + Matrix6::identity() * (damping * damping))
-            .cholesky()
-            // Only reachable with λ = 0 and a numerically singular J J ᵀ; tiny damping fixes it.
-            .or_else(|| (a + Matrix6::identity() * 1e-12).cholesky())
-            .unwrap_or_else(|| nalgebra::Cholesky::new_unchecked(Matrix6::identity()));
+        let chol = match undamped {
+            Some(c) if damping == 0.0 => c,
+            _ => (a + Matrix6::identity() * (damping * damping))
+                .cholesky()
+                // Only reachable with λ = 0 and a numerically singular J Jᵀ; tiny damping fixes it.
+                .or_else(|| (a + Matrix6::identity() * 1e-12).cholesky())
+                .unwrap_or_else(|| nalgebra::Cholesky::new_unchecked(Matrix6::identity())),
+        };
         Factor {
             chol,
             sigma_min,

@@ -98,6 +98,11 @@ where
         }
     }
 
+    /// The base-frame Jacobian at the configuration of the last successful solve.
+    pub fn jacobian(&self) -> &OMatrix<f64, U6, C> {
+        &self.j
+    }
+
     /// Solves `fk(q) = target` from the warm start `q0`, writing the answer into `q_out`.
     /// `q0` must lie within the joint limits. On failure the error carries the best residual.
     pub fn solve(

@@ -1,0 +1,103 @@
+//! Cost of one coordinated control step for both arms (trajectory sample, closed-chain
+//! resolution, both controllers) and of a whole 10 s scenario at 1 kHz on the kinematic engine.
+//!
+//! `cargo bench -p bimanual-sim --bench coordination`
+
+use std::hint::black_box;
+
+use bimanual_kinematics::control::Level;
+use bimanual_kinematics::coordination::{Coordinator, JointState};
+use bimanual_kinematics::humanoid;
+use bimanual_sim::{KinematicEngine, RunOptions, Runner, Scenario, Setup};
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::SVector;
+
+fn setup(level: Level) -> Setup {
+    let robot = humanoid::robot().unwrap();
+    let scenario = Scenario::load("paper-rmrc").unwrap();
+    Setup::new(
+        &robot,
+        &scenario,
+        &RunOptions {
+            level,
+            control_rate_hz: None,
+            open_loop: false,
+        },
+    )
+    .unwrap()
+}
+
+fn bench(c: &mut Criterion) {
+    for level in [Level::Velocity, Level::Acceleration, Level::Position] {
+        let s = setup(level);
+        let mut coord =
+            Coordinator::<7>::new([&s.chains[0], &s.chains[1]], s.grasp, s.q0, s.settings).unwrap();
+        let mut state = s.q0.map(|q| JointState {
+            q,
+            qd: SVector::zeros(),
+        });
+        let traj = s.scenario.trajectory.clone();
+        let (dt, n) = (s.dt, s.n_steps);
+        let mut k = 0usize;
+        c.bench_function(
+            &format!("coordinated step, both arms, {}", level.acronym()),
+            |b| {
+                b.iter(|| {
+                    // Walk along the whole trajectory, restarting from the initial posture at the end.
+                    if k == n {
+                        k = 0;
+                        coord = Coordinator::<7>::new(
+                            [&s.chains[0], &s.chains[1]],
+                            s.grasp,
+                            s.q0,
+                            s.settings,
+                        )
+                        .unwrap();
+                        state = s.q0.map(|q| JointState {
+                            q,
+                            qd: SVector::zeros(),
+                        });
+                    }
+                    let t = k as f64 * dt;
+                    let (a, m, e) = (
+                        traj.sample(t),
+                        traj.sample(t + 0.5 * dt),
+                        traj.sample(t + dt),
+                    );
+                    let info = coord.step(&a, &m, &e, &state, dt).unwrap();
+                    for i in 0..2 {
+                        state[i] = JointState {
+                            q: coord.command(i).q,
+                            qd: coord.command(i).qd,
+                        };
+                    }
+                    k += 1;
+                    black_box(info)
+                })
+            },
+        );
+    }
+    let mut group = c.benchmark_group("whole scenario");
+    group.sample_size(20);
+    for level in [Level::Velocity, Level::Acceleration, Level::Position] {
+        group.bench_function(
+            format!(
+                "paper-rmrc 10 s at 1 kHz, kinematic engine, {}",
+                level.acronym()
+            ),
+            |b| {
+                b.iter(|| {
+                    let s = setup(level);
+                    let engine = Box::new(KinematicEngine::new(s.q0));
+                    let mut r = Runner::new(s, engine).unwrap();
+                    r.advance(usize::MAX).unwrap();
+                    black_box(r.into_record().len())
+                })
+            },
+        );
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

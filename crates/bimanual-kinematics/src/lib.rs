@@ -8,6 +8,7 @@ pub mod chain;
 pub mod closed_chain;
 pub mod control;
 pub mod coordination;
+pub mod dynamics;
 pub mod error;
 pub mod humanoid;
 pub mod ik;

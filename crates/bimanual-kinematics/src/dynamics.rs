@@ -1,0 +1,133 @@
+//! Inverse dynamics of a chain (recursive Newton–Euler) from the links' mass properties:
+//! the joint torques that produce q̈ at (q, q̇) under gravity, with an optional wrench the tool
+//! exerts on its environment. Used for the feed-forward of the physics co-simulation.
+
+use nalgebra::{Matrix3, Vector3, Vector6};
+
+use crate::chain::Chain;
+use crate::error::{KinematicsError, check_finite_slice};
+
+/// Reusable buffers of [`Chain::inverse_dynamics`], so the control loop does not allocate.
+#[derive(Debug, Clone)]
+pub struct DynamicsWork {
+    p: Vec<Vector3<f64>>,
+    z: Vec<Vector3<f64>>,
+    c: Vec<Vector3<f64>>,
+    force: Vec<Vector3<f64>>,
+    moment: Vec<Vector3<f64>>,
+    zeros: Vec<f64>,
+}
+
+impl DynamicsWork {
+    pub fn new(dof: usize) -> Self {
+        let v = vec![Vector3::zeros(); dof];
+        DynamicsWork {
+            p: v.clone(),
+            z: v.clone(),
+            c: v.clone(),
+            force: v.clone(),
+            moment: v,
+            zeros: vec![0.0; dof],
+        }
+    }
+}
+
+impl Chain {
+    /// Joint torques τ (N·m) with `τ = M(q) q̈ + C(q, q̇) q̇ + g(q) + Jᵀ w`, written into `tau`.
+    ///
+    /// `gravity` is the gravitational acceleration in the base frame (e.g. (0, 0, −9.81) m/s²);
+    /// `tool_wrench` is `[f; m]` (N, N·m) that the tool exerts on its environment at the tool
+    /// origin, base axes. The base is fixed.
+    #[allow(clippy::too_many_arguments)]
+    pub fn inverse_dynamics(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+        qdd: &[f64],
+        gravity: &Vector3<f64>,
+        tool_wrench: Option<&Vector6<f64>>,
+        work: &mut DynamicsWork,
+        tau: &mut [f64],
+    ) -> Result<(), KinematicsError> {
+        let n = self.dof();
+        self.check_q("q", q)?;
+        check_finite_slice("qd", qd, n)?;
+        check_finite_slice("qdd", qdd, n)?;
+        if tau.len() != n || work.p.len() != n {
+            return Err(KinematicsError::WrongLength {
+                what: "inverse dynamics buffers",
+                expected: n,
+                got: tau.len().min(work.p.len()),
+            });
+        }
+        // Outward: angular velocity w and acceleration al of the link being visited, and the
+        // linear acceleration a_p of its axis origin; the base "accelerates" at −g so that
+        // gravity enters every link's inertial force.
+        let (mut w, mut al, mut a_p, mut p_prev) = (
+            Vector3::zeros(),
+            Vector3::zeros(),
+            -gravity,
+            Vector3::zeros(),
+        );
+        let mut first = true;
+        let tool = self.forward(q, |i, r, p| {
+            let z: Vector3<f64> = r.column(2).into_owned();
+            if !first {
+                // p lies on the previous link: carry a_p across it.
+                let d = p - p_prev;
+                a_p += al.cross(&d) + w.cross(&w.cross(&d));
+            }
+            first = false;
+            let w_prev = w;
+            w += z * qd[i];
+            al += z * qdd[i] + w_prev.cross(&(z * qd[i]));
+            // Link i's frame and mass properties in the base frame.
+            let link_r: Matrix3<f64> = r * self.axis_from_link[i].rotation.matrix();
+            let link_p = p + r * self.axis_from_link[i].translation.vector;
+            let inertial = &self.inertials[i];
+            let c = link_p + link_r * inertial.com;
+            let d = c - p;
+            let a_c = a_p + al.cross(&d) + w.cross(&w.cross(&d));
+            let inertia = link_r * inertial.inertia * link_r.transpose();
+            work.p[i] = *p;
+            work.z[i] = z;
+            work.c[i] = c;
+            work.force[i] = a_c * inertial.mass;
+            work.moment[i] = inertia * al + w.cross(&(inertia * w));
+            p_prev = *p;
+        });
+        // Inward: accumulate the force and the moment about each axis origin.
+        let (mut f, mut m) = match tool_wrench {
+            Some(wr) => {
+                let f = Vector3::new(wr[0], wr[1], wr[2]);
+                let m = Vector3::new(wr[3], wr[4], wr[5]);
+                (f, m)
+            }
+            None => (Vector3::zeros(), Vector3::zeros()),
+        };
+        let mut at = tool.translation.vector; // point the running moment m is taken about
+        for i in (0..n).rev() {
+            let p = work.p[i];
+            m += (at - p).cross(&f);
+            f += work.force[i];
+            m += work.moment[i] + (work.c[i] - p).cross(&work.force[i]);
+            at = p;
+            tau[i] = work.z[i].dot(&m);
+        }
+        Ok(())
+    }
+
+    /// Gravity torques g(q) (N·m) for `gravity` in the base frame.
+    pub fn gravity_torques(
+        &self,
+        q: &[f64],
+        gravity: &Vector3<f64>,
+        work: &mut DynamicsWork,
+        tau: &mut [f64],
+    ) -> Result<(), KinematicsError> {
+        let zeros = std::mem::take(&mut work.zeros);
+        let out = self.inverse_dynamics(q, &zeros, &zeros, gravity, None, work, tau);
+        work.zeros = zeros;
+        out
+    }
+}

@@ -1,0 +1,192 @@
+//! Inverse dynamics against physics computed independently: potential and kinetic energy by
+//! finite differences of link poses, and the virtual-work form of a tool wrench.
+
+mod common;
+
+use bimanual_kinematics::dynamics::DynamicsWork;
+use bimanual_kinematics::rng::SplitMix64;
+use bimanual_kinematics::se3::so3_log;
+use bimanual_kinematics::{Chain, JacobianFrame, Pose};
+use common::*;
+use nalgebra::{DMatrix, Vector3, Vector6};
+
+const G: Vector3<f64> = Vector3::new(0.0, 0.0, -9.81);
+
+/// World centres of mass of every link.
+fn coms(arm: &Chain, q: &[f64]) -> Vec<Vector3<f64>> {
+    let mut frames = vec![Pose::identity(); arm.dof()];
+    arm.frames_into(q, &mut frames).unwrap();
+    frames
+        .iter()
+        .zip(arm.inertials())
+        .map(|(f, i)| (f * nalgebra::Point3::from(i.com)).coords)
+        .collect()
+}
+
+fn potential(arm: &Chain, q: &[f64]) -> f64 {
+    coms(arm, q)
+        .iter()
+        .zip(arm.inertials())
+        .map(|(c, i)| -i.mass * G.dot(c))
+        .sum()
+}
+
+#[test]
+fn gravity_torques_are_the_gradient_of_potential_energy() {
+    let arm = humanoid_arm("left");
+    let mut work = DynamicsWork::new(7);
+    let mut rng = SplitMix64::new(51);
+    for _ in 0..100 {
+        let q = random_q(&arm, &mut rng);
+        let mut tau = [0.0; 7];
+        arm.gravity_torques(&q, &G, &mut work, &mut tau).unwrap();
+        for i in 0..7 {
+            let h = 1e-6;
+            let (mut qp, mut qm) = (q.clone(), q.clone());
+            qp[i] += h;
+            qm[i] -= h;
+            let dv = (potential(&arm, &qp) - potential(&arm, &qm)) / (2.0 * h);
+            assert!((tau[i] - dv).abs() < 1e-6, "joint {i}: {} vs {dv}", tau[i]);
+        }
+    }
+}
+
+/// Mass matrix column by column from inverse dynamics without gravity.
+fn mass_matrix(arm: &Chain, q: &[f64]) -> DMatrix<f64> {
+    let n = arm.dof();
+    let mut work = DynamicsWork::new(n);
+    let mut m = DMatrix::zeros(n, n);
+    for j in 0..n {
+        let mut e = vec![0.0; n];
+        e[j] = 1.0;
+        let mut tau = vec![0.0; n];
+        arm.inverse_dynamics(
+            q,
+            &vec![0.0; n],
+            &e,
+            &Vector3::zeros(),
+            None,
+            &mut work,
+            &mut tau,
+        )
+        .unwrap();
+        m.set_column(j, &nalgebra::DVector::from_vec(tau));
+    }
+    m
+}
+
+#[test]
+fn mass_matrix_gives_the_kinetic_energy_of_the_links() {
+    let arm = humanoid_arm("right");
+    let mut rng = SplitMix64::new(52);
+    for _ in 0..50 {
+        let q = random_q(&arm, &mut rng);
+        let qd = random_vec(7, 1.0, &mut rng);
+        let m = mass_matrix(&arm, &q);
+        assert!((&m - m.transpose()).amax() < 1e-12, "M symmetric");
+        let qdv = nalgebra::DVector::from_vec(qd.clone());
+        let t_model = 0.5 * (qdv.transpose() * &m * &qdv)[0];
+        // Independent: ½ m v_c² + ½ ωᵀ I ω with velocities from differences of link poses.
+        let h = 1e-6;
+        let shifted = |s: f64| -> Vec<f64> { q.iter().zip(&qd).map(|(a, b)| a + s * b).collect() };
+        let (cp, cm) = (coms(&arm, &shifted(h)), coms(&arm, &shifted(-h)));
+        let mut fp = vec![Pose::identity(); 7];
+        let mut fm = vec![Pose::identity(); 7];
+        let mut f0 = vec![Pose::identity(); 7];
+        arm.frames_into(&shifted(h), &mut fp).unwrap();
+        arm.frames_into(&shifted(-h), &mut fm).unwrap();
+        arm.frames_into(&q, &mut f0).unwrap();
+        let mut t_fd = 0.0;
+        for i in 0..7 {
+            let inertial = arm.inertials()[i];
+            let v = (cp[i] - cm[i]) / (2.0 * h);
+            let w = so3_log(&(fp[i].rotation * fm[i].rotation.inverse())) / (2.0 * h);
+            let r = f0[i].rotation.matrix();
+            let inertia = r * inertial.inertia * r.transpose();
+            t_fd += 0.5 * inertial.mass * v.norm_squared() + 0.5 * w.dot(&(inertia * w));
+        }
+        assert!(
+            (t_model - t_fd).abs() < 1e-7 * (1.0 + t_fd),
+            "{t_model} vs {t_fd}"
+        );
+    }
+}
+
+#[test]
+fn tool_wrench_maps_through_the_jacobian_transpose() {
+    let arm = humanoid_arm("left");
+    let mut work = DynamicsWork::new(7);
+    let mut rng = SplitMix64::new(53);
+    for _ in 0..100 {
+        let q = random_q(&arm, &mut rng);
+        let w = Vector6::from_iterator(random_vec(6, 20.0, &mut rng));
+        let mut tau = [0.0; 7];
+        arm.inverse_dynamics(
+            &q,
+            &[0.0; 7],
+            &[0.0; 7],
+            &Vector3::zeros(),
+            Some(&w),
+            &mut work,
+            &mut tau,
+        )
+        .unwrap();
+        let jt_w = arm.jacobian(&q, JacobianFrame::Base).unwrap().transpose() * w;
+        for i in 0..7 {
+            assert!(
+                (tau[i] - jt_w[i]).abs() < 1e-12,
+                "{} vs {}",
+                tau[i],
+                jt_w[i]
+            );
+        }
+    }
+}
+
+#[test]
+fn coriolis_terms_conserve_energy() {
+    // With no gravity and no torque the arm coasts: d/dt (½ q̇ᵀ M q̇) = q̇ᵀ τ = 0 when
+    // τ = ID(q, q̇, q̈) is zero, i.e. q̈ = −M⁻¹ C q̇. Check q̇ᵀ (Ṁ/2 q̇ − C q̇) = 0 by computing
+    // C q̇ = ID(q, q̇, 0) and Ṁ by differences.
+    let arm = humanoid_arm("right");
+    let mut work = DynamicsWork::new(7);
+    let mut rng = SplitMix64::new(54);
+    for _ in 0..50 {
+        let q = random_q(&arm, &mut rng);
+        let qd = random_vec(7, 1.5, &mut rng);
+        let mut c = [0.0; 7];
+        arm.inverse_dynamics(
+            &q,
+            &qd,
+            &[0.0; 7],
+            &Vector3::zeros(),
+            None,
+            &mut work,
+            &mut c,
+        )
+        .unwrap();
+        let h = 1e-6;
+        let mp = mass_matrix(
+            &arm,
+            &q.iter()
+                .zip(&qd)
+                .map(|(a, b)| a + h * b)
+                .collect::<Vec<_>>(),
+        );
+        let mm = mass_matrix(
+            &arm,
+            &q.iter()
+                .zip(&qd)
+                .map(|(a, b)| a - h * b)
+                .collect::<Vec<_>>(),
+        );
+        let mdot = (mp - mm) / (2.0 * h);
+        let v = nalgebra::DVector::from_vec(qd.clone());
+        let lhs = 0.5 * (v.transpose() * &mdot * &v)[0];
+        let rhs: f64 = qd.iter().zip(&c).map(|(a, b)| a * b).sum();
+        assert!(
+            (lhs - rhs).abs() < 1e-6 * (1.0 + rhs.abs()),
+            "{lhs} vs {rhs}"
+        );
+    }
+}

@@ -33,9 +33,7 @@ fn bench(c: &mut Criterion) {
         k.set((k.get() + 1) % 1024);
         k.get()
     };
-    c.bench_function("fk", |b| {
-        b.iter(|| black_box(arm.fk(black_box(&qs[next()])).unwrap()))
-    });
+    c.bench_function("fk", |b| b.iter(|| black_box(arm.fk(black_box(&qs[next()])).unwrap())));
     let mut j = SMatrix::<f64, 6, 7>::zeros();
     c.bench_function("fk+jacobian", |b| {
         b.iter(|| {
@@ -64,20 +62,14 @@ fn bench(c: &mut Criterion) {
     c.bench_function("bias_acceleration", |b| {
         b.iter(|| {
             let i = next();
-            black_box(
-                arm.bias_acceleration(black_box(&qs[i]), black_box(&qds[i]))
-                    .unwrap(),
-            )
+            black_box(arm.bias_acceleration(black_box(&qs[i]), black_box(&qds[i])).unwrap())
         })
     });
     // IK: warm start one small joint step away (an RMPC control period), and cold start from 0.
     let mut solver = IkSolver::new(Const::<7>);
     let opts = IkOptions::default();
     let targets: Vec<_> = qs.iter().map(|q| arm.fk(q).unwrap()).collect();
-    let warm: Vec<[f64; 7]> = qs
-        .iter()
-        .map(|q| q.map(|v| (v * 0.999).clamp(-2.6, 2.6)))
-        .collect();
+    let warm: Vec<[f64; 7]> = qs.iter().map(|q| q.map(|v| (v * 0.999).clamp(-2.6, 2.6))).collect();
     let mut q = [0.0; 7];
     c.bench_function("ik warm start (1e-3 scale step)", |b| {
         b.iter(|| {
@@ -88,11 +80,7 @@ fn bench(c: &mut Criterion) {
     c.bench_function("ik cold start (from q = 0)", |b| {
         b.iter(|| {
             let i = next();
-            black_box(
-                solver
-                    .solve(arm, &targets[i], &[0.0; 7], &opts, &mut q)
-                    .ok(),
-            )
+            black_box(solver.solve(arm, &targets[i], &[0.0; 7], &opts, &mut q).ok())
         })
     });
 }

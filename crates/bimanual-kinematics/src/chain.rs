@@ -183,10 +183,7 @@ impl Chain {
                 ));
             }
             if joints[..i].iter().any(|o| o.spec.name == s.name) {
-                return Err(ModelError::invalid(
-                    format!("joint '{}'", s.name),
-                    "name is used twice",
-                ));
+                return Err(ModelError::invalid(format!("joint '{}'", s.name), "name is used twice"));
             }
             let finite = |p: &Pose| {
                 p.rotation
@@ -263,9 +260,7 @@ impl Chain {
                 let (parent_from_axis, axis_from_link) = match convention {
                     DhConvention::Standard => (
                         rotation(rot_z(r.theta0)),
-                        translation(0.0, 0.0, r.d)
-                            * translation(r.a, 0.0, 0.0)
-                            * rotation(rot_x(r.alpha)),
+                        translation(0.0, 0.0, r.d) * translation(r.a, 0.0, 0.0) * rotation(rot_x(r.alpha)),
                     ),
                     DhConvention::Modified => (
                         rotation(rot_x(r.alpha))
@@ -344,6 +339,16 @@ impl Chain {
     pub fn last_link_from_tool(&self) -> Pose {
         let n = self.dof();
         self.axis_from_link[n - 1].inverse() * self.fused[n]
+    }
+
+    /// From the link frame of joint i's parent (the chain base for i = 0) to joint i's axis
+    /// frame at q_i = 0.
+    pub fn parent_link_from_axis(&self, i: usize) -> Pose {
+        if i == 0 {
+            self.fused[0]
+        } else {
+            self.axis_from_link[i - 1].inverse() * self.fused[i]
+        }
     }
 
     /// Transform from the axis frame of joint i (after its rotation) to its link frame.

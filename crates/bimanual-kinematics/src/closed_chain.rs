@@ -119,10 +119,8 @@ mod tests {
                 g.resolve(&traj.sample(t + h)),
             );
             for i in 0..2 {
-                let v_fd =
-                    (c[i].pose.translation.vector - a[i].pose.translation.vector) / (2.0 * h);
-                let w_fd =
-                    so3_log(&(c[i].pose.rotation * a[i].pose.rotation.inverse())) / (2.0 * h);
+                let v_fd = (c[i].pose.translation.vector - a[i].pose.translation.vector) / (2.0 * h);
+                let w_fd = so3_log(&(c[i].pose.rotation * a[i].pose.rotation.inverse())) / (2.0 * h);
                 let tw = b[i].twist;
                 assert!((tw.fixed_rows::<3>(0) - v_fd).amax() < 1e-9, "v");
                 assert!((tw.fixed_rows::<3>(3) - w_fd).amax() < 1e-8, "ω");

@@ -81,9 +81,7 @@ impl NullSpace {
     pub fn parse(text: &str) -> Option<NullSpace> {
         match text.to_ascii_lowercase().replace('-', "_").as_str() {
             "none" => Some(NullSpace::None),
-            "joint_centring" | "joint_centering" | "centring" | "centering" => {
-                Some(NullSpace::JointCentring)
-            }
+            "joint_centring" | "joint_centering" | "centring" | "centering" => Some(NullSpace::JointCentring),
             "manipulability" => Some(NullSpace::Manipulability),
             _ => None,
         }
@@ -167,6 +165,20 @@ pub enum Discretization {
     Euler,
 }
 
+/// Which joint state RMRC and RMAC close their Cartesian feedback on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Feedback {
+    /// The controller's own command state: the joint servos close the loop on the joints and
+    /// the resolved-motion law only corrects its integration drift. Both arms' commands stay
+    /// consistent with the rigid grasp, so they do not fight through the payload.
+    Commanded,
+    /// The engine's measured joint state: the Cartesian loop closes through the plant, and each
+    /// arm integrates its own error, including the part the rigid grasp does not let it fix,
+    /// which loads the payload with internal force (what the paper saw at velocity and
+    /// acceleration level).
+    Measured,
+}
+
 /// Everything a controller needs besides the chain.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControlSettings {
@@ -175,6 +187,7 @@ pub struct ControlSettings {
     pub null_space: NullSpace,
     pub damping: Damping,
     pub discretization: Discretization,
+    pub feedback: Feedback,
     pub ik: IkOptions,
 }
 
@@ -186,6 +199,7 @@ impl ControlSettings {
             null_space: NullSpace::JointCentring,
             damping: Damping::default(),
             discretization: Discretization::Midpoint,
+            feedback: Feedback::Commanded,
             // Warm starts converge in a few iterations; restarts would jump branches mid-run.
             ik: IkOptions {
                 restarts: 0,
@@ -258,8 +272,7 @@ impl<const N: usize> ArmController<N> {
         chain.check_within_limits("q0", q0.as_slice(), 1e-9)?;
         let lower = SVector::<f64, N>::from_column_slice(chain.lower());
         let upper = SVector::<f64, N>::from_column_slice(chain.upper());
-        let speed =
-            SVector::<f64, N>::from_iterator(chain.joints().iter().map(|j| j.velocity_limit));
+        let speed = SVector::<f64, N>::from_iterator(chain.joints().iter().map(|j| j.velocity_limit));
         let mid = SVector::<f64, N>::from_column_slice(&chain.limit_centre());
         let inv_half_range_sq = SVector::<f64, N>::from_fn(|i, _| {
             let half = 0.5 * (upper[i] - lower[i]);
@@ -314,6 +327,10 @@ impl<const N: usize> ArmController<N> {
         }
         self.chain.check_q("measured q", q.as_slice())?;
         self.chain.check_q("measured qd", qd.as_slice())?;
+        let (q, qd) = match settings.feedback {
+            Feedback::Commanded => (&self.command.q.clone(), &self.command.qd.clone()),
+            Feedback::Measured => (q, qd),
+        };
         match settings.level {
             Level::Position => self.rmpc(settings, &target.end, dt),
             Level::Velocity => self.rmrc(settings, target, q, dt),
@@ -321,12 +338,7 @@ impl<const N: usize> ArmController<N> {
         }
     }
 
-    fn rmpc(
-        &mut self,
-        s: &ControlSettings,
-        target: &HandTarget,
-        dt: f64,
-    ) -> Result<StepInfo, KinematicsError> {
+    fn rmpc(&mut self, s: &ControlSettings, target: &HandTarget, dt: f64) -> Result<StepInfo, KinematicsError> {
         let previous = self.command.q;
         let mut next = previous;
         let report = self.ik.solve(
@@ -356,9 +368,7 @@ impl<const N: usize> ArmController<N> {
         }
         let f = self.factor(&s.damping);
         let qd_new = self.j.transpose() * f.chol.solve(&target.twist);
-        let (bias, _) = self
-            .chain
-            .bias_acceleration(next.as_slice(), qd_new.as_slice())?;
+        let (bias, _) = self.chain.bias_acceleration(next.as_slice(), qd_new.as_slice())?;
         let qdd_new = self.j.transpose() * f.chol.solve(&(target.acceleration - bias));
         info.sigma_min = f.sigma_min;
         info.damping = f.damping;
@@ -437,13 +447,9 @@ impl<const N: usize> ArmController<N> {
         };
         self.chain
             .jacobian_into(q_lin.as_slice(), JacobianFrame::Base, &mut self.j)?;
-        let (bias, _) = self
-            .chain
-            .bias_acceleration(q_lin.as_slice(), qd_lin.as_slice())?;
+        let (bias, _) = self.chain.bias_acceleration(q_lin.as_slice(), qd_lin.as_slice())?;
         let f = self.factor(&s.damping);
-        let x = feed_forward.acceleration - bias
-            + ed * s.gains.acceleration_kd
-            + e * s.gains.acceleration_kp;
+        let x = feed_forward.acceleration - bias + ed * s.gains.acceleration_kd + e * s.gains.acceleration_kp;
         let mut qdd = self.j.transpose() * f.chol.solve(&x);
         let mut z = -qd_lin * s.gains.null_damping;
         if s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
@@ -458,9 +464,7 @@ impl<const N: usize> ArmController<N> {
             ..StepInfo::default()
         };
         let ArmCommand {
-            q: q_cmd,
-            qd: qd_cmd,
-            ..
+            q: q_cmd, qd: qd_cmd, ..
         } = self.command;
         let mut q_new = q_cmd + qd_cmd * dt + qdd * (0.5 * dt * dt);
         let mut qd_new = qd_cmd + qdd * dt;

@@ -86,11 +86,7 @@ impl<const N: usize> Coordinator<N> {
             self.grasp.resolve(mid),
             self.grasp.resolve(end),
         );
-        self.targets = if self.settings.level == Level::Position {
-            c
-        } else {
-            a
-        };
+        self.targets = if self.settings.level == Level::Position { c } else { a };
         let mut info = [StepInfo::default(); 2];
         for i in 0..2 {
             let targets = HandTargets {
@@ -99,13 +95,7 @@ impl<const N: usize> Coordinator<N> {
                 end: c[i],
             };
             info[i] = self.arms[i]
-                .step(
-                    &self.settings,
-                    &targets,
-                    &measured[i].q,
-                    &measured[i].qd,
-                    dt,
-                )
+                .step(&self.settings, &targets, &measured[i].q, &measured[i].qd, dt)
                 .map_err(|e| (i, e))?;
         }
         Ok(info)

@@ -63,12 +63,7 @@ impl Chain {
         // Outward: angular velocity w and acceleration al of the link being visited, and the
         // linear acceleration a_p of its axis origin; the base "accelerates" at −g so that
         // gravity enters every link's inertial force.
-        let (mut w, mut al, mut a_p, mut p_prev) = (
-            Vector3::zeros(),
-            Vector3::zeros(),
-            -gravity,
-            Vector3::zeros(),
-        );
+        let (mut w, mut al, mut a_p, mut p_prev) = (Vector3::zeros(), Vector3::zeros(), -gravity, Vector3::zeros());
         let mut first = true;
         let tool = self.forward(q, |i, r, p| {
             let z: Vector3<f64> = r.column(2).into_owned();

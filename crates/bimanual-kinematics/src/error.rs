@@ -47,9 +47,7 @@ pub enum KinematicsError {
         index: usize,
         value: f64,
     },
-    #[error(
-        "{what}: joint '{joint}' is at {value:.6} rad, outside its limits [{lower:.6}, {upper:.6}] rad"
-    )]
+    #[error("{what}: joint '{joint}' is at {value:.6} rad, outside its limits [{lower:.6}, {upper:.6}] rad")]
     OutsideLimits {
         what: &'static str,
         joint: String,
@@ -68,18 +66,11 @@ pub enum KinematicsError {
         tol_rad: f64,
     },
     #[error("{what}: {problem}")]
-    InvalidArgument {
-        what: &'static str,
-        problem: &'static str,
-    },
+    InvalidArgument { what: &'static str, problem: &'static str },
 }
 
 /// Checks that `values` has `expected` entries, all finite.
-pub fn check_finite_slice(
-    what: &'static str,
-    values: &[f64],
-    expected: usize,
-) -> Result<(), KinematicsError> {
+pub fn check_finite_slice(what: &'static str, values: &[f64], expected: usize) -> Result<(), KinematicsError> {
     if values.len() != expected {
         return Err(KinematicsError::WrongLength {
             what,

@@ -139,10 +139,7 @@ impl Body {
     pub fn inertial(&self) -> Inertial {
         let m = self.mass_kg;
         let diag = match self.shape {
-            Shape::Cylinder {
-                radius: r,
-                length: l,
-            } => {
+            Shape::Cylinder { radius: r, length: l } => {
                 let perp = m * (3.0 * r * r + l * l) / 12.0;
                 Vector3::new(perp, perp, 0.5 * m * r * r)
             }
@@ -296,10 +293,7 @@ pub const URDF: &str = include_str!("../../../assets/robots/humanoid.urdf");
 pub fn robot() -> Result<Robot, ModelError> {
     Robot::from_urdf_str(
         URDF,
-        &[
-            ("left", "torso", "left_tool"),
-            ("right", "torso", "right_tool"),
-        ],
+        &[("left", "torso", "left_tool"), ("right", "torso", "right_tool")],
     )
 }
 
@@ -328,11 +322,9 @@ fn origin(p: &Pose) -> String {
 
 fn geometry(shape: &Shape) -> String {
     match *shape {
-        Shape::Cylinder { radius, length } => format!(
-            r#"<cylinder radius="{}" length="{}"/>"#,
-            num(radius),
-            num(length)
-        ),
+        Shape::Cylinder { radius, length } => {
+            format!(r#"<cylinder radius="{}" length="{}"/>"#, num(radius), num(length))
+        }
         Shape::Box { size: [x, y, z] } => {
             format!(r#"<box size="{} {} {}"/>"#, num(x), num(y), num(z))
         }
@@ -380,13 +372,7 @@ fn write_link(out: &mut String, name: &str, body: Option<(&Body, &str)>) {
     let _ = writeln!(out, "  </link>");
 }
 
-fn write_fixed_joint(
-    out: &mut String,
-    name: &str,
-    parent: &str,
-    child: &str,
-    parent_from_child: &Pose,
-) {
+fn write_fixed_joint(out: &mut String, name: &str, parent: &str, child: &str, parent_from_child: &Pose) {
     let _ = writeln!(out, r#"  <joint name="{name}" type="fixed">"#);
     let _ = writeln!(out, "    {}", origin(parent_from_child));
     let _ = writeln!(out, r#"    <parent link="{parent}"/>"#);
@@ -417,10 +403,7 @@ pub fn urdf() -> String {
         ("right_orange", "0.90 0.50 0.15 1"),
         ("hand_dark", "0.15 0.15 0.17 1"),
     ] {
-        let _ = writeln!(
-            out,
-            r#"  <material name="{name}"><color rgba="{rgba}"/></material>"#
-        );
+        let _ = writeln!(out, r#"  <material name="{name}"><color rgba="{rgba}"/></material>"#);
     }
     write_link(&mut out, "torso", Some((&torso_body(), "torso_grey")));
     let bodies = link_bodies();
@@ -453,11 +436,7 @@ pub fn urdf() -> String {
             };
             let joint_origin = prev * rotation(rot_z(DH_TABLE[i].theta0));
             let lim = LIMITS_DEG[i].to_radians();
-            let _ = writeln!(
-                out,
-                r#"  <joint name="{}" type="revolute">"#,
-                joint_name(side, i)
-            );
+            let _ = writeln!(out, r#"  <joint name="{}" type="revolute">"#, joint_name(side, i));
             let _ = writeln!(out, "    {}", origin(&joint_origin));
             let _ = writeln!(out, r#"    <parent link="{parent}"/>"#);
             let _ = writeln!(out, r#"    <child link="{s}_link{}"/>"#, i + 1);
@@ -471,11 +450,7 @@ pub fn urdf() -> String {
                 num(VELOCITY_LIMITS[i])
             );
             let _ = writeln!(out, "  </joint>");
-            write_link(
-                &mut out,
-                &format!("{s}_link{}", i + 1),
-                Some((&bodies[i], material)),
-            );
+            write_link(&mut out, &format!("{s}_link{}", i + 1), Some((&bodies[i], material)));
         }
         let last = DH_TABLE[6];
         write_fixed_joint(
@@ -493,13 +468,8 @@ pub fn urdf() -> String {
             &format!("{s}_hand"),
             &Pose::identity(),
         );
-        write_link(
-            &mut out,
-            &format!("{s}_hand"),
-            Some((&hand_body(), "hand_dark")),
-        );
-        let sensor_from_tool =
-            translation(last.a, 0.0, last.d - FLANGE_Z_M) * rotation(rot_x(last.alpha));
+        write_link(&mut out, &format!("{s}_hand"), Some((&hand_body(), "hand_dark")));
+        let sensor_from_tool = translation(last.a, 0.0, last.d - FLANGE_Z_M) * rotation(rot_x(last.alpha));
         write_fixed_joint(
             &mut out,
             &format!("{s}_tool_joint"),

@@ -6,9 +6,7 @@
 //! The solver owns its work buffers, so repeated solves (RMPC) do not allocate; it is generic
 //! over the column dimension so a 7-joint arm uses stack matrices.
 
-use nalgebra::{
-    DefaultAllocator, Dim, Matrix6, OMatrix, OVector, U6, Vector6, allocator::Allocator,
-};
+use nalgebra::{DefaultAllocator, Dim, Matrix6, OMatrix, OVector, U6, Vector6, allocator::Allocator};
 
 use crate::chain::Chain;
 use crate::error::{KinematicsError, check_finite};
@@ -131,9 +129,7 @@ where
         let target_values: [f64; 12] = {
             let r = target.rotation.matrix();
             let t = target.translation.vector;
-            [
-                r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], t.x, t.y, t.z,
-            ]
+            [r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], t.x, t.y, t.z]
         };
         check_finite("target pose", &target_values)?;
         if !(opts.tol_position_m > 0.0 && opts.tol_rotation_rad > 0.0) {
@@ -160,16 +156,8 @@ where
                     q0[i].clamp(lo, hi)
                 } else {
                     rng.range(
-                        if lo.is_finite() {
-                            lo
-                        } else {
-                            -std::f64::consts::PI
-                        },
-                        if hi.is_finite() {
-                            hi
-                        } else {
-                            std::f64::consts::PI
-                        },
+                        if lo.is_finite() { lo } else { -std::f64::consts::PI },
+                        if hi.is_finite() { hi } else { std::f64::consts::PI },
                     )
                 };
             }
@@ -189,8 +177,7 @@ where
                 best = Some((cost, a.residual_m, a.residual_rad));
             }
         }
-        let (_, residual_m, residual_rad) =
-            best.unwrap_or((f64::INFINITY, f64::INFINITY, f64::INFINITY));
+        let (_, residual_m, residual_rad) = best.unwrap_or((f64::INFINITY, f64::INFINITY, f64::INFINITY));
         Err(KinematicsError::IkNotConverged {
             iterations: total,
             residual_m,
@@ -204,8 +191,7 @@ where
         let n = chain.dof();
         let (lower, upper) = (chain.lower(), chain.upper());
         // q was checked finite and of the right length, so the Jacobian cannot fail.
-        let Ok(tool) = chain.jacobian_into(self.q.as_slice(), JacobianFrame::Base, &mut self.j)
-        else {
+        let Ok(tool) = chain.jacobian_into(self.q.as_slice(), JacobianFrame::Base, &mut self.j) else {
             return Attempt {
                 converged: false,
                 iterations: 0,
@@ -243,9 +229,7 @@ where
                     }
                     let dqi = self.j.column(i).dot(&y);
                     let qi = self.q[i];
-                    if (qi - lower[i] <= AT_LIMIT && dqi < 0.0)
-                        || (upper[i] - qi <= AT_LIMIT && dqi > 0.0)
-                    {
+                    if (qi - lower[i] <= AT_LIMIT && dqi < 0.0) || (upper[i] - qi <= AT_LIMIT && dqi > 0.0) {
                         self.free[i] = 0.0;
                         changed = true;
                     }
@@ -263,9 +247,7 @@ where
                 }
                 continue;
             }
-            let Ok(tool_try) =
-                chain.jacobian_into(self.q_try.as_slice(), JacobianFrame::Base, &mut self.j_try)
-            else {
+            let Ok(tool_try) = chain.jacobian_into(self.q_try.as_slice(), JacobianFrame::Base, &mut self.j_try) else {
                 break;
             };
             let e_try = pose_error(target, &tool_try);

@@ -39,12 +39,7 @@ impl Chain {
     }
 
     /// Checks that `q` is within the joint limits (with `slack` rad of tolerance).
-    pub fn check_within_limits(
-        &self,
-        what: &'static str,
-        q: &[f64],
-        slack: f64,
-    ) -> Result<(), KinematicsError> {
+    pub fn check_within_limits(&self, what: &'static str, q: &[f64], slack: f64) -> Result<(), KinematicsError> {
         self.check_q(what, q)?;
         for (i, &v) in q.iter().enumerate() {
             if v < self.lower[i] - slack || v > self.upper[i] + slack {
@@ -64,11 +59,7 @@ impl Chain {
     /// frame (after its rotation, z = joint axis) in the base frame, and returns the tool pose.
     /// `q` must have been checked.
     #[inline(always)]
-    pub(crate) fn forward<F: FnMut(usize, &Matrix3<f64>, &Vector3<f64>)>(
-        &self,
-        q: &[f64],
-        mut axis: F,
-    ) -> Pose {
+    pub(crate) fn forward<F: FnMut(usize, &Matrix3<f64>, &Vector3<f64>)>(&self, q: &[f64], mut axis: F) -> Pose {
         let f0 = &self.fused[0];
         let mut r = *f0.rotation.matrix();
         let mut p = f0.translation.vector;
@@ -221,11 +212,7 @@ impl Chain {
 
     /// The bias acceleration `J̇ q̇` (base frame, tool origin): the tool's classical linear
     /// acceleration over its angular acceleration when q̈ = 0. One pass, no storage.
-    pub fn bias_acceleration(
-        &self,
-        q: &[f64],
-        qd: &[f64],
-    ) -> Result<(Vector6<f64>, Pose), KinematicsError> {
+    pub fn bias_acceleration(&self, q: &[f64], qd: &[f64]) -> Result<(Vector6<f64>, Pose), KinematicsError> {
         self.check_q("q", q)?;
         check_finite_slice("qd", qd, self.dof())?;
         // With W = Σ q̇ᵢ zᵢ, S = Σ q̇ᵢ zᵢ × pᵢ, A = Σ q̇ᵢ żᵢ, B = Σ q̇ᵢ żᵢ × pᵢ and
@@ -259,11 +246,7 @@ impl Chain {
     }
 
     /// The twist `J q̇` of the tool (base frame, tool origin) and the tool pose.
-    pub fn tool_twist(
-        &self,
-        q: &[f64],
-        qd: &[f64],
-    ) -> Result<(Vector6<f64>, Pose), KinematicsError> {
+    pub fn tool_twist(&self, q: &[f64], qd: &[f64]) -> Result<(Vector6<f64>, Pose), KinematicsError> {
         self.check_q("q", q)?;
         check_finite_slice("qd", qd, self.dof())?;
         let (mut w, mut s) = (Vector3::zeros(), Vector3::zeros());
@@ -290,12 +273,7 @@ impl Chain {
     /// Singular values of the base-frame Jacobian, largest first.
     pub fn singular_values(&self, q: &[f64]) -> Result<Vec<f64>, KinematicsError> {
         let j = self.jacobian(q, JacobianFrame::Base)?;
-        let mut sv: Vec<f64> = j
-            .svd(false, false)
-            .singular_values
-            .iter()
-            .copied()
-            .collect();
+        let mut sv: Vec<f64> = j.svd(false, false).singular_values.iter().copied().collect();
         sv.sort_by(|a, b| b.total_cmp(a));
         Ok(sv)
     }
@@ -310,10 +288,7 @@ impl Chain {
 
 /// Rotates both 3-row blocks of every column by `r`.
 #[inline]
-fn rotate_columns<C: Dim, S: StorageMut<f64, U6, C>>(
-    j: &mut Matrix<f64, U6, C, S>,
-    r: &Matrix3<f64>,
-) {
+fn rotate_columns<C: Dim, S: StorageMut<f64, U6, C>>(j: &mut Matrix<f64, U6, C, S>, r: &Matrix3<f64>) {
     for i in 0..j.ncols() {
         for block in [0, 3] {
             let x = r * j.fixed_view::<3, 1>(block, i);

@@ -18,6 +18,7 @@ pub mod robot;
 pub mod se3;
 pub mod trajectory;
 pub mod urdf;
+pub mod wrench;
 
 pub use chain::{Chain, DhConvention, DhRow, FixedFrame, Inertial, JointDef, JointSpec};
 pub use error::{KinematicsError, ModelError};

@@ -32,10 +32,7 @@ impl Robot {
                 ));
             }
             if arms.iter().filter(|(n, _)| n == arm_name).count() > 1 {
-                return Err(ModelError::invalid(
-                    format!("arm '{arm_name}'"),
-                    "name is used twice",
-                ));
+                return Err(ModelError::invalid(format!("arm '{arm_name}'"), "name is used twice"));
             }
         }
         Ok(Robot {
@@ -51,9 +48,7 @@ impl Robot {
         let model = urdf::parse(text)?;
         let chains = arms
             .iter()
-            .map(|(name, base, tip)| {
-                Ok((name.to_string(), urdf::chain_from_urdf(&model, base, tip)?))
-            })
+            .map(|(name, base, tip)| Ok((name.to_string(), urdf::chain_from_urdf(&model, base, tip)?)))
             .collect::<Result<Vec<_>, ModelError>>()?;
         let mut robot = Robot::new(model.name.clone(), chains)?;
         robot.urdf = Some(text.to_string());

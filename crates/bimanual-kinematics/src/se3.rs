@@ -8,9 +8,7 @@
 //! what a velocity `v = J q̇` in A must supply to close the gap, which is why the controllers
 //! and the IK share it.
 
-use nalgebra::{
-    Isometry3, IsometryMatrix3, Matrix3, Matrix4, Rotation3, Translation3, Vector3, Vector6,
-};
+use nalgebra::{Isometry3, IsometryMatrix3, Matrix3, Matrix4, Rotation3, Translation3, Vector3, Vector6};
 
 /// A rigid transform: rotation matrix plus translation.
 pub type Pose = IsometryMatrix3<f64>;
@@ -108,11 +106,7 @@ pub fn to_euler_zyx(r: &Rotation3<f64>) -> Vector3<f64> {
 pub fn so3_log(r: &Rotation3<f64>) -> Vector3<f64> {
     let m = r.matrix();
     // 2 sin θ · axis
-    let v = Vector3::new(
-        m[(2, 1)] - m[(1, 2)],
-        m[(0, 2)] - m[(2, 0)],
-        m[(1, 0)] - m[(0, 1)],
-    );
+    let v = Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]);
     let cos = 0.5 * (m.trace() - 1.0);
     let sin = 0.5 * v.norm();
     let angle = sin.atan2(cos);
@@ -125,9 +119,7 @@ pub fn so3_log(r: &Rotation3<f64>) -> Vector3<f64> {
     // (R + Rᵀ)/2 = cos θ I + (1 − cos θ) a aᵀ.
     let sym = (m + m.transpose()) * 0.5;
     let one_minus_cos = 1.0 - cos;
-    let k = (0..3)
-        .max_by(|&i, &j| sym[(i, i)].total_cmp(&sym[(j, j)]))
-        .unwrap_or(0);
+    let k = (0..3).max_by(|&i, &j| sym[(i, i)].total_cmp(&sym[(j, j)])).unwrap_or(0);
     let mut axis = Vector3::zeros();
     let akk = ((sym[(k, k)] - cos) / one_minus_cos).max(0.0).sqrt();
     for i in 0..3 {
@@ -169,11 +161,7 @@ pub fn from_matrix4(m: &Matrix4<f64>, tol: f64) -> Result<Pose, &'static str> {
     if m.iter().any(|v| !v.is_finite()) {
         return Err("contains NaN or infinity");
     }
-    if m[(3, 0)].abs() > tol
-        || m[(3, 1)].abs() > tol
-        || m[(3, 2)].abs() > tol
-        || (m[(3, 3)] - 1.0).abs() > tol
-    {
+    if m[(3, 0)].abs() > tol || m[(3, 1)].abs() > tol || m[(3, 2)].abs() > tol || (m[(3, 3)] - 1.0).abs() > tol {
         return Err("bottom row is not [0, 0, 0, 1]");
     }
     let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
@@ -208,11 +196,7 @@ mod tests {
     use crate::rng::SplitMix64;
 
     fn random_rotation(rng: &mut SplitMix64) -> Rotation3<f64> {
-        from_rpy(
-            rng.range(-3.1, 3.1),
-            rng.range(-1.5, 1.5),
-            rng.range(-3.1, 3.1),
-        )
+        from_rpy(rng.range(-3.1, 3.1), rng.range(-1.5, 1.5), rng.range(-3.1, 3.1))
     }
 
     #[test]
@@ -231,12 +215,7 @@ mod tests {
             std::f64::consts::PI - 1e-9,
         ] {
             for _ in 0..50 {
-                let axis = Vector3::new(
-                    rng.range(-1.0, 1.0),
-                    rng.range(-1.0, 1.0),
-                    rng.range(-1.0, 1.0),
-                )
-                .normalize();
+                let axis = Vector3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0)).normalize();
                 let w = axis * angle;
                 let back = so3_log(&so3_exp(&w));
                 // Rotation vector near π is defined up to sign only when θ = π exactly.
@@ -269,10 +248,7 @@ mod tests {
             }
             let [a, b, c] = to_rpy(&r);
             let back = from_rpy(a, b, c);
-            assert!(
-                (back.matrix() - r.matrix()).amax() < 1e-15 * 4.0,
-                "{r} vs {back}"
-            );
+            assert!((back.matrix() - r.matrix()).amax() < 1e-15 * 4.0, "{r} vs {back}");
         }
     }
 
@@ -293,15 +269,8 @@ mod tests {
         // For a small motion over dt with twist (v, w), the error of the moved pose against the
         // original is (v dt, w dt) to first order.
         let a = pose(from_rpy(0.3, -0.2, 1.1), Vector3::new(0.1, 0.2, 0.3));
-        let (v, w, dt) = (
-            Vector3::new(0.3, -0.1, 0.2),
-            Vector3::new(-0.5, 0.4, 0.1),
-            1e-7,
-        );
-        let b = pose(
-            so3_exp(&(w * dt)) * a.rotation,
-            a.translation.vector + v * dt,
-        );
+        let (v, w, dt) = (Vector3::new(0.3, -0.1, 0.2), Vector3::new(-0.5, 0.4, 0.1), 1e-7);
+        let b = pose(so3_exp(&(w * dt)) * a.rotation, a.translation.vector + v * dt);
         let e = pose_error(&b, &a) / dt;
         assert!((e.fixed_rows::<3>(0) - v).norm() < 1e-8);
         assert!((e.fixed_rows::<3>(3) - w).norm() < 1e-6);
@@ -341,9 +310,7 @@ mod tests {
         // Exactly rigid input passes through untouched.
         let exact = pose(r, Vector3::zeros());
         assert_eq!(
-            from_matrix4(&exact.to_homogeneous(), 1e-6)
-                .unwrap()
-                .rotation,
+            from_matrix4(&exact.to_homogeneous(), 1e-6).unwrap().rotation,
             exact.rotation
         );
     }

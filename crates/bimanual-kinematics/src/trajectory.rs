@@ -91,8 +91,7 @@ impl QuinticPose {
         if !(duration_s > 0.0 && duration_s.is_finite()) {
             return Err("duration must be positive and finite");
         }
-        let (e0, e1) =
-            euler.unwrap_or_else(|| (to_euler_xyz(&start.rotation), to_euler_xyz(&end.rotation)));
+        let (e0, e1) = euler.unwrap_or_else(|| (to_euler_xyz(&start.rotation), to_euler_xyz(&end.rotation)));
         Ok(QuinticPose {
             start,
             end,
@@ -192,10 +191,7 @@ mod tests {
                 w_fd
             );
             let alpha_fd = (c.angular_velocity - a.angular_velocity) / (2.0 * h);
-            assert!(
-                (alpha_fd - b.angular_acceleration).amax() < 1e-7,
-                "t {t}: α"
-            );
+            assert!((alpha_fd - b.angular_acceleration).amax() < 1e-7, "t {t}: α");
             let v_fd = (c.pose.translation.vector - a.pose.translation.vector) / (2.0 * h);
             assert!((v_fd - b.linear_velocity).amax() < 1e-9);
             let a_fd = (c.linear_velocity - a.linear_velocity) / (2.0 * h);
@@ -245,10 +241,7 @@ mod tests {
         fd_check(&traj);
         assert!(pose_error(&end, &traj.sample(4.0).pose).amax() < 1e-14);
         assert!(pose_error(&start, &traj.sample(0.0).pose).amax() < 1e-15);
-        let (w1, w2) = (
-            traj.sample(1.0).angular_velocity,
-            traj.sample(3.3).angular_velocity,
-        );
+        let (w1, w2) = (traj.sample(1.0).angular_velocity, traj.sample(3.3).angular_velocity);
         assert!(w1.normalize().cross(&w2.normalize()).norm() < 1e-14);
     }
 

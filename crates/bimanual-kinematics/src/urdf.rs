@@ -11,8 +11,7 @@ use crate::se3::{Pose, from_rpy, pose, rot_x};
 
 /// Parses URDF text; errors name the problem (urdf-rs reports XML positions).
 pub fn parse(text: &str) -> Result<urdf_rs::Robot, ModelError> {
-    let robot =
-        urdf_rs::read_from_string(text).map_err(|e| ModelError::UrdfParse(e.to_string()))?;
+    let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::UrdfParse(e.to_string()))?;
     validate(&robot)?;
     Ok(robot)
 }
@@ -24,8 +23,7 @@ fn finite3(v: &[f64; 3]) -> bool {
 /// Structural checks urdf-rs does not make: every joint names existing links, each link has at
 /// most one parent, numbers are finite.
 fn validate(robot: &urdf_rs::Robot) -> Result<(), ModelError> {
-    let links: HashMap<&str, &urdf_rs::Link> =
-        robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
+    let links: HashMap<&str, &urdf_rs::Link> = robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
     if links.len() != robot.links.len() {
         let dup = robot
             .links
@@ -72,10 +70,7 @@ fn validate(robot: &urdf_rs::Robot) -> Result<(), ModelError> {
             i.inertia.iyz,
             i.inertia.izz,
         ];
-        if !values.iter().all(|v| v.is_finite())
-            || !finite3(&i.origin.xyz.0)
-            || !finite3(&i.origin.rpy.0)
-        {
+        if !values.iter().all(|v| v.is_finite()) || !finite3(&i.origin.xyz.0) || !finite3(&i.origin.rpy.0) {
             return Err(ModelError::invalid(
                 format!("URDF link '{}'", l.name),
                 "inertial contains NaN or infinity",
@@ -101,9 +96,7 @@ pub fn origin_pose(o: &urdf_rs::Pose) -> Pose {
 pub fn link_inertial(link: &urdf_rs::Link) -> Inertial {
     let i = &link.inertial;
     let t = &i.inertia;
-    let inertia = Matrix3::new(
-        t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
-    );
+    let inertia = Matrix3::new(t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz);
     let body = Inertial {
         mass: i.mass.value,
         com: Vector3::zeros(),
@@ -114,8 +107,7 @@ pub fn link_inertial(link: &urdf_rs::Link) -> Inertial {
 
 /// The link with no parent joint.
 pub fn root_link(robot: &urdf_rs::Robot) -> Result<String, ModelError> {
-    let children: std::collections::HashSet<&str> =
-        robot.joints.iter().map(|j| j.child.link.as_str()).collect();
+    let children: std::collections::HashSet<&str> = robot.joints.iter().map(|j| j.child.link.as_str()).collect();
     let roots: Vec<&str> = robot
         .links
         .iter()
@@ -124,10 +116,7 @@ pub fn root_link(robot: &urdf_rs::Robot) -> Result<String, ModelError> {
         .collect();
     match roots.as_slice() {
         [one] => Ok(one.to_string()),
-        [] => Err(ModelError::invalid(
-            "URDF",
-            "has no root link (the joints form a loop)",
-        )),
+        [] => Err(ModelError::invalid("URDF", "has no root link (the joints form a loop)")),
         many => Err(ModelError::invalid(
             "URDF",
             format!("has several root links: {}", many.join(", ")),
@@ -155,11 +144,7 @@ impl<'a> Tree<'a> {
         Tree {
             robot,
             links: robot.links.iter().map(|l| (l.name.as_str(), l)).collect(),
-            parent_joint: robot
-                .joints
-                .iter()
-                .map(|j| (j.child.link.as_str(), j))
-                .collect(),
+            parent_joint: robot.joints.iter().map(|j| (j.child.link.as_str(), j)).collect(),
         }
     }
 
@@ -192,12 +177,19 @@ impl<'a> Tree<'a> {
     }
 }
 
+/// Mass properties of `link` and every link rigidly attached below it through fixed joints,
+/// in `link`'s frame (e.g. the hand beyond a wrist sensor frame).
+pub fn fixed_subtree_inertial(robot: &urdf_rs::Robot, link: &str) -> Result<Inertial, ModelError> {
+    let tree = Tree::new(robot);
+    let (key, _) = tree
+        .links
+        .get_key_value(link)
+        .ok_or_else(|| ModelError::MissingLink(link.to_string()))?;
+    Ok(tree.composite_inertial(key))
+}
+
 /// The chain of revolute joints from `base_link` to `tip_link`; the tool frame is `tip_link`.
-pub fn chain_from_urdf(
-    robot: &urdf_rs::Robot,
-    base_link: &str,
-    tip_link: &str,
-) -> Result<Chain, ModelError> {
+pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) -> Result<Chain, ModelError> {
     validate(robot)?;
     let tree = Tree::new(robot);
     for l in [base_link, tip_link] {
@@ -281,9 +273,7 @@ pub fn chain_from_urdf(
                 let child = j.child.link.as_str();
                 joints.push(JointDef {
                     spec,
-                    parent_from_axis: acc
-                        * origin_pose(&j.origin)
-                        * Pose::from_parts(Default::default(), r_a),
+                    parent_from_axis: acc * origin_pose(&j.origin) * Pose::from_parts(Default::default(), r_a),
                     axis_from_link: Pose::from_parts(Default::default(), r_a.inverse()),
                     inertial: tree.composite_inertial(child),
                 });

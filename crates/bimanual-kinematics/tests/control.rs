@@ -32,9 +32,7 @@ fn log_manipulability_gradient_matches_differences() {
             qp[i] += h;
             let mut qm = q.clone();
             qm[i] -= h;
-            let fd = (arm.manipulability(&qp).unwrap().ln()
-                - arm.manipulability(&qm).unwrap().ln())
-                / (2.0 * h);
+            let fd = (arm.manipulability(&qp).unwrap().ln() - arm.manipulability(&qm).unwrap().ln()) / (2.0 * h);
             assert!(
                 (fd - g[i]).abs() < 1e-6 * (1.0 + fd.abs()),
                 "joint {i}: {} vs {fd}",
@@ -118,20 +116,14 @@ fn motion_into_the_stretched_singularity_is_damped_and_stays_finite() {
     for level in [Level::Velocity, Level::Acceleration] {
         let (q, damped, _, min_sigma) = drive(level, NullSpace::None, q0, &traj, 2000);
         assert!(q.iter().all(|v| v.is_finite()));
-        assert!(
-            damped > 0,
-            "{level:?}: damping never engaged (σ_min {min_sigma})"
-        );
+        assert!(damped > 0, "{level:?}: damping never engaged (σ_min {min_sigma})");
         assert!(min_sigma < 0.04, "{level:?}: σ_min {min_sigma}");
         // The arm ends (nearly) stretched: the wrist centre, 0.15 m behind the tool along its z
         // axis, as far from the shoulder as the 0.5 + 0.5 m links allow.
         let tool = arm.fk(q.as_slice()).unwrap();
         let wrist = tool.translation.vector - tool.rotation * nalgebra::Vector3::z() * 0.15;
         let reach = (wrist - shoulder).norm();
-        assert!(
-            reach > 0.99 && reach <= 1.0 + 1e-12,
-            "{level:?}: wrist reach {reach}"
-        );
+        assert!(reach > 0.99 && reach <= 1.0 + 1e-12, "{level:?}: wrist reach {reach}");
     }
 }
 
@@ -146,8 +138,7 @@ fn joint_limits_are_respected_and_counted() {
     let traj = QuinticPose::new(start, end, 2.0, OrientationPath::Geodesic, None).unwrap();
     for level in [Level::Velocity, Level::Acceleration] {
         let (q, _, limited, _) = drive(level, NullSpace::None, q0, &traj, 2000);
-        arm.check_within_limits("final q", q.as_slice(), 1e-12)
-            .unwrap();
+        arm.check_within_limits("final q", q.as_slice(), 1e-12).unwrap();
         assert!(limited > 0, "{level:?}: no saturation reported");
     }
 }
@@ -201,10 +192,7 @@ fn rmpc_reports_unreachable_targets() {
         )
         .unwrap_err();
     assert!(
-        matches!(
-            err,
-            bimanual_kinematics::KinematicsError::IkNotConverged { .. }
-        ),
+        matches!(err, bimanual_kinematics::KinematicsError::IkNotConverged { .. }),
         "{err}"
     );
 }

@@ -89,9 +89,7 @@ fn jacobian_dot_matches_differences_of_jacobian_both_frames() {
         };
         let mut j = OMatrix::<f64, U6, Dyn>::zeros(7);
         let mut jd = OMatrix::<f64, U6, Dyn>::zeros(7);
-        chain
-            .jacobian_dot_into(&q, &qd, frame, &mut j, &mut jd)
-            .unwrap();
+        chain.jacobian_dot_into(&q, &qd, frame, &mut j, &mut jd).unwrap();
         assert_eq!(
             j,
             chain.jacobian(&q, frame).unwrap(),
@@ -116,11 +114,7 @@ fn bias_acceleration_and_twist_agree_with_the_matrices() {
             .unwrap();
         let qdv = nalgebra::SVector::<f64, 7>::from_column_slice(&qd);
         let (bias, _) = chain.bias_acceleration(&q, &qd).unwrap();
-        assert!(
-            (bias - jd * qdv).amax() < 1e-12,
-            "{}",
-            (bias - jd * qdv).amax()
-        );
+        assert!((bias - jd * qdv).amax() < 1e-12, "{}", (bias - jd * qdv).amax());
         let (twist, _) = chain.tool_twist(&q, &qd).unwrap();
         assert!((twist - j * qdv).amax() < 1e-12);
     }
@@ -166,14 +160,7 @@ fn planar_two_link_arm_matches_closed_form() {
             theta0: 0.0,
         },
     ];
-    let chain = Chain::from_dh(
-        &rows,
-        DhConvention::Standard,
-        Pose::identity(),
-        Pose::identity(),
-        None,
-    )
-    .unwrap();
+    let chain = Chain::from_dh(&rows, DhConvention::Standard, Pose::identity(), Pose::identity(), None).unwrap();
     let mut rng = SplitMix64::new(16);
     for _ in 0..100 {
         let (q1, q2) = (rng.range(-3.0, 3.0), rng.range(-3.0, 3.0));
@@ -183,10 +170,7 @@ fn planar_two_link_arm_matches_closed_form() {
         assert!((t.translation.x - (a1 * c1 + a2 * c12)).abs() < 1e-15);
         assert!((t.translation.y - (a1 * s1 + a2 * s12)).abs() < 1e-15);
         let j = chain.jacobian(&[q1, q2], JacobianFrame::Base).unwrap();
-        let expect = [
-            [-a1 * s1 - a2 * s12, -a2 * s12],
-            [a1 * c1 + a2 * c12, a2 * c12],
-        ];
+        let expect = [[-a1 * s1 - a2 * s12, -a2 * s12], [a1 * c1 + a2 * c12, a2 * c12]];
         for r in 0..2 {
             for c in 0..2 {
                 assert!((j[(r, c)] - expect[r][c]).abs() < 1e-15);
@@ -200,11 +184,7 @@ fn planar_two_link_arm_matches_closed_form() {
         assert!((bias[1] + a1 * s1 * qd1 * qd1 + a2 * s12 * w12 * w12).abs() < 1e-14);
         // Singular values from JᵀJ worked out by hand: rows x, y and ωz are the only non-zero ones.
         let (a, b, c, d) = (expect[0][0], expect[1][0], expect[0][1], expect[1][1]);
-        let (g11, g12, g22) = (
-            a * a + b * b + 1.0,
-            a * c + b * d + 1.0,
-            c * c + d * d + 1.0,
-        );
+        let (g11, g12, g22) = (a * a + b * b + 1.0, a * c + b * d + 1.0, c * c + d * d + 1.0);
         let sv = chain.singular_values(&[q1, q2]).unwrap();
         assert!((sv[0] * sv[0] + sv[1] * sv[1] - (g11 + g22)).abs() < 1e-12);
         assert!((sv[0] * sv[1] - (g11 * g22 - g12 * g12).sqrt()).abs() < 1e-12);
@@ -271,14 +251,7 @@ fn modified_dh_equals_the_equivalent_standard_table() {
         None,
     )
     .unwrap();
-    let m = Chain::from_dh(
-        &mod_rows,
-        DhConvention::Modified,
-        Pose::identity(),
-        tool,
-        None,
-    )
-    .unwrap();
+    let m = Chain::from_dh(&mod_rows, DhConvention::Modified, Pose::identity(), tool, None).unwrap();
     let mut rng = SplitMix64::new(17);
     for _ in 0..100 {
         let q = random_vec(3, 3.0, &mut rng);
@@ -296,14 +269,7 @@ fn modified_dh_equals_the_equivalent_standard_table() {
 fn standard_dh_frames_are_the_dh_products() {
     use bimanual_kinematics::se3::{rot_x, rot_z, rotation, translation};
     let rows = bimanual_kinematics::humanoid::DH_TABLE;
-    let chain = Chain::from_dh(
-        &rows,
-        DhConvention::Standard,
-        Pose::identity(),
-        Pose::identity(),
-        None,
-    )
-    .unwrap();
+    let chain = Chain::from_dh(&rows, DhConvention::Standard, Pose::identity(), Pose::identity(), None).unwrap();
     let mut rng = SplitMix64::new(18);
     let q = random_vec(7, 2.0, &mut rng);
     let mut frames = vec![Pose::identity(); 7];

@@ -60,16 +60,8 @@ fn mass_matrix(arm: &Chain, q: &[f64]) -> DMatrix<f64> {
         let mut e = vec![0.0; n];
         e[j] = 1.0;
         let mut tau = vec![0.0; n];
-        arm.inverse_dynamics(
-            q,
-            &vec![0.0; n],
-            &e,
-            &Vector3::zeros(),
-            None,
-            &mut work,
-            &mut tau,
-        )
-        .unwrap();
+        arm.inverse_dynamics(q, &vec![0.0; n], &e, &Vector3::zeros(), None, &mut work, &mut tau)
+            .unwrap();
         m.set_column(j, &nalgebra::DVector::from_vec(tau));
     }
     m
@@ -105,10 +97,7 @@ fn mass_matrix_gives_the_kinetic_energy_of_the_links() {
             let inertia = r * inertial.inertia * r.transpose();
             t_fd += 0.5 * inertial.mass * v.norm_squared() + 0.5 * w.dot(&(inertia * w));
         }
-        assert!(
-            (t_model - t_fd).abs() < 1e-7 * (1.0 + t_fd),
-            "{t_model} vs {t_fd}"
-        );
+        assert!((t_model - t_fd).abs() < 1e-7 * (1.0 + t_fd), "{t_model} vs {t_fd}");
     }
 }
 
@@ -133,12 +122,7 @@ fn tool_wrench_maps_through_the_jacobian_transpose() {
         .unwrap();
         let jt_w = arm.jacobian(&q, JacobianFrame::Base).unwrap().transpose() * w;
         for i in 0..7 {
-            assert!(
-                (tau[i] - jt_w[i]).abs() < 1e-12,
-                "{} vs {}",
-                tau[i],
-                jt_w[i]
-            );
+            assert!((tau[i] - jt_w[i]).abs() < 1e-12, "{} vs {}", tau[i], jt_w[i]);
         }
     }
 }
@@ -155,38 +139,15 @@ fn coriolis_terms_conserve_energy() {
         let q = random_q(&arm, &mut rng);
         let qd = random_vec(7, 1.5, &mut rng);
         let mut c = [0.0; 7];
-        arm.inverse_dynamics(
-            &q,
-            &qd,
-            &[0.0; 7],
-            &Vector3::zeros(),
-            None,
-            &mut work,
-            &mut c,
-        )
-        .unwrap();
+        arm.inverse_dynamics(&q, &qd, &[0.0; 7], &Vector3::zeros(), None, &mut work, &mut c)
+            .unwrap();
         let h = 1e-6;
-        let mp = mass_matrix(
-            &arm,
-            &q.iter()
-                .zip(&qd)
-                .map(|(a, b)| a + h * b)
-                .collect::<Vec<_>>(),
-        );
-        let mm = mass_matrix(
-            &arm,
-            &q.iter()
-                .zip(&qd)
-                .map(|(a, b)| a - h * b)
-                .collect::<Vec<_>>(),
-        );
+        let mp = mass_matrix(&arm, &q.iter().zip(&qd).map(|(a, b)| a + h * b).collect::<Vec<_>>());
+        let mm = mass_matrix(&arm, &q.iter().zip(&qd).map(|(a, b)| a - h * b).collect::<Vec<_>>());
         let mdot = (mp - mm) / (2.0 * h);
         let v = nalgebra::DVector::from_vec(qd.clone());
         let lhs = 0.5 * (v.transpose() * &mdot * &v)[0];
         let rhs: f64 = qd.iter().zip(&c).map(|(a, b)| a * b).sum();
-        assert!(
-            (lhs - rhs).abs() < 1e-6 * (1.0 + rhs.abs()),
-            "{lhs} vs {rhs}"
-        );
+        assert!((lhs - rhs).abs() < 1e-6 * (1.0 + rhs.abs()), "{lhs} vs {rhs}");
     }
 }

@@ -51,10 +51,7 @@ fn warm_start_converges_in_few_iterations_and_stays_close() {
     let mut rng = SplitMix64::new(32);
     let mut q = [0.0; 7];
     for _ in 0..200 {
-        let q0 = random_q(&arm, &mut rng)
-            .iter()
-            .map(|v| v * 0.8)
-            .collect::<Vec<_>>();
+        let q0 = random_q(&arm, &mut rng).iter().map(|v| v * 0.8).collect::<Vec<_>>();
         // A reachable target a small joint step away, as one control period of RMPC would ask
         // (a Cartesian offset could leave the workspace when the arm is stretched).
         let t0 = arm.fk(&q0).unwrap();
@@ -64,30 +61,16 @@ fn warm_start_converges_in_few_iterations_and_stays_close() {
             .map(|(a, d)| a + d)
             .collect();
         let target = arm.fk(&q_near).unwrap();
-        let report = solver
-            .solve(&arm, &target, &q0, &IkOptions::default(), &mut q)
-            .unwrap();
+        let report = solver.solve(&arm, &target, &q0, &IkOptions::default(), &mut q).unwrap();
         assert_eq!(report.restarts, 0);
         assert!(report.iterations <= 5, "{} iterations", report.iterations);
         // The damped minimum-norm steps move about as little as the first-order least-norm
         // answer J⁺e does (computed here by SVD, independently of the solver).
-        let dist: f64 = q
-            .iter()
-            .zip(&q0)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        let j = arm
-            .jacobian(&q0, bimanual_kinematics::JacobianFrame::Base)
-            .unwrap();
+        let dist: f64 = q.iter().zip(&q0).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+        let j = arm.jacobian(&q0, bimanual_kinematics::JacobianFrame::Base).unwrap();
         let e = pose_error(&target, &t0);
         let least_norm = j.svd(true, true).pseudo_inverse(1e-12).unwrap() * e;
-        let known: f64 = q_near
-            .iter()
-            .zip(&q0)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum::<f64>()
-            .sqrt();
+        let known: f64 = q_near.iter().zip(&q0).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
         let sv = arm.singular_values(&q0).unwrap();
         // No farther than the solution we know, and (away from singularities, where second-order
         // terms stay small) within 5 % of the first-order least-norm step.

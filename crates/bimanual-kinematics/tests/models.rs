@@ -50,18 +50,11 @@ fn dh_model_and_urdf_model_agree() {
             for i in 0..7 {
                 let r = humanoid::DH_TABLE[i];
                 use bimanual_kinematics::se3::{rot_x, rotation, translation};
-                let expect = fb[i]
-                    * translation(0.0, 0.0, r.d)
-                    * translation(r.a, 0.0, 0.0)
-                    * rotation(rot_x(r.alpha));
+                let expect = fb[i] * translation(0.0, 0.0, r.d) * translation(r.a, 0.0, 0.0) * rotation(rot_x(r.alpha));
                 worst = worst.max((fa[i].to_homogeneous() - expect.to_homogeneous()).amax());
             }
         }
-        assert!(
-            worst <= 1e-12,
-            "{}: D-H vs URDF differ by {worst:e}",
-            side.name()
-        );
+        assert!(worst <= 1e-12, "{}: D-H vs URDF differ by {worst:e}", side.name());
     }
 }
 
@@ -75,10 +68,7 @@ fn humanoid_has_sensor_hand_and_tool_frames() {
     let sensor = arm.fixed_frame_pose("left_ft_sensor", &q).unwrap().unwrap();
     // The sensor sits on joint 7's axis, 0.11 m before the tool, with the same orientation.
     let sensor_from_tool = sensor.inverse() * tool;
-    assert!(
-        (sensor_from_tool.translation.vector - nalgebra::Vector3::new(0.0, 0.0, 0.11)).amax()
-            < 1e-15
-    );
+    assert!((sensor_from_tool.translation.vector - nalgebra::Vector3::new(0.0, 0.0, 0.11)).amax() < 1e-15);
     assert!((sensor_from_tool.rotation.matrix() - nalgebra::Matrix3::identity()).amax() < 1e-15);
     let fixed = arm.fixed_frame("left_tool").unwrap();
     assert_eq!(fixed.link, 7);
@@ -95,9 +85,7 @@ fn humanoid_arm_base_points_joint_one_forward() {
         let mut frames = vec![Pose::identity(); 7];
         arm.frames_into(&[0.0; 7], &mut frames).unwrap();
         let y = if side == Side::Left { 0.30 } else { -0.30 };
-        assert!(
-            (frames[0].translation.vector - nalgebra::Vector3::new(0.0, y, 0.25)).amax() < 1e-15
-        );
+        assert!((frames[0].translation.vector - nalgebra::Vector3::new(0.0, y, 0.25)).amax() < 1e-15);
     }
 }
 
@@ -130,19 +118,11 @@ const TWO_LINK: &str = r#"<robot name="r">
 fn urdf_with_arbitrary_axes_matches_closed_form() {
     let r = load(TWO_LINK, "base", "b").unwrap();
     let arm = r.arm("arm").unwrap();
-    assert_eq!(
-        arm.lower()[1],
-        f64::NEG_INFINITY,
-        "continuous joint is unlimited"
-    );
+    assert_eq!(arm.lower()[1], f64::NEG_INFINITY, "continuous joint is unlimited");
     let (q1, q2) = (0.3, -0.8);
     let t = arm.fk(&[q1, q2]).unwrap();
     // Rotation about +y by q1 moves (0.5, 0, 0) to (0.5 cos q1, 0, -0.5 sin q1).
-    assert!(
-        (t.translation.vector - nalgebra::Vector3::new(0.5 * q1.cos(), 0.0, -0.5 * q1.sin()))
-            .amax()
-            < 1e-15
-    );
+    assert!((t.translation.vector - nalgebra::Vector3::new(0.5 * q1.cos(), 0.0, -0.5 * q1.sin())).amax() < 1e-15);
     let expect_rot = bimanual_kinematics::se3::rot_y(q1) * bimanual_kinematics::se3::rot_z(-q2);
     assert!((t.rotation.matrix() - expect_rot.matrix()).amax() < 1e-15);
     let mut frames = vec![Pose::identity(); 2];
@@ -156,20 +136,13 @@ fn urdf_with_arbitrary_axes_matches_closed_form() {
 #[test]
 fn urdf_errors_name_the_problem() {
     let err = |text: &str, base: &str, tip: &str| load(text, base, tip).unwrap_err().to_string();
-    assert_eq!(
-        err(TWO_LINK, "base", "nope"),
-        "URDF link 'nope' does not exist"
-    );
-    assert!(
-        err("<robot name='x'><link name='a'>", "a", "a").starts_with("URDF could not be parsed")
-    );
+    assert_eq!(err(TWO_LINK, "base", "nope"), "URDF link 'nope' does not exist");
+    assert!(err("<robot name='x'><link name='a'>", "a", "a").starts_with("URDF could not be parsed"));
     assert!(err("not xml at all", "a", "a").starts_with("URDF could not be parsed"));
-    let prismatic = TWO_LINK
-        .replace(r#"type="continuous""#, r#"type="prismatic""#)
-        .replace(
-            "<axis xyz=\"0 0 -1\"/>",
-            "<axis xyz=\"0 0 -1\"/><limit lower='0' upper='1' effort='1' velocity='1'/>",
-        );
+    let prismatic = TWO_LINK.replace(r#"type="continuous""#, r#"type="prismatic""#).replace(
+        "<axis xyz=\"0 0 -1\"/>",
+        "<axis xyz=\"0 0 -1\"/><limit lower='0' upper='1' effort='1' velocity='1'/>",
+    );
     assert_eq!(
         err(&prismatic, "base", "b"),
         "URDF joint 'j2' has type prismatic, which bimanual does not support (only revolute, continuous and fixed)"
@@ -184,10 +157,7 @@ fn urdf_errors_name_the_problem() {
         "URDF link 'a' is not below 'b': no chain joins them"
     );
     let zero_axis = TWO_LINK.replace(r#"<axis xyz="0 1 0"/>"#, r#"<axis xyz="0 0 0"/>"#);
-    assert_eq!(
-        err(&zero_axis, "base", "b"),
-        "URDF joint 'j1': axis has zero length"
-    );
+    assert_eq!(err(&zero_axis, "base", "b"), "URDF joint 'j1': axis has zero length");
     let bad_limits = TWO_LINK.replace(r#"lower="-1" upper="1""#, r#"lower="1" upper="-1""#);
     assert_eq!(
         err(&bad_limits, "base", "b"),

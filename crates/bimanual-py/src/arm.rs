@@ -8,9 +8,7 @@ use nalgebra::Dyn;
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
 use pyo3::prelude::*;
 
-use crate::convert::{
-    self, array1, fresh_slice, jacobian_view, pose_array, uninit3, write_pose, zeros2, zeros3,
-};
+use crate::convert::{self, array1, fresh_slice, jacobian_view, pose_array, uninit3, write_pose, zeros2, zeros3};
 use crate::errors::{self, Kind, error};
 
 /// Configurations processed between checks for Ctrl-C in batch calls.
@@ -182,9 +180,7 @@ impl PyArm {
             other => {
                 return Err(error(
                     Kind::Shape,
-                    format!(
-                        "rows: expected shape (n, 4) with columns a_m, alpha_rad, d_m, theta0_rad, got {other:?}"
-                    ),
+                    format!("rows: expected shape (n, 4) with columns a_m, alpha_rad, d_m, theta0_rad, got {other:?}"),
                 ));
             }
         };
@@ -240,8 +236,7 @@ impl PyArm {
                 JointSpec::new(name, lo, hi)
             })
             .collect();
-        let chain =
-            Chain::from_dh(&table, convention, base, tool, Some(specs)).map_err(errors::model)?;
+        let chain = Chain::from_dh(&table, convention, base, tool, Some(specs)).map_err(errors::model)?;
         Ok(PyArm::new(chain, None))
     }
 
@@ -280,12 +275,7 @@ impl PyArm {
     fn velocity_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         array1(
             py,
-            &self
-                .chain
-                .joints()
-                .iter()
-                .map(|j| j.velocity_limit)
-                .collect::<Vec<_>>(),
+            &self.chain.joints().iter().map(|j| j.velocity_limit).collect::<Vec<_>>(),
         )
     }
 
@@ -294,12 +284,7 @@ impl PyArm {
     fn effort_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         array1(
             py,
-            &self
-                .chain
-                .joints()
-                .iter()
-                .map(|j| j.effort_limit)
-                .collect::<Vec<_>>(),
+            &self.chain.joints().iter().map(|j| j.effort_limit).collect::<Vec<_>>(),
         )
     }
 
@@ -318,22 +303,14 @@ impl PyArm {
     /// Names of the frames fixed to the arm's links (sensor, hand, tool, ...).
     #[getter]
     fn fixed_frames(&self) -> Vec<String> {
-        self.chain
-            .fixed_frames()
-            .iter()
-            .map(|f| f.name.clone())
-            .collect()
+        self.chain.fixed_frames().iter().map(|f| f.name.clone()).collect()
     }
 
     /// Pose of the tool in the base frame, ``base_from_tool`` (4x4, m).
     ///
     /// Args:
     ///     q: joint angles (rad), shape (n,).
-    fn fk<'py>(
-        &self,
-        py: Python<'py>,
-        q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn fk<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let q = self.q(q, "q")?;
         let t = self.chain.fk(&q).map_err(|e| self.kin(e))?;
         Ok(pose_array(py, &t))
@@ -343,17 +320,11 @@ impl PyArm {
     ///
     /// Link i is the body moved by joint i: D-H frame i for a D-H arm, the joint's child link
     /// for a URDF arm.
-    fn frames<'py>(
-        &self,
-        py: Python<'py>,
-        q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    fn frames<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         let q = self.q(q, "q")?;
         let n = self.chain.dof();
         let mut frames = vec![Pose::identity(); n];
-        self.chain
-            .frames_into(&q, &mut frames)
-            .map_err(|e| self.kin(e))?;
+        self.chain.frames_into(&q, &mut frames).map_err(|e| self.kin(e))?;
         let a = zeros3(py, n, 4, 4);
         let s = fresh_slice(&a);
         for (i, f) in frames.iter().enumerate() {
@@ -370,11 +341,7 @@ impl PyArm {
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let q = self.q(q, "q")?;
-        match self
-            .chain
-            .fixed_frame_pose(name, &q)
-            .map_err(|e| self.kin(e))?
-        {
+        match self.chain.fixed_frame_pose(name, &q).map_err(|e| self.kin(e))? {
             Some(p) => Ok(pose_array(py, &p)),
             None => Err(error(
                 Kind::Argument,
@@ -430,13 +397,7 @@ impl PyArm {
         let mut j = nalgebra::OMatrix::<f64, nalgebra::U6, Dyn>::zeros(n);
         let a = zeros2(py, 6, n);
         self.chain
-            .jacobian_dot_into(
-                &q,
-                &qd,
-                frame,
-                &mut j,
-                &mut jacobian_view(fresh_slice(&a), n),
-            )
+            .jacobian_dot_into(&q, &qd, frame, &mut j, &mut jacobian_view(fresh_slice(&a), n))
             .map_err(|e| self.kin(e))?;
         Ok(a)
     }
@@ -451,10 +412,7 @@ impl PyArm {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let q = self.q(q, "q")?;
         let qd = convert::vector(qd, "qd", " (joint velocities, rad/s)", self.chain.dof())?;
-        let (b, _) = self
-            .chain
-            .bias_acceleration(&q, &qd)
-            .map_err(|e| self.kin(e))?;
+        let (b, _) = self.chain.bias_acceleration(&q, &qd).map_err(|e| self.kin(e))?;
         Ok(array1(py, b.as_slice()))
     }
 
@@ -479,11 +437,7 @@ impl PyArm {
     }
 
     /// Singular values of the base Jacobian, largest first, shape (min(6, n),).
-    fn singular_values<'py>(
-        &self,
-        py: Python<'py>,
-        q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn singular_values<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let q = self.q(q, "q")?;
         let sv = self.chain.singular_values(&q).map_err(|e| self.kin(e))?;
         Ok(array1(py, &sv))
@@ -551,11 +505,7 @@ impl PyArm {
     /// Args:
     ///     Q: joint angles (rad), shape (N, n).
     #[allow(non_snake_case)]
-    fn fk_batch<'py>(
-        &self,
-        py: Python<'py>,
-        Q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    fn fk_batch<'py>(&self, py: Python<'py>, Q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         let n = self.chain.dof();
         let (qs, count) = convert::batch(Q, "Q", &[n])?;
         let out = uninit3(py, count, 4, 4);
@@ -590,11 +540,7 @@ impl PyArm {
     }
 
     fn __repr__(&self) -> String {
-        let name = self
-            .name
-            .as_ref()
-            .map(|n| format!("{n:?}"))
-            .unwrap_or("None".into());
+        let name = self.name.as_ref().map(|n| format!("{n:?}")).unwrap_or("None".into());
         format!(
             "Arm(name={name}, dof={}, base_frame={:?}, tool_frame={:?})",
             self.chain.dof(),
@@ -607,21 +553,12 @@ impl PyArm {
 impl PyArm {
     /// Runs `f` for items 0..count without the GIL, split over the machine's cores, checking
     /// for Ctrl-C between chunks. `f` writes `stride` values per item at `out + k·stride`.
-    fn run_batch<F>(
-        &self,
-        py: Python<'_>,
-        count: usize,
-        out: OutPtr,
-        stride: usize,
-        f: F,
-    ) -> PyResult<()>
+    fn run_batch<F>(&self, py: Python<'_>, count: usize, out: OutPtr, stride: usize, f: F) -> PyResult<()>
     where
         F: Fn(&Chain, usize, &mut [f64]) -> Result<(), bimanual_kinematics::KinematicsError> + Sync,
     {
         let chain = &*self.chain;
-        let cores = std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1);
+        let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
         // Small batches are not worth a thread.
         let threads = cores.min(count.div_ceil(BATCH_CHUNK / 4)).max(1);
         let run = |range: std::ops::Range<usize>| -> Result<(), (usize, bimanual_kinematics::KinematicsError)> {

@@ -18,20 +18,13 @@ fn shape_text(shape: &[usize]) -> String {
         [one] => format!("({one},)"),
         _ => format!(
             "({})",
-            shape
-                .iter()
-                .map(|d| d.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
+            shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
         ),
     }
 }
 
 /// `obj` as a float64 NumPy array: zero-copy when it already is one, else `numpy.asarray`.
-pub fn float_array<'py>(
-    obj: &Bound<'py, PyAny>,
-    name: &str,
-) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+pub fn float_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
     if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
         return Ok(a.clone());
     }
@@ -42,29 +35,20 @@ pub fn float_array<'py>(
             format!("{name}: expected an array of numbers, got None"),
         ));
     }
-    if obj.is_instance_of::<pyo3::types::PyString>() || obj.is_instance_of::<pyo3::types::PyBytes>()
-    {
+    if obj.is_instance_of::<pyo3::types::PyString>() || obj.is_instance_of::<pyo3::types::PyBytes>() {
         return Err(error(
             Kind::ArgumentType,
-            format!(
-                "{name}: expected an array of numbers, got {}",
-                obj.get_type().name()?
-            ),
+            format!("{name}: expected an array of numbers, got {}", obj.get_type().name()?),
         ));
     }
     static ASARRAY: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
-    let asarray = ASARRAY.get_or_try_init(py, || {
-        py.import("numpy")?.getattr("asarray").map(Bound::unbind)
-    })?;
+    let asarray = ASARRAY.get_or_try_init(py, || py.import("numpy")?.getattr("asarray").map(Bound::unbind))?;
     let kwargs = pyo3::types::PyDict::new(py);
     kwargs.set_item("dtype", "float64")?;
     match asarray.bind(py).call((obj,), Some(&kwargs)) {
-        Ok(a) => a.cast_into::<PyArrayDyn<f64>>().map_err(|_| {
-            error(
-                Kind::ArgumentType,
-                format!("{name}: could not be read as float64"),
-            )
-        }),
+        Ok(a) => a
+            .cast_into::<PyArrayDyn<f64>>()
+            .map_err(|_| error(Kind::ArgumentType, format!("{name}: could not be read as float64"))),
         Err(e) => Err(error(
             Kind::ArgumentType,
             format!(
@@ -99,10 +83,7 @@ fn copy_exact(
         .map_err(|e| error(Kind::Argument, format!("{name}: {e}")))?;
     match ro.as_slice() {
         Ok(s) => out.copy_from_slice(s),
-        Err(_) => out
-            .iter_mut()
-            .zip(ro.as_array().iter())
-            .for_each(|(o, v)| *o = *v),
+        Err(_) => out.iter_mut().zip(ro.as_array().iter()).for_each(|(o, v)| *o = *v),
     }
     check_finite(name, shape, out)
 }
@@ -116,29 +97,17 @@ fn check_finite(name: &str, shape: &[usize], values: &[f64]) -> PyResult<()> {
             idx[k] = rest % d.max(&1);
             rest /= d.max(&1);
         }
-        let at = idx
-            .iter()
-            .map(|v| v.to_string())
-            .collect::<Vec<_>>()
-            .join(", ");
+        let at = idx.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", ");
         return Err(error(
             Kind::NonFinite,
-            format!(
-                "{name}[{at}] is {}, which is not a finite number",
-                values[i]
-            ),
+            format!("{name}[{at}] is {}, which is not a finite number", values[i]),
         ));
     }
     Ok(())
 }
 
 /// A vector of exactly `out.len()` numbers.
-pub fn vector_into(
-    obj: &Bound<'_, PyAny>,
-    name: &str,
-    unit: &str,
-    out: &mut [f64],
-) -> PyResult<()> {
+pub fn vector_into(obj: &Bound<'_, PyAny>, name: &str, unit: &str, out: &mut [f64]) -> PyResult<()> {
     let a = float_array(obj, name)?;
     copy_exact(&a, name, &[out.len()], unit, out)
 }
@@ -154,20 +123,10 @@ pub fn vector(obj: &Bound<'_, PyAny>, name: &str, unit: &str, n: usize) -> PyRes
 pub fn pose(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Pose> {
     let mut m = [0.0; 16];
     let a = float_array(obj, name)?;
-    copy_exact(
-        &a,
-        name,
-        &[4, 4],
-        " (a 4x4 homogeneous transform, metres)",
-        &mut m,
-    )?;
+    copy_exact(&a, name, &[4, 4], " (a 4x4 homogeneous transform, metres)", &mut m)?;
     let mat = Matrix4::from_row_slice(&m);
-    from_matrix4(&mat, POSE_TOLERANCE).map_err(|why| {
-        error(
-            Kind::Argument,
-            format!("{name}: not a rigid transform: {why}"),
-        )
-    })
+    from_matrix4(&mat, POSE_TOLERANCE)
+        .map_err(|why| error(Kind::Argument, format!("{name}: not a rigid transform: {why}")))
 }
 
 /// A batch of shape `(N, *inner)`, copied out in C order; returns the data and N.
@@ -177,11 +136,7 @@ pub fn batch(obj: &Bound<'_, PyAny>, name: &str, inner: &[usize]) -> PyResult<(V
     if shape.len() != inner.len() + 1 || shape[1..] != *inner {
         let want = format!(
             "(N, {})",
-            inner
-                .iter()
-                .map(|d| d.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
+            inner.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
         );
         return Err(error(
             Kind::Shape,
@@ -213,10 +168,7 @@ pub fn write_pose(p: &Pose, out: &mut [f64]) {
 pub fn pose_array<'py>(py: Python<'py>, p: &Pose) -> Bound<'py, PyArray2<f64>> {
     let a = PyArray2::<f64>::zeros(py, [4, 4], false);
     // SAFETY: the array was just created here, is C-contiguous and not shared.
-    write_pose(
-        p,
-        unsafe { a.as_slice_mut() }.expect("fresh array is contiguous"),
-    );
+    write_pose(p, unsafe { a.as_slice_mut() }.expect("fresh array is contiguous"));
     a
 }
 

@@ -49,16 +49,9 @@ impl Kind {
 }
 
 /// An exception instance of `kind` with `message` and extra attributes.
-pub fn error_with(
-    py: Python<'_>,
-    kind: Kind,
-    message: String,
-    attrs: &[(&str, Py<PyAny>)],
-) -> PyErr {
+pub fn error_with(py: Python<'_>, kind: Kind, message: String, attrs: &[(&str, Py<PyAny>)]) -> PyErr {
     let build = || -> PyResult<PyErr> {
-        let cls = kind
-            .cell()
-            .import(py, "bimanual._errors", kind.class_name())?;
+        let cls = kind.cell().import(py, "bimanual._errors", kind.class_name())?;
         let exc = cls.call1((message.clone(),))?;
         for (name, value) in attrs {
             exc.setattr(*name, value)?;
@@ -67,9 +60,7 @@ pub fn error_with(
     };
     // If the Python package is broken, still raise something that carries the message.
     build().unwrap_or_else(|e| {
-        pyo3::exceptions::PyRuntimeError::new_err(format!(
-            "{message} (and bimanual._errors failed: {e})"
-        ))
+        pyo3::exceptions::PyRuntimeError::new_err(format!("{message} (and bimanual._errors failed: {e})"))
     })
 }
 

@@ -44,11 +44,8 @@ fn from_text(text: &str, arms: &Bound<'_, PyDict>, source: &str) -> PyResult<PyR
         .iter()
         .map(|(a, b, c)| (a.as_str(), b.as_str(), c.as_str()))
         .collect();
-    let robot = Robot::from_urdf_str(text, &refs)
-        .map_err(|e| error(Kind::Model, format!("{source}: {e}")))?;
-    Ok(PyRobot {
-        robot: Arc::new(robot),
-    })
+    let robot = Robot::from_urdf_str(text, &refs).map_err(|e| error(Kind::Model, format!("{source}: {e}")))?;
+    Ok(PyRobot { robot: Arc::new(robot) })
 }
 
 #[pymethods]
@@ -70,12 +67,8 @@ impl PyRobot {
     #[staticmethod]
     #[pyo3(signature = (path, *, arms))]
     fn from_urdf(path: std::path::PathBuf, arms: &Bound<'_, PyDict>) -> PyResult<PyRobot> {
-        let text = std::fs::read_to_string(&path).map_err(|e| {
-            error(
-                Kind::Model,
-                format!("cannot read URDF file '{}': {e}", path.display()),
-            )
-        })?;
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| error(Kind::Model, format!("cannot read URDF file '{}': {e}", path.display())))?;
         from_text(&text, arms, &format!("URDF file '{}'", path.display()))
     }
 

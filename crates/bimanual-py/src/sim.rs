@@ -67,10 +67,7 @@ impl PyScenario {
     /// Names of the built-in scenarios.
     #[staticmethod]
     fn builtin_names() -> Vec<&'static str> {
-        bimanual_sim::scenario::BUILT_IN
-            .iter()
-            .map(|(n, _)| *n)
-            .collect()
+        bimanual_sim::scenario::BUILT_IN.iter().map(|(n, _)| *n).collect()
     }
 
     #[getter]
@@ -152,15 +149,9 @@ impl PyScenario {
 
     /// The desired payload motion at times ``t_s`` (s), shape (N,): a dict with ``pose``
     /// (N, 4, 4), ``velocity`` (N, 6) [v; ω] and ``acceleration`` (N, 6) [a; α], torso frame.
-    fn sample<'py>(
-        &self,
-        py: Python<'py>,
-        t_s: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyDict>> {
+    fn sample<'py>(&self, py: Python<'py>, t_s: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
         let a = crate::convert::float_array(t_s, "t_s")?;
-        let times: Vec<f64> = a
-            .to_vec()
-            .map_err(|e| error(Kind::Argument, format!("t_s: {e}")))?;
+        let times: Vec<f64> = a.to_vec().map_err(|e| error(Kind::Argument, format!("t_s: {e}")))?;
         let n = times.len();
         let poses = crate::convert::zeros3(py, n, 4, 4);
         let vel = crate::convert::zeros2(py, n, 6);
@@ -206,7 +197,14 @@ impl PyScenario {
 }
 
 pub fn parse_level(text: &str) -> PyResult<Level> {
-    Level::parse(text).ok_or_else(|| error(Kind::Argument, format!("level: expected \"position\", \"velocity\" or \"acceleration\" (or RMPC, RMRC, RMAC), got {text:?}")))
+    Level::parse(text).ok_or_else(|| {
+        error(
+            Kind::Argument,
+            format!(
+                "level: expected \"position\", \"velocity\" or \"acceleration\" (or RMPC, RMRC, RMAC), got {text:?}"
+            ),
+        )
+    })
 }
 
 /// A run in progress. Made by :func:`bimanual.run`; ``advance`` runs steps without the GIL.
@@ -223,18 +221,13 @@ pub struct PySimulation {
 
 impl PySimulation {
     fn with_runner<T>(&self, f: impl FnOnce(&mut Runner) -> PyResult<T>) -> PyResult<T> {
-        let mut guard = self.runner.lock().map_err(|_| {
-            error(
-                Kind::Simulation,
-                "simulation state is poisoned by an earlier panic",
-            )
-        })?;
+        let mut guard = self
+            .runner
+            .lock()
+            .map_err(|_| error(Kind::Simulation, "simulation state is poisoned by an earlier panic"))?;
         match guard.as_mut() {
             Some(r) => f(r),
-            None => Err(error(
-                Kind::Argument,
-                "this simulation has already been finished",
-            )),
+            None => Err(error(Kind::Argument, "this simulation has already been finished")),
         }
     }
 }
@@ -374,25 +367,13 @@ fn summary_dict<'py>(py: Python<'py>, s: &Summary) -> PyResult<Bound<'py, PyDict
     let d = PyDict::new(py);
     d.set_item("max_position_error_mm", s.max_position_error_mm.to_vec())?;
     d.set_item("mean_position_error_mm", s.mean_position_error_mm)?;
-    d.set_item(
-        "max_euler_xyz_error_deg",
-        s.max_euler_xyz_error_deg.to_vec(),
-    )?;
-    d.set_item(
-        "max_euler_zyx_error_deg",
-        s.max_euler_zyx_error_deg.to_vec(),
-    )?;
+    d.set_item("max_euler_xyz_error_deg", s.max_euler_xyz_error_deg.to_vec())?;
+    d.set_item("max_euler_zyx_error_deg", s.max_euler_zyx_error_deg.to_vec())?;
     d.set_item("max_attitude_error_deg", s.max_attitude_error_deg)?;
     d.set_item("max_residual_mm", s.max_residual_mm)?;
     d.set_item("max_residual_deg", s.max_residual_deg)?;
-    d.set_item(
-        "velocity_saturated_steps",
-        s.velocity_saturated_steps.to_vec(),
-    )?;
-    d.set_item(
-        "position_saturated_steps",
-        s.position_saturated_steps.to_vec(),
-    )?;
+    d.set_item("velocity_saturated_steps", s.velocity_saturated_steps.to_vec())?;
+    d.set_item("position_saturated_steps", s.position_saturated_steps.to_vec())?;
     d.set_item("min_sigma", s.min_sigma.to_vec())?;
     d.set_item("samples", s.samples)?;
     Ok(d)

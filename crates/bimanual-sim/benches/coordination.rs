@@ -30,8 +30,7 @@ fn setup(level: Level) -> Setup {
 fn bench(c: &mut Criterion) {
     for level in [Level::Velocity, Level::Acceleration, Level::Position] {
         let s = setup(level);
-        let mut coord =
-            Coordinator::<7>::new([&s.chains[0], &s.chains[1]], s.grasp, s.q0, s.settings).unwrap();
+        let mut coord = Coordinator::<7>::new([&s.chains[0], &s.chains[1]], s.grasp, s.q0, s.settings).unwrap();
         let mut state = s.q0.map(|q| JointState {
             q,
             qd: SVector::zeros(),
@@ -39,52 +38,36 @@ fn bench(c: &mut Criterion) {
         let traj = s.scenario.trajectory.clone();
         let (dt, n) = (s.dt, s.n_steps);
         let mut k = 0usize;
-        c.bench_function(
-            &format!("coordinated step, both arms, {}", level.acronym()),
-            |b| {
-                b.iter(|| {
-                    // Walk along the whole trajectory, restarting from the initial posture at the end.
-                    if k == n {
-                        k = 0;
-                        coord = Coordinator::<7>::new(
-                            [&s.chains[0], &s.chains[1]],
-                            s.grasp,
-                            s.q0,
-                            s.settings,
-                        )
-                        .unwrap();
-                        state = s.q0.map(|q| JointState {
-                            q,
-                            qd: SVector::zeros(),
-                        });
-                    }
-                    let t = k as f64 * dt;
-                    let (a, m, e) = (
-                        traj.sample(t),
-                        traj.sample(t + 0.5 * dt),
-                        traj.sample(t + dt),
-                    );
-                    let info = coord.step(&a, &m, &e, &state, dt).unwrap();
-                    for i in 0..2 {
-                        state[i] = JointState {
-                            q: coord.command(i).q,
-                            qd: coord.command(i).qd,
-                        };
-                    }
-                    k += 1;
-                    black_box(info)
-                })
-            },
-        );
+        c.bench_function(&format!("coordinated step, both arms, {}", level.acronym()), |b| {
+            b.iter(|| {
+                // Walk along the whole trajectory, restarting from the initial posture at the end.
+                if k == n {
+                    k = 0;
+                    coord = Coordinator::<7>::new([&s.chains[0], &s.chains[1]], s.grasp, s.q0, s.settings).unwrap();
+                    state = s.q0.map(|q| JointState {
+                        q,
+                        qd: SVector::zeros(),
+                    });
+                }
+                let t = k as f64 * dt;
+                let (a, m, e) = (traj.sample(t), traj.sample(t + 0.5 * dt), traj.sample(t + dt));
+                let info = coord.step(&a, &m, &e, &state, dt).unwrap();
+                for i in 0..2 {
+                    state[i] = JointState {
+                        q: coord.command(i).q,
+                        qd: coord.command(i).qd,
+                    };
+                }
+                k += 1;
+                black_box(info)
+            })
+        });
     }
     let mut group = c.benchmark_group("whole scenario");
     group.sample_size(20);
     for level in [Level::Velocity, Level::Acceleration, Level::Position] {
         group.bench_function(
-            format!(
-                "paper-rmrc 10 s at 1 kHz, kinematic engine, {}",
-                level.acronym()
-            ),
+            format!("paper-rmrc 10 s at 1 kHz, kinematic engine, {}", level.acronym()),
             |b| {
                 b.iter(|| {
                     let s = setup(level);

@@ -11,8 +11,9 @@ use crate::error::SimError;
 /// Joints per arm the runner handles.
 pub const DOF: usize = 7;
 
-/// Wrist force/torque readings of one arm: the wrench the hand side exerts on the arm side at
-/// the sensor frame origin, `[f; τ]` (N, N·m).
+/// Wrist force/torque readings of one arm: the wrench the arm (link 7) exerts on the hand at
+/// the sensor frame origin, `[f; τ]` (N, N·m). In a static hold its torso-frame z force is
+/// +(payload share + hand) · g: the sensor reads the load the arm carries.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct WristWrench {
     /// In the sensor frame's axes.
@@ -26,10 +27,16 @@ pub struct WristWrench {
 pub struct Sensing {
     pub payload_pose: Pose,
     pub wrist: [WristWrench; 2],
-    /// Wrench each hand applies to the payload at the payload centre, torso axes, `[f; τ]`.
+    /// Wrench each hand applies to the payload about its grasp point, torso axes, `[f; τ]`.
     pub on_payload: [Vector6<f64>; 2],
+    /// Grasp points (the hands' tool origins) in the torso frame (m).
+    pub grasp_points: [nalgebra::Vector3<f64>; 2],
     /// Joint torques applied by the actuators (N·m).
     pub joint_torque: [SVector<f64, DOF>; 2],
+    /// How far each weld is from closed: position (m) and angle (rad).
+    pub weld_error: [(f64, f64); 2],
+    /// Joints whose torque hit the effort limit in the last control period, per arm.
+    pub torque_saturated: [usize; 2],
 }
 
 /// A simulated or ideal plant for the two arms.
@@ -41,8 +48,7 @@ pub trait Engine: Send {
     fn joint_states(&self) -> [JointState<DOF>; 2];
 
     /// Applies the commands for one control period of `dt` seconds starting at time `t`.
-    fn advance(&mut self, commands: [&ArmCommand<DOF>; 2], t: f64, dt: f64)
-    -> Result<(), SimError>;
+    fn advance(&mut self, commands: [&ArmCommand<DOF>; 2], t: f64, dt: f64) -> Result<(), SimError>;
 
     /// Payload pose and sensor readings, for engines that simulate them.
     fn sensing(&self) -> Option<Sensing> {
@@ -76,12 +82,7 @@ impl Engine for KinematicEngine {
         self.state
     }
 
-    fn advance(
-        &mut self,
-        commands: [&ArmCommand<DOF>; 2],
-        _t: f64,
-        _dt: f64,
-    ) -> Result<(), SimError> {
+    fn advance(&mut self, commands: [&ArmCommand<DOF>; 2], _t: f64, _dt: f64) -> Result<(), SimError> {
         for (s, c) in self.state.iter_mut().zip(commands) {
             s.q = c.q;
             s.qd = c.qd;

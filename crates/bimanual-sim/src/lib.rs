@@ -3,6 +3,7 @@
 
 pub mod engine;
 pub mod error;
+pub mod physics;
 pub mod record;
 pub mod runner;
 pub mod scenario;
@@ -11,6 +12,7 @@ pub mod summary;
 
 pub use engine::{DOF, Engine, KinematicEngine};
 pub use error::SimError;
+pub use physics::{PhysicsSettings, RapierEngine};
 pub use record::Record;
 pub use runner::Runner;
 pub use scenario::Scenario;

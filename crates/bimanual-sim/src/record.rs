@@ -5,6 +5,8 @@ use bimanual_kinematics::control::{ArmCommand, StepInfo};
 use bimanual_kinematics::coordination::JointState;
 use nalgebra::Vector6;
 
+use bimanual_kinematics::wrench::internal_wrench;
+
 use crate::engine::{DOF, Sensing};
 
 /// Samples of a run at t = 0 and after every control period. Arrays are row-major: one row per
@@ -44,6 +46,14 @@ pub struct Record {
     pub on_payload: Vec<f64>,
     /// Actuator joint torques (N·m): samples × 2 × 7.
     pub joint_torque: Vec<f64>,
+    /// Internal wrench of the hands on the payload: squeeze along the line between the grasp
+    /// points (N, positive pressing together), |internal force| (N), |internal moment| (N·m):
+    /// samples × 3.
+    pub internal: Vec<f64>,
+    /// Weld opening per hand, position (m) and angle (rad): samples × 2 × 2.
+    pub weld_error: Vec<f64>,
+    /// Joints at their torque limit, per arm: samples × 2.
+    pub torque_saturated: Vec<f64>,
 }
 
 fn push_pose(v: &mut Vec<f64>, p: &Pose) {
@@ -107,6 +117,9 @@ impl Record {
             wrench_torso: s(12),
             on_payload: s(12),
             joint_torque: s(2 * DOF),
+            internal: s(3),
+            weld_error: s(4),
+            torque_saturated: s(2),
         }
     }
 
@@ -130,17 +143,9 @@ impl Record {
             self.sigma_min.push(s.info[i].sigma_min);
             self.damping.push(s.info[i].damping);
             self.velocity_saturated
-                .push(if s.info[i].velocity_saturated {
-                    1.0
-                } else {
-                    0.0
-                });
+                .push(if s.info[i].velocity_saturated { 1.0 } else { 0.0 });
             self.position_saturated
-                .push(if s.info[i].position_saturated {
-                    1.0
-                } else {
-                    0.0
-                });
+                .push(if s.info[i].position_saturated { 1.0 } else { 0.0 });
             push_pose(&mut self.payload_by_arm, &s.by_arm[i]);
         }
         push_pose(&mut self.payload_desired, s.desired);
@@ -152,13 +157,20 @@ impl Record {
             for i in 0..2 {
                 self.wrench_sensor
                     .extend_from_slice(sense.wrist[i].in_sensor.as_slice());
-                self.wrench_torso
-                    .extend_from_slice(sense.wrist[i].in_torso.as_slice());
-                self.on_payload
-                    .extend_from_slice(sense.on_payload[i].as_slice());
-                self.joint_torque
-                    .extend_from_slice(sense.joint_torque[i].as_slice());
+                self.wrench_torso.extend_from_slice(sense.wrist[i].in_torso.as_slice());
+                self.on_payload.extend_from_slice(sense.on_payload[i].as_slice());
+                self.joint_torque.extend_from_slice(sense.joint_torque[i].as_slice());
+                self.weld_error
+                    .extend_from_slice(&[sense.weld_error[i].0, sense.weld_error[i].1]);
+                self.torque_saturated.push(sense.torque_saturated[i] as f64);
             }
+            let iw = internal_wrench(
+                &sense.payload_pose.translation.vector,
+                &sense.grasp_points,
+                &sense.on_payload,
+            );
+            self.internal
+                .extend_from_slice(&[iw.squeeze_n, iw.force_norm_n, iw.moment_norm_nm]);
         }
     }
 }

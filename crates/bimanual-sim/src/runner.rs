@@ -40,12 +40,7 @@ impl Runner {
             step: 0,
         };
         let desired = runner.setup.scenario.trajectory.sample(0.0).pose;
-        runner.record_sample(
-            0.0,
-            &desired,
-            &[Default::default(); 2],
-            &[SVector::zeros(); 2],
-        )?;
+        runner.record_sample(0.0, &desired, &[Default::default(); 2], &[SVector::zeros(); 2])?;
         Ok(runner)
     }
 
@@ -96,11 +91,7 @@ impl Runner {
         let dt = self.setup.dt;
         let (t, t_next) = (self.time(self.step), self.time(self.step + 1));
         let traj = &self.setup.scenario.trajectory;
-        let (now, mid, next) = (
-            traj.sample(t),
-            traj.sample(t + 0.5 * dt),
-            traj.sample(t_next),
-        );
+        let (now, mid, next) = (traj.sample(t), traj.sample(t + 0.5 * dt), traj.sample(t_next));
         let measured = self.engine.joint_states();
         let info = self
             .coordinator
@@ -130,22 +121,16 @@ impl Runner {
             if let Some(j) = s.q.iter().chain(s.qd.iter()).position(|v| !v.is_finite()) {
                 return Err(SimError::Diverged {
                     time_s: t,
-                    cause: format!(
-                        "{} arm joint {} state is not finite",
-                        arm_label(i),
-                        j % DOF + 1
-                    ),
+                    cause: format!("{} arm joint {} state is not finite", arm_label(i), j % DOF + 1),
                 });
             }
         }
         let chains = &self.setup.chains;
         let hand = |i: usize| {
-            chains[i]
-                .fk(state[i].q.as_slice())
-                .map_err(|e| SimError::Diverged {
-                    time_s: t,
-                    cause: e.to_string(),
-                })
+            chains[i].fk(state[i].q.as_slice()).map_err(|e| SimError::Diverged {
+                time_s: t,
+                cause: e.to_string(),
+            })
         };
         let hands = [hand(0)?, hand(1)?];
         let grasp = self.coordinator.grasp();

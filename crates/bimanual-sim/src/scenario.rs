@@ -30,18 +30,9 @@ use crate::error::SimError;
 
 /// The built-in scenarios, compiled in from `assets/scenarios/`.
 pub const BUILT_IN: [(&str, &str); 3] = [
-    (
-        "paper-rmpc",
-        include_str!("../../../assets/scenarios/paper-rmpc.toml"),
-    ),
-    (
-        "paper-rmrc",
-        include_str!("../../../assets/scenarios/paper-rmrc.toml"),
-    ),
-    (
-        "paper-rmac",
-        include_str!("../../../assets/scenarios/paper-rmac.toml"),
-    ),
+    ("paper-rmpc", include_str!("../../../assets/scenarios/paper-rmpc.toml")),
+    ("paper-rmrc", include_str!("../../../assets/scenarios/paper-rmrc.toml")),
+    ("paper-rmac", include_str!("../../../assets/scenarios/paper-rmac.toml")),
 ];
 
 #[derive(Debug, Clone, Deserialize)]
@@ -105,9 +96,7 @@ struct GraspFile {
 
 impl Default for GraspFile {
     fn default() -> Self {
-        GraspFile {
-            kind: default_grasp(),
-        }
+        GraspFile { kind: default_grasp() }
     }
 }
 
@@ -218,10 +207,7 @@ impl Scenario {
             return Err(SimError::scenario(
                 name_or_path,
                 "name",
-                format!(
-                    "no built-in scenario of that name (built in: {})",
-                    names.join(", ")
-                ),
+                format!("no built-in scenario of that name (built in: {})", names.join(", ")),
             ));
         }
         let text = std::fs::read_to_string(path)
@@ -233,10 +219,7 @@ impl Scenario {
     pub fn parse(text: &str, source: &str) -> Result<Scenario, SimError> {
         let f: File = toml::from_str(text).map_err(|e| {
             let msg = e.message().to_string();
-            let at = e
-                .span()
-                .map(|s| line_col(text, s.start))
-                .unwrap_or_default();
+            let at = e.span().map(|s| line_col(text, s.start)).unwrap_or_default();
             SimError::scenario(source, &at, msg)
         })?;
         let bad = |key: &str, problem: String| SimError::scenario(source, key, problem);
@@ -257,16 +240,10 @@ impl Scenario {
         }
         finite("payload.mass_kg", &[p.mass_kg])?;
         if p.mass_kg <= 0.0 {
-            return Err(bad(
-                "payload.mass_kg",
-                format!("must be positive, got {}", p.mass_kg),
-            ));
+            return Err(bad("payload.mass_kg", format!("must be positive, got {}", p.mass_kg)));
         }
         finite("payload.inertia_kg_m2", &p.inertia_kg_m2)?;
-        finite(
-            "payload.products_of_inertia_kg_m2",
-            &p.products_of_inertia_kg_m2,
-        )?;
+        finite("payload.products_of_inertia_kg_m2", &p.products_of_inertia_kg_m2)?;
         let [ixx, iyy, izz] = p.inertia_kg_m2;
         let [ixy, ixz, iyz] = p.products_of_inertia_kg_m2;
         let inertia = Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
@@ -322,20 +299,14 @@ impl Scenario {
         let grasp = match f.grasp.kind.as_str() {
             "side_faces" => GraspKind::SideFaces,
             other => {
-                return Err(bad(
-                    "grasp.kind",
-                    format!("expected \"side_faces\", got {other:?}"),
-                ));
+                return Err(bad("grasp.kind", format!("expected \"side_faces\", got {other:?}")));
             }
         };
         let initial = match (&f.initial.seed, f.initial.q_left_deg, f.initial.q_right_deg) {
             (None, None, None) => Initial::Natural,
             (Some(s), None, None) if s == "natural" => Initial::Natural,
             (Some(s), None, None) => {
-                return Err(bad(
-                    "initial.seed",
-                    format!("expected \"natural\", got {s:?}"),
-                ));
+                return Err(bad("initial.seed", format!("expected \"natural\", got {s:?}")));
             }
             (None, Some(l), Some(r)) => {
                 finite("initial.q_left_deg", &l)?;
@@ -352,10 +323,7 @@ impl Scenario {
                 ));
             }
             _ => {
-                return Err(bad(
-                    "initial",
-                    "q_left_deg and q_right_deg go together".into(),
-                ));
+                return Err(bad("initial", "q_left_deg and q_right_deg go together".into()));
             }
         };
 
@@ -372,9 +340,7 @@ impl Scenario {
             Some(s) => NullSpace::parse(s).ok_or_else(|| {
                 bad(
                     "control.null_space",
-                    format!(
-                        "expected \"none\", \"joint_centring\" or \"manipulability\", got {s:?}"
-                    ),
+                    format!("expected \"none\", \"joint_centring\" or \"manipulability\", got {s:?}"),
                 )
             })?,
         };
@@ -385,16 +351,8 @@ impl Scenario {
         };
         for (key, value, slot) in [
             ("velocity_kp", c.velocity_kp, &mut gains.velocity_kp),
-            (
-                "acceleration_kp",
-                c.acceleration_kp,
-                &mut gains.acceleration_kp,
-            ),
-            (
-                "acceleration_kd",
-                c.acceleration_kd,
-                &mut gains.acceleration_kd,
-            ),
+            ("acceleration_kp", c.acceleration_kp, &mut gains.acceleration_kp),
+            ("acceleration_kd", c.acceleration_kd, &mut gains.acceleration_kd),
             ("null_gain", c.null_gain, &mut gains.null_gain),
             ("null_damping", c.null_damping, &mut gains.null_damping),
         ] {
@@ -410,7 +368,12 @@ impl Scenario {
         }
         let default_level = match &f.level {
             None => None,
-            Some(s) => Some(Level::parse(s).ok_or_else(|| bad("level", format!("expected \"position\", \"velocity\" or \"acceleration\" (or RMPC/RMRC/RMAC), got {s:?}")))?),
+            Some(s) => Some(Level::parse(s).ok_or_else(|| {
+                bad(
+                    "level",
+                    format!("expected \"position\", \"velocity\" or \"acceleration\" (or RMPC/RMRC/RMAC), got {s:?}"),
+                )
+            })?),
         };
         let s = &f.simulation;
         if let Some(r) = s.physics_rate_hz
@@ -426,10 +389,7 @@ impl Scenario {
             ("pgs_iterations", s.pgs_iterations),
         ] {
             if v == Some(0) {
-                return Err(bad(
-                    &format!("simulation.{key}"),
-                    "must be at least 1".into(),
-                ));
+                return Err(bad(&format!("simulation.{key}"), "must be at least 1".into()));
             }
         }
         Ok(Scenario {
@@ -488,11 +448,7 @@ impl Scenario {
 fn line_col(text: &str, offset: usize) -> String {
     let before = &text[..offset.min(text.len())];
     let line = before.matches('\n').count() + 1;
-    let col = before
-        .rsplit('\n')
-        .next()
-        .map(|l| l.chars().count() + 1)
-        .unwrap_or(1);
+    let col = before.rsplit('\n').next().map(|l| l.chars().count() + 1).unwrap_or(1);
     format!("line {line}, column {col}")
 }
 
@@ -559,14 +515,10 @@ end = { position_mm = [700, 0, 272], euler_xyz_deg = [0, 0, 10] }
         assert!(err(&GOOD.replace("duration_s", "duration")).contains("unknown field `duration`"));
         assert!(err(&GOOD.replace("mass_kg = 10.0\n", "")).contains("missing field `mass_kg`"));
         assert!(
-            err(&GOOD.replace("mass_kg = 10.0", "mass_kg = \"heavy\""))
-                .starts_with("test.toml: line 5, column 11:")
+            err(&GOOD.replace("mass_kg = 10.0", "mass_kg = \"heavy\"")).starts_with("test.toml: line 5, column 11:")
         );
         assert_eq!(
-            err(&GOOD.replace(
-                "inertia_kg_m2 = [0.1, 0.1, 0.1]",
-                "inertia_kg_m2 = [0.1, 0.1, 0.5]"
-            )),
+            err(&GOOD.replace("inertia_kg_m2 = [0.1, 0.1, 0.1]", "inertia_kg_m2 = [0.1, 0.1, 0.5]")),
             "test.toml: payload.inertia_kg_m2: principal moments [0.1, 0.1, 0.5] are not those of a rigid body (positive, triangle inequality)"
         );
         assert_eq!(
@@ -574,15 +526,11 @@ end = { position_mm = [700, 0, 272], euler_xyz_deg = [0, 0, 10] }
             "test.toml: control.null_space: expected \"none\", \"joint_centring\" or \"manipulability\", got \"elbow_up\""
         );
         assert_eq!(
-            err(&format!("level = \"torque\"\n{GOOD}"))
-                .split(": ")
-                .nth(1),
+            err(&format!("level = \"torque\"\n{GOOD}")).split(": ").nth(1),
             Some("level")
         );
         assert_eq!(
-            err(&format!(
-                "{GOOD}[initial]\nq_left_deg = [0, 0, 0, 0, 0, 0, 0]\n"
-            )),
+            err(&format!("{GOOD}[initial]\nq_left_deg = [0, 0, 0, 0, 0, 0, 0]\n")),
             "test.toml: initial: q_left_deg and q_right_deg go together"
         );
         assert_eq!(
@@ -595,7 +543,12 @@ end = { position_mm = [700, 0, 272], euler_xyz_deg = [0, 0, 10] }
             err(&GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4, nan, 0.4]")),
             "test.toml: payload.size_m: NaN is not a finite number"
         );
-        assert!(Scenario::load("paper-xyz").unwrap_err().to_string().contains("no built-in scenario of that name (built in: paper-rmpc, paper-rmrc, paper-rmac)"));
+        assert!(
+            Scenario::load("paper-xyz")
+                .unwrap_err()
+                .to_string()
+                .contains("no built-in scenario of that name (built in: paper-rmpc, paper-rmrc, paper-rmac)")
+        );
         assert!(
             Scenario::load("/nonexistent/s.toml")
                 .unwrap_err()

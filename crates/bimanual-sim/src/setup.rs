@@ -65,17 +65,11 @@ fn pick_arms(robot: &Robot) -> Result<[(String, Chain); 2], SimError> {
 }
 
 impl Setup {
-    pub fn new(
-        robot: &Robot,
-        scenario: &Scenario,
-        options: &RunOptions,
-    ) -> Result<Setup, SimError> {
+    pub fn new(robot: &Robot, scenario: &Scenario, options: &RunOptions) -> Result<Setup, SimError> {
         let [(n0, c0), (n1, c1)] = pick_arms(robot)?;
         let rate = options.control_rate_hz.unwrap_or(scenario.control_rate_hz);
         if !(rate.is_finite() && rate > 0.0) {
-            return Err(SimError::Setup(format!(
-                "control_rate_hz must be positive, got {rate}"
-            )));
+            return Err(SimError::Setup(format!("control_rate_hz must be positive, got {rate}")));
         }
         let dt = 1.0 / rate;
         let n_steps = (scenario.duration_s() * rate).round() as usize;
@@ -108,9 +102,7 @@ impl Setup {
                 for i in 0..2 {
                     chains[i]
                         .check_within_limits("initial joint angles", q[i].as_slice(), 1e-9)
-                        .map_err(|e| {
-                            SimError::scenario(&scenario.name, "initial", e.to_string())
-                        })?;
+                        .map_err(|e| SimError::scenario(&scenario.name, "initial", e.to_string()))?;
                 }
                 q
             }
@@ -125,9 +117,18 @@ impl Setup {
                 };
                 for i in 0..2 {
                     let hand = payload_start * grasp_frames[i];
-                    solver.solve(&chains[i], &hand, &natural_seed(i), &opts, out[i].as_mut_slice()).map_err(|e| {
-                        SimError::scenario(&scenario.name, "initial", format!("{} hand cannot reach its grasp at the start pose from the natural posture: {e}", if i == 0 { &n0 } else { &n1 }))
-                    })?;
+                    solver
+                        .solve(&chains[i], &hand, &natural_seed(i), &opts, out[i].as_mut_slice())
+                        .map_err(|e| {
+                            SimError::scenario(
+                                &scenario.name,
+                                "initial",
+                                format!(
+                                    "{} hand cannot reach its grasp at the start pose from the natural posture: {e}",
+                                    if i == 0 { &n0 } else { &n1 }
+                                ),
+                            )
+                        })?;
                 }
                 out
             }

@@ -28,6 +28,23 @@ pub struct Summary {
     /// Smallest σ_min(J) seen, per arm.
     pub min_sigma: [f64; 2],
     pub samples: usize,
+    /// Physics engines only (None otherwise): peak and RMS of |squeeze| (N), of the internal
+    /// force and moment norms (N, N·m), the largest weld opening (m, rad), and control periods
+    /// with a joint at its torque limit, per arm.
+    pub internal: Option<InternalSummary>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct InternalSummary {
+    pub peak_squeeze_n: f64,
+    pub rms_squeeze_n: f64,
+    pub peak_internal_force_n: f64,
+    pub rms_internal_force_n: f64,
+    pub peak_internal_moment_nm: f64,
+    pub rms_internal_moment_nm: f64,
+    pub max_weld_error_m: f64,
+    pub max_weld_error_rad: f64,
+    pub torque_saturated_steps: [usize; 2],
 }
 
 fn wrap_deg(a: f64) -> f64 {
@@ -54,22 +71,15 @@ impl Summary {
             s.max_attitude_error_deg = s
                 .max_attitude_error_deg
                 .max(Vector3::new(e[3], e[4], e[5]).norm().to_degrees());
-            let (d, a) = (
-                pose_at(&r.payload_desired, k),
-                pose_at(&r.payload_actual, k),
-            );
+            let (d, a) = (pose_at(&r.payload_desired, k), pose_at(&r.payload_actual, k));
             let dx = to_euler_xyz(&d.rotation) - to_euler_xyz(&a.rotation);
             let dz = to_euler_zyx(&d.rotation) - to_euler_zyx(&a.rotation);
             for i in 0..3 {
-                s.max_euler_xyz_error_deg[i] =
-                    s.max_euler_xyz_error_deg[i].max(wrap_deg(dx[i].to_degrees()).abs());
-                s.max_euler_zyx_error_deg[i] =
-                    s.max_euler_zyx_error_deg[i].max(wrap_deg(dz[i].to_degrees()).abs());
+                s.max_euler_xyz_error_deg[i] = s.max_euler_xyz_error_deg[i].max(wrap_deg(dx[i].to_degrees()).abs());
+                s.max_euler_zyx_error_deg[i] = s.max_euler_zyx_error_deg[i].max(wrap_deg(dz[i].to_degrees()).abs());
             }
             let res = &r.residual[6 * k..6 * k + 6];
-            s.max_residual_mm = s
-                .max_residual_mm
-                .max(Vector3::new(res[0], res[1], res[2]).norm() * 1e3);
+            s.max_residual_mm = s.max_residual_mm.max(Vector3::new(res[0], res[1], res[2]).norm() * 1e3);
             s.max_residual_deg = s
                 .max_residual_deg
                 .max(Vector3::new(res[3], res[4], res[5]).norm().to_degrees());
@@ -83,6 +93,29 @@ impl Summary {
             }
         }
         s.mean_position_error_mm = if n > 0 { sum / n as f64 } else { 0.0 };
+        if r.internal.len() == 3 * n && n > 0 {
+            let mut i = InternalSummary::default();
+            let (mut sq, mut fo, mut mo) = (0.0, 0.0, 0.0);
+            for k in 0..n {
+                let v = &r.internal[3 * k..3 * k + 3];
+                i.peak_squeeze_n = i.peak_squeeze_n.max(v[0].abs());
+                i.peak_internal_force_n = i.peak_internal_force_n.max(v[1]);
+                i.peak_internal_moment_nm = i.peak_internal_moment_nm.max(v[2]);
+                sq += v[0] * v[0];
+                fo += v[1] * v[1];
+                mo += v[2] * v[2];
+                for a in 0..2 {
+                    i.max_weld_error_m = i.max_weld_error_m.max(r.weld_error[4 * k + 2 * a]);
+                    i.max_weld_error_rad = i.max_weld_error_rad.max(r.weld_error[4 * k + 2 * a + 1]);
+                    i.torque_saturated_steps[a] += (r.torque_saturated[2 * k + a] > 0.0) as usize;
+                }
+            }
+            let nf = n as f64;
+            i.rms_squeeze_n = (sq / nf).sqrt();
+            i.rms_internal_force_n = (fo / nf).sqrt();
+            i.rms_internal_moment_nm = (mo / nf).sqrt();
+            s.internal = Some(i);
+        }
         s
     }
 
@@ -129,15 +162,11 @@ impl Summary {
         out.push_str(&format!("{:<38} {:>12} {:>12}\n", "", "left", "right"));
         out.push_str(&format!(
             "{:<38} {:>12} {:>12}\n",
-            "speed-limited steps",
-            self.velocity_saturated_steps[0],
-            self.velocity_saturated_steps[1]
+            "speed-limited steps", self.velocity_saturated_steps[0], self.velocity_saturated_steps[1]
         ));
         out.push_str(&format!(
             "{:<38} {:>12} {:>12}\n",
-            "position-limited steps",
-            self.position_saturated_steps[0],
-            self.position_saturated_steps[1]
+            "position-limited steps", self.position_saturated_steps[0], self.position_saturated_steps[1]
         ));
         out.push_str(&format!(
             "{:<38} {:>12} {:>12}\n",
@@ -145,6 +174,42 @@ impl Summary {
             fmt(self.min_sigma[0]),
             fmt(self.min_sigma[1])
         ));
+        if let Some(i) = &self.internal {
+            let row = |out: &mut String, label: &str, a: String, b: String| {
+                out.push_str(&format!("{label:<38} {a:>12} {b:>12}\n"))
+            };
+            row(
+                &mut out,
+                "torque-limited steps",
+                i.torque_saturated_steps[0].to_string(),
+                i.torque_saturated_steps[1].to_string(),
+            );
+            row(&mut out, "", "peak".into(), "RMS".into());
+            row(
+                &mut out,
+                "|squeeze force| (N)",
+                fmt(i.peak_squeeze_n),
+                fmt(i.rms_squeeze_n),
+            );
+            row(
+                &mut out,
+                "|internal force| (N)",
+                fmt(i.peak_internal_force_n),
+                fmt(i.rms_internal_force_n),
+            );
+            row(
+                &mut out,
+                "|internal moment| (N·m)",
+                fmt(i.peak_internal_moment_nm),
+                fmt(i.rms_internal_moment_nm),
+            );
+            row(
+                &mut out,
+                "max weld opening (mm, deg)",
+                fmt(i.max_weld_error_m * 1e3),
+                fmt(i.max_weld_error_rad.to_degrees()),
+            );
+        }
         out
     }
 }

@@ -33,11 +33,7 @@ fn all_levels_track_all_scenarios() {
         for level in [Level::Position, Level::Velocity, Level::Acceleration] {
             let s = run(name, level, false);
             let max_mm = s.max_position_error_mm.iter().cloned().fold(0.0, f64::max);
-            let max_deg = s
-                .max_euler_xyz_error_deg
-                .iter()
-                .cloned()
-                .fold(0.0, f64::max);
+            let max_deg = s.max_euler_xyz_error_deg.iter().cloned().fold(0.0, f64::max);
             let (tol_mm, tol_deg) = if level == Level::Position {
                 (1e-6, 1e-6)
             } else {
@@ -60,10 +56,7 @@ fn all_levels_track_all_scenarios() {
 fn open_loop_resolution_drifts() {
     // The paper's pure resolution (no feedback, Euler integration) accumulates integration
     // error; feedback removes it. The drift is reported in docs/results.md.
-    for (name, level) in [
-        ("paper-rmrc", Level::Velocity),
-        ("paper-rmac", Level::Acceleration),
-    ] {
+    for (name, level) in [("paper-rmrc", Level::Velocity), ("paper-rmac", Level::Acceleration)] {
         let open = run(name, level, true);
         let closed = run(name, level, false);
         let max = |s: &Summary| s.max_position_error_mm.iter().cloned().fold(0.0, f64::max);

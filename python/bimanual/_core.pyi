@@ -164,6 +164,11 @@ class Simulation:
         engine: str = "kinematic",
         control_rate_hz: float | None = None,
         open_loop: bool = False,
+        feedback: str | None = None,
+        feedforward: bool | None = None,
+        physics_rate_hz: float | None = None,
+        substeps: int | None = None,
+        pgs_iterations: int | None = None,
     ) -> None: ...
     def advance(self, steps: int) -> int: ...
     @property

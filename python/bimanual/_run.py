@@ -36,7 +36,10 @@ class Summary:
     position_saturated_steps: tuple[int, int]
     min_sigma: tuple[float, float]
     samples: int
-    table: str = field(repr=False, compare=False)
+    #: Physics engines only, else None: peak and RMS squeeze force, internal force and moment
+    #: norms (N, N·m), largest weld opening (m, rad), torque-limited steps per arm.
+    internal: dict[str, Any] | None = None
+    table: str = field(repr=False, compare=False, default="")
 
     @classmethod
     def _from(cls, values: Mapping[str, Any], table: str) -> "Summary":
@@ -53,6 +56,7 @@ class Summary:
             position_saturated_steps=tup("position_saturated_steps"),
             min_sigma=tup("min_sigma"),
             samples=int(values["samples"]),
+            internal=dict(values["internal"]) if values.get("internal") is not None else None,
             table=table,
         )
 
@@ -112,11 +116,30 @@ class RunResult:
         self.control_rate_hz: float = data["control_rate_hz"]
         self.open_loop: bool = data["open_loop"]
         self.arm_names: list[str] = list(data["arm_names"])
+        self.feedback: str = data["feedback"]
+        #: Physics settings used (engine "rapier"), else None.
+        self.physics: dict[str, Any] | None = data["physics"]
         self.time_s: np.ndarray = data["time_s"]
         for key in ("q", "qd", "qdd", "q_cmd", "qd_cmd", "qdd_cmd", "payload_desired", "payload_actual",
                     "payload_by_arm", "error", "residual", "grasp"):
             setattr(self, key, data[key])
         self._summary = Summary._from(data["summary"], data["summary_table"])
+        has = data["wrench_sensor"].shape[0] > 0
+        #: (K, 2, 6) wrist wrench [f; τ] (N, N·m) the arm exerts on the hand at the sensor
+        #: origin, in sensor axes and in torso axes; None for the kinematic engine.
+        self.wrench_sensor: np.ndarray | None = data["wrench_sensor"] if has else None
+        self.wrench_torso: np.ndarray | None = data["wrench_torso"] if has else None
+        #: (K, 2, 6) wrench each hand applies to the payload about its grasp point, torso axes.
+        self.on_payload: np.ndarray | None = data["on_payload"] if has else None
+        #: (K, 2, 7) actuator torques (N·m).
+        self.joint_torque: np.ndarray | None = data["joint_torque"] if has else None
+        #: (K,) squeeze along the line between the grasp points (N, positive = pressing
+        #: together), and the internal force and moment norms (N, N·m).
+        self.squeeze_n: np.ndarray | None = data["internal"][:, 0] if has else None
+        self.internal_force_n: np.ndarray | None = data["internal"][:, 1] if has else None
+        self.internal_moment_nm: np.ndarray | None = data["internal"][:, 2] if has else None
+        #: (K, 2, 2) weld opening per hand, (m, rad).
+        self.weld_error: np.ndarray | None = data["weld_error"] if has else None
 
     def arm(self, name: str) -> ArmTrace:
         """One arm's samples by name (``"left"``, ``"right"``)."""
@@ -202,7 +225,12 @@ def run(
     *,
     level: str | None = None,
     engine: str = "kinematic",
+    feedforward: bool | None = None,
     control_rate_hz: float | None = None,
+    physics_rate_hz: float | None = None,
+    substeps: int | None = None,
+    pgs_iterations: int | None = None,
+    feedback: str | None = None,
     open_loop: bool = False,
     robot: Robot | None = None,
     progress: bool = True,
@@ -213,8 +241,16 @@ def run(
         scenario: a built-in name (``"paper-rmrc"``), a TOML path, or a :class:`Scenario`.
         level: ``"position"``, ``"velocity"`` or ``"acceleration"`` (``"RMPC"``, ``"RMRC"``,
             ``"RMAC"`` accepted too); default: the scenario's own level, else position.
-        engine: ``"kinematic"`` (the joints do exactly what is commanded).
+        engine: ``"kinematic"`` (the joints do exactly what is commanded) or ``"rapier"`` (a
+            rapier3d-f64 multibody co-simulation with joint PD actuators, the payload welded to
+            both hands, and wrist force/torque sensors).
+        feedforward: (rapier) gravity compensation of the arms plus load sharing of the
+            payload through Jᵀ; default on (or the scenario's ``[simulation] feedforward``).
         control_rate_hz: overrides the scenario's control rate.
+        physics_rate_hz, substeps, pgs_iterations: (rapier) override the physics settings
+            (defaults in ``docs/physics.md``).
+        feedback: ``"commanded"`` (default) or ``"measured"``: which joint state RMRC/RMAC close
+            their Cartesian feedback on (see ``docs/physics.md``).
         open_loop: all feedback gains zero and Euler integration: the paper's pure resolution,
             which shows its integration drift.
         robot: defaults to :meth:`Robot.humanoid`.
@@ -232,8 +268,10 @@ def run(
         from ._errors import ArgumentError
 
         raise ArgumentError(f"level: expected 'position', 'velocity' or 'acceleration' (or RMPC, RMRC, RMAC), got {level!r}")
+    physics = {k: v for k, v in (("feedforward", feedforward), ("physics_rate_hz", physics_rate_hz),
+                                  ("substeps", substeps), ("pgs_iterations", pgs_iterations)) if v is not None}
     sim = Simulation(robot or Robot.humanoid(), scenario, level=_LEVELS[level.lower()], engine=engine,
-                     control_rate_hz=control_rate_hz, open_loop=open_loop)
+                     control_rate_hz=control_rate_hz, open_loop=open_loop, feedback=feedback, **physics)
     total = sim.steps_total
     chunk = max(1, total // 200)
     bar = _Progress(total, f"{scenario.name} {_LEVELS[level.lower()]}", progress)

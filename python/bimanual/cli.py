@@ -43,12 +43,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
         args.scenario,
         level=args.level,
         engine=args.engine,
+        feedforward=False if args.no_feedforward else None,
         control_rate_hz=args.rate,
+        feedback=args.feedback,
         open_loop=args.open_loop,
         progress=not args.no_progress,
     )
+    extra = ", open loop" if result.open_loop else ""
+    if result.physics is not None:
+        p = result.physics
+        extra += (f", physics {p['physics_rate_hz']:g} Hz × {p['substeps']} substep(s), {p['pgs_iterations']} PGS, "
+                  f"feed-forward {'on' if p['feedforward'] else 'off'}, {result.feedback} feedback")
     print(f"{result.scenario}: {result.level} level, {result.engine} engine, {result.control_rate_hz:g} Hz, "
-          f"{result.time_s[-1]:g} s{', open loop' if result.open_loop else ''}")
+          f"{result.time_s[-1]:g} s{extra}")
     print(result.summary())
     return 0
 
@@ -64,7 +71,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="run a scenario and print the paper's error table")
     p.add_argument("scenario", help="built-in name (see `bimanual scenarios`) or a TOML file")
     p.add_argument("--level", help="position | velocity | acceleration (or RMPC | RMRC | RMAC); default: the scenario's")
-    p.add_argument("--engine", default="kinematic", help="kinematic (default)")
+    p.add_argument("--engine", default="kinematic", choices=["kinematic", "rapier"],
+                   help="kinematic (ideal joints, default) or rapier (physics co-simulation)")
+    p.add_argument("--no-feedforward", action="store_true", help="rapier: no gravity compensation or load sharing")
+    p.add_argument("--feedback", choices=["commanded", "measured"], help="joint state RMRC/RMAC feed back (default commanded)")
     p.add_argument("--rate", type=float, metavar="HZ", help="control rate, overriding the scenario's")
     p.add_argument("--open-loop", action="store_true", help="no feedback: the paper's pure resolution")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -108,6 +108,70 @@ pub fn internal_wrench(
     }
 }
 
+/// The grasp matrix and its pseudo-inverse in the payload's own frame, where they are
+/// constant: world wrenches are rotated in and out instead of rebuilding G⁺ every step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraspGeometry {
+    /// Grasp points in the payload frame (m).
+    pub points: [Vector3<f64>; 2],
+    g: SMatrix<f64, 6, 12>,
+    pinv: SMatrix<f64, 12, 6>,
+}
+
+impl GraspGeometry {
+    /// From `payload_from_hand` of both grasps.
+    pub fn new(payload_from_hand: &[Pose; 2]) -> Self {
+        let points = [
+            payload_from_hand[0].translation.vector,
+            payload_from_hand[1].translation.vector,
+        ];
+        let g = grasp_matrix(&Vector3::zeros(), &points);
+        GraspGeometry {
+            points,
+            pinv: grasp_pinv(&g),
+            g,
+        }
+    }
+
+    /// The grasp points in the torso frame for a payload at `payload`.
+    pub fn points_in(&self, payload: &Pose) -> [Vector3<f64>; 2] {
+        self.points.map(|p| (payload * nalgebra::Point3::from(p)).coords)
+    }
+
+    /// [`share_load`] for a payload at `payload` (torso axes in and out).
+    pub fn share(&self, payload: &Pose, required: &Vector6<f64>) -> [Vector6<f64>; 2] {
+        let back = payload.rotation;
+        let h: SVector<f64, 12> = self.pinv * rotate(required, &back.inverse());
+        [
+            rotate(&h.fixed_rows::<6>(0).into_owned(), &back),
+            rotate(&h.fixed_rows::<6>(6).into_owned(), &back),
+        ]
+    }
+
+    /// [`internal_wrench`] for a payload at `payload`; `on_payload` about the grasp points,
+    /// torso axes.
+    pub fn internal(&self, payload: &Pose, on_payload: &[Vector6<f64>; 2]) -> InternalWrench {
+        let back = payload.rotation;
+        let into = back.inverse();
+        let mut h = SVector::<f64, 12>::zeros();
+        h.fixed_rows_mut::<6>(0).copy_from(&rotate(&on_payload[0], &into));
+        h.fixed_rows_mut::<6>(6).copy_from(&rotate(&on_payload[1], &into));
+        let hi = h - self.pinv * (self.g * h);
+        let per_hand = [
+            rotate(&hi.fixed_rows::<6>(0).into_owned(), &back),
+            rotate(&hi.fixed_rows::<6>(6).into_owned(), &back),
+        ];
+        let e12 = back * (self.points[1] - self.points[0]).normalize();
+        let f = |w: &Vector6<f64>| Vector3::new(w[0], w[1], w[2]);
+        InternalWrench {
+            per_hand,
+            squeeze_n: 0.5 * (f(&on_payload[0]) - f(&on_payload[1])).dot(&e12),
+            force_norm_n: f(&per_hand[0]).norm(),
+            moment_norm_nm: Vector3::new(per_hand[0][3], per_hand[0][4], per_hand[0][5]).norm(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -154,6 +218,31 @@ mod tests {
         }
         let iw = internal_wrench(&c, &p, &share);
         assert!(iw.force_norm_n < 1e-12 && iw.moment_norm_nm < 1e-12 && iw.squeeze_n.abs() < 1e-12);
+    }
+
+    #[test]
+    fn payload_frame_geometry_matches_the_direct_formulas() {
+        let payload = crate::se3::pose(crate::se3::from_rpy(0.3, -0.4, 1.2), Vector3::new(0.6, 0.1, 0.27));
+        let grasps = [
+            crate::se3::pose(crate::se3::from_rpy(-1.5, 0.0, 0.1), Vector3::new(0.01, 0.2, -0.02)),
+            crate::se3::pose(crate::se3::from_rpy(1.5, 0.2, 0.0), Vector3::new(-0.01, -0.2, 0.03)),
+        ];
+        let geo = GraspGeometry::new(&grasps);
+        let pts = geo.points_in(&payload);
+        assert!((pts[0] - (payload * grasps[0]).translation.vector).amax() < 1e-15);
+        let req = Vector6::new(1.0, -2.0, 98.1, 0.3, -0.2, 0.5);
+        let (a, b) = (geo.share(&payload, &req), share_load(&payload, &pts, &req));
+        assert!((a[0] - b[0]).amax() < 1e-12 && (a[1] - b[1]).amax() < 1e-12);
+        let w = [
+            Vector6::new(3.0, 1.0, 50.0, 0.5, 2.0, -1.0),
+            Vector6::new(-2.0, 0.5, 47.0, -0.2, 1.0, 0.3),
+        ];
+        let (x, y) = (
+            geo.internal(&payload, &w),
+            internal_wrench(&payload.translation.vector, &pts, &w),
+        );
+        assert!((x.per_hand[0] - y.per_hand[0]).amax() < 1e-12 && (x.per_hand[1] - y.per_hand[1]).amax() < 1e-12);
+        assert!((x.squeeze_n - y.squeeze_n).abs() < 1e-12);
     }
 
     #[test]

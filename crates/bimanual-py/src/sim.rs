@@ -2,9 +2,12 @@
 
 use std::sync::Mutex;
 
+use bimanual_kinematics::control::Feedback;
 use bimanual_kinematics::control::Level;
 use bimanual_sim::record::Record;
-use bimanual_sim::{KinematicEngine, RunOptions, Runner, Scenario, Setup, SimError, Summary};
+use bimanual_sim::{
+    KinematicEngine, PhysicsSettings, RapierEngine, RunOptions, Runner, Scenario, Setup, SimError, Summary,
+};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::IntoPyObjectExt;
 use pyo3::prelude::*;
@@ -217,6 +220,8 @@ pub struct PySimulation {
     control_rate_hz: f64,
     open_loop: bool,
     arm_names: [String; 2],
+    feedback: &'static str,
+    physics: Option<PhysicsSettings>,
 }
 
 impl PySimulation {
@@ -235,7 +240,9 @@ impl PySimulation {
 #[pymethods]
 impl PySimulation {
     #[new]
-    #[pyo3(signature = (robot, scenario, *, level, engine = "kinematic", control_rate_hz = None, open_loop = false))]
+    #[pyo3(signature = (robot, scenario, *, level, engine = "kinematic", control_rate_hz = None, open_loop = false,
+        feedback = None, feedforward = None, physics_rate_hz = None, substeps = None, pgs_iterations = None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         robot: &PyRobot,
         scenario: &PyScenario,
@@ -243,25 +250,74 @@ impl PySimulation {
         engine: &str,
         control_rate_hz: Option<f64>,
         open_loop: bool,
+        feedback: Option<&str>,
+        feedforward: Option<bool>,
+        physics_rate_hz: Option<f64>,
+        substeps: Option<usize>,
+        pgs_iterations: Option<usize>,
     ) -> PyResult<PySimulation> {
         let level = parse_level(level)?;
+        let feedback = match feedback {
+            None => None,
+            Some("commanded") => Some(Feedback::Commanded),
+            Some("measured") => Some(Feedback::Measured),
+            Some(other) => {
+                return Err(error(
+                    Kind::Argument,
+                    format!("feedback: expected \"commanded\" or \"measured\", got {other:?}"),
+                ));
+            }
+        };
         let options = RunOptions {
             level,
             control_rate_hz,
             open_loop,
+            feedback,
         };
         let setup = Setup::new(&robot.robot, &scenario.scenario, &options).map_err(sim_error)?;
         let control_rate_hz = 1.0 / setup.dt;
         let arm_names = setup.arm_names.clone();
+        let mut physics = PhysicsSettings::for_scenario(&scenario.scenario);
         let engine_box: Box<dyn bimanual_sim::Engine> = match engine {
-            "kinematic" => Box::new(KinematicEngine::new(setup.q0)),
+            "kinematic" => {
+                for (name, given) in [
+                    ("feedforward", feedforward.is_some()),
+                    ("physics_rate_hz", physics_rate_hz.is_some()),
+                    ("substeps", substeps.is_some()),
+                    ("pgs_iterations", pgs_iterations.is_some()),
+                ] {
+                    if given {
+                        return Err(error(
+                            Kind::Argument,
+                            format!("{name}: only applies to engine=\"rapier\"; the kinematic engine has no dynamics"),
+                        ));
+                    }
+                }
+                Box::new(KinematicEngine::new(setup.q0))
+            }
+            "rapier" => {
+                if let Some(f) = feedforward {
+                    physics.feedforward = f;
+                }
+                if physics_rate_hz.is_some() {
+                    physics.physics_rate_hz = physics_rate_hz;
+                }
+                if let Some(n) = substeps {
+                    physics.substeps = n;
+                }
+                if let Some(n) = pgs_iterations {
+                    physics.pgs_iterations = n;
+                }
+                Box::new(RapierEngine::from_robot(&setup, &robot.robot, physics.clone()).map_err(sim_error)?)
+            }
             other => {
                 return Err(error(
                     Kind::Argument,
-                    format!("engine: expected \"kinematic\", got {other:?}"),
+                    format!("engine: expected \"kinematic\" or \"rapier\", got {other:?}"),
                 ));
             }
         };
+        let settings = setup.settings;
         let runner = Runner::new(setup, engine_box).map_err(sim_error)?;
         Ok(PySimulation {
             runner: Mutex::new(Some(runner)),
@@ -271,6 +327,11 @@ impl PySimulation {
             control_rate_hz,
             open_loop,
             arm_names,
+            feedback: match settings.feedback {
+                Feedback::Commanded => "commanded",
+                Feedback::Measured => "measured",
+            },
+            physics: (engine == "rapier").then_some(physics),
         })
     }
 
@@ -308,6 +369,20 @@ impl PySimulation {
             d.set_item("control_rate_hz", self.control_rate_hz)?;
             d.set_item("open_loop", self.open_loop)?;
             d.set_item("arm_names", self.arm_names.to_vec())?;
+            d.set_item("feedback", self.feedback)?;
+            match &self.physics {
+                Some(p) => {
+                    let pd = PyDict::new(py);
+                    pd.set_item("physics_rate_hz", p.physics_rate_hz.unwrap_or(self.control_rate_hz))?;
+                    pd.set_item("substeps", p.substeps)?;
+                    pd.set_item("pgs_iterations", p.pgs_iterations)?;
+                    pd.set_item("feedforward", p.feedforward)?;
+                    pd.set_item("joint_stiffness_nm_per_rad", p.stiffness.to_vec())?;
+                    pd.set_item("joint_damping_nms_per_rad", p.damping.to_vec())?;
+                    d.set_item("physics", pd)?;
+                }
+                None => d.set_item("physics", py.None())?,
+            }
             d.set_item("grasp", {
                 let a = crate::convert::zeros3(py, 2, 4, 4);
                 let sl = crate::convert::fresh_slice(&a);
@@ -357,6 +432,9 @@ fn record_dict<'py>(py: Python<'py>, r: &Record) -> PyResult<Bound<'py, PyDict>>
         ("wrench_torso", &r.wrench_torso, &[2, 6]),
         ("on_payload", &r.on_payload, &[2, 6]),
         ("joint_torque", &r.joint_torque, &[2, 7]),
+        ("internal", &r.internal, &[3]),
+        ("weld_error", &r.weld_error, &[2, 2]),
+        ("torque_saturated", &r.torque_saturated, &[2]),
     ] {
         d.set_item(name, reshaped(py, v, shape)?)?;
     }
@@ -376,5 +454,21 @@ fn summary_dict<'py>(py: Python<'py>, s: &Summary) -> PyResult<Bound<'py, PyDict
     d.set_item("position_saturated_steps", s.position_saturated_steps.to_vec())?;
     d.set_item("min_sigma", s.min_sigma.to_vec())?;
     d.set_item("samples", s.samples)?;
+    match &s.internal {
+        Some(i) => {
+            let x = PyDict::new(py);
+            x.set_item("peak_squeeze_n", i.peak_squeeze_n)?;
+            x.set_item("rms_squeeze_n", i.rms_squeeze_n)?;
+            x.set_item("peak_internal_force_n", i.peak_internal_force_n)?;
+            x.set_item("rms_internal_force_n", i.rms_internal_force_n)?;
+            x.set_item("peak_internal_moment_nm", i.peak_internal_moment_nm)?;
+            x.set_item("rms_internal_moment_nm", i.rms_internal_moment_nm)?;
+            x.set_item("max_weld_error_m", i.max_weld_error_m)?;
+            x.set_item("max_weld_error_rad", i.max_weld_error_rad)?;
+            x.set_item("torque_saturated_steps", i.torque_saturated_steps.to_vec())?;
+            d.set_item("internal", x)?;
+        }
+        None => d.set_item("internal", py.None())?,
+    }
     Ok(d)
 }

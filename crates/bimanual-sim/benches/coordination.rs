@@ -22,6 +22,7 @@ fn setup(level: Level) -> Setup {
             level,
             control_rate_hz: None,
             open_loop: false,
+            feedback: None,
         },
     )
     .unwrap()

@@ -8,35 +8,44 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let name = args.get(1).map(String::as_str).unwrap_or("paper-rmrc");
     let level = args.get(2).and_then(|s| Level::parse(s)).unwrap_or(Level::Velocity);
-    let substeps: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(2);
-    let pgs: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(1);
+    let substeps: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);
+    let pgs: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(12);
     let feedforward = !args.iter().any(|a| a == "noff");
+    let measured = args.iter().any(|a| a == "measured");
     let robot = bimanual_kinematics::humanoid::robot().unwrap();
     let scenario = Scenario::load(name).unwrap();
-    let setup = Setup::new(
-        &robot,
-        &scenario,
-        &RunOptions {
-            level,
-            control_rate_hz: None,
-            open_loop: false,
-        },
-    )
-    .unwrap();
     let settings = PhysicsSettings {
         substeps,
         pgs_iterations: pgs,
         feedforward,
         ..Default::default()
     };
-    let t0 = std::time::Instant::now();
-    let engine = Box::new(RapierEngine::from_robot(&setup, &robot, settings).unwrap());
-    let mut runner = Runner::new(setup, engine).unwrap();
-    match runner.advance(usize::MAX) {
-        Ok(_) => {}
-        Err(e) => println!("ERROR {e}"),
+    // Best of 3 runs: wall time on a shared VM is noisy.
+    let mut best = f64::INFINITY;
+    let mut last = None;
+    for _ in 0..3 {
+        let setup = Setup::new(
+            &robot,
+            &scenario,
+            &RunOptions {
+                level,
+                control_rate_hz: None,
+                open_loop: false,
+                feedback: measured.then_some(bimanual_kinematics::control::Feedback::Measured),
+            },
+        )
+        .unwrap();
+        let t0 = std::time::Instant::now();
+        let engine = Box::new(RapierEngine::from_robot(&setup, &robot, settings.clone()).unwrap());
+        let mut runner = Runner::new(setup, engine).unwrap();
+        if let Err(e) = runner.advance(usize::MAX) {
+            println!("ERROR {e}");
+        }
+        best = best.min(t0.elapsed().as_secs_f64());
+        last = Some(runner);
     }
-    let wall = t0.elapsed().as_secs_f64();
+    let runner = last.unwrap();
+    let wall = best;
     let rec = runner.record();
     println!(
         "{name} {level:?} substeps={substeps} pgs={pgs} ff={feedforward}: {:.3} s wall for {} samples",

@@ -20,6 +20,7 @@ fn main() {
                 level,
                 control_rate_hz: None,
                 open_loop: false,
+                feedback: None,
             },
         )
         .unwrap();

@@ -29,8 +29,6 @@ pub struct Sensing {
     pub wrist: [WristWrench; 2],
     /// Wrench each hand applies to the payload about its grasp point, torso axes, `[f; τ]`.
     pub on_payload: [Vector6<f64>; 2],
-    /// Grasp points (the hands' tool origins) in the torso frame (m).
-    pub grasp_points: [nalgebra::Vector3<f64>; 2],
     /// Joint torques applied by the actuators (N·m).
     pub joint_torque: [SVector<f64, DOF>; 2],
     /// How far each weld is from closed: position (m) and angle (rad).

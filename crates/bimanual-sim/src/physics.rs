@@ -16,7 +16,7 @@ use bimanual_kinematics::control::ArmCommand;
 use bimanual_kinematics::coordination::JointState;
 use bimanual_kinematics::dynamics::DynamicsWork;
 use bimanual_kinematics::se3::{Pose, pose, rot_y, so3_log};
-use bimanual_kinematics::wrench::{required_payload_wrench, rotate, share_load, transport};
+use bimanual_kinematics::wrench::{GraspGeometry, required_payload_wrench, rotate, transport};
 use bimanual_kinematics::{Chain, JacobianFrame};
 use nalgebra::{Isometry3, Matrix3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector6};
 use rapier3d_f64::prelude as rp;
@@ -50,12 +50,28 @@ pub struct PhysicsSettings {
     pub max_weld_error: (f64, f64),
 }
 
+impl PhysicsSettings {
+    /// The defaults with what the scenario's `[simulation]` table sets.
+    pub fn for_scenario(s: &crate::Scenario) -> Self {
+        let d = PhysicsSettings::default();
+        PhysicsSettings {
+            physics_rate_hz: s.physics_rate_hz,
+            substeps: s.substeps.unwrap_or(d.substeps),
+            pgs_iterations: s.pgs_iterations.unwrap_or(d.pgs_iterations),
+            feedforward: s.feedforward.unwrap_or(d.feedforward),
+            stiffness: s.joint_stiffness.unwrap_or(d.stiffness),
+            damping: s.joint_damping.unwrap_or(d.damping),
+            ..d
+        }
+    }
+}
+
 impl Default for PhysicsSettings {
     fn default() -> Self {
         PhysicsSettings {
             physics_rate_hz: None,
-            substeps: 2,
-            pgs_iterations: 1,
+            substeps: 1,
+            pgs_iterations: 12,
             stiffness: [20000.0, 20000.0, 20000.0, 10000.0, 3000.0, 3000.0, 3000.0],
             damping: [400.0, 400.0, 400.0, 200.0, 40.0, 40.0, 40.0],
             feedforward: true,
@@ -133,6 +149,7 @@ pub struct RapierEngine {
     payload: rp::RigidBodyHandle,
     payload_props: Payload,
     grasp: [Pose; 2],
+    geometry: GraspGeometry,
     steps_per_control: usize,
     sensing: Sensing,
 }
@@ -319,6 +336,7 @@ impl RapierEngine {
             payload,
             payload_props,
             grasp: setup.grasp.payload_from_hand,
+            geometry: GraspGeometry::new(&setup.grasp.payload_from_hand),
             steps_per_control,
             sensing: Sensing::default(),
         };
@@ -403,8 +421,7 @@ impl RapierEngine {
         let rot = payload_pose.rotation.matrix();
         let inertia: Matrix3<f64> = rot * self.payload_props.inertia_kg_m2 * rot.transpose();
         let required = required_payload_wrench(self.payload_props.mass_kg, &inertia, &a_sum, &w_sum, &al_sum, &g);
-        let points = [hands[0].translation.vector, hands[1].translation.vector];
-        let shares = share_load(&payload_pose, &points, &required);
+        let shares = self.geometry.share(&payload_pose, &required);
         let mut out = [SVector::<f64, DOF>::zeros(); 2];
         for i in 0..2 {
             let c = commands[i];
@@ -488,7 +505,6 @@ impl RapierEngine {
                 None => (Vector6::zeros(), (f64::INFINITY, f64::INFINITY)),
             };
             s.weld_error[i] = weld_error;
-            s.grasp_points[i] = tool.translation.vector;
             s.on_payload[i] = -wrench_on_hand;
             // Newton-Euler of the hand beyond the sensor: arm-on-hand = m a − payload-on-hand − weight.
             let hand_com = sensor * nalgebra::Point3::from(arm.hand.com);

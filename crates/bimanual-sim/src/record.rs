@@ -5,7 +5,7 @@ use bimanual_kinematics::control::{ArmCommand, StepInfo};
 use bimanual_kinematics::coordination::JointState;
 use nalgebra::Vector6;
 
-use bimanual_kinematics::wrench::internal_wrench;
+use bimanual_kinematics::wrench::InternalWrench;
 
 use crate::engine::{DOF, Sensing};
 
@@ -84,6 +84,7 @@ pub struct Sample<'a> {
     pub residual: &'a Vector6<f64>,
     pub info: &'a [StepInfo; 2],
     pub sensing: Option<&'a Sensing>,
+    pub internal: Option<&'a InternalWrench>,
 }
 
 impl Record {
@@ -164,13 +165,10 @@ impl Record {
                     .extend_from_slice(&[sense.weld_error[i].0, sense.weld_error[i].1]);
                 self.torque_saturated.push(sense.torque_saturated[i] as f64);
             }
-            let iw = internal_wrench(
-                &sense.payload_pose.translation.vector,
-                &sense.grasp_points,
-                &sense.on_payload,
-            );
-            self.internal
-                .extend_from_slice(&[iw.squeeze_n, iw.force_norm_n, iw.moment_norm_nm]);
+            if let Some(iw) = s.internal {
+                self.internal
+                    .extend_from_slice(&[iw.squeeze_n, iw.force_norm_n, iw.moment_norm_nm]);
+            }
         }
     }
 }

@@ -3,6 +3,7 @@
 
 use bimanual_kinematics::Pose;
 use bimanual_kinematics::coordination::{Coordinator, JointState};
+use bimanual_kinematics::wrench::GraspGeometry;
 use nalgebra::SVector;
 
 use crate::engine::{DOF, Engine};
@@ -19,6 +20,7 @@ pub struct Runner {
     record: Record,
     step: usize,
     last_qd: [SVector<f64, DOF>; 2],
+    geometry: GraspGeometry,
 }
 
 impl Runner {
@@ -34,6 +36,7 @@ impl Runner {
         let mut runner = Runner {
             record: Record::with_capacity(setup.n_steps + 1, sensing),
             last_qd: [SVector::zeros(); 2],
+            geometry: GraspGeometry::new(&setup.grasp.payload_from_hand),
             setup,
             engine,
             coordinator,
@@ -144,6 +147,9 @@ impl Runner {
             None => grasp.payload_pose(&hands),
         };
         let residual = grasp.residual(&hands);
+        let internal = sensing
+            .as_ref()
+            .map(|s| self.geometry.internal(&s.payload_pose, &s.on_payload));
         self.last_qd = [state[0].qd, state[1].qd];
         let commands = [self.coordinator.command(0), self.coordinator.command(1)];
         self.record.push(&Sample {
@@ -157,6 +163,7 @@ impl Runner {
             residual: &residual,
             info,
             sensing: sensing.as_ref(),
+            internal: internal.as_ref(),
         });
         Ok(())
     }

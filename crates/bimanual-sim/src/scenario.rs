@@ -20,7 +20,7 @@
 //! control_rate_hz = 1000
 //! ```
 
-use bimanual_kinematics::control::{Gains, Level, NullSpace};
+use bimanual_kinematics::control::{Feedback, Gains, Level, NullSpace};
 use bimanual_kinematics::se3::{Pose, from_euler_xyz, pose};
 use bimanual_kinematics::trajectory::{OrientationPath, QuinticPose};
 use nalgebra::{Matrix3, Rotation3, Vector3};
@@ -123,14 +123,18 @@ struct ControlFile {
     acceleration_kd: Option<f64>,
     null_gain: Option<f64>,
     null_damping: Option<f64>,
+    feedback: Option<String>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SimulationFile {
     physics_rate_hz: Option<f64>,
-    solver_iterations: Option<usize>,
+    substeps: Option<usize>,
     pgs_iterations: Option<usize>,
+    feedforward: Option<bool>,
+    joint_stiffness_nm_per_rad: Option<[f64; 7]>,
+    joint_damping_nms_per_rad: Option<[f64; 7]>,
 }
 
 /// The payload: a box with its mass properties about its centre, in its own frame.
@@ -175,9 +179,15 @@ pub struct Scenario {
     pub control_rate_hz: f64,
     pub null_space: NullSpace,
     pub gains: Gains,
+    /// Joint state RMRC and RMAC close their feedback on.
+    pub feedback: Feedback,
+    /// Physics settings the file asks for (`[simulation]`); engine defaults where absent.
     pub physics_rate_hz: Option<f64>,
-    pub solver_iterations: Option<usize>,
+    pub substeps: Option<usize>,
     pub pgs_iterations: Option<usize>,
+    pub feedforward: Option<bool>,
+    pub joint_stiffness: Option<[f64; 7]>,
+    pub joint_damping: Option<[f64; 7]>,
 }
 
 /// The natural-posture IK seeds (deg): elbow bent, hand in front of the shoulder. Both arms use
@@ -366,6 +376,16 @@ impl Scenario {
                 *slot = v;
             }
         }
+        let feedback = match c.feedback.as_deref() {
+            None | Some("commanded") => Feedback::Commanded,
+            Some("measured") => Feedback::Measured,
+            Some(other) => {
+                return Err(bad(
+                    "control.feedback",
+                    format!("expected \"commanded\" or \"measured\", got {other:?}"),
+                ));
+            }
+        };
         let default_level = match &f.level {
             None => None,
             Some(s) => Some(Level::parse(s).ok_or_else(|| {
@@ -384,12 +404,22 @@ impl Scenario {
                 format!("must be at least control.control_rate_hz ({control_rate_hz}), got {r}"),
             ));
         }
-        for (key, v) in [
-            ("solver_iterations", s.solver_iterations),
-            ("pgs_iterations", s.pgs_iterations),
-        ] {
+        for (key, v) in [("substeps", s.substeps), ("pgs_iterations", s.pgs_iterations)] {
             if v == Some(0) {
                 return Err(bad(&format!("simulation.{key}"), "must be at least 1".into()));
+            }
+        }
+        for (key, v) in [
+            ("joint_stiffness_nm_per_rad", &s.joint_stiffness_nm_per_rad),
+            ("joint_damping_nms_per_rad", &s.joint_damping_nms_per_rad),
+        ] {
+            if let Some(v) = v
+                && let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0))
+            {
+                return Err(bad(
+                    &format!("simulation.{key}"),
+                    format!("values must be non-negative numbers, got {x}"),
+                ));
             }
         }
         Ok(Scenario {
@@ -409,9 +439,13 @@ impl Scenario {
             control_rate_hz,
             null_space,
             gains,
+            feedback,
             physics_rate_hz: s.physics_rate_hz,
-            solver_iterations: s.solver_iterations,
+            substeps: s.substeps,
             pgs_iterations: s.pgs_iterations,
+            feedforward: s.feedforward,
+            joint_stiffness: s.joint_stiffness_nm_per_rad,
+            joint_damping: s.joint_damping_nms_per_rad,
         })
     }
 

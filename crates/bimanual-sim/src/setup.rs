@@ -1,7 +1,7 @@
 //! From a robot and a scenario to everything a run starts from: the arms' initial joint angles,
 //! the grasp, the control settings and the step count.
 
-use bimanual_kinematics::control::{ControlSettings, Level};
+use bimanual_kinematics::control::{ControlSettings, Feedback, Level};
 use bimanual_kinematics::{Chain, IkOptions, IkSolver, Pose, Robot, closed_chain::Grasp};
 use nalgebra::{Const, SVector};
 
@@ -17,6 +17,19 @@ pub struct RunOptions {
     pub control_rate_hz: Option<f64>,
     /// Replaces the scenario's gains with all zeros (the paper's pure resolution).
     pub open_loop: bool,
+    /// Which joint state RMRC/RMAC feedback uses (default: the scenario's, else commanded).
+    pub feedback: Option<Feedback>,
+}
+
+impl RunOptions {
+    pub fn new(level: Level) -> Self {
+        RunOptions {
+            level,
+            control_rate_hz: None,
+            open_loop: false,
+            feedback: None,
+        }
+    }
 }
 
 /// A run's starting point.
@@ -85,6 +98,7 @@ impl Setup {
             scenario.gains
         };
         // Open loop is the paper's pure resolution, integrated as the paper does.
+        settings.feedback = options.feedback.unwrap_or(scenario.feedback);
         if options.open_loop {
             settings.discretization = bimanual_kinematics::control::Discretization::Euler;
         }

@@ -14,6 +14,7 @@ fn run(name: &str, level: Level, open_loop: bool) -> Summary {
             level,
             control_rate_hz: None,
             open_loop,
+            feedback: None,
         },
     )
     .unwrap();

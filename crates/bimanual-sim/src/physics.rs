@@ -48,6 +48,8 @@ pub struct PhysicsSettings {
     pub gravity: Vector3<f64>,
     /// A weld open by more than this (m, rad) means the payload is lost.
     pub max_weld_error: (f64, f64),
+    /// Multiplies the URDF effort limits (what-if studies of weaker actuators).
+    pub effort_scale: f64,
 }
 
 impl PhysicsSettings {
@@ -78,6 +80,7 @@ impl Default for PhysicsSettings {
             single_multibody: false,
             gravity: Vector3::new(0.0, 0.0, -9.81),
             max_weld_error: (0.01, 0.05),
+            effort_scale: 1.0,
         }
     }
 }
@@ -268,7 +271,7 @@ impl RapierEngine {
             }
             let hand = bimanual_kinematics::urdf::fixed_subtree_inertial(urdf, &sensor_name)
                 .map_err(|e| SimError::Setup(e.to_string()))?;
-            let effort = std::array::from_fn(|j| chain.joints()[j].effort_limit);
+            let effort = std::array::from_fn(|j| chain.joints()[j].effort_limit * settings.effort_scale);
             built.push(Arm {
                 link7_from_tool: chain.last_link_from_tool(),
                 link7_from_sensor: sensor.link_from_frame,

@@ -146,6 +146,22 @@ impl Runner {
             Some(s) => s.payload_pose,
             None => grasp.payload_pose(&hands),
         };
+        if let Some(s) = &sensing {
+            // A physical payload this far off its path has been dropped or torn away.
+            let off = (desired.translation.vector - actual.translation.vector).norm();
+            if off > MAX_PAYLOAD_DEVIATION_M {
+                let sat = s.torque_saturated[0] + s.torque_saturated[1];
+                let why = if sat > 0 {
+                    format!(", with {sat} joint(s) at their torque limit")
+                } else {
+                    String::new()
+                };
+                return Err(SimError::Diverged {
+                    time_s: t,
+                    cause: format!("the payload is {off:.3} m from its desired position{why}: the arms lost it"),
+                });
+            }
+        }
         let residual = grasp.residual(&hands);
         let internal = sensing
             .as_ref()
@@ -168,6 +184,9 @@ impl Runner {
         Ok(())
     }
 }
+
+/// A physics run stops when the payload is this far (m) from where it should be.
+pub const MAX_PAYLOAD_DEVIATION_M: f64 = 0.05;
 
 pub fn arm_label(i: usize) -> &'static str {
     if i == 0 { "left" } else { "right" }

@@ -1,0 +1,224 @@
+//! The Rapier engine checked by physics: the weld readout against the payload's equilibrium,
+//! known extra loads, the world against the kinematic model, determinism, failure reports.
+
+use bimanual_kinematics::control::Level;
+use bimanual_kinematics::humanoid;
+use bimanual_sim::engine::Engine;
+use bimanual_sim::record::{Record, pose_at};
+use bimanual_sim::{PhysicsSettings, RapierEngine, RunOptions, Runner, Scenario, Setup, SimError};
+use nalgebra::{Vector3, Vector6};
+
+const G: f64 = 9.81;
+const HAND_KG: f64 = 1.0;
+
+/// The paper-rmpc payload held still at its start pose for `seconds`.
+fn hold(seconds: f64) -> Scenario {
+    let text = Scenario::load("paper-rmpc")
+        .unwrap()
+        .source_text
+        .replace(
+            "end = { position_mm = [700, 0, 372], euler_xyz_deg = [0, 0, 15] }",
+            "end = { position_mm = [600, 0, 272], euler_xyz_deg = [0, 0, 0] }",
+        )
+        .replace("duration_s = 10.0", &format!("duration_s = {seconds}"));
+    Scenario::parse(&text, "hold").unwrap()
+}
+
+fn setup(s: &Scenario, level: Level) -> Setup {
+    let robot = humanoid::robot().unwrap();
+    Setup::new(&robot, s, &RunOptions::new(level)).unwrap()
+}
+
+fn engine(setup: &Setup, settings: PhysicsSettings) -> RapierEngine {
+    RapierEngine::from_robot(setup, &humanoid::robot().unwrap(), settings).unwrap()
+}
+
+fn run(setup: Setup, engine: RapierEngine) -> Result<Record, SimError> {
+    let mut r = Runner::new(setup, Box::new(engine))?;
+    r.advance(usize::MAX)?;
+    Ok(r.into_record())
+}
+
+fn row6(v: &[f64], k: usize, arm: usize) -> Vector6<f64> {
+    Vector6::from_column_slice(&v[12 * k + 6 * arm..12 * k + 6 * arm + 6])
+}
+
+/// Net force and moment about the payload centre of the hands' wrenches at sample k.
+fn net_on_payload(rec: &Record, setup: &Setup, k: usize) -> (Vector3<f64>, Vector3<f64>) {
+    let p = pose_at(&rec.payload_actual, k);
+    let (mut f, mut m) = (Vector3::zeros(), Vector3::zeros());
+    for i in 0..2 {
+        let w = row6(&rec.on_payload, k, i);
+        let at = (p * setup.grasp.payload_from_hand[i]).translation.vector;
+        let fi = Vector3::new(w[0], w[1], w[2]);
+        f += fi;
+        m += Vector3::new(w[3], w[4], w[5]) + (at - p.translation.vector).cross(&fi);
+    }
+    (f, m)
+}
+
+#[test]
+fn world_starts_exactly_where_the_kinematic_model_is() {
+    let s = hold(0.1);
+    let st = setup(&s, Level::Position);
+    let e = engine(&st, PhysicsSettings::default());
+    for i in 0..2 {
+        let mut frames = vec![bimanual_kinematics::Pose::identity(); 7];
+        st.chains[i].frames_into(st.q0[i].as_slice(), &mut frames).unwrap();
+        for (a, b) in e.link_poses(i).iter().zip(&frames) {
+            assert!((a.to_homogeneous() - b.to_homogeneous()).amax() < 1e-12);
+        }
+        assert!((e.joint_states()[i].q - st.q0[i]).amax() < 1e-12);
+    }
+}
+
+#[test]
+fn static_hold_balances_the_payload_weight() {
+    let s = hold(2.0);
+    let st = setup(&s, Level::Position);
+    let rec = run(st.clone(), engine(&st, PhysicsSettings::default())).unwrap();
+    let m = s.payload.mass_kg;
+    for k in [1000, 1500, 2000] {
+        // The hands hold the payload up: their forces sum to m·g, their moments about the
+        // centre cancel (the payload is at rest).
+        let (f, mo) = net_on_payload(&rec, &st, k);
+        // (The issue asks for 0.5 %; the weld readout does 1e-10 N, so promise 1e-6 relative.)
+        assert!(
+            (f - Vector3::new(0.0, 0.0, m * G)).norm() <= 1e-6 * m * G,
+            "net force {f}"
+        );
+        assert!(mo.norm() < 1e-4, "net moment {mo}");
+        // The wrist sensors carry the payload and the hands.
+        let sum = row6(&rec.wrench_torso, k, 0) + row6(&rec.wrench_torso, k, 1);
+        assert!(
+            (sum.fixed_rows::<3>(0) - Vector3::new(0.0, 0.0, (m + 2.0 * HAND_KG) * G)).norm() <= 1e-6 * m * G,
+            "sensors {sum}"
+        );
+        // With load sharing each hand takes about half (the grasp is symmetric).
+        let f0 = row6(&rec.on_payload, k, 0)[2];
+        assert!((f0 - 0.5 * m * G).abs() < 0.02 * m * G, "left share {f0}");
+    }
+    // Sensor axes and torso axes hold the same wrench.
+    let k = 2000;
+    let (f, mo) = net_on_payload(&rec, &st, k);
+    eprintln!(
+        "static hold: net force error {:.3e} N, net moment {:.3e} N·m, left share {:.4} N",
+        (f - Vector3::new(0.0, 0.0, m * G)).norm(),
+        mo.norm(),
+        row6(&rec.on_payload, k, 0)[2]
+    );
+    for i in 0..2 {
+        let (ws, wt) = (row6(&rec.wrench_sensor, k, i), row6(&rec.wrench_torso, k, i));
+        assert!((ws.fixed_rows::<3>(0).norm() - wt.fixed_rows::<3>(0).norm()).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn a_known_extra_load_on_the_payload_shows_in_the_hands_and_sensors() {
+    let s = hold(2.0);
+    let st = setup(&s, Level::Position);
+    let base = run(st.clone(), engine(&st, PhysicsSettings::default())).unwrap();
+    let mut e = engine(&st, PhysicsSettings::default());
+    let ext = Vector6::new(15.0, -10.0, 25.0, 2.0, -3.0, 1.5);
+    e.set_payload_external_wrench(&ext);
+    let loaded = run(st.clone(), e).unwrap();
+    let k = 2000;
+    let (f0, m0) = net_on_payload(&base, &st, k);
+    let (f1, m1) = net_on_payload(&loaded, &st, k);
+    // At rest the hands cancel the extra load: Δ(hand wrench) = −(extra wrench), about the centre.
+    assert!(
+        (f1 - f0 + Vector3::new(ext[0], ext[1], ext[2])).norm() < 1e-6,
+        "Δf {}",
+        f1 - f0
+    );
+    assert!(
+        (m1 - m0 + Vector3::new(ext[3], ext[4], ext[5])).norm() < 1e-4,
+        "Δm {}",
+        m1 - m0
+    );
+    let s0 = row6(&base.wrench_torso, k, 0) + row6(&base.wrench_torso, k, 1);
+    let s1 = row6(&loaded.wrench_torso, k, 0) + row6(&loaded.wrench_torso, k, 1);
+    eprintln!(
+        "extra load: Δf error {:.3e} N, Δm error {:.3e} N·m",
+        (f1 - f0 + Vector3::new(ext[0], ext[1], ext[2])).norm(),
+        (m1 - m0 + Vector3::new(ext[3], ext[4], ext[5])).norm()
+    );
+    assert!(((s1 - s0).fixed_rows::<3>(0) + Vector3::new(ext[0], ext[1], ext[2])).norm() < 1e-6);
+}
+
+#[test]
+fn same_inputs_give_bit_identical_runs() {
+    let s = Scenario::load("paper-rmac").unwrap();
+    let mut s = s;
+    s.trajectory = bimanual_kinematics::trajectory::QuinticPose::new(
+        *s.trajectory.start(),
+        *s.trajectory.end(),
+        1.0,
+        s.trajectory.path(),
+        None,
+    )
+    .unwrap();
+    let st = setup(&s, Level::Acceleration);
+    let a = run(st.clone(), engine(&st, PhysicsSettings::default())).unwrap();
+    let b = run(st.clone(), engine(&st, PhysicsSettings::default())).unwrap();
+    assert!(a.q == b.q && a.wrench_sensor == b.wrench_sensor && a.payload_actual == b.payload_actual);
+}
+
+#[test]
+fn one_multibody_or_two_is_the_same_physics() {
+    let mut s = Scenario::load("paper-rmrc").unwrap();
+    s.trajectory = bimanual_kinematics::trajectory::QuinticPose::new(
+        *s.trajectory.start(),
+        *s.trajectory.end(),
+        1.0,
+        s.trajectory.path(),
+        None,
+    )
+    .unwrap();
+    let st = setup(&s, Level::Velocity);
+    let split = run(st.clone(), engine(&st, PhysicsSettings::default())).unwrap();
+    let one = run(
+        st.clone(),
+        engine(
+            &st,
+            PhysicsSettings {
+                single_multibody: true,
+                ..Default::default()
+            },
+        ),
+    )
+    .unwrap();
+    let dq = split
+        .q
+        .iter()
+        .zip(&one.q)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    let dw = split
+        .wrench_torso
+        .iter()
+        .zip(&one.wrench_torso)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        dq < 1e-9 && dw < 1e-6,
+        "joint difference {dq} rad, wrench difference {dw} N"
+    );
+}
+
+#[test]
+fn weak_actuators_that_lose_the_payload_stop_the_run_with_time_and_cause() {
+    let s = hold(3.0);
+    let st = setup(&s, Level::Position);
+    let weak = PhysicsSettings {
+        effort_scale: 0.1,
+        ..Default::default()
+    };
+    match run(st.clone(), engine(&st, weak)) {
+        Err(SimError::Diverged { time_s, cause }) => {
+            assert!(time_s > 0.0 && time_s < 3.0);
+            assert!(cause.contains("lost it") && cause.contains("torque limit"), "{cause}");
+        }
+        other => panic!("expected a diverged run, got {:?}", other.map(|r| r.len())),
+    }
+}

@@ -1,0 +1,111 @@
+"""Runs on the Rapier engine: accuracy with feed-forward, what feed-forward buys, internal
+force, sensors, determinism and failure reports."""
+
+import numpy as np
+import pytest
+
+import bimanual
+
+SCENARIOS = ["paper-rmpc", "paper-rmrc", "paper-rmac"]
+LEVELS = ["position", "velocity", "acceleration"]
+G = 9.81
+
+
+@pytest.fixture(scope="module")
+def runs():
+    out = {}
+    for s in SCENARIOS:
+        for lv in LEVELS:
+            out[(s, lv, True)] = bimanual.run(s, level=lv, engine="rapier", progress=False)
+        out[(s, "position", False)] = bimanual.run(s, level="position", engine="rapier", feedforward=False, progress=False)
+    return out
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("level", LEVELS)
+def test_feedforward_tracking_and_squeeze(runs, scenario, level):
+    r = runs[(scenario, level, True)]
+    s = r.summary()
+    assert max(s.max_position_error_mm) <= 0.45, s.max_position_error_mm
+    assert max(s.max_euler_xyz_error_deg) <= 0.005, s.max_euler_xyz_error_deg
+    assert s.internal["peak_squeeze_n"] <= 5.0
+    assert s.internal["torque_saturated_steps"] == [0, 0]
+    assert r.physics["feedforward"] is True
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_without_feedforward_the_arms_sag_like_the_paper_saw(runs, scenario):
+    """PD servos alone sag under the payload by millimetres (the paper's RMPC z error was
+    4.566 mm); feed-forward removes almost all of it."""
+    off = runs[(scenario, "position", False)].summary()
+    on = runs[(scenario, "position", True)].summary()
+    assert 1.0 < off.max_position_error_mm[2] < 20.0
+    assert max(off.max_position_error_mm) > 100 * max(on.max_position_error_mm)
+
+
+def test_wrist_sensors_and_hand_wrenches_balance_the_payload(runs):
+    r = runs[("paper-rmac", "acceleration", True)]
+    m = 10.0
+    k = len(r) - 1  # at rest at the end
+    f = r.on_payload[k, :, :3].sum(axis=0)
+    np.testing.assert_allclose(f, [0, 0, m * G], atol=1e-3)
+    sensors = r.wrench_torso[k, :, :3].sum(axis=0)
+    np.testing.assert_allclose(sensors, [0, 0, (m + 2 * 1.0) * G], atol=1e-3)
+    # The same wrench in sensor axes: rotate back with the sensor frame orientation.
+    robot = bimanual.Robot.humanoid()
+    for i, name in enumerate(r.arm_names):
+        R = robot.arm(name).frame_pose(f"{name}_ft_sensor", r.q[k, i])[:3, :3]
+        np.testing.assert_allclose(R @ r.wrench_sensor[k, i, :3], r.wrench_torso[k, i, :3], atol=1e-9)
+        np.testing.assert_allclose(R @ r.wrench_sensor[k, i, 3:], r.wrench_torso[k, i, 3:], atol=1e-9)
+    # During the motion the hands' net force is what accelerates the payload: m (a − g).
+    t = r.time_s
+    p = r.payload_actual[:, :3, 3]
+    acc = np.gradient(np.gradient(p, t, axis=0), t, axis=0)
+    net = r.on_payload[:, :, :3].sum(axis=1)
+    mid = slice(1000, 9000)
+    np.testing.assert_allclose(net[mid], m * (acc[mid] - [0, 0, -G]), atol=0.05 * m * G)
+
+
+def test_internal_force_is_reported(runs):
+    r = runs[("paper-rmrc", "velocity", True)]
+    s = r.summary()
+    assert r.squeeze_n.shape == (len(r),) and r.internal_force_n.shape == (len(r),)
+    assert s.internal["peak_squeeze_n"] == pytest.approx(np.abs(r.squeeze_n).max())
+    assert s.internal["rms_internal_force_n"] == pytest.approx(np.sqrt(np.mean(r.internal_force_n**2)))
+    assert "|squeeze force| (N)" in str(s)
+    assert r.weld_error.shape == (len(r), 2, 2) and r.weld_error.max() < 1e-4
+
+
+def test_measured_feedback_makes_the_arms_fight():
+    """Closing each arm's loop on its own measured pose integrates the part of the error the
+    rigid grasp will not let it fix: internal force grows (the paper's velocity-level remark)."""
+    meas = bimanual.run("paper-rmrc", level="velocity", engine="rapier", feedback="measured", progress=False).summary()
+    cmd = bimanual.run("paper-rmrc", level="velocity", engine="rapier", progress=False).summary()
+    assert meas.internal["rms_internal_force_n"] > 5 * cmd.internal["rms_internal_force_n"]
+
+
+def test_rapier_runs_are_deterministic():
+    a = bimanual.run("paper-rmpc", level="velocity", engine="rapier", control_rate_hz=500, progress=False)
+    b = bimanual.run("paper-rmpc", level="velocity", engine="rapier", control_rate_hz=500, progress=False)
+    assert np.array_equal(a.q, b.q) and np.array_equal(a.wrench_sensor, b.wrench_sensor)
+    assert np.array_equal(a.payload_actual, b.payload_actual)
+
+
+def test_physics_settings_and_errors():
+    r = bimanual.run("paper-rmpc", level="position", engine="rapier", physics_rate_hz=2000, substeps=1, pgs_iterations=8, progress=False)
+    assert r.physics["physics_rate_hz"] == 2000 and r.physics["pgs_iterations"] == 8
+    with pytest.raises(bimanual.ArgumentError, match="whole multiple"):
+        bimanual.run("paper-rmpc", engine="rapier", physics_rate_hz=1500, progress=False)
+    with pytest.raises(bimanual.ArgumentError, match="only applies to engine=\"rapier\""):
+        bimanual.run("paper-rmpc", feedforward=False, progress=False)
+    with pytest.raises(bimanual.ArgumentError, match="feedback"):
+        bimanual.run("paper-rmpc", engine="rapier", feedback="psychic", progress=False)
+
+
+def test_a_payload_the_arms_cannot_hold_stops_the_run():
+    text = bimanual.Scenario.load("paper-rmpc").text.replace("mass_kg = 10.0", "mass_kg = 150.0")
+    heavy = bimanual.Scenario.from_string(text, source="heavy.toml")
+    with pytest.raises(bimanual.SimulationError) as info:
+        bimanual.run(heavy, level="position", engine="rapier", progress=False)
+    assert 0 < info.value.time_s < 10
+    assert "torque limit" in str(info.value) and "lost" in str(info.value)

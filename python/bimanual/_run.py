@@ -133,6 +133,8 @@ class RunResult:
         self.on_payload: np.ndarray | None = data["on_payload"] if has else None
         #: (K, 2, 7) actuator torques (N·m).
         self.joint_torque: np.ndarray | None = data["joint_torque"] if has else None
+        #: (K, 2, 7) the feed-forward part of those torques (N·m); zeros without feed-forward.
+        self.joint_feedforward: np.ndarray | None = data["joint_feedforward"] if has else None
         #: (K,) squeeze along the line between the grasp points (N, positive = pressing
         #: together), and the internal force and moment norms (N, N·m).
         self.squeeze_n: np.ndarray | None = data["internal"][:, 0] if has else None

@@ -432,6 +432,7 @@ fn record_dict<'py>(py: Python<'py>, r: &Record) -> PyResult<Bound<'py, PyDict>>
         ("wrench_torso", &r.wrench_torso, &[2, 6]),
         ("on_payload", &r.on_payload, &[2, 6]),
         ("joint_torque", &r.joint_torque, &[2, 7]),
+        ("joint_feedforward", &r.joint_feedforward, &[2, 7]),
         ("internal", &r.internal, &[3]),
         ("weld_error", &r.weld_error, &[2, 2]),
         ("torque_saturated", &r.torque_saturated, &[2]),

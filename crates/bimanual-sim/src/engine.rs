@@ -31,6 +31,8 @@ pub struct Sensing {
     pub on_payload: [Vector6<f64>; 2],
     /// Joint torques applied by the actuators (N·m).
     pub joint_torque: [SVector<f64, DOF>; 2],
+    /// Of which feed-forward (gravity compensation and load sharing), N·m.
+    pub joint_feedforward: [SVector<f64, DOF>; 2],
     /// How far each weld is from closed: position (m) and angle (rad).
     pub weld_error: [(f64, f64); 2],
     /// Joints whose torque hit the effort limit in the last control period, per arm.

@@ -646,6 +646,7 @@ impl Engine for RapierEngine {
             }
         }
         self.sensing = self.read_sensing(Some(dt), &applied, saturated);
+        self.sensing.joint_feedforward = ff;
         self.check(t + dt)
     }
 

@@ -46,6 +46,8 @@ pub struct Record {
     pub on_payload: Vec<f64>,
     /// Actuator joint torques (N·m): samples × 2 × 7.
     pub joint_torque: Vec<f64>,
+    /// Feed-forward part of the joint torques (N·m): samples × 2 × 7.
+    pub joint_feedforward: Vec<f64>,
     /// Internal wrench of the hands on the payload: squeeze along the line between the grasp
     /// points (N, positive pressing together), |internal force| (N), |internal moment| (N·m):
     /// samples × 3.
@@ -118,6 +120,7 @@ impl Record {
             wrench_torso: s(12),
             on_payload: s(12),
             joint_torque: s(2 * DOF),
+            joint_feedforward: s(2 * DOF),
             internal: s(3),
             weld_error: s(4),
             torque_saturated: s(2),
@@ -161,6 +164,8 @@ impl Record {
                 self.wrench_torso.extend_from_slice(sense.wrist[i].in_torso.as_slice());
                 self.on_payload.extend_from_slice(sense.on_payload[i].as_slice());
                 self.joint_torque.extend_from_slice(sense.joint_torque[i].as_slice());
+                self.joint_feedforward
+                    .extend_from_slice(sense.joint_feedforward[i].as_slice());
                 self.weld_error
                     .extend_from_slice(&[sense.weld_error[i].0, sense.weld_error[i].1]);
                 self.torque_saturated.push(sense.torque_saturated[i] as f64);

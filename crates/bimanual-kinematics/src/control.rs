@@ -340,14 +340,12 @@ impl<const N: usize> ArmController<N> {
 
     fn rmpc(&mut self, s: &ControlSettings, target: &HandTarget, dt: f64) -> Result<StepInfo, KinematicsError> {
         let previous = self.command.q;
+        // Warm start extrapolated along the last velocity: one Gauss-Newton step usually lands.
+        let warm = (previous + self.command.qd * dt).zip_zip_map(&self.lower, &self.upper, |q, lo, hi| q.clamp(lo, hi));
         let mut next = previous;
-        let report = self.ik.solve(
-            &self.chain,
-            &target.pose,
-            previous.as_slice(),
-            &s.ik,
-            next.as_mut_slice(),
-        )?;
+        let report = self
+            .ik
+            .solve(&self.chain, &target.pose, warm.as_slice(), &s.ik, next.as_mut_slice())?;
         let mut info = StepInfo {
             ik_iterations: report.iterations,
             ..StepInfo::default()

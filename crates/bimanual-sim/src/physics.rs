@@ -73,7 +73,7 @@ impl Default for PhysicsSettings {
         PhysicsSettings {
             physics_rate_hz: None,
             substeps: 1,
-            pgs_iterations: 12,
+            pgs_iterations: 8,
             stiffness: [20000.0, 20000.0, 20000.0, 10000.0, 3000.0, 3000.0, 3000.0],
             damping: [400.0, 400.0, 400.0, 200.0, 40.0, 40.0, 40.0],
             feedforward: true,
@@ -615,16 +615,15 @@ impl Engine for RapierEngine {
                     }
                     mb.damping_mut()[arm.dofs[j]] = d[j] * stiff[i][j];
                 }
+                // Equal and opposite torques about the joint axis on its two bodies (torques are
+                // cleared after every physics step).
                 for j in 0..DOF {
-                    let parent_rot = from_rapier(self.bodies[arm.parents[j]].position()).rotation;
-                    let axis = parent_rot * arm.axis_in_parent[j] * explicit[i][j];
-                    let child = &mut self.bodies[arm.bodies[j]];
-                    if j == 0 || sub == 0 {
-                        child.reset_torques(false);
-                    }
-                    child.add_torque(rv(&axis), true);
-                    if !self.bodies[arm.parents[j]].is_fixed() {
-                        self.bodies[arm.parents[j]].add_torque(rv(&-axis), true);
+                    let parent = &self.bodies[arm.parents[j]];
+                    let torque = *parent.rotation() * rv(&(arm.axis_in_parent[j] * explicit[i][j]));
+                    let fixed = parent.is_fixed();
+                    self.bodies[arm.bodies[j]].add_torque(torque, true);
+                    if !fixed {
+                        self.bodies[arm.parents[j]].add_torque(-torque, true);
                     }
                 }
             }

@@ -1,0 +1,66 @@
+//! Cost of the Rapier co-simulation: one engine step (actuation, physics, sensing) and a whole
+//! 10 s scenario at 1 kHz with control, physics and sensing.
+//!
+//! `cargo bench -p bimanual-sim --bench physics`
+
+use std::hint::black_box;
+
+use bimanual_kinematics::control::{ArmCommand, Level};
+use bimanual_kinematics::humanoid;
+use bimanual_sim::engine::Engine;
+use bimanual_sim::{PhysicsSettings, RapierEngine, RunOptions, Runner, Scenario, Setup};
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::SVector;
+
+fn bench(c: &mut Criterion) {
+    let robot = humanoid::robot().unwrap();
+    let scenario = Scenario::load("paper-rmac").unwrap();
+    let setup = Setup::new(&robot, &scenario, &RunOptions::new(Level::Acceleration)).unwrap();
+    // Holding the initial posture: the physics step with actuation, feed-forward and sensing.
+    let pgs = std::env::var("PGS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(PhysicsSettings::default().pgs_iterations);
+    let mut engine = RapierEngine::from_robot(
+        &setup,
+        &robot,
+        PhysicsSettings {
+            pgs_iterations: pgs,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let hold = setup.q0.map(|q| ArmCommand {
+        q,
+        qd: SVector::zeros(),
+        qdd: SVector::zeros(),
+    });
+    let mut t = 0.0;
+    c.bench_function(
+        "rapier engine step (1 ms: PD + feed-forward + physics + sensing)",
+        |b| {
+            b.iter(|| {
+                engine.advance([&hold[0], &hold[1]], t, 1e-3).unwrap();
+                t += 1e-3;
+                black_box(engine.joint_states())
+            })
+        },
+    );
+    let mut group = c.benchmark_group("whole scenario");
+    group.sample_size(10);
+    for level in [Level::Position, Level::Velocity, Level::Acceleration] {
+        group.bench_function(format!("paper-rmac 10 s at 1 kHz, rapier, {}", level.acronym()), |b| {
+            b.iter(|| {
+                let s = Setup::new(&robot, &scenario, &RunOptions::new(level)).unwrap();
+                let e = RapierEngine::from_robot(&s, &robot, PhysicsSettings::default()).unwrap();
+                let mut r = Runner::new(s, Box::new(e)).unwrap();
+                r.advance(usize::MAX).unwrap();
+                black_box(r.into_record().len())
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

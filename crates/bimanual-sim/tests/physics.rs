@@ -222,3 +222,20 @@ fn weak_actuators_that_lose_the_payload_stop_the_run_with_time_and_cause() {
         other => panic!("expected a diverged run, got {:?}", other.map(|r| r.len())),
     }
 }
+
+#[test]
+fn a_simulation_that_turns_to_nan_stops_at_once_with_the_time() {
+    let s = hold(1.0);
+    let st = setup(&s, Level::Position);
+    let broken = PhysicsSettings {
+        gravity: Vector3::new(0.0, 0.0, f64::NAN),
+        ..Default::default()
+    };
+    match run(st.clone(), engine(&st, broken)) {
+        Err(SimError::Diverged { time_s, cause }) => {
+            assert!((time_s - 0.001).abs() < 1e-12, "stopped at {time_s}");
+            assert!(cause.contains("NaN"), "{cause}");
+        }
+        other => panic!("expected a diverged run, got {:?}", other.map(|r| r.len())),
+    }
+}

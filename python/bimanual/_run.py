@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
@@ -124,6 +126,8 @@ class RunResult:
                     "payload_by_arm", "error", "residual", "grasp"):
             setattr(self, key, data[key])
         self._summary = Summary._from(data["summary"], data["summary_table"])
+        #: Where the run's MCAP log is (``run(..., log=...)``), else None.
+        self.log_path: Path | None = None
         has = data["wrench_sensor"].shape[0] > 0
         #: (K, 2, 6) wrist wrench [f; τ] (N, N·m) the arm exerts on the hand at the sensor
         #: origin, in sensor axes and in torso axes; None for the kinematic engine.
@@ -236,6 +240,9 @@ def run(
     open_loop: bool = False,
     robot: Robot | None = None,
     progress: bool = True,
+    log: str | os.PathLike[str] | None = None,
+    overwrite: bool = False,
+    log_tf_rate_hz: float = 50.0,
 ) -> RunResult:
     """Run a scenario: resolve the payload motion into both hands and control the arms.
 
@@ -257,6 +264,13 @@ def run(
             which shows its integration drift.
         robot: defaults to :meth:`Robot.humanoid`.
         progress: show a progress bar.
+        log: write an MCAP log of the run here (opens in Foxglove; see ``docs/logging.md``).
+            Written from Rust while the run goes, under a temporary name, and moved into place
+            at the end; on Ctrl-C or an error what was written is kept as a complete file and
+            the exception says where.
+        overwrite: replace an existing log file (otherwise :class:`LogExistsError`).
+        log_tf_rate_hz: rate of ``/tf`` and ``/scene`` in the log; joints, wrenches and poses
+            are logged at the control rate.
 
     Returns:
         The :class:`RunResult`. The run releases the GIL while it steps; Ctrl-C stops it
@@ -272,14 +286,35 @@ def run(
         raise ArgumentError(f"level: expected 'position', 'velocity' or 'acceleration' (or RMPC, RMRC, RMAC), got {level!r}")
     physics = {k: v for k, v in (("feedforward", feedforward), ("physics_rate_hz", physics_rate_hz),
                                   ("substeps", substeps), ("pgs_iterations", pgs_iterations)) if v is not None}
+    logging = {} if log is None else {"log": os.fspath(log), "overwrite": overwrite, "log_tf_rate_hz": log_tf_rate_hz}
     sim = Simulation(robot or Robot.humanoid(), scenario, level=_LEVELS[level.lower()], engine=engine,
-                     control_rate_hz=control_rate_hz, open_loop=open_loop, feedback=feedback, **physics)
+                     control_rate_hz=control_rate_hz, open_loop=open_loop, feedback=feedback, **physics, **logging)
     total = sim.steps_total
     chunk = max(1, total // 200)
     bar = _Progress(total, f"{scenario.name} {_LEVELS[level.lower()]}", progress)
     try:
         while not sim.done:
             bar.update(sim.advance(chunk))
-    finally:
+    except KeyboardInterrupt as exc:
         bar.close()
-    return RunResult(sim.result())
+        path = sim.finish_log(f"interrupted at t = {sim.time_s:.3f} s")
+        if path is not None:
+            message = f"bimanual: run interrupted at t = {sim.time_s:.3f} s; the log so far is in {path!r}"
+            if hasattr(exc, "add_note"):
+                exc.add_note(message)
+            else:  # Python 3.10
+                print(message, file=sys.stderr)
+        raise
+    except BaseException:
+        bar.close()
+        # A Rust-side failure has already finished the log; anything else finishes it here.
+        try:
+            sim.finish_log(f"stopped at t = {sim.time_s:.3f} s by a Python exception")
+        except Exception:
+            pass
+        raise
+    bar.close()
+    path = sim.finish_log("complete")
+    result = RunResult(sim.result())
+    result.log_path = None if path is None else Path(path)
+    return result

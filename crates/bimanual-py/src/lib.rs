@@ -8,11 +8,15 @@ mod errors;
 mod robot;
 mod sim;
 
+/// The Foxglove layout shipped with the package.
+const FOXGLOVE_LAYOUT: &str = include_str!("../../../assets/foxglove/bimanual-layout.json");
+
 /// Text of a bundled asset (URDF, scenario, layout) by its path under `assets/`.
 #[pyfunction]
 fn asset_text(name: &str) -> PyResult<&'static str> {
     match name {
         "robots/humanoid.urdf" => Ok(bimanual_kinematics::humanoid::URDF),
+        "foxglove/bimanual-layout.json" => Ok(FOXGLOVE_LAYOUT),
         other if other.starts_with("scenarios/") => bimanual_sim::scenario::BUILT_IN
             .iter()
             .find(|(n, _)| other == format!("scenarios/{n}.toml"))
@@ -33,7 +37,10 @@ fn asset_text(name: &str) -> PyResult<&'static str> {
 /// Names of the bundled assets.
 #[pyfunction]
 fn asset_names() -> Vec<String> {
-    let mut names = vec!["robots/humanoid.urdf".to_string()];
+    let mut names = vec![
+        "robots/humanoid.urdf".to_string(),
+        "foxglove/bimanual-layout.json".to_string(),
+    ];
     names.extend(
         bimanual_sim::scenario::BUILT_IN
             .iter()

@@ -4,6 +4,7 @@ use std::sync::Mutex;
 
 use bimanual_kinematics::control::Feedback;
 use bimanual_kinematics::control::Level;
+use bimanual_sim::log::{LogContext, LogOptions, McapLog};
 use bimanual_sim::record::Record;
 use bimanual_sim::{
     KinematicEngine, PhysicsSettings, RapierEngine, RunOptions, Runner, Scenario, Setup, SimError, Summary,
@@ -36,6 +37,11 @@ pub fn sim_error(e: SimError) -> PyErr {
                 error_with(py, Kind::Simulation, msg, &[("time_s", t)])
             }
             SimError::Setup(_) => error(Kind::Argument, msg),
+            SimError::Log(_) => error(Kind::Log, msg),
+            SimError::LogExists(path) => {
+                let p = path.clone().into_py_any(py).unwrap_or_else(|_| py.None());
+                error_with(py, Kind::LogExists, msg, &[("path", p)])
+            }
         }
     })
 }
@@ -241,7 +247,8 @@ impl PySimulation {
 impl PySimulation {
     #[new]
     #[pyo3(signature = (robot, scenario, *, level, engine = "kinematic", control_rate_hz = None, open_loop = false,
-        feedback = None, feedforward = None, physics_rate_hz = None, substeps = None, pgs_iterations = None))]
+        feedback = None, feedforward = None, physics_rate_hz = None, substeps = None, pgs_iterations = None,
+        log = None, overwrite = false, log_tf_rate_hz = 50.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         robot: &PyRobot,
@@ -255,6 +262,9 @@ impl PySimulation {
         physics_rate_hz: Option<f64>,
         substeps: Option<usize>,
         pgs_iterations: Option<usize>,
+        log: Option<std::path::PathBuf>,
+        overwrite: bool,
+        log_tf_rate_hz: f64,
     ) -> PyResult<PySimulation> {
         let level = parse_level(level)?;
         let feedback = match feedback {
@@ -318,7 +328,21 @@ impl PySimulation {
             }
         };
         let settings = setup.settings;
-        let runner = Runner::new(setup, engine_box).map_err(sim_error)?;
+        let log = match log {
+            Some(path) => {
+                let options = LogOptions {
+                    path,
+                    overwrite,
+                    tf_rate_hz: log_tf_rate_hz,
+                };
+                let physics_used = (engine == "rapier").then_some(&physics);
+                let context = LogContext::for_run(&setup, &robot.robot, engine, physics_used, log_tf_rate_hz)
+                    .map_err(sim_error)?;
+                Some(McapLog::create(&options, context).map_err(sim_error)?)
+            }
+            None => None,
+        };
+        let runner = Runner::with_log(setup, engine_box, log).map_err(sim_error)?;
         Ok(PySimulation {
             runner: Mutex::new(Some(runner)),
             level,
@@ -335,9 +359,51 @@ impl PySimulation {
         })
     }
 
-    /// Runs up to ``steps`` control periods without the GIL; returns how many ran.
+    /// Runs up to ``steps`` control periods without the GIL; returns how many ran. If the run
+    /// fails, a log being written is finished first and the error says where it is.
     fn advance(&self, py: Python<'_>, steps: usize) -> PyResult<usize> {
-        self.with_runner(|r| py.detach(|| r.advance(steps)).map_err(sim_error))
+        self.with_runner(|r| match py.detach(|| r.advance(steps)) {
+            Ok(n) => Ok(n),
+            Err(e) => {
+                let status = format!("failed: {e}");
+                let err = sim_error(e);
+                match py.detach(|| r.finish_log(&status)) {
+                    Ok(Some(path)) => {
+                        let value = err.value(py);
+                        let msg = format!("{}; the log so far is in '{}'", value, path.display());
+                        let new = error_with(py, Kind::Simulation, msg, &[]);
+                        for attr in ["time_s", "arm"] {
+                            if let Ok(v) = value.getattr(attr) {
+                                let _ = new.value(py).setattr(attr, v);
+                            }
+                        }
+                        let _ = new.value(py).setattr("log_path", path.display().to_string());
+                        Err(new)
+                    }
+                    Ok(None) => Err(err),
+                    Err(log_err) => Err(error(
+                        Kind::Simulation,
+                        format!("{err}; and the log could not be finished: {log_err}"),
+                    )),
+                }
+            }
+        })
+    }
+
+    /// Finishes the log (if any) with ``status`` and returns its path (``None`` without a log).
+    #[pyo3(signature = (status = "complete"))]
+    fn finish_log(&self, py: Python<'_>, status: &str) -> PyResult<Option<String>> {
+        self.with_runner(|r| {
+            py.detach(|| r.finish_log(status))
+                .map(|p| p.map(|p| p.display().to_string()))
+                .map_err(sim_error)
+        })
+    }
+
+    /// Time simulated so far (s).
+    #[getter]
+    fn time_s(&self) -> PyResult<f64> {
+        self.with_runner(|r| Ok(r.record().time_s.last().copied().unwrap_or(0.0)))
     }
 
     #[getter]

@@ -25,6 +25,12 @@ pub enum SimError {
     /// The run was configured inconsistently.
     #[error("{0}")]
     Setup(String),
+    /// The log could not be written.
+    #[error("{0}")]
+    Log(String),
+    /// The log file exists and overwriting was not asked for.
+    #[error("log file '{0}' exists; pass overwrite=True (or --overwrite) to replace it")]
+    LogExists(String),
 }
 
 impl SimError {

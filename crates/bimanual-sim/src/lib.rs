@@ -3,6 +3,8 @@
 
 pub mod engine;
 pub mod error;
+pub mod log;
+mod log_schemas;
 pub mod physics;
 pub mod record;
 pub mod runner;

@@ -4,6 +4,8 @@
 use bimanual_kinematics::Pose;
 use bimanual_kinematics::coordination::{Coordinator, JointState};
 use bimanual_kinematics::wrench::GraspGeometry;
+
+use crate::log::{LogSample, McapLog};
 use nalgebra::SVector;
 
 use crate::engine::{DOF, Engine};
@@ -21,10 +23,16 @@ pub struct Runner {
     step: usize,
     last_qd: [SVector<f64, DOF>; 2],
     geometry: GraspGeometry,
+    log: Option<McapLog>,
 }
 
 impl Runner {
     pub fn new(setup: Setup, engine: Box<dyn Engine>) -> Result<Runner, SimError> {
+        Runner::with_log(setup, engine, None)
+    }
+
+    /// A run that also writes every sample to an MCAP log (see [`crate::log`]).
+    pub fn with_log(setup: Setup, engine: Box<dyn Engine>, log: Option<McapLog>) -> Result<Runner, SimError> {
         let coordinator = Coordinator::new(
             [&setup.chains[0], &setup.chains[1]],
             setup.grasp,
@@ -37,6 +45,7 @@ impl Runner {
             record: Record::with_capacity(setup.n_steps + 1, sensing),
             last_qd: [SVector::zeros(); 2],
             geometry: GraspGeometry::new(&setup.grasp.payload_from_hand),
+            log,
             setup,
             engine,
             coordinator,
@@ -71,8 +80,30 @@ impl Runner {
         &self.record
     }
 
-    pub fn into_record(self) -> Record {
-        self.record
+    pub fn into_record(mut self) -> Record {
+        std::mem::take(&mut self.record)
+    }
+
+    /// Whether a log is being written, and where it will be.
+    pub fn log_path(&self) -> Option<&std::path::Path> {
+        self.log.as_ref().map(|l| l.path())
+    }
+
+    /// Finishes the log (if any) with `status` ("complete", "interrupted ...", "failed ...")
+    /// and the run's summary, and returns where it is.
+    pub fn finish_log(&mut self, status: &str) -> Result<Option<std::path::PathBuf>, SimError> {
+        let Some(log) = self.log.take() else { return Ok(None) };
+        let s = crate::Summary::of(&self.record);
+        let mut m = std::collections::BTreeMap::new();
+        m.insert("status".to_string(), status.to_string());
+        m.insert("samples".to_string(), self.record.len().to_string());
+        m.insert(
+            "end_time_s".to_string(),
+            format!("{}", self.record.time_s.last().copied().unwrap_or(0.0)),
+        );
+        m.insert("summary_table".to_string(), s.table());
+        m.insert("summary".to_string(), s.to_json());
+        log.finish(m).map(Some)
     }
 
     /// Time at the end of step `k` (s).
@@ -181,6 +212,23 @@ impl Runner {
             sensing: sensing.as_ref(),
             internal: internal.as_ref(),
         });
+        if let Some(log) = &mut self.log {
+            let arr = |v: [SVector<f64, DOF>; 2]| -> [[f64; DOF]; 2] { [v[0].into(), v[1].into()] };
+            let w6 = |w: [nalgebra::Vector6<f64>; 2]| -> [[f64; 6]; 2] { [w[0].into(), w[1].into()] };
+            log.push(LogSample {
+                t,
+                q: arr([state[0].q, state[1].q]),
+                qd: arr([state[0].qd, state[1].qd]),
+                effort: sensing.as_ref().map(|s| arr(s.joint_torque)),
+                desired: *desired,
+                actual,
+                wrench_sensor: sensing
+                    .as_ref()
+                    .map(|s| w6([s.wrist[0].in_sensor, s.wrist[1].in_sensor])),
+                wrench_torso: sensing.as_ref().map(|s| w6([s.wrist[0].in_torso, s.wrist[1].in_torso])),
+                internal: internal.map(|i| [i.squeeze_n, i.force_norm_n, i.moment_norm_nm]),
+            })?;
+        }
         Ok(())
     }
 }

@@ -119,6 +119,44 @@ impl Summary {
         s
     }
 
+    /// The summary as JSON (the `bimanual.result` metadata of a log carries it).
+    pub fn to_json(&self) -> String {
+        let a3 = |v: [f64; 3]| format!("[{:?},{:?},{:?}]", v[0], v[1], v[2]);
+        let mut s = format!(
+            r#"{{"max_position_error_mm":{},"mean_position_error_mm":{:?},"max_euler_xyz_error_deg":{},"max_euler_zyx_error_deg":{},"max_attitude_error_deg":{:?},"max_residual_mm":{:?},"max_residual_deg":{:?},"velocity_saturated_steps":[{},{}],"position_saturated_steps":[{},{}],"min_sigma":[{:?},{:?}],"samples":{}"#,
+            a3(self.max_position_error_mm),
+            self.mean_position_error_mm,
+            a3(self.max_euler_xyz_error_deg),
+            a3(self.max_euler_zyx_error_deg),
+            self.max_attitude_error_deg,
+            self.max_residual_mm,
+            self.max_residual_deg,
+            self.velocity_saturated_steps[0],
+            self.velocity_saturated_steps[1],
+            self.position_saturated_steps[0],
+            self.position_saturated_steps[1],
+            if self.min_sigma[0].is_finite() {
+                self.min_sigma[0]
+            } else {
+                0.0
+            },
+            if self.min_sigma[1].is_finite() {
+                self.min_sigma[1]
+            } else {
+                0.0
+            },
+            self.samples
+        );
+        match &self.internal {
+            Some(i) => s.push_str(&format!(
+                r#","internal":{{"peak_squeeze_n":{:?},"rms_squeeze_n":{:?},"peak_internal_force_n":{:?},"rms_internal_force_n":{:?},"peak_internal_moment_nm":{:?},"rms_internal_moment_nm":{:?},"max_weld_error_m":{:?},"max_weld_error_rad":{:?},"torque_saturated_steps":[{},{}]}}}}"#,
+                i.peak_squeeze_n, i.rms_squeeze_n, i.peak_internal_force_n, i.rms_internal_force_n, i.peak_internal_moment_nm, i.rms_internal_moment_nm, i.max_weld_error_m, i.max_weld_error_rad, i.torque_saturated_steps[0], i.torque_saturated_steps[1]
+            )),
+            None => s.push_str(r#","internal":null}"#),
+        }
+        s
+    }
+
     /// The summary as a plain-text table.
     pub fn table(&self) -> String {
         let f3 = |v: [f64; 3]| format!("{:>12} {:>12} {:>12}", fmt(v[0]), fmt(v[1]), fmt(v[2]));

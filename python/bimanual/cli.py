@@ -48,6 +48,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         feedback=args.feedback,
         open_loop=args.open_loop,
         progress=not args.no_progress,
+        log=args.log,
+        overwrite=args.overwrite,
+        log_tf_rate_hz=args.tf_rate,
     )
     extra = ", open loop" if result.open_loop else ""
     if result.physics is not None:
@@ -57,6 +60,37 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"{result.scenario}: {result.level} level, {result.engine} engine, {result.control_rate_hz:g} Hz, "
           f"{result.time_s[-1]:g} s{extra}")
     print(result.summary())
+    if result.log_path is not None:
+        print(f"log written to {result.log_path}")
+    return 0
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from .logs import info
+
+    print(info(args.log))
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from .logs import plot
+
+    for path in plot(args.log, args.output):
+        print(path)
+    return 0
+
+
+def _cmd_layout(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from . import assets
+
+    out = Path(args.output)
+    if out.exists() and not args.overwrite:
+        print(f"bimanual: {out} exists; pass --overwrite to replace it", file=sys.stderr)
+        return 2
+    out.write_text(assets.text("foxglove/bimanual-layout.json"))
+    print(f"wrote {out}: in Foxglove, Layouts → Import from file…")
     return 0
 
 
@@ -78,7 +112,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, metavar="HZ", help="control rate, overriding the scenario's")
     p.add_argument("--open-loop", action="store_true", help="no feedback: the paper's pure resolution")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--log", metavar="FILE.mcap", help="write an MCAP log of the run (opens in Foxglove)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing log file")
+    p.add_argument("--tf-rate", type=float, default=50.0, metavar="HZ", help="rate of /tf and /scene in the log (default 50)")
     p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("info", help="print a log's summary table and topics")
+    p.add_argument("log", help="an MCAP file written by bimanual")
+    p.set_defaults(func=_cmd_info)
+    p = sub.add_parser("plot", help="write PNG figures like the paper's from a log")
+    p.add_argument("log", help="an MCAP file written by bimanual")
+    p.add_argument("-o", "--output", default="figs", help="directory for the PNG files (default figs/)")
+    p.set_defaults(func=_cmd_plot)
+    p = sub.add_parser("layout", help="write the Foxglove layout for bimanual logs")
+    p.add_argument("-o", "--output", default="bimanual-layout.json", help="file to write (default bimanual-layout.json)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing file")
+    p.set_defaults(func=_cmd_layout)
     return parser
 
 

@@ -1,0 +1,254 @@
+"""Reading bimanual's MCAP logs back: arrays, the run summary, and the paper-style figures.
+
+Needs the ``mcap`` package (``pip install bimanual[plot]``); plotting also needs matplotlib.
+
+>>> log = read_log("run.mcap")                  # doctest: +SKIP
+>>> log.q.shape, log.wrench_sensor.shape        # (K, 2, 7), (K, 2, 6)  # doctest: +SKIP
+>>> print(info("run.mcap"))                     # summary table and topics  # doctest: +SKIP
+>>> plot("run.mcap", "figs/")                   # PNG figures like the paper's  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._errors import LogError
+
+__all__ = ["LogData", "TopicInfo", "read_log", "info", "plot"]
+
+#: Log times are this (ns since the Unix epoch) plus simulation time.
+LOG_EPOCH_NS = 1_767_225_600_000_000_000
+
+
+def _mcap():
+    try:
+        from mcap.decoder import DecoderFactory
+        from mcap.reader import make_reader
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("reading logs needs the mcap package: pip install mcap (or bimanual[plot])") from exc
+    return make_reader, DecoderFactory
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    topic: str
+    schema: str
+    schema_encoding: str
+    message_encoding: str
+    count: int
+
+
+@dataclass
+class LogData:
+    """A log's contents as arrays (SI units; times in s since the start of the run)."""
+
+    path: Path
+    #: ``bimanual.run`` (settings) and ``bimanual.result`` (status, summary) metadata.
+    run: dict[str, str]
+    result: dict[str, str]
+    topics: list[TopicInfo]
+    urdf: str
+    arm_names: list[str]
+    joint_names: list[str]
+    time_s: np.ndarray
+    #: (K, 2, 7) joint angles (rad), velocities (rad/s), efforts (N·m; NaN without physics).
+    q: np.ndarray
+    qd: np.ndarray
+    effort: np.ndarray
+    #: (K, 4, 4) desired and actual torso_from_payload.
+    payload_desired: np.ndarray
+    payload_actual: np.ndarray
+    #: (K, 3) position error (mm) and (K, 3) x-y-z Euler error (deg).
+    error_mm: np.ndarray
+    error_euler_xyz_deg: np.ndarray
+    #: (K, 2, 6) wrist [f; τ] in sensor and torso axes, or None without physics.
+    wrench_sensor: np.ndarray | None = None
+    wrench_torso: np.ndarray | None = None
+    #: (K, 3) squeeze, internal force and moment, or None without physics.
+    internal: np.ndarray | None = None
+    #: /tf message times (s) and the number of transforms in each.
+    tf_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        """The run's summary values, as written at the end of the run."""
+        return json.loads(self.result.get("summary", "{}"))
+
+
+def _pose(p: dict) -> np.ndarray:
+    x, y, z, w = (p["orientation"][k] for k in "xyzw")
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = [p["position"][k] for k in "xyz"]
+    return T
+
+
+def read_log(path: str | os.PathLike[str]) -> LogData:
+    """Reads a bimanual MCAP log into arrays."""
+    make_reader, DecoderFactory = _mcap()
+
+    class _Json(DecoderFactory):
+        def decoder_for(self, message_encoding, schema):
+            return json.loads if message_encoding == "json" else None
+
+    path = Path(path)
+    try:
+        f = open(path, "rb")
+    except OSError as exc:
+        raise LogError(f"cannot open log '{path}': {exc}") from exc
+    with f:
+        reader = make_reader(f, decoder_factories=[_Json()])
+        try:
+            summary = reader.get_summary()
+        except Exception as exc:
+            raise LogError(f"'{path}' is not a complete MCAP file ({type(exc).__name__}: {exc})") from exc
+        if summary is None:
+            raise LogError(f"'{path}' has no MCAP summary section")
+        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        counts = summary.statistics.channel_message_counts if summary.statistics else {}
+        topics = []
+        for cid, ch in sorted(summary.channels.items()):
+            sch = summary.schemas.get(ch.schema_id)
+            topics.append(TopicInfo(ch.topic, sch.name if sch else "", sch.encoding if sch else "", ch.message_encoding, counts.get(cid, 0)))
+        data: dict[str, list] = {}
+        urdf = ""
+        for schema, channel, message in reader.iter_messages():
+            if channel.topic == "/robot_description":
+                n = int.from_bytes(message.data[:4], "little")
+                urdf = message.data[4:4 + n].decode("utf-8")
+                continue
+            data.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
+    if "bimanual.run" not in meta:
+        raise LogError(f"'{path}' is not a bimanual log (no bimanual.run metadata)")
+    js = data.get("/joint_states", [])
+    if not js:
+        raise LogError(f"'{path}' has no /joint_states messages")
+    names = [j["name"] for j in js[0][1]["joints"]]
+    arms = sorted({n.rsplit("_j", 1)[0] for n in names}, key=lambda a: names.index(f"{a}_j1"))
+    K = len(js)
+    time_s = np.array([(t - LOG_EPOCH_NS) * 1e-9 for t, _ in js])
+    arr = lambda key: np.array([[j.get(key, np.nan) for j in m["joints"]] for _, m in js], dtype=float).reshape(K, len(arms), -1)  # noqa: E731
+    poses = lambda topic: np.array([_pose(m["pose"]) for _, m in data.get(topic, [])])  # noqa: E731
+    err = data.get("/tracking_error", [])
+    out = LogData(
+        path=path, run=meta.get("bimanual.run", {}), result=meta.get("bimanual.result", {}), topics=topics, urdf=urdf,
+        arm_names=arms, joint_names=names, time_s=time_s, q=arr("position"), qd=arr("velocity"), effort=arr("effort"),
+        payload_desired=poses("/payload/desired"), payload_actual=poses("/payload/actual"),
+        error_mm=np.array([[m["position_mm"][k] for k in "xyz"] for _, m in err]),
+        error_euler_xyz_deg=np.array([[m["euler_xyz_deg"][k] for k in "xyz"] for _, m in err]),
+        tf_time_s=np.array([(t - LOG_EPOCH_NS) * 1e-9 for t, _ in data.get("/tf", [])]),
+    )
+    if all(f"/wrench/{a}" in data for a in arms):
+        w = lambda key: np.stack([np.array([[m[key][0][k] for k in "xyz"] + [m[key][1][k] for k in "xyz"]  # noqa: E731
+                                             for _, m in [(t, {key: (mm[key[0]], mm[key[1]])}) for t, mm in data[f"/wrench/{a}"]]])
+                                   for a in arms], axis=1)
+        out.wrench_sensor = w(("force", "torque"))
+        out.wrench_torso = w(("force_in_torso", "torque_in_torso"))
+    if "/internal_force" in data:
+        out.internal = np.array([[m["squeeze_n"], m["internal_force_n"], m["internal_moment_nm"]] for _, m in data["/internal_force"]])
+    return out
+
+
+def info(path: str | os.PathLike[str]) -> str:
+    """The run's settings, summary table and topics, as text."""
+    make_reader, _ = _mcap()
+    path = Path(path)
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        try:
+            summary = reader.get_summary()
+        except Exception as exc:
+            raise LogError(f"'{path}' is not a complete MCAP file ({type(exc).__name__}: {exc})") from exc
+        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    run, result = meta.get("bimanual.run", {}), meta.get("bimanual.result", {})
+    st = summary.statistics
+    lines = [f"{path}: {run.get('package', '?')}",
+             f"scenario {run.get('scenario', '?')}, {run.get('level', '?')} level, {run.get('engine', '?')} engine, "
+             f"{run.get('control_rate_hz', '?')} Hz, status: {result.get('status', 'unknown')}"]
+    if st:
+        dur = (st.message_end_time - st.message_start_time) * 1e-9
+        lines.append(f"{st.message_count} messages over {dur:.3f} s, {st.chunk_count} chunks, {path.stat().st_size / 1e6:.2f} MB")
+    if "summary_table" in result:
+        lines += ["", result["summary_table"].rstrip()]
+    lines += ["", f"{'topic':<22} {'schema':<26} {'encoding':<9} {'messages':>9}"]
+    counts = st.channel_message_counts if st else {}
+    for cid, ch in sorted(summary.channels.items()):
+        sch = summary.schemas.get(ch.schema_id)
+        lines.append(f"{ch.topic:<22} {(sch.name if sch else ''):<26} {ch.message_encoding:<9} {counts.get(cid, 0):>9}")
+    return "\n".join(lines)
+
+
+def plot(path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *, dpi: int = 120) -> list[Path]:
+    """Writes PNG figures like the paper's from a log: joint angles of each arm, end force and
+    torque of each arm (sensor frame; physics logs), and the payload errors. Returns the files."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    log = read_log(path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    title = f"{log.run.get('scenario', '')}, {log.run.get('level', '')} level, {log.run.get('engine', '')} engine"
+    written = []
+    for i, arm in enumerate(log.arm_names):
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for j in range(log.q.shape[2]):
+            ax.plot(log.time_s, np.degrees(log.q[:, i, j]), label=f"joint {j + 1}")
+        ax.set(xlabel="time (s)", ylabel="joint angle (deg)", title=f"Joint angles of the {arm} arm")
+        fig.suptitle(title, fontsize=9, color="0.35")
+        ax.grid(alpha=0.3)
+        ax.legend(ncol=4, fontsize=8)
+        written.append(_save(fig, out / f"joint_angles_{arm}.png", dpi))
+        if log.wrench_sensor is not None:
+            fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+            for k, ax_name in enumerate("xyz"):
+                a1.plot(log.time_s, log.wrench_sensor[:, i, k], label=f"F{ax_name}")
+                a2.plot(log.time_s, log.wrench_sensor[:, i, 3 + k], label=f"T{ax_name}")
+            a1.set(ylabel="force (N)", title=f"End force/torque of the {arm} arm (sensor frame)")
+            fig.suptitle(title, fontsize=9, color="0.35")
+            a2.set(xlabel="time (s)", ylabel="torque (N·m)")
+            for a in (a1, a2):
+                a.grid(alpha=0.3)
+                a.legend(fontsize=8)
+            written.append(_save(fig, out / f"end_wrench_{arm}.png", dpi))
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for k, ax_name in enumerate("xyz"):
+        a1.plot(log.time_s, log.error_mm[:, k], label=ax_name)
+        a2.plot(log.time_s, log.error_euler_xyz_deg[:, k], label=ax_name)
+    a1.set(ylabel="position error (mm)", title="Payload error, desired − actual (torso frame)")
+    fig.suptitle(title, fontsize=9, color="0.35")
+    a2.set(xlabel="time (s)", ylabel="x-y-z Euler error (deg)")
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    written.append(_save(fig, out / "payload_error.png", dpi))
+    if log.internal is not None:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        ax.plot(log.time_s, log.internal[:, 0], label="squeeze (N)")
+        ax.plot(log.time_s, log.internal[:, 1], label="|internal force| (N)")
+        ax.plot(log.time_s, log.internal[:, 2], label="|internal moment| (N·m)")
+        ax.set(xlabel="time (s)", title="Internal force on the payload")
+        fig.suptitle(title, fontsize=9, color="0.35")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        written.append(_save(fig, out / "internal_force.png", dpi))
+    return written
+
+
+def _save(fig, path: Path, dpi: int) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path

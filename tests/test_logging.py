@@ -1,0 +1,220 @@
+"""MCAP logs read back with the Python mcap package: topics, schemas, counts, times, the URDF,
+the /tf tree, values against the RunResult, interruption, overwriting, figures."""
+
+import _thread
+import json
+import threading
+from collections import defaultdict
+
+import numpy as np
+import pytest
+
+import bimanual
+
+mcap_reader = pytest.importorskip("mcap.reader")
+from bimanual.logs import LOG_EPOCH_NS, info, plot, read_log  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def rapier_log(tmp_path_factory):
+    path = tmp_path_factory.mktemp("logs") / "rmac.mcap"
+    result = bimanual.run("paper-rmac", level="acceleration", engine="rapier", log=path, log_tf_rate_hz=50, progress=False)
+    return path, result
+
+
+def read_all(path):
+    with open(path, "rb") as f:
+        r = mcap_reader.make_reader(f)
+        summary = r.get_summary()
+        messages = [(ch.topic, sch, msg) for sch, ch, msg in r.iter_messages(log_time_order=True)]
+        meta = {m.name: dict(m.metadata) for m in r.iter_metadata()}
+    return summary, messages, meta
+
+
+EXPECTED = {
+    "/robot_description": ("std_msgs/String", "ros1msg", "ros1"),
+    "/tf": ("foxglove.FrameTransforms", "jsonschema", "json"),
+    "/joint_states": ("foxglove.JointStates", "jsonschema", "json"),
+    "/wrench/left": ("bimanual.WrenchStamped", "jsonschema", "json"),
+    "/wrench/right": ("bimanual.WrenchStamped", "jsonschema", "json"),
+    "/payload/desired": ("foxglove.PoseInFrame", "jsonschema", "json"),
+    "/payload/actual": ("foxglove.PoseInFrame", "jsonschema", "json"),
+    "/tracking_error": ("bimanual.TrackingError", "jsonschema", "json"),
+    "/internal_force": ("bimanual.InternalForce", "jsonschema", "json"),
+    "/scene": ("foxglove.SceneUpdate", "jsonschema", "json"),
+}
+
+
+def test_every_topic_with_its_schema_encoding_and_count(rapier_log):
+    path, result = rapier_log
+    summary, messages, meta = read_all(path)
+    topics = {ch.topic: ch for ch in summary.channels.values()}
+    assert set(topics) == set(EXPECTED)
+    for topic, (schema, schema_encoding, encoding) in EXPECTED.items():
+        ch = topics[topic]
+        sch = summary.schemas[ch.schema_id]
+        assert (sch.name, sch.encoding, ch.message_encoding) == (schema, schema_encoding, encoding), topic
+    counts = defaultdict(int)
+    for topic, _, _ in messages:
+        counts[topic] += 1
+    K = len(result)  # 10 001 samples: t = 0 and every 1 ms control period
+    tf_ticks = (K - 1) // 20 + 1  # 50 Hz of a 1 kHz run
+    for topic in EXPECTED:
+        want = 1 if topic == "/robot_description" else tf_ticks if topic in ("/tf", "/scene") else K
+        assert counts[topic] == want, (topic, counts[topic], want)
+    assert summary.statistics.message_count == sum(counts.values())
+    # The schemas are JSON Schemas whose titles are the names Foxglove looks for.
+    for sch in summary.schemas.values():
+        if sch.encoding == "jsonschema":
+            assert json.loads(sch.data)["title"] == sch.name
+    run = meta["bimanual.run"]
+    assert (run["scenario"], run["level"], run["engine"]) == ("paper-rmac", "acceleration", "rapier")
+    assert json.loads(run["gains"])["acceleration_kp"] == 400.0 and json.loads(run["physics"])["pgs_iterations"] == 8
+    assert run["package"].startswith("bimanual ")
+    assert meta["bimanual.result"]["status"] == "complete"
+
+
+def test_times_are_sim_time_and_match_the_timestamps(rapier_log):
+    path, _ = rapier_log
+    _, messages, _ = read_all(path)
+    last = defaultdict(lambda: -1)
+    for topic, _, msg in messages:
+        assert msg.publish_time == msg.log_time
+        assert msg.log_time > last[topic], topic
+        last[topic] = msg.log_time
+        if topic == "/robot_description":
+            assert msg.log_time == LOG_EPOCH_NS
+            continue
+        d = json.loads(msg.data)
+        stamps = [d["timestamp"]] if "timestamp" in d else [t["timestamp"] for t in d.get("transforms", [])] + [e["timestamp"] for e in d.get("entities", [])]
+        assert stamps
+        for s in stamps:
+            assert s["sec"] * 1_000_000_000 + s["nsec"] == msg.log_time, topic
+    assert max(last.values()) == LOG_EPOCH_NS + 10_000_000_000
+
+
+def test_the_logged_urdf_names_the_logged_joints_and_tf_is_one_tree(rapier_log):
+    path, _ = rapier_log
+    log = read_log(path)
+    assert log.urdf == bimanual.assets.text("robots/humanoid.urdf")
+    robot = bimanual.Robot.from_urdf_string(log.urdf, arms={"left": ("torso", "left_tool"), "right": ("torso", "right_tool")})
+    assert log.joint_names == robot.arm("left").joint_names + robot.arm("right").joint_names
+    _, messages, _ = read_all(path)
+    tf = json.loads(next(m for t, _, m in messages if t == "/tf").data)["transforms"]
+    parent = {}
+    for t in tf:
+        assert t["child_frame_id"] not in parent, "a frame with two parents"
+        parent[t["child_frame_id"]] = t["parent_frame_id"]
+    for frame in parent:
+        seen, f = set(), frame
+        while f in parent:
+            assert f not in seen, "a loop in /tf"
+            seen.add(f)
+            f = parent[f]
+        assert f == "torso"
+    urdf_links = {"left_tool", "right_tool", "left_ft_sensor", "right_ft_sensor", "left_link7", "payload"}
+    assert urdf_links <= set(parent)
+
+
+def test_logged_values_equal_the_run_result(rapier_log):
+    path, r = rapier_log
+    log = read_log(path)
+    # Log times are whole nanoseconds; the record's are k·Δt in floating point.
+    np.testing.assert_array_equal(np.round(log.time_s * 1e9), np.round(r.time_s * 1e9))
+    np.testing.assert_array_equal(log.q, r.q)
+    np.testing.assert_array_equal(log.qd, r.qd)
+    np.testing.assert_array_equal(log.effort, r.joint_torque)
+    np.testing.assert_array_equal(log.wrench_sensor, r.wrench_sensor)
+    np.testing.assert_array_equal(log.wrench_torso, r.wrench_torso)
+    np.testing.assert_array_equal(log.internal[:, 0], r.squeeze_n)
+    # Poses travel as quaternions: equal to rounding.
+    np.testing.assert_allclose(log.payload_actual, r.payload_actual, atol=1e-15)
+    np.testing.assert_allclose(log.payload_desired, r.payload_desired, atol=1e-15)
+    np.testing.assert_allclose(log.error_mm, 1e3 * r.error[:, :3], atol=1e-12)
+    assert log.summary["internal"]["peak_squeeze_n"] == pytest.approx(r.summary().internal["peak_squeeze_n"])
+
+
+def test_kinematic_runs_log_the_kinematic_topics(tmp_path):
+    path = tmp_path / "kin.mcap"
+    r = bimanual.run("paper-rmrc", level="velocity", log=path, log_tf_rate_hz=100, progress=False)
+    assert r.log_path == path
+    summary, messages, _ = read_all(path)
+    topics = {ch.topic for ch in summary.channels.values()}
+    assert topics == set(EXPECTED) - {"/wrench/left", "/wrench/right", "/internal_force"}
+    assert sum(1 for t, _, _ in messages if t == "/tf") == 10000 // 10 + 1
+    log = read_log(path)
+    np.testing.assert_array_equal(log.q, r.q)
+    assert np.isnan(log.effort).all() and log.wrench_sensor is None
+
+
+def test_an_existing_log_is_never_overwritten_unless_asked(tmp_path):
+    path = tmp_path / "keep.mcap"
+    path.write_bytes(b"precious")
+    with pytest.raises(bimanual.LogExistsError) as info_:
+        bimanual.run("paper-rmpc", log=path, progress=False)
+    assert isinstance(info_.value, FileExistsError) and "overwrite" in str(info_.value)
+    assert path.read_bytes() == b"precious"
+    assert list(tmp_path.iterdir()) == [path], "no temporary file left behind"
+    bimanual.run("paper-rmpc", control_rate_hz=100, log=path, overwrite=True, progress=False)
+    assert read_log(path).run["scenario"] == "paper-rmpc"
+    with pytest.raises(bimanual.LogError, match="cannot create log file"):
+        bimanual.run("paper-rmpc", log=tmp_path / "no" / "such" / "dir.mcap", progress=False)
+
+
+def test_an_interrupted_run_leaves_a_readable_log(tmp_path):
+    path = tmp_path / "interrupted.mcap"
+    long = bimanual.Scenario.from_string(bimanual.Scenario.load("paper-rmrc").text.replace("duration_s = 10.0", "duration_s = 600.0"))
+    timer = threading.Timer(0.5, _thread.interrupt_main)
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt) as exc:
+            bimanual.run(long, log=path, progress=False)
+    finally:
+        timer.cancel()
+    notes = getattr(exc.value, "__notes__", [])
+    assert any(str(path) in n for n in notes), notes
+    log = read_log(path)
+    assert log.result["status"].startswith("interrupted at t =")
+    assert 0 < log.time_s[-1] < 600
+    assert len(log.time_s) == int(round(log.time_s[-1] * 1000)) + 1
+
+
+def test_a_failing_run_keeps_its_log_and_says_where(tmp_path):
+    path = tmp_path / "failed.mcap"
+    heavy = bimanual.Scenario.from_string(bimanual.Scenario.load("paper-rmpc").text.replace("mass_kg = 10.0", "mass_kg = 150.0"))
+    with pytest.raises(bimanual.SimulationError) as exc:
+        bimanual.run(heavy, level="position", engine="rapier", log=path, progress=False)
+    assert str(path) in str(exc.value) and exc.value.log_path == str(path)
+    assert 0 < exc.value.time_s < 10
+    log = read_log(path)
+    assert log.result["status"].startswith("failed:") and "lost it" in log.result["status"]
+
+
+def test_info_and_plots(rapier_log, tmp_path, capsys):
+    path, _ = rapier_log
+    text = info(path)
+    assert "status: complete" in text and "/wrench/left" in text and "max |position error| (mm)" in text
+    files = plot(path, tmp_path / "figs")
+    names = sorted(p.name for p in files)
+    assert names == ["end_wrench_left.png", "end_wrench_right.png", "internal_force.png", "joint_angles_left.png",
+                     "joint_angles_right.png", "payload_error.png"]
+    for p in files:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+    from bimanual.cli import main
+
+    assert main(["info", str(path)]) == 0 and "foxglove.JointStates" in capsys.readouterr().out
+    assert main(["plot", str(path), "-o", str(tmp_path / "cli")]) == 0
+    assert main(["layout", "-o", str(tmp_path / "layout.json")]) == 0
+    layout = json.loads((tmp_path / "layout.json").read_text())
+    assert "3D!bimanual" in layout["configById"] and layout["configById"]["3D!bimanual"]["layers"]["robot"]["topic"] == "/robot_description"
+
+
+def test_the_layout_plots_topics_the_log_has(rapier_log):
+    path, _ = rapier_log
+    summary, _, _ = read_all(path)
+    topics = {ch.topic for ch in summary.channels.values()}
+    layout = json.loads(bimanual.assets.text("foxglove/bimanual-layout.json"))
+    for key, cfg in layout["configById"].items():
+        for p in cfg.get("paths", []):
+            topic = p["value"].split(".", 1)[0]
+            assert topic in topics, (key, topic)

@@ -1,6 +1,6 @@
 //! MCAP logs of a run that open in Foxglove, written from Rust while the run goes.
 //!
-//! A writer thread on the other core formats and compresses the messages, so the control and
+//! A writer thread on the other core formats and compresses the messages (zstd chunks), so the control and
 //! physics loop only copies one fixed-size sample per step into a bounded channel (no
 //! allocation, no I/O). The file is written under a temporary name next to the target and moved
 //! into place when the log is finished, which happens on success, on error and on Ctrl-C alike,
@@ -470,7 +470,7 @@ fn write_log(
 ) -> Result<u64, String> {
     let err = |e: mcap::McapError| format!("writing the log failed: {e}");
     let mut w = WriteOptions::new()
-        .compression(Some(Compression::Lz4))
+        .compression(Some(Compression::Zstd))
         .compression_threads(0)
         .chunk_size(Some(1 << 20))
         .library(format!(

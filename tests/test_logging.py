@@ -218,3 +218,18 @@ def test_the_layout_plots_topics_the_log_has(rapier_log):
         for p in cfg.get("paths", []):
             topic = p["value"].split(".", 1)[0]
             assert topic in topics, (key, topic)
+
+
+def test_a_log_target_that_appears_during_the_run_is_not_replaced_and_the_result_survives(tmp_path):
+    path = tmp_path / "race.mcap"
+    long = bimanual.Scenario.from_string(bimanual.Scenario.load("paper-rmrc").text.replace("duration_s = 10.0", "duration_s = 30.0"))
+    timer = threading.Timer(0.05, lambda: path.write_bytes(b"someone else's"))
+    timer.start()
+    with pytest.raises(bimanual.LogError, match="appeared during the run") as exc:
+        bimanual.run(long, level="velocity", log=path, progress=False)
+    timer.cancel()
+    assert path.read_bytes() == b"someone else's"
+    assert len(exc.value.result) == 30_001
+    kept = [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]
+    assert len(kept) == 1 and str(kept[0]) in str(exc.value)
+    assert read_log(kept[0]).result["status"] == "complete"

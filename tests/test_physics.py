@@ -63,7 +63,10 @@ def test_wrist_sensors_and_hand_wrenches_balance_the_payload(runs):
     acc = np.gradient(np.gradient(p, t, axis=0), t, axis=0)
     net = r.on_payload[:, :, :3].sum(axis=1)
     mid = slice(1000, 9000)
-    np.testing.assert_allclose(net[mid], m * (acc[mid] - [0, 0, -G]), atol=0.05 * m * G)
+    # m·a itself is at most 0.12 N here, so the tolerance must be well below that: measured
+    # residual 0.003 N (finite-difference accelerations of the logged path).
+    assert np.abs(m * acc[mid]).max() > 0.05
+    np.testing.assert_allclose(net[mid], m * (acc[mid] - [0, 0, -G]), atol=0.02)
 
 
 def test_internal_force_is_reported(runs):
@@ -109,3 +112,9 @@ def test_a_payload_the_arms_cannot_hold_stops_the_run():
         bimanual.run(heavy, level="position", engine="rapier", progress=False)
     assert 0 < info.value.time_s < 10
     assert "torque limit" in str(info.value) and "lost" in str(info.value)
+
+
+@pytest.mark.parametrize("kwargs, name", [({"substeps": -1}, "substeps"), ({"pgs_iterations": 0}, "pgs_iterations"), ({"substeps": 1.5}, "substeps")])
+def test_physics_counts_must_be_whole_positive_numbers(kwargs, name):
+    with pytest.raises(bimanual.ArgumentError, match=f"{name}: expected a whole number of at least 1"):
+        bimanual.run("paper-rmpc", engine="rapier", progress=False, **kwargs)

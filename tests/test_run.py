@@ -183,3 +183,28 @@ def test_cli_run(capsys):
     assert main(["scenarios"]) == 0
     assert "paper-rmac" in capsys.readouterr().out
     assert main(["run", "paper-nope", "--no-progress"]) == 2
+
+
+def test_open_loop_in_the_scenario_file_is_the_papers_open_loop():
+    text = bimanual.Scenario.load("paper-rmrc").text.replace("control_rate_hz = 1000", "control_rate_hz = 1000\nopen_loop = true")
+    from_file = bimanual.run(bimanual.Scenario.from_string(text), level="velocity", progress=False)
+    asked = bimanual.run("paper-rmrc", level="velocity", open_loop=True, progress=False)
+    assert from_file.open_loop and asked.open_loop
+    assert from_file.summary().max_position_error_mm == asked.summary().max_position_error_mm
+
+
+def test_a_simulation_busy_in_another_thread_says_so_instead_of_deadlocking():
+    long = bimanual.Scenario.from_string(bimanual.Scenario.load("paper-rmrc").text.replace("duration_s = 10.0", "duration_s = 300.0"))
+    sim = bimanual._core.Simulation(bimanual.Robot.humanoid(), long, level="velocity")
+    worker = threading.Thread(target=sim.advance, args=(200_000,))
+    worker.start()
+    try:
+        import time
+
+        time.sleep(0.05)
+        with pytest.raises(bimanual.SimulationError, match="busy"):
+            _ = sim.time_s
+    finally:
+        worker.join()
+    assert sim.steps_done == 200_000
+    assert sim.advance(2**64 - 1) == 300_000 - 200_000  # no overflow on huge step counts

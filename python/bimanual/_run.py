@@ -284,6 +284,11 @@ def run(
         from ._errors import ArgumentError
 
         raise ArgumentError(f"level: expected 'position', 'velocity' or 'acceleration' (or RMPC, RMRC, RMAC), got {level!r}")
+    for name, value in (("substeps", substeps), ("pgs_iterations", pgs_iterations)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+            from ._errors import ArgumentError
+
+            raise ArgumentError(f"{name}: expected a whole number of at least 1, got {value!r}")
     physics = {k: v for k, v in (("feedforward", feedforward), ("physics_rate_hz", physics_rate_hz),
                                   ("substeps", substeps), ("pgs_iterations", pgs_iterations)) if v is not None}
     logging = {} if log is None else {"log": os.fspath(log), "overwrite": overwrite, "log_tf_rate_hz": log_tf_rate_hz}
@@ -314,7 +319,12 @@ def run(
             pass
         raise
     bar.close()
-    path = sim.finish_log("complete")
     result = RunResult(sim.result())
+    try:
+        path = sim.finish_log("complete")
+    except BaseException as exc:
+        # The run itself succeeded: keep its result reachable from the error.
+        exc.result = result  # type: ignore[attr-defined]
+        raise
     result.log_path = None if path is None else Path(path)
     return result

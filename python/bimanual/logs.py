@@ -133,14 +133,15 @@ def read_log(path: str | os.PathLike[str]) -> LogData:
     if not js:
         raise LogError(f"'{path}' has no /joint_states messages")
     names = [j["name"] for j in js[0][1]["joints"]]
-    arms = sorted({n.rsplit("_j", 1)[0] for n in names}, key=lambda a: names.index(f"{a}_j1"))
+    run_meta = meta["bimanual.run"]
+    arms = json.loads(run_meta["arm_names"]) if "arm_names" in run_meta else ["left", "right"]
     K = len(js)
     time_s = np.array([(t - LOG_EPOCH_NS) * 1e-9 for t, _ in js])
     arr = lambda key: np.array([[j.get(key, np.nan) for j in m["joints"]] for _, m in js], dtype=float).reshape(K, len(arms), -1)  # noqa: E731
     poses = lambda topic: np.array([_pose(m["pose"]) for _, m in data.get(topic, [])])  # noqa: E731
     err = data.get("/tracking_error", [])
     out = LogData(
-        path=path, run=meta.get("bimanual.run", {}), result=meta.get("bimanual.result", {}), topics=topics, urdf=urdf,
+        path=path, run=run_meta, result=meta.get("bimanual.result", {}), topics=topics, urdf=urdf,
         arm_names=arms, joint_names=names, time_s=time_s, q=arr("position"), qd=arr("velocity"), effort=arr("effort"),
         payload_desired=poses("/payload/desired"), payload_actual=poses("/payload/actual"),
         error_mm=np.array([[m["position_mm"][k] for k in "xyz"] for _, m in err]),

@@ -6,8 +6,10 @@
 //! - RMAC: `q̈ = J⁺ (a_d − J̇q̇ + K_d ė + K_p e) + (I − J⁺J)(k_z z − k_n q̇)`, then
 //!   `q ← q + q̇ Δt + ½ q̈ Δt²`, `q̇ ← q̇ + q̈ Δt`.
 //!
-//! `e` is the pose error of [`crate::se3::pose_error`] and `ė = v_d − J q̇`, both measured from
-//! the engine's joint state; the command state (q, q̇) is integrated by the controller. `J⁺` is
+//! `e` is the pose error of [`crate::se3::pose_error`] and `ė = v_d − J q̇`, taken from the
+//! controller's own command state (default, [`Feedback::Commanded`]) or from the engine's
+//! measured joints ([`Feedback::Measured`]); the command state (q, q̇) is integrated by the
+//! controller. `J⁺` is
 //! the damped least-squares inverse `Jᵀ (J Jᵀ + λ² I)⁻¹` whose damping rises from 0 when the
 //! smallest singular value of J falls below a threshold (Nakamura and Hanafusa's schedule).
 
@@ -224,7 +226,8 @@ pub struct ArmCommand<const N: usize> {
 /// What one step did, for the run record.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepInfo {
-    /// Smallest singular value of J at the measured configuration.
+    /// Smallest singular value of the J that was inverted: at the predicted middle of the
+    /// period for RMRC/RMAC (midpoint rule), at the new IK answer for RMPC.
     pub sigma_min: f64,
     /// λ used in the damped inverse (0 away from singularities).
     pub damping: f64,

@@ -5,8 +5,8 @@
 use nalgebra::SVector;
 
 use crate::chain::Chain;
-use crate::closed_chain::{Grasp, HandTarget};
-use crate::control::{ArmCommand, ArmController, ControlSettings, HandTargets, Level, StepInfo};
+use crate::closed_chain::Grasp;
+use crate::control::{ArmCommand, ArmController, ControlSettings, HandTargets, StepInfo};
 use crate::error::KinematicsError;
 use crate::trajectory::MotionState;
 
@@ -23,7 +23,6 @@ pub struct Coordinator<const N: usize> {
     pub settings: ControlSettings,
     grasp: Grasp,
     arms: [ArmController<N>; 2],
-    targets: [HandTarget; 2],
 }
 
 impl<const N: usize> Coordinator<N> {
@@ -38,19 +37,7 @@ impl<const N: usize> Coordinator<N> {
             ArmController::new(chains[0], &q0[0])?,
             ArmController::new(chains[1], &q0[1])?,
         ];
-        let hand = |i: usize| chains[i].fk(q0[i].as_slice());
-        let rest = |p| HandTarget {
-            pose: p,
-            twist: Default::default(),
-            acceleration: Default::default(),
-        };
-        let targets = [rest(hand(0)?), rest(hand(1)?)];
-        Ok(Coordinator {
-            settings,
-            grasp,
-            arms,
-            targets,
-        })
+        Ok(Coordinator { settings, grasp, arms })
     }
 
     pub fn grasp(&self) -> &Grasp {
@@ -63,11 +50,6 @@ impl<const N: usize> Coordinator<N> {
 
     pub fn command(&self, i: usize) -> &ArmCommand<N> {
         self.arms[i].command()
-    }
-
-    /// The hand targets used by the last step.
-    pub fn targets(&self) -> &[HandTarget; 2] {
-        &self.targets
     }
 
     /// One control period of length `dt`. `start`, `mid` and `end` are the payload's desired
@@ -86,7 +68,6 @@ impl<const N: usize> Coordinator<N> {
             self.grasp.resolve(mid),
             self.grasp.resolve(end),
         );
-        self.targets = if self.settings.level == Level::Position { c } else { a };
         let mut info = [StepInfo::default(); 2];
         for i in 0..2 {
             let targets = HandTargets {

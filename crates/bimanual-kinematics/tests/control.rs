@@ -129,7 +129,7 @@ fn motion_into_the_stretched_singularity_is_damped_and_stays_finite() {
 
 #[test]
 fn joint_limits_are_respected_and_counted() {
-    // Ask the wrist to roll 4 rad about the tool axis: joint 7's ±π limit must stop it.
+    // Ask the wrist to roll 2 rad about the tool axis from q7 = 2.5: joint 7's +π limit stops it.
     let arm = humanoid_arm("left");
     let q0 = [0.2, 0.1, -0.3, 1.2, 0.2, 0.3, 2.5];
     let start = arm.fk(&q0).unwrap();

@@ -589,7 +589,7 @@ impl PyArm {
                         .collect();
                     handles
                         .into_iter()
-                        .map(|h| h.join().unwrap_or(Ok(())))
+                        .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
                         .collect::<Result<(), _>>()
                 })
             });

@@ -232,10 +232,23 @@ pub struct PySimulation {
 
 impl PySimulation {
     fn with_runner<T>(&self, f: impl FnOnce(&mut Runner) -> PyResult<T>) -> PyResult<T> {
-        let mut guard = self
-            .runner
-            .lock()
-            .map_err(|_| error(Kind::Simulation, "simulation state is poisoned by an earlier panic"))?;
+        // try_lock: another thread may hold the lock while it advances without the GIL; waiting
+        // for it here, with the GIL held, would deadlock both.
+        let mut guard = match self.runner.try_lock() {
+            Ok(g) => g,
+            Err(std::sync::TryLockError::WouldBlock) => {
+                return Err(error(
+                    Kind::Simulation,
+                    "the simulation is busy: another thread is advancing it",
+                ));
+            }
+            Err(std::sync::TryLockError::Poisoned(_)) => {
+                return Err(error(
+                    Kind::Simulation,
+                    "simulation state is poisoned by an earlier panic",
+                ));
+            }
+        };
         match guard.as_mut() {
             Some(r) => f(r),
             None => Err(error(Kind::Argument, "this simulation has already been finished")),
@@ -349,7 +362,7 @@ impl PySimulation {
             engine: engine.to_string(),
             scenario: scenario.scenario.name.clone(),
             control_rate_hz,
-            open_loop,
+            open_loop: open_loop || scenario.scenario.open_loop,
             arm_names,
             feedback: match settings.feedback {
                 Feedback::Commanded => "commanded",
@@ -364,6 +377,7 @@ impl PySimulation {
     fn advance(&self, py: Python<'_>, steps: usize) -> PyResult<usize> {
         self.with_runner(|r| match py.detach(|| r.advance(steps)) {
             Ok(n) => Ok(n),
+            Err(e @ SimError::Log(_)) => Err(sim_error(e)),
             Err(e) => {
                 let status = format!("failed: {e}");
                 let err = sim_error(e);

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
-use bimanual_kinematics::se3::{Pose, to_euler_xyz, to_euler_zyx};
+use bimanual_kinematics::se3::Pose;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions, Writer};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -89,10 +89,12 @@ enum Msg {
 /// A log being written.
 pub struct McapLog {
     tx: Option<SyncSender<Msg>>,
-    thread: Option<JoinHandle<Result<u64, String>>>,
+    thread: Option<JoinHandle<Result<(), String>>>,
     temp: PathBuf,
     target: PathBuf,
     overwrite: bool,
+    /// Set when the writer stopped on an error mid-run.
+    failed: Option<String>,
 }
 
 fn log_error(e: impl std::fmt::Display) -> SimError {
@@ -104,11 +106,11 @@ impl McapLog {
     /// the target exists and `overwrite` is not set, or its directory does not exist.
     pub fn create(options: &LogOptions, context: LogContext) -> Result<McapLog, SimError> {
         let target = options.path.clone();
-        if target.exists() && !options.overwrite {
-            return Err(SimError::LogExists(target.display().to_string()));
-        }
         if target.is_dir() {
             return Err(log_error(format!("log path '{}' is a directory", target.display())));
+        }
+        if target.exists() && !options.overwrite {
+            return Err(SimError::LogExists(target.display().to_string()));
         }
         if !(options.tf_rate_hz.is_finite() && options.tf_rate_hz > 0.0) {
             return Err(SimError::Setup(format!(
@@ -148,6 +150,7 @@ impl McapLog {
             temp,
             target,
             overwrite: options.overwrite,
+            failed: None,
         })
     }
 
@@ -168,18 +171,28 @@ impl McapLog {
         Ok(())
     }
 
+    /// The writer stopped early: its error, and where the unfinished file is.
     fn writer_error(&mut self) -> SimError {
         self.tx = None;
-        match self.thread.take().map(|t| t.join()) {
-            Some(Ok(Err(e))) => log_error(e),
-            Some(Err(_)) => log_error("the log writer thread panicked"),
-            _ => log_error("the log writer stopped"),
-        }
+        let why = match self.thread.take().map(|t| t.join()) {
+            Some(Ok(Err(e))) => e,
+            Some(Err(_)) => "the log writer thread panicked".to_string(),
+            _ => "the log writer stopped".to_string(),
+        };
+        let msg = format!(
+            "{why}; the unfinished log (not indexed) is at '{}'",
+            self.temp.display()
+        );
+        self.failed = Some(msg.clone());
+        log_error(msg)
     }
 
     /// Writes the closing metadata (`bimanual.result`), finishes the MCAP (summary, indexes),
     /// syncs it and moves it into place. Returns where it is.
     pub fn finish(mut self, result: BTreeMap<String, String>) -> Result<PathBuf, SimError> {
+        if let Some(failed) = self.failed.take() {
+            return Err(log_error(failed));
+        }
         let tx = self.tx.take().ok_or_else(|| log_error("the log is already finished"))?;
         let _ = tx.send(Msg::Finish(result));
         drop(tx);
@@ -307,6 +320,12 @@ impl LogContext {
             );
         }
         put("log_epoch_ns", LOG_EPOCH_NS.to_string());
+        let quoted = |v: &[String]| v.iter().map(|n| format!("{n:?}")).collect::<Vec<_>>().join(",");
+        put("arm_names", format!("[{}]", quoted(&setup.arm_names)));
+        put(
+            "joint_names",
+            format!("[[{}],[{}]]", quoted(&joint_names[0]), quoted(&joint_names[1])),
+        );
         put("tf_rate_hz", format!("{tf_rate_hz}"));
         Ok(LogContext {
             urdf,
@@ -457,17 +476,13 @@ impl Out {
     }
 }
 
-fn wrap_deg(a: f64) -> f64 {
-    (a + 180.0).rem_euclid(360.0) - 180.0
-}
-
 fn write_log(
     file: BufWriter<File>,
     c: LogContext,
     tree: TfTree,
     tf_every: usize,
     rx: Receiver<Msg>,
-) -> Result<u64, String> {
+) -> Result<(), String> {
     let err = |e: mcap::McapError| format!("writing the log failed: {e}");
     let mut w = WriteOptions::new()
         .compression(Some(Compression::Zstd))
@@ -542,7 +557,6 @@ fn write_log(
     let mut j = Json(String::with_capacity(16 * 1024));
     let mut k = 0usize;
     let mut last_t = None;
-    let mut count = 1u64;
     let result = loop {
         let msg = match rx.recv() {
             Ok(m) => m,
@@ -563,11 +577,9 @@ fn write_log(
         }
         last_t = Some(t_ns);
         write_sample(&mut out, &mut j, &c, &ch, &s, t_ns)?;
-        count += 5 + if c.physics { 3 } else { 0 };
         if k % tf_every == 0 {
             write_tf(&mut out, &mut j, &c, &tree, &ch, &s, t_ns)?;
             write_scene(&mut out, &mut j, &c, &ch, &s, t_ns)?;
-            count += 2;
         }
         k += 1;
     };
@@ -584,7 +596,7 @@ fn write_log(
         .into_inner()
         .map_err(|e| format!("writing the log failed: {}", e.error()))?;
     file.sync_all().map_err(|e| format!("syncing the log failed: {e}"))?;
-    Ok(count)
+    Ok(())
 }
 
 fn write_sample(
@@ -656,8 +668,7 @@ fn write_sample(
     }
     // /tracking_error
     let dp = (s.desired.translation.vector - s.actual.translation.vector) * 1e3;
-    let ex = (to_euler_xyz(&s.desired.rotation) - to_euler_xyz(&s.actual.rotation)).map(|v| wrap_deg(v.to_degrees()));
-    let ez = (to_euler_zyx(&s.desired.rotation) - to_euler_zyx(&s.actual.rotation)).map(|v| wrap_deg(v.to_degrees()));
+    let (ex, ez) = crate::summary::euler_errors_deg(&s.desired, &s.actual);
     let angle = bimanual_kinematics::se3::so3_log(&(s.desired.rotation * s.actual.rotation.inverse()))
         .norm()
         .to_degrees();

@@ -157,9 +157,6 @@ pub struct RapierEngine {
     sensing: Sensing,
 }
 
-// The Rapier sets hold only plain data; the engine is moved between threads, never shared.
-unsafe impl Send for RapierEngine {}
-
 impl RapierEngine {
     /// Builds the world for `setup` from the robot's URDF (for the hand's mass properties).
     pub fn from_robot(

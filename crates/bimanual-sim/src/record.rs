@@ -42,7 +42,8 @@ pub struct Record {
     /// (physics engines only; empty otherwise).
     pub wrench_sensor: Vec<f64>,
     pub wrench_torso: Vec<f64>,
-    /// Wrench each hand applies to the payload at its centre (torso axes): samples × 2 × 6.
+    /// Wrench each hand applies to the payload about its grasp point (torso axes):
+    /// samples × 2 × 6.
     pub on_payload: Vec<f64>,
     /// Actuator joint torques (N·m): samples × 2 × 7.
     pub joint_torque: Vec<f64>,

@@ -113,7 +113,7 @@ impl Runner {
 
     /// Runs up to `max_steps` control periods; returns how many ran.
     pub fn advance(&mut self, max_steps: usize) -> Result<usize, SimError> {
-        let end = (self.step + max_steps).min(self.setup.n_steps);
+        let end = self.step.saturating_add(max_steps).min(self.setup.n_steps);
         let start = self.step;
         while self.step < end {
             self.one_step()?;

@@ -181,6 +181,8 @@ pub struct Scenario {
     pub gains: Gains,
     /// Joint state RMRC and RMAC close their feedback on.
     pub feedback: Feedback,
+    /// `[control] open_loop`: the paper's pure resolution (gains zero, Euler, no null space).
+    pub open_loop: bool,
     /// Physics settings the file asks for (`[simulation]`); engine defaults where absent.
     pub physics_rate_hz: Option<f64>,
     pub substeps: Option<usize>,
@@ -440,6 +442,7 @@ impl Scenario {
             null_space,
             gains,
             feedback,
+            open_loop: c.open_loop.unwrap_or(false),
             physics_rate_hz: s.physics_rate_hz,
             substeps: s.substeps,
             pgs_iterations: s.pgs_iterations,

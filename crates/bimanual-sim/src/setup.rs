@@ -92,21 +92,17 @@ impl Setup {
             ));
         }
         let mut settings = ControlSettings::new(options.level);
-        settings.gains = if options.open_loop {
-            bimanual_kinematics::control::Gains::open_loop()
-        } else {
-            scenario.gains
-        };
-        // Open loop is the paper's pure resolution, integrated as the paper does.
         settings.feedback = options.feedback.unwrap_or(scenario.feedback);
-        if options.open_loop {
+        // Open loop (asked for here or in the file) is the paper's pure resolution: no gains,
+        // no null-space motion, integrated by Euler's rule as the paper does.
+        if options.open_loop || scenario.open_loop {
+            settings.gains = bimanual_kinematics::control::Gains::open_loop();
+            settings.null_space = bimanual_kinematics::control::NullSpace::None;
             settings.discretization = bimanual_kinematics::control::Discretization::Euler;
-        }
-        settings.null_space = if options.open_loop {
-            bimanual_kinematics::control::NullSpace::None
         } else {
-            scenario.null_space
-        };
+            settings.gains = scenario.gains;
+            settings.null_space = scenario.null_space;
+        }
         let payload_start = *scenario.trajectory.start();
         let grasp_frames = scenario.grasp_frames();
         let chains = [c0, c1];

@@ -47,9 +47,22 @@ pub struct InternalSummary {
     pub torque_saturated_steps: [usize; 2],
 }
 
-fn wrap_deg(a: f64) -> f64 {
-    let w = (a + 180.0).rem_euclid(360.0) - 180.0;
-    if w == -180.0 { 180.0 } else { w }
+/// An angle difference (deg) wrapped into [−180, 180).
+pub fn wrap_deg(a: f64) -> f64 {
+    (a + 180.0).rem_euclid(360.0) - 180.0
+}
+
+/// Desired − actual x-y-z and z-y-x Euler angles of two poses (deg, each wrapped).
+pub fn euler_errors_deg(
+    desired: &bimanual_kinematics::Pose,
+    actual: &bimanual_kinematics::Pose,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let dx = to_euler_xyz(&desired.rotation) - to_euler_xyz(&actual.rotation);
+    let dz = to_euler_zyx(&desired.rotation) - to_euler_zyx(&actual.rotation);
+    (
+        dx.map(|v| wrap_deg(v.to_degrees())),
+        dz.map(|v| wrap_deg(v.to_degrees())),
+    )
 }
 
 impl Summary {
@@ -71,12 +84,10 @@ impl Summary {
             s.max_attitude_error_deg = s
                 .max_attitude_error_deg
                 .max(Vector3::new(e[3], e[4], e[5]).norm().to_degrees());
-            let (d, a) = (pose_at(&r.payload_desired, k), pose_at(&r.payload_actual, k));
-            let dx = to_euler_xyz(&d.rotation) - to_euler_xyz(&a.rotation);
-            let dz = to_euler_zyx(&d.rotation) - to_euler_zyx(&a.rotation);
+            let (dx, dz) = euler_errors_deg(&pose_at(&r.payload_desired, k), &pose_at(&r.payload_actual, k));
             for i in 0..3 {
-                s.max_euler_xyz_error_deg[i] = s.max_euler_xyz_error_deg[i].max(wrap_deg(dx[i].to_degrees()).abs());
-                s.max_euler_zyx_error_deg[i] = s.max_euler_zyx_error_deg[i].max(wrap_deg(dz[i].to_degrees()).abs());
+                s.max_euler_xyz_error_deg[i] = s.max_euler_xyz_error_deg[i].max(dx[i].abs());
+                s.max_euler_zyx_error_deg[i] = s.max_euler_zyx_error_deg[i].max(dz[i].abs());
             }
             let res = &r.residual[6 * k..6 * k + 6];
             s.max_residual_mm = s.max_residual_mm.max(Vector3::new(res[0], res[1], res[2]).norm() * 1e3);

@@ -98,7 +98,6 @@ fn static_hold_balances_the_payload_weight() {
         let f0 = row6(&rec.on_payload, k, 0)[2];
         assert!((f0 - 0.5 * m * G).abs() < 0.02 * m * G, "left share {f0}");
     }
-    // Sensor axes and torso axes hold the same wrench.
     let k = 2000;
     let (f, mo) = net_on_payload(&rec, &st, k);
     eprintln!(
@@ -107,9 +106,15 @@ fn static_hold_balances_the_payload_weight() {
         mo.norm(),
         row6(&rec.on_payload, k, 0)[2]
     );
+    // The sensor-axes reading rotated by the sensor frame's orientation (from our FK of the
+    // recorded joints) is the torso-axes reading.
     for i in 0..2 {
         let (ws, wt) = (row6(&rec.wrench_sensor, k, i), row6(&rec.wrench_torso, k, i));
-        assert!((ws.fixed_rows::<3>(0).norm() - wt.fixed_rows::<3>(0).norm()).abs() < 1e-9);
+        let q = &rec.q[14 * k + 7 * i..14 * k + 7 * i + 7];
+        let name = format!("{}_ft_sensor", st.arm_names[i]);
+        let r = st.chains[i].fixed_frame_pose(&name, q).unwrap().unwrap().rotation;
+        assert!((r * ws.fixed_rows::<3>(0) - wt.fixed_rows::<3>(0)).amax() < 1e-9);
+        assert!((r * ws.fixed_rows::<3>(3) - wt.fixed_rows::<3>(3)).amax() < 1e-9);
     }
 }
 

@@ -69,7 +69,7 @@ class Summary:
         return {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "table"}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class ArmTrace:
     """One arm's samples: shape (K, 7) joint arrays in rad, rad/s, rad/s²."""
 
@@ -90,6 +90,9 @@ class ArmTrace:
     wrench_torso: np.ndarray | None
     #: Actuator torques (N·m), (K, 7), or None for the kinematic engine.
     joint_torque: np.ndarray | None
+
+    def __repr__(self) -> str:
+        return f"ArmTrace(name={self.name!r}, samples={len(self.q)}, physics={self.wrench_sensor is not None})"
 
 
 class RunResult:

@@ -44,7 +44,7 @@ class TopicInfo:
     count: int
 
 
-@dataclass
+@dataclass(repr=False)
 class LogData:
     """A log's contents as arrays (SI units; times in s since the start of the run)."""
 
@@ -74,6 +74,10 @@ class LogData:
     internal: np.ndarray | None = None
     #: /tf message times (s) and the number of transforms in each.
     tf_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def __repr__(self) -> str:
+        return (f"LogData(path={str(self.path)!r}, scenario={self.run.get('scenario')!r}, level={self.run.get('level')!r}, "
+                f"engine={self.run.get('engine')!r}, samples={len(self.time_s)}, status={self.result.get('status')!r})")
 
     @property
     def summary(self) -> dict[str, Any]:

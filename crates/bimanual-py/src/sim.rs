@@ -414,6 +414,22 @@ impl PySimulation {
         })
     }
 
+    fn __repr__(&self) -> String {
+        let progress = match self.runner.try_lock() {
+            Ok(g) => g
+                .as_ref()
+                .map(|r| format!("{}/{}", r.steps_done(), r.steps_total()))
+                .unwrap_or("finished".into()),
+            Err(_) => "running".into(),
+        };
+        format!(
+            "Simulation(scenario={:?}, level={:?}, engine={:?}, steps={progress})",
+            self.scenario,
+            self.level.name(),
+            self.engine
+        )
+    }
+
     /// Time simulated so far (s).
     #[getter]
     fn time_s(&self) -> PyResult<f64> {

@@ -181,11 +181,12 @@ def test_an_interrupted_run_leaves_a_readable_log(tmp_path):
 
 def test_a_failing_run_keeps_its_log_and_says_where(tmp_path):
     path = tmp_path / "failed.mcap"
-    heavy = bimanual.Scenario.from_string(bimanual.Scenario.load("paper-rmpc").text.replace("mass_kg = 10.0", "mass_kg = 150.0"))
+    text = (bimanual.Scenario.load("paper-rmac").text.replace("mass_kg = 10.0", "mass_kg = 80.0")
+            .replace("duration_s = 10.0", "duration_s = 0.3"))
     with pytest.raises(bimanual.SimulationError) as exc:
-        bimanual.run(heavy, level="position", engine="rapier", log=path, progress=False)
+        bimanual.run(bimanual.Scenario.from_string(text), level="position", engine="rapier", log=path, progress=False)
     assert str(path) in str(exc.value) and exc.value.log_path == str(path)
-    assert 0 < exc.value.time_s < 10
+    assert 0 < exc.value.time_s < 0.3
     log = read_log(path)
     assert log.result["status"].startswith("failed:") and "lost it" in log.result["status"]
 

@@ -48,6 +48,8 @@ pub struct PhysicsSettings {
     pub gravity: Vector3<f64>,
     /// A weld open by more than this (m, rad) means the payload is lost.
     pub max_weld_error: (f64, f64),
+    /// Time the world is held at rest before t = 0 so the welds are loaded (s).
+    pub settle_s: f64,
     /// Multiplies the URDF effort limits (what-if studies of weaker actuators).
     pub effort_scale: f64,
 }
@@ -80,6 +82,7 @@ impl Default for PhysicsSettings {
             single_multibody: false,
             gravity: Vector3::new(0.0, 0.0, -9.81),
             max_weld_error: (0.01, 0.05),
+            settle_s: 0.2,
             effort_scale: 1.0,
         }
     }
@@ -342,6 +345,7 @@ impl RapierEngine {
         };
         engine.set_initial_posture(setup)?;
         engine.sensing = engine.read_sensing(None, &[SVector::zeros(); 2], [0, 0]);
+        engine.settle(setup)?;
         Ok(engine)
     }
 
@@ -379,6 +383,38 @@ impl RapierEngine {
         }
         for arm in self.arms.iter_mut() {
             arm.state = read_joints(&self.multibody_joints, arm);
+        }
+        Ok(())
+    }
+
+    /// Holds the initial posture for `settle_s` before t = 0, so the welds carry the payload
+    /// from the first recorded sample instead of picking it up in the first millisecond.
+    fn settle(&mut self, setup: &Setup) -> Result<(), SimError> {
+        let steps = (self.settings.settle_s / setup.dt).round() as usize;
+        let hold = setup.q0.map(|q| ArmCommand {
+            q,
+            qd: SVector::zeros(),
+            qdd: SVector::zeros(),
+        });
+        for k in 0..steps {
+            let t = (k as f64 - steps as f64) * setup.dt;
+            self.advance([&hold[0], &hold[1]], t, setup.dt).map_err(|e| match e {
+                SimError::Diverged { time_s, cause } => SimError::Diverged {
+                    time_s,
+                    cause: format!("while settling at rest before t = 0, {cause}"),
+                },
+                other => other,
+            })?;
+            let drop = (self.sensing.payload_pose.translation.vector - setup.payload_start.translation.vector).norm();
+            if drop > crate::runner::MAX_PAYLOAD_DEVIATION_M {
+                let sat = self.sensing.torque_saturated[0] + self.sensing.torque_saturated[1];
+                return Err(SimError::Diverged {
+                    time_s: t + setup.dt,
+                    cause: format!(
+                        "while settling at rest before t = 0, the payload moved {drop:.3} m with {sat} joint(s) at their torque limit: the arms cannot hold it"
+                    ),
+                });
+            }
         }
         Ok(())
     }

@@ -30,7 +30,11 @@ fn setup(s: &Scenario, level: Level) -> Setup {
 }
 
 fn engine(setup: &Setup, settings: PhysicsSettings) -> RapierEngine {
-    RapierEngine::from_robot(setup, &humanoid::robot().unwrap(), settings).unwrap()
+    try_engine(setup, settings).unwrap()
+}
+
+fn try_engine(setup: &Setup, settings: PhysicsSettings) -> Result<RapierEngine, SimError> {
+    RapierEngine::from_robot(setup, &humanoid::robot().unwrap(), settings)
 }
 
 fn run(setup: Setup, engine: RapierEngine) -> Result<Record, SimError> {
@@ -61,7 +65,13 @@ fn net_on_payload(rec: &Record, setup: &Setup, k: usize) -> (Vector3<f64>, Vecto
 fn world_starts_exactly_where_the_kinematic_model_is() {
     let s = hold(0.1);
     let st = setup(&s, Level::Position);
-    let e = engine(&st, PhysicsSettings::default());
+    let e = engine(
+        &st,
+        PhysicsSettings {
+            settle_s: 0.0,
+            ..Default::default()
+        },
+    );
     for i in 0..2 {
         let mut frames = vec![bimanual_kinematics::Pose::identity(); 7];
         st.chains[i].frames_into(st.q0[i].as_slice(), &mut frames).unwrap();
@@ -70,6 +80,14 @@ fn world_starts_exactly_where_the_kinematic_model_is() {
         }
         assert!((e.joint_states()[i].q - st.q0[i]).amax() < 1e-12);
     }
+    // After settling at rest with feed-forward, the joints have barely moved and the welds carry
+    // the payload from the first sample.
+    let settled = engine(&st, PhysicsSettings::default());
+    for i in 0..2 {
+        assert!((settled.joint_states()[i].q - st.q0[i]).amax() < 1e-4);
+    }
+    let f: f64 = settled.sensing().unwrap().on_payload.iter().map(|w| w[2]).sum();
+    assert!((f - s.payload.mass_kg * G).abs() < 1e-6 * s.payload.mass_kg * G, "{f}");
 }
 
 #[test]
@@ -219,10 +237,14 @@ fn weak_actuators_that_lose_the_payload_stop_the_run_with_time_and_cause() {
         effort_scale: 0.1,
         ..Default::default()
     };
-    match run(st.clone(), engine(&st, weak)) {
+    match try_engine(&st, weak).and_then(|e| run(st.clone(), e)) {
         Err(SimError::Diverged { time_s, cause }) => {
-            assert!(time_s > 0.0 && time_s < 3.0);
-            assert!(cause.contains("lost it") && cause.contains("torque limit"), "{cause}");
+            // It cannot even hold still: caught while settling before t = 0.
+            assert!(time_s > -0.2 && time_s < 0.0, "{time_s}");
+            assert!(
+                cause.contains("cannot hold it") && cause.contains("torque limit"),
+                "{cause}"
+            );
         }
         other => panic!("expected a diverged run, got {:?}", other.map(|r| r.len())),
     }
@@ -236,10 +258,11 @@ fn a_simulation_that_turns_to_nan_stops_at_once_with_the_time() {
         gravity: Vector3::new(0.0, 0.0, f64::NAN),
         ..Default::default()
     };
-    match run(st.clone(), engine(&st, broken)) {
+    match try_engine(&st, broken).and_then(|e| run(st.clone(), e)) {
         Err(SimError::Diverged { time_s, cause }) => {
-            assert!((time_s - 0.001).abs() < 1e-12, "stopped at {time_s}");
-            assert!(cause.contains("NaN"), "{cause}");
+            // The first physics step, which is the first step of settling 0.2 s before t = 0.
+            assert!((time_s - (-0.2 + 0.001)).abs() < 1e-12, "stopped at {time_s}");
+            assert!(cause.contains("NaN") && cause.contains("settling"), "{cause}");
         }
         other => panic!("expected a diverged run, got {:?}", other.map(|r| r.len())),
     }

@@ -9,7 +9,7 @@
 #                  generic x86-64 build: what a CMake user linking pinocchio::pinocchio gets)
 #   inline-x86-64  -march=x86-64, algorithms instantiated from the headers in bench.cpp
 #   inline-native  -march=native, algorithms instantiated from the headers in bench.cpp
-#                  (AVX-512 here), Eigen's alignment pinned to the wheel's 16 bytes (see below)
+#                  (AVX-512 here), Eigen's alignment and allocator pinned to the wheel's (below)
 # There is no lib-native: the wheel's algorithms are compiled for generic x86-64 (SSE2) whatever
 # we pass, so only this file's glue would change.
 #
@@ -116,11 +116,18 @@ for b in $builds; do
   case "$b" in
     lib-x86-64) mode=(-DPINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION) march=x86-64 ;;
     inline-x86-64) mode=() march=x86-64 ;;
-    # Eigen's alignment must stay the wheel's 16 bytes: with AVX/AVX-512 Eigen would otherwise
-    # align (and allocate, with its own aligned malloc) to 32/64 bytes, so that VectorXd buffers
-    # and Data members made in the wheel's libraries and in this binary no longer mix (an
-    # unpinned -march=native build segfaults in the Model copy after buildModel).
-    inline-native) mode=(-DEIGEN_MAX_ALIGN_BYTES=16 -DEIGEN_MAX_STATIC_ALIGN_BYTES=16) march=native ;;
+    # Eigen's alignment and allocator must stay the wheel's (16 bytes, plain malloc): with
+    # AVX/AVX-512 Eigen would otherwise align to 32/64 bytes and allocate with its own
+    # offset-storing aligned malloc, so Eigen buffers allocated inside the wheel's libraries
+    # (buildModel) and freed here, or the reverse, crash (plain -march=native segfaults in the
+    # Model copy/destructor; pinning only EIGEN_MAX_ALIGN_BYTES still segfaults in free()).
+    # -Wno-stringop-overread: GCC 12 warns about AVX-512 stores in JointComposite code, which
+    # this model does not use.
+    inline-native)
+      mode=(-DEIGEN_MAX_ALIGN_BYTES=16 -DEIGEN_MAX_STATIC_ALIGN_BYTES=16
+        -DEIGEN_MALLOC_ALREADY_ALIGNED=1 -Wno-stringop-overread)
+      march=native
+      ;;
     *) die "unknown build '$b' (lib-x86-64, inline-x86-64, inline-native)" ;;
   esac
   flags=(-std=c++17 -O3 "-march=$march" "${defs[@]}" "${mode[@]}")

@@ -553,7 +553,8 @@ impl RapierEngine {
                 _ => (Vector3::zeros(), Vector3::zeros()),
             };
             arm.hand_velocity = Some((v_com, w));
-            let inertial = Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0) + {
+            // Rate of change of the hand's momentum about its centre of mass.
+            let inertial = {
                 let f = a * arm.hand.mass;
                 let m = hand_inertia * alpha + w.cross(&(hand_inertia * w));
                 Vector6::new(f.x, f.y, f.z, m.x, m.y, m.z)

@@ -14,10 +14,6 @@ from ._core import Robot, Scenario, Simulation
 
 __all__ = ["run", "RunResult", "ArmTrace", "Summary", "scenarios"]
 
-_LEVELS = {"position": "position", "rmpc": "position", "velocity": "velocity", "rmrc": "velocity",
-           "acceleration": "acceleration", "rmac": "acceleration"}
-
-
 def scenarios() -> dict[str, str]:
     """The built-in scenarios: name → description."""
     return {name: Scenario.load(name).description for name in Scenario.builtin_names()}
@@ -283,10 +279,11 @@ def run(
         scenario = Scenario.load(str(scenario))
     if level is None:
         level = scenario.default_level or "position"
-    if not isinstance(level, str) or level.lower() not in _LEVELS:
-        from ._errors import ArgumentError
+    if not isinstance(level, str):
+        from ._errors import ArgumentTypeError
 
-        raise ArgumentError(f"level: expected 'position', 'velocity' or 'acceleration' (or RMPC, RMRC, RMAC), got {level!r}")
+        raise ArgumentTypeError(f"level: expected a string such as 'velocity' or 'RMRC', got {type(level).__name__}")
+    # The level's values and aliases are checked in Rust (one parser for every entry point).
     for name, value in (("substeps", substeps), ("pgs_iterations", pgs_iterations)):
         if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
             from ._errors import ArgumentError
@@ -295,11 +292,11 @@ def run(
     physics = {k: v for k, v in (("feedforward", feedforward), ("physics_rate_hz", physics_rate_hz),
                                   ("substeps", substeps), ("pgs_iterations", pgs_iterations)) if v is not None}
     logging = {} if log is None else {"log": os.fspath(log), "overwrite": overwrite, "log_tf_rate_hz": log_tf_rate_hz}
-    sim = Simulation(robot or Robot.humanoid(), scenario, level=_LEVELS[level.lower()], engine=engine,
+    sim = Simulation(robot or Robot.humanoid(), scenario, level=level, engine=engine,
                      control_rate_hz=control_rate_hz, open_loop=open_loop, feedback=feedback, **physics, **logging)
     total = sim.steps_total
     chunk = max(1, total // 200)
-    bar = _Progress(total, f"{scenario.name} {_LEVELS[level.lower()]}", progress)
+    bar = _Progress(total, f"{scenario.name} {level}", progress)
     try:
         while not sim.done:
             bar.update(sim.advance(chunk))

@@ -125,9 +125,9 @@ def test_urdf_file_loading(humanoid_urdf_path):
     [
         (lambda a: a.fk(np.zeros(6)), bimanual.ShapeError, "q: expected shape (7,) (joint angles, rad), got (6,)"),
         (lambda a: a.fk(np.zeros((7, 1))), bimanual.ShapeError, "q: expected shape (7,) (joint angles, rad), got (7, 1)"),
-        (lambda a: a.fk("left"), bimanual.ArgumentTypeError, "q: expected an array of numbers, got str"),
-        (lambda a: a.fk(None), bimanual.ArgumentTypeError, "q: expected an array of numbers, got None"),
-        (lambda a: a.fk(["a"] * 7), bimanual.ArgumentTypeError, "q: expected an array of numbers, got list"),
+        (lambda a: a.fk("left"), bimanual.ArgumentTypeError, "q: expected an array of real numbers, got str"),
+        (lambda a: a.fk(None), bimanual.ArgumentTypeError, "q: expected an array of real numbers, got NoneType"),
+        (lambda a: a.fk(["a"] * 7), bimanual.ArgumentTypeError, "q: expected real numbers, got an array of text"),
         (lambda a: a.fk([0, 0, 0, np.nan, 0, 0, 0]), bimanual.NonFiniteError, "q[3] is NaN, which is not a finite number"),
         (lambda a: a.jacobian(np.zeros(7), frame="world"), bimanual.ArgumentError, 'frame: expected "base" or "body", got "world"'),
         (lambda a: a.jacobian_dot(np.zeros(7), [np.inf] * 7), bimanual.NonFiniteError, "qd[0] is inf"),
@@ -197,7 +197,7 @@ def test_other_model_errors(tmp_path, humanoid_urdf_path):
         bimanual.Arm.from_dh([[np.nan, 0, 0, 0]])
     with pytest.raises(bimanual.ModelError, match=r"joint 'joint1': limits \[1, -1\] rad are not an interval"):
         bimanual.Arm.from_dh([[0.1, 0, 0, 0]], limits=[[1, -1]])
-    with pytest.raises(bimanual.ShapeError, match=r"rows: expected shape \(n, 4\)"):
+    with pytest.raises(bimanual.ShapeError, match=r"rows: expected shape \(N, 4\), got \(1, 3\)"):
         bimanual.Arm.from_dh([[0, 0, 0]])
     with pytest.raises(bimanual.ArgumentError, match="no arm \"middle\""):
         bimanual.Robot.humanoid().arm("middle")

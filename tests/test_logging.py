@@ -188,7 +188,7 @@ def test_a_failing_run_keeps_its_log_and_says_where(tmp_path):
     assert str(path) in str(exc.value) and exc.value.log_path == str(path)
     assert 0 < exc.value.time_s < 0.3
     log = read_log(path)
-    assert log.result["status"].startswith("failed:") and "lost it" in log.result["status"]
+    assert log.result["status"].startswith("failed:") and "exceeds the limit" in log.result["status"]
 
 
 def test_info_and_plots(rapier_log, tmp_path, capsys):

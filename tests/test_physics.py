@@ -121,10 +121,15 @@ def test_a_payload_lost_during_the_motion_stops_the_run_with_time_and_cause():
     with pytest.raises(bimanual.SimulationError) as info:
         bimanual.run(bimanual.Scenario.from_string(text), level="position", engine="rapier", progress=False)
     assert 0 < info.value.time_s < 0.3
-    assert "torque limit" in str(info.value) and "lost it" in str(info.value)
+    # The health policy sees the payload sag past its tracking threshold before it is lost.
+    assert info.value.quantity == "tracking_error_m" and info.value.threshold == 0.02
+    assert "torque limit" in str(info.value)
 
 
-@pytest.mark.parametrize("kwargs, name", [({"substeps": -1}, "substeps"), ({"pgs_iterations": 0}, "pgs_iterations"), ({"substeps": 1.5}, "substeps")])
-def test_physics_counts_must_be_whole_positive_numbers(kwargs, name):
-    with pytest.raises(bimanual.ArgumentError, match=f"{name}: expected a whole number of at least 1"):
+@pytest.mark.parametrize("kwargs, name, exc", [({"substeps": -1}, "substeps", bimanual.ArgumentError),
+                                               ({"pgs_iterations": 0}, "pgs_iterations", bimanual.ArgumentError),
+                                               ({"substeps": 1.5}, "substeps", bimanual.ArgumentTypeError),
+                                               ({"substeps": 2**64}, "substeps", bimanual.ArgumentError)])
+def test_physics_counts_must_be_whole_positive_numbers(kwargs, name, exc):
+    with pytest.raises(exc, match=f"{name}: expected a whole number"):
         bimanual.run("paper-rmpc", engine="rapier", progress=False, **kwargs)

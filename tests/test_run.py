@@ -114,13 +114,21 @@ def test_unreachable_target_raises_with_time():
     text = bimanual.Scenario.load("paper-rmpc").text.replace("position_mm = [700, 0, 372]", "position_mm = [2000, 0, 372]")
     sc = bimanual.Scenario.from_string(text, source="far.toml")
     with pytest.raises(bimanual.SimulationError) as info:
-        bimanual.run(sc, level="position", progress=False)
+        bimanual.run(sc, level="position", progress=False, health={"max_residual_m": float("inf")})
     assert 0 < info.value.time_s < 10 and info.value.arm in ("left", "right")
     assert "inverse kinematics did not converge" in str(info.value)
     # Velocity and acceleration level cannot reach it either: they stretch the arms into the
-    # singularity, saturate, and say so; the hands part (the kinematic engine has no payload).
+    # singularity, saturate, and the health policy stops the run when the error passes 20 mm ...
     for level in ("velocity", "acceleration"):
-        s = bimanual.run(sc, level=level, progress=False).summary()
+        with pytest.raises(bimanual.SimulationError) as info:
+            bimanual.run(sc, level=level, progress=False)
+        assert 0 < info.value.time_s < 10
+        assert info.value.quantity in ("tracking_error_m", "tracking_error_rad", "residual_m", "residual_rad")
+        assert info.value.value > info.value.threshold
+    # ... or, with strict=False, runs on and says what went wrong.
+    for level in ("velocity", "acceleration"):
+        s = bimanual.run(sc, level=level, progress=False, strict=False).summary()
+        assert {v["quantity"] for v in s.violations} >= {"tracking_error_m", "residual_m"}
         assert max(s.max_position_error_mm) > 900
         assert min(s.velocity_saturated_steps) > 100
         assert max(s.min_sigma) < 1e-6

@@ -29,6 +29,7 @@ from ._errors import (
     LogExistsError,
     ModelError,
     NonFiniteError,
+    OutOfMemoryError,
     ScenarioError,
     ShapeError,
     SimulationError,
@@ -58,4 +59,5 @@ __all__ = [
     "SimulationError",
     "LogError",
     "LogExistsError",
+    "OutOfMemoryError",
 ]

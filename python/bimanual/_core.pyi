@@ -1,7 +1,7 @@
 """Type stubs of the Rust extension module ``bimanual._core``."""
 
 from os import PathLike
-from typing import Any, Final
+from typing import Any, Final, Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -172,6 +172,10 @@ class Simulation:
         log: str | PathLike[str] | None = None,
         overwrite: bool = False,
         log_tf_rate_hz: float = 50.0,
+        strict: bool = True,
+        health: Mapping[str, float] | None = None,
+        record: str = "full",
+        record_rate_hz: float | None = None,
     ) -> None: ...
     def advance(self, steps: int) -> int: ...
     @property
@@ -180,7 +184,7 @@ class Simulation:
     def steps_total(self) -> int: ...
     @property
     def done(self) -> bool: ...
-    def result(self) -> dict[str, Any]: ...
+    def take_result(self) -> dict[str, Any]: ...
     def finish_log(self, status: str = "complete") -> str | None: ...
     @property
     def time_s(self) -> float: ...

@@ -21,6 +21,7 @@ __all__ = [
     "SimulationError",
     "LogError",
     "LogExistsError",
+    "OutOfMemoryError",
 ]
 
 
@@ -77,7 +78,13 @@ class ScenarioError(BimanualError, ValueError):
 
 
 class SimulationError(BimanualError, RuntimeError):
-    """A run failed (diverged, lost the payload, saturated); ``time_s`` says when."""
+    """A run failed: diverged, lost the payload, or exceeded a health threshold.
+
+    Attributes: ``time_s`` (when). A health violation also carries ``arm`` (its name, or None
+    for the closed chain), ``quantity`` (e.g. ``"tracking_error_m"``, ``"residual_rad"``),
+    ``value`` and ``threshold`` (SI units). ``log_path`` says where the log went, if one was
+    being written.
+    """
 
     time_s: float
 
@@ -88,3 +95,7 @@ class LogError(BimanualError, OSError):
 
 class LogExistsError(LogError, FileExistsError):
     """The log file exists and ``overwrite`` was not given."""
+
+
+class OutOfMemoryError(BimanualError, MemoryError):
+    """Memory for what was asked (a batch, a long run's record) could not be reserved."""

@@ -34,6 +34,11 @@ class Summary:
     position_saturated_steps: tuple[int, int]
     min_sigma: tuple[float, float]
     samples: int
+    #: Health thresholds the run exceeded (``strict=False`` runs; a strict run raises at the
+    #: first): one dict per quantity and arm with ``quantity`` (e.g. ``"tracking_error_m"``),
+    #: ``arm`` (None for the closed chain), ``threshold``, ``first_time_s``, ``first_value``,
+    #: ``peak_value``, ``peak_time_s``, ``samples`` and a readable ``message``.
+    violations: tuple[dict[str, Any], ...] = ()
     #: Physics engines only, else None: peak and RMS squeeze force, internal force and moment
     #: norms (N, N·m), largest weld opening (m, rad), torque-limited steps per arm.
     internal: dict[str, Any] | None = None
@@ -54,6 +59,7 @@ class Summary:
             position_saturated_steps=tup("position_saturated_steps"),
             min_sigma=tup("min_sigma"),
             samples=int(values["samples"]),
+            violations=tuple(dict(v) for v in values.get("violations", ())),
             internal=dict(values["internal"]) if values.get("internal") is not None else None,
             table=table,
         )
@@ -94,7 +100,10 @@ class ArmTrace:
 class RunResult:
     """Everything a run recorded, as NumPy arrays (SI units, torso frame).
 
-    Samples are taken at t = 0 and after every control period (K = steps + 1 rows).
+    With ``record="full"`` (the default) samples are taken at t = 0 and after every control
+    period (K = steps + 1 rows); ``"decimated"`` keeps about ``record_rate_hz`` of them per
+    second (plus the last), ``"summary"`` none (K = 0). The summary and the health checks always
+    see every control period.
 
     Attributes:
         time_s: (K,) sample times.
@@ -118,6 +127,8 @@ class RunResult:
         self.open_loop: bool = data["open_loop"]
         self.arm_names: list[str] = list(data["arm_names"])
         self.feedback: str = data["feedback"]
+        #: What was kept of the samples: "full", "decimated" or "summary".
+        self.record: str = data["record"]
         #: Physics settings used (engine "rapier"), else None.
         self.physics: dict[str, Any] | None = data["physics"]
         self.time_s: np.ndarray = data["time_s"]
@@ -125,9 +136,11 @@ class RunResult:
                     "payload_by_arm", "error", "residual", "grasp"):
             setattr(self, key, data[key])
         self._summary = Summary._from(data["summary"], data["summary_table"])
+        #: Health thresholds the run exceeded (``strict=False``); see :attr:`Summary.violations`.
+        self.violations: tuple[dict[str, Any], ...] = self._summary.violations
         #: Where the run's MCAP log is (``run(..., log=...)``), else None.
         self.log_path: Path | None = None
-        has = data["wrench_sensor"].shape[0] > 0
+        has = data["engine"] != "kinematic"
         #: (K, 2, 6) wrist wrench [f; τ] (N, N·m) the arm exerts on the hand at the sensor
         #: origin, in sensor axes and in torso axes; None for the kinematic engine.
         self.wrench_sensor: np.ndarray | None = data["wrench_sensor"] if has else None
@@ -154,7 +167,7 @@ class RunResult:
             raise ArgumentError(f"name: the run has arms {self.arm_names}, not {name!r}")
         i = self.arm_names.index(name)
         d = self._data
-        has_wrench = d["wrench_sensor"].shape[0] > 0
+        has_wrench = self.engine != "kinematic"
         return ArmTrace(
             name=name,
             q=d["q"][:, i], qd=d["qd"][:, i], qdd=d["qdd"][:, i],
@@ -185,8 +198,10 @@ class RunResult:
         return len(self.time_s)
 
     def __repr__(self) -> str:
+        end = f"{self.time_s[-1]:.3f}" if len(self.time_s) else "n/a"
+        health = f", violations={len(self.violations)}" if self.violations else ""
         return (f"RunResult(scenario={self.scenario!r}, level={self.level!r}, engine={self.engine!r}, "
-                f"samples={len(self)}, duration_s={self.time_s[-1]:.3f})")
+                f"samples={len(self)}, duration_s={end}{health})")
 
 
 class _Progress:
@@ -242,6 +257,10 @@ def run(
     log: str | os.PathLike[str] | None = None,
     overwrite: bool = False,
     log_tf_rate_hz: float = 50.0,
+    strict: bool = True,
+    health: Mapping[str, float] | None = None,
+    record: str = "full",
+    record_rate_hz: float | None = None,
 ) -> RunResult:
     """Run a scenario: resolve the payload motion into both hands and control the arms.
 
@@ -270,32 +289,45 @@ def run(
         overwrite: replace an existing log file (otherwise :class:`LogExistsError`).
         log_tf_rate_hz: rate of ``/tf`` and ``/scene`` in the log; joints, wrenches and poses
             are logged at the control rate.
+        strict: a run whose tracking error or closed-chain residual exceeds the health
+            thresholds raises :class:`SimulationError` (with ``time_s``, ``arm``, ``quantity``,
+            ``value``, ``threshold``); with ``strict=False`` it keeps running and the result's
+            ``violations`` (and the summary) say what was exceeded, when and how far.
+        health: thresholds over the defaults, e.g. ``{"max_tracking_error_m": 0.05}``. Keys:
+            ``grasp_tolerance_m`` (1e-3) and ``grasp_tolerance_rad`` (0.1°) for the hands at the
+            start; ``max_tracking_error_m`` (0.02), ``max_tracking_error_rad`` (2°),
+            ``max_residual_m`` (2.5e-3), ``max_residual_rad`` (0.25°) during the run; ``inf``
+            turns a check off. See ``docs/architecture.md``.
+        record: ``"full"`` (every sample), ``"decimated"`` (about ``record_rate_hz`` samples per
+            second) or ``"summary"`` (none; the summary is still exact): long runs keep
+            bounded memory with the last two.
+        record_rate_hz: samples per second kept with ``record="decimated"``.
 
     Returns:
         The :class:`RunResult`. The run releases the GIL while it steps; Ctrl-C stops it
         between chunks and raises ``KeyboardInterrupt``.
     """
     if not isinstance(scenario, Scenario):
-        scenario = Scenario.load(str(scenario))
+        if not isinstance(scenario, (str, os.PathLike)):
+            from ._errors import ArgumentTypeError
+
+            raise ArgumentTypeError(f"scenario: expected a name, a path or a Scenario, got {type(scenario).__name__}")
+        scenario = Scenario.load(scenario)
     if level is None:
         level = scenario.default_level or "position"
-    if not isinstance(level, str):
-        from ._errors import ArgumentTypeError
-
-        raise ArgumentTypeError(f"level: expected a string such as 'velocity' or 'RMRC', got {type(level).__name__}")
-    # The level's values and aliases are checked in Rust (one parser for every entry point).
-    for name, value in (("substeps", substeps), ("pgs_iterations", pgs_iterations)):
-        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
-            from ._errors import ArgumentError
-
-            raise ArgumentError(f"{name}: expected a whole number of at least 1, got {value!r}")
-    physics = {k: v for k, v in (("feedforward", feedforward), ("physics_rate_hz", physics_rate_hz),
-                                  ("substeps", substeps), ("pgs_iterations", pgs_iterations)) if v is not None}
-    logging = {} if log is None else {"log": os.fspath(log), "overwrite": overwrite, "log_tf_rate_hz": log_tf_rate_hz}
-    sim = Simulation(robot or Robot.humanoid(), scenario, level=level, engine=engine,
-                     control_rate_hz=control_rate_hz, open_loop=open_loop, feedback=feedback, **physics, **logging)
+    # Every argument is checked in Rust (one message per mistake, whatever the entry point).
+    sim = Simulation(robot if robot is not None else Robot.humanoid(), scenario, level=level, engine=engine,
+                     control_rate_hz=control_rate_hz, open_loop=open_loop, feedback=feedback,
+                     feedforward=feedforward, physics_rate_hz=physics_rate_hz, substeps=substeps,
+                     pgs_iterations=pgs_iterations, log=log, overwrite=overwrite,
+                     log_tf_rate_hz=log_tf_rate_hz if log is not None else None, strict=strict, health=health,
+                     record=record, record_rate_hz=record_rate_hz)
     total = sim.steps_total
     chunk = max(1, total // 200)
+    if not isinstance(progress, bool):
+        from ._errors import ArgumentTypeError
+
+        raise ArgumentTypeError(f"progress: expected True or False, got {type(progress).__name__}")
     bar = _Progress(total, f"{scenario.name} {level}", progress)
     try:
         while not sim.done:
@@ -303,6 +335,7 @@ def run(
     except KeyboardInterrupt as exc:
         bar.close()
         path = sim.finish_log(f"interrupted at t = {sim.time_s:.3f} s")
+        exc.log_path = path  # type: ignore[attr-defined]
         if path is not None:
             message = f"bimanual: run interrupted at t = {sim.time_s:.3f} s; the log so far is in {path!r}"
             if hasattr(exc, "add_note"):
@@ -319,7 +352,7 @@ def run(
             pass
         raise
     bar.close()
-    result = RunResult(sim.result())
+    result = RunResult(sim.take_result())
     try:
         path = sim.finish_log("complete")
     except BaseException as exc:

@@ -3,16 +3,23 @@
 use std::sync::Arc;
 
 use bimanual_kinematics::chain::{DhConvention, DhRow, JointSpec};
-use bimanual_kinematics::{Chain, IkOptions, IkSolver, JacobianFrame, Pose};
+use bimanual_kinematics::{Chain, IkOptions, IkSolver, JacobianFrame, Pose, batch};
 use nalgebra::Dyn;
-use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods};
 use pyo3::prelude::*;
+use pyo3::types::PyAny;
 
-use crate::convert::{self, array1, fresh_slice, jacobian_view, pose_array, uninit3, write_pose, zeros2, zeros3};
+use crate::convert::{self, array1, fill, jacobian_view, new_array, pose_array, write_pose};
 use crate::errors::{self, Kind, error};
 
-/// Configurations processed between checks for Ctrl-C in batch calls.
+/// Configurations processed per thread between checks for Ctrl-C in batch calls.
 const BATCH_CHUNK: usize = 8192;
+
+/// Upper bounds of the IK settings: one call does at most this many iterations in all
+/// (about 2 s for a 7-joint arm), so no setting can hang the caller.
+pub const IK_MAX_ITERATIONS: usize = 10_000;
+pub const IK_MAX_RESTARTS: usize = 1_000;
+pub const IK_MAX_TOTAL_ITERATIONS: usize = 1_000_000;
 
 /// A serial arm: revolute joints from a base frame to a tool frame.
 ///
@@ -26,8 +33,11 @@ pub struct PyArm {
     pub name: Option<String>,
 }
 
-fn parse_frame(frame: &str) -> PyResult<JacobianFrame> {
-    match frame {
+fn parse_frame(frame: Option<&Bound<'_, PyAny>>) -> PyResult<JacobianFrame> {
+    let Some(text) = convert::opt(frame, |f| convert::text(f, "frame"))? else {
+        return Ok(JacobianFrame::Base);
+    };
+    match text.as_str() {
         "base" => Ok(JacobianFrame::Base),
         "body" | "tool" => Ok(JacobianFrame::Body),
         other => Err(error(
@@ -37,19 +47,41 @@ fn parse_frame(frame: &str) -> PyResult<JacobianFrame> {
     }
 }
 
-/// A raw output pointer handed to a detached (GIL-free) loop. Only used on arrays this module
-/// has just created and not yet shared, so nothing else can touch them meanwhile.
-#[derive(Clone, Copy)]
-struct OutPtr(*mut f64);
-unsafe impl Send for OutPtr {}
-unsafe impl Sync for OutPtr {}
+/// The IK settings of `ik`/`ik_result`, checked and bounded.
+struct IkArgs<'a, 'py> {
+    tol: Option<&'a Bound<'py, PyAny>>,
+    rot_tol: Option<&'a Bound<'py, PyAny>>,
+    max_iters: Option<&'a Bound<'py, PyAny>>,
+    restarts: Option<&'a Bound<'py, PyAny>>,
+    seed: Option<&'a Bound<'py, PyAny>>,
+}
 
-impl OutPtr {
-    /// Pointer to element `offset` (a method, so closures capture the Sync wrapper, not the raw
-    /// pointer field).
-    fn at(&self, offset: usize) -> *mut f64 {
-        // SAFETY: callers stay within the array they created.
-        unsafe { self.0.add(offset) }
+impl IkArgs<'_, '_> {
+    fn options(&self) -> PyResult<IkOptions> {
+        let d = IkOptions::default();
+        let tol = convert::opt(self.tol, |v| convert::positive(v, "tol", " m"))?.unwrap_or(d.tol_position_m);
+        let rot_tol = convert::opt(self.rot_tol, |v| convert::positive(v, "rot_tol", " rad"))?.unwrap_or(tol);
+        let max_iterations = convert::opt(self.max_iters, |v| convert::count(v, "max_iters", 1, IK_MAX_ITERATIONS))?
+            .unwrap_or(d.max_iterations);
+        let restarts =
+            convert::opt(self.restarts, |v| convert::count(v, "restarts", 0, IK_MAX_RESTARTS))?.unwrap_or(d.restarts);
+        let seed = convert::opt(self.seed, |v| convert::seed(v, "seed"))?.unwrap_or(d.seed);
+        if (restarts + 1) * max_iterations > IK_MAX_TOTAL_ITERATIONS {
+            return Err(error(
+                Kind::Argument,
+                format!(
+                    "max_iters × (restarts + 1) = {} exceeds {IK_MAX_TOTAL_ITERATIONS} iterations per call",
+                    (restarts + 1) * max_iterations
+                ),
+            ));
+        }
+        Ok(IkOptions {
+            tol_position_m: tol,
+            tol_rotation_rad: rot_tol,
+            max_iterations,
+            restarts,
+            seed,
+        })
     }
 }
 
@@ -76,30 +108,21 @@ impl PyArm {
         errors::kinematics(e, &self.context())
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn solve_ik(
         &self,
+        py: Python<'_>,
         pose: &Bound<'_, PyAny>,
         q0: &Bound<'_, PyAny>,
-        tol: f64,
-        rot_tol: Option<f64>,
-        max_iters: usize,
-        restarts: usize,
-        seed: u64,
+        args: IkArgs<'_, '_>,
     ) -> PyResult<(Vec<f64>, bimanual_kinematics::IkReport)> {
         let target = convert::pose(pose, "pose")?;
         let q0 = self.q(q0, "q0")?;
-        let opts = IkOptions {
-            tol_position_m: tol,
-            tol_rotation_rad: rot_tol.unwrap_or(tol),
-            max_iterations: max_iters,
-            restarts,
-            seed,
-        };
+        let opts = args.options()?;
         let mut q = vec![0.0; self.chain.dof()];
         let mut solver = IkSolver::new(Dyn(self.chain.dof()));
-        let report = solver
-            .solve(&self.chain, &target, &q0, &opts, &mut q)
+        // Restarts can take a while: let other Python threads run meanwhile.
+        let report = py
+            .detach(|| solver.solve(&self.chain, &target, &q0, &opts, &mut q))
             .map_err(|e| self.kin(e))?;
         Ok((q, report))
     }
@@ -151,42 +174,41 @@ impl PyArm {
     ///         ``convention="modified"`` (Craig) row i holds ``a_{i-1}, alpha_{i-1}, d_i, theta0_i``.
     ///     base: 4x4 pose of D-H frame 0 in the arm's base frame (default identity).
     ///     tool: 4x4 pose of the tool in the last D-H frame (default identity).
-    ///     limits: (n, 2) joint limits [lower, upper] in rad (default unlimited).
+    ///     limits: (n, 2) joint limits [lower, upper] in rad (default unlimited; ±inf allowed).
     ///     convention: ``"standard"`` (``Rz(θ) Tz(d) Tx(a) Rx(α)``) or ``"modified"``.
     ///     joint_names: n names (default ``joint1..joint n``).
     #[staticmethod]
-    #[pyo3(signature = (rows, *, base=None, tool=None, limits=None, convention="standard", joint_names=None))]
+    #[pyo3(signature = (rows, *, base=None, tool=None, limits=None, convention=None, joint_names=None),
+        text_signature = "(rows, *, base=None, tool=None, limits=None, convention='standard', joint_names=None)")]
     fn from_dh(
         rows: &Bound<'_, PyAny>,
         base: Option<&Bound<'_, PyAny>>,
         tool: Option<&Bound<'_, PyAny>>,
         limits: Option<&Bound<'_, PyAny>>,
-        convention: &str,
-        joint_names: Option<Vec<String>>,
+        convention: Option<&Bound<'_, PyAny>>,
+        joint_names: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyArm> {
-        let convention = match convention {
-            "standard" => DhConvention::Standard,
-            "modified" => DhConvention::Modified,
-            other => {
+        let convention = match convert::opt(convention, |c| convert::text(c, "convention"))?.as_deref() {
+            None | Some("standard") => DhConvention::Standard,
+            Some("modified") => DhConvention::Modified,
+            Some(other) => {
                 return Err(error(
                     Kind::Argument,
                     format!("convention: expected \"standard\" or \"modified\", got {other:?}"),
                 ));
             }
         };
-        let a = convert::float_array(rows, "rows")?;
-        let n = match numpy::PyUntypedArrayMethods::shape(&a) {
-            [n, 4] if *n > 0 => *n,
-            other => {
-                return Err(error(
-                    Kind::Shape,
-                    format!("rows: expected shape (n, 4) with columns a_m, alpha_rad, d_m, theta0_rad, got {other:?}"),
-                ));
-            }
-        };
-        let (values, _) = convert::batch(rows, "rows", &[4])?;
-        let table: Vec<DhRow> = values
-            .chunks(4)
+        let table = convert::batch(rows, "rows", &[4])?;
+        let n = table.rows;
+        if n == 0 {
+            return Err(error(
+                Kind::Shape,
+                "rows: expected shape (n, 4) with n >= 1 (columns a_m, alpha_rad, d_m, theta0_rad), got (0, 4)",
+            ));
+        }
+        let table: Vec<DhRow> = table
+            .values()
+            .chunks_exact(4)
             .map(|r| DhRow {
                 a: r[0],
                 alpha: r[1],
@@ -194,28 +216,22 @@ impl PyArm {
                 theta0: r[3],
             })
             .collect();
-        let base = base
-            .map(|b| convert::pose(b, "base"))
-            .transpose()?
-            .unwrap_or(Pose::identity());
-        let tool = tool
-            .map(|t| convert::pose(t, "tool"))
-            .transpose()?
-            .unwrap_or(Pose::identity());
-        let lims = match limits {
-            Some(l) => {
-                let (v, rows_l) = convert::batch(l, "limits", &[2])?;
-                if rows_l != n {
-                    return Err(error(
-                        Kind::Shape,
-                        format!("limits: expected shape ({n}, 2), got ({rows_l}, 2)"),
-                    ));
-                }
-                Some(v)
+        let base = convert::opt(base, |b| convert::pose(b, "base"))?.unwrap_or(Pose::identity());
+        let tool = convert::opt(tool, |t| convert::pose(t, "tool"))?.unwrap_or(Pose::identity());
+        let lims = match convert::opt(limits, |l| {
+            convert::batch_of(l, "limits", &[2], convert::Values::NotNan)
+        })? {
+            Some(l) if l.rows != n => {
+                return Err(error(
+                    Kind::Shape,
+                    format!("limits: expected shape ({n}, 2), got ({}, 2)", l.rows),
+                ));
             }
+            Some(l) => Some(l.values().to_vec()),
             None => None,
         };
-        if let Some(names) = &joint_names
+        let names = convert::opt(joint_names, |v| string_list(v, "joint_names"))?;
+        if let Some(names) = &names
             && names.len() != n
         {
             return Err(error(
@@ -225,7 +241,7 @@ impl PyArm {
         }
         let specs = (0..n)
             .map(|i| {
-                let name = joint_names
+                let name = names
                     .as_ref()
                     .map(|v| v[i].clone())
                     .unwrap_or(format!("joint{}", i + 1));
@@ -260,14 +276,16 @@ impl PyArm {
 
     /// Joint limits, shape (n, 2): [lower, upper] in rad (±inf where unlimited).
     #[getter]
-    fn limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        let a = zeros2(py, self.chain.dof(), 2);
-        let s = fresh_slice(&a);
-        for i in 0..self.chain.dof() {
-            s[2 * i] = self.chain.lower()[i];
-            s[2 * i + 1] = self.chain.upper()[i];
-        }
-        a
+    fn limits<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let n = self.chain.dof();
+        let a = new_array(py, &[n, 2])?;
+        fill(&a, |s| {
+            for i in 0..n {
+                s[2 * i] = self.chain.lower()[i];
+                s[2 * i + 1] = self.chain.upper()[i];
+            }
+        })?;
+        Ok(a)
     }
 
     /// Joint speed limits (rad/s), shape (n,); inf where unknown.
@@ -313,36 +331,31 @@ impl PyArm {
     fn fk<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let q = self.q(q, "q")?;
         let t = self.chain.fk(&q).map_err(|e| self.kin(e))?;
-        Ok(pose_array(py, &t))
+        pose_array(py, &t)
     }
 
     /// Poses of the n link frames in the base frame, shape (n, 4, 4).
     ///
     /// Link i is the body moved by joint i: D-H frame i for a D-H arm, the joint's child link
     /// for a URDF arm.
-    fn frames<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    fn frames<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let q = self.q(q, "q")?;
-        let n = self.chain.dof();
-        let mut frames = vec![Pose::identity(); n];
+        let mut frames = vec![Pose::identity(); self.chain.dof()];
         self.chain.frames_into(&q, &mut frames).map_err(|e| self.kin(e))?;
-        let a = zeros3(py, n, 4, 4);
-        let s = fresh_slice(&a);
-        for (i, f) in frames.iter().enumerate() {
-            write_pose(f, &mut s[16 * i..16 * i + 16]);
-        }
-        Ok(a)
+        convert::poses_array(py, &frames)
     }
 
     /// Pose in the base frame of a frame fixed to the arm (e.g. ``"left_ft_sensor"``), 4x4.
     fn frame_pose<'py>(
         &self,
         py: Python<'py>,
-        name: &str,
+        name: &Bound<'py, PyAny>,
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let name = convert::text(name, "name")?;
         let q = self.q(q, "q")?;
-        match self.chain.fixed_frame_pose(name, &q).map_err(|e| self.kin(e))? {
-            Some(p) => Ok(pose_array(py, &p)),
+        match self.chain.fixed_frame_pose(&name, &q).map_err(|e| self.kin(e))? {
+            Some(p) => pose_array(py, &p),
             None => Err(error(
                 Kind::Argument,
                 format!(
@@ -359,20 +372,18 @@ impl PyArm {
     /// Args:
     ///     q: joint angles (rad), shape (n,).
     ///     frame: ``"base"`` (rows in the base frame) or ``"body"`` (rows in the tool frame).
-    #[pyo3(signature = (q, *, frame="base"))]
+    #[pyo3(signature = (q, *, frame=None), text_signature = "(self, q, *, frame='base')")]
     fn jacobian<'py>(
         &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
-        frame: &str,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        frame: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let frame = parse_frame(frame)?;
         let q = self.q(q, "q")?;
         let n = self.chain.dof();
-        let a = zeros2(py, 6, n);
-        self.chain
-            .jacobian_into(&q, frame, &mut jacobian_view(fresh_slice(&a), n))
-            .map_err(|e| self.kin(e))?;
+        let a = new_array(py, &[6, n])?;
+        fill(&a, |s| self.chain.jacobian_into(&q, frame, &mut jacobian_view(s, n)))?.map_err(|e| self.kin(e))?;
         Ok(a)
     }
 
@@ -382,23 +393,26 @@ impl PyArm {
     /// Args:
     ///     q: joint angles (rad), shape (n,).
     ///     qd: joint velocities (rad/s), shape (n,).
-    #[pyo3(signature = (q, qd, *, frame="base"))]
+    #[pyo3(signature = (q, qd, *, frame=None), text_signature = "(self, q, qd, *, frame='base')")]
     fn jacobian_dot<'py>(
         &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
-        frame: &str,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        frame: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let frame = parse_frame(frame)?;
         let q = self.q(q, "q")?;
-        let qd = convert::vector(qd, "qd", " (joint velocities, rad/s)", self.chain.dof())?;
+        let qd = self.qd(qd)?;
         let n = self.chain.dof();
         let mut j = nalgebra::OMatrix::<f64, nalgebra::U6, Dyn>::zeros(n);
-        let a = zeros2(py, 6, n);
-        self.chain
-            .jacobian_dot_into(&q, &qd, frame, &mut j, &mut jacobian_view(fresh_slice(&a), n))
-            .map_err(|e| self.kin(e))?;
+        let a = new_array(py, &[6, n])?;
+        fill(&a, |s| {
+            self.chain
+                .jacobian_dot_into(&q, &qd, frame, &mut j, &mut jacobian_view(s, n))
+        })?
+        .map_err(|e| self.kin(e))?;
+        finite_output(&a, "jacobian_dot")?;
         Ok(a)
     }
 
@@ -411,8 +425,9 @@ impl PyArm {
         qd: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let q = self.q(q, "q")?;
-        let qd = convert::vector(qd, "qd", " (joint velocities, rad/s)", self.chain.dof())?;
+        let qd = self.qd(qd)?;
         let (b, _) = self.chain.bias_acceleration(&q, &qd).map_err(|e| self.kin(e))?;
+        finite_values(b.as_slice(), "bias_acceleration")?;
         Ok(array1(py, b.as_slice()))
     }
 
@@ -425,8 +440,9 @@ impl PyArm {
         qd: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let q = self.q(q, "q")?;
-        let qd = convert::vector(qd, "qd", " (joint velocities, rad/s)", self.chain.dof())?;
+        let qd = self.qd(qd)?;
         let (t, _) = self.chain.tool_twist(&q, &qd).map_err(|e| self.kin(e))?;
+        finite_values(t.as_slice(), "twist")?;
         Ok(array1(py, t.as_slice()))
     }
 
@@ -448,10 +464,12 @@ impl PyArm {
     /// Args:
     ///     pose: desired ``base_from_tool`` (4x4, m).
     ///     q0: warm start (rad), within the joint limits.
-    ///     tol: position tolerance (m); also the rotation tolerance (rad) unless ``rot_tol``.
-    ///     rot_tol: rotation tolerance (rad).
-    ///     max_iters: iterations per start.
-    ///     restarts: random restarts (deterministic, from ``seed``) if the warm start fails.
+    ///     tol: position tolerance (m, > 0); also the rotation tolerance (rad) unless ``rot_tol``.
+    ///     rot_tol: rotation tolerance (rad, > 0).
+    ///     max_iters: iterations per start, 1 to 10 000.
+    ///     restarts: random restarts (deterministic, from ``seed``) if the warm start fails,
+    ///         0 to 1 000; ``max_iters × (restarts + 1)`` is at most 1 000 000.
+    ///     seed: seed of the restarts, 0 to 2**64 - 1.
     ///
     /// Returns:
     ///     q (rad), shape (n,), within the limits.
@@ -459,38 +477,54 @@ impl PyArm {
     /// Raises:
     ///     IkError: no start converged; carries ``residual_m``, ``residual_rad``.
     ///     LimitError: ``q0`` is outside the joint limits.
-    #[pyo3(signature = (pose, q0, *, tol=1e-10, rot_tol=None, max_iters=100, restarts=20, seed=0x5eed_1c0d))]
+    #[pyo3(signature = (pose, q0, *, tol=None, rot_tol=None, max_iters=None, restarts=None, seed=None),
+        text_signature = "(self, pose, q0, *, tol=1e-10, rot_tol=None, max_iters=100, restarts=20, seed=1592597517)")]
     #[allow(clippy::too_many_arguments)]
     fn ik<'py>(
         &self,
         py: Python<'py>,
         pose: &Bound<'py, PyAny>,
         q0: &Bound<'py, PyAny>,
-        tol: f64,
-        rot_tol: Option<f64>,
-        max_iters: usize,
-        restarts: usize,
-        seed: u64,
+        tol: Option<&Bound<'py, PyAny>>,
+        rot_tol: Option<&Bound<'py, PyAny>>,
+        max_iters: Option<&Bound<'py, PyAny>>,
+        restarts: Option<&Bound<'py, PyAny>>,
+        seed: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (q, _) = self.solve_ik(pose, q0, tol, rot_tol, max_iters, restarts, seed)?;
+        let args = IkArgs {
+            tol,
+            rot_tol,
+            max_iters,
+            restarts,
+            seed,
+        };
+        let (q, _) = self.solve_ik(py, pose, q0, args)?;
         Ok(array1(py, &q))
     }
 
     /// Like :meth:`ik`, returning an :class:`IkResult` with the residuals and iteration count.
-    #[pyo3(signature = (pose, q0, *, tol=1e-10, rot_tol=None, max_iters=100, restarts=20, seed=0x5eed_1c0d))]
+    #[pyo3(signature = (pose, q0, *, tol=None, rot_tol=None, max_iters=None, restarts=None, seed=None),
+        text_signature = "(self, pose, q0, *, tol=1e-10, rot_tol=None, max_iters=100, restarts=20, seed=1592597517)")]
     #[allow(clippy::too_many_arguments)]
     fn ik_result<'py>(
         &self,
         py: Python<'py>,
         pose: &Bound<'py, PyAny>,
         q0: &Bound<'py, PyAny>,
-        tol: f64,
-        rot_tol: Option<f64>,
-        max_iters: usize,
-        restarts: usize,
-        seed: u64,
+        tol: Option<&Bound<'py, PyAny>>,
+        rot_tol: Option<&Bound<'py, PyAny>>,
+        max_iters: Option<&Bound<'py, PyAny>>,
+        restarts: Option<&Bound<'py, PyAny>>,
+        seed: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<PyIkResult> {
-        let (q, r) = self.solve_ik(pose, q0, tol, rot_tol, max_iters, restarts, seed)?;
+        let args = IkArgs {
+            tol,
+            rot_tol,
+            max_iters,
+            restarts,
+            seed,
+        };
+        let (q, r) = self.solve_ik(py, pose, q0, args)?;
         Ok(PyIkResult {
             q: array1(py, &q).unbind(),
             residual_m: r.residual_m,
@@ -500,42 +534,44 @@ impl PyArm {
         })
     }
 
-    /// Tool poses of a batch of configurations, shape (N, 4, 4). Runs in Rust without the GIL.
+    /// Tool poses of a batch of configurations, shape (N, 4, 4). Runs in Rust without the GIL,
+    /// on all cores.
     ///
     /// Args:
-    ///     Q: joint angles (rad), shape (N, n).
+    ///     Q: joint angles (rad), shape (N, n), any memory layout.
     #[allow(non_snake_case)]
-    fn fk_batch<'py>(&self, py: Python<'py>, Q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    fn fk_batch<'py>(&self, py: Python<'py>, Q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let n = self.chain.dof();
-        let (qs, count) = convert::batch(Q, "Q", &[n])?;
-        let out = uninit3(py, count, 4, 4);
-        let ptr = OutPtr(fresh_slice(&out).as_mut_ptr());
-        self.run_batch(py, count, ptr, 16, |chain, k, dst| {
-            let t = chain.fk(&qs[k * n..(k + 1) * n])?;
-            write_pose(&t, dst);
-            Ok(())
-        })?;
+        let qs = convert::batch(Q, "Q", &[n])?;
+        let out = new_array(py, &[qs.rows, 4, 4])?;
+        fill(&out, |dst| {
+            self.run_batch(py, qs.values(), dst, 16, |chain, q, dst| {
+                write_pose(&chain.fk(q)?, dst);
+                Ok(())
+            })
+        })??;
         Ok(out)
     }
 
-    /// Jacobians of a batch of configurations, shape (N, 6, n). Runs in Rust without the GIL.
-    #[pyo3(signature = (Q, *, frame="base"))]
+    /// Jacobians of a batch of configurations, shape (N, 6, n). Runs in Rust without the GIL,
+    /// on all cores.
+    #[pyo3(signature = (Q, *, frame=None), text_signature = "(self, Q, *, frame='base')")]
     #[allow(non_snake_case)]
     fn jacobian_batch<'py>(
         &self,
         py: Python<'py>,
         Q: &Bound<'py, PyAny>,
-        frame: &str,
-    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        frame: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let frame = parse_frame(frame)?;
         let n = self.chain.dof();
-        let (qs, count) = convert::batch(Q, "Q", &[n])?;
-        let out = uninit3(py, count, 6, n);
-        let ptr = OutPtr(fresh_slice(&out).as_mut_ptr());
-        self.run_batch(py, count, ptr, 6 * n, |chain, k, dst| {
-            chain.jacobian_into(&qs[k * n..(k + 1) * n], frame, &mut jacobian_view(dst, n))?;
-            Ok(())
-        })?;
+        let qs = convert::batch(Q, "Q", &[n])?;
+        let out = new_array(py, &[qs.rows, 6, n])?;
+        fill(&out, |dst| {
+            self.run_batch(py, qs.values(), dst, 6 * n, |chain, q, dst| {
+                chain.jacobian_into(q, frame, &mut jacobian_view(dst, n)).map(|_| ())
+            })
+        })??;
         Ok(out)
     }
 
@@ -550,50 +586,62 @@ impl PyArm {
     }
 }
 
+/// A list (or other sequence) of str.
+fn string_list(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<String>> {
+    if obj.is_instance_of::<pyo3::types::PyString>() {
+        return Err(error(
+            Kind::ArgumentType,
+            format!("{name}: expected a list of str, got a single str"),
+        ));
+    }
+    let items = obj
+        .try_iter()
+        .map_err(|_| error(Kind::ArgumentType, format!("{name}: expected a list of str")))?;
+    items
+        .enumerate()
+        .map(|(i, item)| convert::text(&item?, &format!("{name}[{i}]")))
+        .collect()
+}
+
+/// Finite inputs can still overflow (q̇ of 1e160 squared): say so instead of returning inf.
+fn finite_values(values: &[f64], what: &str) -> PyResult<()> {
+    match values.iter().find(|v| !v.is_finite()) {
+        Some(v) => Err(error(
+            Kind::NonFinite,
+            format!("{what}: the result is {v}: the inputs are finite but too large to compute with"),
+        )),
+        None => Ok(()),
+    }
+}
+
+fn finite_output(a: &Bound<'_, PyArrayDyn<f64>>, what: &str) -> PyResult<()> {
+    fill(a, |s| finite_values(s, what))?
+}
+
 impl PyArm {
-    /// Runs `f` for items 0..count without the GIL, split over the machine's cores, checking
-    /// for Ctrl-C between chunks. `f` writes `stride` values per item at `out + k·stride`.
-    fn run_batch<F>(&self, py: Python<'_>, count: usize, out: OutPtr, stride: usize, f: F) -> PyResult<()>
+    fn qd(&self, obj: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
+        convert::vector(obj, "qd", " (joint velocities, rad/s)", self.chain.dof())
+    }
+
+    /// Runs `f(chain, q, out)` for every configuration without the GIL, split over the
+    /// machine's cores, checking for Ctrl-C between chunks. `f` writes `stride` values.
+    fn run_batch<F>(&self, py: Python<'_>, qs: &[f64], out: &mut [f64], stride: usize, f: F) -> PyResult<()>
     where
-        F: Fn(&Chain, usize, &mut [f64]) -> Result<(), bimanual_kinematics::KinematicsError> + Sync,
+        F: Fn(&Chain, &[f64], &mut [f64]) -> Result<(), bimanual_kinematics::KinematicsError> + Sync,
     {
         let chain = &*self.chain;
-        let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-        // Small batches are not worth a thread.
-        let threads = cores.min(count.div_ceil(BATCH_CHUNK / 4)).max(1);
-        let run = |range: std::ops::Range<usize>| -> Result<(), (usize, bimanual_kinematics::KinematicsError)> {
-            for k in range {
-                // SAFETY: the output array has count·stride elements and item k owns
-                // [k·stride, (k+1)·stride), disjoint between threads; Python cannot see the array
-                // before this call returns.
-                let dst = unsafe { std::slice::from_raw_parts_mut(out.at(k * stride), stride) };
-                f(chain, k, dst).map_err(|e| (k, e))?;
-            }
-            Ok(())
-        };
-        let mut start = 0;
-        while start < count {
-            let end = (start + BATCH_CHUNK * threads).min(count);
-            let result = py.detach(|| {
-                if threads == 1 {
-                    return run(start..end);
-                }
-                let per = (end - start).div_ceil(threads);
-                std::thread::scope(|s| {
-                    let handles: Vec<_> = (0..threads)
-                        .map(|t| {
-                            let a = (start + t * per).min(end);
-                            let b = (a + per).min(end);
-                            s.spawn(move || run(a..b))
-                        })
-                        .collect();
-                    handles
-                        .into_iter()
-                        .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
-                        .collect::<Result<(), _>>()
-                })
-            });
+        let n = chain.dof();
+        let count = qs.len() / n;
+        let threads = batch::threads_for(count);
+        let per_chunk = BATCH_CHUNK * threads;
+        for (c, (ins, outs)) in qs
+            .chunks(per_chunk * n)
+            .zip(out.chunks_mut(per_chunk * stride))
+            .enumerate()
+        {
+            let result = py.detach(|| batch::for_each(ins, n, outs, stride, threads, |q, dst| f(chain, q, dst)));
             if let Err((k, e)) = result {
+                let k = c * per_chunk + k;
                 let ctx = if self.name.is_some() {
                     format!("{}, Q[{k}]", self.context())
                 } else {
@@ -602,7 +650,6 @@ impl PyArm {
                 return Err(errors::kinematics(e, &ctx));
             }
             py.check_signals()?;
-            start = end;
         }
         Ok(())
     }

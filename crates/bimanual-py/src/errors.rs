@@ -23,6 +23,7 @@ pub enum Kind {
     Simulation,
     Log,
     LogExists,
+    OutOfMemory,
 }
 
 impl Kind {
@@ -39,11 +40,12 @@ impl Kind {
             Kind::Simulation => "SimulationError",
             Kind::Log => "LogError",
             Kind::LogExists => "LogExistsError",
+            Kind::OutOfMemory => "OutOfMemoryError",
         }
     }
 
     fn cell(self) -> &'static PyOnceLock<Py<PyType>> {
-        static CELLS: [PyOnceLock<Py<PyType>>; 11] = [const { PyOnceLock::new() }; 11];
+        static CELLS: [PyOnceLock<Py<PyType>>; 12] = [const { PyOnceLock::new() }; 12];
         &CELLS[self as usize]
     }
 }

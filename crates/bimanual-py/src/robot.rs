@@ -7,6 +7,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::arm::PyArm;
+use crate::convert;
 use crate::errors::{self, Kind, error};
 
 /// A robot: named arms (serial chains) whose poses share one base frame (``root_frame``).
@@ -15,18 +16,24 @@ pub struct PyRobot {
     pub robot: Arc<Robot>,
 }
 
-fn arm_specs(arms: &Bound<'_, PyDict>) -> PyResult<Vec<(String, String, String)>> {
+fn arm_specs(arms: &Bound<'_, PyAny>) -> PyResult<Vec<(String, String, String)>> {
+    let arms = arms.cast::<PyDict>().map_err(|_| {
+        error(
+            Kind::ArgumentType,
+            "arms: expected a dict {name: (base_link, tip_link)}",
+        )
+    })?;
     let mut out = Vec::new();
     for (k, v) in arms.iter() {
-        let name: String = k
-            .extract()
-            .map_err(|_| error(Kind::ArgumentType, "arms: keys must be arm names (str)"))?;
-        let (base, tip): (String, String) = v.extract().map_err(|_| {
+        let name = convert::text(&k, "arms: key")?;
+        let pair = v.extract::<(Bound<'_, PyAny>, Bound<'_, PyAny>)>().map_err(|_| {
             error(
                 Kind::ArgumentType,
                 format!("arms[{name:?}]: expected a (base_link, tip_link) pair of str"),
             )
         })?;
+        let base = convert::text(&pair.0, &format!("arms[{name:?}][0]"))?;
+        let tip = convert::text(&pair.1, &format!("arms[{name:?}][1]"))?;
         out.push((name, base, tip));
     }
     if out.is_empty() {
@@ -38,7 +45,7 @@ fn arm_specs(arms: &Bound<'_, PyDict>) -> PyResult<Vec<(String, String, String)>
     Ok(out)
 }
 
-fn from_text(text: &str, arms: &Bound<'_, PyDict>, source: &str) -> PyResult<PyRobot> {
+fn from_text(text: &str, arms: &Bound<'_, PyAny>, source: &str) -> PyResult<PyRobot> {
     let specs = arm_specs(arms)?;
     let refs: Vec<(&str, &str, &str)> = specs
         .iter()
@@ -66,7 +73,8 @@ impl PyRobot {
     ///     arms: ``{name: (base_link, tip_link)}``; every arm must start at the same base link.
     #[staticmethod]
     #[pyo3(signature = (path, *, arms))]
-    fn from_urdf(path: std::path::PathBuf, arms: &Bound<'_, PyDict>) -> PyResult<PyRobot> {
+    fn from_urdf(path: &Bound<'_, PyAny>, arms: &Bound<'_, PyAny>) -> PyResult<PyRobot> {
+        let path = convert::path(path, "path")?;
         let text = std::fs::read_to_string(&path)
             .map_err(|e| error(Kind::Model, format!("cannot read URDF file '{}': {e}", path.display())))?;
         from_text(&text, arms, &format!("URDF file '{}'", path.display()))
@@ -75,12 +83,15 @@ impl PyRobot {
     /// Load arms from URDF text; see :meth:`from_urdf`.
     #[staticmethod]
     #[pyo3(signature = (text, *, arms))]
-    fn from_urdf_string(text: &str, arms: &Bound<'_, PyDict>) -> PyResult<PyRobot> {
-        from_text(text, arms, "URDF text")
+    fn from_urdf_string(text: &Bound<'_, PyAny>, arms: &Bound<'_, PyAny>) -> PyResult<PyRobot> {
+        let text = convert::text(text, "text")?;
+        from_text(&text, arms, "URDF text")
     }
 
     /// The arm of that name.
-    fn arm(&self, name: &str) -> PyResult<PyArm> {
+    fn arm(&self, name: &Bound<'_, PyAny>) -> PyResult<PyArm> {
+        let name = convert::text(name, "name")?;
+        let name = name.as_str();
         match self.robot.arm(name) {
             Some(chain) => Ok(PyArm::new(chain.clone(), Some(name.to_string()))),
             None => Err(error(
@@ -93,7 +104,7 @@ impl PyRobot {
         }
     }
 
-    fn __getitem__(&self, name: &str) -> PyResult<PyArm> {
+    fn __getitem__(&self, name: &Bound<'_, PyAny>) -> PyResult<PyArm> {
         self.arm(name)
     }
 

@@ -4,17 +4,18 @@ use std::sync::Mutex;
 
 use bimanual_kinematics::control::Feedback;
 use bimanual_kinematics::control::Level;
-use bimanual_sim::log::{LogContext, LogOptions, McapLog};
+use bimanual_sim::log::LogOptions;
 use bimanual_sim::record::Record;
 use bimanual_sim::{
-    KinematicEngine, PhysicsSettings, RapierEngine, RunOptions, Runner, Scenario, Setup, SimError, Summary,
+    EngineKind, HealthLimits, PhysicsOverrides, PhysicsSettings, RecordMode, RunConfig, RunOptions, Runner, Scenario,
+    SimError, Summary, Violation,
 };
-use numpy::{PyArray1, PyArray2, PyArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods};
 use pyo3::IntoPyObjectExt;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{array1, pose_array};
+use crate::convert::{self, array1, fill, new_array, pose_array};
 use crate::errors::{Kind, error, error_with};
 use crate::robot::PyRobot;
 
@@ -36,6 +37,29 @@ pub fn sim_error(e: SimError) -> PyErr {
                 let t = time_s.into_py_any(py).unwrap_or_else(|_| py.None());
                 error_with(py, Kind::Simulation, msg, &[("time_s", t)])
             }
+            SimError::Unhealthy {
+                time_s,
+                arm,
+                quantity,
+                value,
+                threshold,
+                ..
+            } => {
+                let o = |v: Option<Py<PyAny>>| v.unwrap_or_else(|| py.None());
+                error_with(
+                    py,
+                    Kind::Simulation,
+                    msg,
+                    &[
+                        ("time_s", o(time_s.into_py_any(py).ok())),
+                        ("arm", o(arm.clone().into_py_any(py).ok())),
+                        ("quantity", o(quantity.into_py_any(py).ok())),
+                        ("value", o(value.into_py_any(py).ok())),
+                        ("threshold", o(threshold.into_py_any(py).ok())),
+                    ],
+                )
+            }
+            SimError::OutOfMemory(_) => error(Kind::OutOfMemory, msg),
             SimError::Setup(_) => error(Kind::Argument, msg),
             SimError::Log(_) => error(Kind::Log, msg),
             SimError::LogExists(path) => {
@@ -57,8 +81,10 @@ pub struct PyScenario {
 impl PyScenario {
     /// A built-in scenario by name (see :meth:`builtin_names`) or a TOML file path.
     #[staticmethod]
-    fn load(name_or_path: std::path::PathBuf) -> PyResult<PyScenario> {
-        let s = name_or_path.to_string_lossy().to_string();
+    fn load(name_or_path: &Bound<'_, PyAny>) -> PyResult<PyScenario> {
+        let s = convert::path(name_or_path, "name_or_path")?
+            .to_string_lossy()
+            .to_string();
         Ok(PyScenario {
             scenario: Scenario::load(&s).map_err(sim_error)?,
         })
@@ -66,10 +92,12 @@ impl PyScenario {
 
     /// A scenario from TOML text; ``source`` names it in error messages.
     #[staticmethod]
-    #[pyo3(signature = (text, *, source = "<string>"))]
-    fn from_string(text: &str, source: &str) -> PyResult<PyScenario> {
+    #[pyo3(signature = (text, *, source = None), text_signature = "(text, *, source='<string>')")]
+    fn from_string(text: &Bound<'_, PyAny>, source: Option<&Bound<'_, PyAny>>) -> PyResult<PyScenario> {
+        let text = convert::text(text, "text")?;
+        let source = convert::opt(source, |s| convert::text(s, "source"))?.unwrap_or("<string>".into());
         Ok(PyScenario {
-            scenario: Scenario::parse(text, source).map_err(sim_error)?,
+            scenario: Scenario::parse(&text, &source).map_err(sim_error)?,
         })
     }
 
@@ -123,12 +151,12 @@ impl PyScenario {
 
     /// ``torso_from_payload`` at the start and at the end of the motion (4x4, m).
     #[getter]
-    fn start_pose<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+    fn start_pose<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         pose_array(py, self.scenario.trajectory.start())
     }
 
     #[getter]
-    fn end_pose<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+    fn end_pose<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         pose_array(py, self.scenario.trajectory.end())
     }
 
@@ -147,45 +175,34 @@ impl PyScenario {
 
     /// ``payload_from_hand`` of the left and right grasps, shape (2, 4, 4).
     #[getter]
-    fn grasp_frames<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray3<f64>> {
-        let a = crate::convert::zeros3(py, 2, 4, 4);
-        let s = crate::convert::fresh_slice(&a);
-        for (i, f) in self.scenario.grasp_frames().iter().enumerate() {
-            crate::convert::write_pose(f, &mut s[16 * i..16 * i + 16]);
-        }
-        a
+    fn grasp_frames<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        convert::poses_array(py, &self.scenario.grasp_frames())
     }
 
-    /// The desired payload motion at times ``t_s`` (s), shape (N,): a dict with ``pose``
-    /// (N, 4, 4), ``velocity`` (N, 6) [v; ω] and ``acceleration`` (N, 6) [a; α], torso frame.
+    /// The desired payload motion at times ``t_s`` (s; a number or an array of any shape S):
+    /// a dict with ``pose`` (S + (4, 4)), ``velocity`` (S + (6,)) [v; ω] and ``acceleration``
+    /// (S + (6,)) [a; α], torso frame.
     fn sample<'py>(&self, py: Python<'py>, t_s: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
-        let a = crate::convert::float_array(t_s, "t_s")?;
-        let times: Vec<f64> = a.to_vec().map_err(|e| error(Kind::Argument, format!("t_s: {e}")))?;
-        let n = times.len();
-        let poses = crate::convert::zeros3(py, n, 4, 4);
-        let vel = crate::convert::zeros2(py, n, 6);
-        let acc = crate::convert::zeros2(py, n, 6);
-        {
-            let (ps, vs, as_) = (
-                crate::convert::fresh_slice(&poses),
-                crate::convert::fresh_slice(&vel),
-                crate::convert::fresh_slice(&acc),
-            );
-            for (k, &t) in times.iter().enumerate() {
-                if !t.is_finite() {
-                    return Err(error(
-                        Kind::NonFinite,
-                        format!("t_s[{k}] is {t}, which is not a finite number"),
-                    ));
-                }
-                let m = self.scenario.trajectory.sample(t);
-                crate::convert::write_pose(&m.pose, &mut ps[16 * k..16 * k + 16]);
-                vs[6 * k..6 * k + 3].copy_from_slice(m.linear_velocity.as_slice());
-                vs[6 * k + 3..6 * k + 6].copy_from_slice(m.angular_velocity.as_slice());
-                as_[6 * k..6 * k + 3].copy_from_slice(m.linear_acceleration.as_slice());
-                as_[6 * k + 3..6 * k + 6].copy_from_slice(m.angular_acceleration.as_slice());
-            }
-        }
+        let (times, shape) = convert::any_shape(t_s, "t_s")?;
+        let with = |tail: &[usize]| -> Vec<usize> { shape.iter().chain(tail).copied().collect() };
+        let poses = new_array(py, &with(&[4, 4]))?;
+        let vel = new_array(py, &with(&[6]))?;
+        let acc = new_array(py, &with(&[6]))?;
+        let trajectory = &self.scenario.trajectory;
+        fill(&poses, |ps| {
+            fill(&vel, |vs| {
+                fill(&acc, |as_| {
+                    for (k, &t) in times.iter().enumerate() {
+                        let m = trajectory.sample(t);
+                        crate::convert::write_pose(&m.pose, &mut ps[16 * k..16 * k + 16]);
+                        vs[6 * k..6 * k + 3].copy_from_slice(m.linear_velocity.as_slice());
+                        vs[6 * k + 3..6 * k + 6].copy_from_slice(m.angular_velocity.as_slice());
+                        as_[6 * k..6 * k + 3].copy_from_slice(m.linear_acceleration.as_slice());
+                        as_[6 * k + 3..6 * k + 6].copy_from_slice(m.angular_acceleration.as_slice());
+                    }
+                })
+            })
+        })???;
         let d = PyDict::new(py);
         d.set_item("pose", poses)?;
         d.set_item("velocity", vel)?;
@@ -221,13 +238,14 @@ pub fn parse_level(text: &str) -> PyResult<Level> {
 pub struct PySimulation {
     runner: Mutex<Option<Runner>>,
     level: Level,
-    engine: String,
+    engine: EngineKind,
     scenario: String,
     control_rate_hz: f64,
     open_loop: bool,
     arm_names: [String; 2],
     feedback: &'static str,
     physics: Option<PhysicsSettings>,
+    record: RecordMode,
 }
 
 impl PySimulation {
@@ -256,125 +274,180 @@ impl PySimulation {
     }
 }
 
+fn opt_text(obj: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<String>> {
+    convert::opt(obj, |v| convert::text(v, name))
+}
+
+fn opt_flag(obj: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<bool>> {
+    convert::opt(obj, |v| convert::flag(v, name))
+}
+
+fn parse_feedback(text: Option<String>) -> PyResult<Option<Feedback>> {
+    match text.as_deref() {
+        None => Ok(None),
+        Some("commanded") => Ok(Some(Feedback::Commanded)),
+        Some("measured") => Ok(Some(Feedback::Measured)),
+        Some(other) => Err(error(
+            Kind::Argument,
+            format!("feedback: expected \"commanded\" or \"measured\", got {other:?}"),
+        )),
+    }
+}
+
+/// `health={"max_tracking_error_m": 0.05, ...}` over the defaults.
+fn parse_health(obj: Option<&Bound<'_, PyAny>>) -> PyResult<HealthLimits> {
+    let mut limits = HealthLimits::default();
+    let Some(obj) = obj.filter(|o| !o.is_none()) else {
+        return Ok(limits);
+    };
+    let dict = obj.cast::<PyDict>().map_err(|_| {
+        error(
+            Kind::ArgumentType,
+            format!(
+                "health: expected a dict of thresholds ({}), got {}",
+                HealthLimits::KEYS.join(", "),
+                obj.get_type().name().map(|n| n.to_string()).unwrap_or_default()
+            ),
+        )
+    })?;
+    for (k, v) in dict.iter() {
+        let key = convert::text(&k, "health: key")?;
+        let value = convert::real(&v, &format!("health[{key:?}]"))?;
+        limits
+            .set(&key, value)
+            .map_err(|why| error(Kind::Argument, format!("health: {why}")))?;
+    }
+    Ok(limits)
+}
+
+fn parse_record(mode: Option<String>, rate: Option<f64>) -> PyResult<RecordMode> {
+    match (mode.as_deref(), rate) {
+        (None | Some("full"), None) => Ok(RecordMode::Full),
+        (Some("decimated"), Some(rate_hz)) => Ok(RecordMode::Decimated { rate_hz }),
+        (Some("decimated"), None) => Err(error(
+            Kind::Argument,
+            "record_rate_hz: record=\"decimated\" needs a rate, e.g. record_rate_hz=100",
+        )),
+        (Some("summary"), None) => Ok(RecordMode::Summary),
+        (None | Some("full" | "summary"), Some(_)) => Err(error(
+            Kind::Argument,
+            "record_rate_hz: only applies to record=\"decimated\"",
+        )),
+        (Some(other), _) => Err(error(
+            Kind::Argument,
+            format!("record: expected \"full\", \"decimated\" or \"summary\", got {other:?}"),
+        )),
+    }
+}
+
 #[pymethods]
 impl PySimulation {
     #[new]
-    #[pyo3(signature = (robot, scenario, *, level, engine = "kinematic", control_rate_hz = None, open_loop = false,
+    #[pyo3(signature = (robot, scenario, *, level, engine = None, control_rate_hz = None, open_loop = None,
         feedback = None, feedforward = None, physics_rate_hz = None, substeps = None, pgs_iterations = None,
-        log = None, overwrite = false, log_tf_rate_hz = 50.0))]
+        log = None, overwrite = None, log_tf_rate_hz = None, strict = None, health = None, record = None,
+        record_rate_hz = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        robot: &PyRobot,
-        scenario: &PyScenario,
-        level: &str,
-        engine: &str,
-        control_rate_hz: Option<f64>,
-        open_loop: bool,
-        feedback: Option<&str>,
-        feedforward: Option<bool>,
-        physics_rate_hz: Option<f64>,
-        substeps: Option<usize>,
-        pgs_iterations: Option<usize>,
-        log: Option<std::path::PathBuf>,
-        overwrite: bool,
-        log_tf_rate_hz: f64,
+        py: Python<'_>,
+        robot: &Bound<'_, PyAny>,
+        scenario: &Bound<'_, PyAny>,
+        level: &Bound<'_, PyAny>,
+        engine: Option<&Bound<'_, PyAny>>,
+        control_rate_hz: Option<&Bound<'_, PyAny>>,
+        open_loop: Option<&Bound<'_, PyAny>>,
+        feedback: Option<&Bound<'_, PyAny>>,
+        feedforward: Option<&Bound<'_, PyAny>>,
+        physics_rate_hz: Option<&Bound<'_, PyAny>>,
+        substeps: Option<&Bound<'_, PyAny>>,
+        pgs_iterations: Option<&Bound<'_, PyAny>>,
+        log: Option<&Bound<'_, PyAny>>,
+        overwrite: Option<&Bound<'_, PyAny>>,
+        log_tf_rate_hz: Option<&Bound<'_, PyAny>>,
+        strict: Option<&Bound<'_, PyAny>>,
+        health: Option<&Bound<'_, PyAny>>,
+        record: Option<&Bound<'_, PyAny>>,
+        record_rate_hz: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PySimulation> {
-        let level = parse_level(level)?;
-        let feedback = match feedback {
-            None => None,
-            Some("commanded") => Some(Feedback::Commanded),
-            Some("measured") => Some(Feedback::Measured),
-            Some(other) => {
-                return Err(error(
-                    Kind::Argument,
-                    format!("feedback: expected \"commanded\" or \"measured\", got {other:?}"),
-                ));
-            }
+        let robot = convert::instance::<PyRobot>(robot, "robot", "bimanual.Robot")?
+            .get()
+            .robot
+            .clone();
+        let scenario = convert::instance::<PyScenario>(scenario, "scenario", "bimanual.Scenario")?
+            .get()
+            .scenario
+            .clone();
+        let level = parse_level(&convert::text(level, "level")?)?;
+        let engine = match opt_text(engine, "engine")? {
+            None => EngineKind::Kinematic,
+            Some(e) => e
+                .parse::<EngineKind>()
+                .map_err(|why| error(Kind::Argument, format!("engine: {why}")))?,
         };
-        let options = RunOptions {
-            level,
-            control_rate_hz,
-            open_loop,
-            feedback,
+        let mut options = RunOptions::new(level);
+        options.control_rate_hz = convert::opt(control_rate_hz, |v| convert::positive(v, "control_rate_hz", " Hz"))?;
+        options.open_loop = opt_flag(open_loop, "open_loop")?.unwrap_or(false);
+        options.feedback = parse_feedback(opt_text(feedback, "feedback")?)?;
+        options.strict = opt_flag(strict, "strict")?.unwrap_or(true);
+        options.health = parse_health(health)?;
+        options.record = parse_record(
+            opt_text(record, "record")?,
+            convert::opt(record_rate_hz, |v| convert::positive(v, "record_rate_hz", " Hz"))?,
+        )?;
+        let count =
+            |v: Option<&Bound<'_, PyAny>>, name: &str, max: usize| convert::opt(v, |v| convert::count(v, name, 1, max));
+        let physics = PhysicsOverrides {
+            feedforward: opt_flag(feedforward, "feedforward")?,
+            physics_rate_hz: convert::opt(physics_rate_hz, |v| convert::positive(v, "physics_rate_hz", " Hz"))?,
+            substeps: count(substeps, "substeps", bimanual_sim::physics::MAX_SUBSTEPS)?,
+            pgs_iterations: count(
+                pgs_iterations,
+                "pgs_iterations",
+                bimanual_sim::physics::MAX_PGS_ITERATIONS,
+            )?,
         };
-        let setup = Setup::new(&robot.robot, &scenario.scenario, &options).map_err(sim_error)?;
-        let control_rate_hz = 1.0 / setup.dt;
-        let arm_names = setup.arm_names.clone();
-        let mut physics = PhysicsSettings::for_scenario(&scenario.scenario);
-        let engine_box: Box<dyn bimanual_sim::Engine> = match engine {
-            "kinematic" => {
-                for (name, given) in [
-                    ("feedforward", feedforward.is_some()),
-                    ("physics_rate_hz", physics_rate_hz.is_some()),
-                    ("substeps", substeps.is_some()),
-                    ("pgs_iterations", pgs_iterations.is_some()),
-                ] {
-                    if given {
-                        return Err(error(
-                            Kind::Argument,
-                            format!("{name}: only applies to engine=\"rapier\"; the kinematic engine has no dynamics"),
-                        ));
-                    }
-                }
-                Box::new(KinematicEngine::new(setup.q0))
-            }
-            "rapier" => {
-                if let Some(f) = feedforward {
-                    physics.feedforward = f;
-                }
-                if physics_rate_hz.is_some() {
-                    physics.physics_rate_hz = physics_rate_hz;
-                }
-                if let Some(n) = substeps {
-                    physics.substeps = n;
-                }
-                if let Some(n) = pgs_iterations {
-                    physics.pgs_iterations = n;
-                }
-                Box::new(RapierEngine::from_robot(&setup, &robot.robot, physics.clone()).map_err(sim_error)?)
-            }
-            other => {
-                return Err(error(
-                    Kind::Argument,
-                    format!("engine: expected \"kinematic\" or \"rapier\", got {other:?}"),
-                ));
-            }
-        };
-        let settings = setup.settings;
-        let log = match log {
-            Some(path) => {
-                let options = LogOptions {
-                    path,
-                    overwrite,
-                    tf_rate_hz: log_tf_rate_hz,
-                };
-                let physics_used = (engine == "rapier").then_some(&physics);
-                let context = LogContext::for_run(&setup, &robot.robot, engine, physics_used, log_tf_rate_hz)
-                    .map_err(sim_error)?;
-                Some(McapLog::create(&options, context).map_err(sim_error)?)
-            }
+        let log = match convert::opt(log, |v| convert::path(v, "log"))? {
+            Some(path) => Some(LogOptions {
+                path,
+                overwrite: opt_flag(overwrite, "overwrite")?.unwrap_or(false),
+                tf_rate_hz: convert::opt(log_tf_rate_hz, |v| convert::positive(v, "log_tf_rate_hz", " Hz"))?
+                    .unwrap_or(50.0),
+            }),
             None => None,
         };
-        let runner = Runner::with_log(setup, engine_box, log).map_err(sim_error)?;
+        let config = RunConfig {
+            options,
+            engine,
+            physics,
+            log,
+        };
+        // Building a physics world settles it for 0.2 s: let other threads run meanwhile.
+        let built = py
+            .detach(|| bimanual_sim::build(&robot, &scenario, &config))
+            .map_err(sim_error)?;
+        let setup = built.runner.setup();
         Ok(PySimulation {
-            runner: Mutex::new(Some(runner)),
             level,
-            engine: engine.to_string(),
-            scenario: scenario.scenario.name.clone(),
-            control_rate_hz,
-            open_loop: open_loop || scenario.scenario.open_loop,
-            arm_names,
-            feedback: match settings.feedback {
+            engine,
+            scenario: scenario.name.clone(),
+            control_rate_hz: 1.0 / setup.dt,
+            open_loop: config.options.open_loop || scenario.open_loop,
+            arm_names: setup.arm_names.clone(),
+            feedback: match setup.settings.feedback {
                 Feedback::Commanded => "commanded",
                 Feedback::Measured => "measured",
             },
-            physics: (engine == "rapier").then_some(physics),
+            physics: built.physics,
+            record: config.options.record,
+            runner: Mutex::new(Some(built.runner)),
         })
     }
 
     /// Runs up to ``steps`` control periods without the GIL; returns how many ran. If the run
     /// fails, a log being written is finished first and the error says where it is.
-    fn advance(&self, py: Python<'_>, steps: usize) -> PyResult<usize> {
+    fn advance(&self, py: Python<'_>, steps: &Bound<'_, PyAny>) -> PyResult<usize> {
+        // Any count is fine: the runner stops at the end of the run (saturating arithmetic).
+        let steps = convert::count(steps, "steps", 0, usize::MAX)?;
         self.with_runner(|r| match py.detach(|| r.advance(steps)) {
             Ok(n) => Ok(n),
             Err(e @ SimError::Log(_)) => Err(sim_error(e)),
@@ -385,30 +458,28 @@ impl PySimulation {
                     Ok(Some(path)) => {
                         let value = err.value(py);
                         let msg = format!("{}; the log so far is in '{}'", value, path.display());
-                        let new = error_with(py, Kind::Simulation, msg, &[]);
-                        for attr in ["time_s", "arm"] {
-                            if let Ok(v) = value.getattr(attr) {
-                                let _ = new.value(py).setattr(attr, v);
-                            }
-                        }
-                        let _ = new.value(py).setattr("log_path", path.display().to_string());
-                        Err(new)
+                        let _ = value.setattr("args", (msg,));
+                        let _ = value.setattr("log_path", path.display().to_string());
+                        Err(err)
                     }
                     Ok(None) => Err(err),
-                    Err(log_err) => Err(error(
-                        Kind::Simulation,
-                        format!("{err}; and the log could not be finished: {log_err}"),
-                    )),
+                    Err(log_err) => {
+                        let value = err.value(py);
+                        let msg = format!("{value}; and the log could not be finished: {log_err}");
+                        let _ = value.setattr("args", (msg,));
+                        Err(err)
+                    }
                 }
             }
         })
     }
 
     /// Finishes the log (if any) with ``status`` and returns its path (``None`` without a log).
-    #[pyo3(signature = (status = "complete"))]
-    fn finish_log(&self, py: Python<'_>, status: &str) -> PyResult<Option<String>> {
+    #[pyo3(signature = (status = None), text_signature = "(self, status='complete')")]
+    fn finish_log(&self, py: Python<'_>, status: Option<&Bound<'_, PyAny>>) -> PyResult<Option<String>> {
+        let status = opt_text(status, "status")?.unwrap_or("complete".into());
         self.with_runner(|r| {
-            py.detach(|| r.finish_log(status))
+            py.detach(|| r.finish_log(&status))
                 .map(|p| p.map(|p| p.display().to_string()))
                 .map_err(sim_error)
         })
@@ -426,14 +497,14 @@ impl PySimulation {
             "Simulation(scenario={:?}, level={:?}, engine={:?}, steps={progress})",
             self.scenario,
             self.level.name(),
-            self.engine
+            self.engine.name()
         )
     }
 
     /// Time simulated so far (s).
     #[getter]
     fn time_s(&self) -> PyResult<f64> {
-        self.with_runner(|r| Ok(r.record().time_s.last().copied().unwrap_or(0.0)))
+        self.with_runner(|r| Ok(r.time_s()))
     }
 
     #[getter]
@@ -451,21 +522,33 @@ impl PySimulation {
         self.with_runner(|r| Ok(r.is_done()))
     }
 
-    /// Everything recorded so far as NumPy arrays plus run metadata and the summary.
-    fn result<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+    /// Everything recorded as NumPy arrays plus run metadata and the summary. The recorded
+    /// arrays are handed over without a copy, so this can be called once.
+    fn take_result<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         self.with_runner(|r| {
-            let rec = r.record();
+            let rec = r.take_record();
+            if rec.is_empty() && !matches!(self.record, RecordMode::Summary) {
+                return Err(error(Kind::Argument, "the result of this simulation was already taken"));
+            }
+            let s = r.summary();
             let d = record_dict(py, rec)?;
-            let s = Summary::of(rec);
             d.set_item("summary", summary_dict(py, &s)?)?;
             d.set_item("summary_table", s.table())?;
             d.set_item("level", self.level.name())?;
-            d.set_item("engine", &self.engine)?;
+            d.set_item("engine", self.engine.name())?;
             d.set_item("scenario", &self.scenario)?;
             d.set_item("control_rate_hz", self.control_rate_hz)?;
             d.set_item("open_loop", self.open_loop)?;
             d.set_item("arm_names", self.arm_names.to_vec())?;
             d.set_item("feedback", self.feedback)?;
+            d.set_item(
+                "record",
+                match self.record {
+                    RecordMode::Full => "full",
+                    RecordMode::Decimated { .. } => "decimated",
+                    RecordMode::Summary => "summary",
+                },
+            )?;
             match &self.physics {
                 Some(p) => {
                     let pd = PyDict::new(py);
@@ -479,62 +562,88 @@ impl PySimulation {
                 }
                 None => d.set_item("physics", py.None())?,
             }
-            d.set_item("grasp", {
-                let a = crate::convert::zeros3(py, 2, 4, 4);
-                let sl = crate::convert::fresh_slice(&a);
-                for (i, f) in r.setup().grasp.payload_from_hand.iter().enumerate() {
-                    crate::convert::write_pose(f, &mut sl[16 * i..16 * i + 16]);
-                }
-                a
-            })?;
+            d.set_item("grasp", convert::poses_array(py, &r.setup().grasp.payload_from_hand)?)?;
             Ok(d)
         })
     }
 }
 
-/// A float array of `rows` × `shape` from a flat record field.
-fn reshaped<'py>(py: Python<'py>, v: &[f64], shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
-    let a = PyArray1::from_slice(py, v);
-    let rows = if shape.iter().product::<usize>() == 0 {
-        0
-    } else {
-        v.len() / shape.iter().product::<usize>()
-    };
-    let mut dims = vec![rows];
-    dims.extend_from_slice(shape);
-    Ok(a.reshape(dims)?.into_any())
+/// The record's fields as NumPy arrays of `rows` × shape, moved without copying.
+fn record_dict<'py>(py: Python<'py>, r: Record) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let Record {
+        time_s,
+        q,
+        qd,
+        qdd,
+        q_cmd,
+        qd_cmd,
+        qdd_cmd,
+        payload_desired,
+        payload_actual,
+        payload_by_arm,
+        error,
+        residual,
+        sigma_min,
+        damping,
+        velocity_saturated,
+        position_saturated,
+        wrench_sensor,
+        wrench_torso,
+        on_payload,
+        joint_torque,
+        joint_feedforward,
+        internal,
+        weld_error,
+        torque_saturated,
+    } = r;
+    d.set_item("time_s", PyArray1::from_vec(py, time_s))?;
+    for (name, v, shape) in [
+        ("q", q, &[2usize, 7][..]),
+        ("qd", qd, &[2, 7]),
+        ("qdd", qdd, &[2, 7]),
+        ("q_cmd", q_cmd, &[2, 7]),
+        ("qd_cmd", qd_cmd, &[2, 7]),
+        ("qdd_cmd", qdd_cmd, &[2, 7]),
+        ("payload_desired", payload_desired, &[4, 4]),
+        ("payload_actual", payload_actual, &[4, 4]),
+        ("payload_by_arm", payload_by_arm, &[2, 4, 4]),
+        ("error", error, &[6]),
+        ("residual", residual, &[6]),
+        ("sigma_min", sigma_min, &[2]),
+        ("damping", damping, &[2]),
+        ("velocity_saturated", velocity_saturated, &[2]),
+        ("position_saturated", position_saturated, &[2]),
+        ("wrench_sensor", wrench_sensor, &[2, 6]),
+        ("wrench_torso", wrench_torso, &[2, 6]),
+        ("on_payload", on_payload, &[2, 6]),
+        ("joint_torque", joint_torque, &[2, 7]),
+        ("joint_feedforward", joint_feedforward, &[2, 7]),
+        ("internal", internal, &[3]),
+        ("weld_error", weld_error, &[2, 2]),
+        ("torque_saturated", torque_saturated, &[2]),
+    ] {
+        // Physics-only fields are empty on the kinematic engine: (0, ...) arrays.
+        let per: usize = shape.iter().product();
+        let n = if v.is_empty() { 0 } else { v.len() / per };
+        let mut dims = vec![n];
+        dims.extend_from_slice(shape);
+        d.set_item(name, convert::from_vec(py, v, &dims)?)?;
+    }
+    Ok(d)
 }
 
-fn record_dict<'py>(py: Python<'py>, r: &Record) -> PyResult<Bound<'py, PyDict>> {
+fn violation_dict<'py>(py: Python<'py>, v: &Violation, arm_names: &[String; 2]) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("time_s", PyArray1::from_slice(py, &r.time_s))?;
-    for (name, v, shape) in [
-        ("q", &r.q, &[2usize, 7][..]),
-        ("qd", &r.qd, &[2, 7]),
-        ("qdd", &r.qdd, &[2, 7]),
-        ("q_cmd", &r.q_cmd, &[2, 7]),
-        ("qd_cmd", &r.qd_cmd, &[2, 7]),
-        ("qdd_cmd", &r.qdd_cmd, &[2, 7]),
-        ("payload_desired", &r.payload_desired, &[4, 4]),
-        ("payload_actual", &r.payload_actual, &[4, 4]),
-        ("payload_by_arm", &r.payload_by_arm, &[2, 4, 4]),
-        ("error", &r.error, &[6]),
-        ("residual", &r.residual, &[6]),
-        ("sigma_min", &r.sigma_min, &[2]),
-        ("damping", &r.damping, &[2]),
-        ("velocity_saturated", &r.velocity_saturated, &[2]),
-        ("position_saturated", &r.position_saturated, &[2]),
-        ("wrench_sensor", &r.wrench_sensor, &[2, 6]),
-        ("wrench_torso", &r.wrench_torso, &[2, 6]),
-        ("on_payload", &r.on_payload, &[2, 6]),
-        ("joint_torque", &r.joint_torque, &[2, 7]),
-        ("joint_feedforward", &r.joint_feedforward, &[2, 7]),
-        ("internal", &r.internal, &[3]),
-        ("weld_error", &r.weld_error, &[2, 2]),
-        ("torque_saturated", &r.torque_saturated, &[2]),
-    ] {
-        d.set_item(name, reshaped(py, v, shape)?)?;
-    }
+    d.set_item("quantity", v.quantity.name())?;
+    d.set_item("arm", v.arm.map(|i| arm_names[i].clone()))?;
+    d.set_item("threshold", v.threshold)?;
+    d.set_item("first_time_s", v.first_time_s)?;
+    d.set_item("first_value", v.first_value)?;
+    d.set_item("peak_value", v.peak_value)?;
+    d.set_item("peak_time_s", v.peak_time_s)?;
+    d.set_item("samples", v.samples)?;
+    d.set_item("message", v.describe(arm_names))?;
     Ok(d)
 }
 
@@ -551,6 +660,12 @@ fn summary_dict<'py>(py: Python<'py>, s: &Summary) -> PyResult<Bound<'py, PyDict
     d.set_item("position_saturated_steps", s.position_saturated_steps.to_vec())?;
     d.set_item("min_sigma", s.min_sigma.to_vec())?;
     d.set_item("samples", s.samples)?;
+    let violations = s
+        .violations
+        .iter()
+        .map(|v| violation_dict(py, v, &s.arm_names))
+        .collect::<PyResult<Vec<_>>>()?;
+    d.set_item("violations", violations)?;
     match &s.internal {
         Some(i) => {
             let x = PyDict::new(py);

@@ -15,17 +15,7 @@ use nalgebra::SVector;
 fn setup(level: Level) -> Setup {
     let robot = humanoid::robot().unwrap();
     let scenario = Scenario::load("paper-rmrc").unwrap();
-    Setup::new(
-        &robot,
-        &scenario,
-        &RunOptions {
-            level,
-            control_rate_hz: None,
-            open_loop: false,
-            feedback: None,
-        },
-    )
-    .unwrap()
+    Setup::new(&robot, &scenario, &RunOptions::new(level)).unwrap()
 }
 
 fn bench(c: &mut Criterion) {

@@ -13,17 +13,7 @@ fn main() {
     let scenario = Scenario::load("paper-rmrc").unwrap();
     let t = std::time::Instant::now();
     for _ in 0..20 {
-        let s = Setup::new(
-            &robot,
-            &scenario,
-            &RunOptions {
-                level,
-                control_rate_hz: None,
-                open_loop: false,
-                feedback: None,
-            },
-        )
-        .unwrap();
+        let s = Setup::new(&robot, &scenario, &RunOptions::new(level)).unwrap();
         let engine = Box::new(KinematicEngine::new(s.q0));
         let mut r = Runner::new(s, engine).unwrap();
         r.advance(usize::MAX).unwrap();

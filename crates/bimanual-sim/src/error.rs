@@ -28,6 +28,20 @@ pub enum SimError {
     /// The log could not be written.
     #[error("{0}")]
     Log(String),
+    /// A run-health threshold was exceeded (see [`crate::health`]); `arm` is None for the
+    /// closed chain.
+    #[error("{message}")]
+    Unhealthy {
+        time_s: f64,
+        arm: Option<String>,
+        quantity: &'static str,
+        value: f64,
+        threshold: f64,
+        message: String,
+    },
+    /// Memory for what the run asked for could not be reserved.
+    #[error("{0}")]
+    OutOfMemory(String),
     /// The log file exists and overwriting was not asked for.
     #[error("log file '{0}' exists; pass overwrite=True (or --overwrite) to replace it")]
     LogExists(String),
@@ -45,7 +59,9 @@ impl SimError {
     /// Simulation time of the failure, if it happened during a run.
     pub fn time_s(&self) -> Option<f64> {
         match self {
-            SimError::Control { time_s, .. } | SimError::Diverged { time_s, .. } => Some(*time_s),
+            SimError::Control { time_s, .. }
+            | SimError::Diverged { time_s, .. }
+            | SimError::Unhealthy { time_s, .. } => Some(*time_s),
             _ => None,
         }
     }

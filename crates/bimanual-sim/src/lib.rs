@@ -1,8 +1,10 @@
 //! The bimanual runner: drives the coordinated controllers against an engine (ideal kinematic,
 //! Rapier physics), records the run, and summarises it.
 
+pub mod build;
 pub mod engine;
 pub mod error;
+pub mod health;
 pub mod log;
 mod log_schemas;
 pub mod physics;
@@ -12,10 +14,12 @@ pub mod scenario;
 pub mod setup;
 pub mod summary;
 
+pub use build::{Built, EngineKind, PhysicsOverrides, RunConfig, build};
 pub use engine::{DOF, Engine, KinematicEngine};
 pub use error::SimError;
+pub use health::{HealthLimits, Violation};
 pub use physics::{PhysicsSettings, RapierEngine};
-pub use record::Record;
+pub use record::{Record, RecordMode};
 pub use runner::Runner;
 pub use scenario::Scenario;
 pub use setup::{RunOptions, Setup};

@@ -26,6 +26,12 @@ use crate::error::SimError;
 use crate::scenario::Payload;
 use crate::setup::Setup;
 
+/// Upper bounds of the physics settings (see [`RapierEngine::new`]).
+pub const MAX_SUBSTEPS: usize = 100;
+pub const MAX_PGS_ITERATIONS: usize = 1000;
+pub const MAX_PHYSICS_STEPS_PER_CONTROL: usize = 100;
+pub const MAX_SOLVER_PASSES_PER_CONTROL: usize = 10_000;
+
 /// Physics settings; the defaults are chosen by measurement (`docs/physics.md`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PhysicsSettings {
@@ -203,6 +209,23 @@ impl RapierEngine {
         }
         if settings.substeps == 0 || settings.pgs_iterations == 0 {
             return Err(SimError::Setup("substeps and pgs_iterations must be at least 1".into()));
+        }
+        // Bounded so that no setting makes one control period (or the settle before t = 0,
+        // which runs before Ctrl-C can be checked) take minutes.
+        let solver_passes = steps_per_control
+            .saturating_mul(settings.substeps)
+            .saturating_mul(settings.pgs_iterations);
+        if settings.substeps > MAX_SUBSTEPS
+            || settings.pgs_iterations > MAX_PGS_ITERATIONS
+            || steps_per_control > MAX_PHYSICS_STEPS_PER_CONTROL
+            || solver_passes > MAX_SOLVER_PASSES_PER_CONTROL
+        {
+            return Err(SimError::Setup(format!(
+                "physics settings too costly: {steps_per_control} physics step(s) per control period × {} substep(s) × {} PGS \
+                 iteration(s) = {solver_passes} solver passes; the limits are {MAX_PHYSICS_STEPS_PER_CONTROL} steps, \
+                 {MAX_SUBSTEPS} substeps, {MAX_PGS_ITERATIONS} iterations and {MAX_SOLVER_PASSES_PER_CONTROL} passes",
+                settings.substeps, settings.pgs_iterations
+            )));
         }
         let mut params = rp::IntegrationParameters::default();
         params.dt = 1.0 / physics_rate;

@@ -8,6 +8,14 @@ use nalgebra::Vector6;
 use bimanual_kinematics::wrench::InternalWrench;
 
 use crate::engine::{DOF, Sensing};
+use crate::error::SimError;
+use crate::summary::SummaryRow;
+
+fn too_large(samples: usize) -> SimError {
+    SimError::OutOfMemory(format!(
+        "cannot reserve memory to record {samples} samples; use record=\"decimated\" or \"summary\" for long runs"
+    ))
+}
 
 /// Samples of a run at t = 0 and after every control period. Arrays are row-major: one row per
 /// sample, arms interleaved as `[left..., right...]` where a field is per arm.
@@ -90,7 +98,107 @@ pub struct Sample<'a> {
     pub internal: Option<&'a InternalWrench>,
 }
 
+/// What a run keeps of its samples. The summary (and the health checks, and a log) always see
+/// every control period, whatever is kept here.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RecordMode {
+    /// Every sample (t = 0 and after every control period).
+    Full,
+    /// About `rate_hz` samples per second (every k-th control period), plus the last one.
+    Decimated { rate_hz: f64 },
+    /// No samples: only the summary.
+    Summary,
+}
+
+impl RecordMode {
+    /// Keep one sample every this many control periods (None: keep none).
+    pub fn stride(self, control_rate_hz: f64) -> Option<usize> {
+        match self {
+            RecordMode::Full => Some(1),
+            RecordMode::Decimated { rate_hz } => Some(((control_rate_hz / rate_hz).round() as usize).max(1)),
+            RecordMode::Summary => None,
+        }
+    }
+
+    /// Samples kept by a run of `steps` control periods.
+    pub fn samples(self, control_rate_hz: f64, steps: usize) -> usize {
+        match self.stride(control_rate_hz) {
+            None => 0,
+            // t = 0, every stride-th step, and the last step if the stride skips it.
+            Some(k) => 1 + steps / k + usize::from(steps % k != 0),
+        }
+    }
+}
+
+impl Sample<'_> {
+    /// What the summary needs of this sample.
+    pub fn summary_row(&self, sample_index: usize) -> SummaryRow {
+        let sensing = self.sensing;
+        SummaryRow {
+            error: bimanual_kinematics::pose_error(self.desired, self.actual),
+            desired: *self.desired,
+            actual: *self.actual,
+            residual: *self.residual,
+            velocity_saturated: [self.info[0].velocity_saturated, self.info[1].velocity_saturated],
+            position_saturated: [self.info[0].position_saturated, self.info[1].position_saturated],
+            sigma_min: (sample_index > 0).then(|| [self.info[0].sigma_min, self.info[1].sigma_min]),
+            internal: self.internal.map(|i| [i.squeeze_n, i.force_norm_n, i.moment_norm_nm]),
+            weld_error: sensing.map_or([0.0; 4], |s| {
+                [
+                    s.weld_error[0].0,
+                    s.weld_error[0].1,
+                    s.weld_error[1].0,
+                    s.weld_error[1].1,
+                ]
+            }),
+            torque_saturated: sensing.map_or([0.0; 2], |s| {
+                [s.torque_saturated[0] as f64, s.torque_saturated[1] as f64]
+            }),
+        }
+    }
+}
+
 impl Record {
+    /// A record with room for `samples` samples, reserved fallibly: a size no machine can
+    /// hold is an error, not an abort.
+    pub fn try_with_capacity(samples: usize, sensing: bool) -> Result<Record, SimError> {
+        let mut r = Record::default();
+        let fields: [(&mut Vec<f64>, usize, bool); 24] = [
+            (&mut r.time_s, 1, true),
+            (&mut r.q, 2 * DOF, true),
+            (&mut r.qd, 2 * DOF, true),
+            (&mut r.qdd, 2 * DOF, true),
+            (&mut r.q_cmd, 2 * DOF, true),
+            (&mut r.qd_cmd, 2 * DOF, true),
+            (&mut r.qdd_cmd, 2 * DOF, true),
+            (&mut r.payload_desired, 16, true),
+            (&mut r.payload_actual, 16, true),
+            (&mut r.payload_by_arm, 32, true),
+            (&mut r.error, 6, true),
+            (&mut r.residual, 6, true),
+            (&mut r.sigma_min, 2, true),
+            (&mut r.damping, 2, true),
+            (&mut r.velocity_saturated, 2, true),
+            (&mut r.position_saturated, 2, true),
+            (&mut r.wrench_sensor, 12, sensing),
+            (&mut r.wrench_torso, 12, sensing),
+            (&mut r.on_payload, 12, sensing),
+            (&mut r.joint_torque, 2 * DOF, sensing),
+            (&mut r.joint_feedforward, 2 * DOF, sensing),
+            (&mut r.internal, 3, sensing),
+            (&mut r.weld_error, 4, sensing),
+            (&mut r.torque_saturated, 2, sensing),
+        ];
+        for (v, per, used) in fields {
+            if !used {
+                continue;
+            }
+            let n = samples.checked_mul(per).ok_or_else(|| too_large(samples))?;
+            v.try_reserve_exact(n).map_err(|_| too_large(samples))?;
+        }
+        Ok(r)
+    }
+
     pub fn with_capacity(samples: usize, sensing: bool) -> Record {
         let c = |per: usize| Vec::with_capacity(samples * per);
         let s = |per: usize| {
@@ -125,6 +233,38 @@ impl Record {
             internal: s(3),
             weld_error: s(4),
             torque_saturated: s(2),
+        }
+    }
+
+    /// Row `k` as the summary reads it.
+    pub fn summary_row(&self, k: usize) -> SummaryRow {
+        let six = |v: &[f64]| Vector6::from_column_slice(&v[6 * k..6 * k + 6]);
+        let two = |v: &[f64]| [v[2 * k] != 0.0, v[2 * k + 1] != 0.0];
+        let sensing = self.internal.len() >= 3 * (k + 1);
+        SummaryRow {
+            error: six(&self.error),
+            desired: pose_at(&self.payload_desired, k),
+            actual: pose_at(&self.payload_actual, k),
+            residual: six(&self.residual),
+            velocity_saturated: two(&self.velocity_saturated),
+            position_saturated: two(&self.position_saturated),
+            sigma_min: (k > 0).then(|| [self.sigma_min[2 * k], self.sigma_min[2 * k + 1]]),
+            internal: sensing.then(|| [self.internal[3 * k], self.internal[3 * k + 1], self.internal[3 * k + 2]]),
+            weld_error: if sensing {
+                [
+                    self.weld_error[4 * k],
+                    self.weld_error[4 * k + 1],
+                    self.weld_error[4 * k + 2],
+                    self.weld_error[4 * k + 3],
+                ]
+            } else {
+                [0.0; 4]
+            },
+            torque_saturated: if sensing {
+                [self.torque_saturated[2 * k], self.torque_saturated[2 * k + 1]]
+            } else {
+                [0.0; 2]
+            },
         }
     }
 

@@ -10,8 +10,10 @@ use nalgebra::SVector;
 
 use crate::engine::{DOF, Engine};
 use crate::error::SimError;
+use crate::health::{Health, Violation};
 use crate::record::{Record, Sample};
 use crate::setup::Setup;
+use crate::summary::{Summary, SummaryBuilder};
 
 /// A run in progress. `advance` runs a number of steps at a time, so callers can report
 /// progress and honour Ctrl-C between chunks.
@@ -24,6 +26,10 @@ pub struct Runner {
     last_qd: [SVector<f64, DOF>; 2],
     geometry: GraspGeometry,
     log: Option<McapLog>,
+    health: Health,
+    summary: SummaryBuilder,
+    /// Keep every this many control periods in the record (None: keep none).
+    record_stride: Option<usize>,
 }
 
 impl Runner {
@@ -41,8 +47,13 @@ impl Runner {
         )
         .map_err(|e| SimError::Setup(e.to_string()))?;
         let sensing = engine.sensing().is_some();
+        let control_rate_hz = 1.0 / setup.dt;
+        let kept = setup.record.samples(control_rate_hz, setup.n_steps);
         let mut runner = Runner {
-            record: Record::with_capacity(setup.n_steps + 1, sensing),
+            record: Record::try_with_capacity(kept, sensing)?,
+            health: Health::new(setup.health, setup.strict),
+            summary: SummaryBuilder::new(),
+            record_stride: setup.record.stride(control_rate_hz),
             last_qd: [SVector::zeros(); 2],
             geometry: GraspGeometry::new(&setup.grasp.payload_from_hand),
             log,
@@ -80,8 +91,28 @@ impl Runner {
         &self.record
     }
 
-    pub fn into_record(mut self) -> Record {
+    /// Moves the record out (what was kept so far), leaving an empty one.
+    pub fn take_record(&mut self) -> Record {
         std::mem::take(&mut self.record)
+    }
+
+    pub fn into_record(mut self) -> Record {
+        self.take_record()
+    }
+
+    /// The paper's table over every control period so far, with the health violations.
+    pub fn summary(&self) -> Summary {
+        self.summary.summary(self.health.violations(), &self.setup.arm_names)
+    }
+
+    /// Health thresholds exceeded so far (lenient runs; a strict run stops at the first).
+    pub fn violations(&self) -> &[Violation] {
+        self.health.violations()
+    }
+
+    /// Time simulated so far (s).
+    pub fn time_s(&self) -> f64 {
+        self.time(self.step)
     }
 
     /// Whether a log is being written, and where it will be.
@@ -93,14 +124,11 @@ impl Runner {
     /// and the run's summary, and returns where it is.
     pub fn finish_log(&mut self, status: &str) -> Result<Option<std::path::PathBuf>, SimError> {
         let Some(log) = self.log.take() else { return Ok(None) };
-        let s = crate::Summary::of(&self.record);
+        let s = self.summary();
         let mut m = std::collections::BTreeMap::new();
         m.insert("status".to_string(), status.to_string());
-        m.insert("samples".to_string(), self.record.len().to_string());
-        m.insert(
-            "end_time_s".to_string(),
-            format!("{}", self.record.time_s.last().copied().unwrap_or(0.0)),
-        );
+        m.insert("samples".to_string(), s.samples.to_string());
+        m.insert("end_time_s".to_string(), format!("{}", self.time_s()));
         m.insert("summary_table".to_string(), s.table());
         m.insert("summary".to_string(), s.to_json());
         log.finish(m).map(Some)
@@ -109,6 +137,12 @@ impl Runner {
     /// Time at the end of step `k` (s).
     fn time(&self, k: usize) -> f64 {
         k as f64 * self.setup.dt
+    }
+
+    /// Whether sample `k` (0 = the start) goes into the record.
+    fn keeps(&self, k: usize) -> bool {
+        self.record_stride
+            .is_some_and(|stride| k % stride == 0 || k == self.setup.n_steps)
     }
 
     /// Runs up to `max_steps` control periods; returns how many ran.
@@ -194,12 +228,15 @@ impl Runner {
             }
         }
         let residual = grasp.residual(&hands);
+        self.health
+            .check(t, desired, &by_arm, &residual, &self.setup.arm_names)
+            .map_err(|e| with_torque_context(e, sensing.as_ref()))?;
         let internal = sensing
             .as_ref()
             .map(|s| self.geometry.internal(&s.payload_pose, &s.on_payload));
         self.last_qd = [state[0].qd, state[1].qd];
         let commands = [self.coordinator.command(0), self.coordinator.command(1)];
-        self.record.push(&Sample {
+        let sample = Sample {
             t,
             state: &state,
             qdd,
@@ -211,7 +248,11 @@ impl Runner {
             info,
             sensing: sensing.as_ref(),
             internal: internal.as_ref(),
-        });
+        };
+        self.summary.add(&sample.summary_row(self.step));
+        if self.keeps(self.step) {
+            self.record.push(&sample);
+        }
         if let Some(log) = &mut self.log {
             let arr = |v: [SVector<f64, DOF>; 2]| -> [[f64; DOF]; 2] { [v[0].into(), v[1].into()] };
             let w6 = |w: [nalgebra::Vector6<f64>; 2]| -> [[f64; 6]; 2] { [w[0].into(), w[1].into()] };
@@ -230,6 +271,30 @@ impl Runner {
             })?;
         }
         Ok(())
+    }
+}
+
+/// On a physics engine, a health violation while joints are at their torque limit says so:
+/// that is usually why.
+fn with_torque_context(e: SimError, sensing: Option<&crate::engine::Sensing>) -> SimError {
+    let saturated = sensing.map_or(0, |s| s.torque_saturated[0] + s.torque_saturated[1]);
+    match e {
+        SimError::Unhealthy {
+            time_s,
+            arm,
+            quantity,
+            value,
+            threshold,
+            message,
+        } if saturated > 0 => SimError::Unhealthy {
+            time_s,
+            arm,
+            quantity,
+            value,
+            threshold,
+            message: format!("{message} ({saturated} joint(s) at their torque limit)"),
+        },
+        other => other,
     }
 }
 

@@ -7,6 +7,8 @@ use nalgebra::{Const, SVector};
 
 use crate::engine::DOF;
 use crate::error::SimError;
+use crate::health::HealthLimits;
+use crate::record::RecordMode;
 use crate::scenario::{Initial, Scenario, natural_seed};
 
 /// Choices a user makes per run, on top of the scenario.
@@ -19,6 +21,11 @@ pub struct RunOptions {
     pub open_loop: bool,
     /// Which joint state RMRC/RMAC feedback uses (default: the scenario's, else commanded).
     pub feedback: Option<Feedback>,
+    /// Run-health thresholds, and whether a violation stops the run.
+    pub health: HealthLimits,
+    pub strict: bool,
+    /// What the run keeps of its samples.
+    pub record: RecordMode,
 }
 
 impl RunOptions {
@@ -28,8 +35,43 @@ impl RunOptions {
             control_rate_hz: None,
             open_loop: false,
             feedback: None,
+            health: HealthLimits::default(),
+            strict: true,
+            record: RecordMode::Full,
         }
     }
+}
+
+/// The most control periods one run may have (a day at 1 kHz); longer runs are an error
+/// before anything is allocated.
+pub const MAX_STEPS: usize = 86_400_000;
+
+/// The number of control periods of `duration_s` at `rate_hz`: whole, at least one, at most
+/// [`MAX_STEPS`]. A rate whose period does not divide the duration is an error rather than a
+/// silently shorter or longer run.
+pub fn step_count(duration_s: f64, rate_hz: f64) -> Result<usize, String> {
+    if !(rate_hz.is_finite() && rate_hz > 0.0) {
+        return Err(format!("control_rate_hz: must be a positive number, got {rate_hz}"));
+    }
+    let periods = duration_s * rate_hz;
+    if !periods.is_finite() || periods > MAX_STEPS as f64 + 0.5 {
+        return Err(format!(
+            "control_rate_hz: {duration_s} s at {rate_hz} Hz is {periods:.4e} control periods; a run may have at most {MAX_STEPS}"
+        ));
+    }
+    let steps = periods.round();
+    if steps < 1.0 {
+        return Err(format!(
+            "control_rate_hz: the run ({duration_s} s) is shorter than one control period at {rate_hz} Hz"
+        ));
+    }
+    if (periods - steps).abs() > 1e-9 * steps.max(1.0) {
+        return Err(format!(
+            "control_rate_hz: {duration_s} s is not a whole number of control periods at {rate_hz} Hz ({periods} periods); \
+             choose a rate whose period divides the duration"
+        ));
+    }
+    Ok(steps as usize)
 }
 
 /// A run's starting point.
@@ -45,6 +87,9 @@ pub struct Setup {
     /// Control period (s).
     pub dt: f64,
     pub n_steps: usize,
+    pub health: HealthLimits,
+    pub strict: bool,
+    pub record: RecordMode,
 }
 
 /// The two arms of the robot the runner drives: "left" and "right" if present, else the first
@@ -81,15 +126,14 @@ impl Setup {
     pub fn new(robot: &Robot, scenario: &Scenario, options: &RunOptions) -> Result<Setup, SimError> {
         let [(n0, c0), (n1, c1)] = pick_arms(robot)?;
         let rate = options.control_rate_hz.unwrap_or(scenario.control_rate_hz);
-        if !(rate.is_finite() && rate > 0.0) {
-            return Err(SimError::Setup(format!("control_rate_hz must be positive, got {rate}")));
-        }
+        let n_steps = step_count(scenario.duration_s(), rate).map_err(SimError::Setup)?;
         let dt = 1.0 / rate;
-        let n_steps = (scenario.duration_s() * rate).round() as usize;
-        if n_steps == 0 {
-            return Err(SimError::Setup(
-                "the scenario is shorter than one control period".into(),
-            ));
+        if let RecordMode::Decimated { rate_hz } = options.record
+            && !(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= rate)
+        {
+            return Err(SimError::Setup(format!(
+                "record_rate_hz must be positive and at most the control rate ({rate} Hz), got {rate_hz}"
+            )));
         }
         let mut settings = ControlSettings::new(options.level);
         settings.feedback = options.feedback.unwrap_or(scenario.feedback);
@@ -150,9 +194,14 @@ impl Setup {
                 .map_err(|e| SimError::Setup(e.to_string()))
         };
         let hands = [hand(0)?, hand(1)?];
+        let arm_names = [n0, n1];
+        if matches!(scenario.initial, Initial::Given { .. }) {
+            crate::health::check_grasp(&options.health, &payload_start, &grasp_frames, &hands, &arm_names)
+                .map_err(|why| SimError::scenario(&scenario.name, "initial", why))?;
+        }
         let grasp = Grasp::from_poses(&payload_start, &hands);
         Ok(Setup {
-            arm_names: [n0, n1],
+            arm_names,
             chains,
             scenario: scenario.clone(),
             settings,
@@ -161,6 +210,9 @@ impl Setup {
             payload_start,
             dt,
             n_steps,
+            health: options.health,
+            strict: options.strict,
+            record: options.record,
         })
     }
 }

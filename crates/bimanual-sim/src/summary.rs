@@ -4,10 +4,14 @@
 use bimanual_kinematics::se3::{to_euler_xyz, to_euler_zyx};
 use nalgebra::Vector3;
 
-use crate::record::{Record, pose_at};
+use bimanual_kinematics::Pose;
+use nalgebra::Vector6;
+
+use crate::health::Violation;
+use crate::record::Record;
 
 /// Summary of a run (mm and degrees, as the paper reports).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Summary {
     /// max |p_d − p| per torso axis x, y, z (mm).
     pub max_position_error_mm: [f64; 3],
@@ -32,6 +36,11 @@ pub struct Summary {
     /// force and moment norms (N, N·m), the largest weld opening (m, rad), and control periods
     /// with a joint at its torque limit, per arm.
     pub internal: Option<InternalSummary>,
+    /// Names of arm 0 and arm 1 (for the violations' text).
+    pub arm_names: [String; 2],
+    /// Health thresholds the run exceeded (runs with `strict = false`; a strict run stops
+    /// at the first).
+    pub violations: Vec<Violation>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -65,69 +74,118 @@ pub fn euler_errors_deg(
     )
 }
 
-impl Summary {
-    pub fn of(r: &Record) -> Summary {
-        let n = r.len();
-        let mut s = Summary {
-            samples: n,
-            min_sigma: [f64::INFINITY; 2],
+/// One sample's worth of what the summary needs.
+#[derive(Debug, Clone, Copy)]
+pub struct SummaryRow {
+    /// Pose error desired − actual `[Δp; Δθ]` (m, rad).
+    pub error: Vector6<f64>,
+    pub desired: Pose,
+    pub actual: Pose,
+    /// Closed-chain residual `[Δp; Δθ]` (m, rad).
+    pub residual: Vector6<f64>,
+    pub velocity_saturated: [bool; 2],
+    pub position_saturated: [bool; 2],
+    /// σ_min of each arm's J; None for sample 0, which has no controller step yet.
+    pub sigma_min: Option<[f64; 2]>,
+    /// Physics engines: squeeze, |internal force|, |internal moment|; weld openings
+    /// (m, rad per arm); joints at their torque limit per arm.
+    pub internal: Option<[f64; 3]>,
+    pub weld_error: [f64; 4],
+    pub torque_saturated: [f64; 2],
+}
+
+/// Builds a [`Summary`] one sample at a time, so a run that keeps no record still has it.
+#[derive(Debug, Clone, Default)]
+pub struct SummaryBuilder {
+    s: Summary,
+    sum_position_mm: f64,
+    internal: InternalSummary,
+    internal_samples: usize,
+    sum_sq: [f64; 3],
+}
+
+impl SummaryBuilder {
+    pub fn new() -> Self {
+        SummaryBuilder {
+            s: Summary {
+                min_sigma: [f64::INFINITY; 2],
+                ..Default::default()
+            },
             ..Default::default()
-        };
-        let mut sum = 0.0;
-        for k in 0..n {
-            let e = &r.error[6 * k..6 * k + 6];
-            for a in 0..3 {
-                s.max_position_error_mm[a] = s.max_position_error_mm[a].max(e[a].abs() * 1e3);
-            }
-            let ep = Vector3::new(e[0], e[1], e[2]).norm() * 1e3;
-            sum += ep;
-            s.max_attitude_error_deg = s
-                .max_attitude_error_deg
-                .max(Vector3::new(e[3], e[4], e[5]).norm().to_degrees());
-            let (dx, dz) = euler_errors_deg(&pose_at(&r.payload_desired, k), &pose_at(&r.payload_actual, k));
-            for i in 0..3 {
-                s.max_euler_xyz_error_deg[i] = s.max_euler_xyz_error_deg[i].max(dx[i].abs());
-                s.max_euler_zyx_error_deg[i] = s.max_euler_zyx_error_deg[i].max(dz[i].abs());
-            }
-            let res = &r.residual[6 * k..6 * k + 6];
-            s.max_residual_mm = s.max_residual_mm.max(Vector3::new(res[0], res[1], res[2]).norm() * 1e3);
-            s.max_residual_deg = s
-                .max_residual_deg
-                .max(Vector3::new(res[3], res[4], res[5]).norm().to_degrees());
-            for i in 0..2 {
-                s.velocity_saturated_steps[i] += (r.velocity_saturated[2 * k + i] != 0.0) as usize;
-                s.position_saturated_steps[i] += (r.position_saturated[2 * k + i] != 0.0) as usize;
-                // Sample 0 has no controller step yet.
-                if k > 0 {
-                    s.min_sigma[i] = s.min_sigma[i].min(r.sigma_min[2 * k + i]);
-                }
+        }
+    }
+
+    pub fn add(&mut self, row: &SummaryRow) {
+        let s = &mut self.s;
+        let e = &row.error;
+        for a in 0..3 {
+            s.max_position_error_mm[a] = s.max_position_error_mm[a].max(e[a].abs() * 1e3);
+        }
+        self.sum_position_mm += e.fixed_rows::<3>(0).norm() * 1e3;
+        s.max_attitude_error_deg = s.max_attitude_error_deg.max(e.fixed_rows::<3>(3).norm().to_degrees());
+        let (dx, dz) = euler_errors_deg(&row.desired, &row.actual);
+        for i in 0..3 {
+            s.max_euler_xyz_error_deg[i] = s.max_euler_xyz_error_deg[i].max(dx[i].abs());
+            s.max_euler_zyx_error_deg[i] = s.max_euler_zyx_error_deg[i].max(dz[i].abs());
+        }
+        let r = &row.residual;
+        s.max_residual_mm = s.max_residual_mm.max(r.fixed_rows::<3>(0).norm() * 1e3);
+        s.max_residual_deg = s.max_residual_deg.max(r.fixed_rows::<3>(3).norm().to_degrees());
+        for i in 0..2 {
+            s.velocity_saturated_steps[i] += row.velocity_saturated[i] as usize;
+            s.position_saturated_steps[i] += row.position_saturated[i] as usize;
+            if let Some(sigma) = row.sigma_min {
+                s.min_sigma[i] = s.min_sigma[i].min(sigma[i]);
             }
         }
-        s.mean_position_error_mm = if n > 0 { sum / n as f64 } else { 0.0 };
-        if r.internal.len() == 3 * n && n > 0 {
-            let mut i = InternalSummary::default();
-            let (mut sq, mut fo, mut mo) = (0.0, 0.0, 0.0);
-            for k in 0..n {
-                let v = &r.internal[3 * k..3 * k + 3];
-                i.peak_squeeze_n = i.peak_squeeze_n.max(v[0].abs());
-                i.peak_internal_force_n = i.peak_internal_force_n.max(v[1]);
-                i.peak_internal_moment_nm = i.peak_internal_moment_nm.max(v[2]);
-                sq += v[0] * v[0];
-                fo += v[1] * v[1];
-                mo += v[2] * v[2];
-                for a in 0..2 {
-                    i.max_weld_error_m = i.max_weld_error_m.max(r.weld_error[4 * k + 2 * a]);
-                    i.max_weld_error_rad = i.max_weld_error_rad.max(r.weld_error[4 * k + 2 * a + 1]);
-                    i.torque_saturated_steps[a] += (r.torque_saturated[2 * k + a] > 0.0) as usize;
-                }
+        s.samples += 1;
+        if let Some(v) = row.internal {
+            let i = &mut self.internal;
+            i.peak_squeeze_n = i.peak_squeeze_n.max(v[0].abs());
+            i.peak_internal_force_n = i.peak_internal_force_n.max(v[1]);
+            i.peak_internal_moment_nm = i.peak_internal_moment_nm.max(v[2]);
+            for (acc, x) in self.sum_sq.iter_mut().zip(v) {
+                *acc += x * x;
             }
-            let nf = n as f64;
-            i.rms_squeeze_n = (sq / nf).sqrt();
-            i.rms_internal_force_n = (fo / nf).sqrt();
-            i.rms_internal_moment_nm = (mo / nf).sqrt();
+            for a in 0..2 {
+                i.max_weld_error_m = i.max_weld_error_m.max(row.weld_error[2 * a]);
+                i.max_weld_error_rad = i.max_weld_error_rad.max(row.weld_error[2 * a + 1]);
+                i.torque_saturated_steps[a] += (row.torque_saturated[a] > 0.0) as usize;
+            }
+            self.internal_samples += 1;
+        }
+    }
+
+    /// The summary of the samples added so far, with the run's health violations.
+    pub fn summary(&self, violations: &[Violation], arm_names: &[String; 2]) -> Summary {
+        let mut s = self.s.clone();
+        s.mean_position_error_mm = if s.samples > 0 {
+            self.sum_position_mm / s.samples as f64
+        } else {
+            0.0
+        };
+        if self.internal_samples > 0 {
+            let nf = self.internal_samples as f64;
+            let mut i = self.internal;
+            i.rms_squeeze_n = (self.sum_sq[0] / nf).sqrt();
+            i.rms_internal_force_n = (self.sum_sq[1] / nf).sqrt();
+            i.rms_internal_moment_nm = (self.sum_sq[2] / nf).sqrt();
             s.internal = Some(i);
         }
+        s.violations = violations.to_vec();
+        s.arm_names = arm_names.clone();
         s
+    }
+}
+
+impl Summary {
+    /// The summary of a full record (no health violations: those live in the run).
+    pub fn of(r: &Record) -> Summary {
+        let mut b = SummaryBuilder::new();
+        for k in 0..r.len() {
+            b.add(&r.summary_row(k));
+        }
+        b.summary(&[], &["left".into(), "right".into()])
     }
 
     /// The summary as JSON (the `bimanual.result` metadata of a log carries it).
@@ -160,12 +218,36 @@ impl Summary {
         );
         match &self.internal {
             Some(i) => s.push_str(&format!(
-                r#","internal":{{"peak_squeeze_n":{:?},"rms_squeeze_n":{:?},"peak_internal_force_n":{:?},"rms_internal_force_n":{:?},"peak_internal_moment_nm":{:?},"rms_internal_moment_nm":{:?},"max_weld_error_m":{:?},"max_weld_error_rad":{:?},"torque_saturated_steps":[{},{}]}}}}"#,
+                r#","internal":{{"peak_squeeze_n":{:?},"rms_squeeze_n":{:?},"peak_internal_force_n":{:?},"rms_internal_force_n":{:?},"peak_internal_moment_nm":{:?},"rms_internal_moment_nm":{:?},"max_weld_error_m":{:?},"max_weld_error_rad":{:?},"torque_saturated_steps":[{},{}]}}"#,
                 i.peak_squeeze_n, i.rms_squeeze_n, i.peak_internal_force_n, i.rms_internal_force_n, i.peak_internal_moment_nm, i.rms_internal_moment_nm, i.max_weld_error_m, i.max_weld_error_rad, i.torque_saturated_steps[0], i.torque_saturated_steps[1]
             )),
-            None => s.push_str(r#","internal":null}"#),
+            None => s.push_str(r#","internal":null"#),
         }
+        s.push_str(r#","violations":["#);
+        for (k, v) in self.violations.iter().enumerate() {
+            let arm = match v.arm {
+                Some(i) => json_string(&self.arm_names[i]),
+                None => "null".into(),
+            };
+            s.push_str(&format!(
+                r#"{}{{"quantity":"{}","arm":{arm},"threshold":{},"first_time_s":{},"first_value":{},"peak_value":{},"peak_time_s":{},"samples":{}}}"#,
+                if k > 0 { "," } else { "" },
+                v.quantity.name(),
+                json_number(v.threshold),
+                json_number(v.first_time_s),
+                json_number(v.first_value),
+                json_number(v.peak_value),
+                json_number(v.peak_time_s),
+                v.samples
+            ));
+        }
+        s.push_str("]}");
         s
+    }
+
+    /// One line per health violation (empty when the run was healthy).
+    pub fn violation_lines(&self) -> Vec<String> {
+        self.violations.iter().map(|v| v.describe(&self.arm_names)).collect()
     }
 
     /// The summary as a plain-text table.
@@ -259,8 +341,35 @@ impl Summary {
                 fmt(i.max_weld_error_rad.to_degrees()),
             );
         }
+        if !self.violations.is_empty() {
+            out.push_str(&format!("health violations ({}):\n", self.violations.len()));
+            for line in self.violation_lines() {
+                out.push_str(&format!("  {line}\n"));
+            }
+        }
         out
     }
+}
+
+/// A JSON number, or null for NaN and infinities (which JSON cannot hold).
+fn json_number(v: f64) -> String {
+    if v.is_finite() { format!("{v:?}") } else { "null".into() }
+}
+
+/// A JSON string literal.
+fn json_string(text: &str) -> String {
+    let mut out = String::with_capacity(text.len() + 2);
+    out.push('"');
+    for c in text.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            c if (c as u32) < 0x20 => out.push_str(&format!("\\u{:04x}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
 }
 
 /// Numbers that span 1e-12 to 1e3 stay readable: fixed point when moderate, else scientific.

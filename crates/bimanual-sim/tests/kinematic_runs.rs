@@ -11,10 +11,8 @@ fn run(name: &str, level: Level, open_loop: bool) -> Summary {
         &robot,
         &scenario,
         &RunOptions {
-            level,
-            control_rate_hz: None,
             open_loop,
-            feedback: None,
+            ..RunOptions::new(level)
         },
     )
     .unwrap();

@@ -1,0 +1,154 @@
+//! From a robot, a scenario and the user's choices to a runner ready to advance: the one place
+//! that picks the engine, merges physics overrides and opens the log, used alike by the Python
+//! bindings, the benches, the examples and the tests.
+
+use std::fmt;
+use std::str::FromStr;
+
+use bimanual_kinematics::Robot;
+
+use crate::engine::{Engine, KinematicEngine};
+use crate::error::SimError;
+use crate::log::{LogContext, LogOptions, McapLog};
+use crate::physics::{PhysicsSettings, RapierEngine};
+use crate::runner::Runner;
+use crate::scenario::Scenario;
+use crate::setup::{RunOptions, Setup};
+
+/// Which plant the controllers drive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EngineKind {
+    /// The joints do exactly what is commanded.
+    Kinematic,
+    /// A rapier3d-f64 multibody co-simulation with the payload welded to both hands.
+    Rapier,
+}
+
+impl EngineKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            EngineKind::Kinematic => "kinematic",
+            EngineKind::Rapier => "rapier",
+        }
+    }
+}
+
+impl fmt::Display for EngineKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for EngineKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "kinematic" => Ok(EngineKind::Kinematic),
+            "rapier" => Ok(EngineKind::Rapier),
+            other => Err(format!("expected \"kinematic\" or \"rapier\", got {other:?}")),
+        }
+    }
+}
+
+/// Physics settings a run overrides on top of the scenario's `[simulation]` table.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PhysicsOverrides {
+    pub feedforward: Option<bool>,
+    pub physics_rate_hz: Option<f64>,
+    pub substeps: Option<usize>,
+    pub pgs_iterations: Option<usize>,
+}
+
+impl PhysicsOverrides {
+    /// Names of the overrides that are set.
+    fn given(&self) -> impl Iterator<Item = &'static str> {
+        [
+            ("feedforward", self.feedforward.is_some()),
+            ("physics_rate_hz", self.physics_rate_hz.is_some()),
+            ("substeps", self.substeps.is_some()),
+            ("pgs_iterations", self.pgs_iterations.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(name, set)| set.then_some(name))
+    }
+
+    fn apply(&self, p: &mut PhysicsSettings) {
+        if let Some(f) = self.feedforward {
+            p.feedforward = f;
+        }
+        if self.physics_rate_hz.is_some() {
+            p.physics_rate_hz = self.physics_rate_hz;
+        }
+        if let Some(n) = self.substeps {
+            p.substeps = n;
+        }
+        if let Some(n) = self.pgs_iterations {
+            p.pgs_iterations = n;
+        }
+    }
+}
+
+/// Everything a user chooses for one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunConfig {
+    pub options: RunOptions,
+    pub engine: EngineKind,
+    pub physics: PhysicsOverrides,
+    pub log: Option<LogOptions>,
+}
+
+impl RunConfig {
+    pub fn new(options: RunOptions, engine: EngineKind) -> Self {
+        RunConfig {
+            options,
+            engine,
+            physics: PhysicsOverrides::default(),
+            log: None,
+        }
+    }
+}
+
+/// A runner and the physics settings it uses (None for the kinematic engine).
+pub struct Built {
+    pub runner: Runner,
+    pub physics: Option<PhysicsSettings>,
+}
+
+/// Builds the run: setup (every scenario and option check), engine, log, runner. The log is
+/// opened last, so a run that cannot start writes no file.
+pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<Built, SimError> {
+    let setup = Setup::new(robot, scenario, &config.options)?;
+    let (engine, physics): (Box<dyn Engine>, Option<PhysicsSettings>) = match config.engine {
+        EngineKind::Kinematic => {
+            if let Some(name) = config.physics.given().next() {
+                return Err(SimError::Setup(format!(
+                    "{name}: only applies to engine=\"rapier\"; the kinematic engine has no dynamics"
+                )));
+            }
+            (Box::new(KinematicEngine::new(setup.q0)), None)
+        }
+        EngineKind::Rapier => {
+            let mut p = PhysicsSettings::for_scenario(scenario);
+            config.physics.apply(&mut p);
+            let engine = RapierEngine::from_robot(&setup, robot, p.clone())?;
+            (Box::new(engine), Some(p))
+        }
+    };
+    let log = match &config.log {
+        Some(options) => {
+            let context = LogContext::for_run(
+                &setup,
+                robot,
+                config.engine.name(),
+                physics.as_ref(),
+                options.tf_rate_hz,
+            )?;
+            Some(McapLog::create(options, context)?)
+        }
+        None => None,
+    };
+    Ok(Built {
+        runner: Runner::with_log(setup, engine, log)?,
+        physics,
+    })
+}

@@ -9,11 +9,75 @@ use crate::chain::{Chain, FixedFrame, Inertial, JointDef, JointSpec};
 use crate::error::ModelError;
 use crate::se3::{Pose, from_rpy, pose, rot_x};
 
-/// Parses URDF text; errors name the problem (urdf-rs reports XML positions).
+/// Parses URDF text; errors name the problem and, for malformed XML, where it is.
+///
+/// A `<limit>` without `velocity` or `effort` (or a joint without `<limit>`) means "no limit":
+/// urdf-rs fills in 0 for those before URDF 1.2, which is indistinguishable from an explicit
+/// "0", so the text is scanned for the attributes actually written and absent ones are set to
+/// +inf in the returned model. An explicit 0 stays 0, which [`chain_from_urdf`] rejects.
 pub fn parse(text: &str) -> Result<urdf_rs::Robot, ModelError> {
-    let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::UrdfParse(e.to_string()))?;
+    let mut robot =
+        urdf_rs::read_from_string(text).map_err(|e| ModelError::UrdfParse(describe_parse_failure(text, &e.to_string())))?;
+    let tags = xml_scan::tags(text);
+    match tags.iter().find(|t| t.kind != xml_scan::Kind::Close) {
+        Some(root) if root.name == "robot" => {}
+        Some(root) => {
+            return Err(ModelError::UrdfParse(format!(
+                "the root element is <{}>, not <robot>",
+                root.name
+            )));
+        }
+        None => return Err(ModelError::UrdfParse("the text has no <robot> element".into())),
+    }
+    unlimited_where_absent(&tags, &mut robot);
     validate(&robot)?;
     Ok(robot)
+}
+
+/// A clearer message than urdf-rs's for the failures it reports without a position.
+fn describe_parse_failure(text: &str, urdf_message: &str) -> String {
+    if text.trim().is_empty() {
+        return "the text is empty".into();
+    }
+    if !text.contains('<') {
+        return "the text is not XML (it contains no element)".into();
+    }
+    match urdf_message {
+        // RustyXML reached the end of the text with the root element still open.
+        "No elements found" => {
+            let (line, col) = xml_scan::line_col(text, text.len());
+            format!("the XML ends before its root element is closed (the text ends at line {line}, column {col})")
+        }
+        "Elements not properly nested" => match xml_scan::first_misnested(text) {
+            Some((open, close)) => format!(
+                "elements not properly nested: <{}> opened at {} is closed by </{}> at {}",
+                open.name,
+                xml_scan::position(text, open.offset),
+                close.name,
+                xml_scan::position(text, close.offset)
+            ),
+            None => urdf_message.to_string(),
+        },
+        other => other.to_string(),
+    }
+}
+
+/// Sets velocity and effort limits that the text does not write to +inf (no limit); see [`parse`].
+fn unlimited_where_absent(tags: &[xml_scan::Tag<'_>], robot: &mut urdf_rs::Robot) {
+    let written = xml_scan::written_limit_attributes(tags);
+    // urdf-rs keeps the top-level joints in document order, so the k-th scanned joint is
+    // `robot.joints[k]`. Should the counts ever disagree, every attribute is taken as absent:
+    // treating an unknown 0 as "no limit" is the behaviour before this check existed.
+    let consistent = written.len() == robot.joints.len();
+    for (k, j) in robot.joints.iter_mut().enumerate() {
+        let [effort, velocity] = if consistent { written[k] } else { [false, false] };
+        if !effort && j.limit.effort == 0.0 {
+            j.limit.effort = f64::INFINITY;
+        }
+        if !velocity && j.limit.velocity == 0.0 {
+            j.limit.velocity = f64::INFINITY;
+        }
+    }
 }
 
 fn finite3(v: &[f64; 3]) -> bool {
@@ -36,7 +100,7 @@ fn validate(robot: &urdf_rs::Robot) -> Result<(), ModelError> {
             "is defined more than once",
         ));
     }
-    let mut parent_of: HashMap<&str, &str> = HashMap::new();
+    let mut parent_joint: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
     for j in &robot.joints {
         for (role, link) in [("parent", &j.parent.link), ("child", &j.child.link)] {
             if !links.contains_key(link.as_str()) {
@@ -46,10 +110,10 @@ fn validate(robot: &urdf_rs::Robot) -> Result<(), ModelError> {
                 ));
             }
         }
-        if let Some(other) = parent_of.insert(j.child.link.as_str(), j.name.as_str()) {
+        if let Some(other) = parent_joint.insert(j.child.link.as_str(), j) {
             return Err(ModelError::invalid(
                 format!("URDF link '{}'", j.child.link),
-                format!("is the child of two joints, '{other}' and '{}'", j.name),
+                format!("is the child of two joints, '{}' and '{}'", other.name, j.name),
             ));
         }
         if !finite3(&j.origin.xyz.0) || !finite3(&j.origin.rpy.0) || !finite3(&j.axis.xyz.0) {
@@ -82,8 +146,80 @@ fn validate(robot: &urdf_rs::Robot) -> Result<(), ModelError> {
                 format!("mass {} kg is negative", i.mass.value),
             ));
         }
+        check_rigid_body_inertia(l)?;
+    }
+    if let Some(joints) = find_loop(robot, &parent_joint) {
+        let names: Vec<String> = joints.iter().map(|j| format!("'{j}'")).collect();
+        let problem = match names.as_slice() {
+            [one] => format!("joint {one} forms a loop (its parent link is its child link)"),
+            many => format!("joints {} form a loop", many.join(" → ")),
+        };
+        return Err(ModelError::invalid("URDF", problem));
     }
     Ok(())
+}
+
+/// Relative tolerance on principal moments: CAD exports round, so a moment a hair below zero or
+/// a triangle inequality missed in the last digits is rounding, not a wrong model.
+const INERTIA_REL_TOL: f64 = 1e-9;
+
+/// The inertia of a link must be that of a rigid body: no negative diagonal entry, principal
+/// moments non-negative and satisfying the triangle inequality a + b >= c. All six entries zero
+/// (a massless frame or a point mass) is allowed, as URDFs use it for marker links.
+fn check_rigid_body_inertia(link: &urdf_rs::Link) -> Result<(), ModelError> {
+    let t = &link.inertial.inertia;
+    if [t.ixx, t.ixy, t.ixz, t.iyy, t.iyz, t.izz].iter().all(|v| *v == 0.0) {
+        return Ok(());
+    }
+    let m = Matrix3::new(t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz);
+    let mut moments: [f64; 3] = m.symmetric_eigenvalues().into();
+    moments.sort_by(f64::total_cmp);
+    let [a, b, c] = moments;
+    let tol = INERTIA_REL_TOL * a.abs().max(c.abs());
+    let negative_diagonal = [t.ixx, t.iyy, t.izz].iter().any(|v| *v < 0.0);
+    if negative_diagonal || a < -tol || a + b < c - tol {
+        return Err(ModelError::invalid(
+            format!("URDF link '{}'", link.name),
+            format!(
+                "inertia is not that of a rigid body: principal moments {moments:?} (must be non-negative and satisfy a + b >= c)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The joints of a loop in the parent relation, parent to child, if there is one. Each link has
+/// at most one parent joint here, so walking parents from any link either reaches a root or
+/// comes back to a link of the same walk: that return is the loop. Linear in the number of links.
+fn find_loop<'a>(
+    robot: &'a urdf_rs::Robot,
+    parent_joint: &HashMap<&'a str, &'a urdf_rs::Joint>,
+) -> Option<Vec<&'a str>> {
+    let mut walk_of: HashMap<&str, usize> = HashMap::new();
+    for (walk, start) in robot.links.iter().enumerate() {
+        // (link, its parent joint) in child-to-parent order.
+        let mut trail: Vec<(&str, &str)> = Vec::new();
+        let mut at = start.name.as_str();
+        loop {
+            match walk_of.get(at) {
+                Some(&w) if w == walk => {
+                    let first = trail.iter().position(|(l, _)| *l == at)?;
+                    return Some(trail[first..].iter().rev().map(|(_, j)| *j).collect());
+                }
+                Some(_) => break, // reached a link an earlier walk already cleared
+                None => {}
+            }
+            walk_of.insert(at, walk);
+            match parent_joint.get(at) {
+                Some(j) => {
+                    trail.push((at, j.name.as_str()));
+                    at = j.parent.link.as_str();
+                }
+                None => break,
+            }
+        }
+    }
+    None
 }
 
 /// `parent_from_child` of a URDF `<origin>`.
@@ -188,7 +324,23 @@ pub fn fixed_subtree_inertial(robot: &urdf_rs::Robot, link: &str) -> Result<Iner
     Ok(tree.composite_inertial(key))
 }
 
+/// A velocity or effort limit must be a positive number; +inf means none. [`parse`] has already
+/// turned an absent attribute into +inf, so a 0 here was written in the file.
+fn rate_limit(joint: &str, attribute: &str, value: f64) -> Result<f64, ModelError> {
+    if value > 0.0 {
+        Ok(value)
+    } else {
+        Err(ModelError::invalid(
+            format!("URDF joint '{joint}'"),
+            format!("<limit {attribute}=\"{value}\"> must be a positive number (leave it out for no limit)"),
+        ))
+    }
+}
+
 /// The chain of revolute joints from `base_link` to `tip_link`; the tool frame is `tip_link`.
+///
+/// `robot` should come from [`parse`]: a robot read by urdf-rs directly has 0 for absent
+/// velocity and effort limits, which this rejects as explicit zeros.
 pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) -> Result<Chain, ModelError> {
     validate(robot)?;
     let tree = Tree::new(robot);
@@ -197,10 +349,17 @@ pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) 
             return Err(ModelError::MissingLink(l.to_string()));
         }
     }
-    // Walk up from the tip to the base.
+    // Walk up from the tip to the base. `validate` rejects loops; the step bound is a second
+    // guard so that a loop can never make this spin: a path has at most every joint once.
     let mut path: Vec<&urdf_rs::Joint> = Vec::new();
     let mut at = tip_link;
     while at != base_link {
+        if path.len() > robot.joints.len() {
+            return Err(ModelError::invalid(
+                format!("URDF chain '{base_link}' → '{tip_link}'"),
+                "walking up from the tip never reaches a root: the joints form a loop",
+            ));
+        }
         match tree.parent_joint.get(at) {
             Some(j) => {
                 path.push(j);
@@ -232,6 +391,15 @@ pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) 
     };
     add_fixed_frames(base_link, 0, &mut fixed_frames);
     for j in path {
+        if let Some(m) = &j.mimic {
+            return Err(ModelError::invalid(
+                format!("URDF joint '{}'", j.name),
+                format!(
+                    "mimics '{}'; bimanual does not support mimic joints on an arm chain (lock it or remove the mimic)",
+                    m.joint
+                ),
+            ));
+        }
         use urdf_rs::JointType as T;
         match j.joint_type {
             T::Fixed => acc *= origin_pose(&j.origin),
@@ -261,14 +429,13 @@ pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) 
                     }
                     (l, u)
                 };
-                let positive_or_inf = |v: f64| if v > 0.0 { v } else { f64::INFINITY };
                 let r_a = z_onto(&axis);
                 let spec = JointSpec {
                     name: j.name.clone(),
                     lower,
                     upper,
-                    velocity_limit: positive_or_inf(j.limit.velocity),
-                    effort_limit: positive_or_inf(j.limit.effort),
+                    velocity_limit: rate_limit(&j.name, "velocity", j.limit.velocity)?,
+                    effort_limit: rate_limit(&j.name, "effort", j.limit.effort)?,
                 };
                 let child = j.child.link.as_str();
                 joints.push(JointDef {
@@ -296,4 +463,198 @@ pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) 
         ));
     }
     Chain::new(base_link, tip_link, joints, acc, fixed_frames)
+}
+
+/// A minimal XML tag scanner for what urdf-rs does not tell: which attributes a `<limit>`
+/// actually writes, the name of the root element, and where malformed text goes wrong.
+///
+/// It reads start, end and empty-element tags with their attributes and skips comments, CDATA,
+/// processing instructions and declarations. It is not a validating parser: [`parse`] uses it on
+/// text urdf-rs has accepted, and the error path uses it only to add a position. It never
+/// panics on arbitrary text (it slices only at ASCII delimiters) and runs in linear time.
+mod xml_scan {
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub enum Kind {
+        Open,
+        Close,
+        Empty,
+    }
+
+    #[derive(Debug, Clone)]
+    pub struct Tag<'a> {
+        pub kind: Kind,
+        pub name: &'a str,
+        pub attributes: Vec<(&'a str, &'a str)>,
+        /// Byte offset of the `<`.
+        pub offset: usize,
+    }
+
+    impl Tag<'_> {
+        fn has(&self, attribute: &str) -> bool {
+            self.attributes.iter().any(|(n, _)| *n == attribute)
+        }
+    }
+
+    /// The tags of `text` in order, up to the first one that cannot be read.
+    pub fn tags(text: &str) -> Vec<Tag<'_>> {
+        let mut out = Vec::new();
+        let mut i = 0;
+        while let Some(k) = text[i..].find('<') {
+            i += k;
+            let rest = &text[i..];
+            let skip_past = |end: &str| rest.find(end).map(|e| i + e + end.len());
+            let next = if rest.starts_with("<!--") {
+                skip_past("-->")
+            } else if rest.starts_with("<![CDATA[") {
+                skip_past("]]>")
+            } else if rest.starts_with("<?") {
+                skip_past("?>")
+            } else if rest.starts_with("<!") {
+                skip_past(">")
+            } else {
+                read_tag(text, i).map(|(tag, end)| {
+                    out.push(tag);
+                    end
+                })
+            };
+            match next {
+                Some(n) => i = n,
+                None => break,
+            }
+        }
+        out
+    }
+
+    /// The tag whose `<` is at `start`, and the offset just past its `>`.
+    fn read_tag(text: &str, start: usize) -> Option<(Tag<'_>, usize)> {
+        let b = text.as_bytes();
+        let mut i = start + 1;
+        let close = b.get(i) == Some(&b'/');
+        if close {
+            i += 1;
+        }
+        let is_name_end = |c: u8| c.is_ascii_whitespace() || c == b'/' || c == b'>' || c == b'=';
+        let name_start = i;
+        while i < b.len() && !is_name_end(b[i]) {
+            i += 1;
+        }
+        let name = &text[name_start..i];
+        if name.is_empty() {
+            return None;
+        }
+        let mut attributes = Vec::new();
+        loop {
+            while i < b.len() && b[i].is_ascii_whitespace() {
+                i += 1;
+            }
+            match b.get(i)? {
+                b'>' => {
+                    let kind = if close { Kind::Close } else { Kind::Open };
+                    return Some((tag(kind, name, attributes, start), i + 1));
+                }
+                b'/' if b.get(i + 1) == Some(&b'>') && !close => {
+                    return Some((tag(Kind::Empty, name, attributes, start), i + 2));
+                }
+                _ => {}
+            }
+            let attr_start = i;
+            while i < b.len() && !is_name_end(b[i]) {
+                i += 1;
+            }
+            let attr = &text[attr_start..i];
+            while i < b.len() && b[i].is_ascii_whitespace() {
+                i += 1;
+            }
+            if attr.is_empty() || b.get(i) != Some(&b'=') {
+                return None;
+            }
+            i += 1;
+            while i < b.len() && b[i].is_ascii_whitespace() {
+                i += 1;
+            }
+            let quote = *b.get(i)?;
+            if quote != b'"' && quote != b'\'' {
+                return None;
+            }
+            let value_start = i + 1;
+            let len = b[value_start..].iter().position(|c| *c == quote)?;
+            attributes.push((attr, &text[value_start..value_start + len]));
+            i = value_start + len + 1;
+        }
+    }
+
+    fn tag<'a>(kind: Kind, name: &'a str, attributes: Vec<(&'a str, &'a str)>, offset: usize) -> Tag<'a> {
+        Tag {
+            kind,
+            name,
+            attributes,
+            offset,
+        }
+    }
+
+    /// For each `<joint>` directly under the root, in document order: whether its `<limit>`
+    /// writes `[effort, velocity]` (both false when it has no `<limit>`).
+    pub fn written_limit_attributes(tags: &[Tag<'_>]) -> Vec<[bool; 2]> {
+        let mut out: Vec<[bool; 2]> = Vec::new();
+        let mut depth = 0usize; // of the next tag; the root is at 0
+        let mut in_joint = false;
+        for t in tags {
+            match t.kind {
+                Kind::Close => {
+                    depth = depth.saturating_sub(1);
+                    continue;
+                }
+                _ if depth == 1 => {
+                    in_joint = t.name == "joint";
+                    if in_joint {
+                        out.push([false, false]);
+                    }
+                }
+                _ if depth == 2 && in_joint && t.name == "limit" => {
+                    if let Some(last) = out.last_mut() {
+                        *last = [t.has("effort"), t.has("velocity")];
+                    }
+                }
+                _ => {}
+            }
+            if t.kind == Kind::Open {
+                depth += 1;
+            }
+        }
+        out
+    }
+
+    /// The first start tag closed by an end tag of another name, with that end tag.
+    pub fn first_misnested<'a>(text: &'a str) -> Option<(Tag<'a>, Tag<'a>)> {
+        let mut open: Vec<Tag<'a>> = Vec::new();
+        for t in tags(text) {
+            match t.kind {
+                Kind::Open => open.push(t),
+                Kind::Empty => {}
+                Kind::Close => match open.pop() {
+                    Some(o) if o.name == t.name => {}
+                    Some(o) => return Some((o, t)),
+                    None => return None,
+                },
+            }
+        }
+        None
+    }
+
+    /// 1-based line and column (in characters) of byte `offset`.
+    pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
+        let mut end = offset.min(text.len());
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        let before = &text[..end];
+        let line = before.matches('\n').count() + 1;
+        let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+        (line, col)
+    }
+
+    pub fn position(text: &str, offset: usize) -> String {
+        let (line, col) = line_col(text, offset);
+        format!("line {line}, column {col}")
+    }
 }

@@ -56,19 +56,20 @@ struct File {
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
+// Fixed-length arrays are read as `Vec`s and checked by `array`: serde's `[f64; N]` ignores
+// entries past the N-th, so `[0.4, 0.5, 0.6, 99]` would pass as three numbers.
 struct PayloadFile {
-    size_m: [f64; 3],
+    size_m: Vec<f64>,
     mass_kg: f64,
-    inertia_kg_m2: [f64; 3],
-    #[serde(default)]
-    products_of_inertia_kg_m2: [f64; 3],
+    inertia_kg_m2: Vec<f64>,
+    products_of_inertia_kg_m2: Option<Vec<f64>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct WaypointFile {
-    position_mm: [f64; 3],
-    euler_xyz_deg: [f64; 3],
+    position_mm: Vec<f64>,
+    euler_xyz_deg: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -108,8 +109,8 @@ fn default_grasp() -> String {
 #[serde(deny_unknown_fields)]
 struct InitialFile {
     seed: Option<String>,
-    q_left_deg: Option<[f64; 7]>,
-    q_right_deg: Option<[f64; 7]>,
+    q_left_deg: Option<Vec<f64>>,
+    q_right_deg: Option<Vec<f64>>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -133,8 +134,8 @@ struct SimulationFile {
     substeps: Option<usize>,
     pgs_iterations: Option<usize>,
     feedforward: Option<bool>,
-    joint_stiffness_nm_per_rad: Option<[f64; 7]>,
-    joint_damping_nms_per_rad: Option<[f64; 7]>,
+    joint_stiffness_nm_per_rad: Option<Vec<f64>>,
+    joint_damping_nms_per_rad: Option<Vec<f64>>,
 }
 
 /// The payload: a box with its mass properties about its centre, in its own frame.
@@ -231,10 +232,14 @@ impl Scenario {
     pub fn parse(text: &str, source: &str) -> Result<Scenario, SimError> {
         let f: File = toml::from_str(text).map_err(|e| {
             let msg = e.message().to_string();
-            let at = e.span().map(|s| line_col(text, s.start)).unwrap_or_default();
+            let at = e
+                .span()
+                .map_or_else(|| "(whole file)".to_string(), |s| line_col(text, s.start));
             SimError::scenario(source, &at, msg)
         })?;
         let bad = |key: &str, problem: String| SimError::scenario(source, key, problem);
+        let array3 = |key: &str, v: &[f64]| array::<3>(source, key, v);
+        let joints = |key: &str, v: &Option<Vec<f64>>| v.as_deref().map(|v| array::<7>(source, key, v)).transpose();
         let finite = |key: &str, v: &[f64]| -> Result<(), SimError> {
             match v.iter().find(|x| !x.is_finite()) {
                 Some(x) => Err(bad(key, format!("{x} is not a finite number"))),
@@ -243,21 +248,27 @@ impl Scenario {
         };
 
         let p = &f.payload;
-        finite("payload.size_m", &p.size_m)?;
-        if p.size_m.iter().any(|v| *v <= 0.0) {
+        let size_m = array3("payload.size_m", &p.size_m)?;
+        finite("payload.size_m", &size_m)?;
+        if size_m.iter().any(|v| *v <= 0.0) {
             return Err(bad(
                 "payload.size_m",
-                format!("sides must be positive, got {:?}", p.size_m),
+                format!("sides must be positive, got {size_m:?}"),
             ));
         }
         finite("payload.mass_kg", &[p.mass_kg])?;
         if p.mass_kg <= 0.0 {
             return Err(bad("payload.mass_kg", format!("must be positive, got {}", p.mass_kg)));
         }
-        finite("payload.inertia_kg_m2", &p.inertia_kg_m2)?;
-        finite("payload.products_of_inertia_kg_m2", &p.products_of_inertia_kg_m2)?;
-        let [ixx, iyy, izz] = p.inertia_kg_m2;
-        let [ixy, ixz, iyz] = p.products_of_inertia_kg_m2;
+        let moments = array3("payload.inertia_kg_m2", &p.inertia_kg_m2)?;
+        let products = match &p.products_of_inertia_kg_m2 {
+            Some(v) => array3("payload.products_of_inertia_kg_m2", v)?,
+            None => [0.0; 3],
+        };
+        finite("payload.inertia_kg_m2", &moments)?;
+        finite("payload.products_of_inertia_kg_m2", &products)?;
+        let [ixx, iyy, izz] = moments;
+        let [ixy, ixz, iyz] = products;
         let inertia = Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
         let eig = inertia.symmetric_eigenvalues();
         let (a, b, c) = (eig[0], eig[1], eig[2]);
@@ -297,11 +308,15 @@ impl Scenario {
             }
         };
         let waypoint = |key: &str, w: &WaypointFile| -> Result<(Pose, Vector3<f64>), SimError> {
-            finite(&format!("trajectory.{key}.position_mm"), &w.position_mm)?;
-            finite(&format!("trajectory.{key}.euler_xyz_deg"), &w.euler_xyz_deg)?;
-            let e = Vector3::from(w.euler_xyz_deg).map(f64::to_radians);
+            let position_key = format!("trajectory.{key}.position_mm");
+            let euler_key = format!("trajectory.{key}.euler_xyz_deg");
+            let position_mm = array3(&position_key, &w.position_mm)?;
+            let euler_xyz_deg = array3(&euler_key, &w.euler_xyz_deg)?;
+            finite(&position_key, &position_mm)?;
+            finite(&euler_key, &euler_xyz_deg)?;
+            let e = Vector3::from(euler_xyz_deg).map(f64::to_radians);
             let r: Rotation3<f64> = from_euler_xyz(e.x, e.y, e.z);
-            Ok((pose(r, Vector3::from(w.position_mm) * 1e-3), e))
+            Ok((pose(r, Vector3::from(position_mm) * 1e-3), e))
         };
         let (start, e0) = waypoint("start", &t.start)?;
         let (end, e1) = waypoint("end", &t.end)?;
@@ -314,7 +329,9 @@ impl Scenario {
                 return Err(bad("grasp.kind", format!("expected \"side_faces\", got {other:?}")));
             }
         };
-        let initial = match (&f.initial.seed, f.initial.q_left_deg, f.initial.q_right_deg) {
+        let q_left = joints("initial.q_left_deg", &f.initial.q_left_deg)?;
+        let q_right = joints("initial.q_right_deg", &f.initial.q_right_deg)?;
+        let initial = match (&f.initial.seed, q_left, q_right) {
             (None, None, None) => Initial::Natural,
             (Some(s), None, None) if s == "natural" => Initial::Natural,
             (Some(s), None, None) => {
@@ -398,6 +415,8 @@ impl Scenario {
             })?),
         };
         let s = &f.simulation;
+        let joint_stiffness = joints("simulation.joint_stiffness_nm_per_rad", &s.joint_stiffness_nm_per_rad)?;
+        let joint_damping = joints("simulation.joint_damping_nms_per_rad", &s.joint_damping_nms_per_rad)?;
         if let Some(r) = s.physics_rate_hz
             && !(r.is_finite() && r >= control_rate_hz)
         {
@@ -412,8 +431,8 @@ impl Scenario {
             }
         }
         for (key, v) in [
-            ("joint_stiffness_nm_per_rad", &s.joint_stiffness_nm_per_rad),
-            ("joint_damping_nms_per_rad", &s.joint_damping_nms_per_rad),
+            ("joint_stiffness_nm_per_rad", &joint_stiffness),
+            ("joint_damping_nms_per_rad", &joint_damping),
         ] {
             if let Some(v) = v
                 && let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0))
@@ -430,7 +449,7 @@ impl Scenario {
             source_text: text.to_string(),
             default_level,
             payload: Payload {
-                size_m: Vector3::from(p.size_m),
+                size_m: Vector3::from(size_m),
                 mass_kg: p.mass_kg,
                 inertia_kg_m2: inertia,
             },
@@ -447,8 +466,8 @@ impl Scenario {
             substeps: s.substeps,
             pgs_iterations: s.pgs_iterations,
             feedforward: s.feedforward,
-            joint_stiffness: s.joint_stiffness_nm_per_rad,
-            joint_damping: s.joint_damping_nms_per_rad,
+            joint_stiffness,
+            joint_damping,
         })
     }
 
@@ -480,6 +499,27 @@ impl Scenario {
             }
         }
     }
+}
+
+/// Checks that the array at `key` has `expected` numbers; the error names both lengths.
+fn check_len(source: &str, key: &str, values: &[f64], expected: usize) -> Result<(), SimError> {
+    if values.len() == expected {
+        Ok(())
+    } else {
+        Err(SimError::scenario(
+            source,
+            key,
+            format!("expected {expected} numbers, got {}", values.len()),
+        ))
+    }
+}
+
+/// The array at `key` as `[f64; N]`, after [`check_len`].
+fn array<const N: usize>(source: &str, key: &str, values: &[f64]) -> Result<[f64; N], SimError> {
+    check_len(source, key, values, N)?;
+    let mut out = [0.0; N];
+    out.copy_from_slice(values);
+    Ok(out)
 }
 
 fn line_col(text: &str, offset: usize) -> String {
@@ -539,6 +579,87 @@ end = { position_mm = [700, 0, 272], euler_xyz_deg = [0, 0, 10] }
 "#;
 
     #[test]
+    fn fixed_length_arrays_check_their_length() {
+        let seven = "[0, 0, 0, 0, 0, 0, 0]";
+        let eight = "[0, 0, 0, 0, 0, 0, 0, 0]";
+        let cases = [
+            (
+                GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4, 0.5, 0.6, 99]"),
+                "payload.size_m: expected 3 numbers, got 4",
+            ),
+            (
+                GOOD.replace("inertia_kg_m2 = [0.1, 0.1, 0.1]", "inertia_kg_m2 = [0.1, 0.1]"),
+                "payload.inertia_kg_m2: expected 3 numbers, got 2",
+            ),
+            (
+                GOOD.replace("mass_kg = 10.0", "mass_kg = 10.0\nproducts_of_inertia_kg_m2 = []"),
+                "payload.products_of_inertia_kg_m2: expected 3 numbers, got 0",
+            ),
+            (
+                GOOD.replace("position_mm = [600, 0, 272]", "position_mm = [600, 0, 272, 1]"),
+                "trajectory.start.position_mm: expected 3 numbers, got 4",
+            ),
+            (
+                GOOD.replace("euler_xyz_deg = [0, 0, 10]", "euler_xyz_deg = [0, 0, 10, 0, 0]"),
+                "trajectory.end.euler_xyz_deg: expected 3 numbers, got 5",
+            ),
+            (
+                format!("{GOOD}[initial]\nq_left_deg = {seven}\nq_right_deg = {eight}\n"),
+                "initial.q_right_deg: expected 7 numbers, got 8",
+            ),
+            (
+                format!("{GOOD}[simulation]\njoint_stiffness_nm_per_rad = {eight}\n"),
+                "simulation.joint_stiffness_nm_per_rad: expected 7 numbers, got 8",
+            ),
+            (
+                format!("{GOOD}[simulation]\njoint_damping_nms_per_rad = [1, 2]\n"),
+                "simulation.joint_damping_nms_per_rad: expected 7 numbers, got 2",
+            ),
+        ];
+        for (text, expected) in cases {
+            assert_eq!(err(&text), format!("test.toml: {expected}"));
+        }
+        // The right lengths still give the values.
+        let given = format!(
+            "{GOOD}[initial]\nq_left_deg = {seven}\nq_right_deg = [0, 0, 0, 0, 0, 0, 90]\n[simulation]\njoint_damping_nms_per_rad = [1, 2, 3, 4, 5, 6, 7]\n"
+        );
+        let s = Scenario::parse(&given, "t").unwrap();
+        assert_eq!(s.joint_damping, Some([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]));
+        let Initial::Given { right, .. } = s.initial else {
+            panic!("initial angles were given")
+        };
+        assert_eq!(right[6], 90f64.to_radians());
+        let products = GOOD.replace("mass_kg = 10.0", "mass_kg = 10.0\nproducts_of_inertia_kg_m2 = [0.01, 0, 0]");
+        assert_eq!(Scenario::parse(&products, "t").unwrap().payload.inertia_kg_m2[(0, 1)], 0.01);
+    }
+
+    #[test]
+    fn every_error_starts_with_the_source_name() {
+        let texts = [
+            String::new(),
+            "name = ".into(),                              // TOML syntax
+            "[payload".into(),                             // TOML syntax
+            GOOD.replace("name = \"t\"\n", ""),         // missing top-level field
+            GOOD.replace("mass_kg = 10.0\n", ""),         // missing nested field
+            format!("colour = \"red\"\n{GOOD}"),         // unknown field
+            GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4, \"x\", 0.4]"), // wrong type
+            GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4, 0.4]"),        // wrong length
+            GOOD.replace("duration_s = 2.0", "duration_s = -1e308"),                // bad value
+        ];
+        for text in &texts {
+            let e = Scenario::parse(text, "dir/my scenario.toml").unwrap_err().to_string();
+            assert!(e.starts_with("dir/my scenario.toml: "), "{e}");
+            assert!(!e.contains(": : "), "empty key in {e:?}");
+        }
+        // Scenario::load names the path it read.
+        let path = std::env::temp_dir().join(format!("bimanual-scenario-{}.toml", std::process::id()));
+        std::fs::write(&path, GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4]")).unwrap();
+        let e = Scenario::load(path.to_str().unwrap()).unwrap_err().to_string();
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!(e, format!("{}: payload.size_m: expected 3 numbers, got 1", path.display()));
+    }
+
+    #[test]
     fn bad_files_name_the_key() {
         assert!(Scenario::parse(GOOD, "t").is_ok());
         assert_eq!(
@@ -574,7 +695,7 @@ end = { position_mm = [700, 0, 272], euler_xyz_deg = [0, 0, 10] }
             err(&format!(
                 "{GOOD}[initial]\nq_left_deg = [0, 0, 0]\nq_right_deg = [0, 0, 0]\n"
             )),
-            "test.toml: line 12, column 14: invalid length 3, expected an array of length 7"
+            "test.toml: initial.q_left_deg: expected 7 numbers, got 3"
         );
         assert_eq!(
             err(&GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4, nan, 0.4]")),

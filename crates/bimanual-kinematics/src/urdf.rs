@@ -16,8 +16,8 @@ use crate::se3::{Pose, from_rpy, pose, rot_x};
 /// "0", so the text is scanned for the attributes actually written and absent ones are set to
 /// +inf in the returned model. An explicit 0 stays 0, which [`chain_from_urdf`] rejects.
 pub fn parse(text: &str) -> Result<urdf_rs::Robot, ModelError> {
-    let mut robot =
-        urdf_rs::read_from_string(text).map_err(|e| ModelError::UrdfParse(describe_parse_failure(text, &e.to_string())))?;
+    let mut robot = urdf_rs::read_from_string(text)
+        .map_err(|e| ModelError::UrdfParse(describe_parse_failure(text, &e.to_string())))?;
     let tags = xml_scan::tags(text);
     match tags.iter().find(|t| t.kind != xml_scan::Kind::Close) {
         Some(root) if root.name == "robot" => {}
@@ -415,7 +415,7 @@ pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) 
                     (f64::NEG_INFINITY, f64::INFINITY)
                 } else {
                     let (l, u) = (j.limit.lower, j.limit.upper);
-                    if !(l <= u) {
+                    if l.is_nan() || u.is_nan() || l > u {
                         return Err(ModelError::invalid(
                             format!("URDF joint '{}'", j.name),
                             format!("limit lower {l} rad > upper {u} rad"),

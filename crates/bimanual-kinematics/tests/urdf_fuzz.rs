@@ -11,7 +11,21 @@ const ARMS: [(&str, &str, &str); 2] = [("left", "torso", "left_tool"), ("right",
 
 /// Values that break numbers in interesting ways.
 const BAD_VALUES: [&str; 16] = [
-    "nan", "NaN", "-1", "0", "-0", "1e309", "-1e309", "inf", "-inf", "", " ", "1e-320", "abc", "1 2 3 4", "&amp;",
+    "nan",
+    "NaN",
+    "-1",
+    "0",
+    "-0",
+    "1e309",
+    "-1e309",
+    "inf",
+    "-inf",
+    "",
+    " ",
+    "1e-320",
+    "abc",
+    "1 2 3 4",
+    "&amp;",
     "\u{e9}\u{1F916}",
 ];
 
@@ -47,22 +61,44 @@ fn attribute_values(text: &str) -> Vec<(usize, usize)> {
 
 #[derive(Debug, Clone)]
 enum Edit {
-    Delete { at: f64, len: usize },
-    Duplicate { at: f64, len: usize },
-    Replace { at: f64, len: usize, with: String },
+    Delete {
+        at: f64,
+        len: usize,
+    },
+    Duplicate {
+        at: f64,
+        len: usize,
+    },
+    Replace {
+        at: f64,
+        len: usize,
+        with: String,
+    },
     /// Replace the `n`-th attribute value (modulo their count) with a bad value.
-    BadValue { n: usize, value: usize },
+    BadValue {
+        n: usize,
+        value: usize,
+    },
     /// Copy the `from`-th attribute value over the `to`-th: link names move between joints,
     /// making loops, second parents and dangling references.
-    SwapValue { from: usize, to: usize },
-    Truncate { at: f64 },
+    SwapValue {
+        from: usize,
+        to: usize,
+    },
+    Truncate {
+        at: f64,
+    },
 }
 
 fn edit() -> impl Strategy<Value = Edit> {
     prop_oneof![
         (0.0..1.0, 0usize..200).prop_map(|(at, len)| Edit::Delete { at, len }),
         (0.0..1.0, 0usize..400).prop_map(|(at, len)| Edit::Duplicate { at, len }),
-        (0.0..1.0, 0usize..20, "[<>/=\"' a-z0-9.\\-]{0,12}").prop_map(|(at, len, with)| Edit::Replace { at, len, with }),
+        (0.0..1.0, 0usize..20, "[<>/=\"' a-z0-9.\\-]{0,12}").prop_map(|(at, len, with)| Edit::Replace {
+            at,
+            len,
+            with
+        }),
         (any::<usize>(), 0..BAD_VALUES.len()).prop_map(|(n, value)| Edit::BadValue { n, value }),
         (any::<usize>(), any::<usize>()).prop_map(|(from, to)| Edit::SwapValue { from, to }),
         (0.0..1.0).prop_map(|at| Edit::Truncate { at }),

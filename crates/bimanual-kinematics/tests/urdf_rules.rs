@@ -84,7 +84,10 @@ fn absent_or_infinite_limits_mean_unlimited() {
     let j1 = &r.arm("arm").unwrap().joints()[0];
     assert_eq!((j1.effort_limit, j1.velocity_limit), (f64::INFINITY, 1.0));
     let inf = ARM.replace(r#"velocity="1""#, r#"velocity="inf""#);
-    assert_eq!(load(&inf, "b").unwrap().arm("arm").unwrap().joints()[0].velocity_limit, f64::INFINITY);
+    assert_eq!(
+        load(&inf, "b").unwrap().arm("arm").unwrap().joints()[0].velocity_limit,
+        f64::INFINITY
+    );
     // Explicit zeros on a joint outside the chain do not matter to the chain.
     let finger_zero = ARM.replace(r#"effort="5" velocity="2""#, r#"effort="0" velocity="0""#);
     assert!(load(&finger_zero, "b").is_ok());
@@ -92,7 +95,9 @@ fn absent_or_infinite_limits_mean_unlimited() {
     // URDF 1.2: urdf-rs fills absent limits with inf itself; an explicit 0 is still refused.
     let v12 = ARM.replace(r#"<robot name="r">"#, r#"<robot name="r" version="1.2">"#);
     assert!(load(&v12, "b").is_ok());
-    assert!(err(&v12.replace(r#"velocity="1""#, r#"velocity="0""#), "b").starts_with("URDF joint 'j1': <limit velocity"));
+    assert!(
+        err(&v12.replace(r#"velocity="1""#, r#"velocity="0""#), "b").starts_with("URDF joint 'j1': <limit velocity")
+    );
 }
 
 fn with_inertia(ixx: &str, iyy: &str, izz: &str, products: [&str; 3]) -> String {
@@ -130,7 +135,10 @@ fn inertia_must_be_that_of_a_rigid_body() {
   <joint name="pad" type="fixed"><parent link="finger"/><child link="finger_pad"/></joint></robot>"#,
     );
     let e = parse(&off_chain).unwrap_err().to_string();
-    assert!(e.starts_with("URDF link 'finger_pad': inertia is not that of a rigid body"), "{e}");
+    assert!(
+        e.starts_with("URDF link 'finger_pad': inertia is not that of a rigid body"),
+        "{e}"
+    );
 }
 
 #[test]

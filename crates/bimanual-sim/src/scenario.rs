@@ -251,10 +251,7 @@ impl Scenario {
         let size_m = array3("payload.size_m", &p.size_m)?;
         finite("payload.size_m", &size_m)?;
         if size_m.iter().any(|v| *v <= 0.0) {
-            return Err(bad(
-                "payload.size_m",
-                format!("sides must be positive, got {size_m:?}"),
-            ));
+            return Err(bad("payload.size_m", format!("sides must be positive, got {size_m:?}")));
         }
         finite("payload.mass_kg", &[p.mass_kg])?;
         if p.mass_kg <= 0.0 {
@@ -629,19 +626,25 @@ end = { position_mm = [700, 0, 272], euler_xyz_deg = [0, 0, 10] }
             panic!("initial angles were given")
         };
         assert_eq!(right[6], 90f64.to_radians());
-        let products = GOOD.replace("mass_kg = 10.0", "mass_kg = 10.0\nproducts_of_inertia_kg_m2 = [0.01, 0, 0]");
-        assert_eq!(Scenario::parse(&products, "t").unwrap().payload.inertia_kg_m2[(0, 1)], 0.01);
+        let products = GOOD.replace(
+            "mass_kg = 10.0",
+            "mass_kg = 10.0\nproducts_of_inertia_kg_m2 = [0.01, 0, 0]",
+        );
+        assert_eq!(
+            Scenario::parse(&products, "t").unwrap().payload.inertia_kg_m2[(0, 1)],
+            0.01
+        );
     }
 
     #[test]
     fn every_error_starts_with_the_source_name() {
         let texts = [
             String::new(),
-            "name = ".into(),                              // TOML syntax
-            "[payload".into(),                             // TOML syntax
-            GOOD.replace("name = \"t\"\n", ""),         // missing top-level field
-            GOOD.replace("mass_kg = 10.0\n", ""),         // missing nested field
-            format!("colour = \"red\"\n{GOOD}"),         // unknown field
+            "name = ".into(),                                                       // TOML syntax
+            "[payload".into(),                                                      // TOML syntax
+            GOOD.replace("name = \"t\"\n", ""),                                     // missing top-level field
+            GOOD.replace("mass_kg = 10.0\n", ""),                                   // missing nested field
+            format!("colour = \"red\"\n{GOOD}"),                                    // unknown field
             GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4, \"x\", 0.4]"), // wrong type
             GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4, 0.4]"),        // wrong length
             GOOD.replace("duration_s = 2.0", "duration_s = -1e308"),                // bad value
@@ -656,7 +659,10 @@ end = { position_mm = [700, 0, 272], euler_xyz_deg = [0, 0, 10] }
         std::fs::write(&path, GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4]")).unwrap();
         let e = Scenario::load(path.to_str().unwrap()).unwrap_err().to_string();
         std::fs::remove_file(&path).unwrap();
-        assert_eq!(e, format!("{}: payload.size_m: expected 3 numbers, got 1", path.display()));
+        assert_eq!(
+            e,
+            format!("{}: payload.size_m: expected 3 numbers, got 1", path.display())
+        );
     }
 
     #[test]

@@ -38,11 +38,25 @@ const VALUES: [&str; 18] = [
 #[derive(Debug, Clone)]
 enum Edit {
     /// Replace the value of the `n`-th `key = value` line (modulo their count).
-    Value { n: usize, value: usize },
-    Delete { at: f64, len: usize },
-    Duplicate { at: f64, len: usize },
-    Insert { at: f64, with: String },
-    Truncate { at: f64 },
+    Value {
+        n: usize,
+        value: usize,
+    },
+    Delete {
+        at: f64,
+        len: usize,
+    },
+    Duplicate {
+        at: f64,
+        len: usize,
+    },
+    Insert {
+        at: f64,
+        with: String,
+    },
+    Truncate {
+        at: f64,
+    },
 }
 
 fn edit() -> impl Strategy<Value = Edit> {

@@ -5,21 +5,27 @@
 //! allocation, no I/O). The file is written under a temporary name next to the target and moved
 //! into place when the log is finished, which happens on success, on error and on Ctrl-C alike,
 //! so what was written is always a complete, indexed file. An existing file is never replaced
-//! unless `overwrite` is set.
+//! unless `overwrite` is set; the target is checked before the run starts.
+//!
+//! What cannot be finished (SIGKILL, power loss) is recoverable: every chunk is handed to the OS
+//! as soon as it is complete, and [`recover`] turns the temporary `.partial` file into a complete,
+//! indexed log of everything up to the last complete chunk. A write error mid-run (a full disk)
+//! stops the log, not the run: the error is reported by [`McapLog::finish`].
 //!
 //! Log time = publish time = every message's own `timestamp` = [`LOG_EPOCH_NS`] + sim time.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Read};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
 use bimanual_kinematics::se3::Pose;
-use mcap::records::{MessageHeader, Metadata};
-use mcap::{Compression, WriteOptions, Writer};
+use mcap::records::{MessageHeader, Metadata, Record};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::{Compression, McapError, WriteOptions, Writer};
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::engine::DOF;
@@ -93,7 +99,7 @@ pub struct McapLog {
     temp: PathBuf,
     target: PathBuf,
     overwrite: bool,
-    /// Set when the writer stopped on an error mid-run.
+    /// Set when the writer stopped on an error mid-run: what happened and where the file is.
     failed: Option<String>,
 }
 
@@ -101,43 +107,106 @@ fn log_error(e: impl std::fmt::Display) -> SimError {
     SimError::Log(e.to_string())
 }
 
+/// The text of an mcap error, with the OS message when there is one: `McapError::Io` displays
+/// only "I/O error from writing…", and "No space left on device" is what the user needs to see.
+fn describe(e: &McapError) -> String {
+    match e {
+        McapError::Io(io) => io.to_string(),
+        other => other.to_string(),
+    }
+}
+
+/// Checks that a file can be written at `target` and returns the directory it goes in. Runs
+/// before the run starts, so a bad `--log` fails in a second instead of after the whole run.
+pub fn check_target(target: &Path, overwrite: bool) -> Result<PathBuf, SimError> {
+    let shown = target.display();
+    if target.as_os_str().is_empty() {
+        return Err(log_error("log path is empty"));
+    }
+    // `Path` drops a trailing '/', so "out/" would otherwise become a file named "out".
+    if target.to_string_lossy().ends_with(std::path::MAIN_SEPARATOR) || target.is_dir() {
+        return Err(log_error(format!("log path '{shown}' is a directory")));
+    }
+    if target.file_name().is_none() {
+        return Err(log_error(format!("log path '{shown}' has no file name")));
+    }
+    if let Ok(meta) = std::fs::symlink_metadata(target)
+        && meta.file_type().is_symlink()
+        && !target.exists()
+    {
+        let to = std::fs::read_link(target).map(|p| p.display().to_string()).unwrap_or_default();
+        return Err(log_error(format!(
+            "log path '{shown}' is a dangling symbolic link (to '{to}')"
+        )));
+    }
+    if target.exists() && !overwrite {
+        return Err(SimError::LogExists(shown.to_string()));
+    }
+    let dir = match target.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if !dir.exists() {
+        return Err(log_error(format!(
+            "cannot create log file '{shown}': directory '{}' does not exist",
+            dir.display()
+        )));
+    }
+    if !dir.is_dir() {
+        return Err(log_error(format!(
+            "cannot create log file '{shown}': '{}' is not a directory",
+            dir.display()
+        )));
+    }
+    Ok(dir)
+}
+
+/// Creates a new, empty temporary file `.<name>.<pid>-<ns>.partial` in `dir`; the unique name
+/// keeps concurrent runs writing the same target apart.
+fn create_temp(dir: &Path, target: &Path) -> Result<(File, PathBuf), SimError> {
+    let name = target
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_else(|| "run.mcap".into());
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    let temp = dir.join(format!(".{name}.{}-{stamp}.partial", std::process::id()));
+    let file = File::options()
+        .write(true)
+        .create_new(true)
+        .open(&temp)
+        .map_err(|e| log_error(format!("cannot create log file in '{}': {e}", dir.display())))?;
+    Ok((file, temp))
+}
+
 impl McapLog {
-    /// Creates the temporary file and starts the writer. Fails before anything is written if
-    /// the target exists and `overwrite` is not set, or its directory does not exist.
+    /// Checks the target ([`check_target`]), creates the temporary file and starts the writer.
+    /// Fails before anything is written if the target cannot be written.
     pub fn create(options: &LogOptions, context: LogContext) -> Result<McapLog, SimError> {
-        let target = options.path.clone();
-        if target.is_dir() {
-            return Err(log_error(format!("log path '{}' is a directory", target.display())));
-        }
-        if target.exists() && !options.overwrite {
-            return Err(SimError::LogExists(target.display().to_string()));
-        }
         if !(options.tf_rate_hz.is_finite() && options.tf_rate_hz > 0.0) {
             return Err(SimError::Setup(format!(
                 "log tf_rate_hz must be positive, got {}",
                 options.tf_rate_hz
             )));
         }
-        let dir = match target.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        let name = target
-            .file_name()
-            .map(|n| n.to_string_lossy().to_string())
-            .unwrap_or_else(|| "run.mcap".into());
-        let stamp = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_nanos())
-            .unwrap_or(0);
-        let temp = dir.join(format!(".{name}.{}-{stamp}.partial", std::process::id()));
-        let file = File::options()
-            .write(true)
-            .create_new(true)
-            .open(&temp)
-            .map_err(|e| log_error(format!("cannot create log file in '{}': {e}", dir.display())))?;
+        let dir = check_target(&options.path, options.overwrite)?;
         let tree = TfTree::new(&context)?;
+        let (file, temp) = create_temp(&dir, &options.path)?;
         let tf_every = ((context.control_rate_hz / options.tf_rate_hz).round() as usize).max(1);
+        McapLog::start(file, temp, options, context, tree, tf_every)
+    }
+
+    /// Starts the writer thread on an open file (tests hand it `/dev/full`).
+    fn start(
+        file: File,
+        temp: PathBuf,
+        options: &LogOptions,
+        context: LogContext,
+        tree: TfTree,
+        tf_every: usize,
+    ) -> Result<McapLog, SimError> {
         // Room for a few hundred samples: a slow disk stalls the run briefly, never loses data.
         let (tx, rx) = sync_channel::<Msg>(512);
         let thread = std::thread::Builder::new()
@@ -148,7 +217,7 @@ impl McapLog {
             tx: Some(tx),
             thread: Some(thread),
             temp,
-            target,
+            target: options.path.clone(),
             overwrite: options.overwrite,
             failed: None,
         })
@@ -159,32 +228,36 @@ impl McapLog {
         &self.target
     }
 
-    /// Queues one sample (blocks only if the writer is hundreds of samples behind).
+    /// Queues one sample (blocks only if the writer is hundreds of samples behind). If the
+    /// writer has stopped on an error (a full disk), the sample is dropped and the run goes on:
+    /// losing the log must not lose the run. [`McapLog::finish`] reports the error.
     pub fn push(&mut self, sample: LogSample) -> Result<(), SimError> {
+        if self.failed.is_some() {
+            return Ok(());
+        }
         let Some(tx) = &self.tx else {
             return Err(log_error("the log is already finished"));
         };
         if tx.send(Msg::Sample(sample)).is_err() {
-            // The writer stopped: its error says why.
-            return Err(self.writer_error());
+            self.failed = Some(self.writer_error());
         }
         Ok(())
     }
 
     /// The writer stopped early: its error, and where the unfinished file is.
-    fn writer_error(&mut self) -> SimError {
+    fn writer_error(&mut self) -> String {
         self.tx = None;
         let why = match self.thread.take().map(|t| t.join()) {
             Some(Ok(Err(e))) => e,
             Some(Err(_)) => "the log writer thread panicked".to_string(),
             _ => "the log writer stopped".to_string(),
         };
-        let msg = format!(
-            "{why}; the unfinished log (not indexed) is at '{}'",
+        format!(
+            "{why}; the run went on without its log; what was written is at '{}' \
+             (recover it with: bimanual recover '{}' -o OUT.mcap)",
+            self.temp.display(),
             self.temp.display()
-        );
-        self.failed = Some(msg.clone());
-        log_error(msg)
+        )
     }
 
     /// Writes the closing metadata (`bimanual.result`), finishes the MCAP (summary, indexes),
@@ -201,7 +274,8 @@ impl McapLog {
             Some(Ok(Ok(_))) => {}
             Some(Ok(Err(e))) => {
                 return Err(log_error(format!(
-                    "{e} (partial log kept at '{}')",
+                    "{e}; the unfinished log is at '{}' (recover it with: bimanual recover '{}' -o OUT.mcap)",
+                    self.temp.display(),
                     self.temp.display()
                 )));
             }
@@ -212,38 +286,38 @@ impl McapLog {
                 )));
             }
         }
-        self.move_into_place()?;
+        move_into_place(&self.temp, &self.target, self.overwrite)?;
         Ok(self.target.clone())
     }
+}
 
-    fn move_into_place(&self) -> Result<(), SimError> {
-        if self.overwrite {
-            std::fs::rename(&self.temp, &self.target)
-                .map_err(|e| log_error(format!("cannot move the log to '{}': {e}", self.target.display())))?;
-            return Ok(());
+/// Moves a finished file from `temp` to `target`. Without `overwrite`, a hard link does it,
+/// which fails if the target appeared meanwhile: nothing is ever clobbered.
+fn move_into_place(temp: &Path, target: &Path, overwrite: bool) -> Result<(), SimError> {
+    let cannot_move = |e: std::io::Error| log_error(format!("cannot move the log to '{}': {e}", target.display()));
+    if overwrite {
+        return std::fs::rename(temp, target).map_err(cannot_move);
+    }
+    match std::fs::hard_link(temp, target) {
+        Ok(()) => {
+            let _ = std::fs::remove_file(temp);
+            Ok(())
         }
-        // A hard link fails if the target appeared meanwhile: nothing is ever clobbered.
-        match std::fs::hard_link(&self.temp, &self.target) {
-            Ok(()) => {
-                let _ = std::fs::remove_file(&self.temp);
-                Ok(())
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Err(log_error(format!(
+            "'{}' appeared during the run and was not replaced; the log is at '{}'",
+            target.display(),
+            temp.display()
+        ))),
+        // Some file systems have no hard links: check, then rename (a small race, documented).
+        Err(_) => {
+            if target.exists() {
+                return Err(log_error(format!(
+                    "'{}' appeared during the run; the log is at '{}'",
+                    target.display(),
+                    temp.display()
+                )));
             }
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Err(log_error(format!(
-                "'{}' appeared during the run and was not replaced; the log is at '{}'",
-                self.target.display(),
-                self.temp.display()
-            ))),
-            Err(_) => {
-                if self.target.exists() {
-                    return Err(log_error(format!(
-                        "'{}' appeared during the run; the log is at '{}'",
-                        self.target.display(),
-                        self.temp.display()
-                    )));
-                }
-                std::fs::rename(&self.temp, &self.target)
-                    .map_err(|e| log_error(format!("cannot move the log to '{}': {e}", self.target.display())))
-            }
+            std::fs::rename(temp, target).map_err(cannot_move)
         }
     }
 }
@@ -259,7 +333,7 @@ impl Drop for McapLog {
             if let Some(t) = self.thread.take()
                 && let Ok(Ok(_)) = t.join()
             {
-                let _ = self.move_into_place();
+                let _ = move_into_place(&self.temp, &self.target, self.overwrite);
             }
         }
     }
@@ -453,9 +527,16 @@ struct Channels {
     scene: u16,
 }
 
+/// Uncompressed bytes per chunk. Chunks are cut here rather than by the mcap writer so that each
+/// one is flushed to the OS the moment it is complete: a SIGKILL then loses at most the chunk in
+/// progress (about 0.3 s of a 1 kHz physics run).
+const CHUNK_BYTES: usize = 1 << 20;
+
 struct Out {
     w: Writer<BufWriter<File>>,
     seq: BTreeMap<u16, u32>,
+    /// Message bytes in the chunk being written.
+    in_chunk: usize,
 }
 
 impl Out {
@@ -472,8 +553,37 @@ impl Out {
                 },
                 data,
             )
-            .map_err(|e| format!("writing the log failed: {e}"))
+            .map_err(|e| format!("writing the log failed: {}", describe(&e)))?;
+        self.in_chunk += data.len();
+        if self.in_chunk >= CHUNK_BYTES {
+            self.end_chunk()?;
+        }
+        Ok(())
     }
+
+    /// Closes the chunk (with its message indexes) and hands the bytes to the OS, so a killed
+    /// process leaves every complete chunk in the file. No fsync: that would cost a disk
+    /// round-trip per chunk; the page cache survives a killed process, not a power cut.
+    fn end_chunk(&mut self) -> Result<(), String> {
+        self.in_chunk = 0;
+        self.w
+            .flush()
+            .map_err(|e| format!("writing the log failed: {}", describe(&e)))
+    }
+}
+
+/// The options of every file bimanual writes: zstd chunks, all indexes, a library string naming
+/// bimanual. One compression thread (0 = on the writer thread): the other core runs the sim.
+fn write_options(chunk_size: Option<u64>) -> WriteOptions {
+    WriteOptions::new()
+        .compression(Some(Compression::Zstd))
+        .compression_threads(0)
+        .chunk_size(chunk_size)
+        .library(format!(
+            "bimanual/{} {}",
+            env!("CARGO_PKG_VERSION"),
+            mcap::LIBRARY_IDENTIFIER
+        ))
 }
 
 fn write_log(
@@ -483,18 +593,9 @@ fn write_log(
     tf_every: usize,
     rx: Receiver<Msg>,
 ) -> Result<(), String> {
-    let err = |e: mcap::McapError| format!("writing the log failed: {e}");
-    let mut w = WriteOptions::new()
-        .compression(Some(Compression::Zstd))
-        .compression_threads(0)
-        .chunk_size(Some(1 << 20))
-        .library(format!(
-            "bimanual/{} {}",
-            env!("CARGO_PKG_VERSION"),
-            mcap::LIBRARY_IDENTIFIER
-        ))
-        .create(file)
-        .map_err(err)?;
+    let err = |e: McapError| format!("writing the log failed: {}", describe(&e));
+    // Chunks are cut by `Out::send` (see CHUNK_BYTES), not by the mcap writer.
+    let mut w = write_options(None).create(file).map_err(err)?;
     // Metadata first: writing it later would cut an empty chunk.
     w.write_metadata(&Metadata {
         name: "bimanual.run".into(),
@@ -548,6 +649,7 @@ fn write_log(
     let mut out = Out {
         w,
         seq: BTreeMap::new(),
+        in_chunk: 0,
     };
     // ROS 1 std_msgs/String: u32 little-endian length, then the UTF-8 bytes.
     let mut bytes = (c.urdf.len() as u32).to_le_bytes().to_vec();
@@ -576,10 +678,11 @@ fn write_log(
             return Err(format!("log time did not increase at t = {} s", s.t));
         }
         last_t = Some(t_ns);
-        write_sample(&mut out, &mut j, &c, &ch, &s, t_ns)?;
+        let at = |e: String| format!("at t = {} s, {e}", s.t);
+        write_sample(&mut out, &mut j, &c, &ch, &s, t_ns).map_err(at)?;
         if k % tf_every == 0 {
-            write_tf(&mut out, &mut j, &c, &tree, &ch, &s, t_ns)?;
-            write_scene(&mut out, &mut j, &c, &ch, &s, t_ns)?;
+            write_tf(&mut out, &mut j, &c, &tree, &ch, &s, t_ns).map_err(at)?;
+            write_scene(&mut out, &mut j, &c, &ch, &s, t_ns).map_err(at)?;
         }
         k += 1;
     };
@@ -595,6 +698,7 @@ fn write_log(
         .into_inner()
         .into_inner()
         .map_err(|e| format!("writing the log failed: {}", e.error()))?;
+    // The summary is written: make the whole file durable before it is moved into place.
     file.sync_all().map_err(|e| format!("syncing the log failed: {e}"))?;
     Ok(())
 }
@@ -841,4 +945,572 @@ fn write_scene(
     }
     j.0.push_str("]}");
     out.send(ch.scene, t, j.0.as_bytes())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Recovery of a log whose writer never finished (SIGKILL, power loss, a full disk).
+
+/// What [`recover`] found in the unfinished file and wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecoverReport {
+    /// The complete log written.
+    pub output: PathBuf,
+    pub messages: u64,
+    /// Complete chunks read (each holds the messages of a fraction of a second).
+    pub chunks: u64,
+    /// Log time (ns) of the first and last message recovered.
+    pub first_ns: u64,
+    pub last_ns: u64,
+    /// Bytes at the end that did not form a complete record: the chunk the run was writing.
+    pub dropped_bytes: u64,
+    /// Chunks skipped because their checksum or compression was damaged.
+    pub bad_chunks: u64,
+    /// The file already had its data end record (it was finished, only not moved into place).
+    pub was_complete: bool,
+}
+
+/// A chunk claiming more than this uncompressed is damaged (bimanual writes 1 MiB chunks); the
+/// limit keeps a garbled size field from asking for gigabytes of memory.
+const MAX_CHUNK_BYTES: u64 = 256 << 20;
+
+/// Reads `partial` (a `.partial` file of a killed run, or any MCAP file) up to its last complete
+/// chunk and writes what it holds as a complete, indexed MCAP at `out`, with a `bimanual.recovery`
+/// metadata record (and a `bimanual.result` saying it was recovered, if the run wrote none).
+/// `out` is never replaced unless `overwrite` is set.
+pub fn recover(partial: &Path, out: &Path, overwrite: bool) -> Result<RecoverReport, SimError> {
+    let source = partial.display();
+    if partial.is_dir() {
+        return Err(log_error(format!("'{source}' is a directory, not a log file")));
+    }
+    let mut file = File::open(partial).map_err(|e| log_error(format!("cannot open '{source}': {e}")))?;
+    let len = file
+        .metadata()
+        .map_err(|e| log_error(format!("cannot read '{source}': {e}")))?
+        .len();
+    let dir = check_target(out, overwrite)?;
+    let (temp_file, temp) = create_temp(&dir, out)?;
+    let outcome = salvage(&mut file, len, partial, BufWriter::with_capacity(1 << 20, temp_file));
+    match outcome {
+        Ok(mut report) => match move_into_place(&temp, out, overwrite) {
+            Ok(()) => {
+                report.output = out.to_path_buf();
+                Ok(report)
+            }
+            Err(e) => {
+                let _ = std::fs::remove_file(&temp);
+                Err(e)
+            }
+        },
+        Err(e) => {
+            let _ = std::fs::remove_file(&temp);
+            Err(e)
+        }
+    }
+}
+
+/// Copies every complete record of `src` into a new MCAP written to `dst`, then finishes and
+/// syncs it.
+fn salvage(src: &mut File, len: u64, name: &Path, dst: BufWriter<File>) -> Result<RecoverReport, SimError> {
+    let shown = name.display().to_string();
+    let write_err = |e: McapError| log_error(format!("writing the recovered log failed: {}", describe(&e)));
+    let w = write_options(Some(CHUNK_BYTES as u64)).create(dst).map_err(write_err)?;
+    let mut s = Salvage {
+        w,
+        schemas: BTreeMap::new(),
+        channels: BTreeMap::new(),
+        report: RecoverReport {
+            output: PathBuf::new(),
+            messages: 0,
+            chunks: 0,
+            first_ns: u64::MAX,
+            last_ns: 0,
+            dropped_bytes: 0,
+            bad_chunks: 0,
+            was_complete: false,
+        },
+        has_result: false,
+    };
+    let read_to = read_records(src, len, &shown, &mut s)?;
+    if s.report.messages == 0 {
+        return Err(log_error(format!(
+            "'{shown}' holds no complete chunk of messages (the run stopped before its first \
+             chunk was written); nothing to recover"
+        )));
+    }
+    s.report.dropped_bytes = if s.report.was_complete { 0 } else { len.saturating_sub(read_to) };
+    s.write_closing_metadata(&shown).map_err(write_err)?;
+    s.w.finish().map_err(write_err)?;
+    let file = s
+        .w
+        .into_inner()
+        .into_inner()
+        .map_err(|e| log_error(format!("writing the recovered log failed: {}", e.error())))?;
+    file.sync_all()
+        .map_err(|e| log_error(format!("syncing the recovered log failed: {e}")))?;
+    Ok(s.report)
+}
+
+/// Streams the records of `src` into `s` until the data section ends or a record is torn or
+/// garbled. Returns the offset just past the last good record.
+fn read_records(src: &mut File, len: u64, shown: &str, s: &mut Salvage) -> Result<u64, SimError> {
+    let limit = usize::try_from(len).unwrap_or(usize::MAX);
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_emit_chunks(true)
+            .with_record_length_limit(limit),
+    );
+    let mut read_to = mcap::MAGIC.len() as u64;
+    let mut records = 0u64;
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let buf = reader.insert(need);
+                let n = src
+                    .read(buf)
+                    .map_err(|e| log_error(format!("reading '{shown}' failed: {e}")))?;
+                reader.notify_read(n);
+            }
+            Ok(LinearReadEvent::Record { opcode, data }) => {
+                let size = 9 + data.len() as u64; // opcode (1 byte), length (8 bytes), body
+                match s.take(opcode, data)? {
+                    Flow::Next => {}
+                    Flow::DataEnd => break,
+                    // A garbled body in an intact frame: the bytes after it are suspect too.
+                    Flow::Garbled => break,
+                }
+                records += 1;
+                read_to += size;
+            }
+            Err(McapError::BadMagic) if records == 0 => {
+                return Err(log_error(format!("'{shown}' is not an MCAP file (no MCAP magic at its start)")));
+            }
+            // The torn tail: everything before it is kept.
+            Err(_) => break,
+        }
+    }
+    if records == 0 {
+        return Err(log_error(format!("'{shown}' is empty or holds no complete MCAP record")));
+    }
+    Ok(read_to)
+}
+
+/// The records inside one chunk, or None if any part of it is damaged.
+///
+/// `mcap::read::ChunkReader` sets no length limit, so a garbled record length inside a chunk
+/// makes it allocate that many bytes (an abort, found by the garbling test). Instead the chunk is
+/// fed as a one-record stream to a `LinearReader` with a limit, which also checks the chunk's
+/// CRC before it yields anything.
+fn chunk_records(body: &[u8]) -> Option<Vec<Record<'static>>> {
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(MAX_CHUNK_BYTES as usize),
+    );
+    let mut record = Vec::with_capacity(9 + body.len());
+    record.push(mcap::records::op::CHUNK);
+    record.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    record.extend_from_slice(body);
+    let mut input = &record[..];
+    let mut out = Vec::new();
+    while let Some(event) = reader.next_event() {
+        match event.ok()? {
+            LinearReadEvent::ReadRequest(need) => {
+                let n = need.min(input.len());
+                reader.insert(n).copy_from_slice(&input[..n]);
+                reader.notify_read(n);
+                input = &input[n..];
+            }
+            LinearReadEvent::Record { opcode, data } => {
+                out.push(mcap::parse_record(opcode, data).ok()?.into_owned());
+            }
+        }
+    }
+    Some(out)
+}
+
+/// What to do after a top-level record.
+enum Flow {
+    Next,
+    /// The data section is over (the source was finished).
+    DataEnd,
+    /// The record did not parse: stop before it.
+    Garbled,
+}
+
+/// The recovered file being written, and the source's schema and channel ids mapped to its own.
+struct Salvage {
+    w: Writer<BufWriter<File>>,
+    schemas: BTreeMap<u16, u16>,
+    channels: BTreeMap<u16, u16>,
+    report: RecoverReport,
+    has_result: bool,
+}
+
+impl Salvage {
+    /// Takes one top-level record.
+    fn take(&mut self, opcode: u8, data: &[u8]) -> Result<Flow, SimError> {
+        let write_err = |e: McapError| log_error(format!("writing the recovered log failed: {}", describe(&e)));
+        let Ok(record) = mcap::parse_record(opcode, data) else {
+            return Ok(Flow::Garbled);
+        };
+        match record {
+            Record::Chunk { .. } => self.take_chunk(data)?,
+            Record::Metadata(m) => {
+                self.has_result |= m.name == "bimanual.result";
+                self.w.write_metadata(&m).map_err(write_err)?;
+            }
+            Record::Attachment { header, data, .. } => {
+                let a = mcap::Attachment {
+                    log_time: header.log_time,
+                    create_time: header.create_time,
+                    name: header.name,
+                    media_type: header.media_type,
+                    data,
+                };
+                self.w.attach(&a).map_err(write_err)?;
+            }
+            Record::DataEnd(_) | Record::Footer(_) => {
+                self.report.was_complete = true;
+                return Ok(Flow::DataEnd);
+            }
+            other => self.take_plain(other)?,
+        }
+        Ok(Flow::Next)
+    }
+
+    /// A chunk counts only if all of it decompresses and its checksum matches. `body` is the
+    /// chunk record without its opcode and length.
+    fn take_chunk(&mut self, body: &[u8]) -> Result<(), SimError> {
+        match chunk_records(body) {
+            Some(records) => {
+                self.report.chunks += 1;
+                for r in records {
+                    self.take_plain(r)?;
+                }
+            }
+            None => self.report.bad_chunks += 1,
+        }
+        Ok(())
+    }
+
+    /// Schemas, channels and messages (in a chunk or not); other records are dropped (indexes
+    /// and statistics are rebuilt by the writer).
+    fn take_plain(&mut self, record: Record<'_>) -> Result<(), SimError> {
+        let write_err = |e: McapError| log_error(format!("writing the recovered log failed: {}", describe(&e)));
+        match record {
+            Record::Schema { header, data } if header.id != 0 => {
+                let id = self
+                    .w
+                    .add_schema(&header.name, &header.encoding, &data)
+                    .map_err(write_err)?;
+                self.schemas.insert(header.id, id);
+            }
+            Record::Channel(c) => {
+                // A channel whose schema never arrived cannot be written faithfully: skip it.
+                let schema = match c.schema_id {
+                    0 => Some(0),
+                    id => self.schemas.get(&id).copied(),
+                };
+                if let Some(schema) = schema {
+                    let id = self
+                        .w
+                        .add_channel(schema, &c.topic, &c.message_encoding, &c.metadata)
+                        .map_err(write_err)?;
+                    self.channels.insert(c.id, id);
+                }
+            }
+            Record::Message { header, data } => {
+                if let Some(&channel_id) = self.channels.get(&header.channel_id) {
+                    let h = MessageHeader { channel_id, ..header };
+                    self.w.write_to_known_channel(&h, &data).map_err(write_err)?;
+                    let r = &mut self.report;
+                    r.messages += 1;
+                    r.first_ns = r.first_ns.min(header.log_time);
+                    r.last_ns = r.last_ns.max(header.log_time);
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// `bimanual.recovery` (always) and `bimanual.result` (if the run never wrote one), so every
+    /// reader sees that this file was recovered, not finished.
+    fn write_closing_metadata(&mut self, source: &str) -> Result<(), McapError> {
+        let r = &self.report;
+        let end_s = r.last_ns.saturating_sub(LOG_EPOCH_NS) as f64 * 1e-9;
+        let status = format!(
+            "recovered from a partial log: the run stopped (killed, or its disk full) after t = {end_s:.3} s; \
+             messages up to then are kept, the run's summary is missing"
+        );
+        let mut recovery = BTreeMap::new();
+        recovery.insert("source".to_string(), source.to_string());
+        recovery.insert("status".to_string(), status.clone());
+        recovery.insert("messages".to_string(), r.messages.to_string());
+        recovery.insert("chunks".to_string(), r.chunks.to_string());
+        recovery.insert("bad_chunks".to_string(), r.bad_chunks.to_string());
+        recovery.insert("dropped_bytes".to_string(), r.dropped_bytes.to_string());
+        recovery.insert("end_time_s".to_string(), format!("{end_s}"));
+        self.w.write_metadata(&Metadata {
+            name: "bimanual.recovery".into(),
+            metadata: recovery,
+        })?;
+        if !self.has_result {
+            let mut result = BTreeMap::new();
+            result.insert("status".to_string(), status);
+            result.insert("end_time_s".to_string(), format!("{end_s}"));
+            self.w.write_metadata(&Metadata {
+                name: "bimanual.result".into(),
+                metadata: result,
+            })?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fresh directory under the system temp dir (no tempfile crate in this workspace).
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("bimanual-log-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn context() -> LogContext {
+        let names = |arm: &str| std::array::from_fn(|i| format!("{arm}_j{}", i + 1));
+        LogContext {
+            urdf: bimanual_kinematics::humanoid::URDF.to_string(),
+            root_frame: "torso".into(),
+            arm_names: ["left".into(), "right".into()],
+            joint_names: [names("left"), names("right")],
+            payload_size_m: Vector3::new(0.3, 0.2, 0.1),
+            control_rate_hz: 1000.0,
+            physics: true,
+            metadata: BTreeMap::from([("scenario".to_string(), "test".to_string())]),
+        }
+    }
+
+    fn sample(k: usize) -> LogSample {
+        let x = k as f64 * 1e-3;
+        LogSample {
+            t: x,
+            q: [[x; DOF]; 2],
+            qd: [[1.0; DOF]; 2],
+            effort: Some([[2.0; DOF]; 2]),
+            desired: Pose::identity(),
+            actual: Pose::translation(x, 0.0, 0.0),
+            wrench_sensor: Some([[x; 6]; 2]),
+            wrench_torso: Some([[x; 6]; 2]),
+            internal: Some([1.0, 2.0, 3.0]),
+        }
+    }
+
+    /// A finished log of `n` samples at 1 kHz.
+    fn write(path: &Path, n: usize) -> PathBuf {
+        let mut log = McapLog::create(&LogOptions::new(path), context()).unwrap();
+        for k in 0..n {
+            log.push(sample(k)).unwrap();
+        }
+        log.finish(BTreeMap::from([("status".to_string(), "complete".to_string())]))
+            .unwrap()
+    }
+
+    /// (channel topic, log time) of every message, in file order.
+    fn messages(bytes: &[u8]) -> Vec<(String, u64)> {
+        mcap::MessageStream::new(bytes)
+            .unwrap()
+            .map(|m| {
+                let m = m.unwrap();
+                (m.channel.topic.clone(), m.log_time)
+            })
+            .collect()
+    }
+
+    fn metadata(bytes: &[u8], name: &str) -> BTreeMap<String, String> {
+        let summary = mcap::Summary::read(bytes).unwrap().unwrap();
+        let index = summary.metadata_indexes.iter().find(|i| i.name == name).unwrap();
+        mcap::read::metadata(bytes, index).unwrap().metadata
+    }
+
+    #[test]
+    fn a_truncated_log_recovers_every_complete_chunk_and_only_those() {
+        let dir = scratch("truncated");
+        let full = write(&dir.join("full.mcap"), 1500);
+        let bytes = std::fs::read(&full).unwrap();
+        let all = messages(&bytes);
+        let cut = dir.join("cut.partial");
+        let out = dir.join("out.mcap");
+        let mut last = 0;
+        for frac in [0.3, 0.5, 0.7, 0.9] {
+            let n = (bytes.len() as f64 * frac) as usize;
+            std::fs::write(&cut, &bytes[..n]).unwrap();
+            let report = recover(&cut, &out, true).unwrap();
+            let got = std::fs::read(&out).unwrap();
+            let kept = messages(&got);
+            // A prefix of the original, growing with the cut, each chunk whole.
+            assert_eq!(kept[..], all[..kept.len()], "cut at {frac}");
+            assert!(kept.len() as u64 == report.messages && kept.len() >= last, "cut at {frac}");
+            if frac == 0.3 {
+                assert!(kept.len() < all.len(), "a cut through the data loses the torn chunk");
+            }
+            assert!(report.chunks >= 1 && report.dropped_bytes > 0 && !report.was_complete);
+            assert_eq!(report.last_ns, kept.last().unwrap().1);
+            last = kept.len();
+            let result = metadata(&got, "bimanual.result");
+            assert!(result["status"].starts_with("recovered from a partial log"), "{result:?}");
+            assert_eq!(metadata(&got, "bimanual.run")["scenario"], "test");
+        }
+        // A finished file loses nothing and keeps its own result.
+        let report = recover(&full, &out, true).unwrap();
+        assert!(report.was_complete && report.dropped_bytes == 0);
+        let got = std::fs::read(&out).unwrap();
+        assert_eq!(messages(&got), all);
+        assert_eq!(metadata(&got, "bimanual.result")["status"], "complete");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A tiny xorshift generator: reproducible garbage without a rand dependency.
+    fn xorshift(state: &mut u64) -> u64 {
+        *state ^= *state << 13;
+        *state ^= *state >> 7;
+        *state ^= *state << 17;
+        *state
+    }
+
+    #[test]
+    fn recovery_never_panics_on_truncated_or_garbled_bytes() {
+        let dir = scratch("garbled");
+        let full = write(&dir.join("full.mcap"), 800);
+        let bytes = std::fs::read(&full).unwrap();
+        let bad = dir.join("bad.partial");
+        let out = dir.join("out.mcap");
+        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+        let mut recovered = 0;
+        for round in 0..400 {
+            let mut b = bytes.clone();
+            match round % 4 {
+                // truncated anywhere, including inside the magic and the header
+                0 => b.truncate((xorshift(&mut rng) % bytes.len() as u64) as usize),
+                // bytes flipped
+                1 => {
+                    for _ in 0..1 + xorshift(&mut rng) % 16 {
+                        let i = (xorshift(&mut rng) % b.len() as u64) as usize;
+                        b[i] ^= 1 + (xorshift(&mut rng) % 255) as u8;
+                    }
+                }
+                // a run of 0xff (a record length of 2^64 - 1) or zeros
+                2 => {
+                    let i = (xorshift(&mut rng) % b.len() as u64) as usize;
+                    let fill = if round % 8 == 2 { 0xff } else { 0 };
+                    let end = (i + 64).min(b.len());
+                    b[i..end].fill(fill);
+                }
+                // the magic followed by noise
+                _ => {
+                    b.truncate(8 + (xorshift(&mut rng) % 4096) as usize);
+                    for x in &mut b[8..] {
+                        *x = xorshift(&mut rng) as u8;
+                    }
+                }
+            }
+            std::fs::write(&bad, &b).unwrap();
+            if recover(&bad, &out, true).is_ok() {
+                recovered += 1;
+                // Whatever was recovered reads back as a valid MCAP.
+                let got = std::fs::read(&out).unwrap();
+                assert!(mcap::Summary::read(&got).unwrap().is_some());
+                for m in mcap::MessageStream::new(&got).unwrap() {
+                    m.unwrap();
+                }
+            }
+        }
+        assert!(recovered > 0);
+        for junk in [&b""[..], b"\x89MCAP0\r\n", b"not an mcap file at all"] {
+            std::fs::write(&bad, junk).unwrap();
+            let e = recover(&bad, &out, true).unwrap_err().to_string();
+            assert!(e.contains("bad.partial"), "{e}");
+        }
+        std::fs::write(&bad, b"not an mcap file at all").unwrap();
+        let e = recover(&bad, &out, true).unwrap_err().to_string();
+        assert!(e.contains("not an MCAP file"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn recovery_never_replaces_its_output_unless_asked() {
+        let dir = scratch("noclobber");
+        let full = write(&dir.join("full.mcap"), 300);
+        let out = dir.join("out.mcap");
+        std::fs::write(&out, b"precious").unwrap();
+        let e = recover(&full, &out, false).unwrap_err();
+        assert!(matches!(e, SimError::LogExists(_)), "{e}");
+        assert_eq!(std::fs::read(&out).unwrap(), b"precious");
+        let e = recover(&dir.join("missing.partial"), &dir.join("x.mcap"), false).unwrap_err();
+        assert!(e.to_string().contains("cannot open") && e.to_string().contains("missing.partial"));
+        let e = recover(&dir, &dir.join("x.mcap"), false).unwrap_err();
+        assert!(e.to_string().contains("is a directory"), "{e}");
+        // No temporary files left behind by the failures.
+        let mut names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["full.mcap", "out.mcap"]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_full_disk_stops_the_log_not_the_run_and_finish_says_why_and_where() {
+        // /dev/full fails every write with ENOSPC: a full disk without root or a mount.
+        let Ok(file) = File::options().write(true).open("/dev/full") else {
+            return; // not Linux
+        };
+        let options = LogOptions::new("/nonexistent/run.mcap");
+        let c = context();
+        let tree = TfTree::new(&c).unwrap();
+        let mut log = McapLog::start(file, PathBuf::from("/dev/full"), &options, c, tree, 20).unwrap();
+        for k in 0..3000 {
+            log.push(sample(k)).expect("a failing log must not stop the run");
+        }
+        let e = log.finish(BTreeMap::new()).unwrap_err().to_string();
+        assert!(e.contains("No space left on device"), "{e}");
+        assert!(e.contains("/dev/full") && e.contains("bimanual recover"), "{e}");
+    }
+
+    #[test]
+    fn bad_log_targets_fail_before_the_run_and_say_what_is_wrong() {
+        let dir = scratch("targets");
+        let err = |p: &Path, overwrite: bool| check_target(p, overwrite).unwrap_err().to_string();
+        assert_eq!(err(Path::new(""), false), "log path is empty");
+        assert!(err(&dir, true).contains("is a directory"));
+        let slash = PathBuf::from(format!("{}/new/", dir.display()));
+        assert!(err(&slash, false).contains("is a directory"));
+        let e = err(&dir.join("no/such/run.mcap"), false);
+        assert!(e.contains("cannot create log file") && e.contains("does not exist"), "{e}");
+        std::fs::write(dir.join("file"), b"").unwrap();
+        assert!(err(&dir.join("file/run.mcap"), false).contains("is not a directory"));
+        assert!(matches!(
+            check_target(&dir.join("file"), false),
+            Err(SimError::LogExists(_))
+        ));
+        assert!(check_target(&dir.join("file"), true).is_ok());
+        #[cfg(unix)]
+        {
+            let link = dir.join("link.mcap");
+            std::os::unix::fs::symlink(dir.join("gone.mcap"), &link).unwrap();
+            let e = err(&link, true);
+            assert!(e.contains("dangling symbolic link") && e.contains("gone.mcap"), "{e}");
+        }
+        // create() checks too, and leaves nothing behind.
+        assert!(McapLog::create(&LogOptions::new(""), context()).is_err());
+        assert!(McapLog::create(&LogOptions::new(dir.join("no/run.mcap")), context()).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -187,3 +187,6 @@ class Simulation:
 
 def asset_text(name: str) -> str: ...
 def asset_names() -> list[str]: ...
+def recover_log(partial: str | PathLike[str], output: str | PathLike[str], overwrite: bool = False) -> dict[str, Any]:
+    """Recovers an unfinished log into a complete MCAP; keys ``output``, ``messages``, ``chunks``,
+    ``start_s``, ``end_s``, ``dropped_bytes``, ``bad_chunks``, ``was_complete``."""

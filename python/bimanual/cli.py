@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 
 import numpy as np
 
 from . import __version__
 from ._core import Robot
 from ._errors import BimanualError
+from .logs import UnfinishedLogError
 
 
 def _cmd_humanoid(args: argparse.Namespace) -> int:
@@ -36,7 +39,31 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that run() finishes the log the same way; main() tells
+    the two apart for the exit code (143 = 128 + SIGTERM, 130 = 128 + SIGINT)."""
+
+
+def _raise_terminated(signum, frame):
+    # Once: a second SIGTERM (a supervisor repeating itself) must not cut short the log's finish.
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise _Terminated()
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
+    # Python runs signal handlers in the main thread between bytecodes, which is between two
+    # chunks of the run (the Rust side releases the GIL while it steps). Only the main thread
+    # may install one (main() may be called from another thread in-process).
+    if threading.current_thread() is not threading.main_thread():
+        return _run(args)
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        return _run(args)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args: argparse.Namespace) -> int:
     from ._run import run
 
     result = run(
@@ -65,6 +92,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_recover(args: argparse.Namespace) -> int:
+    from .logs import recover
+
+    print(recover(args.partial, args.output, overwrite=args.overwrite))
+    return 0
+
+
 def _cmd_info(args: argparse.Namespace) -> int:
     from .logs import info
 
@@ -86,10 +120,17 @@ def _cmd_layout(args: argparse.Namespace) -> int:
     from . import assets
 
     out = Path(args.output)
+    if out.is_dir():
+        print(f"bimanual: {out} is a directory; give a file name with -o", file=sys.stderr)
+        return 2
     if out.exists() and not args.overwrite:
         print(f"bimanual: {out} exists; pass --overwrite to replace it", file=sys.stderr)
         return 2
-    out.write_text(assets.text("foxglove/bimanual-layout.json"))
+    try:
+        out.write_text(assets.text("foxglove/bimanual-layout.json"))
+    except OSError as exc:
+        print(f"bimanual: cannot write {out}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     print(f"wrote {out}: in Foxglove, Layouts → Import from file…")
     return 0
 
@@ -123,6 +164,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", help="an MCAP file written by bimanual")
     p.add_argument("-o", "--output", default="figs", help="directory for the PNG files (default figs/)")
     p.set_defaults(func=_cmd_plot)
+    p = sub.add_parser("recover", help="turn the .partial file of a killed run into a complete log")
+    p.add_argument("partial", help="the unfinished log (.<name>.<pid>-<time>.partial next to the --log target)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.mcap", help="the complete log to write")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    p.set_defaults(func=_cmd_recover)
     p = sub.add_parser("layout", help="write the Foxglove layout for bimanual logs")
     p.add_argument("-o", "--output", default="bimanual-layout.json", help="file to write (default bimanual-layout.json)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing file")
@@ -130,16 +176,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupted(exc: KeyboardInterrupt) -> str:
+    """One line: what stopped the run and where its log went (run() says so on the exception:
+    a ``log_path`` attribute if it sets one, else its note)."""
+    what = "terminated by SIGTERM" if isinstance(exc, _Terminated) else "interrupted"
+    path = getattr(exc, "log_path", None)
+    notes = [n for n in getattr(exc, "__notes__", []) if "log" in n]
+    if notes:
+        return f"bimanual: {what}: {notes[-1].removeprefix('bimanual: ')}"
+    if path is not None:
+        return f"bimanual: {what}; the log so far is in '{path}'"
+    return f"bimanual: {what}"
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
+    except UnfinishedLogError as e:
+        print(f"bimanual: {e}", file=sys.stderr)
+        return 2
     except BimanualError as e:
         print(f"bimanual: {type(e).__name__}: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("bimanual: interrupted", file=sys.stderr)
-        return 130
+    except ImportError as e:  # an optional dependency: the message names the extra to install
+        print(f"bimanual: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as e:
+        print(_interrupted(e), file=sys.stderr)
+        return 143 if isinstance(e, _Terminated) else 130
+    except BrokenPipeError:  # `bimanual info run.mcap | head`: not an error worth a traceback
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":

@@ -1,17 +1,24 @@
-"""Reading bimanual's MCAP logs back: arrays, the run summary, and the paper-style figures.
+"""Reading bimanual's MCAP logs back: arrays, the run summary, and the paper-style figures, and
+recovering the log of a run that was killed.
 
-Needs the ``mcap`` package (``pip install bimanual[plot]``); plotting also needs matplotlib.
+Reading needs the ``mcap`` package and plotting matplotlib (``pip install 'bimanual[plot]'``);
+:func:`recover` needs neither (it is written in Rust).
 
 >>> log = read_log("run.mcap")                  # doctest: +SKIP
 >>> log.q.shape, log.wrench_sensor.shape        # (K, 2, 7), (K, 2, 6)  # doctest: +SKIP
 >>> print(info("run.mcap"))                     # summary table and topics  # doctest: +SKIP
 >>> plot("run.mcap", "figs/")                   # PNG figures like the paper's  # doctest: +SKIP
+>>> recover(".run.mcap.123-456.partial", "run.mcap")  # after a SIGKILL  # doctest: +SKIP
+
+Every failure to read a file is a :class:`~bimanual.LogError` whose message names the file.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shlex
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,19 +27,62 @@ import numpy as np
 
 from ._errors import LogError
 
-__all__ = ["LogData", "TopicInfo", "read_log", "info", "plot"]
+__all__ = ["LogData", "TopicInfo", "Recovered", "UnfinishedLogError", "read_log", "info", "plot", "recover"]
 
 #: Log times are this (ns since the Unix epoch) plus simulation time.
 LOG_EPOCH_NS = 1_767_225_600_000_000_000
+
+#: Every MCAP file starts with these bytes, and a finished one also ends with them.
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class UnfinishedLogError(LogError):
+    """The file is the log of a run that was killed before the log was finished (no summary, no
+    end magic); :func:`recover` turns what it holds into a complete log."""
 
 
 def _mcap():
     try:
         from mcap.decoder import DecoderFactory
         from mcap.reader import make_reader
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError("reading logs needs the mcap package: pip install mcap (or bimanual[plot])") from exc
+    except ImportError as exc:
+        raise ImportError("reading logs needs the mcap package: pip install 'bimanual[plot]' (or pip install mcap)") from exc
     return make_reader, DecoderFactory
+
+
+def _check_log_file(path: str | os.PathLike[str]) -> Path:
+    """The path of a finished MCAP file, or a LogError saying why it is not one. Reads only the
+    first and last 8 bytes, so it works without the mcap package and on huge files."""
+    path = Path(path)
+    if path.is_dir():
+        raise LogError(f"'{path}' is a directory, not a log file")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+            size = f.seek(0, os.SEEK_END)
+            f.seek(max(0, size - len(MCAP_MAGIC)))
+            tail = f.read() if size >= 2 * len(MCAP_MAGIC) else b""
+    except OSError as exc:
+        raise LogError(f"cannot open log '{path}': {exc.strerror or exc}") from exc
+    if head != MCAP_MAGIC:
+        what = "is empty" if size == 0 else "does not start with the MCAP magic bytes"
+        raise LogError(f"'{path}' is not an MCAP file (it {what})")
+    if tail != MCAP_MAGIC:
+        raise UnfinishedLogError(f"{path} is an unfinished log (the run was killed); recover it with: "
+                                 f"bimanual recover {shlex.quote(str(path))} -o OUT.mcap")
+    return path
+
+
+@contextlib.contextmanager
+def _reading(path: Path):
+    """Turns whatever the mcap package raises on a damaged file (its own exceptions, struct,
+    zstd, JSON or key errors) into one LogError naming the file."""
+    try:
+        yield
+    except LogError:
+        raise
+    except Exception as exc:
+        raise LogError(f"cannot read log '{path}' ({type(exc).__name__}: {exc})") from exc
 
 
 @dataclass(frozen=True)
@@ -104,17 +154,10 @@ def read_log(path: str | os.PathLike[str]) -> LogData:
         def decoder_for(self, message_encoding, schema):
             return json.loads if message_encoding == "json" else None
 
-    path = Path(path)
-    try:
-        f = open(path, "rb")
-    except OSError as exc:
-        raise LogError(f"cannot open log '{path}': {exc}") from exc
-    with f:
+    path = _check_log_file(path)
+    with _reading(path), open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[_Json()])
-        try:
-            summary = reader.get_summary()
-        except Exception as exc:
-            raise LogError(f"'{path}' is not a complete MCAP file ({type(exc).__name__}: {exc})") from exc
+        summary = reader.get_summary()
         if summary is None:
             raise LogError(f"'{path}' has no MCAP summary section")
         meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
@@ -136,6 +179,11 @@ def read_log(path: str | os.PathLike[str]) -> LogData:
     js = data.get("/joint_states", [])
     if not js:
         raise LogError(f"'{path}' has no /joint_states messages")
+    with _reading(path):
+        return _arrays(path, meta, topics, urdf, data, js)
+
+
+def _arrays(path: Path, meta: dict, topics: list[TopicInfo], urdf: str, data: dict, js: list) -> LogData:
     names = [j["name"] for j in js[0][1]["joints"]]
     run_meta = meta["bimanual.run"]
     arms = json.loads(run_meta["arm_names"]) if "arm_names" in run_meta else ["left", "right"]
@@ -166,13 +214,12 @@ def read_log(path: str | os.PathLike[str]) -> LogData:
 def info(path: str | os.PathLike[str]) -> str:
     """The run's settings, summary table and topics, as text."""
     make_reader, _ = _mcap()
-    path = Path(path)
-    with open(path, "rb") as f:
+    path = _check_log_file(path)
+    with _reading(path), open(path, "rb") as f:
         reader = make_reader(f)
-        try:
-            summary = reader.get_summary()
-        except Exception as exc:
-            raise LogError(f"'{path}' is not a complete MCAP file ({type(exc).__name__}: {exc})") from exc
+        summary = reader.get_summary()
+        if summary is None:
+            raise LogError(f"'{path}' has no MCAP summary section")
         meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
     run, result = meta.get("bimanual.run", {}), meta.get("bimanual.result", {})
     st = summary.statistics
@@ -182,6 +229,10 @@ def info(path: str | os.PathLike[str]) -> str:
     if st:
         dur = (st.message_end_time - st.message_start_time) * 1e-9
         lines.append(f"{st.message_count} messages over {dur:.3f} s, {st.chunk_count} chunks, {path.stat().st_size / 1e6:.2f} MB")
+    if "bimanual.recovery" in meta:
+        rec = meta["bimanual.recovery"]
+        lines.append(f"recovered from {rec.get('source', '?')}: {rec.get('chunks', '?')} complete chunk(s), "
+                     f"{rec.get('dropped_bytes', '?')} bytes of torn tail dropped")
     if "summary_table" in result:
         lines += ["", result["summary_table"].rstrip()]
     lines += ["", f"{'topic':<22} {'schema':<26} {'encoding':<9} {'messages':>9}"]
@@ -194,15 +245,24 @@ def info(path: str | os.PathLike[str]) -> str:
 
 def plot(path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *, dpi: int = 120) -> list[Path]:
     """Writes PNG figures like the paper's from a log: joint angles of each arm, end force and
-    torque of each arm (sensor frame; physics logs), and the payload errors. Returns the files."""
-    import matplotlib
+    torque of each arm (sensor frame; physics logs), and the payload errors, replacing figures of
+    the same names in ``out_dir``. Returns the files."""
+    try:
+        import matplotlib
+    except ImportError as exc:
+        raise ImportError("plotting needs matplotlib: pip install 'bimanual[plot]'") from exc
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    log = read_log(path)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise LogError(f"cannot write figures to '{out}': it exists and is not a directory")
+    log = read_log(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise LogError(f"cannot create the figure directory '{out}': {exc.strerror or exc}") from exc
     title = f"{log.run.get('scenario', '')}, {log.run.get('level', '')} level, {log.run.get('engine', '')} engine"
     written = []
     for i, arm in enumerate(log.arm_names):
@@ -254,6 +314,51 @@ def _save(fig, path: Path, dpi: int) -> Path:
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    try:
+        fig.savefig(path, dpi=dpi)
+    except OSError as exc:
+        raise LogError(f"cannot write figure '{path}': {exc.strerror or exc}") from exc
+    finally:
+        plt.close(fig)
     return path
+
+
+@dataclass(frozen=True)
+class Recovered:
+    """What :func:`recover` wrote (times in s of simulation time)."""
+
+    path: Path
+    source: Path
+    messages: int
+    #: Complete chunks kept, and damaged ones skipped.
+    chunks: int
+    bad_chunks: int
+    start_s: float
+    end_s: float
+    #: Bytes of the torn tail (the chunk being written when the run died) that were dropped.
+    dropped_bytes: int
+    #: The source was already a finished log (then nothing was lost).
+    was_complete: bool
+
+    def __str__(self) -> str:
+        lost = ("the source was complete" if self.was_complete
+                else f"dropped the unfinished last {self.dropped_bytes} bytes")
+        bad = f", skipped {self.bad_chunks} damaged chunks" if self.bad_chunks else ""
+        return (f"recovered {self.messages} messages, t = {self.start_s:.3f} to {self.end_s:.3f} s, "
+                f"from {self.chunks} chunk(s) of {self.source} into {self.path} ({lost}{bad})")
+
+
+def recover(path: str | os.PathLike[str], output: str | os.PathLike[str], *, overwrite: bool = False) -> Recovered:
+    """Turns an unfinished log (the ``.<name>.<pid>-<time>.partial`` file a killed run leaves next
+    to its target) into a complete, indexed MCAP at ``output``: the header, schemas, channels,
+    metadata and every complete chunk are kept, the torn tail is dropped, and a
+    ``bimanual.recovery`` record (plus a ``bimanual.result`` whose status starts with "recovered
+    from a partial log") says so. ``output`` is never replaced unless ``overwrite``.
+    Needs no optional package; raises :class:`~bimanual.LogError` (``LogExistsError`` for an
+    existing output)."""
+    from ._core import recover_log
+
+    d = recover_log(os.fspath(path), os.fspath(output), overwrite)
+    return Recovered(path=Path(d["output"]), source=Path(path), messages=d["messages"], chunks=d["chunks"],
+                     bad_chunks=d["bad_chunks"], start_s=d["start_s"], end_s=d["end_s"],
+                     dropped_bytes=d["dropped_bytes"], was_complete=d["was_complete"])

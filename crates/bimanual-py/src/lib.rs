@@ -5,6 +5,7 @@ use pyo3::prelude::*;
 mod arm;
 mod convert;
 mod errors;
+mod logs;
 mod robot;
 mod sim;
 
@@ -58,6 +59,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<sim::PySimulation>()?;
     m.add_function(wrap_pyfunction!(asset_text, m)?)?;
     m.add_function(wrap_pyfunction!(asset_names, m)?)?;
+    m.add_function(wrap_pyfunction!(logs::recover_log, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

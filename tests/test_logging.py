@@ -1,8 +1,10 @@
 """MCAP logs read back with the Python mcap package: topics, schemas, counts, times, the URDF,
-the /tf tree, values against the RunResult, interruption, overwriting, figures."""
+the /tf tree, values against the RunResult, interruption, overwriting, figures; and bad inputs:
+one-line CLI errors, LogError from the readers, log targets checked before the run."""
 
 import _thread
 import json
+import sys
 import threading
 from collections import defaultdict
 
@@ -234,3 +236,123 @@ def test_a_log_target_that_appears_during_the_run_is_not_replaced_and_the_result
     kept = [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]
     assert len(kept) == 1 and str(kept[0]) in str(exc.value)
     assert read_log(kept[0]).result["status"] == "complete"
+
+
+# --- Bad inputs: one-line CLI errors, LogError from the readers, targets checked before the run.
+
+@pytest.fixture(scope="module")
+def small_log(tmp_path_factory):
+    path = tmp_path_factory.mktemp("small") / "small.mcap"
+    bimanual.run("paper-rmpc", control_rate_hz=100, log=path, progress=False)
+    return path
+
+
+def _bad_inputs(tmp, small_log):
+    """(name, argv, text the one error line must contain) for every bad input the CLI meets."""
+    (tmp / "notes.txt").write_text("not a log")
+    (tmp / "empty.mcap").write_bytes(b"")
+    cut = tmp / "cut.mcap"
+    cut.write_bytes(small_log.read_bytes()[:2000])
+    (tmp / "taken.json").write_text("{}")
+    (tmp / "figs-file").write_text("")
+    return [
+        ("info missing", ["info", tmp / "missing.mcap"], "No such file"),
+        ("info directory", ["info", tmp], "is a directory"),
+        ("info not mcap", ["info", tmp / "notes.txt"], "not an MCAP file"),
+        ("info empty", ["info", tmp / "empty.mcap"], "is empty"),
+        ("info unfinished", ["info", cut], "is an unfinished log (the run was killed); recover it with: bimanual recover"),
+        ("plot missing", ["plot", tmp / "missing.mcap", "-o", tmp / "figs"], "No such file"),
+        ("plot output is a file", ["plot", small_log, "-o", tmp / "figs-file"], "not a directory"),
+        ("layout output exists", ["layout", "-o", tmp / "taken.json"], "--overwrite"),
+        ("layout output is a directory", ["layout", "-o", tmp, "--overwrite"], "is a directory"),
+        ("layout missing directory", ["layout", "-o", tmp / "no" / "layout.json"], "No such file"),
+        ("recover missing", ["recover", tmp / "missing.partial", "-o", tmp / "out.mcap"], "cannot open"),
+        ("recover output exists", ["recover", small_log, "-o", tmp / "taken.json"], "exists"),
+        ("recover not mcap", ["recover", tmp / "notes.txt", "-o", tmp / "out.mcap"], "not an MCAP file"),
+        ("run empty log path", ["run", "paper-rmpc", "--no-progress", "--log", ""], "log path is empty"),
+        ("run log is a directory", ["run", "paper-rmpc", "--no-progress", "--log", tmp], "is a directory"),
+        ("run log directory missing", ["run", "paper-rmpc", "--no-progress", "--log", tmp / "no" / "x.mcap"], "does not exist"),
+        ("run log exists", ["run", "paper-rmpc", "--no-progress", "--log", tmp / "taken.json"], "exists"),
+    ]
+
+
+def test_every_bad_input_is_one_line_on_stderr_and_exit_2(tmp_path, small_log, capsys):
+    from bimanual.cli import main
+
+    for name, argv, says in _bad_inputs(tmp_path, small_log):
+        code = main([str(a) for a in argv])
+        out, err = capsys.readouterr()
+        lines = err.strip().splitlines()
+        assert code == 2, (name, err)
+        assert len(lines) == 1 and lines[0].startswith("bimanual: ") and says in lines[0], (name, err)
+        assert "Traceback" not in err + out, name
+    assert (tmp_path / "taken.json").read_text() == "{}", "an existing output is never replaced"
+
+
+def test_the_cli_errors_are_one_line_in_a_subprocess_too(tmp_path):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "bimanual.cli", "info", str(tmp_path / "missing.mcap")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("module, command, extra", [("matplotlib", "plot", "'bimanual[plot]'"),
+                                                    ("mcap.reader", "info", "'bimanual[plot]'")])
+def test_a_missing_optional_dependency_names_the_extra(monkeypatch, small_log, tmp_path, capsys, module, command, extra):
+    from bimanual.cli import main
+
+    monkeypatch.setitem(sys.modules, module, None)  # makes `import module` raise ImportError
+    argv = [command, str(small_log)] + (["-o", str(tmp_path / "figs")] if command == "plot" else [])
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"pip install {extra}" in err, err
+
+
+def test_read_log_raises_log_error_and_nothing_else(tmp_path, small_log):
+    (tmp_path / "notes.txt").write_text("not a log")
+    garbled = bytearray(small_log.read_bytes())
+    middle = len(garbled) // 3
+    garbled[middle:middle + 4000] = b"\xff" * 4000
+    (tmp_path / "garbled.mcap").write_bytes(bytes(garbled))
+    (tmp_path / "cut.mcap").write_bytes(small_log.read_bytes()[:-100])
+    cases = {tmp_path / "missing.mcap": "No such file", tmp_path: "is a directory", tmp_path / "notes.txt": "not an MCAP",
+             tmp_path / "garbled.mcap": "cannot read log", tmp_path / "cut.mcap": "unfinished log"}
+    for path, says in cases.items():
+        for reader in (read_log, info):
+            with pytest.raises(bimanual.LogError, match=says) as exc:
+                reader(path)
+            assert str(path) in str(exc.value)
+    with pytest.raises(bimanual.logs.UnfinishedLogError):
+        read_log(tmp_path / "cut.mcap")
+
+
+def test_log_targets_are_checked_before_the_run_starts(tmp_path):
+    # The Simulation constructor fails: no step runs with a log that could not be written.
+    from bimanual._core import Simulation
+
+    scenario = bimanual.Scenario.load("paper-rmpc")
+    robot = bimanual.Robot.humanoid()
+    (tmp_path / "file").write_text("")
+    (tmp_path / "dangling.mcap").symlink_to(tmp_path / "gone.mcap")
+    cases = {"": "log path is empty", str(tmp_path): "is a directory", str(tmp_path / "file" / "x.mcap"): "is not a directory",
+             str(tmp_path / "no" / "x.mcap"): "does not exist",
+             str(tmp_path / "dangling.mcap"): f"dangling symbolic link \\(to '{tmp_path / 'gone.mcap'}'\\)"}
+    for target, says in cases.items():
+        with pytest.raises(bimanual.LogError, match=says):
+            Simulation(robot, scenario, level="position", log=target)
+    with pytest.raises(bimanual.LogExistsError):
+        Simulation(robot, scenario, level="position", log=str(tmp_path / "file"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dangling.mcap", "file"], "nothing left behind"
+
+
+def test_recover_of_a_finished_log_keeps_everything(tmp_path, small_log):
+    out = tmp_path / "copy.mcap"
+    report = bimanual.logs.recover(small_log, out)
+    assert report.was_complete and report.dropped_bytes == 0 and report.path == out
+    a, b = read_log(small_log), read_log(out)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert b.result["status"] == "complete"
+    with pytest.raises(bimanual.LogExistsError):
+        bimanual.logs.recover(small_log, out)

@@ -555,6 +555,12 @@ impl Out {
             )
             .map_err(|e| format!("writing the log failed: {}", describe(&e)))?;
         self.in_chunk += data.len();
+        Ok(())
+    }
+
+    /// Ends the chunk once it is full. Called between samples only, so every chunk holds whole
+    /// samples and a recovered log has every topic up to the same time.
+    fn end_chunk_if_full(&mut self) -> Result<(), String> {
         if self.in_chunk >= CHUNK_BYTES {
             self.end_chunk()?;
         }
@@ -684,6 +690,7 @@ fn write_log(
             write_tf(&mut out, &mut j, &c, &tree, &ch, &s, t_ns).map_err(at)?;
             write_scene(&mut out, &mut j, &c, &ch, &s, t_ns).map_err(at)?;
         }
+        out.end_chunk_if_full().map_err(at)?;
         k += 1;
     };
     out.w

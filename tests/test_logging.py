@@ -320,7 +320,8 @@ def test_read_log_raises_log_error_and_nothing_else(tmp_path, small_log):
     cases = {tmp_path / "missing.mcap": "No such file", tmp_path: "is a directory", tmp_path / "notes.txt": "not an MCAP",
              tmp_path / "garbled.mcap": "cannot read log", tmp_path / "cut.mcap": "unfinished log"}
     for path, says in cases.items():
-        for reader in (read_log, info):
+        # info reads only the summary, which the garbled chunk leaves intact
+        for reader in (read_log,) if path.name == "garbled.mcap" else (read_log, info):
             with pytest.raises(bimanual.LogError, match=says) as exc:
                 reader(path)
             assert str(path) in str(exc.value)

@@ -15,10 +15,12 @@ use crate::errors::{Kind, error};
 #[pyfunction]
 #[pyo3(signature = (partial, output, overwrite = false))]
 pub fn recover_log(py: Python<'_>, partial: PathBuf, output: PathBuf, overwrite: bool) -> PyResult<Py<PyDict>> {
-    let report = py.detach(|| recover(&partial, &output, overwrite)).map_err(|e| match e {
-        SimError::LogExists(_) => error(Kind::LogExists, e.to_string()),
-        other => error(Kind::Log, other.to_string()),
-    })?;
+    let report = py
+        .detach(|| recover(&partial, &output, overwrite))
+        .map_err(|e| match e {
+            SimError::LogExists(_) => error(Kind::LogExists, e.to_string()),
+            other => error(Kind::Log, other.to_string()),
+        })?;
     let seconds = |ns: u64| ns.saturating_sub(LOG_EPOCH_NS) as f64 * 1e-9;
     let d = PyDict::new(py);
     d.set_item("output", report.output.display().to_string())?;

@@ -134,7 +134,9 @@ pub fn check_target(target: &Path, overwrite: bool) -> Result<PathBuf, SimError>
         && meta.file_type().is_symlink()
         && !target.exists()
     {
-        let to = std::fs::read_link(target).map(|p| p.display().to_string()).unwrap_or_default();
+        let to = std::fs::read_link(target)
+            .map(|p| p.display().to_string())
+            .unwrap_or_default();
         return Err(log_error(format!(
             "log path '{shown}' is a dangling symbolic link (to '{to}')"
         )));
@@ -686,7 +688,7 @@ fn write_log(
         last_t = Some(t_ns);
         let at = |e: String| format!("at t = {} s, {e}", s.t);
         write_sample(&mut out, &mut j, &c, &ch, &s, t_ns).map_err(at)?;
-        if k % tf_every == 0 {
+        if k.is_multiple_of(tf_every) {
             write_tf(&mut out, &mut j, &c, &tree, &ch, &s, t_ns).map_err(at)?;
             write_scene(&mut out, &mut j, &c, &ch, &s, t_ns).map_err(at)?;
         }
@@ -928,21 +930,21 @@ fn write_scene(
     j.0.push(']');
     j.0.push_str(EMPTY_REST);
     if let Some(ws) = &s.wrench_sensor {
-        for a in 0..2 {
+        for (w, arm) in ws.iter().zip(&c.arm_names) {
             j.0.push(',');
-            let frame = format!("{}_ft_sensor", c.arm_names[a]);
-            entity_start(j, t, &frame, &format!("{}_wrench", c.arm_names[a]));
+            let frame = format!("{arm}_ft_sensor");
+            entity_start(j, t, &frame, &format!("{arm}_wrench"));
             j.0.push_str(r#","arrows":["#);
             arrow(
                 j,
-                &Vector3::new(ws[a][0], ws[a][1], ws[a][2]),
+                &Vector3::new(w[0], w[1], w[2]),
                 FORCE_SCALE_M_PER_N,
                 [0.9, 0.2, 0.2, 1.0],
             );
             j.0.push(',');
             arrow(
                 j,
-                &Vector3::new(ws[a][3], ws[a][4], ws[a][5]),
+                &Vector3::new(w[3], w[4], w[5]),
                 TORQUE_SCALE_M_PER_NM,
                 [0.2, 0.4, 0.95, 1.0],
             );
@@ -1044,14 +1046,17 @@ fn salvage(src: &mut File, len: u64, name: &Path, dst: BufWriter<File>) -> Resul
              chunk was written); nothing to recover"
         )));
     }
-    s.report.dropped_bytes = if s.report.was_complete { 0 } else { len.saturating_sub(read_to) };
+    s.report.dropped_bytes = if s.report.was_complete {
+        0
+    } else {
+        len.saturating_sub(read_to)
+    };
     s.write_closing_metadata(&shown).map_err(write_err)?;
     s.w.finish().map_err(write_err)?;
-    let file = s
-        .w
-        .into_inner()
-        .into_inner()
-        .map_err(|e| log_error(format!("writing the recovered log failed: {}", e.error())))?;
+    let file =
+        s.w.into_inner()
+            .into_inner()
+            .map_err(|e| log_error(format!("writing the recovered log failed: {}", e.error())))?;
     file.sync_all()
         .map_err(|e| log_error(format!("syncing the recovered log failed: {e}")))?;
     Ok(s.report)
@@ -1090,14 +1095,18 @@ fn read_records(src: &mut File, len: u64, shown: &str, s: &mut Salvage) -> Resul
                 read_to += size;
             }
             Err(McapError::BadMagic) if records == 0 => {
-                return Err(log_error(format!("'{shown}' is not an MCAP file (no MCAP magic at its start)")));
+                return Err(log_error(format!(
+                    "'{shown}' is not an MCAP file (no MCAP magic at its start)"
+                )));
             }
             // The torn tail: everything before it is kept.
             Err(_) => break,
         }
     }
     if records == 0 {
-        return Err(log_error(format!("'{shown}' is empty or holds no complete MCAP record")));
+        return Err(log_error(format!(
+            "'{shown}' is empty or holds no complete MCAP record"
+        )));
     }
     Ok(read_to)
 }
@@ -1363,7 +1372,10 @@ mod tests {
             let kept = messages(&got);
             // A prefix of the original, growing with the cut, each chunk whole.
             assert_eq!(kept[..], all[..kept.len()], "cut at {frac}");
-            assert!(kept.len() as u64 == report.messages && kept.len() >= last, "cut at {frac}");
+            assert!(
+                kept.len() as u64 == report.messages && kept.len() >= last,
+                "cut at {frac}"
+            );
             if frac == 0.3 {
                 assert!(kept.len() < all.len(), "a cut through the data loses the torn chunk");
             }
@@ -1371,7 +1383,10 @@ mod tests {
             assert_eq!(report.last_ns, kept.last().unwrap().1);
             last = kept.len();
             let result = metadata(&got, "bimanual.result");
-            assert!(result["status"].starts_with("recovered from a partial log"), "{result:?}");
+            assert!(
+                result["status"].starts_with("recovered from a partial log"),
+                "{result:?}"
+            );
             assert_eq!(metadata(&got, "bimanual.run")["scenario"], "test");
         }
         // A finished file loses nothing and keeps its own result.
@@ -1500,7 +1515,10 @@ mod tests {
         let slash = PathBuf::from(format!("{}/new/", dir.display()));
         assert!(err(&slash, false).contains("is a directory"));
         let e = err(&dir.join("no/such/run.mcap"), false);
-        assert!(e.contains("cannot create log file") && e.contains("does not exist"), "{e}");
+        assert!(
+            e.contains("cannot create log file") && e.contains("does not exist"),
+            "{e}"
+        );
         std::fs::write(dir.join("file"), b"").unwrap();
         assert!(err(&dir.join("file/run.mcap"), false).contains("is not a directory"));
         assert!(matches!(

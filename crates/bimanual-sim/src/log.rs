@@ -1299,7 +1299,7 @@ mod tests {
         d
     }
 
-    fn context() -> LogContext {
+    pub(super) fn context() -> LogContext {
         let names = |arm: &str| std::array::from_fn(|i| format!("{arm}_j{}", i + 1));
         LogContext {
             urdf: bimanual_kinematics::humanoid::URDF.to_string(),
@@ -1313,7 +1313,7 @@ mod tests {
         }
     }
 
-    fn sample(k: usize) -> LogSample {
+    pub(super) fn sample(k: usize) -> LogSample {
         let x = k as f64 * 1e-3;
         LogSample {
             t: x,
@@ -1536,6 +1536,32 @@ mod tests {
         // create() checks too, and leaves nothing behind.
         assert!(McapLog::create(&LogOptions::new(""), context()).is_err());
         assert!(McapLog::create(&LogOptions::new(dir.join("no/run.mcap")), context()).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+#[cfg(test)]
+mod throughput {
+    /// `cargo test --release -p bimanual-sim writer_throughput -- --ignored --nocapture`: the
+    /// writer's time for 10 s of a 1 kHz physics run (compare chunking policies with it).
+    #[test]
+    #[ignore]
+    fn writer_throughput() {
+        let dir = std::env::temp_dir().join(format!("bimanual-log-throughput-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut best = f64::INFINITY;
+        for _ in 0..5 {
+            let path = dir.join("t.mcap");
+            let _ = std::fs::remove_file(&path);
+            let start = std::time::Instant::now();
+            let mut log = super::McapLog::create(&super::LogOptions::new(&path), super::tests::context()).unwrap();
+            for k in 0..10_001 {
+                log.push(super::tests::sample(k)).unwrap();
+            }
+            log.finish(Default::default()).unwrap();
+            best = best.min(start.elapsed().as_secs_f64());
+        }
+        println!("writer: best of 5, {:.1} ms for 10 001 samples", best * 1e3);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -11,6 +11,14 @@ use crate::engine::{DOF, Sensing};
 use crate::error::SimError;
 use crate::summary::SummaryRow;
 
+/// Total physical memory, where the OS says (Linux: /proc/meminfo).
+fn physical_memory_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
 fn too_large(samples: usize) -> SimError {
     SimError::OutOfMemory(format!(
         "cannot reserve memory to record {samples} samples; use record=\"decimated\" or \"summary\" for long runs"
@@ -189,6 +197,13 @@ impl Record {
             (&mut r.weld_error, 4, sensing),
             (&mut r.torque_saturated, 2, sensing),
         ];
+        let per_sample: usize = fields.iter().filter(|f| f.2).map(|f| f.1 * 8).sum();
+        let bytes = samples.saturating_mul(per_sample);
+        // Overcommitting systems grant reservations they cannot back: compare with the
+        // machine's memory first, so the failure is an error now and not a kill later.
+        if physical_memory_bytes().is_some_and(|total| bytes as u64 > total) {
+            return Err(too_large(samples));
+        }
         for (v, per, used) in fields {
             if !used {
                 continue;
@@ -197,43 +212,6 @@ impl Record {
             v.try_reserve_exact(n).map_err(|_| too_large(samples))?;
         }
         Ok(r)
-    }
-
-    pub fn with_capacity(samples: usize, sensing: bool) -> Record {
-        let c = |per: usize| Vec::with_capacity(samples * per);
-        let s = |per: usize| {
-            if sensing {
-                Vec::with_capacity(samples * per)
-            } else {
-                Vec::new()
-            }
-        };
-        Record {
-            time_s: c(1),
-            q: c(2 * DOF),
-            qd: c(2 * DOF),
-            qdd: c(2 * DOF),
-            q_cmd: c(2 * DOF),
-            qd_cmd: c(2 * DOF),
-            qdd_cmd: c(2 * DOF),
-            payload_desired: c(16),
-            payload_actual: c(16),
-            payload_by_arm: c(32),
-            error: c(6),
-            residual: c(6),
-            sigma_min: c(2),
-            damping: c(2),
-            velocity_saturated: c(2),
-            position_saturated: c(2),
-            wrench_sensor: s(12),
-            wrench_torso: s(12),
-            on_payload: s(12),
-            joint_torque: s(2 * DOF),
-            joint_feedforward: s(2 * DOF),
-            internal: s(3),
-            weld_error: s(4),
-            torque_saturated: s(2),
-        }
     }
 
     /// Row `k` as the summary reads it.

@@ -230,3 +230,84 @@ def test_the_paper_motions_keep_joint_margin_and_stay_away_from_singularities(ru
         margin = (np.minimum(q - lim[:, 0], lim[:, 1] - q) / (lim[:, 1] - lim[:, 0])).min()
         assert margin >= 0.14, (name, margin)
     assert min(r.summary().min_sigma) >= 0.129
+
+
+def _short(duration_s: float = 1.0) -> bimanual.Scenario:
+    text = bimanual.Scenario.load("paper-rmrc").text.replace("duration_s = 10.0", f"duration_s = {duration_s}")
+    return bimanual.Scenario.from_string(text, source="short.toml")
+
+
+def test_a_run_that_cannot_track_fails_loudly_with_time_arm_and_quantity():
+    with pytest.raises(bimanual.SimulationError) as info:
+        bimanual.run("paper-rmrc", control_rate_hz=5.0, progress=False)
+    e = info.value
+    assert 0 < e.time_s < 10
+    assert e.quantity in ("tracking_error_m", "tracking_error_rad", "residual_m", "residual_rad")
+    assert e.arm in ("left", "right", None) and e.value > e.threshold
+    assert "exceeds the limit" in str(e) and "strict=False" in str(e)
+
+
+def test_a_lenient_run_records_its_violations_in_the_result_and_the_summary():
+    r = bimanual.run("paper-rmrc", control_rate_hz=5.0, strict=False, progress=False)
+    assert len(r) == 51 and r.violations == r.summary().violations
+    by = {(v["quantity"], v["arm"]) for v in r.violations}
+    assert ("tracking_error_m", "left") in by and ("residual_m", None) in by
+    for v in r.violations:
+        assert v["first_value"] > v["threshold"] and v["peak_value"] >= v["first_value"]
+        assert 0 < v["first_time_s"] <= v["peak_time_s"] <= 10 and 1 <= v["samples"] <= 51
+    assert "health violations (" in str(r.summary())
+    assert "violations=" in repr(r)
+
+
+def test_health_thresholds_are_settable_and_checked():
+    loose = {k: float("inf") for k in ("max_tracking_error_m", "max_tracking_error_rad", "max_residual_m", "max_residual_rad")}
+    assert bimanual.run("paper-rmrc", control_rate_hz=5.0, health=loose, progress=False).violations == ()
+    with pytest.raises(bimanual.ArgumentError, match='health: "speed" is not a health threshold'):
+        bimanual.run(_short(), health={"speed": 1.0}, progress=False)
+    with pytest.raises(bimanual.ArgumentError, match="max_residual_m: must be positive"):
+        bimanual.run(_short(), health={"max_residual_m": -1.0}, progress=False)
+    with pytest.raises(bimanual.ArgumentTypeError, match=r'health\["max_residual_m"\]: expected a real number'):
+        bimanual.run(_short(), health={"max_residual_m": "1"}, progress=False)
+
+
+def test_hands_far_from_their_grasp_at_the_start_are_an_error_not_a_run():
+    text = _short().text.replace('seed = "natural"', "q_left_deg = [0, 0, 0, 0, 0, 0, 0]\nq_right_deg = [0, 0, 0, 0, 0, 0, 0]")
+    for engine in ("kinematic", "rapier"):
+        with pytest.raises(bimanual.ScenarioError, match=r"initial: the left hand is [\d.]+ mm and [\d.]+° from its grasp"):
+            bimanual.run(bimanual.Scenario.from_string(text), engine=engine, progress=False)
+
+
+def test_control_periods_must_divide_the_duration():
+    with pytest.raises(bimanual.ArgumentError, match="control_rate_hz: 10 s is not a whole number of control periods"):
+        bimanual.run("paper-rmrc", control_rate_hz=0.06, progress=False)
+    with pytest.raises(bimanual.ArgumentError, match="at most 86400000"):
+        bimanual.run("paper-rmrc", control_rate_hz=1e7, progress=False)
+
+
+def test_record_modes_bound_memory_and_keep_the_summary_exact():
+    full = bimanual.run(_short(), progress=False)
+    dec = bimanual.run(_short(), record="decimated", record_rate_hz=10, progress=False)
+    none = bimanual.run(_short(), record="summary", progress=False)
+    assert full.q.shape == (1001, 2, 7) and dec.q.shape == (11, 2, 7) and none.q.shape == (0, 2, 7)
+    np.testing.assert_array_equal(dec.time_s, full.time_s[::100])
+    np.testing.assert_array_equal(dec.q, full.q[::100])
+    assert full.summary() == dec.summary() == none.summary()
+    assert (full.record, dec.record, none.record) == ("full", "decimated", "summary")
+    # The result is handed over from Rust without a copy: NumPy does not own the buffer.
+    assert not full.q.flags.owndata
+    with pytest.raises(bimanual.ArgumentError, match="record_rate_hz"):
+        bimanual.run(_short(), record="decimated", progress=False)
+    with pytest.raises(bimanual.ArgumentError, match='record: expected "full", "decimated" or "summary"'):
+        bimanual.run(_short(), record="weird", progress=False)
+
+
+def test_cli_reports_health_failures_and_violations(capsys):
+    from bimanual.cli import main
+
+    assert main(["run", "paper-rmrc", "--rate", "5", "--no-progress"]) == 2
+    assert "SimulationError" in capsys.readouterr().err
+    assert main(["run", "paper-rmrc", "--rate", "5", "--no-progress", "--no-strict"]) == 1
+    out = capsys.readouterr()
+    assert "health violations (" in out.out and "exceeded" in out.err
+    assert main(["run", "paper-rmrc", "--no-progress", "--record", "summary",
+                 "--health", "max_tracking_error_m=0.05"]) == 0

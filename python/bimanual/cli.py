@@ -78,6 +78,10 @@ def _run(args: argparse.Namespace) -> int:
         log=args.log,
         overwrite=args.overwrite,
         log_tf_rate_hz=args.tf_rate,
+        strict=not args.no_strict,
+        health=dict(args.health) if args.health else None,
+        record=args.record,
+        record_rate_hz=args.record_rate,
     )
     extra = ", open loop" if result.open_loop else ""
     if result.physics is not None:
@@ -85,11 +89,26 @@ def _run(args: argparse.Namespace) -> int:
         extra += (f", physics {p['physics_rate_hz']:g} Hz × {p['substeps']} substep(s), {p['pgs_iterations']} PGS, "
                   f"feed-forward {'on' if p['feedforward'] else 'off'}, {result.feedback} feedback")
     print(f"{result.scenario}: {result.level} level, {result.engine} engine, {result.control_rate_hz:g} Hz, "
-          f"{result.time_s[-1]:g} s{extra}")
+          f"{result.summary().samples - 1} control periods{extra}")
     print(result.summary())
     if result.log_path is not None:
         print(f"log written to {result.log_path}")
+    if result.violations:
+        # The table above lists them; say it where scripts look, and in the exit code.
+        print(f"bimanual: the run exceeded {len(result.violations)} health threshold(s) (see the table)", file=sys.stderr)
+        return 1
     return 0
+
+
+def _health_item(text: str) -> tuple[str, float]:
+    """``KEY=VALUE`` for ``--health``."""
+    key, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE (e.g. max_tracking_error_m=0.05), got {text!r}")
+    try:
+        return key.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{key}: expected a number, got {value!r}") from None
 
 
 def _cmd_recover(args: argparse.Namespace) -> int:
@@ -156,6 +175,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log", metavar="FILE.mcap", help="write an MCAP log of the run (opens in Foxglove)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing log file")
     p.add_argument("--tf-rate", type=float, default=50.0, metavar="HZ", help="rate of /tf and /scene in the log (default 50)")
+    p.add_argument("--no-strict", action="store_true",
+                   help="keep running past a health threshold; print the violations and exit 1")
+    p.add_argument("--health", type=_health_item, action="append", metavar="KEY=VALUE",
+                   help="a health threshold, e.g. max_tracking_error_m=0.05 (SI units; repeatable)")
+    p.add_argument("--record", choices=["full", "decimated", "summary"], default="full",
+                   help="what the run keeps in memory (the summary always sees every step)")
+    p.add_argument("--record-rate", type=float, metavar="HZ", help="samples per second kept with --record decimated")
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("info", help="print a log's summary table and topics")
     p.add_argument("log", help="an MCAP file written by bimanual")

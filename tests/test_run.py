@@ -2,6 +2,7 @@
 
 import _thread
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -204,16 +205,28 @@ def test_open_loop_in_the_scenario_file_is_the_papers_open_loop():
 def test_a_simulation_busy_in_another_thread_says_so_instead_of_deadlocking():
     long = bimanual.Scenario.from_string(bimanual.Scenario.load("paper-rmrc").text.replace("duration_s = 10.0", "duration_s = 300.0"))
     sim = bimanual._core.Simulation(bimanual.Robot.humanoid(), long, level="velocity")
-    worker = threading.Thread(target=sim.advance, args=(200_000,))
-    worker.start()
-    try:
-        import time
+    started = threading.Event()
 
-        time.sleep(0.05)
-        with pytest.raises(bimanual.SimulationError, match="busy"):
-            _ = sim.time_s
+    def work():
+        started.set()
+        sim.advance(200_000)
+
+    worker = threading.Thread(target=work)
+    worker.start()
+    saw_busy = False
+    try:
+        started.wait(10)
+        # Poll (no fixed sleep): while the worker holds the run, every access says "busy".
+        while worker.is_alive() and not saw_busy:
+            try:
+                _ = sim.time_s
+            except bimanual.SimulationError as e:
+                assert "busy" in str(e)
+                saw_busy = True
+            time.sleep(0.001)  # yield the core; the loop polls, nothing depends on timing
     finally:
         worker.join()
+    assert saw_busy
     assert sim.steps_done == 200_000
     assert sim.advance(2**64 - 1) == 300_000 - 200_000  # no overflow on huge step counts
 

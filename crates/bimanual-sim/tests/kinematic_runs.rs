@@ -33,15 +33,13 @@ fn all_levels_track_all_scenarios() {
             let s = run(name, level, false);
             let max_mm = s.max_position_error_mm.iter().cloned().fold(0.0, f64::max);
             let max_deg = s.max_euler_xyz_error_deg.iter().cloned().fold(0.0, f64::max);
-            let (tol_mm, tol_deg) = if level == Level::Position {
-                (1e-6, 1e-6)
-            } else {
-                (1e-3, 1e-4)
-            };
+            // Measured over the nine cases: ≤ 1.3e-7 mm and ≤ 7.1e-9° (docs/results.md). Euler's
+            // rule instead of the midpoint rule gives ~1e-4 mm, three orders above the bound.
+            let (tol_mm, tol_deg) = (5e-7, 3e-8);
             assert!(max_mm <= tol_mm, "{name} {level:?}: {max_mm} mm");
             assert!(max_deg <= tol_deg, "{name} {level:?}: {max_deg} deg");
             assert!(
-                s.max_residual_mm <= 1e-6,
+                s.max_residual_mm <= 5e-7, // measured ≤ 1.1e-7 mm
                 "{name} {level:?}: residual {} mm",
                 s.max_residual_mm
             );

@@ -60,6 +60,8 @@ pub fn sim_error(e: SimError) -> PyErr {
                 )
             }
             SimError::OutOfMemory(_) => error(Kind::OutOfMemory, msg),
+            SimError::Model(_) => error(Kind::Model, msg),
+            SimError::Kinematics(k) => crate::errors::kinematics(k.clone(), ""),
             SimError::Setup(_) => error(Kind::Argument, msg),
             SimError::Log(_) => error(Kind::Log, msg),
             SimError::LogExists(path) => {

@@ -1,6 +1,6 @@
 //! Errors of a run: bad scenarios, failed controllers, diverging simulations.
 
-use bimanual_kinematics::KinematicsError;
+use bimanual_kinematics::{KinematicsError, ModelError};
 use thiserror::Error;
 
 #[derive(Debug, Clone, Error, PartialEq)]
@@ -22,6 +22,12 @@ pub enum SimError {
     /// The simulation left the physically meaningful range.
     #[error("at t = {time_s:.4} s: {cause}")]
     Diverged { time_s: f64, cause: String },
+    /// The robot description does not support the run (kept with its cause).
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// A kinematic query failed while setting the run up (kept with its cause).
+    #[error(transparent)]
+    Kinematics(#[from] KinematicsError),
     /// The run was configured inconsistently.
     #[error("{0}")]
     Setup(String),

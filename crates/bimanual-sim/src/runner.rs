@@ -44,8 +44,7 @@ impl Runner {
             setup.grasp,
             setup.q0,
             setup.settings,
-        )
-        .map_err(|e| SimError::Setup(e.to_string()))?;
+        )?;
         let sensing = engine.sensing().is_some();
         let control_rate_hz = 1.0 / setup.dt;
         let kept = setup.record.samples(control_rate_hz, setup.n_steps);

@@ -188,11 +188,7 @@ impl Setup {
             }
         };
         // Fix the grasp from the arms' actual FK, so the chain closes exactly.
-        let hand = |i: usize| {
-            chains[i]
-                .fk(q0[i].as_slice())
-                .map_err(|e| SimError::Setup(e.to_string()))
-        };
+        let hand = |i: usize| chains[i].fk(q0[i].as_slice()).map_err(SimError::from);
         let hands = [hand(0)?, hand(1)?];
         let arm_names = [n0, n1];
         if matches!(scenario.initial, Initial::Given { .. }) {

@@ -24,7 +24,13 @@ fn open_loop_error(level: Level, rule: Discretization, rate_hz: f64) -> f64 {
     while !runner.is_done() {
         runner.advance(10_000).unwrap();
     }
-    runner.summary().max_position_error_mm.iter().cloned().fold(0.0, f64::max) * 1e-3
+    runner
+        .summary()
+        .max_position_error_mm
+        .iter()
+        .cloned()
+        .fold(0.0, f64::max)
+        * 1e-3
 }
 
 /// log2 of the error ratio between Δt and Δt/2: the observed order of accuracy.
@@ -41,9 +47,14 @@ fn euler_is_first_order_and_midpoint_second_order_at_both_levels() {
     for level in [Level::Velocity, Level::Acceleration] {
         let (euler, euler_err) = observed_order(level, Discretization::Euler);
         let (midpoint, midpoint_err) = observed_order(level, Discretization::Midpoint);
-        eprintln!("{level:?}: Euler order {euler:.3} ({euler_err:.3e} m), midpoint order {midpoint:.3} ({midpoint_err:.3e} m)");
+        eprintln!(
+            "{level:?}: Euler order {euler:.3} ({euler_err:.3e} m), midpoint order {midpoint:.3} ({midpoint_err:.3e} m)"
+        );
         assert!((euler - 1.0).abs() < 0.15, "{level:?}: Euler order {euler}");
         assert!((midpoint - 2.0).abs() < 0.15, "{level:?}: midpoint order {midpoint}");
-        assert!(midpoint_err < euler_err / 50.0, "{level:?}: {midpoint_err} vs {euler_err}");
+        assert!(
+            midpoint_err < euler_err / 50.0,
+            "{level:?}: {midpoint_err} vs {euler_err}"
+        );
     }
 }

@@ -167,6 +167,23 @@ pub enum Discretization {
     Euler,
 }
 
+impl Discretization {
+    pub fn parse(text: &str) -> Option<Discretization> {
+        match text.to_ascii_lowercase().as_str() {
+            "midpoint" => Some(Discretization::Midpoint),
+            "euler" => Some(Discretization::Euler),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Discretization::Midpoint => "midpoint",
+            Discretization::Euler => "euler",
+        }
+    }
+}
+
 /// Which joint state RMRC and RMAC close their Cartesian feedback on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Feedback {
@@ -180,6 +197,49 @@ pub enum Feedback {
     /// acceleration level).
     Measured,
 }
+
+impl Feedback {
+    pub fn parse(text: &str) -> Option<Feedback> {
+        match text.to_ascii_lowercase().as_str() {
+            "commanded" => Some(Feedback::Commanded),
+            "measured" => Some(Feedback::Measured),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Feedback::Commanded => "commanded",
+            Feedback::Measured => "measured",
+        }
+    }
+}
+
+/// `FromStr` and `Display` for a settings enum from its `parse`/`name` pair, with an error
+/// that lists the accepted spellings.
+macro_rules! text_setting {
+    ($ty:ty, $expected:literal) => {
+        impl std::str::FromStr for $ty {
+            type Err = String;
+            fn from_str(s: &str) -> Result<Self, String> {
+                <$ty>::parse(s).ok_or_else(|| format!("expected {}, got {s:?}", $expected))
+            }
+        }
+        impl std::fmt::Display for $ty {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+    };
+}
+
+text_setting!(
+    Level,
+    "\"position\", \"velocity\" or \"acceleration\" (or RMPC, RMRC, RMAC)"
+);
+text_setting!(NullSpace, "\"none\", \"joint_centring\" or \"manipulability\"");
+text_setting!(Discretization, "\"midpoint\" or \"euler\"");
+text_setting!(Feedback, "\"commanded\" or \"measured\"");
 
 /// Everything a controller needs besides the chain.
 #[derive(Debug, Clone, Copy, PartialEq)]

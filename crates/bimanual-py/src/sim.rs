@@ -225,14 +225,8 @@ impl PyScenario {
 }
 
 pub fn parse_level(text: &str) -> PyResult<Level> {
-    Level::parse(text).ok_or_else(|| {
-        error(
-            Kind::Argument,
-            format!(
-                "level: expected \"position\", \"velocity\" or \"acceleration\" (or RMPC, RMRC, RMAC), got {text:?}"
-            ),
-        )
-    })
+    text.parse::<Level>()
+        .map_err(|why| error(Kind::Argument, format!("level: {why}")))
 }
 
 /// A run in progress. Made by :func:`bimanual.run`; ``advance`` runs steps without the GIL.
@@ -285,15 +279,11 @@ fn opt_flag(obj: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<bool>
 }
 
 fn parse_feedback(text: Option<String>) -> PyResult<Option<Feedback>> {
-    match text.as_deref() {
-        None => Ok(None),
-        Some("commanded") => Ok(Some(Feedback::Commanded)),
-        Some("measured") => Ok(Some(Feedback::Measured)),
-        Some(other) => Err(error(
-            Kind::Argument,
-            format!("feedback: expected \"commanded\" or \"measured\", got {other:?}"),
-        )),
-    }
+    text.map(|t| {
+        t.parse::<Feedback>()
+            .map_err(|why| error(Kind::Argument, format!("feedback: {why}")))
+    })
+    .transpose()
 }
 
 /// `health={"max_tracking_error_m": 0.05, ...}` over the defaults.
@@ -435,10 +425,7 @@ impl PySimulation {
             control_rate_hz: 1.0 / setup.dt,
             open_loop: config.options.open_loop || scenario.open_loop,
             arm_names: setup.arm_names.clone(),
-            feedback: match setup.settings.feedback {
-                Feedback::Commanded => "commanded",
-                Feedback::Measured => "measured",
-            },
+            feedback: setup.settings.feedback.name(),
             physics: built.physics,
             record: config.options.record,
             runner: Mutex::new(Some(built.runner)),

@@ -222,6 +222,57 @@ def test_stubs_list_every_public_member():
     assert runtime == set(declared), runtime ^ set(declared)
 
 
+def _stub_signatures():
+    """{qualified name: [(parameter, kind, default or <required>)]} from the .pyi stubs."""
+    stub = ast.parse((pathlib.Path(bimanual.__file__).parent / "_core.pyi").read_text())
+    out = {}
+
+    def params(fn):
+        a = fn.args
+        pos = a.posonlyargs + a.args
+        defaults = [None] * (len(pos) - len(a.defaults)) + list(a.defaults)
+        rows = [(p.arg, "positional", "<required>" if d is None else ast.literal_eval(d)) for p, d in zip(pos, defaults)]
+        rows += [(p.arg, "keyword", "<required>" if d is None else ast.literal_eval(d))
+                 for p, d in zip(a.kwonlyargs, a.kw_defaults)]
+        return [r for r in rows if r[0] != "self"]
+
+    for node in stub.body:
+        if isinstance(node, ast.ClassDef):
+            for fn in node.body:
+                if isinstance(fn, ast.FunctionDef) and not any(
+                        isinstance(d, ast.Name) and d.id == "property" for d in fn.decorator_list):
+                    out[f"{node.name}.{fn.name}"] = params(fn)
+        elif isinstance(node, ast.FunctionDef):
+            out[node.name] = params(node)
+    return out
+
+
+def test_stub_signatures_and_defaults_match_the_runtime():
+    """Every parameter the stubs declare has the same name, kind and default at runtime."""
+    import inspect
+
+    checked = 0
+    for name, stub_params in _stub_signatures().items():
+        owner, _, member = name.rpartition(".")
+        obj = getattr(bimanual._core, owner) if owner else bimanual._core
+        fn = obj if member == "__init__" and False else getattr(obj, member)
+        if member == "__init__":
+            fn = obj
+        try:
+            sig = inspect.signature(fn)
+        except (TypeError, ValueError):
+            continue  # no runtime signature (e.g. slot wrappers)
+        runtime = []
+        for p in sig.parameters.values():
+            if p.name == "self":
+                continue
+            kind = "keyword" if p.kind is p.KEYWORD_ONLY else "positional"
+            runtime.append((p.name, kind, "<required>" if p.default is p.empty else p.default))
+        assert runtime == stub_params, f"{name}:\n runtime {runtime}\n stub    {stub_params}"
+        checked += 1
+    assert checked >= 20
+
+
 def test_assets_are_bundled(tmp_path):
     assert "robots/humanoid.urdf" in bimanual.assets.names()
     p = bimanual.assets.path("robots/humanoid.urdf", directory=tmp_path)

@@ -80,7 +80,7 @@ class Arm:
         rot_tol: float | None = None,
         max_iters: int = 100,
         restarts: int = 20,
-        seed: int = ...,
+        seed: int = 0x5EED1C0D,
     ) -> FloatArray: ...
     def ik_result(
         self,
@@ -91,7 +91,7 @@ class Arm:
         rot_tol: float | None = None,
         max_iters: int = 100,
         restarts: int = 20,
-        seed: int = ...,
+        seed: int = 0x5EED1C0D,
     ) -> IkResult: ...
     def fk_batch(self, Q: ArrayLike) -> FloatArray:
         """(N, 4, 4)."""
@@ -108,7 +108,7 @@ class Robot:
     @staticmethod
     def from_urdf_string(text: str, *, arms: dict[str, tuple[str, str]]) -> Robot: ...
     def arm(self, name: str) -> Arm: ...
-    def __getitem__(self, name: str) -> Arm: ...
+    def __getitem__(self, key: str) -> Arm: ...
     @property
     def arm_names(self) -> list[str]: ...
     @property

@@ -338,7 +338,10 @@ impl PySimulation {
     #[pyo3(signature = (robot, scenario, *, level, engine = None, control_rate_hz = None, open_loop = None,
         feedback = None, feedforward = None, physics_rate_hz = None, substeps = None, pgs_iterations = None,
         log = None, overwrite = None, log_tf_rate_hz = None, strict = None, health = None, record = None,
-        record_rate_hz = None))]
+        record_rate_hz = None),
+        text_signature = "(robot, scenario, *, level, engine='kinematic', control_rate_hz=None, open_loop=False, \
+            feedback=None, feedforward=None, physics_rate_hz=None, substeps=None, pgs_iterations=None, log=None, \
+            overwrite=False, log_tf_rate_hz=50.0, strict=True, health=None, record='full', record_rate_hz=None)")]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,

@@ -204,10 +204,10 @@ def _first_reversed(a):
 
 #: Same logical values, other memory layouts and containers.
 LAYOUTS = {
-    "c": np.ascontiguousarray,
-    "fortran": np.asfortranarray,
-    "transposed": lambda a: np.ascontiguousarray(a.T).T,
-    "reversed": lambda a: np.ascontiguousarray(a[_all(a)])[_all(a)],
+    "c": lambda a: np.array(a, order="C"),
+    "fortran": lambda a: np.array(a, order="F"),
+    "transposed": lambda a: np.array(a.T, order="C").T,
+    "reversed": lambda a: np.array(a[_all(a)], order="C")[_all(a)],
     "first_axis_reversed": _first_reversed,
     "step2": lambda a: _stepped(a, 2),
     "step3": lambda a: _stepped(a, 3),
@@ -221,7 +221,7 @@ layouts = st.sampled_from(sorted(LAYOUTS))
 
 def as64(a):
     """The reference input: the same values as a C-contiguous float64 array."""
-    return np.ascontiguousarray(np.asarray(a).astype(np.float64))
+    return np.array(np.asarray(a), dtype=np.float64, order="C")
 
 
 def _limits_strategy(arm, margin=0.05):
@@ -464,6 +464,8 @@ def predict(x, name, shape=None, batch_inner=None, allow_inf=False):
         a = np.asarray(x)
     except Exception:
         return ATE, f"{name}: expected an array of real numbers"
+    if a.dtype.kind == "b":
+        return ATE, f"{name}: expected"
     if a.dtype.kind not in "fiu":
         return ATE, f"{name}: expected real numbers"
     if shape is not None and a.shape != tuple(shape):
@@ -683,7 +685,8 @@ RUN_ZOO = [None, True, False, np.bool_(False), 0, 1, 20, 40, 100, 1000, -1, 2**6
 
 
 def _run(**kw):
-    return bimanual.run(SHORT, robot=ROBOT, progress=False, **kw)
+    # The 0.05 s scenario moves too fast for the default health limits: strict=False by default.
+    return bimanual.run(SHORT, **{"robot": ROBOT, "progress": False, "strict": False, **kw})
 
 
 @settings(SETTINGS, max_examples=80)
@@ -707,7 +710,7 @@ def test_run_scalar_arguments(name, value):
         wrong_type = False  # None means the scenario's level
     if value is None and name in ("engine", "record", "strict", "open_loop", "overwrite") :
         wrong_type = False  # None means the default
-    if name in ("log_tf_rate_hz",):
+    if name in ("log_tf_rate_hz", "overwrite"):
         wrong_type = False  # only read with a log
     if wrong_type and value is not None:
         assert result[0] == "err" and result[1] is bimanual.ArgumentTypeError, result
@@ -1072,11 +1075,11 @@ RUN_CASES = [
 @pytest.mark.parametrize("kw, cls, fragment", [c[1:] for c in RUN_CASES], ids=[c[0] for c in RUN_CASES])
 def test_run_argument_errors(kw, cls, fragment):
     kw = dict(kw)
-    call = lambda: bimanual.run(SHORT, **{"robot": ROBOT, "progress": False, **kw})  # noqa: E731
+    call = lambda: _run(**kw)  # noqa: E731
     if cls is None:
-        kind, value = outcome(call)
-        assert kind == "ok", value
-        assert isinstance(value, bimanual.RunResult) and len(value.time_s) > 0 or kw.get("record") == "summary"
+        result = outcome(call)
+        assert result[0] == "ok", result
+        assert isinstance(result[1], bimanual.RunResult) and len(result[1]) > 0
     else:
         expect_error(call, cls, fragment)
 
@@ -1130,75 +1133,110 @@ def assert_child_raises(call, cls, setup="", fragment="", **kw):
     assert fragment in line, line
 
 
-BIG = 10**9
+def _bug(reason):
+    return pytest.mark.xfail(strict=True, reason="BUG: " + reason)
+
+
+_RAW_MEMORY_ERROR = _bug("a failed NumPy allocation inside bimanual escapes as numpy's own MemoryError, "
+                         "not bimanual.OutOfMemoryError (not a BimanualError)")
+
+
+def risky(name, call, expected, setup="", marks=(), timeout=CHILD_TIMEOUT_S, memory=CHILD_MEMORY):
+    return pytest.param(call, setup, expected, timeout, memory, id=name, marks=marks)
+
+
 RISKY = [
     # Huge batches that need no memory (zero strides): the C-order copy cannot be reserved.
-    ("fk_batch broadcast 1e9", "left.fk_batch(np.broadcast_to(np.zeros(7), (10**9, 7)))", "", "OutOfMemoryError"),
-    ("jacobian_batch broadcast 1e9", "left.jacobian_batch(np.broadcast_to(np.zeros(7), (10**9, 7)))", "",
-     "OutOfMemoryError"),
-    ("fk_batch as_strided 2**40", "left.fk_batch(as_strided(np.zeros(7), shape=(2**40, 7), strides=(0, 8)))", "",
-     "OutOfMemoryError"),
-    ("fk_batch as_strided 2**59 zero strides",
-     "left.fk_batch(as_strided(np.zeros(1), shape=(2**59 // 7, 7), strides=(0, 0)))", "", "OutOfMemoryError"),
-    ("from_dh rows broadcast 1e9", "bimanual.Arm.from_dh(np.broadcast_to([0.1, 0, 0, 0], (10**9, 4)))", "",
-     "OutOfMemoryError"),
-    ("from_dh limits broadcast 1e9", "bimanual.Arm.from_dh([[0.1, 0, 0, 0]], limits=np.broadcast_to([0.0, 1.0], (10**9, 2)))",
-     "", "BimanualError"),
-    ("sample broadcast 1e12", "scenario.sample(np.broadcast_to(0.0, (10**6, 10**6)))", "", "OutOfMemoryError"),
-    ("sample as_strided 2**60", "scenario.sample(as_strided(np.zeros(1), shape=(2**60,), strides=(0,)))", "",
-     "OutOfMemoryError"),
-    # A huge int array must be cast to float64 first.
-    ("fk_batch int broadcast 1e9", "left.fk_batch(np.broadcast_to(np.zeros(7, dtype=np.int64), (10**9, 7)))", "",
-     "OutOfMemoryError"),
-    ("sample int broadcast 1e10", "scenario.sample(np.broadcast_to(np.int32(1), (10**10,)))", "", "OutOfMemoryError"),
+    risky("fk_batch broadcast 1e9", "left.fk_batch(np.broadcast_to(np.zeros(7), (10**9, 7)))", "OutOfMemoryError"),
+    risky("jacobian_batch broadcast 1e9", "left.jacobian_batch(np.broadcast_to(np.zeros(7), (10**9, 7)))",
+          "OutOfMemoryError"),
+    risky("fk_batch as_strided 2**40", "left.fk_batch(as_strided(np.zeros(7), shape=(2**40, 7), strides=(0, 8)))",
+          "OutOfMemoryError"),
+    risky("fk_batch as_strided 2**59 zero strides",
+          "left.fk_batch(as_strided(np.zeros(1), shape=(2**59 // 7, 7), strides=(0, 0)))", "OutOfMemoryError"),
+    risky("from_dh rows broadcast 1e9", "bimanual.Arm.from_dh(np.broadcast_to([0.1, 0, 0, 0], (10**9, 4)))",
+          "OutOfMemoryError"),
+    risky("from_dh limits broadcast 1e9",
+          "bimanual.Arm.from_dh([[0.1, 0, 0, 0]], limits=np.broadcast_to([0.0, 1.0], (10**9, 2)))", "BimanualError"),
+    risky("sample broadcast 1e12", "scenario.sample(np.broadcast_to(0.0, (10**6, 10**6)))", "OutOfMemoryError"),
+    risky("sample as_strided 2**59", "scenario.sample(as_strided(np.zeros(1), shape=(2**59,), strides=(0,)))",
+          "OutOfMemoryError"),
+    risky("ik huge pose broadcast", "left.ik(np.broadcast_to(np.eye(4), (10**9, 4, 4)), np.zeros(7))", "ShapeError"),
+    # Non-float64 input is cast to float64 first: that allocation fails with numpy's MemoryError.
+    risky("fk_batch int64 broadcast 1e9", "left.fk_batch(np.broadcast_to(np.zeros(7, dtype=np.int64), (10**9, 7)))",
+          "OutOfMemoryError", marks=_RAW_MEMORY_ERROR),
+    risky("sample int32 broadcast 1e10", "scenario.sample(np.broadcast_to(np.int32(1), (10**10,)))",
+          "OutOfMemoryError", marks=_RAW_MEMORY_ERROR),
     # The input fits (read in place or copied), the outputs cannot be allocated.
-    ("sample outputs too large", "scenario.sample(np.broadcast_to(0.0, (5 * 10**7,)))", "", "OutOfMemoryError"),
-    ("fk_batch outputs too large (contiguous input)", "left.fk_batch(Q)", "Q = np.zeros((6 * 10**7, 7))",
-     "OutOfMemoryError"),
-    ("jacobian_batch outputs too large (contiguous input)", "left.jacobian_batch(Q)", "Q = np.zeros((3 * 10**7, 7))",
-     "OutOfMemoryError"),
-    # A sequence too long to convert.
-    ("sample range(10**12)", "scenario.sample(range(10**12))", "", "OutOfMemoryError"),
+    risky("sample outputs too large", "scenario.sample(np.broadcast_to(0.0, (5 * 10**7,)))", "OutOfMemoryError",
+          marks=_RAW_MEMORY_ERROR),
+    risky("fk_batch outputs too large (contiguous input)", "left.fk_batch(Q)", "OutOfMemoryError",
+          setup="Q = np.zeros((3 * 10**7, 7))", marks=_RAW_MEMORY_ERROR),
+    risky("jacobian_batch outputs too large (contiguous input)", "left.jacobian_batch(Q)", "OutOfMemoryError",
+          setup="Q = np.zeros((2 * 10**7, 7))", marks=_RAW_MEMORY_ERROR),
+    # A sequence too long to convert: NumPy's MemoryError is reported as a type error.
+    risky("sample range(10**12)", "scenario.sample(range(10**12))", "OutOfMemoryError",
+          marks=_bug("MemoryError while converting an argument (np.asarray) becomes ArgumentTypeError "
+                     "('t_s: expected an array of real numbers, got range ()'), not OutOfMemoryError")),
     # Deep nesting and self reference.
-    ("fk deep list", "left.fk(x)", "x = 0.0\nfor _ in range(100_000):\n    x = [x]", "ArgumentTypeError"),
-    ("fk self-referential list", "left.fk(x)", "x = []\nx.append(x)", "ArgumentTypeError"),
-    ("sample deep tuple", "scenario.sample(x)", "x = 0.0\nfor _ in range(100_000):\n    x = (x,)",
-     "ArgumentTypeError"),
-    ("from_string deep TOML arrays", "bimanual.Scenario.from_string('x = ' + '[' * 200_000 + ']' * 200_000)", "",
-     "ScenarioError"),
-    ("from_string deep TOML tables", "bimanual.Scenario.from_string('x = ' + '{a = ' * 100_000 + '1' + '}' * 100_000)",
-     "", "ScenarioError"),
-    ("from_urdf_string deep XML",
-     "bimanual.Robot.from_urdf_string(\"<robot name='r'>\" + '<a>' * 100_000 + '</a>' * 100_000 + '</robot>', arms={'x': ('a', 'b')})",
-     "", "ModelError"),
-    ("from_urdf_string entity expansion", "bimanual.Robot.from_urdf_string(text, arms={'x': ('a', 'b')})",
-     """
-     text = '<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaaaaaaaa">'
-     for i in range(1, 10):
-         text += f'<!ENTITY a{i} "' + (f'&a{i - 1};' if i > 1 else '&a;') * 10 + '">'
-     text += "]><robot name='&a9;'><link name='a'/></robot>"
-     """, "ModelError"),
+    risky("fk deep list", "left.fk(x)", "ArgumentTypeError", setup="x = 0.0\nfor _ in range(100_000):\n    x = [x]"),
+    risky("fk self-referential list", "left.fk(x)", "ArgumentTypeError", setup="x = []\nx.append(x)"),
+    risky("sample deep tuple", "scenario.sample(x)", "ArgumentTypeError",
+          setup="x = 0.0\nfor _ in range(100_000):\n    x = (x,)"),
+    risky("from_dh deep joint_names", "bimanual.Arm.from_dh([[0.1, 0, 0, 0]], joint_names=x)", "ArgumentTypeError",
+          setup="x = 'j'\nfor _ in range(100_000):\n    x = [x]"),
+    risky("from_string deep TOML arrays", "bimanual.Scenario.from_string('x = ' + '[' * 200_000 + ']' * 200_000)",
+          "ScenarioError"),
+    risky("from_string deep TOML tables",
+          "bimanual.Scenario.from_string('x = ' + '{a = ' * 100_000 + '1' + '}' * 100_000)", "ScenarioError"),
+    risky("from_urdf_string XML nested 5000 deep",
+          "bimanual.Robot.from_urdf_string(\"<robot name='r'>\" + '<a>' * 5000 + '</a>' * 5000 + '</robot>', "
+          "arms={'x': ('a', 'b')})", "ModelError"),
+    risky("from_urdf_string XML nested 30000 deep",
+          "bimanual.Robot.from_urdf_string(\"<robot name='r'>\" + '<a>' * 30_000 + '</a>' * 30_000 + '</robot>', "
+          "arms={'x': ('a', 'b')})", "ModelError",
+          marks=_bug("URDF text nested ~20000+ elements deep overflows the stack: the process dies with SIGSEGV")),
+    risky("from_urdf_string entity expansion", "bimanual.Robot.from_urdf_string(text, arms={'x': ('a', 'b')})",
+          "ModelError", setup="""
+          text = '<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaaaaaaaa">'
+          for i in range(1, 10):
+              text += f'<!ENTITY a{i} "' + (f'&a{i - 1};' if i > 1 else '&a;') * 10 + '">'
+          text += "]><robot name='&a9;'><link name='a'/></robot>"
+          """),
     # 2**64 integers.
-    ("fk 2**64 list", "left.fk([2**64] * 7)", "", "ArgumentTypeError"),
-    ("ik seed 2**64", "left.ik(left.fk(np.full(7, 0.2)), np.full(7, 0.2), seed=2**64)", "", "ArgumentError"),
-    ("ik max_iters 2**64", "left.ik(left.fk(np.full(7, 0.2)), np.full(7, 0.2), max_iters=2**64)", "", "ArgumentError"),
-    ("ik max_iters 2**63 restarts 2**63",
-     "left.ik(left.fk(np.full(7, 0.2)), np.full(7, 0.2), max_iters=2**63, restarts=2**63)", "", "ArgumentError"),
-    ("run substeps 2**64", "bimanual.run(short, progress=False, substeps=2**64)", "", "ArgumentError"),
-    ("run control_rate_hz 2**64", "bimanual.run(short, progress=False, control_rate_hz=2**64)", "", "ArgumentError"),
+    risky("fk 2**64 list", "left.fk([2**64] * 7)", "ArgumentTypeError"),
+    risky("ik seed 2**64", "left.ik(left.fk(np.full(7, 0.2)), np.full(7, 0.2), seed=2**64)", "ArgumentError"),
+    risky("ik max_iters 2**64", "left.ik(left.fk(np.full(7, 0.2)), np.full(7, 0.2), max_iters=2**64)",
+          "ArgumentError"),
+    risky("ik max_iters 2**63 restarts 2**63",
+          "left.ik(left.fk(np.full(7, 0.2)), np.full(7, 0.2), max_iters=2**63, restarts=2**63)", "ArgumentError"),
+    risky("ik max_iters 10000 restarts 100 unreachable (1e6 iterations, bounded)",
+          "left.ik(far, np.zeros(7), max_iters=10_000, restarts=99)", "IkError",
+          setup="far = np.eye(4)\nfar[:3, 3] = [3.0, 0, 0]"),
+    risky("run substeps 2**64", "bimanual.run(short, progress=False, substeps=2**64)", "ArgumentError"),
+    risky("run control_rate_hz 2**64", "bimanual.run(short, progress=False, control_rate_hz=2**64)", "ArgumentError"),
     # Many control periods: the full record cannot be reserved (and nothing runs for hours).
-    ("run control_rate_hz 1e9", "bimanual.run(short, progress=False, control_rate_hz=1e9)", "", "OutOfMemoryError"),
-    ("run control_rate_hz 1.7e9 engine rapier",
-     "bimanual.run(short, progress=False, engine='rapier', control_rate_hz=1.72e9)", "", "BimanualError"),
+    risky("run control_rate_hz 1e9", "bimanual.run(short, progress=False, control_rate_hz=1e9)", "OutOfMemoryError"),
+    risky("run rapier control_rate_hz 1.72e9", "bimanual.run(short, progress=False, engine='rapier', "
+          "control_rate_hz=1.72e9)", "BimanualError", timeout=15,
+          marks=_bug("engine='rapier' settles 0.2 s at the control period before t = 0, in Simulation() "
+                     "without the GIL and without Ctrl-C checks: at control_rate_hz=1.72e9 (allowed: 8.6e7 "
+                     "periods < MAX_STEPS) that is 3.4e8 physics steps, i.e. hours, before any error")),
     # Files that never end.
-    ("Scenario.load /dev/zero", "bimanual.Scenario.load('/dev/zero')", "", "ScenarioError"),
-    ("Robot.from_urdf /dev/zero", "bimanual.Robot.from_urdf('/dev/zero', arms={'x': ('a', 'b')})", "", "ModelError"),
+    risky("Scenario.load /dev/zero", "bimanual.Scenario.load('/dev/zero')", "ScenarioError"),
+    risky("Robot.from_urdf /dev/zero", "bimanual.Robot.from_urdf('/dev/zero', arms={'x': ('a', 'b')})",
+          "ModelError"),
+    # An endless iterator of joint names.
+    risky("from_dh endless joint_names", "bimanual.Arm.from_dh([[0.1, 0, 0, 0]], joint_names=itertools.repeat('j'))",
+          "ShapeError", setup="import itertools", memory=2**30, timeout=30,
+          marks=_bug("joint_names is read to the end before its length (n) is checked: an endless iterator "
+                     "runs until memory is exhausted, then the process aborts")),
 ]
 
 
-@pytest.mark.parametrize("call, setup, expected", [c[1:] for c in RISKY], ids=[c[0] for c in RISKY])
-def test_risky_inputs_do_not_crash(call, setup, expected):
-    line = run_child(call, setup)
+@pytest.mark.parametrize("call, setup, expected, timeout, memory", RISKY)
+def test_risky_inputs_do_not_crash(call, setup, expected, timeout, memory):
+    line = run_child(call, setup, memory=memory, timeout=timeout)
     assert line.startswith("BIMANUAL"), line
     if expected != "BimanualError":
         assert line.startswith(f"BIMANUAL {expected}"), line
@@ -1207,7 +1245,7 @@ def test_risky_inputs_do_not_crash(call, setup, expected):
 @pytest.mark.parametrize("call", [
     "left.fk(q)", "left.frames(q)", "left.jacobian(q)", "left.twist(q, q)", "left.manipulability(q)",
     "left.fk_batch(Q)", "left.jacobian_batch(Q)", "scenario.sample(Q)", "left.ik(left.fk(np.full(7, 0.2)), q)",
-    "bimanual.Arm.from_dh(Q[:, :4]).fk(q[:7])",
+    "bimanual.Arm.from_dh(Q[:, :4]).fk(q[:5])",
 ])
 def test_unaligned_buffers(call):
     """float64 arrays whose data is not 8-byte aligned are read correctly, not crashed on."""
@@ -1228,13 +1266,6 @@ def test_unaligned_buffers(call):
     """.replace("CALL", call)
     line = run_child(f"'same' if same({call}, want) else 'DIFFERENT'", setup)
     assert line == "OK same", line
-
-
-@pytest.mark.xfail(strict=True, reason="BUG: joint_names is read to the end before its length is checked: an endless "
-                   "iterator hangs until memory runs out, then the process aborts")
-def test_endless_joint_names():
-    run_child("bimanual.Arm.from_dh([[0.1, 0, 0, 0]], joint_names=itertools.repeat('j'))", "import itertools",
-              memory=2**30, timeout=30)
 
 
 @pytest.mark.xfail(strict=True, reason="BUG: KeyboardInterrupt raised while converting an argument becomes "

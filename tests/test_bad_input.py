@@ -1063,7 +1063,8 @@ RUN_CASES = [
     ("record_rate_hz without decimated", dict(record_rate_hz=10.0), bimanual.ArgumentError, "record_rate_hz"),
     ("record_rate_hz=0", dict(record="decimated", record_rate_hz=0), bimanual.ArgumentError, "record_rate_hz"),
     ("record_rate_hz=5e-324", dict(record="decimated", record_rate_hz=5e-324), None, ""),
-    ("record_rate_hz=1e300", dict(record="decimated", record_rate_hz=1e300), None, ""),
+    ("record_rate_hz=1e300", dict(record="decimated", record_rate_hz=1e300), bimanual.ArgumentError,
+     "record_rate_hz must be positive and at most the control rate"),
     ("level=3", dict(level=3), bimanual.ArgumentTypeError, "level"),
     ("level='fast'", dict(level="fast"), bimanual.ArgumentError, "level"),
     ("feedback='both'", dict(feedback="both"), bimanual.ArgumentError, "feedback"),
@@ -1095,6 +1096,7 @@ def test_run_scenario_argument(scenario):
 CHILD = r"""
 import resource, sys
 resource.setrlimit(resource.RLIMIT_AS, ({memory}, {memory}))
+resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
 import numpy as np
 import bimanual
 from numpy.lib.stride_tricks import as_strided
@@ -1168,8 +1170,8 @@ RISKY = [
     risky("sample int32 broadcast 1e10", "scenario.sample(np.broadcast_to(np.int32(1), (10**10,)))",
           "OutOfMemoryError", marks=_RAW_MEMORY_ERROR),
     # The input fits (read in place or copied), the outputs cannot be allocated.
-    risky("sample outputs too large", "scenario.sample(np.broadcast_to(0.0, (5 * 10**7,)))", "OutOfMemoryError",
-          marks=_RAW_MEMORY_ERROR),
+    risky("sample outputs too large", "scenario.sample(np.broadcast_to(0.0, (2 * 10**7,)))", "OutOfMemoryError",
+          memory=3 * 2**29, marks=_RAW_MEMORY_ERROR),
     risky("fk_batch outputs too large (contiguous input)", "left.fk_batch(Q)", "OutOfMemoryError",
           setup="Q = np.zeros((3 * 10**7, 7))", marks=_RAW_MEMORY_ERROR),
     risky("jacobian_batch outputs too large (contiguous input)", "left.jacobian_batch(Q)", "OutOfMemoryError",
@@ -1218,17 +1220,17 @@ RISKY = [
     # Many control periods: the full record cannot be reserved (and nothing runs for hours).
     risky("run control_rate_hz 1e9", "bimanual.run(short, progress=False, control_rate_hz=1e9)", "OutOfMemoryError"),
     risky("run rapier control_rate_hz 1.72e9", "bimanual.run(short, progress=False, engine='rapier', "
-          "control_rate_hz=1.72e9)", "BimanualError", timeout=15,
+          "control_rate_hz=1.72e9)", "BimanualError", timeout=5,
           marks=_bug("engine='rapier' settles 0.2 s at the control period before t = 0, in Simulation() "
                      "without the GIL and without Ctrl-C checks: at control_rate_hz=1.72e9 (allowed: 8.6e7 "
                      "periods < MAX_STEPS) that is 3.4e8 physics steps, i.e. hours, before any error")),
     # Files that never end.
-    risky("Scenario.load /dev/zero", "bimanual.Scenario.load('/dev/zero')", "ScenarioError"),
+    risky("Scenario.load /dev/zero", "bimanual.Scenario.load('/dev/zero')", "ScenarioError", memory=2**30),
     risky("Robot.from_urdf /dev/zero", "bimanual.Robot.from_urdf('/dev/zero', arms={'x': ('a', 'b')})",
-          "ModelError"),
+          "ModelError", memory=2**30),
     # An endless iterator of joint names.
     risky("from_dh endless joint_names", "bimanual.Arm.from_dh([[0.1, 0, 0, 0]], joint_names=itertools.repeat('j'))",
-          "ShapeError", setup="import itertools", memory=2**30, timeout=30,
+          "ShapeError", setup="import itertools", memory=700 * 2**20, timeout=30,
           marks=_bug("joint_names is read to the end before its length (n) is checked: an endless iterator "
                      "runs until memory is exhausted, then the process aborts")),
 ]

@@ -391,10 +391,12 @@ def test_sample_any_shape_layout_same_answer(data):
 @given(t=st.one_of(st.floats(-1, 12), st.floats(allow_nan=False, allow_infinity=False), st.integers(-20, 20)),
        form=st.sampled_from(["python", "np.float64", "np.float32", "0-d", "0-d float32", "np.int64", "0-d int"]))
 def test_sample_scalar_forms_same_answer(t, form):
-    if form in ("np.int64", "0-d int", "python") and isinstance(t, float) and form != "python":
-        t = int(max(min(t, 2**62), -(2**62)))
-    if "32" in form:
-        t = float(np.float32(t)) if np.isfinite(np.float32(t)) else 1.0
+    if form in ("np.int64", "0-d int"):
+        t = int(max(min(t, 2**62), -(2**62)))  # whole numbers only
+    if "float32" in form:
+        with np.errstate(over="ignore"):
+            t32 = np.float32(t)
+        t = float(t32) if np.isfinite(t32) else 1.0
     value = {
         "python": lambda: t,
         "np.float64": lambda: np.float64(t),
@@ -897,6 +899,7 @@ def test_bytes_like_are_type_errors(x):
     expect_error(lambda: LEFT.fk(x), bimanual.ArgumentTypeError)
 
 
+@pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")
 def test_numbers_that_are_accepted():
     """NumPy integer/float scalars and 0-d arrays are numbers; the buffer of a float64 array too."""
     want = LEFT.fk(Q7)

@@ -6,7 +6,6 @@ pub mod engine;
 pub mod error;
 pub mod health;
 pub mod log;
-mod log_schemas;
 pub mod physics;
 pub mod record;
 pub mod runner;

@@ -1,0 +1,83 @@
+//! What the log records about the run once, at its start: [`LogContext::for_run`] and the
+//! `bimanual.run` metadata record it fills.
+
+use std::collections::BTreeMap;
+
+use super::{LOG_EPOCH_NS, LogContext};
+use crate::engine::DOF;
+use crate::error::SimError;
+
+impl LogContext {
+    /// The context of a run of `setup` on `engine` (with its physics settings, if any).
+    pub fn for_run(
+        setup: &crate::Setup,
+        robot: &bimanual_kinematics::Robot,
+        engine: &str,
+        physics: Option<&crate::PhysicsSettings>,
+        tf_rate_hz: f64,
+    ) -> Result<LogContext, SimError> {
+        let urdf = robot
+            .urdf()
+            .ok_or_else(|| {
+                SimError::Setup("logging needs a robot loaded from URDF (for /robot_description and /tf)".into())
+            })?
+            .to_string();
+        let joint_names: [[String; DOF]; 2] =
+            std::array::from_fn(|a| std::array::from_fn(|i| setup.chains[a].joints()[i].name.clone()));
+        let s = &setup.settings;
+        let g = &s.gains;
+        let mut m = BTreeMap::new();
+        let mut put = |k: &str, v: String| {
+            m.insert(k.to_string(), v);
+        };
+        put("package", format!("bimanual {}", env!("CARGO_PKG_VERSION")));
+        put("scenario", setup.scenario.name.clone());
+        put("scenario_toml", setup.scenario.source_text.clone());
+        put("level", s.level.name().to_string());
+        put("engine", engine.to_string());
+        put("control_rate_hz", format!("{}", 1.0 / setup.dt));
+        put("duration_s", format!("{}", setup.n_steps as f64 * setup.dt));
+        put("feedback", format!("{:?}", s.feedback).to_lowercase());
+        put("null_space", s.null_space.name().to_string());
+        put("discretization", format!("{:?}", s.discretization).to_lowercase());
+        put(
+            "gains",
+            format!(
+                r#"{{"velocity_kp":{},"acceleration_kp":{},"acceleration_kd":{},"null_gain":{},"null_damping":{}}}"#,
+                g.velocity_kp, g.acceleration_kp, g.acceleration_kd, g.null_gain, g.null_damping
+            ),
+        );
+        if let Some(p) = physics {
+            put(
+                "physics",
+                format!(
+                    r#"{{"physics_rate_hz":{},"substeps":{},"pgs_iterations":{},"feedforward":{},"joint_stiffness_nm_per_rad":{:?},"joint_damping_nms_per_rad":{:?}}}"#,
+                    p.physics_rate_hz.unwrap_or(1.0 / setup.dt),
+                    p.substeps,
+                    p.pgs_iterations,
+                    p.feedforward,
+                    p.stiffness,
+                    p.damping
+                ),
+            );
+        }
+        put("log_epoch_ns", LOG_EPOCH_NS.to_string());
+        let quoted = |v: &[String]| v.iter().map(|n| format!("{n:?}")).collect::<Vec<_>>().join(",");
+        put("arm_names", format!("[{}]", quoted(&setup.arm_names)));
+        put(
+            "joint_names",
+            format!("[[{}],[{}]]", quoted(&joint_names[0]), quoted(&joint_names[1])),
+        );
+        put("tf_rate_hz", format!("{tf_rate_hz}"));
+        Ok(LogContext {
+            urdf,
+            root_frame: robot.root_link().to_string(),
+            arm_names: setup.arm_names.clone(),
+            joint_names,
+            payload_size_m: setup.scenario.payload.size_m,
+            control_rate_hz: 1.0 / setup.dt,
+            physics: physics.is_some(),
+            metadata: m,
+        })
+    }
+}

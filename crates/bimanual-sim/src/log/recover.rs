@@ -1,0 +1,483 @@
+//! Recovery of a log whose writer never finished (SIGKILL, power loss, a full disk): every
+//! complete chunk of the `.partial` file is copied into a new, complete, indexed MCAP.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Read};
+use std::path::{Path, PathBuf};
+
+use mcap::records::{MessageHeader, Metadata, Record};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::{McapError, Writer};
+
+use super::file::{check_target, create_temp, move_into_place};
+use super::writer::{CHUNK_BYTES, describe, write_options};
+use super::{LOG_EPOCH_NS, log_error};
+use crate::error::SimError;
+
+/// What [`recover`] found in the unfinished file and wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecoverReport {
+    /// The complete log written.
+    pub output: PathBuf,
+    pub messages: u64,
+    /// Complete chunks read (each holds the messages of a fraction of a second).
+    pub chunks: u64,
+    /// Log time (ns) of the first and last message recovered.
+    pub first_ns: u64,
+    pub last_ns: u64,
+    /// Bytes at the end that did not form a complete record: the chunk the run was writing.
+    pub dropped_bytes: u64,
+    /// Chunks skipped because their checksum or compression was damaged.
+    pub bad_chunks: u64,
+    /// The file already had its data end record (it was finished, only not moved into place).
+    pub was_complete: bool,
+}
+
+/// A chunk claiming more than this uncompressed is damaged (bimanual writes 1 MiB chunks); the
+/// limit keeps a garbled size field from asking for gigabytes of memory.
+const MAX_CHUNK_BYTES: u64 = 256 << 20;
+
+/// Reads `partial` (a `.partial` file of a killed run, or any MCAP file) up to its last complete
+/// chunk and writes what it holds as a complete, indexed MCAP at `out`, with a `bimanual.recovery`
+/// metadata record (and a `bimanual.result` saying it was recovered, if the run wrote none).
+/// `out` is never replaced unless `overwrite` is set.
+pub fn recover(partial: &Path, out: &Path, overwrite: bool) -> Result<RecoverReport, SimError> {
+    let source = partial.display();
+    if partial.is_dir() {
+        return Err(log_error(format!("'{source}' is a directory, not a log file")));
+    }
+    let mut file = File::open(partial).map_err(|e| log_error(format!("cannot open '{source}': {e}")))?;
+    let len = file
+        .metadata()
+        .map_err(|e| log_error(format!("cannot read '{source}': {e}")))?
+        .len();
+    let dir = check_target(out, overwrite)?;
+    let (temp_file, temp) = create_temp(&dir, out)?;
+    let outcome = salvage(&mut file, len, partial, BufWriter::with_capacity(1 << 20, temp_file));
+    match outcome {
+        Ok(mut report) => match move_into_place(&temp, out, overwrite) {
+            Ok(()) => {
+                report.output = out.to_path_buf();
+                Ok(report)
+            }
+            Err(e) => {
+                let _ = std::fs::remove_file(&temp);
+                Err(e)
+            }
+        },
+        Err(e) => {
+            let _ = std::fs::remove_file(&temp);
+            Err(e)
+        }
+    }
+}
+
+/// Copies every complete record of `src` into a new MCAP written to `dst`, then finishes and
+/// syncs it.
+fn salvage(src: &mut File, len: u64, name: &Path, dst: BufWriter<File>) -> Result<RecoverReport, SimError> {
+    let shown = name.display().to_string();
+    let write_err = |e: McapError| log_error(format!("writing the recovered log failed: {}", describe(&e)));
+    let w = write_options(Some(CHUNK_BYTES as u64)).create(dst).map_err(write_err)?;
+    let mut s = Salvage {
+        w,
+        schemas: BTreeMap::new(),
+        channels: BTreeMap::new(),
+        report: RecoverReport {
+            output: PathBuf::new(),
+            messages: 0,
+            chunks: 0,
+            first_ns: u64::MAX,
+            last_ns: 0,
+            dropped_bytes: 0,
+            bad_chunks: 0,
+            was_complete: false,
+        },
+        has_result: false,
+    };
+    let read_to = read_records(src, len, &shown, &mut s)?;
+    if s.report.messages == 0 {
+        return Err(log_error(format!(
+            "'{shown}' holds no complete chunk of messages (the run stopped before its first \
+             chunk was written); nothing to recover"
+        )));
+    }
+    s.report.dropped_bytes = if s.report.was_complete {
+        0
+    } else {
+        len.saturating_sub(read_to)
+    };
+    s.write_closing_metadata(&shown).map_err(write_err)?;
+    s.w.finish().map_err(write_err)?;
+    let file =
+        s.w.into_inner()
+            .into_inner()
+            .map_err(|e| log_error(format!("writing the recovered log failed: {}", e.error())))?;
+    file.sync_all()
+        .map_err(|e| log_error(format!("syncing the recovered log failed: {e}")))?;
+    Ok(s.report)
+}
+
+/// Streams the records of `src` into `s` until the data section ends or a record is torn or
+/// garbled. Returns the offset just past the last good record.
+fn read_records(src: &mut File, len: u64, shown: &str, s: &mut Salvage) -> Result<u64, SimError> {
+    let limit = usize::try_from(len).unwrap_or(usize::MAX);
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_emit_chunks(true)
+            .with_record_length_limit(limit),
+    );
+    let mut read_to = mcap::MAGIC.len() as u64;
+    let mut records = 0u64;
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let buf = reader.insert(need);
+                let n = src
+                    .read(buf)
+                    .map_err(|e| log_error(format!("reading '{shown}' failed: {e}")))?;
+                reader.notify_read(n);
+            }
+            Ok(LinearReadEvent::Record { opcode, data }) => {
+                let size = 9 + data.len() as u64; // opcode (1 byte), length (8 bytes), body
+                match s.take(opcode, data)? {
+                    Flow::Next => {}
+                    Flow::DataEnd => break,
+                    // A garbled body in an intact frame: the bytes after it are suspect too.
+                    Flow::Garbled => break,
+                }
+                records += 1;
+                read_to += size;
+            }
+            Err(McapError::BadMagic) if records == 0 => {
+                return Err(log_error(format!(
+                    "'{shown}' is not an MCAP file (no MCAP magic at its start)"
+                )));
+            }
+            // The torn tail: everything before it is kept.
+            Err(_) => break,
+        }
+    }
+    if records == 0 {
+        return Err(log_error(format!(
+            "'{shown}' is empty or holds no complete MCAP record"
+        )));
+    }
+    Ok(read_to)
+}
+
+/// The records inside one chunk, or None if any part of it is damaged.
+///
+/// `mcap::read::ChunkReader` sets no length limit, so a garbled record length inside a chunk
+/// makes it allocate that many bytes (an abort, found by the garbling test). Instead the chunk is
+/// fed as a one-record stream to a `LinearReader` with a limit, which also checks the chunk's
+/// CRC before it yields anything.
+fn chunk_records(body: &[u8]) -> Option<Vec<Record<'static>>> {
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(MAX_CHUNK_BYTES as usize),
+    );
+    let mut record = Vec::with_capacity(9 + body.len());
+    record.push(mcap::records::op::CHUNK);
+    record.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    record.extend_from_slice(body);
+    let mut input = &record[..];
+    let mut out = Vec::new();
+    while let Some(event) = reader.next_event() {
+        match event.ok()? {
+            LinearReadEvent::ReadRequest(need) => {
+                let n = need.min(input.len());
+                reader.insert(n).copy_from_slice(&input[..n]);
+                reader.notify_read(n);
+                input = &input[n..];
+            }
+            LinearReadEvent::Record { opcode, data } => {
+                out.push(mcap::parse_record(opcode, data).ok()?.into_owned());
+            }
+        }
+    }
+    Some(out)
+}
+
+/// What to do after a top-level record.
+enum Flow {
+    Next,
+    /// The data section is over (the source was finished).
+    DataEnd,
+    /// The record did not parse: stop before it.
+    Garbled,
+}
+
+/// The recovered file being written, and the source's schema and channel ids mapped to its own.
+struct Salvage {
+    w: Writer<BufWriter<File>>,
+    schemas: BTreeMap<u16, u16>,
+    channels: BTreeMap<u16, u16>,
+    report: RecoverReport,
+    has_result: bool,
+}
+
+impl Salvage {
+    /// Takes one top-level record.
+    fn take(&mut self, opcode: u8, data: &[u8]) -> Result<Flow, SimError> {
+        let write_err = |e: McapError| log_error(format!("writing the recovered log failed: {}", describe(&e)));
+        let Ok(record) = mcap::parse_record(opcode, data) else {
+            return Ok(Flow::Garbled);
+        };
+        match record {
+            Record::Chunk { .. } => self.take_chunk(data)?,
+            Record::Metadata(m) => {
+                self.has_result |= m.name == "bimanual.result";
+                self.w.write_metadata(&m).map_err(write_err)?;
+            }
+            Record::Attachment { header, data, .. } => {
+                let a = mcap::Attachment {
+                    log_time: header.log_time,
+                    create_time: header.create_time,
+                    name: header.name,
+                    media_type: header.media_type,
+                    data,
+                };
+                self.w.attach(&a).map_err(write_err)?;
+            }
+            Record::DataEnd(_) | Record::Footer(_) => {
+                self.report.was_complete = true;
+                return Ok(Flow::DataEnd);
+            }
+            other => self.take_plain(other)?,
+        }
+        Ok(Flow::Next)
+    }
+
+    /// A chunk counts only if all of it decompresses and its checksum matches. `body` is the
+    /// chunk record without its opcode and length.
+    fn take_chunk(&mut self, body: &[u8]) -> Result<(), SimError> {
+        match chunk_records(body) {
+            Some(records) => {
+                self.report.chunks += 1;
+                for r in records {
+                    self.take_plain(r)?;
+                }
+            }
+            None => self.report.bad_chunks += 1,
+        }
+        Ok(())
+    }
+
+    /// Schemas, channels and messages (in a chunk or not); other records are dropped (indexes
+    /// and statistics are rebuilt by the writer).
+    fn take_plain(&mut self, record: Record<'_>) -> Result<(), SimError> {
+        let write_err = |e: McapError| log_error(format!("writing the recovered log failed: {}", describe(&e)));
+        match record {
+            Record::Schema { header, data } if header.id != 0 => {
+                let id = self
+                    .w
+                    .add_schema(&header.name, &header.encoding, &data)
+                    .map_err(write_err)?;
+                self.schemas.insert(header.id, id);
+            }
+            Record::Channel(c) => {
+                // A channel whose schema never arrived cannot be written faithfully: skip it.
+                let schema = match c.schema_id {
+                    0 => Some(0),
+                    id => self.schemas.get(&id).copied(),
+                };
+                if let Some(schema) = schema {
+                    let id = self
+                        .w
+                        .add_channel(schema, &c.topic, &c.message_encoding, &c.metadata)
+                        .map_err(write_err)?;
+                    self.channels.insert(c.id, id);
+                }
+            }
+            Record::Message { header, data } => {
+                if let Some(&channel_id) = self.channels.get(&header.channel_id) {
+                    let h = MessageHeader { channel_id, ..header };
+                    self.w.write_to_known_channel(&h, &data).map_err(write_err)?;
+                    let r = &mut self.report;
+                    r.messages += 1;
+                    r.first_ns = r.first_ns.min(header.log_time);
+                    r.last_ns = r.last_ns.max(header.log_time);
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// `bimanual.recovery` (always) and `bimanual.result` (if the run never wrote one), so every
+    /// reader sees that this file was recovered, not finished.
+    fn write_closing_metadata(&mut self, source: &str) -> Result<(), McapError> {
+        let r = &self.report;
+        let end_s = r.last_ns.saturating_sub(LOG_EPOCH_NS) as f64 * 1e-9;
+        let status = format!(
+            "recovered from a partial log: the run stopped (killed, or its disk full) after t = {end_s:.3} s; \
+             messages up to then are kept, the run's summary is missing"
+        );
+        let mut recovery = BTreeMap::new();
+        recovery.insert("source".to_string(), source.to_string());
+        recovery.insert("status".to_string(), status.clone());
+        recovery.insert("messages".to_string(), r.messages.to_string());
+        recovery.insert("chunks".to_string(), r.chunks.to_string());
+        recovery.insert("bad_chunks".to_string(), r.bad_chunks.to_string());
+        recovery.insert("dropped_bytes".to_string(), r.dropped_bytes.to_string());
+        recovery.insert("end_time_s".to_string(), format!("{end_s}"));
+        self.w.write_metadata(&Metadata {
+            name: "bimanual.recovery".into(),
+            metadata: recovery,
+        })?;
+        if !self.has_result {
+            let mut result = BTreeMap::new();
+            result.insert("status".to_string(), status);
+            result.insert("end_time_s".to_string(), format!("{end_s}"));
+            self.w.write_metadata(&Metadata {
+                name: "bimanual.result".into(),
+                metadata: result,
+            })?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::log::test_util::{messages, metadata, scratch, write};
+
+    #[test]
+    fn a_truncated_log_recovers_every_complete_chunk_and_only_those() {
+        let dir = scratch("truncated");
+        let full = write(&dir.join("full.mcap"), 1500);
+        let bytes = std::fs::read(&full).unwrap();
+        let all = messages(&bytes);
+        let cut = dir.join("cut.partial");
+        let out = dir.join("out.mcap");
+        let mut last = 0;
+        for frac in [0.3, 0.5, 0.7, 0.9] {
+            let n = (bytes.len() as f64 * frac) as usize;
+            std::fs::write(&cut, &bytes[..n]).unwrap();
+            let report = recover(&cut, &out, true).unwrap();
+            let got = std::fs::read(&out).unwrap();
+            let kept = messages(&got);
+            // A prefix of the original, growing with the cut, each chunk whole.
+            assert_eq!(kept[..], all[..kept.len()], "cut at {frac}");
+            assert!(
+                kept.len() as u64 == report.messages && kept.len() >= last,
+                "cut at {frac}"
+            );
+            if frac == 0.3 {
+                assert!(kept.len() < all.len(), "a cut through the data loses the torn chunk");
+            }
+            assert!(report.chunks >= 1 && report.dropped_bytes > 0 && !report.was_complete);
+            assert_eq!(report.last_ns, kept.last().unwrap().1);
+            last = kept.len();
+            let result = metadata(&got, "bimanual.result");
+            assert!(
+                result["status"].starts_with("recovered from a partial log"),
+                "{result:?}"
+            );
+            assert_eq!(metadata(&got, "bimanual.run")["scenario"], "test");
+        }
+        // A finished file loses nothing and keeps its own result.
+        let report = recover(&full, &out, true).unwrap();
+        assert!(report.was_complete && report.dropped_bytes == 0);
+        let got = std::fs::read(&out).unwrap();
+        assert_eq!(messages(&got), all);
+        assert_eq!(metadata(&got, "bimanual.result")["status"], "complete");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A tiny xorshift generator: reproducible garbage without a rand dependency.
+    fn xorshift(state: &mut u64) -> u64 {
+        *state ^= *state << 13;
+        *state ^= *state >> 7;
+        *state ^= *state << 17;
+        *state
+    }
+
+    #[test]
+    fn recovery_never_panics_on_truncated_or_garbled_bytes() {
+        let dir = scratch("garbled");
+        let full = write(&dir.join("full.mcap"), 800);
+        let bytes = std::fs::read(&full).unwrap();
+        let bad = dir.join("bad.partial");
+        let out = dir.join("out.mcap");
+        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+        let mut recovered = 0;
+        for round in 0..400 {
+            let mut b = bytes.clone();
+            match round % 4 {
+                // truncated anywhere, including inside the magic and the header
+                0 => b.truncate((xorshift(&mut rng) % bytes.len() as u64) as usize),
+                // bytes flipped
+                1 => {
+                    for _ in 0..1 + xorshift(&mut rng) % 16 {
+                        let i = (xorshift(&mut rng) % b.len() as u64) as usize;
+                        b[i] ^= 1 + (xorshift(&mut rng) % 255) as u8;
+                    }
+                }
+                // a run of 0xff (a record length of 2^64 - 1) or zeros
+                2 => {
+                    let i = (xorshift(&mut rng) % b.len() as u64) as usize;
+                    let fill = if round % 8 == 2 { 0xff } else { 0 };
+                    let end = (i + 64).min(b.len());
+                    b[i..end].fill(fill);
+                }
+                // the magic followed by noise
+                _ => {
+                    b.truncate(8 + (xorshift(&mut rng) % 4096) as usize);
+                    for x in &mut b[8..] {
+                        *x = xorshift(&mut rng) as u8;
+                    }
+                }
+            }
+            std::fs::write(&bad, &b).unwrap();
+            if recover(&bad, &out, true).is_ok() {
+                recovered += 1;
+                // Whatever was recovered reads back as a valid MCAP.
+                let got = std::fs::read(&out).unwrap();
+                assert!(mcap::Summary::read(&got).unwrap().is_some());
+                for m in mcap::MessageStream::new(&got).unwrap() {
+                    m.unwrap();
+                }
+            }
+        }
+        assert!(recovered > 0);
+        for junk in [&b""[..], b"\x89MCAP0\r\n", b"not an mcap file at all"] {
+            std::fs::write(&bad, junk).unwrap();
+            let e = recover(&bad, &out, true).unwrap_err().to_string();
+            assert!(e.contains("bad.partial"), "{e}");
+        }
+        std::fs::write(&bad, b"not an mcap file at all").unwrap();
+        let e = recover(&bad, &out, true).unwrap_err().to_string();
+        assert!(e.contains("not an MCAP file"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn recovery_never_replaces_its_output_unless_asked() {
+        let dir = scratch("noclobber");
+        let full = write(&dir.join("full.mcap"), 300);
+        let out = dir.join("out.mcap");
+        std::fs::write(&out, b"precious").unwrap();
+        let e = recover(&full, &out, false).unwrap_err();
+        assert!(matches!(e, SimError::LogExists(_)), "{e}");
+        assert_eq!(std::fs::read(&out).unwrap(), b"precious");
+        let e = recover(&dir.join("missing.partial"), &dir.join("x.mcap"), false).unwrap_err();
+        assert!(e.to_string().contains("cannot open") && e.to_string().contains("missing.partial"));
+        let e = recover(&dir, &dir.join("x.mcap"), false).unwrap_err();
+        assert!(e.to_string().contains("is a directory"), "{e}");
+        // No temporary files left behind by the failures.
+        let mut names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["full.mcap", "out.mcap"]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

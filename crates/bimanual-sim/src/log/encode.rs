@@ -14,6 +14,9 @@ use crate::engine::DOF;
 pub(super) struct Json(pub(super) String);
 
 impl Json {
+    /// A number. [`McapLog::push`](super::McapLog::push) keeps samples with non-finite or huge
+    /// values out of the writer, so every value and everything derived from one is finite here;
+    /// `null` (JSON has no NaN) is only the last resort of a value that still is not.
     pub(super) fn num(&mut self, v: f64) {
         if v.is_finite() {
             let _ = write!(self.0, "{v:?}");

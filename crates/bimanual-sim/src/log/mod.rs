@@ -43,7 +43,7 @@ use writer::{Msg, write_log};
 
 pub use file::check_target;
 pub use recover::{RecoverReport, recover};
-pub use sample::LogSample;
+pub use sample::{LogSample, MAX_LOGGED_MAGNITUDE};
 
 /// Log times start here: 2026-01-01T00:00:00Z, in ns since the Unix epoch (Foxglove shows
 /// dates; simulation time 0 maps to this instant).
@@ -92,6 +92,9 @@ pub struct McapLog {
     overwrite: bool,
     /// Set when the writer stopped on an error mid-run: what happened and where the file is.
     failed: Option<String>,
+    /// Set at the first sample holding a value that cannot be logged (see [`LogSample::unloggable`]):
+    /// the log ends at the sample before it, complete.
+    stopped: Option<String>,
 }
 
 fn log_error(e: impl std::fmt::Display) -> SimError {
@@ -137,6 +140,7 @@ impl McapLog {
             target: options.path.clone(),
             overwrite: options.overwrite,
             failed: None,
+            stopped: None,
         })
     }
 
@@ -148,13 +152,27 @@ impl McapLog {
     /// Queues one sample (blocks only if the writer is hundreds of samples behind). If the
     /// writer has stopped on an error (a full disk), the sample is dropped and the run goes on:
     /// losing the log must not lose the run. [`McapLog::finish`] reports the error.
+    ///
+    /// A sample holding a non-finite value (a diverging run) is not written, nor is any after it:
+    /// the log ends, complete and indexed, at the last sample it can hold faithfully, rather than
+    /// carrying `null` into `/tf` and every other topic (JSON has no NaN). The run goes on (the
+    /// run-health policy, not the log, decides whether it should); [`McapLog::finish`] reports
+    /// where the log stopped, and `bimanual.result` records it under `log_stopped`.
     pub fn push(&mut self, sample: LogSample) -> Result<(), SimError> {
-        if self.failed.is_some() {
+        if self.failed.is_some() || self.stopped.is_some() {
             return Ok(());
         }
         let Some(tx) = &self.tx else {
             return Err(log_error("the log is already finished"));
         };
+        if let Some(what) = sample.unloggable() {
+            self.stopped = Some(format!(
+                "at t = {} s the {what} cannot be logged (not finite, or beyond ±{MAX_LOGGED_MAGNITUDE:e}); \
+                 the log stops at the sample before",
+                sample.t
+            ));
+            return Ok(());
+        }
         if tx.send(Msg::Sample(sample)).is_err() {
             self.failed = Some(self.writer_error());
         }
@@ -179,11 +197,18 @@ impl McapLog {
 
     /// Writes the closing metadata (`bimanual.result`), finishes the MCAP (summary, indexes),
     /// syncs it and moves it into place. Returns where it is.
-    pub fn finish(mut self, result: BTreeMap<String, String>) -> Result<PathBuf, SimError> {
+    ///
+    /// A log that stopped at a non-finite value is finished and moved into place all the same;
+    /// the error then says so and where it is.
+    pub fn finish(mut self, mut result: BTreeMap<String, String>) -> Result<PathBuf, SimError> {
         if let Some(failed) = self.failed.take() {
             return Err(log_error(failed));
         }
         let tx = self.tx.take().ok_or_else(|| log_error("the log is already finished"))?;
+        let stopped = self.stopped.take();
+        if let Some(why) = &stopped {
+            result.insert("log_stopped".to_string(), why.clone());
+        }
         let _ = tx.send(Msg::Finish(result));
         drop(tx);
         let outcome = self.thread.take().map(|t| t.join());
@@ -204,7 +229,13 @@ impl McapLog {
             }
         }
         move_into_place(&self.temp, &self.target, self.overwrite)?;
-        Ok(self.target.clone())
+        match stopped {
+            Some(why) => Err(log_error(format!(
+                "{why}; the log up to then is complete at '{}'",
+                self.target.display()
+            ))),
+            None => Ok(self.target.clone()),
+        }
     }
 }
 
@@ -228,7 +259,7 @@ impl Drop for McapLog {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::log::test_util::{context, sample};
+    use crate::log::test_util::{context, metadata, sample, scratch};
 
     #[test]
     fn a_full_disk_stops_the_log_not_the_run_and_finish_says_why_and_where() {
@@ -246,5 +277,86 @@ mod tests {
         let e = log.finish(BTreeMap::new()).unwrap_err().to_string();
         assert!(e.contains("No space left on device"), "{e}");
         assert!(e.contains("/dev/full") && e.contains("bimanual recover"), "{e}");
+    }
+
+    #[test]
+    fn a_diverging_value_ends_the_log_complete_and_never_writes_null() {
+        let dir = scratch("nonfinite");
+        let path = dir.join("run.mcap");
+        let mut log = McapLog::create(&LogOptions::new(&path), context()).unwrap();
+        for k in 0..100 {
+            log.push(sample(k)).unwrap();
+        }
+        let mut nan = sample(100);
+        nan.actual.translation.vector.x = f64::NAN;
+        log.push(nan).expect("a diverging value must not stop the run");
+        let mut inf = sample(101);
+        inf.wrench_sensor.as_mut().unwrap()[1][4] = f64::INFINITY;
+        log.push(inf).unwrap();
+        for k in 102..200 {
+            log.push(sample(k)).unwrap(); // finite again: still not logged, the log has ended
+        }
+        let result = BTreeMap::from([("status".to_string(), "complete".to_string())]);
+        let e = log.finish(result).unwrap_err().to_string();
+        assert!(
+            e.contains("t = 0.1 s") && e.contains("actual payload position [0] (= NaN)"),
+            "{e}"
+        );
+        assert!(e.contains(&path.display().to_string()), "{e}");
+        let bytes = std::fs::read(&path).expect("the log is moved into place");
+        let mut last = 0;
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            let text = String::from_utf8_lossy(&m.data);
+            assert!(
+                !text.contains("null") && !text.contains("NaN") && !text.contains("inf"),
+                "{text}"
+            );
+            last = last.max(m.log_time);
+        }
+        assert_eq!(
+            last,
+            LOG_EPOCH_NS + 99_000_000,
+            "the log ends at the last finite sample"
+        );
+        let result = metadata(&bytes, "bimanual.result");
+        assert_eq!(result["status"], "complete");
+        assert!(result["log_stopped"].contains("actual payload position"), "{result:?}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn every_field_of_a_sample_is_checked_before_it_is_logged() {
+        assert_eq!(sample(3).unloggable(), None);
+        let huge = 2.0 * MAX_LOGGED_MAGNITUDE;
+        let cases: [(&str, fn(&mut LogSample, f64)); 9] = [
+            ("time", |s, v| s.t = v),
+            ("joint position of arm 1 [2]", |s, v| s.q[1][2] = v),
+            ("joint velocity of arm 0 [0]", |s, v| s.qd[0][0] = v),
+            ("joint effort of arm 1 [6]", |s, v| s.effort.as_mut().unwrap()[1][6] = v),
+            ("desired payload rotation", |s, v| {
+                s.desired.rotation = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_element(v))
+            }),
+            ("actual payload position [2]", |s, v| s.actual.translation.vector.z = v),
+            ("wrist wrench (sensor axes) of arm 0 [5]", |s, v| {
+                s.wrench_sensor.as_mut().unwrap()[0][5] = v
+            }),
+            ("wrist wrench (torso axes) of arm 1 [1]", |s, v| {
+                s.wrench_torso.as_mut().unwrap()[1][1] = v
+            }),
+            ("internal force [2]", |s, v| s.internal.as_mut().unwrap()[2] = v),
+        ];
+        for (what, set) in cases {
+            for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, huge, -huge] {
+                let mut s = sample(3);
+                set(&mut s, v);
+                let got = s.unloggable().unwrap_or_default();
+                assert!(got.starts_with(what), "{what} = {v}: {got}");
+            }
+        }
+        // A value at the bound is still logged.
+        let mut s = sample(3);
+        s.internal = Some([MAX_LOGGED_MAGNITUDE, -MAX_LOGGED_MAGNITUDE, 0.0]);
+        assert_eq!(s.unloggable(), None);
     }
 }

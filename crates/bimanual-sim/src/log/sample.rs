@@ -19,3 +19,40 @@ pub struct LogSample {
     /// squeeze (N), |internal force| (N), |internal moment| (N·m)
     pub internal: Option<[f64; 3]>,
 }
+
+/// The largest magnitude a logged value may have. The encoders take norms, unit conversions and
+/// rotations of the values; below this bound every one of those stays finite (a square is at most
+/// 1e300, under `f64::MAX` ≈ 1.8e308), so no message ever holds `null`.
+pub const MAX_LOGGED_MAGNITUDE: f64 = 1e150;
+
+impl LogSample {
+    /// The first value that cannot be logged faithfully — not finite, or beyond
+    /// ±[`MAX_LOGGED_MAGNITUDE`] — as "what (= value)"; None when the whole sample can be.
+    pub fn unloggable(&self) -> Option<String> {
+        let bad = |v: f64| !(v.is_finite() && v.abs() <= MAX_LOGGED_MAGNITUDE);
+        let first = |what: &str, values: &[f64]| {
+            values.iter().position(|v| bad(*v)).map(|i| match values.len() {
+                1 => format!("{what} (= {})", values[i]),
+                _ => format!("{what} [{i}] (= {})", values[i]),
+            })
+        };
+        let arms = |what: &str, v: &[[f64; DOF]; 2]| (0..2).find_map(|a| first(&format!("{what} of arm {a}"), &v[a]));
+        let wrench = |what: &str, w: &Option<[[f64; 6]; 2]>| {
+            w.as_ref()
+                .and_then(|w| (0..2).find_map(|a| first(&format!("{what} of arm {a}"), &w[a])))
+        };
+        let pose = |what: &str, p: &Pose| {
+            first(&format!("{what} position"), p.translation.vector.as_slice())
+                .or_else(|| first(&format!("{what} rotation"), p.rotation.matrix().as_slice()))
+        };
+        first("time", &[self.t])
+            .or_else(|| arms("joint position", &self.q))
+            .or_else(|| arms("joint velocity", &self.qd))
+            .or_else(|| self.effort.as_ref().and_then(|e| arms("joint effort", e)))
+            .or_else(|| pose("desired payload", &self.desired))
+            .or_else(|| pose("actual payload", &self.actual))
+            .or_else(|| wrench("wrist wrench (sensor axes)", &self.wrench_sensor))
+            .or_else(|| wrench("wrist wrench (torso axes)", &self.wrench_torso))
+            .or_else(|| self.internal.as_ref().and_then(|i| first("internal force", i)))
+    }
+}

@@ -329,7 +329,8 @@ mod tests {
     fn every_field_of_a_sample_is_checked_before_it_is_logged() {
         assert_eq!(sample(3).unloggable(), None);
         let huge = 2.0 * MAX_LOGGED_MAGNITUDE;
-        let cases: [(&str, fn(&mut LogSample, f64)); 9] = [
+        type Set = fn(&mut LogSample, f64);
+        let cases: [(&str, Set); 9] = [
             ("time", |s, v| s.t = v),
             ("joint position of arm 1 [2]", |s, v| s.q[1][2] = v),
             ("joint velocity of arm 0 [0]", |s, v| s.qd[0][0] = v),

@@ -18,6 +18,7 @@ mod encode;
 mod file;
 mod metadata;
 mod recover;
+mod salvage;
 mod sample;
 mod scene;
 mod schemas;

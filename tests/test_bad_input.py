@@ -893,7 +893,6 @@ def test_not_numbers_are_type_errors(target, what):
     expect_error(lambda: TYPE_TARGETS[target](x), bimanual.ArgumentTypeError)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: bytearray (bytes-like) is read as uint8 numbers although bytes are refused")
 @pytest.mark.parametrize("x", [bytearray(7), memoryview(b"\0" * 7)], ids=["bytearray", "memoryview-of-bytes"])
 def test_bytes_like_are_type_errors(x):
     expect_error(lambda: LEFT.fk(x), bimanual.ArgumentTypeError)
@@ -1138,14 +1137,6 @@ def assert_child_raises(call, cls, setup="", fragment="", **kw):
     assert fragment in line, line
 
 
-def _bug(reason):
-    return pytest.mark.xfail(strict=True, reason="BUG: " + reason)
-
-
-_RAW_MEMORY_ERROR = _bug("a failed NumPy allocation inside bimanual escapes as numpy's own MemoryError, "
-                         "not bimanual.OutOfMemoryError (not a BimanualError)")
-
-
 def risky(name, call, expected, setup="", marks=(), timeout=CHILD_TIMEOUT_S, memory=CHILD_MEMORY):
     return pytest.param(call, setup, expected, timeout, memory, id=name, marks=marks)
 
@@ -1169,20 +1160,18 @@ RISKY = [
     risky("ik huge pose broadcast", "left.ik(np.broadcast_to(np.eye(4), (10**9, 4, 4)), np.zeros(7))", "ShapeError"),
     # Non-float64 input is cast to float64 first: that allocation fails with numpy's MemoryError.
     risky("fk_batch int64 broadcast 1e9", "left.fk_batch(np.broadcast_to(np.zeros(7, dtype=np.int64), (10**9, 7)))",
-          "OutOfMemoryError", marks=_RAW_MEMORY_ERROR),
+          "OutOfMemoryError"),
     risky("sample int32 broadcast 1e10", "scenario.sample(np.broadcast_to(np.int32(1), (10**10,)))",
-          "OutOfMemoryError", marks=_RAW_MEMORY_ERROR),
+          "OutOfMemoryError"),
     # The input fits (read in place or copied), the outputs cannot be allocated.
     risky("sample outputs too large", "scenario.sample(np.broadcast_to(0.0, (2 * 10**7,)))", "OutOfMemoryError",
-          memory=3 * 2**29, marks=_RAW_MEMORY_ERROR),
+          memory=3 * 2**29),
     risky("fk_batch outputs too large (contiguous input)", "left.fk_batch(Q)", "OutOfMemoryError",
-          setup="Q = np.zeros((3 * 10**7, 7))", marks=_RAW_MEMORY_ERROR),
+          setup="Q = np.zeros((3 * 10**7, 7))"),
     risky("jacobian_batch outputs too large (contiguous input)", "left.jacobian_batch(Q)", "OutOfMemoryError",
-          setup="Q = np.zeros((2 * 10**7, 7))", marks=_RAW_MEMORY_ERROR),
-    # A sequence too long to convert: NumPy's MemoryError is reported as a type error.
-    risky("sample range(10**12)", "scenario.sample(range(10**12))", "OutOfMemoryError",
-          marks=_bug("MemoryError while converting an argument (np.asarray) becomes ArgumentTypeError "
-                     "('t_s: expected an array of real numbers, got range ()'), not OutOfMemoryError")),
+          setup="Q = np.zeros((2 * 10**7, 7))"),
+    # A sequence too long to convert: NumPy's MemoryError is an OutOfMemoryError.
+    risky("sample range(10**12)", "scenario.sample(range(10**12))", "OutOfMemoryError"),
     # Deep nesting and self reference.
     risky("fk deep list", "left.fk(x)", "ArgumentTypeError", setup="x = 0.0\nfor _ in range(100_000):\n    x = [x]"),
     risky("fk self-referential list", "left.fk(x)", "ArgumentTypeError", setup="x = []\nx.append(x)"),
@@ -1199,8 +1188,7 @@ RISKY = [
           "arms={'x': ('a', 'b')})", "ModelError"),
     risky("from_urdf_string XML nested 30000 deep",
           "bimanual.Robot.from_urdf_string(\"<robot name='r'>\" + '<a>' * 30_000 + '</a>' * 30_000 + '</robot>', "
-          "arms={'x': ('a', 'b')})", "ModelError",
-          marks=_bug("URDF text nested ~20000+ elements deep overflows the stack: the process dies with SIGSEGV")),
+          "arms={'x': ('a', 'b')})", "ModelError"),
     risky("from_urdf_string entity expansion", "bimanual.Robot.from_urdf_string(text, arms={'x': ('a', 'b')})",
           "ModelError", setup="""
           text = '<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaaaaaaaa">'
@@ -1223,19 +1211,14 @@ RISKY = [
     # Many control periods: the full record cannot be reserved (and nothing runs for hours).
     risky("run control_rate_hz 1e9", "bimanual.run(short, progress=False, control_rate_hz=1e9)", "OutOfMemoryError"),
     risky("run rapier control_rate_hz 1.72e9", "bimanual.run(short, progress=False, engine='rapier', "
-          "control_rate_hz=1.72e9)", "BimanualError", timeout=5,
-          marks=_bug("engine='rapier' settles 0.2 s at the control period before t = 0, in Simulation() "
-                     "without the GIL and without Ctrl-C checks: at control_rate_hz=1.72e9 (allowed: 8.6e7 "
-                     "periods < MAX_STEPS) that is 3.4e8 physics steps, i.e. hours, before any error")),
+          "control_rate_hz=1.72e9)", "BimanualError", timeout=5),
     # Files that never end.
     risky("Scenario.load /dev/zero", "bimanual.Scenario.load('/dev/zero')", "ScenarioError", memory=2**30),
     risky("Robot.from_urdf /dev/zero", "bimanual.Robot.from_urdf('/dev/zero', arms={'x': ('a', 'b')})",
           "ModelError", memory=2**30),
     # An endless iterator of joint names.
     risky("from_dh endless joint_names", "bimanual.Arm.from_dh([[0.1, 0, 0, 0]], joint_names=itertools.repeat('j'))",
-          "ShapeError", setup="import itertools", memory=700 * 2**20, timeout=30,
-          marks=_bug("joint_names is read to the end before its length (n) is checked: an endless iterator "
-                     "runs until memory is exhausted, then the process aborts")),
+          "ShapeError", setup="import itertools", memory=700 * 2**20, timeout=30),
 ]
 
 
@@ -1273,8 +1256,6 @@ def test_unaligned_buffers(call):
     assert line == "OK same", line
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: KeyboardInterrupt raised while converting an argument becomes "
-                   "ArgumentTypeError (Ctrl-C is swallowed)")
 def test_keyboard_interrupt_during_conversion_propagates():
     class Interrupting:
         def __array__(self, dtype=None, copy=None):

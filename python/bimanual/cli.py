@@ -89,7 +89,7 @@ def _run(args: argparse.Namespace) -> int:
         extra += (f", physics {p['physics_rate_hz']:g} Hz × {p['substeps']} substep(s), {p['pgs_iterations']} PGS, "
                   f"feed-forward {'on' if p['feedforward'] else 'off'}, {result.feedback} feedback")
     print(f"{result.scenario}: {result.level} level, {result.engine} engine, {result.control_rate_hz:g} Hz, "
-          f"{result.summary().samples - 1} control periods{extra}")
+          f"{(result.summary().samples - 1) / result.control_rate_hz:g} s{extra}")
     print(result.summary())
     if result.log_path is not None:
         print(f"log written to {result.log_path}")

@@ -9,6 +9,9 @@ use crate::chain::{Chain, FixedFrame, Inertial, JointDef, JointSpec};
 use crate::error::ModelError;
 use crate::se3::{Pose, from_rpy, pose, rot_x};
 
+/// Deepest element nesting accepted (URDFs are a handful of levels deep).
+pub const MAX_XML_DEPTH: usize = 256;
+
 /// Parses URDF text; errors name the problem and, for malformed XML, where it is.
 ///
 /// A `<limit>` without `velocity` or `effort` (or a joint without `<limit>`) means "no limit":
@@ -16,9 +19,25 @@ use crate::se3::{Pose, from_rpy, pose, rot_x};
 /// "0", so the text is scanned for the attributes actually written and absent ones are set to
 /// +inf in the returned model. An explicit 0 stays 0, which [`chain_from_urdf`] rejects.
 pub fn parse(text: &str) -> Result<urdf_rs::Robot, ModelError> {
+    let tags = xml_scan::tags(text);
+    // The XML parser underneath recurses per element: refuse absurd nesting before it runs
+    // out of stack (a URDF is a few levels deep).
+    let mut depth = 0usize;
+    for t in &tags {
+        match t.kind {
+            xml_scan::Kind::Open => depth += 1,
+            xml_scan::Kind::Close => depth = depth.saturating_sub(1),
+            xml_scan::Kind::Empty => {}
+        }
+        if depth > MAX_XML_DEPTH {
+            return Err(ModelError::UrdfParse(format!(
+                "elements are nested more than {MAX_XML_DEPTH} deep (at {})",
+                xml_scan::position(text, t.offset)
+            )));
+        }
+    }
     let mut robot = urdf_rs::read_from_string(text)
         .map_err(|e| ModelError::UrdfParse(describe_parse_failure(text, &e.to_string())))?;
-    let tags = xml_scan::tags(text);
     match tags.iter().find(|t| t.kind != xml_scan::Kind::Close) {
         Some(root) if root.name == "robot" => {}
         Some(root) => {

@@ -230,7 +230,7 @@ impl PyArm {
             Some(l) => Some(l.values().to_vec()),
             None => None,
         };
-        let names = convert::opt(joint_names, |v| string_list(v, "joint_names"))?;
+        let names = convert::opt(joint_names, |v| string_list(v, "joint_names", n))?;
         if let Some(names) = &names
             && names.len() != n
         {
@@ -586,8 +586,9 @@ impl PyArm {
     }
 }
 
-/// A list (or other sequence) of str.
-fn string_list(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<String>> {
+/// A list (or other iterable) of str; reads at most `expected + 1` items, so an endless
+/// iterator is a length error, not a hang.
+fn string_list(obj: &Bound<'_, PyAny>, name: &str, expected: usize) -> PyResult<Vec<String>> {
     if obj.is_instance_of::<pyo3::types::PyString>() {
         return Err(error(
             Kind::ArgumentType,
@@ -598,6 +599,7 @@ fn string_list(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<String>> {
         .try_iter()
         .map_err(|_| error(Kind::ArgumentType, format!("{name}: expected a list of str")))?;
     items
+        .take(expected.saturating_add(1))
         .enumerate()
         .map(|(i, item)| convert::text(&item?, &format!("{name}[{i}]")))
         .collect()

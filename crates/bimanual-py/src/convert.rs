@@ -22,7 +22,7 @@ use numpy::{
 };
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
-use pyo3::types::{PyBool, PyBytes, PyFloat, PyInt, PyString};
+use pyo3::types::{PyBool, PyByteArray, PyBytes, PyFloat, PyInt, PyMemoryView, PyString};
 
 use crate::errors::{Kind, error};
 
@@ -100,30 +100,22 @@ pub fn float_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'
     if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
         return Ok(a.clone());
     }
-    if obj.is_none() || obj.is_instance_of::<PyString>() || obj.is_instance_of::<PyBytes>() || is_bool(obj) {
-        return Err(error(
-            Kind::ArgumentType,
-            format!("{name}: expected an array of real numbers, got {}", type_name(obj)),
-        ));
-    }
     let array = match obj.cast::<PyUntypedArray>() {
         Ok(a) => a.clone(),
-        Err(_) => api
-            .asarray
-            .bind(py)
-            .call1((obj,))
-            .map_err(|e| {
-                error(
+        Err(_) => {
+            if obj.is_none() || is_text_or_bytes(obj)? || is_bool(obj) {
+                return Err(error(
                     Kind::ArgumentType,
-                    format!(
-                        "{name}: expected an array of real numbers, got {} ({})",
-                        type_name(obj),
-                        e.value(py)
-                    ),
-                )
-            })?
-            .cast_into::<PyUntypedArray>()
-            .map_err(|_| error(Kind::ArgumentType, format!("{name}: could not be read as an array")))?,
+                    format!("{name}: expected an array of real numbers, got {}", type_name(obj)),
+                ));
+            }
+            api.asarray
+                .bind(py)
+                .call1((obj,))
+                .map_err(|e| conversion_error(py, e, name, obj))?
+                .cast_into::<PyUntypedArray>()
+                .map_err(|_| error(Kind::ArgumentType, format!("{name}: could not be read as an array")))?
+        }
     };
     let kind = array.dtype().kind();
     if !is_real_kind(kind) {
@@ -137,9 +129,46 @@ pub fn float_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'
         ));
     }
     array
-        .call_method1("astype", ("float64",))?
+        .call_method1("astype", ("float64",))
+        .map_err(|e| conversion_error(py, e, name, obj))?
         .cast_into::<PyArrayDyn<f64>>()
         .map_err(|_| error(Kind::ArgumentType, format!("{name}: could not be read as float64")))
+}
+
+/// What went wrong while converting `obj`: running out of memory is `OutOfMemoryError`;
+/// Ctrl-C and other non-`Exception`s pass through untouched; any other failure (NumPy's type
+/// and value errors, or the object's own `__array__` failing) means "not an array of numbers".
+fn conversion_error(py: Python<'_>, e: PyErr, name: &str, obj: &Bound<'_, PyAny>) -> PyErr {
+    if e.is_instance_of::<pyo3::exceptions::PyMemoryError>(py) {
+        return error(
+            Kind::OutOfMemory,
+            format!("{name}: not enough memory to convert it ({})", e.value(py)),
+        );
+    }
+    if e.is_instance_of::<pyo3::exceptions::PyException>(py) {
+        return error(
+            Kind::ArgumentType,
+            format!(
+                "{name}: expected an array of real numbers, got {} ({}: {})",
+                type_name(obj),
+                e.get_type(py).name().map(|n| n.to_string()).unwrap_or_default(),
+                e.value(py)
+            ),
+        );
+    }
+    e
+}
+
+/// str, bytes, bytearray and byte-format memoryviews: text or raw bytes, not numbers.
+fn is_text_or_bytes(obj: &Bound<'_, PyAny>) -> PyResult<bool> {
+    if obj.is_instance_of::<PyString>() || obj.is_instance_of::<PyBytes>() || obj.is_instance_of::<PyByteArray>() {
+        return Ok(true);
+    }
+    if obj.is_instance_of::<PyMemoryView>() {
+        let format: String = obj.getattr("format")?.extract()?;
+        return Ok(matches!(format.as_str(), "B" | "b" | "c"));
+    }
+    Ok(false)
 }
 
 fn readonly<'py>(a: &Bound<'py, PyArrayDyn<f64>>, name: &str) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
@@ -385,7 +414,7 @@ pub fn positive(obj: &Bound<'_, PyAny>, name: &str, unit: &str) -> PyResult<f64>
     if v <= 0.0 {
         return Err(error(
             Kind::Argument,
-            format!("{name}: must be positive, got {v}{unit}"),
+            format!("{name}: must be positive, got {v:?}{unit}"),
         ));
     }
     Ok(v)
@@ -533,9 +562,23 @@ pub fn new_array<'py>(py: Python<'py>, shape: &[usize]) -> PyResult<Bound<'py, P
     numpy_api(py)?
         .empty
         .bind(py)
-        .call1((dims,))?
+        .call1((dims,))
+        .map_err(|e| {
+            if e.is_instance_of::<pyo3::exceptions::PyMemoryError>(py) {
+                error(
+                    Kind::OutOfMemory,
+                    format!(
+                        "cannot allocate an output of shape {} ({:.1} GB)",
+                        shape_text(shape),
+                        total as f64 * 8.0 / 1e9
+                    ),
+                )
+            } else {
+                e
+            }
+        })?
         .cast_into::<PyArrayDyn<f64>>()
-        .map_err(|e| PyErr::from(e))
+        .map_err(PyErr::from)
 }
 
 /// Fills a freshly made output array through NumPy's read-write borrow.

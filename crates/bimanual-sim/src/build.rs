@@ -15,6 +15,9 @@ use crate::runner::Runner;
 use crate::scenario::Scenario;
 use crate::setup::{RunOptions, Setup};
 
+/// Fastest physics rate of the Rapier engine (Hz).
+pub const MAX_PHYSICS_RATE_HZ: f64 = 100_000.0;
+
 /// Which plant the controllers drive.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EngineKind {
@@ -130,6 +133,15 @@ pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<B
         EngineKind::Rapier => {
             let mut p = PhysicsSettings::for_scenario(scenario);
             config.physics.apply(&mut p);
+            // The world settles for `settle_s` at the physics rate before t = 0, without a
+            // chance to check for Ctrl-C: bound the rate so that takes seconds at most.
+            let physics_rate = p.physics_rate_hz.unwrap_or(1.0 / setup.dt);
+            if physics_rate > MAX_PHYSICS_RATE_HZ {
+                return Err(SimError::Setup(format!(
+                    "physics_rate_hz: the Rapier engine steps at most {MAX_PHYSICS_RATE_HZ} Hz, got {physics_rate:?} \
+                     (the physics rate is the control rate unless set)"
+                )));
+            }
             let engine = RapierEngine::from_robot(&setup, robot, p.clone())?;
             (Box::new(engine), Some(p))
         }

@@ -51,7 +51,7 @@ pub const MAX_STEPS: usize = 86_400_000;
 /// silently shorter or longer run.
 pub fn step_count(duration_s: f64, rate_hz: f64) -> Result<usize, String> {
     if !(rate_hz.is_finite() && rate_hz > 0.0) {
-        return Err(format!("control_rate_hz: must be a positive number, got {rate_hz}"));
+        return Err(format!("control_rate_hz: must be a positive number, got {rate_hz:?}"));
     }
     let periods = duration_s * rate_hz;
     if !periods.is_finite() || periods > MAX_STEPS as f64 + 0.5 {
@@ -132,7 +132,7 @@ impl Setup {
             && !(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= rate)
         {
             return Err(SimError::Setup(format!(
-                "record_rate_hz must be positive and at most the control rate ({rate} Hz), got {rate_hz}"
+                "record_rate_hz must be positive and at most the control rate ({rate} Hz), got {rate_hz:?}"
             )));
         }
         let mut settings = ControlSettings::new(options.level);

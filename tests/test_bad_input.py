@@ -377,6 +377,8 @@ def test_sample_any_shape_layout_same_answer(data):
     shape = data.draw(hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=5), label="shape")
     t = data.draw(real_arrays(shape, lo=-1, hi=12), label="t_s")
     layout = data.draw(layouts, label="layout")
+    # Nested lists or tuples cannot keep the axes after an empty one: [] is shape (0,).
+    assume(not (layout in ("list", "tuple") and 0 in shape[:-1]))
     want = outcome(lambda: SAMPLER.sample(as64(t)))
     got = outcome(lambda: SAMPLER.sample(LAYOUTS[layout](t)))
     assert_same(got, want)

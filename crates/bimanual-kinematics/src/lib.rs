@@ -14,6 +14,7 @@ pub mod error;
 pub mod humanoid;
 pub mod ik;
 pub mod kinematics;
+pub mod mechanics;
 pub mod rng;
 pub mod robot;
 pub mod se3;

@@ -64,11 +64,11 @@ pub fn required_payload_wrench(
 }
 
 /// Load sharing: each hand's wrench on the payload (about its grasp point, torso axes) that
-/// together give `required` with no internal wrench.
+/// together give `required` with no internal wrench; `grasp_points` in the torso frame.
+/// [`GraspGeometry::share`] with the grasp points brought into the payload frame.
 pub fn share_load(payload: &Pose, grasp_points: &[Vector3<f64>; 2], required: &Vector6<f64>) -> [Vector6<f64>; 2] {
-    let g = grasp_matrix(&payload.translation.vector, grasp_points);
-    let h: SVector<f64, 12> = grasp_pinv(&g) * required;
-    [h.fixed_rows::<6>(0).into_owned(), h.fixed_rows::<6>(6).into_owned()]
+    let local = grasp_points.map(|p| payload.rotation.inverse() * (p - payload.translation.vector));
+    GraspGeometry::from_points(local).share(payload, required)
 }
 
 /// Internal wrench of a pair of hand wrenches on the payload and its squeeze.
@@ -85,27 +85,15 @@ pub struct InternalWrench {
     pub moment_norm_nm: f64,
 }
 
-/// Decomposes the hands' wrenches on the payload (about their grasp points, torso axes).
+/// Decomposes the hands' wrenches on the payload (about their grasp points, torso axes), for
+/// a payload centred at `centre`: [`GraspGeometry::internal`] with torso-aligned payload axes.
 pub fn internal_wrench(
     centre: &Vector3<f64>,
     grasp_points: &[Vector3<f64>; 2],
     on_payload: &[Vector6<f64>; 2],
 ) -> InternalWrench {
-    let g = grasp_matrix(centre, grasp_points);
-    let mut h = SVector::<f64, 12>::zeros();
-    h.fixed_rows_mut::<6>(0).copy_from(&on_payload[0]);
-    h.fixed_rows_mut::<6>(6).copy_from(&on_payload[1]);
-    let hi = h - grasp_pinv(&g) * (g * h);
-    let per_hand = [hi.fixed_rows::<6>(0).into_owned(), hi.fixed_rows::<6>(6).into_owned()];
-    let e12 = (grasp_points[1] - grasp_points[0]).normalize();
-    let f = |w: &Vector6<f64>| Vector3::new(w[0], w[1], w[2]);
-    let squeeze = 0.5 * (f(&on_payload[0]) - f(&on_payload[1])).dot(&e12);
-    InternalWrench {
-        per_hand,
-        squeeze_n: squeeze,
-        force_norm_n: f(&per_hand[0]).norm(),
-        moment_norm_nm: Vector3::new(per_hand[0][3], per_hand[0][4], per_hand[0][5]).norm(),
-    }
+    let payload = crate::se3::translation(centre.x, centre.y, centre.z);
+    GraspGeometry::from_points(grasp_points.map(|p| p - centre)).internal(&payload, on_payload)
 }
 
 /// The grasp matrix and its pseudo-inverse in the payload's own frame, where they are
@@ -121,10 +109,14 @@ pub struct GraspGeometry {
 impl GraspGeometry {
     /// From `payload_from_hand` of both grasps.
     pub fn new(payload_from_hand: &[Pose; 2]) -> Self {
-        let points = [
+        GraspGeometry::from_points([
             payload_from_hand[0].translation.vector,
             payload_from_hand[1].translation.vector,
-        ];
+        ])
+    }
+
+    /// From the grasp points in the payload frame (m).
+    pub fn from_points(points: [Vector3<f64>; 2]) -> Self {
         let g = grasp_matrix(&Vector3::zeros(), &points);
         GraspGeometry {
             points,
@@ -138,7 +130,9 @@ impl GraspGeometry {
         self.points.map(|p| (payload * nalgebra::Point3::from(p)).coords)
     }
 
-    /// [`share_load`] for a payload at `payload` (torso axes in and out).
+    /// Load sharing for a payload at `payload`: each hand's wrench on the payload (about its
+    /// grasp point, torso axes) that together give `required` (about the centre, torso axes)
+    /// with no internal wrench, `G⁺ required` computed in the payload frame.
     pub fn share(&self, payload: &Pose, required: &Vector6<f64>) -> [Vector6<f64>; 2] {
         let back = payload.rotation;
         let h: SVector<f64, 12> = self.pinv * rotate(required, &back.inverse());
@@ -148,8 +142,8 @@ impl GraspGeometry {
         ]
     }
 
-    /// [`internal_wrench`] for a payload at `payload`; `on_payload` about the grasp points,
-    /// torso axes.
+    /// The internal part `(I − G⁺G) h` of the hands' wrenches `on_payload` (about the grasp
+    /// points, torso axes) for a payload at `payload`, and the squeeze.
     pub fn internal(&self, payload: &Pose, on_payload: &[Vector6<f64>; 2]) -> InternalWrench {
         let back = payload.rotation;
         let into = back.inverse();
@@ -221,7 +215,9 @@ mod tests {
     }
 
     #[test]
-    fn payload_frame_geometry_matches_the_direct_formulas() {
+    fn payload_frame_geometry_matches_the_world_frame_formulas() {
+        // Reference: G and G⁺ built in the torso frame at the payload's pose, h = G⁺ w and
+        // h_I = (I − G⁺G) h, independent of the payload-frame implementation.
         let payload = crate::se3::pose(crate::se3::from_rpy(0.3, -0.4, 1.2), Vector3::new(0.6, 0.1, 0.27));
         let grasps = [
             crate::se3::pose(crate::se3::from_rpy(-1.5, 0.0, 0.1), Vector3::new(0.01, 0.2, -0.02)),
@@ -230,19 +226,33 @@ mod tests {
         let geo = GraspGeometry::new(&grasps);
         let pts = geo.points_in(&payload);
         assert!((pts[0] - (payload * grasps[0]).translation.vector).amax() < 1e-15);
+        let g = grasp_matrix(&payload.translation.vector, &pts);
+        let pinv = grasp_pinv(&g);
+        let stack = |w: &[Vector6<f64>; 2]| {
+            let mut h = SVector::<f64, 12>::zeros();
+            h.fixed_rows_mut::<6>(0).copy_from(&w[0]);
+            h.fixed_rows_mut::<6>(6).copy_from(&w[1]);
+            h
+        };
         let req = Vector6::new(1.0, -2.0, 98.1, 0.3, -0.2, 0.5);
-        let (a, b) = (geo.share(&payload, &req), share_load(&payload, &pts, &req));
-        assert!((a[0] - b[0]).amax() < 1e-12 && (a[1] - b[1]).amax() < 1e-12);
+        let h = pinv * req;
+        for a in [geo.share(&payload, &req), share_load(&payload, &pts, &req)] {
+            assert!((stack(&a) - h).amax() < 1e-12);
+        }
         let w = [
             Vector6::new(3.0, 1.0, 50.0, 0.5, 2.0, -1.0),
             Vector6::new(-2.0, 0.5, 47.0, -0.2, 1.0, 0.3),
         ];
-        let (x, y) = (
-            geo.internal(&payload, &w),
-            internal_wrench(&payload.translation.vector, &pts, &w),
-        );
-        assert!((x.per_hand[0] - y.per_hand[0]).amax() < 1e-12 && (x.per_hand[1] - y.per_hand[1]).amax() < 1e-12);
-        assert!((x.squeeze_n - y.squeeze_n).abs() < 1e-12);
+        let hi = stack(&w) - pinv * (g * stack(&w));
+        let e12 = (pts[1] - pts[0]).normalize();
+        let squeeze = 0.5 * (w[0].fixed_rows::<3>(0) - w[1].fixed_rows::<3>(0)).dot(&e12);
+        let x = geo.internal(&payload, &w);
+        assert!((stack(&x.per_hand) - hi).amax() < 1e-12);
+        assert!((x.squeeze_n - squeeze).abs() < 1e-12);
+        assert!((x.force_norm_n - hi.fixed_rows::<3>(0).norm()).abs() < 1e-12);
+        assert!((x.moment_norm_nm - hi.fixed_rows::<3>(3).norm()).abs() < 1e-12);
+        let y = internal_wrench(&Vector3::zeros(), &pts.map(|p| p - payload.translation.vector), &w);
+        assert!((stack(&y.per_hand) - hi).amax() < 1e-12 && (y.squeeze_n - squeeze).abs() < 1e-12);
     }
 
     #[test]

@@ -7,12 +7,16 @@ pub mod error;
 pub mod health;
 pub mod log;
 mod log_schemas;
-pub mod physics;
 pub mod record;
 pub mod runner;
 pub mod scenario;
 pub mod setup;
 pub mod summary;
+
+/// The Rapier engine under its historical path (`bimanual_sim::physics::PhysicsSettings`, ...).
+pub mod physics {
+    pub use crate::engine::rapier::*;
+}
 
 pub use build::{Built, EngineKind, PhysicsOverrides, RunConfig, build};
 pub use engine::{DOF, Engine, KinematicEngine};

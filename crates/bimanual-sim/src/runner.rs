@@ -8,6 +8,7 @@ use bimanual_kinematics::wrench::GraspGeometry;
 use crate::log::{LogSample, McapLog};
 use nalgebra::SVector;
 
+use crate::engine::checks::{self, arm_label};
 use crate::engine::{DOF, Engine};
 use crate::error::SimError;
 use crate::health::{Health, Violation};
@@ -213,19 +214,7 @@ impl Runner {
         };
         if let Some(s) = &sensing {
             // A physical payload this far off its path has been dropped or torn away.
-            let off = (desired.translation.vector - actual.translation.vector).norm();
-            if off > MAX_PAYLOAD_DEVIATION_M {
-                let sat = s.torque_saturated[0] + s.torque_saturated[1];
-                let why = if sat > 0 {
-                    format!(", with {sat} joint(s) at their torque limit")
-                } else {
-                    String::new()
-                };
-                return Err(SimError::Diverged {
-                    time_s: t,
-                    cause: format!("the payload is {off:.3} m from its desired position{why}: the arms lost it"),
-                });
-            }
+            checks::payload_on_path(t, desired, &actual, s.torque_saturated[0] + s.torque_saturated[1])?;
         }
         let residual = grasp.residual(&hands);
         self.health
@@ -296,11 +285,4 @@ fn with_torque_context(e: SimError, sensing: Option<&crate::engine::Sensing>) ->
         },
         other => other,
     }
-}
-
-/// A physics run stops when the payload is this far (m) from where it should be.
-pub const MAX_PAYLOAD_DEVIATION_M: f64 = 0.05;
-
-pub fn arm_label(i: usize) -> &'static str {
-    if i == 0 { "left" } else { "right" }
 }

@@ -1,5 +1,9 @@
 //! Engines the runner drives: they take each control period's joint commands and report the
 //! measured joint state (and, for physics engines, the payload and the wrist sensors).
+//!
+//! - [`kinematic`]: the ideal plant.
+//! - [`rapier`]: the Rapier physics engine.
+//! - [`checks`]: when a physics run has left physical sense (the failure policy).
 
 use bimanual_kinematics::Pose;
 use bimanual_kinematics::control::ArmCommand;
@@ -7,6 +11,12 @@ use bimanual_kinematics::coordination::JointState;
 use nalgebra::{SVector, Vector6};
 
 use crate::error::SimError;
+
+pub mod checks;
+pub mod kinematic;
+pub mod rapier;
+
+pub use kinematic::KinematicEngine;
 
 /// Joints per arm the runner handles.
 pub const DOF: usize = 7;
@@ -53,40 +63,5 @@ pub trait Engine: Send {
     /// Payload pose and sensor readings, for engines that simulate them.
     fn sensing(&self) -> Option<Sensing> {
         None
-    }
-}
-
-/// The ideal plant: the joints do exactly what is commanded.
-#[derive(Debug, Clone)]
-pub struct KinematicEngine {
-    state: [JointState<DOF>; 2],
-}
-
-impl KinematicEngine {
-    pub fn new(q0: [SVector<f64, DOF>; 2]) -> Self {
-        KinematicEngine {
-            state: q0.map(|q| JointState {
-                q,
-                qd: SVector::zeros(),
-            }),
-        }
-    }
-}
-
-impl Engine for KinematicEngine {
-    fn name(&self) -> &'static str {
-        "kinematic"
-    }
-
-    fn joint_states(&self) -> [JointState<DOF>; 2] {
-        self.state
-    }
-
-    fn advance(&mut self, commands: [&ArmCommand<DOF>; 2], _t: f64, _dt: f64) -> Result<(), SimError> {
-        for (s, c) in self.state.iter_mut().zip(commands) {
-            s.q = c.q;
-            s.qd = c.qd;
-        }
-        Ok(())
     }
 }

@@ -1,0 +1,139 @@
+//! Rigid-body mechanics of the two-arm grasp, free of any physics engine: the payload motion the
+//! commanded hands imply, the feed-forward joint torques that carry it (load sharing of the
+//! payload's Newton–Euler wrench between the hands, then recursive Newton–Euler per arm), and
+//! the Newton–Euler model of a wrist force/torque sensor.
+//!
+//! Wrenches are `[f; m]` (N, N·m) in torso axes, about a stated point (see [`crate::wrench`]).
+
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3, Vector6};
+
+use crate::chain::{Chain, Inertial};
+use crate::control::ArmCommand;
+use crate::dynamics::DynamicsWork;
+use crate::error::KinematicsError;
+use crate::kinematics::JacobianFrame;
+use crate::se3::Pose;
+use crate::wrench::{GraspGeometry, required_payload_wrench, transport};
+
+/// Motion of a rigid body: the linear acceleration of a reference point (m/s²) and the angular
+/// velocity (rad/s) and acceleration (rad/s²), torso axes.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BodyMotion {
+    pub a: Vector3<f64>,
+    pub w: Vector3<f64>,
+    pub alpha: Vector3<f64>,
+}
+
+/// Where the payload is and how it moves (about its centre) if it follows the commanded hands:
+/// the pose from arm 0's hand, the motion averaged over the two arms.
+pub fn payload_motion<const N: usize>(
+    chains: [&Chain; 2],
+    payload_from_hand: &[Pose; 2],
+    commands: [&ArmCommand<N>; 2],
+) -> Result<(Pose, BodyMotion), KinematicsError> {
+    let (mut a_sum, mut w_sum, mut al_sum, mut payload_pose) =
+        (Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), Pose::identity());
+    for i in 0..2 {
+        let c = commands[i];
+        let mut j = SMatrix::<f64, 6, N>::zeros();
+        let tool = chains[i].jacobian_into(c.q.as_slice(), JacobianFrame::Base, &mut j)?;
+        let (bias, _) = chains[i].bias_acceleration(c.q.as_slice(), c.qd.as_slice())?;
+        let twist = j * c.qd;
+        let acc = j * c.qdd + bias;
+        let p = tool * payload_from_hand[i].inverse();
+        let r = p.translation.vector - tool.translation.vector;
+        let w = Vector3::new(twist[3], twist[4], twist[5]);
+        let al = Vector3::new(acc[3], acc[4], acc[5]);
+        let a = Vector3::new(acc[0], acc[1], acc[2]) + al.cross(&r) + w.cross(&w.cross(&r));
+        a_sum += a * 0.5;
+        w_sum += w * 0.5;
+        al_sum += al * 0.5;
+        if i == 0 {
+            payload_pose = p;
+        }
+    }
+    Ok((
+        payload_pose,
+        BodyMotion {
+            a: a_sum,
+            w: w_sum,
+            alpha: al_sum,
+        },
+    ))
+}
+
+/// Feed-forward joint torques of both arms: each arm's inverse dynamics (gravity, its own
+/// motion) with, at its tool, its share of the wrench the payload needs to follow the commanded
+/// hands. The payload has `mass` (kg) and `inertia` (kg·m², about its centre, payload axes).
+#[allow(clippy::too_many_arguments)]
+pub fn feedforward_torques<const N: usize>(
+    arms: [(&Chain, &mut DynamicsWork); 2],
+    payload_from_hand: &[Pose; 2],
+    geometry: &GraspGeometry,
+    mass: f64,
+    inertia: &Matrix3<f64>,
+    commands: [&ArmCommand<N>; 2],
+    gravity: &Vector3<f64>,
+) -> Result<[SVector<f64, N>; 2], KinematicsError> {
+    let (payload_pose, m) = payload_motion([arms[0].0, arms[1].0], payload_from_hand, commands)?;
+    let rot = payload_pose.rotation.matrix();
+    let inertia: Matrix3<f64> = rot * inertia * rot.transpose();
+    let required = required_payload_wrench(mass, &inertia, &m.a, &m.w, &m.alpha, gravity);
+    let shares = geometry.share(&payload_pose, &required);
+    let mut out = [SVector::<f64, N>::zeros(); 2];
+    for (i, (chain, work)) in arms.into_iter().enumerate() {
+        let c = commands[i];
+        chain.inverse_dynamics(
+            c.q.as_slice(),
+            c.qd.as_slice(),
+            c.qdd.as_slice(),
+            gravity,
+            Some(&shares[i]),
+            work,
+            out[i].as_mut_slice(),
+        )?;
+    }
+    Ok(out)
+}
+
+/// Rate of change of a rigid body's momentum about its centre of mass, `[m a; I α + ω × I ω]`,
+/// with `a` the acceleration of the centre of mass and `inertia` about it in torso axes.
+pub fn momentum_rate(mass: f64, inertia: &Matrix3<f64>, motion: &BodyMotion) -> Vector6<f64> {
+    let (a, w, alpha) = (&motion.a, &motion.w, &motion.alpha);
+    let f = a * mass;
+    let m = inertia * alpha + w.cross(&(inertia * w));
+    Vector6::new(f.x, f.y, f.z, m.x, m.y, m.z)
+}
+
+/// Centre of mass (torso frame) and inertia about it (torso axes) of `body`, given in the
+/// frame at `frame`.
+pub fn inertial_in(body: &Inertial, frame: &Pose) -> (Vector3<f64>, Matrix3<f64>) {
+    let com = (frame * nalgebra::Point3::from(body.com)).coords;
+    let r = frame.rotation.matrix();
+    (com, r * body.inertia * r.transpose())
+}
+
+/// The wrist force/torque sensor: the wrench the arm exerts on the hand beyond the sensor, at
+/// the sensor origin, torso axes, by Newton–Euler of the hand: arm-on-hand = momentum rate −
+/// what the payload exerts on the hand − the hand's weight.
+///
+/// `hand` is the hand's mass properties in the sensor frame, `sensor` the sensor's pose,
+/// `motion` the hand's (acceleration of its centre of mass), `payload_on_hand` the wrench the
+/// payload exerts on the hand about `at` (the grasp point).
+pub fn wrist_wrench(
+    hand: &Inertial,
+    sensor: &Pose,
+    motion: &BodyMotion,
+    payload_on_hand: &Vector6<f64>,
+    at: &Vector3<f64>,
+    gravity: &Vector3<f64>,
+) -> Vector6<f64> {
+    let (com, inertia) = inertial_in(hand, sensor);
+    let inertial = momentum_rate(hand.mass, &inertia, motion);
+    let weight = {
+        let f = gravity * hand.mass;
+        Vector6::new(f.x, f.y, f.z, 0.0, 0.0, 0.0)
+    };
+    let s = sensor.translation.vector;
+    transport(&inertial, &com, &s) - transport(payload_on_hand, at, &s) - transport(&weight, &com, &s)
+}

@@ -1,0 +1,131 @@
+//! The physics failure policy: when a simulated run has left physical sense and stops, with the
+//! time and the cause. Each check is a small function the engines (and, for the payload's path,
+//! the runner) call; the run-health limits that every engine shares live in [`crate::health`].
+
+use bimanual_kinematics::coordination::JointState;
+use bimanual_kinematics::{Chain, Pose};
+
+use super::DOF;
+use crate::error::SimError;
+
+/// A physics run stops when the payload is this far (m) from where it should be.
+pub const MAX_PAYLOAD_DEVIATION_M: f64 = 0.05;
+
+/// "left" for arm 0, "right" for arm 1.
+pub fn arm_label(i: usize) -> &'static str {
+    if i == 0 { "left" } else { "right" }
+}
+
+/// ", with n joint(s) at their torque limit" (`lead` before it) when n > 0, else nothing.
+fn torque_limit_context(lead: &str, saturated: usize) -> String {
+    if saturated > 0 {
+        format!("{lead}with {saturated} joint(s) at their torque limit")
+    } else {
+        String::new()
+    }
+}
+
+/// The arm's joint angles and rates are finite.
+pub fn joint_state_finite(t: f64, arm: usize, state: &JointState<DOF>) -> Result<(), SimError> {
+    match state.q.iter().chain(state.qd.iter()).position(|v| !v.is_finite()) {
+        Some(j) => Err(SimError::Diverged {
+            time_s: t,
+            cause: format!(
+                "the {} arm's joint {} state became NaN or infinite",
+                arm_label(arm),
+                j % DOF + 1
+            ),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// The hand's weld is open by no more than `max` (m, rad): otherwise the hand lost the payload
+/// (`saturated` of the arm's joints at their torque limit say why).
+pub fn weld_closed(t: f64, arm: usize, open: (f64, f64), max: (f64, f64), saturated: usize) -> Result<(), SimError> {
+    let (dp, da) = open;
+    if dp <= max.0 && da <= max.1 {
+        return Ok(());
+    }
+    let why = torque_limit_context(" ", saturated);
+    Err(SimError::Diverged {
+        time_s: t,
+        cause: format!(
+            "the {} hand lost the payload{why}: its weld is open by {dp:.4} m and {da:.4} rad (limits {} m, {} rad)",
+            arm_label(arm),
+            max.0,
+            max.1
+        ),
+    })
+}
+
+/// No joint spins at more than ten times its velocity limit (rad/s).
+pub fn joint_speeds_bounded(t: f64, arm: usize, state: &JointState<DOF>, chain: &Chain) -> Result<(), SimError> {
+    for j in 0..DOF {
+        let limit = chain.joints()[j].velocity_limit;
+        if state.qd[j].abs() > 10.0 * limit {
+            return Err(SimError::Diverged {
+                time_s: t,
+                cause: format!(
+                    "the {} arm's joint {} spins at {:.1} rad/s, ten times its limit",
+                    arm_label(arm),
+                    j + 1,
+                    state.qd[j]
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The payload's position is finite.
+pub fn payload_finite(t: f64, payload: &Pose) -> Result<(), SimError> {
+    if payload.translation.vector.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(SimError::Diverged {
+            time_s: t,
+            cause: "the payload pose became NaN".into(),
+        })
+    }
+}
+
+/// A physical payload more than [`MAX_PAYLOAD_DEVIATION_M`] off its desired path has been
+/// dropped or torn away (`saturated`: joints of both arms at their torque limit).
+pub fn payload_on_path(t: f64, desired: &Pose, actual: &Pose, saturated: usize) -> Result<(), SimError> {
+    let off = (desired.translation.vector - actual.translation.vector).norm();
+    if off > MAX_PAYLOAD_DEVIATION_M {
+        let why = torque_limit_context(", ", saturated);
+        return Err(SimError::Diverged {
+            time_s: t,
+            cause: format!("the payload is {off:.3} m from its desired position{why}: the arms lost it"),
+        });
+    }
+    Ok(())
+}
+
+/// While settling at rest before t = 0 the payload must stay within
+/// [`MAX_PAYLOAD_DEVIATION_M`] of its start: otherwise the arms cannot hold it still.
+pub fn holds_still(t: f64, start: &Pose, payload: &Pose, saturated: usize) -> Result<(), SimError> {
+    let drop = (payload.translation.vector - start.translation.vector).norm();
+    if drop > MAX_PAYLOAD_DEVIATION_M {
+        return Err(SimError::Diverged {
+            time_s: t,
+            cause: format!(
+                "while settling at rest before t = 0, the payload moved {drop:.3} m with {saturated} joint(s) at their torque limit: the arms cannot hold it"
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// A failure during the settle before t = 0 says so.
+pub fn while_settling(e: SimError) -> SimError {
+    match e {
+        SimError::Diverged { time_s, cause } => SimError::Diverged {
+            time_s,
+            cause: format!("while settling at rest before t = 0, {cause}"),
+        },
+        other => other,
+    }
+}

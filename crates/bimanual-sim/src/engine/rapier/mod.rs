@@ -1,0 +1,187 @@
+//! The Rapier (rapier3d-f64) engine: both arms as reduced-coordinate multibodies on the fixed
+//! torso, the payload a free rigid body welded to both hands, joint PD actuators with optional
+//! feed-forward, and wrist force/torque sensing from the weld impulses.
+//!
+//! Facts this module relies on (checked by `tests/physics.rs`; see `docs/physics.md`):
+//! - A weld's `impulses` are those of the last substep of length h = dt / substeps:
+//!   F = λ_lin / h, T = ½ λ_ang / h, in frame 1's axes, acting on body 1 (the arm) at frame 1's
+//!   origin (the tool point).
+//! - The joint PD is realised by Rapier's implicit joint spring (`set_spring`) and damping
+//!   (`damping_mut`), which hold their law exactly; motor rows coupled with the welds did not.
+//!   The velocity feed-forward d·q̇* and the torque feed-forward are applied as equal and opposite
+//!   torques on the joint's two bodies.//!
+//! - [`settings`]: physics settings and their bounds.
+//! - `world`: building the world at the initial posture; stepping it.
+//! - `settle`: the hold at rest before t = 0.
+//! - `actuation`: joint PD, feed-forward, effort limits.
+//! - `sensing`: weld impulses, weld error, wrist sensors.
+//!
+//! The failure checks are [`crate::engine::checks`]; the rigid-body mechanics (feed-forward,
+//! the wrist sensor model) are [`bimanual_kinematics::mechanics`].
+
+use bimanual_kinematics::Chain;
+use bimanual_kinematics::chain::Inertial;
+use bimanual_kinematics::control::ArmCommand;
+use bimanual_kinematics::coordination::JointState;
+use bimanual_kinematics::dynamics::DynamicsWork;
+use bimanual_kinematics::se3::{Pose, pose, rot_y};
+use bimanual_kinematics::wrench::GraspGeometry;
+use nalgebra::{Isometry3, SVector, Translation3, UnitQuaternion, Vector3, Vector6};
+use rapier3d_f64::prelude as rp;
+
+use crate::engine::{DOF, Engine, Sensing, checks};
+use crate::error::SimError;
+use crate::scenario::Payload;
+use crate::setup::Setup;
+
+mod actuation;
+mod sensing;
+pub mod settings;
+mod settle;
+mod world;
+
+pub use settings::{
+    MAX_PGS_ITERATIONS, MAX_PHYSICS_STEPS_PER_CONTROL, MAX_SOLVER_PASSES_PER_CONTROL, MAX_SUBSTEPS, PhysicsSettings,
+};
+
+fn to_rapier(p: &Pose) -> rp::Pose {
+    let iso = Isometry3::from_parts(
+        Translation3::from(p.translation.vector),
+        UnitQuaternion::from_rotation_matrix(&p.rotation),
+    );
+    iso.into()
+}
+
+fn from_rapier(p: &rp::Pose) -> Pose {
+    let iso: Isometry3<f64> = (*p).into();
+    bimanual_kinematics::se3::from_isometry(&iso)
+}
+
+fn v3(v: rp::Vector) -> Vector3<f64> {
+    v.into()
+}
+
+fn rv(v: &Vector3<f64>) -> rp::Vector {
+    (*v).into()
+}
+
+/// Rapier's revolute joints turn about their frames' x axis; ours about z.
+fn x_onto_z() -> Pose {
+    pose(rot_y(-std::f64::consts::FRAC_PI_2), Vector3::zeros())
+}
+
+struct Arm {
+    chain: Chain,
+    bodies: [rp::RigidBodyHandle; DOF],
+    parents: [rp::RigidBodyHandle; DOF],
+    first_joint: rp::MultibodyJointHandle,
+    /// Link ids in the multibody and the joints' indices in its generalized vectors.
+    link_ids: [usize; DOF],
+    dofs: [usize; DOF],
+    weld: rp::ImpulseJointHandle,
+    link7_from_tool: Pose,
+    link7_from_sensor: Pose,
+    /// Hand beyond the sensor, in the sensor frame.
+    hand: Inertial,
+    effort: [f64; DOF],
+    /// Joint axes in the parent body frames (unit).
+    axis_in_parent: [Vector3<f64>; DOF],
+    state: JointState<DOF>,
+    previous_target: SVector<f64, DOF>,
+    hand_velocity: Option<(Vector3<f64>, Vector3<f64>)>,
+    work: DynamicsWork,
+}
+
+/// The Rapier world and what the runner reads from it.
+pub struct RapierEngine {
+    settings: PhysicsSettings,
+    params: rp::IntegrationParameters,
+    gravity: rp::Vector,
+    pipeline: rp::PhysicsPipeline,
+    islands: rp::IslandManager,
+    broad_phase: rp::BroadPhaseBvh,
+    narrow_phase: rp::NarrowPhase,
+    bodies: rp::RigidBodySet,
+    colliders: rp::ColliderSet,
+    impulse_joints: rp::ImpulseJointSet,
+    multibody_joints: rp::MultibodyJointSet,
+    soft_bodies: rp::SoftBodySet,
+    ccd: rp::CCDSolver,
+    arms: [Arm; 2],
+    payload: rp::RigidBodyHandle,
+    payload_props: Payload,
+    grasp: [Pose; 2],
+    geometry: GraspGeometry,
+    steps_per_control: usize,
+    sensing: Sensing,
+}
+
+impl RapierEngine {
+    /// Builds the world for `setup` from the robot's URDF (for the hand's mass properties).
+    pub fn from_robot(
+        setup: &Setup,
+        robot: &bimanual_kinematics::Robot,
+        settings: PhysicsSettings,
+    ) -> Result<RapierEngine, SimError> {
+        let text = robot
+            .urdf()
+            .ok_or_else(|| SimError::Setup("the Rapier engine needs a robot loaded from URDF".into()))?;
+        let urdf = bimanual_kinematics::urdf::parse(text).map_err(|e| SimError::Setup(e.to_string()))?;
+        RapierEngine::new(setup, &urdf, settings)
+    }
+
+    /// An extra wrench on the payload, `[f; τ]` (N, N·m) at its centre, torso axes, kept until
+    /// changed (a disturbance, or a known load for checking the sensors).
+    pub fn set_payload_external_wrench(&mut self, w: &Vector6<f64>) {
+        let b = &mut self.bodies[self.payload];
+        b.reset_forces(true);
+        b.reset_torques(true);
+        b.add_force(rv(&Vector3::new(w[0], w[1], w[2])), true);
+        b.add_torque(rv(&Vector3::new(w[3], w[4], w[5])), true);
+    }
+
+    /// Poses of the arms' link bodies in the torso frame, as Rapier holds them.
+    pub fn link_poses(&self, arm: usize) -> [Pose; DOF] {
+        std::array::from_fn(|j| from_rapier(self.bodies[self.arms[arm].bodies[j]].position()))
+    }
+}
+
+impl Engine for RapierEngine {
+    fn name(&self) -> &'static str {
+        "rapier"
+    }
+
+    fn joint_states(&self) -> [JointState<DOF>; 2] {
+        [self.arms[0].state, self.arms[1].state]
+    }
+
+    fn advance(&mut self, commands: [&ArmCommand<DOF>; 2], t: f64, dt: f64) -> Result<(), SimError> {
+        let done = self.actuate(commands, t)?;
+        self.sensing = self.read_sensing(Some(dt), &done.applied, done.saturated);
+        self.sensing.joint_feedforward = done.feedforward;
+        self.check(t + dt)
+    }
+
+    fn sensing(&self) -> Option<Sensing> {
+        Some(self.sensing)
+    }
+}
+
+impl RapierEngine {
+    /// Stops a run that has left physical sense, naming the time and the cause.
+    fn check(&self, t: f64) -> Result<(), SimError> {
+        for (i, arm) in self.arms.iter().enumerate() {
+            checks::joint_state_finite(t, i, &arm.state)?;
+            let saturated = self.sensing.torque_saturated[i];
+            checks::weld_closed(
+                t,
+                i,
+                self.sensing.weld_error[i],
+                self.settings.max_weld_error,
+                saturated,
+            )?;
+            checks::joint_speeds_bounded(t, i, &arm.state, &arm.chain)?;
+        }
+        checks::payload_finite(t, &self.sensing.payload_pose)
+    }
+}

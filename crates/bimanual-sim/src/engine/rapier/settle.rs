@@ -1,0 +1,36 @@
+//! The settle before t = 0: the initial posture held at rest so the welds carry the payload
+//! from the first recorded sample.
+
+use bimanual_kinematics::control::ArmCommand;
+use nalgebra::SVector;
+
+use super::RapierEngine;
+use crate::engine::{Engine, checks};
+use crate::error::SimError;
+use crate::setup::Setup;
+
+impl RapierEngine {
+    /// Holds the initial posture for `settle_s` before t = 0, so the welds carry the payload
+    /// from the first recorded sample instead of picking it up in the first millisecond.
+    pub(super) fn settle(&mut self, setup: &Setup) -> Result<(), SimError> {
+        let steps = (self.settings.settle_s / setup.dt).round() as usize;
+        let hold = setup.q0.map(|q| ArmCommand {
+            q,
+            qd: SVector::zeros(),
+            qdd: SVector::zeros(),
+        });
+        for k in 0..steps {
+            let t = (k as f64 - steps as f64) * setup.dt;
+            self.advance([&hold[0], &hold[1]], t, setup.dt)
+                .map_err(checks::while_settling)?;
+            let saturated = self.sensing.torque_saturated[0] + self.sensing.torque_saturated[1];
+            checks::holds_still(
+                t + setup.dt,
+                &setup.payload_start,
+                &self.sensing.payload_pose,
+                saturated,
+            )?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,99 @@
+//! The wrist sensor model against Newton–Euler computed independently: one arm waving its hand
+//! along a smooth joint trajectory, no payload. The model gets the hand's motion from the
+//! Jacobian and its bias acceleration; the reference differentiates the hand's pose from FK.
+
+mod common;
+
+use bimanual_kinematics::mechanics::{BodyMotion, wrist_wrench};
+use bimanual_kinematics::se3::so3_log;
+use bimanual_kinematics::{Chain, Inertial, JacobianFrame, Pose, humanoid};
+use common::*;
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3, Vector6};
+
+const G: Vector3<f64> = Vector3::new(0.0, 0.0, -9.81);
+const SENSOR: &str = "left_ft_sensor";
+
+/// A smooth wave of all seven joints about the middle of their range: q, q̇, q̈ at time t.
+fn wave(arm: &Chain, t: f64) -> [SVector<f64, 7>; 3] {
+    let centre = arm.limit_centre();
+    let (mut q, mut qd, mut qdd) = (SVector::zeros(), SVector::zeros(), SVector::zeros());
+    for j in 0..7 {
+        let (amp, w, phase) = (0.4 - 0.03 * j as f64, 2.0 + 0.7 * j as f64, 0.5 * j as f64);
+        let s = (w * t + phase).sin();
+        let c = (w * t + phase).cos();
+        q[j] = centre[j] + amp * s;
+        qd[j] = amp * w * c;
+        qdd[j] = -amp * w * w * s;
+    }
+    [q, qd, qdd]
+}
+
+fn sensor_pose(arm: &Chain, t: f64) -> Pose {
+    arm.fixed_frame_pose(SENSOR, wave(arm, t)[0].as_slice())
+        .unwrap()
+        .unwrap()
+}
+
+/// Reference, from poses only: the hand's centre of mass and its angular momentum about it.
+fn com(arm: &Chain, hand: &Inertial, t: f64) -> Vector3<f64> {
+    (sensor_pose(arm, t) * nalgebra::Point3::from(hand.com)).coords
+}
+
+fn angular_momentum(arm: &Chain, hand: &Inertial, t: f64, h: f64) -> Vector3<f64> {
+    let (before, after) = (sensor_pose(arm, t - h), sensor_pose(arm, t + h));
+    let w = so3_log(&(after.rotation * before.rotation.inverse())) / (2.0 * h);
+    let r: Matrix3<f64> = *sensor_pose(arm, t).rotation.matrix();
+    r * hand.inertia * r.transpose() * w
+}
+
+/// The wrench the arm exerts on the hand at the sensor, by finite differences of FK.
+fn reference(arm: &Chain, hand: &Inertial, t: f64) -> Vector6<f64> {
+    let h = 1e-3;
+    let a = (com(arm, hand, t + h) - 2.0 * com(arm, hand, t) + com(arm, hand, t - h)) / (h * h);
+    let f = hand.mass * (a - G);
+    let l_dot = (angular_momentum(arm, hand, t + h, 1e-4) - angular_momentum(arm, hand, t - h, 1e-4)) / (2.0 * h);
+    let m = l_dot + (com(arm, hand, t) - sensor_pose(arm, t).translation.vector).cross(&f);
+    Vector6::new(f.x, f.y, f.z, m.x, m.y, m.z)
+}
+
+/// The model's input: the hand's motion from J q̇ and J q̈ + J̇ q̇ at the tool, carried to the
+/// hand's centre of mass.
+fn modelled(arm: &Chain, hand: &Inertial, t: f64) -> Vector6<f64> {
+    let [q, qd, qdd] = wave(arm, t);
+    let mut j = SMatrix::<f64, 6, 7>::zeros();
+    let tool = arm.jacobian_into(q.as_slice(), JacobianFrame::Base, &mut j).unwrap();
+    let (bias, _) = arm.bias_acceleration(q.as_slice(), qd.as_slice()).unwrap();
+    let (twist, acc) = (j * qd, j * qdd + bias);
+    let sensor = arm.fixed_frame_pose(SENSOR, q.as_slice()).unwrap().unwrap();
+    let r = (sensor * nalgebra::Point3::from(hand.com)).coords - tool.translation.vector;
+    let w = twist.fixed_rows::<3>(3).into_owned();
+    let alpha = acc.fixed_rows::<3>(3).into_owned();
+    let a = acc.fixed_rows::<3>(0) + alpha.cross(&r) + w.cross(&w.cross(&r));
+    let motion = BodyMotion { a, w, alpha };
+    wrist_wrench(hand, &sensor, &motion, &Vector6::zeros(), &tool.translation.vector, &G)
+}
+
+#[test]
+fn a_waving_hand_reads_its_own_newton_euler_at_the_wrist() {
+    let robot = humanoid::robot().unwrap();
+    let arm = humanoid_arm("left");
+    let urdf = bimanual_kinematics::urdf::parse(robot.urdf().unwrap()).unwrap();
+    let hand = bimanual_kinematics::urdf::fixed_subtree_inertial(&urdf, SENSOR).unwrap();
+    assert!(hand.mass > 0.5, "the hand has mass: {}", hand.mass);
+    let (mut worst_f, mut worst_m, mut peak_a) = (0.0f64, 0.0f64, 0.0f64);
+    for k in 0..100 {
+        let t = 0.02 * k as f64;
+        let (model, reference) = (modelled(&arm, &hand, t), reference(&arm, &hand, t));
+        worst_f = worst_f.max((model.fixed_rows::<3>(0) - reference.fixed_rows::<3>(0)).norm());
+        worst_m = worst_m.max((model.fixed_rows::<3>(3) - reference.fixed_rows::<3>(3)).norm());
+        peak_a = peak_a.max((reference.fixed_rows::<3>(0) / hand.mass + G).norm());
+    }
+    // The wave is vigorous (the hand accelerates at up to 6 m/s²), so a wrong momentum term
+    // is far outside the tolerance.
+    assert!(peak_a > 4.0, "peak hand acceleration {peak_a} m/s²");
+    // Measured: 1.9e-5 N and 1.1e-6 N·m (finite-difference truncation of the reference).
+    // With the hand's momentum term tripled the force is off by 12 N; with only its rotational
+    // part tripled, the moment by 0.037 N·m.
+    assert!(worst_f < 6e-5, "force off by {worst_f} N");
+    assert!(worst_m < 4e-6, "moment off by {worst_m} N·m");
+}

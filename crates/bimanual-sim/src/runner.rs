@@ -143,7 +143,7 @@ impl Runner {
     /// Whether sample `k` (0 = the start) goes into the record.
     fn keeps(&self, k: usize) -> bool {
         self.record_stride
-            .is_some_and(|stride| k % stride == 0 || k == self.setup.n_steps)
+            .is_some_and(|stride| k.is_multiple_of(stride) || k == self.setup.n_steps)
     }
 
     /// Runs up to `max_steps` control periods; returns how many ran.

@@ -89,9 +89,9 @@ impl RapierEngine {
                 }
                 // Equal and opposite torques about the joint axis on its two bodies (torques are
                 // cleared after every physics step).
-                for j in 0..DOF {
+                for (j, &tau) in explicit[i].iter().enumerate() {
                     let parent = &self.bodies[arm.parents[j]];
-                    let torque = *parent.rotation() * rv(&(arm.axis_in_parent[j] * explicit[i][j]));
+                    let torque = *parent.rotation() * rv(&(arm.axis_in_parent[j] * tau));
                     let fixed = parent.is_fixed();
                     self.bodies[arm.bodies[j]].add_torque(torque, true);
                     if !fixed {

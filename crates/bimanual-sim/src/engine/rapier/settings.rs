@@ -107,9 +107,11 @@ pub(super) fn integration(settings: &PhysicsSettings, dt: f64) -> Result<(rp::In
             settings.substeps, settings.pgs_iterations
         )));
     }
-    let mut params = rp::IntegrationParameters::default();
-    params.dt = 1.0 / physics_rate;
-    params.num_solver_iterations = settings.substeps;
-    params.num_internal_pgs_iterations = settings.pgs_iterations;
+    let params = rp::IntegrationParameters {
+        dt: 1.0 / physics_rate,
+        num_solver_iterations: settings.substeps,
+        num_internal_pgs_iterations: settings.pgs_iterations,
+        ..Default::default()
+    };
     Ok((params, steps_per_control))
 }

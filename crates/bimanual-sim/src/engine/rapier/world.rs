@@ -186,8 +186,8 @@ impl RapierEngine {
                 arm.dofs[j] = link.assembly_id();
             }
             // Replaces Rapier's default damping of 0.1 on every joint.
-            for j in 0..DOF {
-                mb.damping_mut()[arm.dofs[j]] = damping[j];
+            for (&dof, &d) in arm.dofs.iter().zip(&damping) {
+                mb.damping_mut()[dof] = d;
             }
             mb.forward_kinematics(&self.bodies, true);
             mb.update_rigid_bodies(&mut self.bodies, true);

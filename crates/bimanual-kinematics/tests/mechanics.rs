@@ -97,3 +97,58 @@ fn a_waving_hand_reads_its_own_newton_euler_at_the_wrist() {
     assert!(worst_f < 6e-5, "force off by {worst_f} N");
     assert!(worst_m < 4e-6, "moment off by {worst_m} N·m");
 }
+
+#[test]
+fn at_rest_the_feedforward_carries_the_arms_and_half_the_payload_each() {
+    use bimanual_kinematics::control::ArmCommand;
+    use bimanual_kinematics::dynamics::DynamicsWork;
+    use bimanual_kinematics::mechanics::feedforward_torques;
+    use bimanual_kinematics::wrench::{GraspGeometry, transport};
+
+    let arms = [humanoid_arm("left"), humanoid_arm("right")];
+    let q: [SVector<f64, 7>; 2] = [0, 1].map(|i| SVector::from_column_slice(&arms[i].limit_centre()));
+    let hands = [0, 1].map(|i| arms[i].fk(q[i].as_slice()).unwrap());
+    let centre = 0.5 * (hands[0].translation.vector + hands[1].translation.vector);
+    let payload = bimanual_kinematics::se3::translation(centre.x, centre.y, centre.z);
+    let payload_from_hand = hands.map(|h| payload.inverse() * h);
+    let geometry = GraspGeometry::new(&payload_from_hand);
+    let still = q.map(|q| ArmCommand {
+        q,
+        qd: SVector::zeros(),
+        qdd: SVector::zeros(),
+    });
+    let (mass, inertia) = (4.0, Matrix3::from_diagonal(&Vector3::new(0.02, 0.03, 0.04)));
+    let [mut w0, mut w1] = [DynamicsWork::new(7), DynamicsWork::new(7)];
+    let tau = feedforward_torques(
+        [(&arms[0], &mut w0), (&arms[1], &mut w1)],
+        &payload_from_hand,
+        &geometry,
+        mass,
+        &inertia,
+        [&still[0], &still[1]],
+        &G,
+    )
+    .unwrap();
+    // Independently: what is left after each arm's own gravity torques is Jᵀ s_i for the wrench
+    // s_i its hand applies; the two together hold the payload's weight about its centre.
+    let mut total = Vector6::zeros();
+    for i in 0..2 {
+        let mut g = [0.0; 7];
+        arms[i]
+            .gravity_torques(q[i].as_slice(), &G, &mut DynamicsWork::new(7), &mut g)
+            .unwrap();
+        let extra = tau[i] - SVector::<f64, 7>::from_column_slice(&g);
+        let jt = arms[i]
+            .jacobian(q[i].as_slice(), JacobianFrame::Base)
+            .unwrap()
+            .transpose();
+        let s = jt
+            .svd(true, true)
+            .solve(&nalgebra::DVector::from_column_slice(extra.as_slice()), 1e-12)
+            .unwrap();
+        let s = Vector6::from_column_slice(s.as_slice());
+        total += transport(&s, &hands[i].translation.vector, &centre);
+    }
+    let weight = Vector6::new(0.0, 0.0, mass * 9.81, 0.0, 0.0, 0.0);
+    assert!((total - weight).amax() < 1e-9, "{total} vs {weight}");
+}

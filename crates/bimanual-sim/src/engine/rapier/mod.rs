@@ -9,7 +9,8 @@
 //! - The joint PD is realised by Rapier's implicit joint spring (`set_spring`) and damping
 //!   (`damping_mut`), which hold their law exactly; motor rows coupled with the welds did not.
 //!   The velocity feed-forward d·q̇* and the torque feed-forward are applied as equal and opposite
-//!   torques on the joint's two bodies.//!
+//!   torques on the joint's two bodies.
+//!
 //! - [`settings`]: physics settings and their bounds.
 //! - `world`: building the world at the initial posture; stepping it.
 //! - `settle`: the hold at rest before t = 0.

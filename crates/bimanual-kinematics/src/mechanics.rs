@@ -98,6 +98,7 @@ pub fn feedforward_torques<const N: usize>(
 
 /// Rate of change of a rigid body's momentum about its centre of mass, `[m a; I α + ω × I ω]`,
 /// with `a` the acceleration of the centre of mass and `inertia` about it in torso axes.
+#[inline]
 pub fn momentum_rate(mass: f64, inertia: &Matrix3<f64>, motion: &BodyMotion) -> Vector6<f64> {
     let (a, w, alpha) = (&motion.a, &motion.w, &motion.alpha);
     let f = a * mass;
@@ -107,6 +108,7 @@ pub fn momentum_rate(mass: f64, inertia: &Matrix3<f64>, motion: &BodyMotion) -> 
 
 /// Centre of mass (torso frame) and inertia about it (torso axes) of `body`, given in the
 /// frame at `frame`.
+#[inline]
 pub fn inertial_in(body: &Inertial, frame: &Pose) -> (Vector3<f64>, Matrix3<f64>) {
     let com = (frame * nalgebra::Point3::from(body.com)).coords;
     let r = frame.rotation.matrix();
@@ -120,6 +122,7 @@ pub fn inertial_in(body: &Inertial, frame: &Pose) -> (Vector3<f64>, Matrix3<f64>
 /// `hand` is the hand's mass properties in the sensor frame, `sensor` the sensor's pose,
 /// `motion` the hand's (acceleration of its centre of mass), `payload_on_hand` the wrench the
 /// payload exerts on the hand about `at` (the grasp point).
+#[inline]
 pub fn wrist_wrench(
     hand: &Inertial,
     sensor: &Pose,

@@ -27,7 +27,7 @@ pub(super) struct TfTree {
 
 impl TfTree {
     pub(super) fn new(c: &LogContext) -> Result<TfTree, SimError> {
-        let robot = bimanual_kinematics::urdf::parse(&c.urdf).map_err(|e| SimError::Setup(e.to_string()))?;
+        let robot = bimanual_kinematics::urdf::parse(&c.urdf).map_err(SimError::from)?;
         let mut joints = Vec::new();
         for j in &robot.joints {
             let source = (0..2).find_map(|a| c.joint_names[a].iter().position(|n| *n == j.name).map(|k| (a, k)));

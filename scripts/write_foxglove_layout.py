@@ -1,4 +1,6 @@
-"""Writes assets/foxglove/bimanual-layout.json, the Foxglove layout shipped with bimanual:
+"""Writes the Foxglove layout shipped with bimanual, both copies: the one the extension compiles
+in (crates/bimanual-py/assets/bimanual-layout.json) and the user-facing one
+(assets/foxglove/bimanual-layout.json). The layout is:
 a 3D panel (URDF from /robot_description moved by /tf, the payload and wrist wrench arrows
 from /scene) beside tabs of plots: joint angles per arm, wrist force and torque per arm,
 tracking errors and internal force.
@@ -62,6 +64,9 @@ def layout() -> dict:
 
 
 if __name__ == "__main__":
-    out = Path(__file__).resolve().parent.parent / "assets" / "foxglove" / "bimanual-layout.json"
-    out.write_text(json.dumps(layout(), indent=2) + "\n")
-    print(f"wrote {out}")
+    root = Path(__file__).resolve().parent.parent
+    text = json.dumps(layout(), indent=2) + "\n"
+    for out in (root / "crates" / "bimanual-py" / "assets" / "bimanual-layout.json",
+                root / "assets" / "foxglove" / "bimanual-layout.json"):
+        out.write_text(text)
+        print(f"wrote {out}")

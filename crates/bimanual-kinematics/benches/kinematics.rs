@@ -4,8 +4,9 @@
 
 use std::hint::black_box;
 
+use bimanual_humanoid as humanoid;
 use bimanual_kinematics::rng::SplitMix64;
-use bimanual_kinematics::{IkOptions, IkSolver, JacobianFrame, humanoid};
+use bimanual_kinematics::{IkOptions, IkSolver, JacobianFrame};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{Const, SMatrix};
 

@@ -286,6 +286,13 @@ impl Chain {
         Chain::new("base", "tool", joints, tool, Vec::new())
     }
 
+    /// The same chain with its base and tool frames renamed (names only: no pose changes).
+    pub fn with_frame_names(mut self, base_name: impl Into<String>, tool_name: impl Into<String>) -> Chain {
+        self.base_name = base_name.into();
+        self.tool_name = tool_name.into();
+        self
+    }
+
     /// Number of revolute joints.
     #[inline]
     pub fn dof(&self) -> usize {

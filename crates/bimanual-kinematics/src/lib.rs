@@ -11,7 +11,6 @@ pub mod control;
 pub mod coordination;
 pub mod dynamics;
 pub mod error;
-pub mod humanoid;
 pub mod ik;
 pub mod kinematics;
 pub mod rng;

@@ -268,7 +268,7 @@ fn modified_dh_equals_the_equivalent_standard_table() {
 #[test]
 fn standard_dh_frames_are_the_dh_products() {
     use bimanual_kinematics::se3::{rot_x, rot_z, rotation, translation};
-    let rows = bimanual_kinematics::humanoid::DH_TABLE;
+    let rows = bimanual_humanoid::DH_TABLE;
     let chain = Chain::from_dh(&rows, DhConvention::Standard, Pose::identity(), Pose::identity(), None).unwrap();
     let mut rng = SplitMix64::new(18);
     let q = random_vec(7, 2.0, &mut rng);

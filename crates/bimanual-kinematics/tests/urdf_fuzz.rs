@@ -2,8 +2,8 @@
 //! returns a model or an error. The corruptions start from the humanoid URDF so that most
 //! cases get past the XML parser and exercise the model checks.
 
+use bimanual_humanoid as humanoid;
 use bimanual_kinematics::Robot;
-use bimanual_kinematics::humanoid;
 use bimanual_kinematics::urdf::parse;
 use proptest::prelude::*;
 

@@ -2,7 +2,7 @@
 //! limits, rigid-body inertia, kinematic loops, and where malformed XML goes wrong. Each error
 //! names the element at fault.
 
-use bimanual_kinematics::humanoid;
+use bimanual_humanoid as humanoid;
 use bimanual_kinematics::urdf::{chain_from_urdf, parse};
 use bimanual_kinematics::{ModelError, Robot};
 

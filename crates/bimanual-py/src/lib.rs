@@ -9,14 +9,15 @@ mod logs;
 mod robot;
 mod sim;
 
-/// The Foxglove layout shipped with the package.
-const FOXGLOVE_LAYOUT: &str = include_str!("../../../assets/foxglove/bimanual-layout.json");
+/// The Foxglove layout shipped with the package (this crate's copy of
+/// `assets/foxglove/bimanual-layout.json`, kept byte-identical by a test).
+const FOXGLOVE_LAYOUT: &str = include_str!("../assets/bimanual-layout.json");
 
 /// Text of a bundled asset (URDF, scenario, layout) by its path under `assets/`.
 #[pyfunction]
 fn asset_text(name: &str) -> PyResult<&'static str> {
     match name {
-        "robots/humanoid.urdf" => Ok(bimanual_kinematics::humanoid::URDF),
+        "robots/humanoid.urdf" => Ok(bimanual_humanoid::URDF),
         "foxglove/bimanual-layout.json" => Ok(FOXGLOVE_LAYOUT),
         other if other.starts_with("scenarios/") => bimanual_sim::scenario::BUILT_IN
             .iter()

@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use bimanual_kinematics::{Robot, humanoid};
+use bimanual_kinematics::Robot;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -62,7 +62,7 @@ impl PyRobot {
     #[staticmethod]
     fn humanoid() -> PyResult<PyRobot> {
         Ok(PyRobot {
-            robot: Arc::new(humanoid::robot().map_err(errors::model)?),
+            robot: Arc::new(bimanual_humanoid::robot().map_err(errors::model)?),
         })
     }
 

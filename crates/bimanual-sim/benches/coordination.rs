@@ -5,9 +5,9 @@
 
 use std::hint::black_box;
 
+use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::Level;
 use bimanual_kinematics::coordination::{Coordinator, JointState};
-use bimanual_kinematics::humanoid;
 use bimanual_sim::{KinematicEngine, RunOptions, Runner, Scenario, Setup};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::SVector;

@@ -5,8 +5,8 @@
 
 use std::hint::black_box;
 
+use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::{ArmCommand, Level};
-use bimanual_kinematics::humanoid;
 use bimanual_sim::engine::Engine;
 use bimanual_sim::{PhysicsSettings, RapierEngine, RunOptions, Runner, Scenario, Setup};
 use criterion::{Criterion, criterion_group, criterion_main};

@@ -9,7 +9,7 @@ fn main() {
         .nth(1)
         .and_then(|s| Level::parse(&s))
         .unwrap_or(Level::Position);
-    let robot = bimanual_kinematics::humanoid::robot().unwrap();
+    let robot = bimanual_humanoid::robot().unwrap();
     let scenario = Scenario::load("paper-rmrc").unwrap();
     let t = std::time::Instant::now();
     for _ in 0..20 {

@@ -1302,7 +1302,7 @@ mod tests {
     pub(super) fn context() -> LogContext {
         let names = |arm: &str| std::array::from_fn(|i| format!("{arm}_j{}", i + 1));
         LogContext {
-            urdf: bimanual_kinematics::humanoid::URDF.to_string(),
+            urdf: bimanual_humanoid::URDF.to_string(),
             root_frame: "torso".into(),
             arm_names: ["left".into(), "right".into()],
             joint_names: [names("left"), names("right")],

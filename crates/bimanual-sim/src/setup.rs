@@ -1,6 +1,7 @@
 //! From a robot and a scenario to everything a run starts from: the arms' initial joint angles,
 //! the grasp, the control settings and the step count.
 
+use bimanual_humanoid::natural_seed;
 use bimanual_kinematics::control::{ControlSettings, Feedback, Level};
 use bimanual_kinematics::{Chain, IkOptions, IkSolver, Pose, Robot, closed_chain::Grasp};
 use nalgebra::{Const, SVector};
@@ -9,7 +10,7 @@ use crate::engine::DOF;
 use crate::error::SimError;
 use crate::health::HealthLimits;
 use crate::record::RecordMode;
-use crate::scenario::{Initial, Scenario, natural_seed};
+use crate::scenario::{Initial, Scenario};
 
 /// Choices a user makes per run, on top of the scenario.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,7 +1,7 @@
 //! The three paper scenarios at all three levels on the ideal kinematic engine.
 
+use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::Level;
-use bimanual_kinematics::humanoid;
 use bimanual_sim::{KinematicEngine, RunOptions, Runner, Scenario, Setup, Summary};
 
 fn run(name: &str, level: Level, open_loop: bool) -> Summary {

@@ -1,8 +1,8 @@
 //! The Rapier engine checked by physics: the weld readout against the payload's equilibrium,
 //! known extra loads, the world against the kinematic model, determinism, failure reports.
 
+use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::Level;
-use bimanual_kinematics::humanoid;
 use bimanual_sim::engine::Engine;
 use bimanual_sim::record::{Record, pose_at};
 use bimanual_sim::{PhysicsSettings, RapierEngine, RunOptions, Runner, Scenario, Setup, SimError};

@@ -1,8 +1,8 @@
 //! The run-health policy, the step-count rules and the record modes, through `build` on both
 //! engines.
 
+use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::Level;
-use bimanual_kinematics::humanoid;
 use bimanual_sim::{
     EngineKind, RecordMode, RunConfig, RunOptions, Scenario, SimError, Summary, build, health::Quantity,
 };
@@ -66,12 +66,21 @@ fn a_lenient_run_finishes_and_records_first_time_peak_and_count() {
     assert!(v.first_value > 0.02 && v.peak_value >= v.first_value);
     assert!(v.peak_time_s >= v.first_time_s && v.samples >= 1 && v.samples <= 51);
     assert!(summary.table().contains("health violations"));
-    assert!(summary.to_json().contains(r#""quantity":"tracking_error_m","arm":"left""#));
+    assert!(
+        summary
+            .to_json()
+            .contains(r#""quantity":"tracking_error_m","arm":"left""#)
+    );
 }
 
 #[test]
 fn the_paper_case_clears_every_default_threshold_by_far() {
-    let summary = run(&scenario(|t| t), RunOptions::new(Level::Velocity), EngineKind::Kinematic).unwrap();
+    let summary = run(
+        &scenario(|t| t),
+        RunOptions::new(Level::Velocity),
+        EngineKind::Kinematic,
+    )
+    .unwrap();
     assert!(summary.violations.is_empty());
     let max_mm = summary.max_position_error_mm.iter().cloned().fold(0.0, f64::max);
     // Defaults: 20 mm tracking, 2.5 mm residual; measured ~1e-7 mm on this engine.
@@ -90,7 +99,10 @@ fn hands_far_from_their_grasp_at_the_start_are_an_error_not_a_run() {
         match run(&s, RunOptions::new(Level::Velocity), engine) {
             Err(SimError::Scenario { key, problem, .. }) => {
                 assert_eq!(key, "initial");
-                assert!(problem.contains("hand is") && problem.contains("from its grasp"), "{problem}");
+                assert!(
+                    problem.contains("hand is") && problem.contains("from its grasp"),
+                    "{problem}"
+                );
             }
             other => panic!("{engine}: expected a scenario error, got {other:?}"),
         }

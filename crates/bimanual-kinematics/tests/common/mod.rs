@@ -1,6 +1,6 @@
 #![allow(dead_code)]
+use bimanual_humanoid::{self as humanoid, Side};
 use bimanual_kinematics::Chain;
-use bimanual_kinematics::humanoid::{self, Side};
 use bimanual_kinematics::rng::SplitMix64;
 
 pub fn humanoid_arm(side: &str) -> Chain {

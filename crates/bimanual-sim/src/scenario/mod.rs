@@ -1,0 +1,254 @@
+//! Scenario files: TOML with unit-suffixed keys, validated with errors that name the key.
+//!
+//! - `schema`: the file as serde reads it (unknown keys rejected).
+//! - `validate`: the checks, from the file to a [`Scenario`] in SI units.
+//! - `builtin`: the built-in scenarios ([`BUILT_IN`]).
+//!
+//! ```toml
+//! name = "paper-rmrc"
+//! level = "velocity"                       # default level for `bimanual run`
+//! [payload]
+//! size_m = [0.4, 0.4, 0.4]
+//! mass_kg = 10.0
+//! inertia_kg_m2 = [0.013418, 0.013418, 0.013418]   # principal moments about the centre
+//! [trajectory]
+//! duration_s = 10.0
+//! orientation = "euler_xyz"                # or "geodesic"
+//! start = { position_mm = [600, 0, 272], euler_xyz_deg = [0, 0, 0] }
+//! end = { position_mm = [800, 0, 0], euler_xyz_deg = [5, 10, 0] }
+//! [grasp]
+//! kind = "side_faces"
+//! [initial]
+//! seed = "natural"                         # or q_left_deg / q_right_deg
+//! [control]
+//! control_rate_hz = 1000
+//! ```
+
+mod builtin;
+mod schema;
+mod validate;
+
+use bimanual_kinematics::control::{Feedback, Gains, Level, NullSpace};
+use bimanual_kinematics::se3::{Pose, pose};
+use bimanual_kinematics::trajectory::QuinticPose;
+use nalgebra::{Matrix3, Rotation3, Vector3};
+
+use crate::error::SimError;
+
+pub use builtin::BUILT_IN;
+
+/// The payload: a box with its mass properties about its centre, in its own frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Payload {
+    pub size_m: Vector3<f64>,
+    pub mass_kg: f64,
+    /// About the centre, payload axes (kg·m²).
+    pub inertia_kg_m2: Matrix3<f64>,
+}
+
+/// How the hands hold the payload.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GraspKind {
+    /// Tool frames at the centres of the ±y faces, z (approach) into the face, x along +x.
+    SideFaces,
+}
+
+/// Where the arms start.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Initial {
+    /// Solved by IK from the grasp at the initial payload pose, from the humanoid's natural seed
+    /// (`bimanual_humanoid::natural_seed`).
+    Natural,
+    /// Given in the file (rad).
+    Given { left: [f64; 7], right: [f64; 7] },
+}
+
+/// A validated scenario, in SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    pub name: String,
+    pub description: String,
+    /// Source text (for logs and reproducibility).
+    pub source_text: String,
+    pub default_level: Option<Level>,
+    pub payload: Payload,
+    pub trajectory: QuinticPose,
+    /// Extra time at the end pose after the motion (s).
+    pub hold_s: f64,
+    pub grasp: GraspKind,
+    pub initial: Initial,
+    pub control_rate_hz: f64,
+    pub null_space: NullSpace,
+    pub gains: Gains,
+    /// Joint state RMRC and RMAC close their feedback on.
+    pub feedback: Feedback,
+    /// `[control] open_loop`: the paper's pure resolution (gains zero, Euler, no null space).
+    pub open_loop: bool,
+    /// Physics settings the file asks for (`[simulation]`); engine defaults where absent.
+    pub physics_rate_hz: Option<f64>,
+    pub substeps: Option<usize>,
+    pub pgs_iterations: Option<usize>,
+    pub feedforward: Option<bool>,
+    pub joint_stiffness: Option<[f64; 7]>,
+    pub joint_damping: Option<[f64; 7]>,
+}
+
+impl Scenario {
+    /// A built-in scenario by name, or a file path.
+    pub fn load(name_or_path: &str) -> Result<Scenario, SimError> {
+        if let Some(text) = builtin::text(name_or_path) {
+            return Scenario::parse(text, name_or_path);
+        }
+        let path = std::path::Path::new(name_or_path);
+        if path.extension().is_none() && !path.exists() {
+            return Err(SimError::scenario(
+                name_or_path,
+                "name",
+                format!(
+                    "no built-in scenario of that name (built in: {})",
+                    builtin::names().join(", ")
+                ),
+            ));
+        }
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| SimError::scenario(name_or_path, "file", format!("cannot read: {e}")))?;
+        Scenario::parse(&text, name_or_path)
+    }
+
+    /// Parses and validates scenario text; `source` names it in errors.
+    pub fn parse(text: &str, source: &str) -> Result<Scenario, SimError> {
+        let f: schema::File = toml::from_str(text).map_err(|e| {
+            let msg = e.message().to_string();
+            let at = e
+                .span()
+                .map_or_else(|| "(whole file)".to_string(), |s| line_col(text, s.start));
+            SimError::scenario(source, &at, msg)
+        })?;
+        validate::scenario(f, text, source)
+    }
+
+    /// Total simulated time: the motion plus the hold (s).
+    pub fn duration_s(&self) -> f64 {
+        self.trajectory.duration_s() + self.hold_s
+    }
+
+    /// `payload_from_hand` of the left (0) and right (1) tool frames for this grasp.
+    pub fn grasp_frames(&self) -> [Pose; 2] {
+        match self.grasp {
+            GraspKind::SideFaces => {
+                let half = 0.5 * self.payload.size_m.y;
+                // Left hand on the +y face: z = -y (into the face), x = +x, so y = z × x = +z.
+                let left = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[
+                    Vector3::x(),
+                    Vector3::z(),
+                    -Vector3::y(),
+                ]));
+                let right = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[
+                    Vector3::x(),
+                    -Vector3::z(),
+                    Vector3::y(),
+                ]));
+                [
+                    pose(left, Vector3::new(0.0, half, 0.0)),
+                    pose(right, Vector3::new(0.0, -half, 0.0)),
+                ]
+            }
+        }
+    }
+}
+
+/// `line L, column C` (1-based) of the byte `offset` in `text`.
+fn line_col(text: &str, offset: usize) -> String {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map(|l| l.chars().count() + 1).unwrap_or(1);
+    format!("line {line}, column {col}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grasp_frames_point_into_the_faces() {
+        let s = Scenario::load("paper-rmpc").unwrap();
+        let [l, r] = s.grasp_frames();
+        // Tool z (third column) points from the face centre towards the payload centre.
+        assert_eq!(l.rotation.matrix().column(2), -Vector3::y());
+        assert_eq!(r.rotation.matrix().column(2), Vector3::y());
+        assert_eq!(l.rotation.matrix().column(0), Vector3::x());
+        assert!((l.rotation.matrix().determinant() - 1.0).abs() < 1e-15);
+        assert!((r.rotation.matrix().determinant() - 1.0).abs() < 1e-15);
+        assert_eq!(l.translation.vector, Vector3::new(0.0, 0.2, 0.0));
+    }
+
+    pub(super) fn err(text: &str) -> String {
+        Scenario::parse(text, "test.toml").unwrap_err().to_string()
+    }
+
+    pub(super) const GOOD: &str = r#"
+name = "t"
+[payload]
+size_m = [0.4, 0.4, 0.4]
+mass_kg = 10.0
+inertia_kg_m2 = [0.1, 0.1, 0.1]
+[trajectory]
+duration_s = 2.0
+start = { position_mm = [600, 0, 272], euler_xyz_deg = [0, 0, 0] }
+end = { position_mm = [700, 0, 272], euler_xyz_deg = [0, 0, 10] }
+"#;
+
+    #[test]
+    fn every_error_starts_with_the_source_name() {
+        let texts = [
+            String::new(),
+            "name = ".into(),                                                       // TOML syntax
+            "[payload".into(),                                                      // TOML syntax
+            GOOD.replace("name = \"t\"\n", ""),                                     // missing top-level field
+            GOOD.replace("mass_kg = 10.0\n", ""),                                   // missing nested field
+            format!("colour = \"red\"\n{GOOD}"),                                    // unknown field
+            GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4, \"x\", 0.4]"), // wrong type
+            GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4, 0.4]"),        // wrong length
+            GOOD.replace("duration_s = 2.0", "duration_s = -1e308"),                // bad value
+        ];
+        for text in &texts {
+            let e = Scenario::parse(text, "dir/my scenario.toml").unwrap_err().to_string();
+            assert!(e.starts_with("dir/my scenario.toml: "), "{e}");
+            assert!(!e.contains(": : "), "empty key in {e:?}");
+        }
+        // Scenario::load names the path it read.
+        let path = std::env::temp_dir().join(format!("bimanual-scenario-{}.toml", std::process::id()));
+        std::fs::write(&path, GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4]")).unwrap();
+        let e = Scenario::load(path.to_str().unwrap()).unwrap_err().to_string();
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!(
+            e,
+            format!("{}: payload.size_m: expected 3 numbers, got 1", path.display())
+        );
+    }
+
+    #[test]
+    fn toml_errors_name_the_key_or_the_position() {
+        assert!(err(&GOOD.replace("duration_s", "duration")).contains("unknown field `duration`"));
+        assert!(err(&GOOD.replace("mass_kg = 10.0\n", "")).contains("missing field `mass_kg`"));
+        assert!(
+            err(&GOOD.replace("mass_kg = 10.0", "mass_kg = \"heavy\"")).starts_with("test.toml: line 5, column 11:")
+        );
+    }
+
+    #[test]
+    fn load_errors_name_the_scenario_or_the_file() {
+        assert!(
+            Scenario::load("paper-xyz")
+                .unwrap_err()
+                .to_string()
+                .contains("no built-in scenario of that name (built in: paper-rmpc, paper-rmrc, paper-rmac)")
+        );
+        assert!(
+            Scenario::load("/nonexistent/s.toml")
+                .unwrap_err()
+                .to_string()
+                .contains("file: cannot read")
+        );
+    }
+}

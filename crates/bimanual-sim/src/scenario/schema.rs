@@ -1,0 +1,109 @@
+//! The scenario file as serde reads it: one struct per TOML table, unknown keys rejected.
+//!
+//! Nothing here is checked beyond TOML types; `validate` turns a [`File`] into a
+//! [`super::Scenario`] in SI units.
+
+use serde::Deserialize;
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct File {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub level: Option<String>,
+    pub payload: PayloadFile,
+    pub trajectory: TrajectoryFile,
+    #[serde(default)]
+    pub grasp: GraspFile,
+    #[serde(default)]
+    pub initial: InitialFile,
+    #[serde(default)]
+    pub control: ControlFile,
+    #[serde(default)]
+    pub simulation: SimulationFile,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+// Fixed-length arrays are read as `Vec`s and checked by `validate::array`: serde's `[f64; N]`
+// ignores entries past the N-th, so `[0.4, 0.5, 0.6, 99]` would pass as three numbers.
+pub(super) struct PayloadFile {
+    pub size_m: Vec<f64>,
+    pub mass_kg: f64,
+    pub inertia_kg_m2: Vec<f64>,
+    pub products_of_inertia_kg_m2: Option<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct WaypointFile {
+    pub position_mm: Vec<f64>,
+    pub euler_xyz_deg: Vec<f64>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct TrajectoryFile {
+    pub duration_s: f64,
+    #[serde(default = "default_orientation")]
+    pub orientation: String,
+    pub start: WaypointFile,
+    pub end: WaypointFile,
+    #[serde(default)]
+    pub hold_s: f64,
+}
+
+fn default_orientation() -> String {
+    "euler_xyz".into()
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct GraspFile {
+    #[serde(default = "default_grasp")]
+    pub kind: String,
+}
+
+impl Default for GraspFile {
+    fn default() -> Self {
+        GraspFile { kind: default_grasp() }
+    }
+}
+
+fn default_grasp() -> String {
+    "side_faces".into()
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct InitialFile {
+    pub seed: Option<String>,
+    pub q_left_deg: Option<Vec<f64>>,
+    pub q_right_deg: Option<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ControlFile {
+    pub control_rate_hz: Option<f64>,
+    pub null_space: Option<String>,
+    pub open_loop: Option<bool>,
+    pub velocity_kp: Option<f64>,
+    pub acceleration_kp: Option<f64>,
+    pub acceleration_kd: Option<f64>,
+    pub null_gain: Option<f64>,
+    pub null_damping: Option<f64>,
+    pub feedback: Option<String>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct SimulationFile {
+    pub physics_rate_hz: Option<f64>,
+    pub substeps: Option<usize>,
+    pub pgs_iterations: Option<usize>,
+    pub feedforward: Option<bool>,
+    pub joint_stiffness_nm_per_rad: Option<Vec<f64>>,
+    pub joint_damping_nms_per_rad: Option<Vec<f64>>,
+}

@@ -1,0 +1,427 @@
+//! From a [`File`] as serde read it to a [`Scenario`] in SI units: every check, each error
+//! naming the key it is about (`payload.mass_kg: must be positive, got -1`).
+//!
+//! The sections are checked in file order (payload, trajectory, grasp, initial, control, level,
+//! simulation), so a file with several problems reports the first.
+
+use bimanual_kinematics::control::{Feedback, Gains, Level, NullSpace};
+use bimanual_kinematics::se3::{Pose, from_euler_xyz, pose};
+use bimanual_kinematics::trajectory::{OrientationPath, QuinticPose};
+use nalgebra::{Matrix3, Rotation3, Vector3};
+
+use super::schema::{ControlFile, File, PayloadFile, SimulationFile, TrajectoryFile, WaypointFile};
+use super::{GraspKind, Initial, Payload, Scenario};
+use crate::error::SimError;
+
+/// The validated scenario of `f`; `text` is its source text, `source` names it in errors.
+pub(super) fn scenario(f: File, text: &str, source: &str) -> Result<Scenario, SimError> {
+    let check = Checks { source };
+    let payload = check.payload(&f.payload)?;
+    let (trajectory, hold_s) = check.trajectory(&f.trajectory)?;
+    let grasp = match f.grasp.kind.as_str() {
+        "side_faces" => GraspKind::SideFaces,
+        other => {
+            return Err(check.bad("grasp.kind", format!("expected \"side_faces\", got {other:?}")));
+        }
+    };
+    let initial = check.initial(&f)?;
+    let control = check.control(&f.control)?;
+    let default_level = match &f.level {
+        None => None,
+        Some(s) => Some(Level::parse(s).ok_or_else(|| {
+            check.bad(
+                "level",
+                format!("expected \"position\", \"velocity\" or \"acceleration\" (or RMPC/RMRC/RMAC), got {s:?}"),
+            )
+        })?),
+    };
+    let s = &f.simulation;
+    let (joint_stiffness, joint_damping) = check.simulation(s, control.rate_hz)?;
+    Ok(Scenario {
+        name: f.name,
+        description: f.description,
+        source_text: text.to_string(),
+        default_level,
+        payload,
+        trajectory,
+        hold_s,
+        grasp,
+        initial,
+        control_rate_hz: control.rate_hz,
+        null_space: control.null_space,
+        gains: control.gains,
+        feedback: control.feedback,
+        open_loop: f.control.open_loop.unwrap_or(false),
+        physics_rate_hz: s.physics_rate_hz,
+        substeps: s.substeps,
+        pgs_iterations: s.pgs_iterations,
+        feedforward: s.feedforward,
+        joint_stiffness,
+        joint_damping,
+    })
+}
+
+/// The `[control]` table, checked.
+struct Control {
+    rate_hz: f64,
+    null_space: NullSpace,
+    gains: Gains,
+    feedback: Feedback,
+}
+
+/// The checks, each error prefixed with the file's name.
+struct Checks<'a> {
+    source: &'a str,
+}
+
+impl Checks<'_> {
+    fn bad(&self, key: &str, problem: String) -> SimError {
+        SimError::scenario(self.source, key, problem)
+    }
+
+    fn array3(&self, key: &str, v: &[f64]) -> Result<[f64; 3], SimError> {
+        array::<3>(self.source, key, v)
+    }
+
+    fn joints(&self, key: &str, v: &Option<Vec<f64>>) -> Result<Option<[f64; 7]>, SimError> {
+        v.as_deref().map(|v| array::<7>(self.source, key, v)).transpose()
+    }
+
+    fn finite(&self, key: &str, v: &[f64]) -> Result<(), SimError> {
+        match v.iter().find(|x| !x.is_finite()) {
+            Some(x) => Err(self.bad(key, format!("{x} is not a finite number"))),
+            None => Ok(()),
+        }
+    }
+
+    fn payload(&self, p: &PayloadFile) -> Result<Payload, SimError> {
+        let size_m = self.array3("payload.size_m", &p.size_m)?;
+        self.finite("payload.size_m", &size_m)?;
+        if size_m.iter().any(|v| *v <= 0.0) {
+            return Err(self.bad("payload.size_m", format!("sides must be positive, got {size_m:?}")));
+        }
+        self.finite("payload.mass_kg", &[p.mass_kg])?;
+        if p.mass_kg <= 0.0 {
+            return Err(self.bad("payload.mass_kg", format!("must be positive, got {}", p.mass_kg)));
+        }
+        let moments = self.array3("payload.inertia_kg_m2", &p.inertia_kg_m2)?;
+        let products = match &p.products_of_inertia_kg_m2 {
+            Some(v) => self.array3("payload.products_of_inertia_kg_m2", v)?,
+            None => [0.0; 3],
+        };
+        self.finite("payload.inertia_kg_m2", &moments)?;
+        self.finite("payload.products_of_inertia_kg_m2", &products)?;
+        let [ixx, iyy, izz] = moments;
+        let [ixy, ixz, iyz] = products;
+        let inertia = Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
+        let eig = inertia.symmetric_eigenvalues();
+        let (a, b, c) = (eig[0], eig[1], eig[2]);
+        if a <= 0.0 || b <= 0.0 || c <= 0.0 || a + b < c || a + c < b || b + c < a {
+            return Err(self.bad(
+                "payload.inertia_kg_m2",
+                format!(
+                    "principal moments {:?} are not those of a rigid body (positive, triangle inequality)",
+                    [a, b, c]
+                ),
+            ));
+        }
+        Ok(Payload {
+            size_m: Vector3::from(size_m),
+            mass_kg: p.mass_kg,
+            inertia_kg_m2: inertia,
+        })
+    }
+
+    /// The motion and the hold time after it (s).
+    fn trajectory(&self, t: &TrajectoryFile) -> Result<(QuinticPose, f64), SimError> {
+        self.finite("trajectory.duration_s", &[t.duration_s])?;
+        if t.duration_s <= 0.0 {
+            return Err(self.bad(
+                "trajectory.duration_s",
+                format!("must be positive, got {}", t.duration_s),
+            ));
+        }
+        self.finite("trajectory.hold_s", &[t.hold_s])?;
+        if t.hold_s < 0.0 {
+            return Err(self.bad("trajectory.hold_s", format!("must not be negative, got {}", t.hold_s)));
+        }
+        let path = match t.orientation.as_str() {
+            "euler_xyz" => OrientationPath::EulerXyz,
+            "geodesic" => OrientationPath::Geodesic,
+            other => {
+                return Err(self.bad(
+                    "trajectory.orientation",
+                    format!("expected \"euler_xyz\" or \"geodesic\", got {other:?}"),
+                ));
+            }
+        };
+        let (start, e0) = self.waypoint("start", &t.start)?;
+        let (end, e1) = self.waypoint("end", &t.end)?;
+        let trajectory = QuinticPose::new(start, end, t.duration_s, path, Some((e0, e1)))
+            .map_err(|e| self.bad("trajectory.duration_s", e.to_string()))?;
+        Ok((trajectory, t.hold_s))
+    }
+
+    /// The waypoint's pose and its Euler angles (rad).
+    fn waypoint(&self, key: &str, w: &WaypointFile) -> Result<(Pose, Vector3<f64>), SimError> {
+        let position_key = format!("trajectory.{key}.position_mm");
+        let euler_key = format!("trajectory.{key}.euler_xyz_deg");
+        let position_mm = self.array3(&position_key, &w.position_mm)?;
+        let euler_xyz_deg = self.array3(&euler_key, &w.euler_xyz_deg)?;
+        self.finite(&position_key, &position_mm)?;
+        self.finite(&euler_key, &euler_xyz_deg)?;
+        let e = Vector3::from(euler_xyz_deg).map(f64::to_radians);
+        let r: Rotation3<f64> = from_euler_xyz(e.x, e.y, e.z);
+        Ok((pose(r, Vector3::from(position_mm) * 1e-3), e))
+    }
+
+    fn initial(&self, f: &File) -> Result<Initial, SimError> {
+        let q_left = self.joints("initial.q_left_deg", &f.initial.q_left_deg)?;
+        let q_right = self.joints("initial.q_right_deg", &f.initial.q_right_deg)?;
+        Ok(match (&f.initial.seed, q_left, q_right) {
+            (None, None, None) => Initial::Natural,
+            (Some(s), None, None) if s == "natural" => Initial::Natural,
+            (Some(s), None, None) => {
+                return Err(self.bad("initial.seed", format!("expected \"natural\", got {s:?}")));
+            }
+            (None, Some(l), Some(r)) => {
+                self.finite("initial.q_left_deg", &l)?;
+                self.finite("initial.q_right_deg", &r)?;
+                Initial::Given {
+                    left: l.map(f64::to_radians),
+                    right: r.map(f64::to_radians),
+                }
+            }
+            (Some(_), _, _) => {
+                return Err(self.bad(
+                    "initial",
+                    "give either seed or q_left_deg and q_right_deg, not both".into(),
+                ));
+            }
+            _ => {
+                return Err(self.bad("initial", "q_left_deg and q_right_deg go together".into()));
+            }
+        })
+    }
+
+    fn control(&self, c: &ControlFile) -> Result<Control, SimError> {
+        let rate_hz = c.control_rate_hz.unwrap_or(1000.0);
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return Err(self.bad("control.control_rate_hz", format!("must be positive, got {rate_hz}")));
+        }
+        let null_space = match &c.null_space {
+            None => NullSpace::JointCentring,
+            Some(s) => NullSpace::parse(s).ok_or_else(|| {
+                self.bad(
+                    "control.null_space",
+                    format!("expected \"none\", \"joint_centring\" or \"manipulability\", got {s:?}"),
+                )
+            })?,
+        };
+        let mut gains = if c.open_loop.unwrap_or(false) {
+            Gains::open_loop()
+        } else {
+            Gains::default()
+        };
+        for (key, value, slot) in [
+            ("velocity_kp", c.velocity_kp, &mut gains.velocity_kp),
+            ("acceleration_kp", c.acceleration_kp, &mut gains.acceleration_kp),
+            ("acceleration_kd", c.acceleration_kd, &mut gains.acceleration_kd),
+            ("null_gain", c.null_gain, &mut gains.null_gain),
+            ("null_damping", c.null_damping, &mut gains.null_damping),
+        ] {
+            if let Some(v) = value {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(self.bad(
+                        &format!("control.{key}"),
+                        format!("must be a non-negative number, got {v}"),
+                    ));
+                }
+                *slot = v;
+            }
+        }
+        let feedback = match c.feedback.as_deref() {
+            None | Some("commanded") => Feedback::Commanded,
+            Some("measured") => Feedback::Measured,
+            Some(other) => {
+                return Err(self.bad(
+                    "control.feedback",
+                    format!("expected \"commanded\" or \"measured\", got {other:?}"),
+                ));
+            }
+        };
+        Ok(Control {
+            rate_hz,
+            null_space,
+            gains,
+            feedback,
+        })
+    }
+
+    /// The joint stiffness and damping (per joint) of the `[simulation]` table, whose other
+    /// settings are checked here and taken as they are.
+    #[allow(clippy::type_complexity)]
+    fn simulation(
+        &self,
+        s: &SimulationFile,
+        control_rate_hz: f64,
+    ) -> Result<(Option<[f64; 7]>, Option<[f64; 7]>), SimError> {
+        let joint_stiffness = self.joints("simulation.joint_stiffness_nm_per_rad", &s.joint_stiffness_nm_per_rad)?;
+        let joint_damping = self.joints("simulation.joint_damping_nms_per_rad", &s.joint_damping_nms_per_rad)?;
+        if let Some(r) = s.physics_rate_hz
+            && !(r.is_finite() && r >= control_rate_hz)
+        {
+            return Err(self.bad(
+                "simulation.physics_rate_hz",
+                format!("must be at least control.control_rate_hz ({control_rate_hz}), got {r}"),
+            ));
+        }
+        for (key, v) in [("substeps", s.substeps), ("pgs_iterations", s.pgs_iterations)] {
+            if v == Some(0) {
+                return Err(self.bad(&format!("simulation.{key}"), "must be at least 1".into()));
+            }
+        }
+        for (key, v) in [
+            ("joint_stiffness_nm_per_rad", &joint_stiffness),
+            ("joint_damping_nms_per_rad", &joint_damping),
+        ] {
+            if let Some(v) = v
+                && let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0))
+            {
+                return Err(self.bad(
+                    &format!("simulation.{key}"),
+                    format!("values must be non-negative numbers, got {x}"),
+                ));
+            }
+        }
+        Ok((joint_stiffness, joint_damping))
+    }
+}
+
+/// Checks that the array at `key` has `expected` numbers; the error names both lengths.
+fn check_len(source: &str, key: &str, values: &[f64], expected: usize) -> Result<(), SimError> {
+    if values.len() == expected {
+        Ok(())
+    } else {
+        Err(SimError::scenario(
+            source,
+            key,
+            format!("expected {expected} numbers, got {}", values.len()),
+        ))
+    }
+}
+
+/// The array at `key` as `[f64; N]`, after [`check_len`].
+fn array<const N: usize>(source: &str, key: &str, values: &[f64]) -> Result<[f64; N], SimError> {
+    check_len(source, key, values, N)?;
+    let mut out = [0.0; N];
+    out.copy_from_slice(values);
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::scenario::Initial;
+    use crate::scenario::Scenario;
+    use crate::scenario::tests::{GOOD, err};
+
+    #[test]
+    fn fixed_length_arrays_check_their_length() {
+        let seven = "[0, 0, 0, 0, 0, 0, 0]";
+        let eight = "[0, 0, 0, 0, 0, 0, 0, 0]";
+        let cases = [
+            (
+                GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4, 0.5, 0.6, 99]"),
+                "payload.size_m: expected 3 numbers, got 4",
+            ),
+            (
+                GOOD.replace("inertia_kg_m2 = [0.1, 0.1, 0.1]", "inertia_kg_m2 = [0.1, 0.1]"),
+                "payload.inertia_kg_m2: expected 3 numbers, got 2",
+            ),
+            (
+                GOOD.replace("mass_kg = 10.0", "mass_kg = 10.0\nproducts_of_inertia_kg_m2 = []"),
+                "payload.products_of_inertia_kg_m2: expected 3 numbers, got 0",
+            ),
+            (
+                GOOD.replace("position_mm = [600, 0, 272]", "position_mm = [600, 0, 272, 1]"),
+                "trajectory.start.position_mm: expected 3 numbers, got 4",
+            ),
+            (
+                GOOD.replace("euler_xyz_deg = [0, 0, 10]", "euler_xyz_deg = [0, 0, 10, 0, 0]"),
+                "trajectory.end.euler_xyz_deg: expected 3 numbers, got 5",
+            ),
+            (
+                format!("{GOOD}[initial]\nq_left_deg = {seven}\nq_right_deg = {eight}\n"),
+                "initial.q_right_deg: expected 7 numbers, got 8",
+            ),
+            (
+                format!("{GOOD}[simulation]\njoint_stiffness_nm_per_rad = {eight}\n"),
+                "simulation.joint_stiffness_nm_per_rad: expected 7 numbers, got 8",
+            ),
+            (
+                format!("{GOOD}[simulation]\njoint_damping_nms_per_rad = [1, 2]\n"),
+                "simulation.joint_damping_nms_per_rad: expected 7 numbers, got 2",
+            ),
+        ];
+        for (text, expected) in cases {
+            assert_eq!(err(&text), format!("test.toml: {expected}"));
+        }
+        // The right lengths still give the values.
+        let given = format!(
+            "{GOOD}[initial]\nq_left_deg = {seven}\nq_right_deg = [0, 0, 0, 0, 0, 0, 90]\n[simulation]\njoint_damping_nms_per_rad = [1, 2, 3, 4, 5, 6, 7]\n"
+        );
+        let s = Scenario::parse(&given, "t").unwrap();
+        assert_eq!(s.joint_damping, Some([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]));
+        let Initial::Given { right, .. } = s.initial else {
+            panic!("initial angles were given")
+        };
+        assert_eq!(right[6], 90f64.to_radians());
+        let products = GOOD.replace(
+            "mass_kg = 10.0",
+            "mass_kg = 10.0\nproducts_of_inertia_kg_m2 = [0.01, 0, 0]",
+        );
+        assert_eq!(
+            Scenario::parse(&products, "t").unwrap().payload.inertia_kg_m2[(0, 1)],
+            0.01
+        );
+    }
+
+    #[test]
+    fn bad_files_name_the_key() {
+        assert!(Scenario::parse(GOOD, "t").is_ok());
+        assert_eq!(
+            err(&GOOD.replace("mass_kg = 10.0", "mass_kg = -1.0")),
+            "test.toml: payload.mass_kg: must be positive, got -1"
+        );
+        assert_eq!(
+            err(&GOOD.replace("duration_s = 2.0", "duration_s = 0.0")),
+            "test.toml: trajectory.duration_s: must be positive, got 0"
+        );
+        assert_eq!(
+            err(&GOOD.replace("inertia_kg_m2 = [0.1, 0.1, 0.1]", "inertia_kg_m2 = [0.1, 0.1, 0.5]")),
+            "test.toml: payload.inertia_kg_m2: principal moments [0.1, 0.1, 0.5] are not those of a rigid body (positive, triangle inequality)"
+        );
+        assert_eq!(
+            err(&format!("{GOOD}[control]\nnull_space = \"elbow_up\"\n")),
+            "test.toml: control.null_space: expected \"none\", \"joint_centring\" or \"manipulability\", got \"elbow_up\""
+        );
+        assert_eq!(
+            err(&format!("level = \"torque\"\n{GOOD}")).split(": ").nth(1),
+            Some("level")
+        );
+        assert_eq!(
+            err(&format!("{GOOD}[initial]\nq_left_deg = [0, 0, 0, 0, 0, 0, 0]\n")),
+            "test.toml: initial: q_left_deg and q_right_deg go together"
+        );
+        assert_eq!(
+            err(&format!(
+                "{GOOD}[initial]\nq_left_deg = [0, 0, 0]\nq_right_deg = [0, 0, 0]\n"
+            )),
+            "test.toml: initial.q_left_deg: expected 7 numbers, got 3"
+        );
+        assert_eq!(
+            err(&GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4, nan, 0.4]")),
+            "test.toml: payload.size_m: NaN is not a finite number"
+        );
+    }
+}

@@ -173,7 +173,8 @@ impl Chain {
                     format!("limits [{}, {}] rad are not an interval", s.lower, s.upper),
                 ));
             }
-            if !(s.velocity_limit > 0.0) || !(s.effort_limit >= 0.0) {
+            // NaN fails both checks.
+            if s.velocity_limit.is_nan() || s.velocity_limit <= 0.0 || s.effort_limit.is_nan() || s.effort_limit < 0.0 {
                 return Err(ModelError::invalid(
                     format!("joint '{}'", s.name),
                     format!(

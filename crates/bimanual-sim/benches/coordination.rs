@@ -43,8 +43,8 @@ fn bench(c: &mut Criterion) {
                 let t = k as f64 * dt;
                 let (a, m, e) = (traj.sample(t), traj.sample(t + 0.5 * dt), traj.sample(t + dt));
                 let info = coord.step(&a, &m, &e, &state, dt).unwrap();
-                for i in 0..2 {
-                    state[i] = JointState {
+                for (i, s) in state.iter_mut().enumerate() {
+                    *s = JointState {
                         q: coord.command(i).q,
                         qd: coord.command(i).qd,
                     };

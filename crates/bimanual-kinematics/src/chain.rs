@@ -173,7 +173,8 @@ impl Chain {
                     format!("limits [{}, {}] rad are not an interval", s.lower, s.upper),
                 ));
             }
-            if !(s.velocity_limit > 0.0) || !(s.effort_limit >= 0.0) {
+            // NaN fails both checks.
+            if s.velocity_limit.is_nan() || s.velocity_limit <= 0.0 || s.effort_limit.is_nan() || s.effort_limit < 0.0 {
                 return Err(ModelError::invalid(
                     format!("joint '{}'", s.name),
                     format!(
@@ -284,6 +285,13 @@ impl Chain {
             })
             .collect();
         Chain::new("base", "tool", joints, tool, Vec::new())
+    }
+
+    /// The same chain with its base and tool frames renamed (names only: no pose changes).
+    pub fn with_frame_names(mut self, base_name: impl Into<String>, tool_name: impl Into<String>) -> Chain {
+        self.base_name = base_name.into();
+        self.tool_name = tool_name.into();
+        self
     }
 
     /// Number of revolute joints.

@@ -4,9 +4,10 @@
 
 mod common;
 
+use bimanual_humanoid as humanoid;
 use bimanual_kinematics::mechanics::{BodyMotion, wrist_wrench};
 use bimanual_kinematics::se3::so3_log;
-use bimanual_kinematics::{Chain, Inertial, JacobianFrame, Pose, humanoid};
+use bimanual_kinematics::{Chain, Inertial, JacobianFrame, Pose};
 use common::*;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3, Vector6};
 

@@ -3,8 +3,8 @@
 //! error) the error after the paper's 10 s motion is O(Δt) for Euler's rule and O(Δt²) for the
 //! midpoint rule, at velocity and at acceleration level.
 
+use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::{Discretization, Gains, Level, NullSpace};
-use bimanual_kinematics::humanoid;
 use bimanual_sim::{KinematicEngine, RunOptions, Runner, Scenario, Setup};
 
 /// Max payload position error (m) over the run at `rate_hz`, open loop, with `rule`.

@@ -4,8 +4,8 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::Level;
-use bimanual_kinematics::humanoid;
 use bimanual_sim::log::{LOG_EPOCH_NS, LogOptions};
 use bimanual_sim::{Built, EngineKind, RunConfig, RunOptions, Scenario, SimError, build};
 use serde_json::Value;

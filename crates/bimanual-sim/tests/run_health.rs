@@ -1,8 +1,8 @@
 //! The run-health policy, the step-count rules and the record modes, through `build` on both
 //! engines.
 
+use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::Level;
-use bimanual_kinematics::humanoid;
 use bimanual_sim::{
     EngineKind, RecordMode, RunConfig, RunOptions, Scenario, SimError, Summary, build, health::Quantity,
 };

@@ -30,9 +30,7 @@ impl RapierEngine {
             let chain = setup.chains[i].clone();
             let q0 = setup.q0[i];
             let mut frames = vec![Pose::identity(); DOF];
-            chain
-                .frames_into(q0.as_slice(), &mut frames)
-                .map_err(SimError::from)?;
+            chain.frames_into(q0.as_slice(), &mut frames).map_err(SimError::from)?;
             let root = if settings.single_multibody || i == 0 {
                 shared_root
             } else {
@@ -80,8 +78,7 @@ impl RapierEngine {
             if sensor.link != DOF {
                 return Err(SimError::Setup(format!("{sensor_name:?} must be fixed to link 7")));
             }
-            let hand = bimanual_kinematics::urdf::fixed_subtree_inertial(urdf, &sensor_name)
-                .map_err(SimError::from)?;
+            let hand = bimanual_kinematics::urdf::fixed_subtree_inertial(urdf, &sensor_name).map_err(SimError::from)?;
             let effort = std::array::from_fn(|j| chain.joints()[j].effort_limit * settings.effort_scale);
             built.push(Arm {
                 link7_from_tool: chain.last_link_from_tool(),

@@ -150,6 +150,7 @@ where
         let mut total = 0;
         let mut best: Option<(f64, f64, f64)> = None; // (cost, m, rad)
         for start in 0..=opts.restarts {
+            #[allow(clippy::needless_range_loop)] // i indexes the limits, q0 and the state alike
             for i in 0..n {
                 let (lo, hi) = (chain.lower()[i], chain.upper()[i]);
                 self.q[i] = if start == 0 {

@@ -172,10 +172,10 @@ impl Chain {
         });
         let pe = tool.translation.vector;
         let mut ve = Vector3::zeros();
-        for i in 0..self.dof() {
+        for (i, &rate) in qd.iter().enumerate() {
             let z: Vector3<f64> = j.fixed_view::<3, 1>(3, i).into_owned();
             let lin = z.cross(&(pe - jd.fixed_view::<3, 1>(0, i)));
-            ve += lin * qd[i];
+            ve += lin * rate;
             j.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
         }
         // Sweep outwards with the angular velocity w of the link carrying axis i and the
@@ -183,7 +183,7 @@ impl Chain {
         let mut w = Vector3::zeros();
         let mut p_prev = Vector3::zeros();
         let mut pdot = Vector3::zeros();
-        for i in 0..self.dof() {
+        for (i, &rate) in qd.iter().enumerate() {
             let z: Vector3<f64> = j.fixed_view::<3, 1>(3, i).into_owned();
             let p: Vector3<f64> = jd.fixed_view::<3, 1>(0, i).into_owned();
             pdot += w.cross(&(p - p_prev));
@@ -191,7 +191,7 @@ impl Chain {
             jd.fixed_view_mut::<3, 1>(0, i)
                 .copy_from(&(zdot.cross(&(pe - p)) + z.cross(&(ve - pdot))));
             jd.fixed_view_mut::<3, 1>(3, i).copy_from(&zdot);
-            w += z * qd[i];
+            w += z * rate;
             p_prev = p;
         }
         if frame == JacobianFrame::Body {

@@ -211,7 +211,7 @@ mod tests {
             1.0,
             2.0,
             3.0,
-            3.14159,
+            std::f64::consts::PI - 2.65e-6, // 3.14159
             std::f64::consts::PI - 1e-9,
         ] {
             for _ in 0..50 {

@@ -54,7 +54,7 @@ impl HealthLimits {
 
     /// Sets one threshold by name; it must be a positive number (inf turns a check off).
     pub fn set(&mut self, key: &str, value: f64) -> Result<(), String> {
-        if !(value > 0.0) {
+        if value.is_nan() || value <= 0.0 {
             return Err(format!(
                 "{key}: must be positive (inf turns the check off), got {value}"
             ));

@@ -133,7 +133,7 @@ impl RecordMode {
         match self.stride(control_rate_hz) {
             None => 0,
             // t = 0, every stride-th step, and the last step if the stride skips it.
-            Some(k) => 1 + steps / k + usize::from(steps % k != 0),
+            Some(k) => 1 + steps / k + usize::from(!steps.is_multiple_of(k)),
         }
     }
 }

@@ -71,7 +71,7 @@ def test_every_topic_with_its_schema_encoding_and_count(rapier_log):
             assert json.loads(sch.data)["title"] == sch.name
     run = meta["bimanual.run"]
     assert (run["scenario"], run["level"], run["engine"]) == ("paper-rmac", "acceleration", "rapier")
-    assert json.loads(run["gains"])["acceleration_kp"] == 400.0 and json.loads(run["physics"])["pgs_iterations"] == 8
+    assert json.loads(run["gains"])["acceleration_kp_per_s2"] == 400.0 and json.loads(run["physics"])["pgs_iterations"] == 8
     assert run["package"].startswith("bimanual ")
     assert meta["bimanual.result"]["status"] == "complete"
 

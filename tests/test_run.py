@@ -324,3 +324,17 @@ def test_cli_reports_health_failures_and_violations(capsys):
     assert "health violations (" in out.out and "exceeded" in out.err
     assert main(["run", "paper-rmrc", "--no-progress", "--record", "summary",
                  "--health", "max_tracking_error_m=0.05"]) == 0
+
+
+def test_old_gain_keys_still_work_with_a_future_warning():
+    text = bimanual.Scenario.load("paper-rmrc").text + "\n"
+    old = text.replace("[control]\n", "[control]\nvelocity_kp = 40.0\n") if "[control]\n" in text else text + "[control]\nvelocity_kp = 40.0\n"
+    new = old.replace("velocity_kp = 40.0", "velocity_kp_per_s = 40.0")
+    with pytest.warns(FutureWarning, match="control.velocity_kp is deprecated, use control.velocity_kp_per_s"):
+        a = bimanual.Scenario.from_string(old, source="old.toml")
+    b = bimanual.Scenario.from_string(new, source="new.toml")
+    ra = bimanual.run(a, level="velocity", progress=False, record="summary")
+    rb = bimanual.run(b, level="velocity", progress=False, record="summary")
+    assert ra.summary() == rb.summary()
+    with pytest.raises(bimanual.ScenarioError, match="is the deprecated name of control.velocity_kp_per_s"):
+        bimanual.Scenario.from_string(old.replace("velocity_kp = 40.0", "velocity_kp = 40.0\nvelocity_kp_per_s = 40.0"))

@@ -50,8 +50,8 @@ fn write_link(out: &mut String, name: &str, body: Option<(&Body, &str)>) {
         return;
     };
     let i = b.inertial();
-    let c = i.com;
-    let m = i.inertia;
+    let c = i.com_m;
+    let m = i.inertia_kg_m2;
     let _ = writeln!(out, r#"  <link name="{name}">"#);
     let _ = writeln!(out, "    <inertial>");
     let _ = writeln!(

@@ -143,9 +143,9 @@ impl Body {
             ),
         };
         Inertial {
-            mass: m,
-            com: Vector3::zeros(),
-            inertia: Matrix3::from_diagonal(&diag),
+            mass_kg: m,
+            com_m: Vector3::zeros(),
+            inertia_kg_m2: Matrix3::from_diagonal(&diag),
         }
         .transformed(&self.link_from_shape)
     }
@@ -257,10 +257,10 @@ fn joint_specs(side: Side) -> Vec<JointSpec> {
     (0..7)
         .map(|i| JointSpec {
             name: joint_name(side, i),
-            lower: -LIMITS_DEG[i].to_radians(),
-            upper: LIMITS_DEG[i].to_radians(),
-            velocity_limit: VELOCITY_LIMITS[i],
-            effort_limit: effort[i],
+            lower_rad: -LIMITS_DEG[i].to_radians(),
+            upper_rad: LIMITS_DEG[i].to_radians(),
+            velocity_limit_rad_s: VELOCITY_LIMITS[i],
+            effort_limit_nm: effort[i],
         })
         .collect()
 }

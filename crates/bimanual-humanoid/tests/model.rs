@@ -48,8 +48,8 @@ fn dh_model_and_urdf_model_agree() {
         assert_eq!(dh.lower(), urdf.lower());
         assert_eq!(dh.upper(), urdf.upper());
         for (a, b) in dh.joints().iter().zip(urdf.joints()) {
-            assert_eq!(a.effort_limit, b.effort_limit);
-            assert_eq!(a.velocity_limit, b.velocity_limit);
+            assert_eq!(a.effort_limit_nm, b.effort_limit_nm);
+            assert_eq!(a.velocity_limit_rad_s, b.velocity_limit_rad_s);
         }
         let mut worst: f64 = 0.0;
         for _ in 0..1000 {
@@ -80,8 +80,8 @@ fn dh_model_and_urdf_model_agree() {
 #[test]
 fn humanoid_has_sensor_hand_and_tool_frames() {
     let arm = humanoid_arm("left");
-    assert_eq!(arm.base_name(), "torso");
-    assert_eq!(arm.tool_name(), "left_tool");
+    assert_eq!(arm.base_frame(), "torso");
+    assert_eq!(arm.tool_frame(), "left_tool");
     let q = [0.1, -0.2, 0.3, 0.4, -0.5, 0.6, -0.7];
     let tool = arm.fk(&q).unwrap();
     let sensor = arm.fixed_frame_pose("left_ft_sensor", &q).unwrap().unwrap();
@@ -111,13 +111,13 @@ fn humanoid_arm_base_points_joint_one_forward() {
 #[test]
 fn humanoid_masses_and_efforts_are_as_documented() {
     let arm = humanoid_arm("right");
-    let masses: Vec<f64> = arm.inertials().iter().map(|i| i.mass).collect();
+    let masses: Vec<f64> = arm.inertials().iter().map(|i| i.mass_kg).collect();
     // Link 7 carries the flange (0.5 kg) plus the hand (1.0 kg) folded in through fixed joints.
     assert_eq!(masses, vec![2.0, 2.0, 3.5, 2.5, 1.2, 1.0, 1.5]);
-    let efforts: Vec<f64> = arm.joints().iter().map(|j| j.effort_limit).collect();
+    let efforts: Vec<f64> = arm.joints().iter().map(|j| j.effort_limit_nm).collect();
     assert_eq!(efforts, vec![300.0, 300.0, 300.0, 170.0, 60.0, 60.0, 60.0]);
     // 10 kg at 1.35 m from the shoulder alone needs 132 N·m; the limit covers it with margin.
     assert!(efforts[0] > 10.0 * 9.81 * 1.35 * 1.5);
     // Link 3's centre of mass is midway along the 0.5 m upper arm.
-    assert!((arm.inertials()[2].com - nalgebra::Vector3::new(0.25, 0.0, 0.0)).amax() < 1e-15);
+    assert!((arm.inertials()[2].com_m - nalgebra::Vector3::new(0.25, 0.0, 0.0)).amax() < 1e-15);
 }

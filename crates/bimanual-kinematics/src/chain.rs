@@ -20,48 +20,47 @@ use crate::se3::{Pose, rot_x, rot_z, rotation, translation};
 /// Mass properties of one body, in that body's frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Inertial {
-    /// kg
-    pub mass: f64,
-    /// Centre of mass in the body frame (m).
-    pub com: Vector3<f64>,
-    /// Rotational inertia about the centre of mass, body-frame axes (kg·m²).
-    pub inertia: Matrix3<f64>,
+    pub mass_kg: f64,
+    /// Centre of mass in the body frame.
+    pub com_m: Vector3<f64>,
+    /// Rotational inertia about the centre of mass, body-frame axes.
+    pub inertia_kg_m2: Matrix3<f64>,
 }
 
 impl Inertial {
     pub const ZERO: Inertial = Inertial {
-        mass: 0.0,
-        com: Vector3::new(0.0, 0.0, 0.0),
-        inertia: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        mass_kg: 0.0,
+        com_m: Vector3::new(0.0, 0.0, 0.0),
+        inertia_kg_m2: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
     };
 
     /// This body's inertial seen from a frame F with `f_from_body`.
     pub fn transformed(&self, f_from_body: &Pose) -> Inertial {
         let r = f_from_body.rotation.matrix();
-        let com = (f_from_body * nalgebra::Point3::from(self.com)).coords;
+        let com = (f_from_body * nalgebra::Point3::from(self.com_m)).coords;
         Inertial {
-            mass: self.mass,
-            com,
-            inertia: r * self.inertia * r.transpose(),
+            mass_kg: self.mass_kg,
+            com_m: com,
+            inertia_kg_m2: r * self.inertia_kg_m2 * r.transpose(),
         }
     }
 
     /// The composite of two bodies rigidly joined, both given in the same frame.
     pub fn combined(&self, other: &Inertial) -> Inertial {
-        let m = self.mass + other.mass;
+        let m = self.mass_kg + other.mass_kg;
         if m <= 0.0 {
             return Inertial::ZERO;
         }
-        let com = (self.com * self.mass + other.com * other.mass) / m;
+        let com = (self.com_m * self.mass_kg + other.com_m * other.mass_kg) / m;
         // Parallel-axis theorem moves each inertia to the common centre of mass.
         let shift = |i: &Inertial| {
-            let d = i.com - com;
-            i.inertia + (Matrix3::identity() * d.dot(&d) - d * d.transpose()) * i.mass
+            let d = i.com_m - com;
+            i.inertia_kg_m2 + (Matrix3::identity() * d.dot(&d) - d * d.transpose()) * i.mass_kg
         };
         Inertial {
-            mass: m,
-            com,
-            inertia: shift(self) + shift(other),
+            mass_kg: m,
+            com_m: com,
+            inertia_kg_m2: shift(self) + shift(other),
         }
     }
 }
@@ -70,24 +69,24 @@ impl Inertial {
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointSpec {
     pub name: String,
-    /// rad; `-inf` for a continuous joint.
-    pub lower: f64,
-    /// rad; `+inf` for a continuous joint.
-    pub upper: f64,
-    /// rad/s; `inf` when unknown.
-    pub velocity_limit: f64,
-    /// N·m; `inf` when unknown.
-    pub effort_limit: f64,
+    /// `-inf` for a continuous joint.
+    pub lower_rad: f64,
+    /// `+inf` for a continuous joint.
+    pub upper_rad: f64,
+    /// `inf` when unknown.
+    pub velocity_limit_rad_s: f64,
+    /// `inf` when unknown.
+    pub effort_limit_nm: f64,
 }
 
 impl JointSpec {
     pub fn new(name: impl Into<String>, lower: f64, upper: f64) -> Self {
         JointSpec {
             name: name.into(),
-            lower,
-            upper,
-            velocity_limit: f64::INFINITY,
-            effort_limit: f64::INFINITY,
+            lower_rad: lower,
+            upper_rad: upper,
+            velocity_limit_rad_s: f64::INFINITY,
+            effort_limit_nm: f64::INFINITY,
         }
     }
 }
@@ -137,8 +136,8 @@ pub struct DhRow {
 /// A serial chain of revolute joints from a base frame to a tool frame.
 #[derive(Debug, Clone)]
 pub struct Chain {
-    pub(crate) base_name: String,
-    pub(crate) tool_name: String,
+    pub(crate) base_frame: String,
+    pub(crate) tool_frame: String,
     pub(crate) joints: Vec<JointSpec>,
     /// n + 1 transforms between consecutive axis frames; see the module docs.
     pub(crate) fused: Vec<Pose>,
@@ -152,34 +151,38 @@ pub struct Chain {
 impl Chain {
     /// Builds a chain. `last_link_from_tool` places the tool frame on the last link.
     pub fn new(
-        base_name: impl Into<String>,
-        tool_name: impl Into<String>,
+        base_frame: impl Into<String>,
+        tool_frame: impl Into<String>,
         joints: Vec<JointDef>,
         last_link_from_tool: Pose,
         fixed_frames: Vec<FixedFrame>,
     ) -> Result<Chain, ModelError> {
-        let tool_name = tool_name.into();
+        let tool_frame = tool_frame.into();
         if joints.is_empty() {
             return Err(ModelError::invalid(
-                format!("chain to '{tool_name}'"),
+                format!("chain to '{tool_frame}'"),
                 "has no revolute joints",
             ));
         }
         for (i, j) in joints.iter().enumerate() {
             let s = &j.spec;
-            if s.lower.is_nan() || s.upper.is_nan() || s.lower > s.upper {
+            if s.lower_rad.is_nan() || s.upper_rad.is_nan() || s.lower_rad > s.upper_rad {
                 return Err(ModelError::invalid(
                     format!("joint '{}'", s.name),
-                    format!("limits [{}, {}] rad are not an interval", s.lower, s.upper),
+                    format!("limits [{}, {}] rad are not an interval", s.lower_rad, s.upper_rad),
                 ));
             }
             // NaN fails both checks.
-            if s.velocity_limit.is_nan() || s.velocity_limit <= 0.0 || s.effort_limit.is_nan() || s.effort_limit < 0.0 {
+            if s.velocity_limit_rad_s.is_nan()
+                || s.velocity_limit_rad_s <= 0.0
+                || s.effort_limit_nm.is_nan()
+                || s.effort_limit_nm < 0.0
+            {
                 return Err(ModelError::invalid(
                     format!("joint '{}'", s.name),
                     format!(
                         "velocity limit {} rad/s and effort limit {} N·m must be positive",
-                        s.velocity_limit, s.effort_limit
+                        s.velocity_limit_rad_s, s.effort_limit_nm
                     ),
                 ));
             }
@@ -208,10 +211,10 @@ impl Chain {
         }
         fused.push(joints[n - 1].axis_from_link * last_link_from_tool);
         Ok(Chain {
-            base_name: base_name.into(),
-            tool_name,
-            lower: joints.iter().map(|j| j.spec.lower).collect(),
-            upper: joints.iter().map(|j| j.spec.upper).collect(),
+            base_frame: base_frame.into(),
+            tool_frame,
+            lower: joints.iter().map(|j| j.spec.lower_rad).collect(),
+            upper: joints.iter().map(|j| j.spec.upper_rad).collect(),
             axis_from_link: joints.iter().map(|j| j.axis_from_link).collect(),
             inertials: joints.iter().map(|j| j.inertial).collect(),
             joints: joints.into_iter().map(|j| j.spec).collect(),
@@ -288,9 +291,9 @@ impl Chain {
     }
 
     /// The same chain with its base and tool frames renamed (names only: no pose changes).
-    pub fn with_frame_names(mut self, base_name: impl Into<String>, tool_name: impl Into<String>) -> Chain {
-        self.base_name = base_name.into();
-        self.tool_name = tool_name.into();
+    pub fn with_frame_names(mut self, base_frame: impl Into<String>, tool_frame: impl Into<String>) -> Chain {
+        self.base_frame = base_frame.into();
+        self.tool_frame = tool_frame.into();
         self
     }
 
@@ -319,13 +322,13 @@ impl Chain {
     }
 
     /// Name of the frame Jacobians and poses are expressed in.
-    pub fn base_name(&self) -> &str {
-        &self.base_name
+    pub fn base_frame(&self) -> &str {
+        &self.base_frame
     }
 
     /// Name of the tool frame.
-    pub fn tool_name(&self) -> &str {
-        &self.tool_name
+    pub fn tool_frame(&self) -> &str {
+        &self.tool_frame
     }
 
     /// Mass properties of link i (moved by joint i, 0-based here), in its link frame.

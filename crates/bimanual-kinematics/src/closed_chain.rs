@@ -58,9 +58,9 @@ impl Grasp {
         })
     }
 
-    /// The payload pose as seen through hand `i`'s actual pose.
+    /// `ref_from_payload` as hand `i` carries it, from that hand's actual pose.
     #[inline]
-    pub fn payload_from_hand_pose(&self, i: usize, ref_from_hand: &Pose) -> Pose {
+    pub fn ref_from_payload_via_hand(&self, i: usize, ref_from_hand: &Pose) -> Pose {
         ref_from_hand * self.payload_from_hand[i].inverse()
     }
 
@@ -68,8 +68,8 @@ impl Grasp {
     /// rotation half-way along the geodesic between them).
     #[inline]
     pub fn payload_pose(&self, ref_from_hands: &[Pose; 2]) -> Pose {
-        let a = self.payload_from_hand_pose(0, &ref_from_hands[0]);
-        let b = self.payload_from_hand_pose(1, &ref_from_hands[1]);
+        let a = self.ref_from_payload_via_hand(0, &ref_from_hands[0]);
+        let b = self.ref_from_payload_via_hand(1, &ref_from_hands[1]);
         let half = so3_log(&(a.rotation.inverse() * b.rotation)) * 0.5;
         pose(
             a.rotation * so3_exp(&half),

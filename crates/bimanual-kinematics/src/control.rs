@@ -103,26 +103,26 @@ impl NullSpace {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Gains {
     /// RMRC pose-error gain K_p (1/s).
-    pub velocity_kp: f64,
+    pub velocity_kp_per_s: f64,
     /// RMAC pose-error gain K_p (1/s²).
-    pub acceleration_kp: f64,
+    pub acceleration_kp_per_s2: f64,
     /// RMAC velocity-error gain K_d (1/s).
-    pub acceleration_kd: f64,
+    pub acceleration_kd_per_s: f64,
     /// Null-space objective gain (1/s for RMRC, 1/s² for RMAC).
     pub null_gain: f64,
     /// RMAC null-space joint-velocity damping k_n (1/s).
-    pub null_damping: f64,
+    pub null_damping_per_s: f64,
 }
 
 impl Default for Gains {
     fn default() -> Self {
         // K_p Δt = 0.05 at 1 kHz; RMAC critically damped at ω = 20 rad/s.
         Gains {
-            velocity_kp: 50.0,
-            acceleration_kp: 400.0,
-            acceleration_kd: 40.0,
+            velocity_kp_per_s: 50.0,
+            acceleration_kp_per_s2: 400.0,
+            acceleration_kd_per_s: 40.0,
             null_gain: 0.5,
-            null_damping: 10.0,
+            null_damping_per_s: 10.0,
         }
     }
 }
@@ -131,11 +131,11 @@ impl Gains {
     /// All gains zero: the payload motion resolved with no correction of integration drift.
     pub fn open_loop() -> Self {
         Gains {
-            velocity_kp: 0.0,
-            acceleration_kp: 0.0,
-            acceleration_kd: 0.0,
+            velocity_kp_per_s: 0.0,
+            acceleration_kp_per_s2: 0.0,
+            acceleration_kd_per_s: 0.0,
             null_gain: 0.0,
-            null_damping: 0.0,
+            null_damping_per_s: 0.0,
         }
     }
 }
@@ -335,7 +335,7 @@ impl<const N: usize> ArmController<N> {
         chain.check_within_limits("q0", q0.as_slice(), 1e-9)?;
         let lower = SVector::<f64, N>::from_column_slice(chain.lower());
         let upper = SVector::<f64, N>::from_column_slice(chain.upper());
-        let speed = SVector::<f64, N>::from_iterator(chain.joints().iter().map(|j| j.velocity_limit));
+        let speed = SVector::<f64, N>::from_iterator(chain.joints().iter().map(|j| j.velocity_limit_rad_s));
         let mid = SVector::<f64, N>::from_column_slice(&chain.limit_centre());
         let inv_half_range_sq = SVector::<f64, N>::from_fn(|i, _| {
             let half = 0.5 * (upper[i] - lower[i]);
@@ -459,7 +459,7 @@ impl<const N: usize> ArmController<N> {
         self.chain
             .jacobian_into(q_lin.as_slice(), JacobianFrame::Base, &mut self.j)?;
         let f = self.factor(&s.damping);
-        let x = feed_forward.twist + e * s.gains.velocity_kp;
+        let x = feed_forward.twist + e * s.gains.velocity_kp_per_s;
         let mut qd_new = self.j.transpose() * f.chol.solve(&x);
         if s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
             let z = self.objective_gradient(s.null_space, &q_lin) * s.gains.null_gain;
@@ -510,9 +510,10 @@ impl<const N: usize> ArmController<N> {
             .jacobian_into(q_lin.as_slice(), JacobianFrame::Base, &mut self.j)?;
         let (bias, _) = self.chain.bias_acceleration(q_lin.as_slice(), qd_lin.as_slice())?;
         let f = self.factor(&s.damping);
-        let x = feed_forward.acceleration - bias + ed * s.gains.acceleration_kd + e * s.gains.acceleration_kp;
+        let x =
+            feed_forward.acceleration - bias + ed * s.gains.acceleration_kd_per_s + e * s.gains.acceleration_kp_per_s2;
         let mut qdd = self.j.transpose() * f.chol.solve(&x);
-        let mut z = -qd_lin * s.gains.null_damping;
+        let mut z = -qd_lin * s.gains.null_damping_per_s;
         if s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
             z += self.objective_gradient(s.null_space, &q_lin) * s.gains.null_gain;
         }

@@ -80,14 +80,14 @@ impl Chain {
             let link_r: Matrix3<f64> = r * self.axis_from_link[i].rotation.matrix();
             let link_p = p + r * self.axis_from_link[i].translation.vector;
             let inertial = &self.inertials[i];
-            let c = link_p + link_r * inertial.com;
+            let c = link_p + link_r * inertial.com_m;
             let d = c - p;
             let a_c = a_p + al.cross(&d) + w.cross(&w.cross(&d));
-            let inertia = link_r * inertial.inertia * link_r.transpose();
+            let inertia = link_r * inertial.inertia_kg_m2 * link_r.transpose();
             work.p[i] = *p;
             work.z[i] = z;
             work.c[i] = c;
-            work.force[i] = a_c * inertial.mass;
+            work.force[i] = a_c * inertial.mass_kg;
             work.moment[i] = inertia * al + w.cross(&(inertia * w));
             p_prev = *p;
         });

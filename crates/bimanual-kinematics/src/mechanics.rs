@@ -110,9 +110,9 @@ pub fn momentum_rate(mass: f64, inertia: &Matrix3<f64>, motion: &BodyMotion) -> 
 /// frame at `frame`.
 #[inline]
 pub fn inertial_in(body: &Inertial, frame: &Pose) -> (Vector3<f64>, Matrix3<f64>) {
-    let com = (frame * nalgebra::Point3::from(body.com)).coords;
+    let com = (frame * nalgebra::Point3::from(body.com_m)).coords;
     let r = frame.rotation.matrix();
-    (com, r * body.inertia * r.transpose())
+    (com, r * body.inertia_kg_m2 * r.transpose())
 }
 
 /// The wrist force/torque sensor: the wrench the arm exerts on the hand beyond the sensor, at
@@ -132,9 +132,9 @@ pub fn wrist_wrench(
     gravity: &Vector3<f64>,
 ) -> Vector6<f64> {
     let (com, inertia) = inertial_in(hand, sensor);
-    let inertial = momentum_rate(hand.mass, &inertia, motion);
+    let inertial = momentum_rate(hand.mass_kg, &inertia, motion);
     let weight = {
-        let f = gravity * hand.mass;
+        let f = gravity * hand.mass_kg;
         Vector6::new(f.x, f.y, f.z, 0.0, 0.0, 0.0)
     };
     let s = sensor.translation.vector;

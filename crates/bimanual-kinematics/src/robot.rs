@@ -20,14 +20,14 @@ impl Robot {
         let Some((_, first)) = arms.first() else {
             return Err(ModelError::invalid("robot", "has no arms"));
         };
-        let root = first.base_name().to_string();
+        let root = first.base_frame().to_string();
         for (arm_name, c) in &arms {
-            if c.base_name() != root {
+            if c.base_frame() != root {
                 return Err(ModelError::invalid(
                     format!("arm '{arm_name}'"),
                     format!(
                         "starts at '{}' but the first arm starts at '{root}'; all arms need one base frame",
-                        c.base_name()
+                        c.base_frame()
                     ),
                 ));
             }

@@ -253,9 +253,9 @@ pub fn link_inertial(link: &urdf_rs::Link) -> Inertial {
     let t = &i.inertia;
     let inertia = Matrix3::new(t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz);
     let body = Inertial {
-        mass: i.mass.value,
-        com: Vector3::zeros(),
-        inertia,
+        mass_kg: i.mass.value,
+        com_m: Vector3::zeros(),
+        inertia_kg_m2: inertia,
     };
     body.transformed(&origin_pose(&i.origin))
 }
@@ -451,10 +451,10 @@ pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) 
                 let r_a = z_onto(&axis);
                 let spec = JointSpec {
                     name: j.name.clone(),
-                    lower,
-                    upper,
-                    velocity_limit: rate_limit(&j.name, "velocity", j.limit.velocity)?,
-                    effort_limit: rate_limit(&j.name, "effort", j.limit.effort)?,
+                    lower_rad: lower,
+                    upper_rad: upper,
+                    velocity_limit_rad_s: rate_limit(&j.name, "velocity", j.limit.velocity)?,
+                    effort_limit_nm: rate_limit(&j.name, "effort", j.limit.effort)?,
                 };
                 let child = j.child.link.as_str();
                 joints.push(JointDef {

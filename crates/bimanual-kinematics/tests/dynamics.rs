@@ -19,7 +19,7 @@ fn coms(arm: &Chain, q: &[f64]) -> Vec<Vector3<f64>> {
     frames
         .iter()
         .zip(arm.inertials())
-        .map(|(f, i)| (f * nalgebra::Point3::from(i.com)).coords)
+        .map(|(f, i)| (f * nalgebra::Point3::from(i.com_m)).coords)
         .collect()
 }
 
@@ -27,7 +27,7 @@ fn potential(arm: &Chain, q: &[f64]) -> f64 {
     coms(arm, q)
         .iter()
         .zip(arm.inertials())
-        .map(|(c, i)| -i.mass * G.dot(c))
+        .map(|(c, i)| -i.mass_kg * G.dot(c))
         .sum()
 }
 
@@ -94,8 +94,8 @@ fn mass_matrix_gives_the_kinetic_energy_of_the_links() {
             let v = (cp[i] - cm[i]) / (2.0 * h);
             let w = so3_log(&(fp[i].rotation * fm[i].rotation.inverse())) / (2.0 * h);
             let r = f0[i].rotation.matrix();
-            let inertia = r * inertial.inertia * r.transpose();
-            t_fd += 0.5 * inertial.mass * v.norm_squared() + 0.5 * w.dot(&(inertia * w));
+            let inertia = r * inertial.inertia_kg_m2 * r.transpose();
+            t_fd += 0.5 * inertial.mass_kg * v.norm_squared() + 0.5 * w.dot(&(inertia * w));
         }
         assert!((t_model - t_fd).abs() < 1e-7 * (1.0 + t_fd), "{t_model} vs {t_fd}");
     }

@@ -37,21 +37,21 @@ fn sensor_pose(arm: &Chain, t: f64) -> Pose {
 
 /// Reference, from poses only: the hand's centre of mass and its angular momentum about it.
 fn com(arm: &Chain, hand: &Inertial, t: f64) -> Vector3<f64> {
-    (sensor_pose(arm, t) * nalgebra::Point3::from(hand.com)).coords
+    (sensor_pose(arm, t) * nalgebra::Point3::from(hand.com_m)).coords
 }
 
 fn angular_momentum(arm: &Chain, hand: &Inertial, t: f64, h: f64) -> Vector3<f64> {
     let (before, after) = (sensor_pose(arm, t - h), sensor_pose(arm, t + h));
     let w = so3_log(&(after.rotation * before.rotation.inverse())) / (2.0 * h);
     let r: Matrix3<f64> = *sensor_pose(arm, t).rotation.matrix();
-    r * hand.inertia * r.transpose() * w
+    r * hand.inertia_kg_m2 * r.transpose() * w
 }
 
 /// The wrench the arm exerts on the hand at the sensor, by finite differences of FK.
 fn reference(arm: &Chain, hand: &Inertial, t: f64) -> Vector6<f64> {
     let h = 1e-3;
     let a = (com(arm, hand, t + h) - 2.0 * com(arm, hand, t) + com(arm, hand, t - h)) / (h * h);
-    let f = hand.mass * (a - G);
+    let f = hand.mass_kg * (a - G);
     let l_dot = (angular_momentum(arm, hand, t + h, 1e-4) - angular_momentum(arm, hand, t - h, 1e-4)) / (2.0 * h);
     let m = l_dot + (com(arm, hand, t) - sensor_pose(arm, t).translation.vector).cross(&f);
     Vector6::new(f.x, f.y, f.z, m.x, m.y, m.z)
@@ -66,7 +66,7 @@ fn modelled(arm: &Chain, hand: &Inertial, t: f64) -> Vector6<f64> {
     let (bias, _) = arm.bias_acceleration(q.as_slice(), qd.as_slice()).unwrap();
     let (twist, acc) = (j * qd, j * qdd + bias);
     let sensor = arm.fixed_frame_pose(SENSOR, q.as_slice()).unwrap().unwrap();
-    let r = (sensor * nalgebra::Point3::from(hand.com)).coords - tool.translation.vector;
+    let r = (sensor * nalgebra::Point3::from(hand.com_m)).coords - tool.translation.vector;
     let w = twist.fixed_rows::<3>(3).into_owned();
     let alpha = acc.fixed_rows::<3>(3).into_owned();
     let a = acc.fixed_rows::<3>(0) + alpha.cross(&r) + w.cross(&w.cross(&r));
@@ -80,14 +80,14 @@ fn a_waving_hand_reads_its_own_newton_euler_at_the_wrist() {
     let arm = humanoid_arm("left");
     let urdf = bimanual_kinematics::urdf::parse(robot.urdf().unwrap()).unwrap();
     let hand = bimanual_kinematics::urdf::fixed_subtree_inertial(&urdf, SENSOR).unwrap();
-    assert!(hand.mass > 0.5, "the hand has mass: {}", hand.mass);
+    assert!(hand.mass_kg > 0.5, "the hand has mass: {}", hand.mass_kg);
     let (mut worst_f, mut worst_m, mut peak_a) = (0.0f64, 0.0f64, 0.0f64);
     for k in 0..100 {
         let t = 0.02 * k as f64;
         let (model, reference) = (modelled(&arm, &hand, t), reference(&arm, &hand, t));
         worst_f = worst_f.max((model.fixed_rows::<3>(0) - reference.fixed_rows::<3>(0)).norm());
         worst_m = worst_m.max((model.fixed_rows::<3>(3) - reference.fixed_rows::<3>(3)).norm());
-        peak_a = peak_a.max((reference.fixed_rows::<3>(0) / hand.mass + G).norm());
+        peak_a = peak_a.max((reference.fixed_rows::<3>(0) / hand.mass_kg + G).norm());
     }
     // The wave is vigorous (the hand accelerates at up to 6 m/s²), so a wrong momentum term
     // is far outside the tolerance.

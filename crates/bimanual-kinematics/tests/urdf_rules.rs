@@ -76,16 +76,20 @@ fn velocity_and_effort_must_be_positive_or_absent() {
 fn absent_or_infinite_limits_mean_unlimited() {
     let r = load(ARM, "b").unwrap();
     let j2 = &r.arm("arm").unwrap().joints()[1];
-    assert_eq!(j2.velocity_limit, f64::INFINITY, "continuous joint without <limit>");
-    assert_eq!(j2.effort_limit, f64::INFINITY);
+    assert_eq!(
+        j2.velocity_limit_rad_s,
+        f64::INFINITY,
+        "continuous joint without <limit>"
+    );
+    assert_eq!(j2.effort_limit_nm, f64::INFINITY);
     // A <limit> that gives velocity but no effort: effort is unlimited, not 0.
     let no_effort = ARM.replace(r#" effort="10""#, "");
     let r = load(&no_effort, "b").unwrap();
     let j1 = &r.arm("arm").unwrap().joints()[0];
-    assert_eq!((j1.effort_limit, j1.velocity_limit), (f64::INFINITY, 1.0));
+    assert_eq!((j1.effort_limit_nm, j1.velocity_limit_rad_s), (f64::INFINITY, 1.0));
     let inf = ARM.replace(r#"velocity="1""#, r#"velocity="inf""#);
     assert_eq!(
-        load(&inf, "b").unwrap().arm("arm").unwrap().joints()[0].velocity_limit,
+        load(&inf, "b").unwrap().arm("arm").unwrap().joints()[0].velocity_limit_rad_s,
         f64::INFINITY
     );
     // Explicit zeros on a joint outside the chain do not matter to the chain.
@@ -259,5 +263,8 @@ fn comments_and_cdata_do_not_confuse_the_limit_scan() {
     );
     let r = load(&text, "b").unwrap();
     let j2 = &r.arm("arm").unwrap().joints()[1];
-    assert_eq!((j2.velocity_limit, j2.effort_limit), (f64::INFINITY, f64::INFINITY));
+    assert_eq!(
+        (j2.velocity_limit_rad_s, j2.effort_limit_nm),
+        (f64::INFINITY, f64::INFINITY)
+    );
 }

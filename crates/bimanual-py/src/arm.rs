@@ -293,7 +293,12 @@ impl PyArm {
     fn velocity_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         array1(
             py,
-            &self.chain.joints().iter().map(|j| j.velocity_limit).collect::<Vec<_>>(),
+            &self
+                .chain
+                .joints()
+                .iter()
+                .map(|j| j.velocity_limit_rad_s)
+                .collect::<Vec<_>>(),
         )
     }
 
@@ -302,20 +307,25 @@ impl PyArm {
     fn effort_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         array1(
             py,
-            &self.chain.joints().iter().map(|j| j.effort_limit).collect::<Vec<_>>(),
+            &self
+                .chain
+                .joints()
+                .iter()
+                .map(|j| j.effort_limit_nm)
+                .collect::<Vec<_>>(),
         )
     }
 
     /// Name of the frame poses and Jacobians are expressed in.
     #[getter]
     fn base_frame(&self) -> &str {
-        self.chain.base_name()
+        self.chain.base_frame()
     }
 
     /// Name of the tool frame.
     #[getter]
     fn tool_frame(&self) -> &str {
-        self.chain.tool_name()
+        self.chain.tool_frame()
     }
 
     /// Names of the frames fixed to the arm's links (sensor, hand, tool, ...).
@@ -580,8 +590,8 @@ impl PyArm {
         format!(
             "Arm(name={name}, dof={}, base_frame={:?}, tool_frame={:?})",
             self.chain.dof(),
-            self.chain.base_name(),
-            self.chain.tool_name()
+            self.chain.base_frame(),
+            self.chain.tool_frame()
         )
     }
 }

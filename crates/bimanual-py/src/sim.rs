@@ -72,6 +72,15 @@ pub fn sim_error(e: SimError) -> PyErr {
     })
 }
 
+/// A `FutureWarning` (shown by default) for each deprecated key the scenario used.
+fn warn_deprecations(py: Python<'_>, scenario: &Scenario) -> PyResult<()> {
+    for message in &scenario.deprecations {
+        let text = std::ffi::CString::new(message.replace('\0', " "))?;
+        PyErr::warn(py, &py.get_type::<pyo3::exceptions::PyFutureWarning>(), &text, 2)?;
+    }
+    Ok(())
+}
+
 /// A scenario: the payload, its desired motion, the grasp, the initial posture and control
 /// settings. Load one by name (``"paper-rmrc"``) or from a TOML file.
 #[pyclass(frozen, module = "bimanual", name = "Scenario")]
@@ -96,11 +105,12 @@ impl PyScenario {
     #[staticmethod]
     #[pyo3(signature = (text, *, source = None), text_signature = "(text, *, source='<string>')")]
     fn from_string(text: &Bound<'_, PyAny>, source: Option<&Bound<'_, PyAny>>) -> PyResult<PyScenario> {
+        let py = text.py();
         let text = convert::text(text, "text")?;
         let source = convert::opt(source, |s| convert::text(s, "source"))?.unwrap_or("<string>".into());
-        Ok(PyScenario {
-            scenario: Scenario::parse(&text, &source).map_err(sim_error)?,
-        })
+        let scenario = Scenario::parse(&text, &source).map_err(sim_error)?;
+        warn_deprecations(py, &scenario)?;
+        Ok(PyScenario { scenario })
     }
 
     /// Names of the built-in scenarios.
@@ -425,7 +435,7 @@ impl PySimulation {
             level,
             engine,
             scenario: scenario.name.clone(),
-            control_rate_hz: 1.0 / setup.dt,
+            control_rate_hz: 1.0 / setup.control_period_s,
             open_loop: config.options.open_loop || scenario.open_loop,
             arm_names: setup.arm_names.clone(),
             feedback: setup.settings.feedback.name(),
@@ -548,8 +558,8 @@ impl PySimulation {
                     pd.set_item("substeps", p.substeps)?;
                     pd.set_item("pgs_iterations", p.pgs_iterations)?;
                     pd.set_item("feedforward", p.feedforward)?;
-                    pd.set_item("joint_stiffness_nm_per_rad", p.stiffness.to_vec())?;
-                    pd.set_item("joint_damping_nms_per_rad", p.damping.to_vec())?;
+                    pd.set_item("joint_stiffness_nm_per_rad", p.joint_stiffness_nm_per_rad.to_vec())?;
+                    pd.set_item("joint_damping_nms_per_rad", p.joint_damping_nms_per_rad.to_vec())?;
                     d.set_item("physics", pd)?;
                 }
                 None => d.set_item("physics", py.None())?,

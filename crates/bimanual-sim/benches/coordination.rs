@@ -27,7 +27,7 @@ fn bench(c: &mut Criterion) {
             qd: SVector::zeros(),
         });
         let traj = s.scenario.trajectory.clone();
-        let (dt, n) = (s.dt, s.n_steps);
+        let (dt, n) = (s.control_period_s, s.n_steps);
         let mut k = 0usize;
         c.bench_function(&format!("coordinated step, both arms, {}", level.acronym()), |b| {
             b.iter(|| {

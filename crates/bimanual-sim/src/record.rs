@@ -279,12 +279,13 @@ impl Record {
         if let Some(sense) = s.sensing {
             for i in 0..2 {
                 self.wrench_sensor
-                    .extend_from_slice(sense.wrist[i].in_sensor.as_slice());
-                self.wrench_torso.extend_from_slice(sense.wrist[i].in_torso.as_slice());
+                    .extend_from_slice(sense.wrist_wrench[i].in_sensor.as_slice());
+                self.wrench_torso
+                    .extend_from_slice(sense.wrist_wrench[i].in_torso.as_slice());
                 self.on_payload.extend_from_slice(sense.on_payload[i].as_slice());
-                self.joint_torque.extend_from_slice(sense.joint_torque[i].as_slice());
+                self.joint_torque.extend_from_slice(sense.joint_torque_nm[i].as_slice());
                 self.joint_feedforward
-                    .extend_from_slice(sense.joint_feedforward[i].as_slice());
+                    .extend_from_slice(sense.joint_feedforward_nm[i].as_slice());
                 self.weld_error
                     .extend_from_slice(&[sense.weld_error[i].0, sense.weld_error[i].1]);
                 self.torque_saturated.push(sense.torque_saturated[i] as f64);

@@ -47,7 +47,7 @@ impl Runner {
             setup.settings,
         )?;
         let sensing = engine.sensing().is_some();
-        let control_rate_hz = 1.0 / setup.dt;
+        let control_rate_hz = 1.0 / setup.control_period_s;
         let kept = setup.record.samples(control_rate_hz, setup.n_steps);
         let mut runner = Runner {
             record: Record::try_with_capacity(kept, sensing)?,
@@ -136,7 +136,7 @@ impl Runner {
 
     /// Time at the end of step `k` (s).
     fn time(&self, k: usize) -> f64 {
-        k as f64 * self.setup.dt
+        k as f64 * self.setup.control_period_s
     }
 
     /// Whether sample `k` (0 = the start) goes into the record.
@@ -156,7 +156,7 @@ impl Runner {
     }
 
     fn one_step(&mut self) -> Result<(), SimError> {
-        let dt = self.setup.dt;
+        let dt = self.setup.control_period_s;
         let (t, t_next) = (self.time(self.step), self.time(self.step + 1));
         let traj = &self.setup.scenario.trajectory;
         let (now, mid, next) = (traj.sample(t), traj.sample(t + 0.5 * dt), traj.sample(t_next));
@@ -203,8 +203,8 @@ impl Runner {
         let hands = [hand(0)?, hand(1)?];
         let grasp = self.coordinator.grasp();
         let by_arm = [
-            grasp.payload_from_hand_pose(0, &hands[0]),
-            grasp.payload_from_hand_pose(1, &hands[1]),
+            grasp.ref_from_payload_via_hand(0, &hands[0]),
+            grasp.ref_from_payload_via_hand(1, &hands[1]),
         ];
         let sensing = self.engine.sensing();
         let actual = match &sensing {
@@ -248,13 +248,15 @@ impl Runner {
                 t,
                 q: arr([state[0].q, state[1].q]),
                 qd: arr([state[0].qd, state[1].qd]),
-                effort: sensing.as_ref().map(|s| arr(s.joint_torque)),
+                joint_torque_nm: sensing.as_ref().map(|s| arr(s.joint_torque_nm)),
                 desired: *desired,
                 actual,
                 wrench_sensor: sensing
                     .as_ref()
-                    .map(|s| w6([s.wrist[0].in_sensor, s.wrist[1].in_sensor])),
-                wrench_torso: sensing.as_ref().map(|s| w6([s.wrist[0].in_torso, s.wrist[1].in_torso])),
+                    .map(|s| w6([s.wrist_wrench[0].in_sensor, s.wrist_wrench[1].in_sensor])),
+                wrench_torso: sensing
+                    .as_ref()
+                    .map(|s| w6([s.wrist_wrench[0].in_torso, s.wrist_wrench[1].in_torso])),
                 internal: internal.map(|i| [i.squeeze_n, i.force_norm_n, i.moment_norm_nm]),
             })?;
         }

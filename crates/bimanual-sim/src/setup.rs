@@ -85,8 +85,7 @@ pub struct Setup {
     pub q0: [SVector<f64, DOF>; 2],
     pub grasp: Grasp,
     pub payload_start: Pose,
-    /// Control period (s).
-    pub dt: f64,
+    pub control_period_s: f64,
     pub n_steps: usize,
     pub health: HealthLimits,
     pub strict: bool,
@@ -205,7 +204,7 @@ impl Setup {
             q0,
             grasp,
             payload_start,
-            dt,
+            control_period_s: dt,
             n_steps,
             health: options.health,
             strict: options.strict,

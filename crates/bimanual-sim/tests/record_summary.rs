@@ -127,10 +127,10 @@ fn summary_row_reads_back_what_push_stored() {
         });
         let sensing = Sensing {
             payload_pose: actual,
-            wrist: [WristWrench::default(); 2],
+            wrist_wrench: [WristWrench::default(); 2],
             on_payload: [Vector6::zeros(); 2],
-            joint_torque: [joint(k, 0, 1.0), joint(k, 1, 1.0)],
-            joint_feedforward: [joint(k, 0, 0.5), joint(k, 1, 0.5)],
+            joint_torque_nm: [joint(k, 0, 1.0), joint(k, 1, 1.0)],
+            joint_feedforward_nm: [joint(k, 0, 0.5), joint(k, 1, 0.5)],
             weld_error: [(1e-4 * x, 1e-3 * x), (2e-4 * x, 2e-3 * x)],
             torque_saturated: [k, 2 - k],
         };

@@ -62,7 +62,7 @@ pub fn weld_closed(t: f64, arm: usize, open: (f64, f64), max: (f64, f64), satura
 /// No joint spins at more than ten times its velocity limit (rad/s).
 pub fn joint_speeds_bounded(t: f64, arm: usize, state: &JointState<DOF>, chain: &Chain) -> Result<(), SimError> {
     for j in 0..DOF {
-        let limit = chain.joints()[j].velocity_limit;
+        let limit = chain.joints()[j].velocity_limit_rad_s;
         if state.qd[j].abs() > 10.0 * limit {
             return Err(SimError::Diverged {
                 time_s: t,

@@ -36,13 +36,13 @@ pub struct WristWrench {
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Sensing {
     pub payload_pose: Pose,
-    pub wrist: [WristWrench; 2],
+    pub wrist_wrench: [WristWrench; 2],
     /// Wrench each hand applies to the payload about its grasp point, torso axes, `[f; τ]`.
     pub on_payload: [Vector6<f64>; 2],
     /// Joint torques applied by the actuators (N·m).
-    pub joint_torque: [SVector<f64, DOF>; 2],
+    pub joint_torque_nm: [SVector<f64, DOF>; 2],
     /// Of which feed-forward (gravity compensation and load sharing), N·m.
-    pub joint_feedforward: [SVector<f64, DOF>; 2],
+    pub joint_feedforward_nm: [SVector<f64, DOF>; 2],
     /// How far each weld is from closed: position (m) and angle (rad).
     pub weld_error: [(f64, f64); 2],
     /// Joints whose torque hit the effort limit in the last control period, per arm.

@@ -100,7 +100,7 @@ pub(super) fn write_sample(
             j.num(s.q[a][i]);
             j.0.push_str(r#","velocity":"#);
             j.num(s.qd[a][i]);
-            if let Some(e) = &s.effort {
+            if let Some(e) = &s.joint_torque_nm {
                 j.0.push_str(r#","effort":"#);
                 j.num(e[a][i]);
             }

@@ -35,16 +35,23 @@ impl LogContext {
         put("scenario_toml", setup.scenario.source_text.clone());
         put("level", s.level.name().to_string());
         put("engine", engine.to_string());
-        put("control_rate_hz", format!("{}", 1.0 / setup.dt));
-        put("duration_s", format!("{}", setup.n_steps as f64 * setup.dt));
+        put("control_rate_hz", format!("{}", 1.0 / setup.control_period_s));
+        put(
+            "duration_s",
+            format!("{}", setup.n_steps as f64 * setup.control_period_s),
+        );
         put("feedback", format!("{:?}", s.feedback).to_lowercase());
         put("null_space", s.null_space.name().to_string());
         put("discretization", format!("{:?}", s.discretization).to_lowercase());
         put(
             "gains",
             format!(
-                r#"{{"velocity_kp":{},"acceleration_kp":{},"acceleration_kd":{},"null_gain":{},"null_damping":{}}}"#,
-                g.velocity_kp, g.acceleration_kp, g.acceleration_kd, g.null_gain, g.null_damping
+                r#"{{"velocity_kp_per_s":{},"acceleration_kp_per_s2":{},"acceleration_kd_per_s":{},"null_gain":{},"null_damping_per_s":{}}}"#,
+                g.velocity_kp_per_s,
+                g.acceleration_kp_per_s2,
+                g.acceleration_kd_per_s,
+                g.null_gain,
+                g.null_damping_per_s
             ),
         );
         if let Some(p) = physics {
@@ -52,12 +59,12 @@ impl LogContext {
                 "physics",
                 format!(
                     r#"{{"physics_rate_hz":{},"substeps":{},"pgs_iterations":{},"feedforward":{},"joint_stiffness_nm_per_rad":{:?},"joint_damping_nms_per_rad":{:?}}}"#,
-                    p.physics_rate_hz.unwrap_or(1.0 / setup.dt),
+                    p.physics_rate_hz.unwrap_or(1.0 / setup.control_period_s),
                     p.substeps,
                     p.pgs_iterations,
                     p.feedforward,
-                    p.stiffness,
-                    p.damping
+                    p.joint_stiffness_nm_per_rad,
+                    p.joint_damping_nms_per_rad
                 ),
             );
         }
@@ -75,7 +82,7 @@ impl LogContext {
             arm_names: setup.arm_names.clone(),
             joint_names,
             payload_size_m: setup.scenario.payload.size_m,
-            control_rate_hz: 1.0 / setup.dt,
+            control_rate_hz: 1.0 / setup.control_period_s,
             physics: physics.is_some(),
             metadata: m,
         })

@@ -335,7 +335,9 @@ mod tests {
             ("time", |s, v| s.t = v),
             ("joint position of arm 1 [2]", |s, v| s.q[1][2] = v),
             ("joint velocity of arm 0 [0]", |s, v| s.qd[0][0] = v),
-            ("joint effort of arm 1 [6]", |s, v| s.effort.as_mut().unwrap()[1][6] = v),
+            ("joint effort of arm 1 [6]", |s, v| {
+                s.joint_torque_nm.as_mut().unwrap()[1][6] = v
+            }),
             ("desired payload rotation", |s, v| {
                 s.desired.rotation = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_element(v))
             }),

@@ -10,7 +10,7 @@ pub struct LogSample {
     pub t: f64,
     pub q: [[f64; DOF]; 2],
     pub qd: [[f64; DOF]; 2],
-    pub effort: Option<[[f64; DOF]; 2]>,
+    pub joint_torque_nm: Option<[[f64; DOF]; 2]>,
     pub desired: Pose,
     pub actual: Pose,
     /// `[f; τ]` the arm exerts on the hand at the sensor origin, sensor and torso axes.
@@ -48,7 +48,7 @@ impl LogSample {
         first("time", &[self.t])
             .or_else(|| arms("joint position", &self.q))
             .or_else(|| arms("joint velocity", &self.qd))
-            .or_else(|| self.effort.as_ref().and_then(|e| arms("joint effort", e)))
+            .or_else(|| self.joint_torque_nm.as_ref().and_then(|e| arms("joint effort", e)))
             .or_else(|| pose("desired payload", &self.desired))
             .or_else(|| pose("actual payload", &self.actual))
             .or_else(|| wrench("wrist wrench (sensor axes)", &self.wrench_sensor))

@@ -38,7 +38,7 @@ pub(super) fn sample(k: usize) -> LogSample {
         t: x,
         q: [[x; DOF]; 2],
         qd: [[1.0; DOF]; 2],
-        effort: Some([[2.0; DOF]; 2]),
+        joint_torque_nm: Some([[2.0; DOF]; 2]),
         desired: Pose::identity(),
         actual: Pose::translation(x, 0.0, 0.0),
         wrench_sensor: Some([[x; 6]; 2]),

@@ -89,8 +89,10 @@ pub struct Scenario {
     pub substeps: Option<usize>,
     pub pgs_iterations: Option<usize>,
     pub feedforward: Option<bool>,
-    pub joint_stiffness: Option<[f64; 7]>,
-    pub joint_damping: Option<[f64; 7]>,
+    pub joint_stiffness_nm_per_rad: Option<[f64; 7]>,
+    pub joint_damping_nms_per_rad: Option<[f64; 7]>,
+    /// Deprecated keys the file used, one sentence each (the bindings warn with them).
+    pub deprecations: Vec<String>,
 }
 
 impl Scenario {

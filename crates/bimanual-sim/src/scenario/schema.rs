@@ -89,10 +89,15 @@ pub(super) struct ControlFile {
     pub control_rate_hz: Option<f64>,
     pub null_space: Option<String>,
     pub open_loop: Option<bool>,
+    pub velocity_kp_per_s: Option<f64>,
+    pub acceleration_kp_per_s2: Option<f64>,
+    pub acceleration_kd_per_s: Option<f64>,
+    pub null_gain: Option<f64>,
+    pub null_damping_per_s: Option<f64>,
+    // Deprecated spellings (before units were in every name); accepted for one release.
     pub velocity_kp: Option<f64>,
     pub acceleration_kp: Option<f64>,
     pub acceleration_kd: Option<f64>,
-    pub null_gain: Option<f64>,
     pub null_damping: Option<f64>,
     pub feedback: Option<String>,
 }

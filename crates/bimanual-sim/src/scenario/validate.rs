@@ -25,7 +25,8 @@ pub(super) fn scenario(f: File, text: &str, source: &str) -> Result<Scenario, Si
         }
     };
     let initial = check.initial(&f)?;
-    let control = check.control(&f.control)?;
+    let mut deprecations = Vec::new();
+    let control = check.control(&f.control, &mut deprecations)?;
     let default_level = match &f.level {
         None => None,
         Some(s) => Some(Level::parse(s).ok_or_else(|| {
@@ -56,8 +57,9 @@ pub(super) fn scenario(f: File, text: &str, source: &str) -> Result<Scenario, Si
         substeps: s.substeps,
         pgs_iterations: s.pgs_iterations,
         feedforward: s.feedforward,
-        joint_stiffness,
-        joint_damping,
+        joint_stiffness_nm_per_rad: joint_stiffness,
+        joint_damping_nms_per_rad: joint_damping,
+        deprecations,
     })
 }
 
@@ -204,7 +206,7 @@ impl Checks<'_> {
         })
     }
 
-    fn control(&self, c: &ControlFile) -> Result<Control, SimError> {
+    fn control(&self, c: &ControlFile, deprecations: &mut Vec<String>) -> Result<Control, SimError> {
         let rate_hz = c.control_rate_hz.unwrap_or(1000.0);
         if !(rate_hz.is_finite() && rate_hz > 0.0) {
             return Err(self.bad("control.control_rate_hz", format!("must be positive, got {rate_hz}")));
@@ -223,13 +225,54 @@ impl Checks<'_> {
         } else {
             Gains::default()
         };
-        for (key, value, slot) in [
-            ("velocity_kp", c.velocity_kp, &mut gains.velocity_kp),
-            ("acceleration_kp", c.acceleration_kp, &mut gains.acceleration_kp),
-            ("acceleration_kd", c.acceleration_kd, &mut gains.acceleration_kd),
-            ("null_gain", c.null_gain, &mut gains.null_gain),
-            ("null_damping", c.null_damping, &mut gains.null_damping),
+        for (key, value, old, old_value, slot) in [
+            (
+                "velocity_kp_per_s",
+                c.velocity_kp_per_s,
+                "velocity_kp",
+                c.velocity_kp,
+                &mut gains.velocity_kp_per_s,
+            ),
+            (
+                "acceleration_kp_per_s2",
+                c.acceleration_kp_per_s2,
+                "acceleration_kp",
+                c.acceleration_kp,
+                &mut gains.acceleration_kp_per_s2,
+            ),
+            (
+                "acceleration_kd_per_s",
+                c.acceleration_kd_per_s,
+                "acceleration_kd",
+                c.acceleration_kd,
+                &mut gains.acceleration_kd_per_s,
+            ),
+            ("null_gain", c.null_gain, "", None, &mut gains.null_gain),
+            (
+                "null_damping_per_s",
+                c.null_damping_per_s,
+                "null_damping",
+                c.null_damping,
+                &mut gains.null_damping_per_s,
+            ),
         ] {
+            let value = match (value, old_value) {
+                (Some(_), Some(_)) => {
+                    return Err(self.bad(
+                        &format!("control.{old}"),
+                        format!("is the deprecated name of control.{key}; give only {key}"),
+                    ));
+                }
+                (None, Some(v)) => {
+                    deprecations.push(format!(
+                        "{}: control.{old} is deprecated, use control.{key} (same meaning and unit); \
+                         the old name goes in the next release",
+                        self.source
+                    ));
+                    Some(v)
+                }
+                (v, None) => v,
+            };
             if let Some(v) = value {
                 if !(v.is_finite() && v >= 0.0) {
                     return Err(self.bad(
@@ -371,7 +414,7 @@ mod tests {
             "{GOOD}[initial]\nq_left_deg = {seven}\nq_right_deg = [0, 0, 0, 0, 0, 0, 90]\n[simulation]\njoint_damping_nms_per_rad = [1, 2, 3, 4, 5, 6, 7]\n"
         );
         let s = Scenario::parse(&given, "t").unwrap();
-        assert_eq!(s.joint_damping, Some([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]));
+        assert_eq!(s.joint_damping_nms_per_rad, Some([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]));
         let Initial::Given { right, .. } = s.initial else {
             panic!("initial angles were given")
         };

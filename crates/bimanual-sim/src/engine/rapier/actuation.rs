@@ -47,7 +47,10 @@ impl RapierEngine {
         } else {
             [SVector::zeros(); 2]
         };
-        let (k, d) = (self.settings.stiffness, self.settings.damping);
+        let (k, d) = (
+            self.settings.joint_stiffness_nm_per_rad,
+            self.settings.joint_damping_nms_per_rad,
+        );
         let mut applied = [SVector::<f64, DOF>::zeros(); 2];
         let mut saturated = [0usize; 2];
         // Per joint: implicit spring to q*, implicit damping, explicit d·q̇* + τ_ff; a joint whose

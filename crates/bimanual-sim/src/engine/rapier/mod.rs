@@ -159,7 +159,7 @@ impl Engine for RapierEngine {
     fn advance(&mut self, commands: [&ArmCommand<DOF>; 2], t: f64, dt: f64) -> Result<(), SimError> {
         let done = self.actuate(commands, t)?;
         self.sensing = self.read_sensing(Some(dt), &done.applied, done.saturated);
-        self.sensing.joint_feedforward = done.feedforward;
+        self.sensing.joint_feedforward_nm = done.feedforward;
         self.check(t + dt)
     }
 

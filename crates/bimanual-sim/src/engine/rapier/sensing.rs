@@ -26,7 +26,7 @@ impl RapierEngine {
         let payload_pose = from_rapier(self.bodies[self.payload].position());
         let mut s = Sensing {
             payload_pose,
-            joint_torque: *applied,
+            joint_torque_nm: *applied,
             torque_saturated: saturated,
             ..Default::default()
         };
@@ -77,7 +77,7 @@ impl RapierEngine {
                 &tool.translation.vector,
                 &g,
             );
-            s.wrist[i] = WristWrench {
+            s.wrist_wrench[i] = WristWrench {
                 in_torso,
                 in_sensor: rotate(&in_torso, &sensor.rotation.inverse()),
             };

@@ -23,8 +23,8 @@ pub struct PhysicsSettings {
     /// PGS iterations per substep (`num_internal_pgs_iterations`).
     pub pgs_iterations: usize,
     /// Joint PD stiffness (N·m/rad) and damping (N·m·s/rad), joints 1..7 of each arm.
-    pub stiffness: [f64; DOF],
-    pub damping: [f64; DOF],
+    pub joint_stiffness_nm_per_rad: [f64; DOF],
+    pub joint_damping_nms_per_rad: [f64; DOF],
     /// Gravity compensation of the arms plus load sharing of the payload through Jᵀ.
     pub feedforward: bool,
     /// Build both arms as one 14-joint multibody instead of two 7-joint ones (identical
@@ -50,8 +50,8 @@ impl PhysicsSettings {
             substeps: s.substeps.unwrap_or(d.substeps),
             pgs_iterations: s.pgs_iterations.unwrap_or(d.pgs_iterations),
             feedforward: s.feedforward.unwrap_or(d.feedforward),
-            stiffness: s.joint_stiffness.unwrap_or(d.stiffness),
-            damping: s.joint_damping.unwrap_or(d.damping),
+            joint_stiffness_nm_per_rad: s.joint_stiffness_nm_per_rad.unwrap_or(d.joint_stiffness_nm_per_rad),
+            joint_damping_nms_per_rad: s.joint_damping_nms_per_rad.unwrap_or(d.joint_damping_nms_per_rad),
             ..d
         }
     }
@@ -63,8 +63,8 @@ impl Default for PhysicsSettings {
             physics_rate_hz: None,
             substeps: 1,
             pgs_iterations: 8,
-            stiffness: [20000.0, 20000.0, 20000.0, 10000.0, 3000.0, 3000.0, 3000.0],
-            damping: [400.0, 400.0, 400.0, 200.0, 40.0, 40.0, 40.0],
+            joint_stiffness_nm_per_rad: [20000.0, 20000.0, 20000.0, 10000.0, 3000.0, 3000.0, 3000.0],
+            joint_damping_nms_per_rad: [400.0, 400.0, 400.0, 200.0, 40.0, 40.0, 40.0],
             feedforward: true,
             single_multibody: false,
             gravity: Vector3::new(0.0, 0.0, -9.81),

@@ -13,19 +13,19 @@ impl RapierEngine {
     /// Holds the initial posture for `settle_s` before t = 0, so the welds carry the payload
     /// from the first recorded sample instead of picking it up in the first millisecond.
     pub(super) fn settle(&mut self, setup: &Setup) -> Result<(), SimError> {
-        let steps = (self.settings.settle_s / setup.dt).round() as usize;
+        let steps = (self.settings.settle_s / setup.control_period_s).round() as usize;
         let hold = setup.q0.map(|q| ArmCommand {
             q,
             qd: SVector::zeros(),
             qdd: SVector::zeros(),
         });
         for k in 0..steps {
-            let t = (k as f64 - steps as f64) * setup.dt;
-            self.advance([&hold[0], &hold[1]], t, setup.dt)
+            let t = (k as f64 - steps as f64) * setup.control_period_s;
+            self.advance([&hold[0], &hold[1]], t, setup.control_period_s)
                 .map_err(checks::while_settling)?;
             let saturated = self.sensing.torque_saturated[0] + self.sensing.torque_saturated[1];
             checks::holds_still(
-                t + setup.dt,
+                t + setup.control_period_s,
                 &setup.payload_start,
                 &self.sensing.payload_pose,
                 saturated,

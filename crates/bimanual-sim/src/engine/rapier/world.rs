@@ -18,7 +18,7 @@ impl RapierEngine {
     /// Builds the world at the setup's initial posture, the payload at its start pose and the
     /// welds closed exactly.
     pub fn new(setup: &Setup, urdf: &urdf_rs::Robot, settings: PhysicsSettings) -> Result<RapierEngine, SimError> {
-        let (params, steps_per_control) = integration(&settings, setup.dt)?;
+        let (params, steps_per_control) = integration(&settings, setup.control_period_s)?;
         let mut bodies = rp::RigidBodySet::new();
         let colliders = rp::ColliderSet::new();
         let mut multibody_joints = rp::MultibodyJointSet::new();
@@ -43,8 +43,11 @@ impl RapierEngine {
             let mut axis_in_parent = [Vector3::z(); DOF];
             for j in 0..DOF {
                 let inertial = chain.inertials()[j];
-                let mp =
-                    rp::MassProperties::with_inertia_matrix(rv(&inertial.com), inertial.mass, inertial.inertia.into());
+                let mp = rp::MassProperties::with_inertia_matrix(
+                    rv(&inertial.com_m),
+                    inertial.mass_kg,
+                    inertial.inertia_kg_m2.into(),
+                );
                 let body = bodies.insert(
                     rp::RigidBodyBuilder::dynamic()
                         .pose(to_rapier(&frames[j]))
@@ -79,7 +82,7 @@ impl RapierEngine {
                 return Err(SimError::Setup(format!("{sensor_name:?} must be fixed to link 7")));
             }
             let hand = bimanual_kinematics::urdf::fixed_subtree_inertial(urdf, &sensor_name).map_err(SimError::from)?;
-            let effort = std::array::from_fn(|j| chain.joints()[j].effort_limit * settings.effort_scale);
+            let effort = std::array::from_fn(|j| chain.joints()[j].effort_limit_nm * settings.effort_scale);
             built.push(Arm {
                 link7_from_tool: chain.last_link_from_tool(),
                 link7_from_sensor: sensor.link_from_frame,
@@ -163,7 +166,10 @@ impl RapierEngine {
         let missing = || SimError::Setup("a multibody link went missing while building the world".into());
         for i in 0..2 {
             let q0 = setup.q0[i];
-            let (stiffness, damping) = (self.settings.stiffness, self.settings.damping);
+            let (stiffness, damping) = (
+                self.settings.joint_stiffness_nm_per_rad,
+                self.settings.joint_damping_nms_per_rad,
+            );
             for j in 0..DOF {
                 self.arms[i].link_ids[j] = self
                     .multibody_joints

@@ -266,24 +266,12 @@ impl Runner {
 
 /// On a physics engine, a health violation while joints are at their torque limit says so:
 /// that is usually why.
-fn with_torque_context(e: SimError, sensing: Option<&crate::engine::Sensing>) -> SimError {
+fn with_torque_context(mut e: SimError, sensing: Option<&crate::engine::Sensing>) -> SimError {
     let saturated = sensing.map_or(0, |s| s.torque_saturated[0] + s.torque_saturated[1]);
-    match e {
-        SimError::Unhealthy {
-            time_s,
-            arm,
-            quantity,
-            value,
-            threshold,
-            message,
-        } if saturated > 0 => SimError::Unhealthy {
-            time_s,
-            arm,
-            quantity,
-            value,
-            threshold,
-            message: format!("{message} ({saturated} joint(s) at their torque limit)"),
-        },
-        other => other,
+    if let SimError::Unhealthy { message, .. } = &mut e
+        && saturated > 0
+    {
+        message.push_str(&format!(" ({saturated} joint(s) at their torque limit)"));
     }
+    e
 }

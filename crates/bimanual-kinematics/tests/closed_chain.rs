@@ -22,11 +22,11 @@ fn the_grasp_closes_the_chain_exactly_and_the_payload_is_seen_back_through_both_
         tilted(0.55, -0.2, 0.35, -0.7, 0.4, 2.0),
     ];
     let g = Grasp::from_poses(&payload, &hands);
-    for i in 0..2 {
+    for (i, hand) in hands.iter().enumerate() {
         // payload · payload_from_hand = hand, by definition of the grasp.
         let back = payload * g.payload_from_hand[i];
-        assert!(pose_error(&hands[i], &back).norm() < 1e-15, "hand {i}");
-        let seen = g.ref_from_payload_via_hand(i, &hands[i]);
+        assert!(pose_error(hand, &back).norm() < 1e-15, "hand {i}");
+        let seen = g.ref_from_payload_via_hand(i, hand);
         assert!(pose_error(&payload, &seen).norm() < 1e-15, "hand {i}");
     }
     assert!(pose_error(&payload, &g.payload_pose(&hands)).norm() < 1e-15);
@@ -122,8 +122,8 @@ fn one_coordinated_step_moves_both_hands_along_the_payload_motion() {
         chains[1].fk(state[1].q.as_slice()).unwrap(),
     ];
     let want = traj.sample(t).pose;
-    for i in 0..2 {
-        let e = pose_error(&want, &grasp.ref_from_payload_via_hand(i, &now[i]));
+    for (i, hand) in now.iter().enumerate() {
+        let e = pose_error(&want, &grasp.ref_from_payload_via_hand(i, hand));
         assert!(e.fixed_rows::<3>(0).norm() < 1.5e-6, "arm {i}: {e}");
         assert!(e.fixed_rows::<3>(3).norm() < 3e-6, "arm {i}: {e}");
     }

@@ -8,7 +8,7 @@ use std::hint::black_box;
 use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::Level;
 use bimanual_kinematics::coordination::{Coordinator, JointState};
-use bimanual_sim::{KinematicEngine, RunOptions, Runner, Scenario, Setup};
+use bimanual_sim::{EngineKind, RunConfig, RunOptions, Scenario, Setup, build};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::SVector;
 
@@ -60,12 +60,13 @@ fn bench(c: &mut Criterion) {
         group.bench_function(
             format!("paper-rmrc 10 s at 1 kHz, kinematic engine, {}", level.acronym()),
             |b| {
+                let robot = humanoid::robot().unwrap();
+                let scenario = Scenario::load("paper-rmrc").unwrap();
+                let config = RunConfig::new(RunOptions::new(level), EngineKind::Kinematic);
                 b.iter(|| {
-                    let s = setup(level);
-                    let engine = Box::new(KinematicEngine::new(s.q0));
-                    let mut r = Runner::new(s, engine).unwrap();
-                    r.advance(usize::MAX).unwrap();
-                    black_box(r.into_record().len())
+                    let mut built = build(&robot, &scenario, &config).unwrap();
+                    built.runner.advance(usize::MAX).unwrap();
+                    black_box(built.runner.record().len())
                 })
             },
         );

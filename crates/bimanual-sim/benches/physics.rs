@@ -8,7 +8,7 @@ use std::hint::black_box;
 use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::{ArmCommand, Level};
 use bimanual_sim::engine::Engine;
-use bimanual_sim::{PhysicsSettings, RapierEngine, RunOptions, Runner, Scenario, Setup};
+use bimanual_sim::{EngineKind, PhysicsSettings, RapierEngine, RunConfig, RunOptions, Scenario, Setup, build};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::SVector;
 
@@ -50,12 +50,11 @@ fn bench(c: &mut Criterion) {
     group.sample_size(10);
     for level in [Level::Position, Level::Velocity, Level::Acceleration] {
         group.bench_function(format!("paper-rmac 10 s at 1 kHz, rapier, {}", level.acronym()), |b| {
+            let config = RunConfig::new(RunOptions::new(level), EngineKind::Rapier);
             b.iter(|| {
-                let s = Setup::new(&robot, &scenario, &RunOptions::new(level)).unwrap();
-                let e = RapierEngine::from_robot(&s, &robot, PhysicsSettings::default()).unwrap();
-                let mut r = Runner::new(s, Box::new(e)).unwrap();
-                r.advance(usize::MAX).unwrap();
-                black_box(r.into_record().len())
+                let mut built = build(&robot, &scenario, &config).unwrap();
+                built.runner.advance(usize::MAX).unwrap();
+                black_box(built.runner.record().len())
             })
         });
     }

@@ -338,3 +338,72 @@ def test_old_gain_keys_still_work_with_a_future_warning():
     assert ra.summary() == rb.summary()
     with pytest.raises(bimanual.ScenarioError, match="is the deprecated name of control.velocity_kp_per_s"):
         bimanual.Scenario.from_string(old.replace("velocity_kp = 40.0", "velocity_kp = 40.0\nvelocity_kp_per_s = 40.0"))
+
+
+def test_review_fixes_shared_joints_special_files_long_tables_and_messages(tmp_path):
+    import os
+
+    # Two arms that share a movable joint cannot both drive it.
+    urdf = bimanual.Robot.humanoid().urdf
+    arms = {"left": ("torso", "left_tool"), "right": ("torso", "right_tool")}
+    robot = bimanual.Robot.from_urdf_string(urdf, arms=arms)
+    shared = bimanual.Robot.from_urdf_string(urdf, arms={"left": ("torso", "left_tool"), "right": ("torso", "left_tool")})
+    with pytest.raises(bimanual.ArgumentError, match="share the movable joint"):
+        bimanual.run(_short(), robot=shared, progress=False)
+    assert bimanual.run(_short(), robot=robot, progress=False, record="summary").violations == ()
+    # overwrite replaces regular files only: never a FIFO or a symbolic link.
+    fifo = tmp_path / "pipe.mcap"
+    os.mkfifo(fifo)
+    with pytest.raises(bimanual.LogError, match="not a regular file"):
+        bimanual.run(_short(), log=fifo, overwrite=True, progress=False)
+    real = tmp_path / "real.mcap"
+    real.write_bytes(b"keep me")
+    link = tmp_path / "link.mcap"
+    link.symlink_to(real)
+    with pytest.raises(bimanual.LogError, match="symbolic link"):
+        bimanual.run(_short(), log=link, overwrite=True, progress=False)
+    assert real.read_bytes() == b"keep me" and link.is_symlink()
+    # A bad argument checked in Python leaves no log behind.
+    with pytest.raises(bimanual.ArgumentTypeError, match="progress"):
+        bimanual.run(_short(), log=tmp_path / "x.mcap", progress=1)
+    assert not (tmp_path / "x.mcap").exists()
+    # Long D-H tables are bounded (and building one is linear in its length).
+    with pytest.raises(bimanual.ShapeError, match="at most 1024"):
+        bimanual.Arm.from_dh(np.tile([0.1, 0.0, 0.0, 0.0], (5000, 1)))
+    assert bimanual.Arm.from_dh(np.tile([0.1, 0.0, 0.0, 0.0], (1024, 1))).dof == 1024
+    # open_loop = true and gains in the same file contradict each other.
+    text = _short().text + "\n[control]\nopen_loop = true\nvelocity_kp_per_s = 10.0\n"
+    if text.count("[control]") > 1:
+        text = _short().text.replace("[control]\n", "[control]\nopen_loop = true\nvelocity_kp_per_s = 10.0\n", 1)
+    with pytest.raises(bimanual.ScenarioError, match="open_loop = true sets every gain to zero"):
+        bimanual.Scenario.from_string(text)
+
+
+def test_sigma_min_is_exact_from_the_first_sample():
+    r = bimanual.run(_short(), progress=False)
+    left = bimanual.Robot.humanoid().arm("left")
+    for k in (0, 1, 2):
+        exact = left.singular_values(r.q[k, 0]).min()
+        assert abs(r.arm("left").sigma_min[k] - exact) < 1e-3 * exact, k
+    assert r.summary().min_sigma[0] == r.arm("left").sigma_min.min()
+
+
+def test_decimated_runs_say_the_rate_they_kept():
+    r = bimanual.run(_short(), record="decimated", record_rate_hz=400, progress=False)
+    assert r.record_rate_hz == pytest.approx(1000 / 3) and len(r) == 1 + 333 + 1  # k = round(2.5) = 3
+    r = bimanual.run(_short(), record="decimated", record_rate_hz=250, progress=False)
+    assert r.record_rate_hz == 250.0 and len(r) == 251
+    assert bimanual.run(_short(), progress=False).record_rate_hz == 1000.0
+    assert bimanual.run(_short(), record="summary", progress=False).record_rate_hz is None
+
+
+def test_cli_errors_cannot_forge_lines(tmp_path, capsys):
+    from bimanual.cli import main
+
+    text = bimanual.Scenario.load("paper-rmrc").text.replace('name = "paper-rmrc"', 'name = "x\\nbimanual: forged\\u001b[2J"')
+    text = text.replace("mass_kg = 10.0", "mass_kg = -1.0")
+    path = tmp_path / "evil.toml"
+    path.write_text(text)
+    assert main(["run", str(path), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "\x1b" not in err

@@ -127,8 +127,11 @@ class RunResult:
         self.open_loop: bool = data["open_loop"]
         self.arm_names: list[str] = list(data["arm_names"])
         self.feedback: str = data["feedback"]
-        #: What was kept of the samples: "full", "decimated" or "summary".
+        #: What was kept of the samples: "full", "decimated" or "summary", and the rate kept
+        #: (Hz; every k-th control period with k = round(control rate / asked rate); None for
+        #: "summary").
         self.record: str = data["record"]
+        self.record_rate_hz: float | None = data["record_rate_hz"]
         #: Physics settings used (engine "rapier"), else None.
         self.physics: dict[str, Any] | None = data["physics"]
         self.time_s: np.ndarray = data["time_s"]
@@ -301,7 +304,9 @@ def run(
         record: ``"full"`` (every sample), ``"decimated"`` (about ``record_rate_hz`` samples per
             second) or ``"summary"`` (none; the summary is still exact): long runs keep
             bounded memory with the last two.
-        record_rate_hz: samples per second kept with ``record="decimated"``.
+        record_rate_hz: samples per second kept with ``record="decimated"``: every k-th control
+            period with k = round(control rate / record_rate_hz); ``result.record_rate_hz`` says
+            the rate kept.
 
     Returns:
         The :class:`RunResult`. The run releases the GIL while it steps; Ctrl-C stops it
@@ -315,7 +320,11 @@ def run(
         scenario = Scenario.load(scenario)
     if level is None:
         level = scenario.default_level or "position"
-    # Every argument is checked in Rust (one message per mistake, whatever the entry point).
+    if not isinstance(progress, bool):
+        from ._errors import ArgumentTypeError
+
+        raise ArgumentTypeError(f"progress: expected True or False, got {type(progress).__name__}")
+    # Every other argument is checked in Rust (one message per mistake, whatever the entry point).
     sim = Simulation(robot if robot is not None else Robot.humanoid(), scenario, level=level, engine=engine,
                      control_rate_hz=control_rate_hz, open_loop=open_loop, feedback=feedback,
                      feedforward=feedforward, physics_rate_hz=physics_rate_hz, substeps=substeps,
@@ -324,10 +333,6 @@ def run(
                      record=record, record_rate_hz=record_rate_hz)
     total = sim.steps_total
     chunk = max(1, total // 200)
-    if not isinstance(progress, bool):
-        from ._errors import ArgumentTypeError
-
-        raise ArgumentTypeError(f"progress: expected True or False, got {type(progress).__name__}")
     bar = _Progress(total, f"{scenario.name} {level}", progress)
     try:
         while not sim.done:

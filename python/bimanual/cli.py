@@ -215,18 +215,24 @@ def _interrupted(exc: KeyboardInterrupt) -> str:
     return f"bimanual: {what}"
 
 
+def _one_line(text: object) -> str:
+    """Error text with control characters escaped, so a name read from a file (a scenario
+    name with a newline or a terminal escape) cannot forge more lines."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
     except UnfinishedLogError as e:
-        print(f"bimanual: {e}", file=sys.stderr)
+        print(f"bimanual: {_one_line(e)}", file=sys.stderr)
         return 2
     except BimanualError as e:
-        print(f"bimanual: {type(e).__name__}: {e}", file=sys.stderr)
+        print(f"bimanual: {type(e).__name__}: {_one_line(e)}", file=sys.stderr)
         return 2
     except ImportError as e:  # an optional dependency: the message names the extra to install
-        print(f"bimanual: {e}", file=sys.stderr)
+        print(f"bimanual: {_one_line(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as e:
         print(_interrupted(e), file=sys.stderr)

@@ -91,6 +91,9 @@ impl JointSpec {
     }
 }
 
+/// The most joints a chain may have (far beyond any arm; bounds what a user can ask for).
+pub const MAX_JOINTS: usize = 1024;
+
 /// One revolute joint as the chain builder takes it.
 #[derive(Debug, Clone)]
 pub struct JointDef {
@@ -164,7 +167,14 @@ impl Chain {
                 "has no revolute joints",
             ));
         }
-        for (i, j) in joints.iter().enumerate() {
+        if joints.len() > MAX_JOINTS {
+            return Err(ModelError::invalid(
+                format!("chain to '{tool_frame}'"),
+                format!("has {} joints; a chain has at most {MAX_JOINTS}", joints.len()),
+            ));
+        }
+        let mut names = std::collections::HashSet::with_capacity(joints.len());
+        for j in joints.iter() {
             let s = &j.spec;
             if s.lower_rad.is_nan() || s.upper_rad.is_nan() || s.lower_rad > s.upper_rad {
                 return Err(ModelError::invalid(
@@ -186,7 +196,7 @@ impl Chain {
                     ),
                 ));
             }
-            if joints[..i].iter().any(|o| o.spec.name == s.name) {
+            if !names.insert(s.name.as_str()) {
                 return Err(ModelError::invalid(format!("joint '{}'", s.name), "name is used twice"));
             }
             let finite = |p: &Pose| {

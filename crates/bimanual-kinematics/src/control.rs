@@ -315,6 +315,16 @@ pub struct ArmController<const N: usize> {
     ik: IkSolver<Const<N>>,
 }
 
+/// The exact eigenvector of J Jᵀ's smallest eigenvalue at `q`: the warm start of the per-step
+/// inverse iteration, so that σ_min is right from the first step.
+fn smallest_direction<const N: usize>(chain: &Chain, q: &SVector<f64, N>) -> Result<Vector6<f64>, KinematicsError> {
+    let mut j = SMatrix::<f64, 6, N>::zeros();
+    chain.jacobian_into(q.as_slice(), crate::kinematics::JacobianFrame::Base, &mut j)?;
+    let eig = (j * j.transpose()).symmetric_eigen();
+    let k = eig.eigenvalues.imin();
+    Ok(eig.eigenvectors.column(k).into_owned())
+}
+
 /// Factorisation of `J Jᵀ + λ² I` and what went into it.
 struct Factor {
     chol: nalgebra::Cholesky<f64, U6>,
@@ -358,9 +368,22 @@ impl<const N: usize> ArmController<N> {
                 qdd: SVector::zeros(),
             },
             j: SMatrix::zeros(),
-            v_min: Vector6::repeat(1.0 / 6f64.sqrt()),
+            v_min: smallest_direction(chain, q0)?,
             ik: IkSolver::new(Const::<N>),
         })
+    }
+
+    /// The smallest singular value of J at the current command (exact, by eigen-decomposition;
+    /// the per-step estimate is the warm-started inverse iteration).
+    pub fn sigma_min_now(&self) -> Result<f64, KinematicsError> {
+        let mut j = SMatrix::<f64, 6, N>::zeros();
+        self.chain.jacobian_into(
+            self.command.q.as_slice(),
+            crate::kinematics::JacobianFrame::Base,
+            &mut j,
+        )?;
+        let e = (j * j.transpose()).symmetric_eigenvalues();
+        Ok(e.min().max(0.0).sqrt())
     }
 
     pub fn chain(&self) -> &Chain {

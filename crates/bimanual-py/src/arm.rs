@@ -200,6 +200,15 @@ impl PyArm {
         };
         let table = convert::batch(rows, "rows", &[4])?;
         let n = table.rows;
+        if n > bimanual_kinematics::chain::MAX_JOINTS {
+            return Err(error(
+                Kind::Shape,
+                format!(
+                    "rows: {n} joints; a chain has at most {}",
+                    bimanual_kinematics::chain::MAX_JOINTS
+                ),
+            ));
+        }
         if n == 0 {
             return Err(error(
                 Kind::Shape,
@@ -552,8 +561,9 @@ impl PyArm {
     #[allow(non_snake_case)]
     fn fk_batch<'py>(&self, py: Python<'py>, Q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let n = self.chain.dof();
+        // The output first: a batch too large to answer fails before its input is copied.
+        let out = new_array(py, &[convert::batch_rows(Q, "Q", &[n])?, 4, 4])?;
         let qs = convert::batch(Q, "Q", &[n])?;
-        let out = new_array(py, &[qs.rows, 4, 4])?;
         fill(&out, |dst| {
             self.run_batch(py, qs.values(), dst, 16, |chain, q, dst| {
                 write_pose(&chain.fk(q)?, dst);
@@ -575,8 +585,8 @@ impl PyArm {
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let frame = parse_frame(frame)?;
         let n = self.chain.dof();
+        let out = new_array(py, &[convert::batch_rows(Q, "Q", &[n])?, 6, n])?;
         let qs = convert::batch(Q, "Q", &[n])?;
-        let out = new_array(py, &[qs.rows, 6, n])?;
         fill(&out, |dst| {
             self.run_batch(py, qs.values(), dst, 6 * n, |chain, q, dst| {
                 chain.jacobian_into(q, frame, &mut jacobian_view(dst, n)).map(|_| ())

@@ -89,6 +89,26 @@ fn kind_text(kind: u8) -> &'static str {
 
 /// `obj` as a float64 NumPy array of real numbers: zero-copy when it already is one.
 pub fn float_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    if let Ok(a) = obj.cast::<PyArrayDyn<f64>>()
+        && !is_masked(obj)?
+    {
+        return Ok(a.clone());
+    }
+    let array = real_array(obj, name)?;
+    array
+        .call_method1("astype", ("float64",))
+        .map_err(|e| conversion_error(obj.py(), e, name, obj))?
+        .cast_into::<PyArrayDyn<f64>>()
+        .map_err(|_| error(Kind::ArgumentType, format!("{name}: could not be read as float64")))
+}
+
+fn is_masked(obj: &Bound<'_, PyAny>) -> PyResult<bool> {
+    let py = obj.py();
+    obj.is_instance(numpy_api(py)?.masked.bind(py))
+}
+
+/// `obj` as a NumPy array of real numbers (any real dtype, not cast yet).
+fn real_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'py, PyUntypedArray>> {
     let py = obj.py();
     let api = numpy_api(py)?;
     if obj.is_instance(api.masked.bind(py))? {
@@ -96,9 +116,6 @@ pub fn float_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'
             Kind::ArgumentType,
             format!("{name}: masked arrays are not accepted (fill or compress them first, e.g. a.filled(np.nan))"),
         ));
-    }
-    if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
-        return Ok(a.clone());
     }
     let array = match obj.cast::<PyUntypedArray>() {
         Ok(a) => a.clone(),
@@ -128,11 +145,7 @@ pub fn float_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'
             ),
         ));
     }
-    array
-        .call_method1("astype", ("float64",))
-        .map_err(|e| conversion_error(py, e, name, obj))?
-        .cast_into::<PyArrayDyn<f64>>()
-        .map_err(|_| error(Kind::ArgumentType, format!("{name}: could not be read as float64")))
+    Ok(array)
 }
 
 /// What went wrong while converting `obj`: running out of memory is `OutOfMemoryError`;
@@ -303,6 +316,25 @@ impl Batch<'_> {
     }
 }
 
+/// The number of rows N of a batch of shape `(N, *inner)`, checked without reading or copying
+/// its values (so an output can be allocated before the input is copied).
+pub fn batch_rows(obj: &Bound<'_, PyAny>, name: &str, inner: &[usize]) -> PyResult<usize> {
+    let shape = real_array(obj, name)?.shape().to_vec();
+    check_batch_shape(name, inner, &shape)?;
+    Ok(shape[0])
+}
+
+fn check_batch_shape(name: &str, inner: &[usize], shape: &[usize]) -> PyResult<()> {
+    if shape.len() != inner.len() + 1 || shape[1..] != *inner {
+        let want = format!(
+            "(N, {})",
+            inner.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
+        );
+        return Err(shape_error(name, &want, shape));
+    }
+    Ok(())
+}
+
 /// Reads a batch of shape `(N, *inner)` of finite numbers; N may be 0.
 pub fn batch<'py>(obj: &Bound<'py, PyAny>, name: &str, inner: &[usize]) -> PyResult<Batch<'py>> {
     batch_of(obj, name, inner, Values::Finite)
@@ -312,13 +344,7 @@ pub fn batch<'py>(obj: &Bound<'py, PyAny>, name: &str, inner: &[usize]) -> PyRes
 pub fn batch_of<'py>(obj: &Bound<'py, PyAny>, name: &str, inner: &[usize], allowed: Values) -> PyResult<Batch<'py>> {
     let a = float_array(obj, name)?;
     let shape = a.shape().to_vec();
-    if shape.len() != inner.len() + 1 || shape[1..] != *inner {
-        let want = format!(
-            "(N, {})",
-            inner.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
-        );
-        return Err(shape_error(name, &want, &shape));
-    }
+    check_batch_shape(name, inner, &shape)?;
     let guard = readonly(&a, name)?;
     let owned = match c_order(&guard, name)? {
         Cow::Borrowed(s) => {

@@ -551,6 +551,11 @@ impl PySimulation {
                     RecordMode::Summary => "summary",
                 },
             )?;
+            let kept_rate = self
+                .record
+                .stride(self.control_rate_hz)
+                .map(|k| self.control_rate_hz / k as f64);
+            d.set_item("record_rate_hz", kept_rate)?;
             match &self.physics {
                 Some(p) => {
                     let pd = PyDict::new(py);

@@ -125,6 +125,21 @@ impl Quantity {
         }
     }
 
+    /// `value` and `threshold` readable, with as many decimals as it takes to tell them apart
+    /// (a value just over its limit must not read "3.000 mm exceeds the limit 3.000 mm").
+    pub fn readable_pair(self, value: f64, threshold: f64) -> (String, String) {
+        let (scale, unit) = match self {
+            Quantity::TrackingPosition | Quantity::ResidualPosition => (1e3, " mm"),
+            Quantity::TrackingAttitude | Quantity::ResidualAngle => (180.0 / std::f64::consts::PI, "°"),
+        };
+        let (v, t) = (value * scale, threshold * scale);
+        let mut digits = 3;
+        while digits < 12 && format!("{v:.digits$}") == format!("{t:.digits$}") {
+            digits += 1;
+        }
+        (format!("{v:.digits$}{unit}"), format!("{t:.digits$}{unit}"))
+    }
+
     fn label(self) -> &'static str {
         match self {
             Quantity::TrackingPosition => "tracking error (position)",
@@ -154,13 +169,12 @@ impl Violation {
     /// A sentence naming the time, the subject and the quantity.
     pub fn describe(&self, arm_names: &[String; 2]) -> String {
         let q = self.quantity;
+        let (value, limit) = q.readable_pair(self.first_value, self.threshold);
         format!(
-            "at t = {:.4} s, {}: {} {} exceeds the limit {} (health {}); worst {} at t = {:.4} s over {} sample(s)",
+            "at t = {:.4} s, {}: {} {value} exceeds the limit {limit} (health {}); worst {} at t = {:.4} s over {} sample(s)",
             self.first_time_s,
             subject(self.arm, arm_names),
             q.label(),
-            q.readable(self.first_value),
-            q.readable(self.threshold),
             q.limit_key(),
             q.readable(self.peak_value),
             self.peak_time_s,
@@ -259,6 +273,7 @@ impl Health {
             }),
         }
         if self.strict {
+            let (shown, limit) = quantity.readable_pair(value, threshold);
             return Err(SimError::Unhealthy {
                 time_s: t,
                 arm: arm.map(|i| arm_names[i].clone()),
@@ -266,12 +281,10 @@ impl Health {
                 value,
                 threshold,
                 message: format!(
-                    "at t = {t:.4} s, {}: {} {} exceeds the limit {} (health {}); \
+                    "at t = {t:.4} s, {}: {} {shown} exceeds the limit {limit} (health {}); \
                      pass strict=False to record violations and keep running",
                     subject(arm, arm_names),
                     quantity.label(),
-                    quantity.readable(value),
-                    quantity.readable(threshold),
                     quantity.limit_key()
                 ),
             });

@@ -140,7 +140,7 @@ impl RecordMode {
 
 impl Sample<'_> {
     /// What the summary needs of this sample.
-    pub fn summary_row(&self, sample_index: usize) -> SummaryRow {
+    pub fn summary_row(&self) -> SummaryRow {
         let sensing = self.sensing;
         SummaryRow {
             error: bimanual_kinematics::pose_error(self.desired, self.actual),
@@ -149,7 +149,7 @@ impl Sample<'_> {
             residual: *self.residual,
             velocity_saturated: [self.info[0].velocity_saturated, self.info[1].velocity_saturated],
             position_saturated: [self.info[0].position_saturated, self.info[1].position_saturated],
-            sigma_min: (sample_index > 0).then(|| [self.info[0].sigma_min, self.info[1].sigma_min]),
+            sigma_min: [self.info[0].sigma_min, self.info[1].sigma_min],
             internal: self.internal.map(|i| [i.squeeze_n, i.force_norm_n, i.moment_norm_nm]),
             weld_error: sensing.map_or([0.0; 4], |s| {
                 [
@@ -226,7 +226,7 @@ impl Record {
             residual: six(&self.residual),
             velocity_saturated: two(&self.velocity_saturated),
             position_saturated: two(&self.position_saturated),
-            sigma_min: (k > 0).then(|| [self.sigma_min[2 * k], self.sigma_min[2 * k + 1]]),
+            sigma_min: [self.sigma_min[2 * k], self.sigma_min[2 * k + 1]],
             internal: sensing.then(|| [self.internal[3 * k], self.internal[3 * k + 1], self.internal[3 * k + 2]]),
             weld_error: if sensing {
                 [

@@ -63,7 +63,12 @@ impl Runner {
             step: 0,
         };
         let desired = runner.setup.scenario.trajectory.sample(0.0).pose;
-        runner.record_sample(0.0, &desired, &[Default::default(); 2], &[SVector::zeros(); 2])?;
+        // Sample 0 has no control step yet: its σ_min is the exact one at the start posture.
+        let mut start = [bimanual_kinematics::control::StepInfo::default(); 2];
+        for (i, info) in start.iter_mut().enumerate() {
+            info.sigma_min = runner.coordinator.arm(i).sigma_min_now()?;
+        }
+        runner.record_sample(0.0, &desired, &start, &[SVector::zeros(); 2])?;
         Ok(runner)
     }
 
@@ -237,7 +242,7 @@ impl Runner {
             sensing: sensing.as_ref(),
             internal: internal.as_ref(),
         };
-        self.summary.add(&sample.summary_row(self.step));
+        self.summary.add(&sample.summary_row());
         if self.keeps(self.step) {
             self.record.push(&sample);
         }

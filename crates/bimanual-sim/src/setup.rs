@@ -57,13 +57,13 @@ pub fn step_count(duration_s: f64, rate_hz: f64) -> Result<usize, String> {
     let periods = duration_s * rate_hz;
     if !periods.is_finite() || periods > MAX_STEPS as f64 + 0.5 {
         return Err(format!(
-            "control_rate_hz: {duration_s} s at {rate_hz} Hz is {periods:.4e} control periods; a run may have at most {MAX_STEPS}"
+            "control_rate_hz: {duration_s:?} s at {rate_hz:?} Hz is {periods:.4e} control periods; a run may have at most {MAX_STEPS}"
         ));
     }
     let steps = periods.round();
     if steps < 1.0 {
         return Err(format!(
-            "control_rate_hz: the run ({duration_s} s) is shorter than one control period at {rate_hz} Hz"
+            "control_rate_hz: the run ({duration_s:?} s) is shorter than one control period at {rate_hz:?} Hz"
         ));
     }
     if (periods - steps).abs() > 1e-9 * steps.max(1.0) {
@@ -119,7 +119,24 @@ fn pick_arms(robot: &Robot) -> Result<[(String, Chain); 2], SimError> {
         }
         Ok((n.to_string(), c))
     };
-    Ok([get(pair[0])?, get(pair[1])?])
+    let arms = [get(pair[0])?, get(pair[1])?];
+    // Each arm's controller drives its joints alone: a joint on both chains (a shared waist)
+    // would get two different commands, and each arm's FK would assume its own.
+    let shared: Vec<&str> = arms[0]
+        .1
+        .joint_names()
+        .filter(|j| arms[1].1.joint_names().any(|k| k == *j))
+        .collect();
+    if !shared.is_empty() {
+        return Err(SimError::Setup(format!(
+            "arms {:?} and {:?} share the movable joint(s) {}: a run drives each arm's joints on their own; \
+             lock the shared joints (make them fixed in the URDF) or start both arms after them",
+            arms[0].0,
+            arms[1].0,
+            shared.join(", ")
+        )));
+    }
+    Ok(arms)
 }
 
 impl Setup {

@@ -85,8 +85,8 @@ pub struct SummaryRow {
     pub residual: Vector6<f64>,
     pub velocity_saturated: [bool; 2],
     pub position_saturated: [bool; 2],
-    /// σ_min of each arm's J; None for sample 0, which has no controller step yet.
-    pub sigma_min: Option<[f64; 2]>,
+    /// σ_min of each arm's J (sample 0: at the start posture).
+    pub sigma_min: [f64; 2],
     /// Physics engines: squeeze, |internal force|, |internal moment|; weld openings
     /// (m, rad per arm); joints at their torque limit per arm.
     pub internal: Option<[f64; 3]>,
@@ -134,9 +134,7 @@ impl SummaryBuilder {
         for i in 0..2 {
             s.velocity_saturated_steps[i] += row.velocity_saturated[i] as usize;
             s.position_saturated_steps[i] += row.position_saturated[i] as usize;
-            if let Some(sigma) = row.sigma_min {
-                s.min_sigma[i] = s.min_sigma[i].min(sigma[i]);
-            }
+            s.min_sigma[i] = s.min_sigma[i].min(row.sigma_min[i]);
         }
         s.samples += 1;
         if let Some(v) = row.internal {

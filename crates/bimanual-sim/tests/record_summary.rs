@@ -154,7 +154,7 @@ fn summary_row_reads_back_what_push_stored() {
             internal: Some(&internal),
         };
         record.push(&sample);
-        expected.push(sample.summary_row(k));
+        expected.push(sample.summary_row());
     }
     assert_eq!(record.len(), 3);
     for (k, e) in expected.iter().enumerate() {
@@ -170,7 +170,6 @@ fn summary_row_reads_back_what_push_stored() {
         assert_eq!(got.weld_error, e.weld_error, "row {k}");
         assert_eq!(got.torque_saturated, e.torque_saturated, "row {k}");
     }
-    assert_eq!(expected[0].sigma_min, None, "sample 0 has no controller step");
     assert_eq!(record.q[..DOF], joint(0, 0, 1e-3).as_slice()[..]);
     assert_eq!(record.q[DOF..2 * DOF], joint(0, 1, 1e-3).as_slice()[..]);
 }
@@ -184,7 +183,7 @@ fn rows() -> [SummaryRow; 3] {
         residual: Vector6::from_row_slice(&residual),
         velocity_saturated: [false; 2],
         position_saturated: [false; 2],
-        sigma_min: None,
+        sigma_min: [0.9, 0.9],
         internal: Some(internal),
         weld_error: [0.0; 4],
         torque_saturated: [0.0; 2],
@@ -199,8 +198,8 @@ fn rows() -> [SummaryRow; 3] {
         row([0.0; 6], [0.0, 3e-4, 4e-4, 0.0, 0.0, 0.0], [0.0; 3]),
     ];
     r[1].actual = pose(Rotation3::from_euler_angles(0.0, 0.0, -0.01), Vector3::zeros());
-    r[1].sigma_min = Some([0.5, 0.3]);
-    r[2].sigma_min = Some([0.2, 0.4]);
+    r[1].sigma_min = [0.5, 0.3];
+    r[2].sigma_min = [0.2, 0.4];
     r[1].velocity_saturated = [true, false];
     r[2].position_saturated = [false, true];
     r[0].weld_error = [1e-3, 0.01, 2e-3, 5e-3];

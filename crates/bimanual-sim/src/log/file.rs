@@ -36,6 +36,20 @@ pub fn check_target(target: &Path, overwrite: bool) -> Result<PathBuf, SimError>
     if target.exists() && !overwrite {
         return Err(SimError::LogExists(shown.to_string()));
     }
+    // `overwrite` replaces a regular file, nothing else: never a device, a FIFO or a symbolic
+    // link (renaming over it would replace the link, not what it points to).
+    if let Ok(meta) = std::fs::symlink_metadata(target)
+        && !meta.file_type().is_file()
+    {
+        let kind = if meta.file_type().is_symlink() {
+            "a symbolic link"
+        } else {
+            "not a regular file (a device, FIFO or socket)"
+        };
+        return Err(log_error(format!(
+            "log path '{shown}' is {kind}; overwrite only replaces regular files"
+        )));
+    }
     let dir = match target.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
@@ -80,6 +94,16 @@ pub(super) fn create_temp(dir: &Path, target: &Path) -> Result<(File, PathBuf), 
 pub(super) fn move_into_place(temp: &Path, target: &Path, overwrite: bool) -> Result<(), SimError> {
     let cannot_move = |e: std::io::Error| log_error(format!("cannot move the log to '{}': {e}", target.display()));
     if overwrite {
+        if let Ok(meta) = std::fs::symlink_metadata(target)
+            && !meta.file_type().is_file()
+        {
+            return Err(log_error(format!(
+                "'{}' became something other than a regular file during the run and was not replaced; \
+                 the log is at '{}'",
+                target.display(),
+                temp.display()
+            )));
+        }
         return std::fs::rename(temp, target).map_err(cannot_move);
     }
     match std::fs::hard_link(temp, target) {

@@ -220,6 +220,27 @@ impl Checks<'_> {
                 )
             })?,
         };
+        let gains_given = [
+            c.velocity_kp_per_s,
+            c.acceleration_kp_per_s2,
+            c.acceleration_kd_per_s,
+            c.null_gain,
+            c.null_damping_per_s,
+            c.velocity_kp,
+            c.acceleration_kp,
+            c.acceleration_kd,
+            c.null_damping,
+        ]
+        .iter()
+        .any(Option::is_some);
+        if c.open_loop == Some(true) && gains_given {
+            return Err(self.bad(
+                "control.open_loop",
+                "open_loop = true sets every gain to zero (the paper's pure resolution); remove the gain \
+                 keys or the open_loop key"
+                    .into(),
+            ));
+        }
         let mut gains = if c.open_loop.unwrap_or(false) {
             Gains::open_loop()
         } else {

@@ -42,6 +42,15 @@ fn the_grasp_closes_the_chain_exactly_and_the_payload_is_seen_back_through_both_
     assert!((mid.translation.vector - half).norm() < 1e-15);
     let r = g.residual(&moved);
     assert!((r.fixed_rows::<3>(0).norm() - 0.01).abs() < 1e-12, "{r}");
+
+    // A hand that turned by 0.2 rad: the estimate's attitude is half-way (0.1 rad from each).
+    let turned = [hands[0] * tilted(0.0, 0.0, 0.0, 0.2, 0.0, 0.0), hands[1]];
+    let from_left = g.ref_from_payload_via_hand(0, &turned[0]);
+    let mid = g.payload_pose(&turned);
+    let angle = |x: &Pose, y: &Pose| (x.rotation.inverse() * y.rotation).angle();
+    assert!((angle(&mid, &from_left) - 0.1).abs() < 1e-12);
+    assert!((angle(&mid, &payload) - 0.1).abs() < 1e-12);
+    assert!((angle(&from_left, &payload) - 0.2).abs() < 1e-12);
 }
 
 #[test]

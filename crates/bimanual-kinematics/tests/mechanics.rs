@@ -153,3 +153,89 @@ fn at_rest_the_feedforward_carries_the_arms_and_half_the_payload_each() {
     let weight = Vector6::new(0.0, 0.0, mass * 9.81, 0.0, 0.0, 0.0);
     assert!((total - weight).amax() < 1e-9, "{total} vs {weight}");
 }
+
+/// The payload pose through arm `i`'s hand at time t of the wave, from FK alone.
+fn carried(arm: &Chain, payload_from_hand: &Pose, t: f64) -> Pose {
+    arm.fk(wave(arm, t)[0].as_slice()).unwrap() * payload_from_hand.inverse()
+}
+
+#[test]
+fn the_payload_motion_of_two_waving_hands_matches_finite_differences_of_their_fk() {
+    use bimanual_kinematics::control::ArmCommand;
+    use bimanual_kinematics::mechanics::payload_motion;
+
+    let arms = [humanoid_arm("left"), humanoid_arm("right")];
+    // Each hand holds "its" payload 0.1–0.2 m away, turned: lever arms and rotations matter.
+    let payload_from_hand = [
+        bimanual_kinematics::se3::pose(
+            bimanual_kinematics::se3::from_euler_xyz(0.3, -0.2, 0.1),
+            Vector3::new(0.05, 0.2, -0.1),
+        ),
+        bimanual_kinematics::se3::pose(
+            bimanual_kinematics::se3::from_euler_xyz(-0.4, 0.1, 0.6),
+            Vector3::new(-0.1, -0.15, 0.05),
+        ),
+    ];
+    let (mut worst_a, mut worst_w, mut worst_al) = (0.0f64, 0.0f64, 0.0f64);
+    for k in 0..40 {
+        let t = 0.05 * k as f64 + 0.01;
+        let commands = [0, 1].map(|i| {
+            let [q, qd, qdd] = wave(&arms[i], t);
+            ArmCommand { q, qd, qdd }
+        });
+        let (pose, m) = payload_motion([&arms[0], &arms[1]], &payload_from_hand, [&commands[0], &commands[1]]).unwrap();
+        assert!(bimanual_kinematics::pose_error(&carried(&arms[0], &payload_from_hand[0], t), &pose).norm() < 1e-15);
+        // Reference: central differences of each arm's carried payload, averaged.
+        let h = 1e-3;
+        let (mut a, mut w, mut al) = (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
+        for i in 0..2 {
+            let p = |t: f64| carried(&arms[i], &payload_from_hand[i], t);
+            let omega = |t: f64| {
+                let e = 1e-5;
+                so3_log(&(p(t + e).rotation * p(t - e).rotation.inverse())) / (2.0 * e)
+            };
+            let x = |t: f64| p(t).translation.vector;
+            a += 0.5 * (x(t + h) - 2.0 * x(t) + x(t - h)) / (h * h);
+            w += 0.5 * omega(t);
+            al += 0.5 * (omega(t + h) - omega(t - h)) / (2.0 * h);
+        }
+        worst_a = worst_a.max((m.a - a).norm());
+        worst_w = worst_w.max((m.w - w).norm());
+        worst_al = worst_al.max((m.alpha - al).norm());
+    }
+    // Measured: 2.5e-5 m/s², 1.5e-9 rad/s, 1.2e-4 rad/s² (the finite differences' truncation
+    // error; the accelerations themselves are several m/s² and rad/s²).
+    assert!(worst_a < 1e-4, "acceleration off by {worst_a} m/s²");
+    assert!(worst_w < 6e-9, "angular velocity off by {worst_w} rad/s");
+    assert!(worst_al < 5e-4, "angular acceleration off by {worst_al} rad/s²");
+}
+
+#[test]
+fn momentum_rate_and_the_static_wrist_wrench_in_closed_form() {
+    use bimanual_kinematics::mechanics::momentum_rate;
+    // I = diag(1, 2, 3), ω = (1, 1, 0): ω × Iω = (1, 1, 0) × (1, 2, 0) = (0, 0, 1).
+    let inertia = Matrix3::from_diagonal(&Vector3::new(1.0, 2.0, 3.0));
+    let motion = BodyMotion {
+        a: Vector3::new(1.0, 2.0, 3.0),
+        w: Vector3::new(1.0, 1.0, 0.0),
+        alpha: Vector3::new(0.5, 0.0, 0.0),
+    };
+    let r = momentum_rate(2.0, &inertia, &motion);
+    assert_eq!(r, Vector6::new(2.0, 4.0, 6.0, 0.5, 0.0, 1.0));
+
+    // A hand of 2.5 kg at rest, its centre 0.1 m beyond the sensor along x, holding a payload
+    // that pulls down on it with 30 N at 0.2 m: the arm carries both.
+    let hand = Inertial {
+        mass_kg: 2.5,
+        com_m: Vector3::new(0.1, 0.0, 0.0),
+        inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(0.01, 0.01, 0.01)),
+    };
+    let sensor = Pose::identity();
+    let on_hand = Vector6::new(0.0, 0.0, -30.0, 0.0, 0.0, 0.0);
+    let at = Vector3::new(0.2, 0.0, 0.0);
+    let w = wrist_wrench(&hand, &sensor, &BodyMotion::default(), &on_hand, &at, &G);
+    let up = 30.0 + 2.5 * 9.81;
+    // Force: up; moment about the sensor: r × f of what it carries, +y for loads along +x.
+    let want = Vector6::new(0.0, 0.0, up, 0.0, -(0.2 * 30.0 + 0.1 * 2.5 * 9.81), 0.0);
+    assert!((w - want).norm() < 1e-12, "{w} vs {want}");
+}

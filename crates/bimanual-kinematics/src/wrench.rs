@@ -274,4 +274,40 @@ mod tests {
         h.fixed_rows_mut::<6>(6).copy_from(&iw.per_hand[1]);
         assert!((g * h).amax() < 1e-12, "internal wrenches cancel on the payload");
     }
+
+    #[test]
+    fn a_squeeze_off_the_origin_is_found_along_the_line_between_the_hands() {
+        // Payload centred away from the torso origin; hands at ±0.2 m along y press inward
+        // with 10 N each and carry nothing else.
+        let centre = Vector3::new(0.6, 0.1, 0.3);
+        let points = [
+            centre + Vector3::new(0.0, 0.2, 0.0),
+            centre - Vector3::new(0.0, 0.2, 0.0),
+        ];
+        let push = [
+            Vector6::new(0.0, -10.0, 0.0, 0.0, 0.0, 0.0),
+            Vector6::new(0.0, 10.0, 0.0, 0.0, 0.0, 0.0),
+        ];
+        let i = internal_wrench(&centre, &points, &push);
+        assert!((i.squeeze_n - 10.0).abs() < 1e-12, "{i:?}");
+        assert!(
+            (i.force_norm_n - 10.0).abs() < 1e-12 && i.moment_norm_nm.abs() < 1e-12,
+            "{i:?}"
+        );
+    }
+
+    #[test]
+    fn the_wrench_a_payload_needs_in_closed_form() {
+        // m (a − g) and I α + ω × I ω with I = diag(1, 2, 3), ω = (1, 1, 0): ω × Iω = (0, 0, 1).
+        let inertia = nalgebra::Matrix3::from_diagonal(&Vector3::new(1.0, 2.0, 3.0));
+        let w = required_payload_wrench(
+            2.0,
+            &inertia,
+            &Vector3::new(1.0, 0.0, 0.0),
+            &Vector3::new(1.0, 1.0, 0.0),
+            &Vector3::new(0.5, 0.0, 0.0),
+            &Vector3::new(0.0, 0.0, -9.81),
+        );
+        assert_eq!(w, Vector6::new(2.0, 0.0, 19.62, 0.5, 0.0, 1.0));
+    }
 }

@@ -294,6 +294,21 @@ mod tests {
             (i.force_norm_n - 10.0).abs() < 1e-12 && i.moment_norm_nm.abs() < 1e-12,
             "{i:?}"
         );
+        // Moving the payload and its grasp points together changes nothing, for any wrenches
+        // (here one hand pushing down alone): the internal part does not depend on the point
+        // moments are taken about (shifting it maps G to T·G with T invertible, so G⁺G stays).
+        let lopsided = [Vector6::new(0.0, 0.0, -10.0, 0.0, 0.0, 0.0), Vector6::zeros()];
+        let here = internal_wrench(&centre, &points, &lopsided);
+        let origin = internal_wrench(&Vector3::zeros(), &points.map(|p| p - centre), &lopsided);
+        assert!(here.force_norm_n > 1.0, "{here:?}");
+        assert!(
+            (here.force_norm_n - origin.force_norm_n).abs() < 1e-12,
+            "{here:?} vs {origin:?}"
+        );
+        assert!(
+            (here.moment_norm_nm - origin.moment_norm_nm).abs() < 1e-12,
+            "{here:?} vs {origin:?}"
+        );
     }
 
     #[test]

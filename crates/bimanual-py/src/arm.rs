@@ -397,13 +397,15 @@ impl PyArm {
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         frame: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let frame = parse_frame(frame)?;
         let q = self.q(q, "q")?;
         let n = self.chain.dof();
-        let a = new_array(py, &[6, n])?;
-        fill(&a, |s| self.chain.jacobian_into(&q, frame, &mut jacobian_view(s, n)))?.map_err(|e| self.kin(e))?;
-        Ok(a)
+        let mut values = vec![0.0; 6 * n];
+        self.chain
+            .jacobian_into(&q, frame, &mut jacobian_view(&mut values, n))
+            .map_err(|e| self.kin(e))?;
+        convert::small_array2(py, 6, n, &values)
     }
 
     /// Exact time derivative of the Jacobian along ``qd``, shape (6, n), same frame conventions
@@ -419,20 +421,18 @@ impl PyArm {
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
         frame: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let frame = parse_frame(frame)?;
         let q = self.q(q, "q")?;
         let qd = self.qd(qd)?;
         let n = self.chain.dof();
         let mut j = nalgebra::OMatrix::<f64, nalgebra::U6, Dyn>::zeros(n);
-        let a = new_array(py, &[6, n])?;
-        fill(&a, |s| {
-            self.chain
-                .jacobian_dot_into(&q, &qd, frame, &mut j, &mut jacobian_view(s, n))
-        })?
-        .map_err(|e| self.kin(e))?;
-        finite_output(&a, "jacobian_dot")?;
-        Ok(a)
+        let mut values = vec![0.0; 6 * n];
+        self.chain
+            .jacobian_dot_into(&q, &qd, frame, &mut j, &mut jacobian_view(&mut values, n))
+            .map_err(|e| self.kin(e))?;
+        finite_values(&values, "jacobian_dot")?;
+        convert::small_array2(py, 6, n, &values)
     }
 
     /// The bias acceleration ``J̇ q̇``, shape (6,): the tool's classical linear acceleration
@@ -634,10 +634,6 @@ fn finite_values(values: &[f64], what: &str) -> PyResult<()> {
         )),
         None => Ok(()),
     }
-}
-
-fn finite_output(a: &Bound<'_, PyArrayDyn<f64>>, what: &str) -> PyResult<()> {
-    fill(a, |s| finite_values(s, what))?
 }
 
 impl PyArm {

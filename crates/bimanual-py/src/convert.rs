@@ -51,6 +51,7 @@ fn type_name(obj: &Bound<'_, PyAny>) -> String {
 }
 
 struct NumpyApi {
+    ndarray: Py<PyAny>,
     asarray: Py<PyAny>,
     empty: Py<PyAny>,
     masked: Py<PyAny>,
@@ -62,6 +63,7 @@ fn numpy_api(py: Python<'_>) -> PyResult<&NumpyApi> {
     API.get_or_try_init(py, || {
         let np = py.import("numpy")?;
         Ok(NumpyApi {
+            ndarray: np.getattr("ndarray")?.unbind(),
             asarray: np.getattr("asarray")?.unbind(),
             empty: np.getattr("empty")?.unbind(),
             masked: np.getattr("ma")?.getattr("MaskedArray")?.unbind(),
@@ -104,7 +106,12 @@ pub fn float_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'
 
 fn is_masked(obj: &Bound<'_, PyAny>) -> PyResult<bool> {
     let py = obj.py();
-    obj.is_instance(numpy_api(py)?.masked.bind(py))
+    let api = numpy_api(py)?;
+    // A plain ndarray (the common case) is not masked: skip the isinstance call.
+    if obj.get_type().is(api.ndarray.bind(py)) {
+        return Ok(false);
+    }
+    obj.is_instance(api.masked.bind(py))
 }
 
 /// `obj` as a NumPy array of real numbers (any real dtype, not cast yet).
@@ -265,11 +272,15 @@ fn copy_exact(obj: &Bound<'_, PyAny>, name: &str, shape: &[usize], unit: &str, o
     if a.shape() != shape {
         return Err(shape_error(name, &format!("{}{unit}", shape_text(shape)), a.shape()));
     }
-    let ro = readonly(&a, name)?;
-    let view = ro.as_array();
-    match view.as_slice() {
-        Some(s) => out.copy_from_slice(s),
-        None => out.iter_mut().zip(view.iter()).for_each(|(o, v)| *o = *v),
+    // The common case, a C-contiguous float64 array, is copied without NumPy's borrow
+    // bookkeeping (a copy under the GIL cannot race with a Rust borrow).
+    match a.to_vec() {
+        Ok(v) if a.is_c_contiguous() => out.copy_from_slice(&v),
+        _ => {
+            let ro = readonly(&a, name)?;
+            let view = ro.as_array();
+            out.iter_mut().zip(view.iter()).for_each(|(o, v)| *o = *v);
+        }
     }
     check_finite(name, shape, out)
 }
@@ -647,16 +658,22 @@ pub fn poses_array<'py>(py: Python<'py>, poses: &[Pose]) -> PyResult<Bound<'py, 
 }
 
 pub fn pose_array<'py>(py: Python<'py>, p: &Pose) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let a = PyArray2::<f64>::zeros(py, [4, 4], false);
-    let mut rw = a
-        .try_readwrite()
+    let mut m = [0.0; 16];
+    write_pose(p, &mut m);
+    small_array2(py, 4, 4, &m)
+}
+
+/// A new (rows, cols) array copied from C-order `values` (small outputs: one allocation, no
+/// borrow bookkeeping).
+pub fn small_array2<'py>(
+    py: Python<'py>,
+    rows: usize,
+    cols: usize,
+    values: &[f64],
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let view = numpy::ndarray::ArrayView2::from_shape((rows, cols), values)
         .map_err(|e| error(Kind::Argument, format!("output array: {e}")))?;
-    let s = rw
-        .as_slice_mut()
-        .map_err(|e| error(Kind::Argument, format!("output array: {e}")))?;
-    write_pose(p, s);
-    drop(rw);
-    Ok(a)
+    Ok(PyArray2::from_array(py, &view))
 }
 
 /// A C-order (6, n) block of a slice seen as a nalgebra matrix.

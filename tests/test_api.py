@@ -212,6 +212,8 @@ def test_stubs_list_every_public_member():
             declared[node.name] = {n.name for n in node.body if isinstance(n, ast.FunctionDef)}
         elif isinstance(node, ast.FunctionDef):
             declared[node.name] = set()
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and not node.target.id.startswith("_"):
+            declared[node.target.id] = set()
     for name, members in declared.items():
         obj = getattr(bimanual._core, name)
         if isinstance(obj, type):
@@ -271,6 +273,15 @@ def test_stub_signatures_and_defaults_match_the_runtime():
         assert runtime == stub_params, f"{name}:\n runtime {runtime}\n stub    {stub_params}"
         checked += 1
     assert checked >= 20
+
+
+def test_ik_signature_defaults_are_the_rust_defaults():
+    import inspect
+
+    for fn in (bimanual.Arm.ik, bimanual.Arm.ik_result):
+        params = inspect.signature(fn).parameters
+        for name, value in bimanual._core.IK_DEFAULTS.items():
+            assert params[name].default == value, (fn.__name__, name)
 
 
 def test_assets_are_bundled(tmp_path):

@@ -7,6 +7,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __version__: Final[str]
+#: The IK settings' defaults (``tol``, ``max_iters``, ``restarts``, ``seed``), from Rust.
+IK_DEFAULTS: Final[dict[str, float | int]]
 
 FloatArray = NDArray[np.float64]
 

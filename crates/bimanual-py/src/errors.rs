@@ -1,9 +1,12 @@
-//! Mapping of core errors to the Python exception classes of `bimanual._errors`.
+//! Mapping of core errors to the Python exception classes of `bimanual._errors`: every Rust
+//! error type has its one conversion here (`From<...> for PyErr` is not possible for foreign
+//! types, so these are functions).
 //!
 //! The classes are defined in Python (they need multiple inheritance, e.g. `ShapeError` is both
 //! a `BimanualError` and a `ValueError`) and looked up once.
 
 use bimanual_kinematics::{KinematicsError, ModelError};
+use bimanual_sim::SimError;
 use pyo3::IntoPyObjectExt;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
@@ -125,4 +128,57 @@ pub fn kinematics(e: KinematicsError, context: &str) -> PyErr {
 
 pub fn model(e: ModelError) -> PyErr {
     error(Kind::Model, e.to_string())
+}
+
+/// Converts a run error into the matching Python exception.
+pub fn sim_error(e: SimError) -> PyErr {
+    Python::attach(|py| {
+        let msg = e.to_string();
+        match &e {
+            SimError::Scenario { key, .. } => {
+                let key = key.clone().into_py_any(py).unwrap_or_else(|_| py.None());
+                error_with(py, Kind::Scenario, msg, &[("key", key)])
+            }
+            SimError::Control { time_s, arm, .. } => {
+                let t = time_s.into_py_any(py).unwrap_or_else(|_| py.None());
+                let a = arm.into_py_any(py).unwrap_or_else(|_| py.None());
+                error_with(py, Kind::Simulation, msg, &[("time_s", t), ("arm", a)])
+            }
+            SimError::Diverged { time_s, .. } => {
+                let t = time_s.into_py_any(py).unwrap_or_else(|_| py.None());
+                error_with(py, Kind::Simulation, msg, &[("time_s", t)])
+            }
+            SimError::Unhealthy {
+                time_s,
+                arm,
+                quantity,
+                value,
+                threshold,
+                ..
+            } => {
+                let o = |v: Option<Py<PyAny>>| v.unwrap_or_else(|| py.None());
+                error_with(
+                    py,
+                    Kind::Simulation,
+                    msg,
+                    &[
+                        ("time_s", o(time_s.into_py_any(py).ok())),
+                        ("arm", o(arm.clone().into_py_any(py).ok())),
+                        ("quantity", o(quantity.into_py_any(py).ok())),
+                        ("value", o(value.into_py_any(py).ok())),
+                        ("threshold", o(threshold.into_py_any(py).ok())),
+                    ],
+                )
+            }
+            SimError::OutOfMemory(_) => error(Kind::OutOfMemory, msg),
+            SimError::Model(_) => error(Kind::Model, msg),
+            SimError::Kinematics(k) => kinematics(k.clone(), ""),
+            SimError::Setup(_) => error(Kind::Argument, msg),
+            SimError::Log(_) => error(Kind::Log, msg),
+            SimError::LogExists(path) => {
+                let p = path.clone().into_py_any(py).unwrap_or_else(|_| py.None());
+                error_with(py, Kind::LogExists, msg, &[("path", p)])
+            }
+        }
+    })
 }

@@ -62,5 +62,13 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(asset_names, m)?)?;
     m.add_function(wrap_pyfunction!(logs::recover_log, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    // The IK defaults from their one source, for the test that the signatures show them.
+    let ik = bimanual_kinematics::IkOptions::default();
+    let defaults = pyo3::types::PyDict::new(m.py());
+    defaults.set_item("tol", ik.tol_position_m)?;
+    defaults.set_item("max_iters", ik.max_iterations)?;
+    defaults.set_item("restarts", ik.restarts)?;
+    defaults.set_item("seed", ik.seed)?;
+    m.add("IK_DEFAULTS", defaults)?;
     Ok(())
 }

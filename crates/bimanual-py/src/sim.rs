@@ -11,66 +11,12 @@ use bimanual_sim::{
     SimError, Summary, Violation,
 };
 use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods};
-use pyo3::IntoPyObjectExt;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert::{self, array1, fill, new_array, pose_array};
-use crate::errors::{Kind, error, error_with};
+use crate::errors::{Kind, error, sim_error};
 use crate::robot::PyRobot;
-
-/// Converts a run error into the matching Python exception.
-pub fn sim_error(e: SimError) -> PyErr {
-    Python::attach(|py| {
-        let msg = e.to_string();
-        match &e {
-            SimError::Scenario { key, .. } => {
-                let key = key.clone().into_py_any(py).unwrap_or_else(|_| py.None());
-                error_with(py, Kind::Scenario, msg, &[("key", key)])
-            }
-            SimError::Control { time_s, arm, .. } => {
-                let t = time_s.into_py_any(py).unwrap_or_else(|_| py.None());
-                let a = arm.into_py_any(py).unwrap_or_else(|_| py.None());
-                error_with(py, Kind::Simulation, msg, &[("time_s", t), ("arm", a)])
-            }
-            SimError::Diverged { time_s, .. } => {
-                let t = time_s.into_py_any(py).unwrap_or_else(|_| py.None());
-                error_with(py, Kind::Simulation, msg, &[("time_s", t)])
-            }
-            SimError::Unhealthy {
-                time_s,
-                arm,
-                quantity,
-                value,
-                threshold,
-                ..
-            } => {
-                let o = |v: Option<Py<PyAny>>| v.unwrap_or_else(|| py.None());
-                error_with(
-                    py,
-                    Kind::Simulation,
-                    msg,
-                    &[
-                        ("time_s", o(time_s.into_py_any(py).ok())),
-                        ("arm", o(arm.clone().into_py_any(py).ok())),
-                        ("quantity", o(quantity.into_py_any(py).ok())),
-                        ("value", o(value.into_py_any(py).ok())),
-                        ("threshold", o(threshold.into_py_any(py).ok())),
-                    ],
-                )
-            }
-            SimError::OutOfMemory(_) => error(Kind::OutOfMemory, msg),
-            SimError::Model(_) => error(Kind::Model, msg),
-            SimError::Kinematics(k) => crate::errors::kinematics(k.clone(), ""),
-            SimError::Setup(_) => error(Kind::Argument, msg),
-            SimError::Log(_) => error(Kind::Log, msg),
-            SimError::LogExists(path) => {
-                let p = path.clone().into_py_any(py).unwrap_or_else(|_| py.None());
-                error_with(py, Kind::LogExists, msg, &[("path", p)])
-            }
-        }
-    })
-}
 
 /// A `FutureWarning` (shown by default) for each deprecated key the scenario used.
 fn warn_deprecations(py: Python<'_>, scenario: &Scenario) -> PyResult<()> {
@@ -96,9 +42,9 @@ impl PyScenario {
         let s = convert::path(name_or_path, "name_or_path")?
             .to_string_lossy()
             .to_string();
-        Ok(PyScenario {
-            scenario: Scenario::load(&s).map_err(sim_error)?,
-        })
+        let scenario = Scenario::load(&s).map_err(sim_error)?;
+        warn_deprecations(name_or_path.py(), &scenario)?;
+        Ok(PyScenario { scenario })
     }
 
     /// A scenario from TOML text; ``source`` names it in error messages.

@@ -196,3 +196,37 @@ fn rmpc_reports_unreachable_targets() {
         "{err}"
     );
 }
+
+#[test]
+fn settings_enums_parse_their_names_and_aliases_and_say_what_they_expect() {
+    use bimanual_kinematics::control::{Discretization, Feedback};
+    for (level, names) in [
+        (Level::Position, ["position", "RMPC", "rmpc"]),
+        (Level::Velocity, ["velocity", "RMRC", "Rmrc"]),
+        (Level::Acceleration, ["acceleration", "RMAC", "rmac"]),
+    ] {
+        for n in names {
+            assert_eq!(n.parse::<Level>(), Ok(level), "{n}");
+        }
+        assert_eq!(level.to_string().parse::<Level>(), Ok(level));
+    }
+    assert_eq!(
+        [Level::Position, Level::Velocity, Level::Acceleration].map(|l| (l.name(), l.acronym())),
+        [("position", "RMPC"), ("velocity", "RMRC"), ("acceleration", "RMAC")]
+    );
+    for n in [NullSpace::None, NullSpace::JointCentring, NullSpace::Manipulability] {
+        assert_eq!(n.to_string().parse::<NullSpace>(), Ok(n));
+    }
+    assert_eq!("joint-centering".parse::<NullSpace>(), Ok(NullSpace::JointCentring));
+    for d in [Discretization::Midpoint, Discretization::Euler] {
+        assert_eq!(d.to_string().parse::<Discretization>(), Ok(d));
+    }
+    for f in [Feedback::Commanded, Feedback::Measured] {
+        assert_eq!(f.to_string().parse::<Feedback>(), Ok(f));
+    }
+    assert_eq!(
+        "torque".parse::<Level>().unwrap_err(),
+        "expected \"position\", \"velocity\" or \"acceleration\" (or RMPC, RMRC, RMAC), got \"torque\""
+    );
+    assert!("".parse::<Feedback>().is_err() && "elbow".parse::<NullSpace>().is_err());
+}

@@ -239,3 +239,77 @@ fn momentum_rate_and_the_static_wrist_wrench_in_closed_form() {
     let want = Vector6::new(0.0, 0.0, up, 0.0, -(0.2 * 30.0 + 0.1 * 2.5 * 9.81), 0.0);
     assert!((w - want).norm() < 1e-12, "{w} vs {want}");
 }
+
+#[test]
+fn moving_the_feedforward_gives_a_turned_anisotropic_payload_its_newton_euler_wrench() {
+    use bimanual_kinematics::control::ArmCommand;
+    use bimanual_kinematics::dynamics::DynamicsWork;
+    use bimanual_kinematics::mechanics::{feedforward_torques, payload_motion};
+    use bimanual_kinematics::wrench::{GraspGeometry, transport};
+
+    let arms = [humanoid_arm("left"), humanoid_arm("right")];
+    let t = 0.37;
+    let commands = [0, 1].map(|i| {
+        let [q, qd, qdd] = wave(&arms[i], t);
+        ArmCommand { q, qd, qdd }
+    });
+    let hands = [0, 1].map(|i| arms[i].fk(commands[i].q.as_slice()).unwrap());
+    let centre = 0.5 * (hands[0].translation.vector + hands[1].translation.vector);
+    // A payload turned well away from the torso axes, with three different moments of inertia:
+    // a wrong rotation of its inertia into torso axes changes the moment it needs.
+    let payload = bimanual_kinematics::se3::pose(bimanual_kinematics::se3::from_euler_xyz(0.7, -0.4, 1.1), centre);
+    let payload_from_hand = hands.map(|h| payload.inverse() * h);
+    let geometry = GraspGeometry::new(&payload_from_hand);
+    let (mass, inertia) = (3.0, Matrix3::from_diagonal(&Vector3::new(0.05, 0.2, 0.4)));
+    let [mut w0, mut w1] = [DynamicsWork::new(7), DynamicsWork::new(7)];
+    let tau = feedforward_torques(
+        [(&arms[0], &mut w0), (&arms[1], &mut w1)],
+        &payload_from_hand,
+        &geometry,
+        mass,
+        &inertia,
+        [&commands[0], &commands[1]],
+        &G,
+    )
+    .unwrap();
+    // Independently: each arm's torques beyond its own inverse dynamics are Jᵀ s_i for the
+    // wrench s_i its hand applies; together they must be the payload's Newton–Euler wrench.
+    let mut total = Vector6::zeros();
+    for i in 0..2 {
+        let c = &commands[i];
+        let mut own = [0.0; 7];
+        arms[i]
+            .inverse_dynamics(
+                c.q.as_slice(),
+                c.qd.as_slice(),
+                c.qdd.as_slice(),
+                &G,
+                None,
+                &mut DynamicsWork::new(7),
+                &mut own,
+            )
+            .unwrap();
+        let extra = tau[i] - SVector::<f64, 7>::from_column_slice(&own);
+        let jt = arms[i]
+            .jacobian(c.q.as_slice(), JacobianFrame::Base)
+            .unwrap()
+            .transpose();
+        let s = jt
+            .svd(true, true)
+            .solve(&nalgebra::DVector::from_column_slice(extra.as_slice()), 1e-12)
+            .unwrap();
+        total += transport(
+            &Vector6::from_column_slice(s.as_slice()),
+            &hands[i].translation.vector,
+            &centre,
+        );
+    }
+    let (_, m) = payload_motion([&arms[0], &arms[1]], &payload_from_hand, [&commands[0], &commands[1]]).unwrap();
+    let r = payload.rotation.matrix();
+    let world_inertia = r * inertia * r.transpose();
+    let f = mass * (m.a - G);
+    let moment = world_inertia * m.alpha + m.w.cross(&(world_inertia * m.w));
+    let want = Vector6::new(f.x, f.y, f.z, moment.x, moment.y, moment.z);
+    assert!(moment.norm() > 0.05, "the payload turns noticeably: {moment}");
+    assert!((total - want).amax() < 1e-8, "{total} vs {want}");
+}

@@ -104,7 +104,7 @@ fn at_rest_the_feedforward_carries_the_arms_and_half_the_payload_each() {
     use bimanual_kinematics::control::ArmCommand;
     use bimanual_kinematics::dynamics::DynamicsWork;
     use bimanual_kinematics::mechanics::feedforward_torques;
-    use bimanual_kinematics::wrench::{GraspGeometry, transport};
+    use bimanual_kinematics::wrench::GraspGeometry;
 
     let arms = [humanoid_arm("left"), humanoid_arm("right")];
     let q: [SVector<f64, 7>; 2] = [0, 1].map(|i| SVector::from_column_slice(&arms[i].limit_centre()));
@@ -132,24 +132,7 @@ fn at_rest_the_feedforward_carries_the_arms_and_half_the_payload_each() {
     .unwrap();
     // Independently: what is left after each arm's own gravity torques is Jᵀ s_i for the wrench
     // s_i its hand applies; the two together hold the payload's weight about its centre.
-    let mut total = Vector6::zeros();
-    for i in 0..2 {
-        let mut g = [0.0; 7];
-        arms[i]
-            .gravity_torques(q[i].as_slice(), &G, &mut DynamicsWork::new(7), &mut g)
-            .unwrap();
-        let extra = tau[i] - SVector::<f64, 7>::from_column_slice(&g);
-        let jt = arms[i]
-            .jacobian(q[i].as_slice(), JacobianFrame::Base)
-            .unwrap()
-            .transpose();
-        let s = jt
-            .svd(true, true)
-            .solve(&nalgebra::DVector::from_column_slice(extra.as_slice()), 1e-12)
-            .unwrap();
-        let s = Vector6::from_column_slice(s.as_slice());
-        total += transport(&s, &hands[i].translation.vector, &centre);
-    }
+    let total = hands_wrench_about(&arms, &still, &tau, &hands, &centre);
     let weight = Vector6::new(0.0, 0.0, mass * 9.81, 0.0, 0.0, 0.0);
     assert!((total - weight).amax() < 1e-9, "{total} vs {weight}");
 }
@@ -245,7 +228,7 @@ fn moving_the_feedforward_gives_a_turned_anisotropic_payload_its_newton_euler_wr
     use bimanual_kinematics::control::ArmCommand;
     use bimanual_kinematics::dynamics::DynamicsWork;
     use bimanual_kinematics::mechanics::{feedforward_torques, payload_motion};
-    use bimanual_kinematics::wrench::{GraspGeometry, transport};
+    use bimanual_kinematics::wrench::GraspGeometry;
 
     let arms = [humanoid_arm("left"), humanoid_arm("right")];
     let t = 0.37;
@@ -274,6 +257,26 @@ fn moving_the_feedforward_gives_a_turned_anisotropic_payload_its_newton_euler_wr
     .unwrap();
     // Independently: each arm's torques beyond its own inverse dynamics are Jᵀ s_i for the
     // wrench s_i its hand applies; together they must be the payload's Newton–Euler wrench.
+    let total = hands_wrench_about(&arms, &commands, &tau, &hands, &centre);
+    let (_, m) = payload_motion([&arms[0], &arms[1]], &payload_from_hand, [&commands[0], &commands[1]]).unwrap();
+    let r = payload.rotation.matrix();
+    let world_inertia = r * inertia * r.transpose();
+    let f = mass * (m.a - G);
+    let moment = world_inertia * m.alpha + m.w.cross(&(world_inertia * m.w));
+    let want = Vector6::new(f.x, f.y, f.z, moment.x, moment.y, moment.z);
+    assert!(moment.norm() > 0.05, "the payload turns noticeably: {moment}");
+    assert!((total - want).amax() < 1e-8, "{total} vs {want}");
+}
+
+/// The wrench both hands apply, about `centre`, recovered from the arms' torques `tau`: what is
+/// left after each arm's own inverse dynamics (no tool wrench) is Jᵀ s_i, solved for s_i.
+fn hands_wrench_about(
+    arms: &[Chain; 2],
+    commands: &[bimanual_kinematics::control::ArmCommand<7>; 2],
+    tau: &[SVector<f64, 7>; 2],
+    hands: &[Pose; 2],
+    centre: &Vector3<f64>,
+) -> Vector6<f64> {
     let mut total = Vector6::zeros();
     for i in 0..2 {
         let c = &commands[i];
@@ -285,7 +288,7 @@ fn moving_the_feedforward_gives_a_turned_anisotropic_payload_its_newton_euler_wr
                 c.qdd.as_slice(),
                 &G,
                 None,
-                &mut DynamicsWork::new(7),
+                &mut bimanual_kinematics::dynamics::DynamicsWork::new(7),
                 &mut own,
             )
             .unwrap();
@@ -298,18 +301,11 @@ fn moving_the_feedforward_gives_a_turned_anisotropic_payload_its_newton_euler_wr
             .svd(true, true)
             .solve(&nalgebra::DVector::from_column_slice(extra.as_slice()), 1e-12)
             .unwrap();
-        total += transport(
+        total += bimanual_kinematics::wrench::transport(
             &Vector6::from_column_slice(s.as_slice()),
             &hands[i].translation.vector,
-            &centre,
+            centre,
         );
     }
-    let (_, m) = payload_motion([&arms[0], &arms[1]], &payload_from_hand, [&commands[0], &commands[1]]).unwrap();
-    let r = payload.rotation.matrix();
-    let world_inertia = r * inertia * r.transpose();
-    let f = mass * (m.a - G);
-    let moment = world_inertia * m.alpha + m.w.cross(&(world_inertia * m.w));
-    let want = Vector6::new(f.x, f.y, f.z, moment.x, moment.y, moment.z);
-    assert!(moment.norm() > 0.05, "the payload turns noticeably: {moment}");
-    assert!((total - want).amax() < 1e-8, "{total} vs {want}");
+    total
 }

@@ -1281,3 +1281,68 @@ def test_exceptions_raised_by_array_like_objects_become_type_errors():
 
     expect_error(lambda: LEFT.fk(Broken()), bimanual.ArgumentTypeError, "q")
     expect_error(lambda: LEFT.fk(Lying()), bimanual.BimanualError)
+
+
+# ---------------------------------------------------------------------------------------------
+# Seeded mutations of the files users hand in: the humanoid URDF and a built-in scenario.
+
+_EDIT_VALUES = ["nan", "-1", "0", "1e309", "-inf", "", "x", "1 2", "1e-320", "999999999999999999999"]
+
+
+@st.composite
+def _mutated(draw, text: str) -> str:
+    """`text` after a few seeded edits: a range deleted or duplicated, a number or quoted value
+    replaced by an odd one, or the text cut short."""
+    for _ in range(draw(st.integers(1, 4))):
+        n = len(text)
+        kind = draw(st.sampled_from(["delete", "duplicate", "value", "truncate"]))
+        i = draw(st.integers(0, max(0, n - 1)))
+        j = min(n, i + draw(st.integers(1, 40)))
+        if kind == "delete":
+            text = text[:i] + text[j:]
+        elif kind == "duplicate":
+            text = text[:j] + text[i:j] + text[j:]
+        elif kind == "truncate":
+            text = text[:i]
+        else:
+            # Replace the next number (or quoted value) at or after i.
+            k = next((m for m in range(i, n) if text[m].isdigit()), None)
+            if k is not None:
+                e = k
+                while e < n and (text[e].isdigit() or text[e] in ".e-+"):
+                    e += 1
+                text = text[:k] + draw(st.sampled_from(_EDIT_VALUES)) + text[e:]
+    return text
+
+
+_URDF = bimanual.assets.text("robots/humanoid.urdf")
+_SCENARIO = bimanual.assets.text("scenarios/paper-rmrc.toml")
+_ARMS = {"left": ("torso", "left_tool"), "right": ("torso", "right_tool")}
+
+
+@SETTINGS
+@given(text=_mutated(_URDF))
+def test_mutated_urdf_gives_a_robot_or_a_model_error(text):
+    try:
+        robot = bimanual.Robot.from_urdf_string(text, arms=_ARMS)
+    except bimanual.BimanualError as e:
+        assert isinstance(e, bimanual.ModelError), repr(e)
+        return
+    # Accepted: the robot answers FK with finite numbers.
+    for name in robot.arm_names:
+        arm = robot.arm(name)
+        assert np.isfinite(arm.fk(np.zeros(arm.dof))).all()
+
+
+@SETTINGS
+@given(text=_mutated(_SCENARIO))
+def test_mutated_scenario_gives_a_scenario_or_a_scenario_error(text):
+    try:
+        scenario = bimanual.Scenario.from_string(text, source="mutated.toml")
+    except bimanual.BimanualError as e:
+        assert isinstance(e, bimanual.ScenarioError), repr(e)
+        assert str(e).startswith("mutated.toml: "), str(e)
+        return
+    # Accepted: its motion samples to finite numbers.
+    d = scenario.sample(np.linspace(0.0, scenario.duration_s, 5))
+    assert all(np.isfinite(v).all() for v in d.values())

@@ -27,7 +27,8 @@ def replay(run: bimanual.RunResult, scenario) -> dict:
     """Drive the MuJoCo twin with the commands the Rapier run used. The commands for the step
     that ends at sample k are recorded at sample k, so sample k of Rapier pairs with MuJoCo's
     step k - 1."""
-    gains = [np.tile(np.asarray(run.physics[key]), (2, 1)) for key in ("joint_stiffness_nm_per_rad", "joint_damping_nms_per_rad")]
+    gains = [np.array([run.physics[key][arm] for arm in run.arm_names])
+             for key in ("joint_stiffness_nm_per_rad", "joint_damping_nms_per_rad")]
     twin = MujocoTwin(scenario=scenario, q0=run.q[0], grasp=run.grasp, kp=gains[0], kv=gains[1])
     return twin.simulate(run.q_cmd[1:], run.qd_cmd[1:], run.joint_feedforward[1:])
 

@@ -159,7 +159,7 @@ class Simulation:
 
     def __init__(
         self,
-        robot: Robot,
+        robot: Robot | None,
         scenario: Scenario,
         *,
         level: str,
@@ -178,6 +178,11 @@ class Simulation:
         health: Mapping[str, float] | None = None,
         record: str = "full",
         record_rate_hz: float | None = None,
+        arms: tuple[str, str] | None = None,
+        gravity_m_s2: ArrayLike | None = None,
+        effort_scale: float | None = None,
+        joint_stiffness_nm_per_rad: ArrayLike | None = None,
+        joint_damping_nms_per_rad: ArrayLike | None = None,
     ) -> None: ...
     def advance(self, steps: int) -> int: ...
     @property

@@ -73,7 +73,7 @@ class Summary:
 
 @dataclass(frozen=True, repr=False)
 class ArmTrace:
-    """One arm's samples: shape (K, 7) joint arrays in rad, rad/s, rad/s²."""
+    """One arm's samples: shape (K, n) joint arrays (n = the arm's joints) in rad, rad/s, rad/s²."""
 
     name: str
     q: np.ndarray
@@ -90,7 +90,7 @@ class ArmTrace:
     #: Wrist wrench [f; τ] (N, N·m) at the sensor origin in sensor / torso axes, (K, 6), or None.
     wrench_sensor: np.ndarray | None
     wrench_torso: np.ndarray | None
-    #: Actuator torques (N·m), (K, 7), or None for the kinematic engine.
+    #: Actuator torques (N·m), (K, n), or None for the kinematic engine.
     joint_torque: np.ndarray | None
 
     def __repr__(self) -> str:
@@ -107,8 +107,10 @@ class RunResult:
 
     Attributes:
         time_s: (K,) sample times.
-        q, qd, qdd, q_cmd, qd_cmd, qdd_cmd: (K, 2, 7) measured and commanded joint states,
-            arms in ``arm_names`` order.
+        dofs: joints of each arm, in ``arm_names`` order.
+        q, qd, qdd, q_cmd, qd_cmd, qdd_cmd: (K, 2, n) measured and commanded joint states,
+            arms in ``arm_names`` order, when both arms have n joints; with arms of different
+            joint counts use ``result.arm(name).q`` ((K, n_arm)), which always works.
         payload_desired, payload_actual: (K, 4, 4) ``torso_from_payload``; the actual pose is
             the physics body for physics engines, the midpoint of both arms' FK otherwise.
         payload_by_arm: (K, 2, 4, 4) the payload pose seen through each arm's FK.
@@ -135,8 +137,9 @@ class RunResult:
         #: Physics settings used (engine "rapier"), else None.
         self.physics: dict[str, Any] | None = data["physics"]
         self.time_s: np.ndarray = data["time_s"]
-        for key in ("q", "qd", "qdd", "q_cmd", "qd_cmd", "qdd_cmd", "payload_desired", "payload_actual",
-                    "payload_by_arm", "error", "residual", "grasp"):
+        #: Joints of each arm, in ``arm_names`` order.
+        self.dofs: tuple[int, int] = tuple(data["dofs"])  # type: ignore[assignment]
+        for key in ("payload_desired", "payload_actual", "payload_by_arm", "error", "residual", "grasp"):
             setattr(self, key, data[key])
         self._summary = Summary._from(data["summary"], data["summary_table"])
         #: Health thresholds the run exceeded (``strict=False``); see :attr:`Summary.violations`.
@@ -150,10 +153,7 @@ class RunResult:
         self.wrench_torso: np.ndarray | None = data["wrench_torso"] if has else None
         #: (K, 2, 6) wrench each hand applies to the payload about its grasp point, torso axes.
         self.on_payload: np.ndarray | None = data["on_payload"] if has else None
-        #: (K, 2, 7) actuator torques (N·m).
-        self.joint_torque: np.ndarray | None = data["joint_torque"] if has else None
-        #: (K, 2, 7) the feed-forward part of those torques (N·m); zeros without feed-forward.
-        self.joint_feedforward: np.ndarray | None = data["joint_feedforward"] if has else None
+        self._has_physics = has
         #: (K,) squeeze along the line between the grasp points (N, positive = pressing
         #: together), and the internal force and moment norms (N, N·m).
         self.squeeze_n: np.ndarray | None = data["internal"][:, 0] if has else None
@@ -162,24 +162,60 @@ class RunResult:
         #: (K, 2, 2) weld opening per hand, (m, rad).
         self.weld_error: np.ndarray | None = data["weld_error"] if has else None
 
+    def _joints(self, key: str) -> np.ndarray:
+        """A per-joint field as (K, 2, n); both arms must have n joints."""
+        v = self._data[key]
+        if v.ndim == 3:
+            return v
+        from ._errors import ShapeError
+
+        raise ShapeError(f"{key}: the arms have {self.dofs[0]} and {self.dofs[1]} joints, so there is no (K, 2, n) "
+                         f"array; use result.arm(name).{key} for one arm's (K, n) array")
+
+    def _arm_joints(self, key: str, i: int) -> np.ndarray:
+        """Arm ``i``'s (K, n_i) slice of a per-joint field (a view)."""
+        v = self._data[key]
+        if v.ndim == 3:
+            return v[:, i]
+        n0 = self.dofs[0]
+        return v[:, :n0] if i == 0 else v[:, n0:]
+
+    # Per-joint fields: (K, 2, n) when both arms have n joints (see the class docstring).
+    q = property(lambda self: self._joints("q"), doc="(K, 2, n) measured joint angles (rad).")
+    qd = property(lambda self: self._joints("qd"), doc="(K, 2, n) measured joint rates (rad/s).")
+    qdd = property(lambda self: self._joints("qdd"), doc="(K, 2, n) joint accelerations (rad/s², differences).")
+    q_cmd = property(lambda self: self._joints("q_cmd"), doc="(K, 2, n) commanded joint angles (rad).")
+    qd_cmd = property(lambda self: self._joints("qd_cmd"), doc="(K, 2, n) commanded joint rates (rad/s).")
+    qdd_cmd = property(lambda self: self._joints("qdd_cmd"), doc="(K, 2, n) commanded accelerations (rad/s²).")
+
+    @property
+    def joint_torque(self) -> np.ndarray | None:
+        """(K, 2, n) actuator torques (N·m); None for the kinematic engine."""
+        return self._joints("joint_torque") if self._has_physics else None
+
+    @property
+    def joint_feedforward(self) -> np.ndarray | None:
+        """(K, 2, n) the feed-forward part of the torques (N·m); zeros without feed-forward."""
+        return self._joints("joint_feedforward") if self._has_physics else None
+
     def arm(self, name: str) -> ArmTrace:
-        """One arm's samples by name (``"left"``, ``"right"``)."""
+        """One arm's samples by name (e.g. ``"left"``, ``"right"``), (K, n_arm) joint arrays."""
         if name not in self.arm_names:
             from ._errors import ArgumentError
 
             raise ArgumentError(f"name: the run has arms {self.arm_names}, not {name!r}")
         i = self.arm_names.index(name)
         d = self._data
-        has_wrench = self.engine != "kinematic"
+        has_wrench = self._has_physics
+        j = lambda key: self._arm_joints(key, i)  # noqa: E731
         return ArmTrace(
             name=name,
-            q=d["q"][:, i], qd=d["qd"][:, i], qdd=d["qdd"][:, i],
-            q_cmd=d["q_cmd"][:, i], qd_cmd=d["qd_cmd"][:, i], qdd_cmd=d["qdd_cmd"][:, i],
+            q=j("q"), qd=j("qd"), qdd=j("qdd"), q_cmd=j("q_cmd"), qd_cmd=j("qd_cmd"), qdd_cmd=j("qdd_cmd"),
             sigma_min=d["sigma_min"][:, i], damping=d["damping"][:, i],
             velocity_saturated=d["velocity_saturated"][:, i] != 0, position_saturated=d["position_saturated"][:, i] != 0,
             wrench_sensor=d["wrench_sensor"][:, i] if has_wrench else None,
             wrench_torso=d["wrench_torso"][:, i] if has_wrench else None,
-            joint_torque=d["joint_torque"][:, i] if has_wrench else None,
+            joint_torque=j("joint_torque") if has_wrench else None,
         )
 
     def __getitem__(self, name: str) -> ArmTrace:
@@ -264,6 +300,11 @@ def run(
     health: Mapping[str, float] | None = None,
     record: str = "full",
     record_rate_hz: float | None = None,
+    arms: tuple[str, str] | None = None,
+    gravity_m_s2: Any = None,
+    effort_scale: float | None = None,
+    joint_stiffness_nm_per_rad: Any = None,
+    joint_damping_nms_per_rad: Any = None,
 ) -> RunResult:
     """Run a scenario: resolve the payload motion into both hands and control the arms.
 
@@ -283,7 +324,18 @@ def run(
             their Cartesian feedback on (see ``docs/physics.md``).
         open_loop: all feedback gains zero and Euler integration: the paper's pure resolution,
             which shows its integration drift.
-        robot: defaults to :meth:`Robot.humanoid`.
+        robot: the robot to run on; default: the one the scenario's ``[robot]`` table names,
+            else :meth:`Robot.humanoid`.
+        arms: the names of the arms that hold the payload's left (+y) and right (−y) side,
+            e.g. ``("a", "b")``; default: the scenario's ``[robot] left_arm``/``right_arm``,
+            else the arms named ``"left"`` and ``"right"``. Arms are matched by name, never by
+            position.
+        gravity_m_s2: (rapier) gravitational acceleration in the root frame, default
+            ``(0, 0, -9.81)`` (or the scenario's ``[simulation] gravity_m_s2``).
+        effort_scale: (rapier) multiplies the URDF effort limits (default 1).
+        joint_stiffness_nm_per_rad, joint_damping_nms_per_rad: (rapier) joint PD gains, one per
+            joint (both arms); default: the built-in humanoid's tuned gains, else derived from
+            each joint's effort limit (see ``docs/physics.md``).
         progress: show a progress bar.
         log: write an MCAP log of the run here (opens in Foxglove; see ``docs/logging.md``).
             Written from Rust while the run goes, under a temporary name, and moved into place
@@ -325,12 +377,14 @@ def run(
 
         raise ArgumentTypeError(f"progress: expected True or False, got {type(progress).__name__}")
     # Every other argument is checked in Rust (one message per mistake, whatever the entry point).
-    sim = Simulation(robot if robot is not None else Robot.humanoid(), scenario, level=level, engine=engine,
+    sim = Simulation(robot, scenario, level=level, engine=engine,
                      control_rate_hz=control_rate_hz, open_loop=open_loop, feedback=feedback,
                      feedforward=feedforward, physics_rate_hz=physics_rate_hz, substeps=substeps,
                      pgs_iterations=pgs_iterations, log=log, overwrite=overwrite,
                      log_tf_rate_hz=log_tf_rate_hz if log is not None else None, strict=strict, health=health,
-                     record=record, record_rate_hz=record_rate_hz)
+                     record=record, record_rate_hz=record_rate_hz, arms=arms, gravity_m_s2=gravity_m_s2,
+                     effort_scale=effort_scale, joint_stiffness_nm_per_rad=joint_stiffness_nm_per_rad,
+                     joint_damping_nms_per_rad=joint_damping_nms_per_rad)
     total = sim.steps_total
     chunk = max(1, total // 200)
     bar = _Progress(total, f"{scenario.name} {level}", progress)

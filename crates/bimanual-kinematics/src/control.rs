@@ -283,6 +283,17 @@ pub struct ArmCommand<const N: usize> {
     pub qdd: SVector<f64, N>,
 }
 
+impl<const N: usize> ArmCommand<N> {
+    /// The command as slices, whatever `N`.
+    pub fn view(&self) -> crate::arm_control::CommandView<'_> {
+        crate::arm_control::CommandView {
+            q: self.q.as_slice(),
+            qd: self.qd.as_slice(),
+            qdd: self.qdd.as_slice(),
+        }
+    }
+}
+
 /// What one step did, for the run record.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepInfo {
@@ -333,6 +344,11 @@ struct Factor {
 }
 
 impl<const N: usize> ArmController<N> {
+    /// More joints than the 6-D task: only then is there a null space to move in. A 6-joint
+    /// arm gets no secondary term (with damping near a singularity `I − J⁺J` is not zero, and
+    /// a secondary motion there would only fight the task).
+    const REDUNDANT: bool = N > 6;
+
     /// A controller starting at rest at `q0`, which must be within the joint limits.
     pub fn new(chain: &Chain, q0: &SVector<f64, N>) -> Result<Self, KinematicsError> {
         if chain.dof() != N {
@@ -484,7 +500,7 @@ impl<const N: usize> ArmController<N> {
         let f = self.factor(&s.damping);
         let x = feed_forward.twist + e * s.gains.velocity_kp_per_s;
         let mut qd_new = self.j.transpose() * f.chol.solve(&x);
-        if s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
+        if Self::REDUNDANT && s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
             let z = self.objective_gradient(s.null_space, &q_lin) * s.gains.null_gain;
             qd_new += self.project_null(&f, &z);
         }
@@ -536,8 +552,11 @@ impl<const N: usize> ArmController<N> {
         let x =
             feed_forward.acceleration - bias + ed * s.gains.acceleration_kd_per_s + e * s.gains.acceleration_kp_per_s2;
         let mut qdd = self.j.transpose() * f.chol.solve(&x);
-        let mut z = -qd_lin * s.gains.null_damping_per_s;
-        if s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
+        let mut z = SVector::<f64, N>::zeros();
+        if Self::REDUNDANT {
+            z -= qd_lin * s.gains.null_damping_per_s;
+        }
+        if Self::REDUNDANT && s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
             z += self.objective_gradient(s.null_space, &q_lin) * s.gains.null_gain;
         }
         if z.iter().any(|v| *v != 0.0) {

@@ -2,41 +2,50 @@
 //! desired motion is resolved through the grasp into both hands' targets, and each arm's
 //! resolved-motion controller follows its hand.
 
-use nalgebra::SVector;
+use nalgebra::DVector;
 
+use crate::arm_control::{ArmControl, CommandView, arm_controller};
 use crate::chain::Chain;
 use crate::closed_chain::Grasp;
-use crate::control::{ArmCommand, ArmController, ControlSettings, HandTargets, StepInfo};
+use crate::control::{ControlSettings, HandTargets, StepInfo};
 use crate::error::KinematicsError;
 use crate::trajectory::MotionState;
 
-/// Measured joint state of one arm.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct JointState<const N: usize> {
-    pub q: SVector<f64, N>,
-    pub qd: SVector<f64, N>,
+/// Measured joint state of one arm: angles (rad) and velocities (rad/s), one entry per joint.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointState {
+    pub q: DVector<f64>,
+    pub qd: DVector<f64>,
 }
 
-/// Both arms' controllers and the grasp that couples them.
+impl JointState {
+    /// At rest at `q`.
+    pub fn at_rest(q: &[f64]) -> Self {
+        JointState {
+            q: DVector::from_column_slice(q),
+            qd: DVector::zeros(q.len()),
+        }
+    }
+}
+
+/// Both arms' controllers and the grasp that couples them. The arms may have different joint
+/// counts.
 #[derive(Debug, Clone)]
-pub struct Coordinator<const N: usize> {
+pub struct Coordinator {
     pub settings: ControlSettings,
     grasp: Grasp,
-    arms: [ArmController<N>; 2],
+    arms: [Box<dyn ArmControl>; 2],
 }
 
-impl<const N: usize> Coordinator<N> {
-    /// Controllers for arms 0 (left) and 1 (right) starting at rest at `q0`.
+impl Coordinator {
+    /// Controllers for arms 0 (left) and 1 (right) starting at rest at `q0` (rad).
     pub fn new(
         chains: [&Chain; 2],
         grasp: Grasp,
-        q0: [SVector<f64, N>; 2],
+        q0: [&[f64]; 2],
         settings: ControlSettings,
     ) -> Result<Self, KinematicsError> {
-        let arms = [
-            ArmController::new(chains[0], &q0[0])?,
-            ArmController::new(chains[1], &q0[1])?,
-        ];
+        let arms = [arm_controller(chains[0], q0[0])?, arm_controller(chains[1], q0[1])?];
         Ok(Coordinator { settings, grasp, arms })
     }
 
@@ -44,11 +53,11 @@ impl<const N: usize> Coordinator<N> {
         &self.grasp
     }
 
-    pub fn arm(&self, i: usize) -> &ArmController<N> {
-        &self.arms[i]
+    pub fn arm(&self, i: usize) -> &dyn ArmControl {
+        &*self.arms[i]
     }
 
-    pub fn command(&self, i: usize) -> &ArmCommand<N> {
+    pub fn command(&self, i: usize) -> CommandView<'_> {
         self.arms[i].command()
     }
 
@@ -60,7 +69,7 @@ impl<const N: usize> Coordinator<N> {
         start: &MotionState,
         mid: &MotionState,
         end: &MotionState,
-        measured: &[JointState<N>; 2],
+        measured: [&JointState; 2],
         dt: f64,
     ) -> Result<[StepInfo; 2], (usize, KinematicsError)> {
         let (a, b, c) = (
@@ -76,7 +85,13 @@ impl<const N: usize> Coordinator<N> {
                 end: c[i],
             };
             info[i] = self.arms[i]
-                .step(&self.settings, &targets, &measured[i].q, &measured[i].qd, dt)
+                .step(
+                    &self.settings,
+                    &targets,
+                    measured[i].q.as_slice(),
+                    measured[i].qd.as_slice(),
+                    dt,
+                )
                 .map_err(|e| (i, e))?;
         }
         Ok(info)

@@ -67,6 +67,8 @@ pub enum KinematicsError {
     },
     #[error("{what}: {problem}")]
     InvalidArgument { what: &'static str, problem: &'static str },
+    #[error("an arm of {got} joints is not supported: arms need {min} to {max} revolute joints")]
+    UnsupportedJointCount { got: usize, min: usize, max: usize },
 }
 
 /// Checks that `values` has `expected` entries, all finite.

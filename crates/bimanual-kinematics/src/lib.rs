@@ -4,6 +4,7 @@
 //!
 //! Pure math on nalgebra in f64: no I/O, no physics engine, no Python.
 
+pub mod arm_control;
 pub mod batch;
 pub mod chain;
 pub mod closed_chain;

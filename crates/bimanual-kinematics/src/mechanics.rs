@@ -5,10 +5,10 @@
 //!
 //! Wrenches are `[f; m]` (N, N·m) in torso axes, about a stated point (see [`crate::wrench`]).
 
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3, Vector6};
+use nalgebra::{DVectorView, Matrix3, SMatrix, Vector3, Vector6};
 
+use crate::arm_control::{CommandView, MAX_ARM_JOINTS};
 use crate::chain::{Chain, Inertial};
-use crate::control::ArmCommand;
 use crate::dynamics::DynamicsWork;
 use crate::error::KinematicsError;
 use crate::kinematics::JacobianFrame;
@@ -26,20 +26,32 @@ pub struct BodyMotion {
 
 /// Where the payload is and how it moves (about its centre) if it follows the commanded hands:
 /// the pose from arm 0's hand, the motion averaged over the two arms.
-pub fn payload_motion<const N: usize>(
+pub fn payload_motion(
     chains: [&Chain; 2],
     payload_from_hand: &[Pose; 2],
-    commands: [&ArmCommand<N>; 2],
+    commands: [CommandView<'_>; 2],
 ) -> Result<(Pose, BodyMotion), KinematicsError> {
     let (mut a_sum, mut w_sum, mut al_sum, mut payload_pose) =
         (Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), Pose::identity());
     for i in 0..2 {
         let c = commands[i];
-        let mut j = SMatrix::<f64, 6, N>::zeros();
-        let tool = chains[i].jacobian_into(c.q.as_slice(), JacobianFrame::Base, &mut j)?;
-        let (bias, _) = chains[i].bias_acceleration(c.q.as_slice(), c.qd.as_slice())?;
-        let twist = j * c.qd;
-        let acc = j * c.qdd + bias;
+        let n = chains[i].dof();
+        if n > MAX_ARM_JOINTS {
+            return Err(KinematicsError::UnsupportedJointCount {
+                got: n,
+                min: crate::arm_control::MIN_ARM_JOINTS,
+                max: MAX_ARM_JOINTS,
+            });
+        }
+        crate::error::check_finite_slice("commanded qd", c.qd, n)?;
+        crate::error::check_finite_slice("commanded qdd", c.qdd, n)?;
+        // On the stack whatever the arm's joint count.
+        let mut buffer = SMatrix::<f64, 6, MAX_ARM_JOINTS>::zeros();
+        let mut j = buffer.columns_mut(0, n);
+        let tool = chains[i].jacobian_into(c.q, JacobianFrame::Base, &mut j)?;
+        let (bias, _) = chains[i].bias_acceleration(c.q, c.qd)?;
+        let twist: Vector6<f64> = &j * DVectorView::from_slice(c.qd, n);
+        let acc: Vector6<f64> = &j * DVectorView::from_slice(c.qdd, n) + bias;
         let p = tool * payload_from_hand[i].inverse();
         let r = p.translation.vector - tool.translation.vector;
         let w = Vector3::new(twist[3], twist[4], twist[5]);
@@ -66,34 +78,26 @@ pub fn payload_motion<const N: usize>(
 /// motion) with, at its tool, its share of the wrench the payload needs to follow the commanded
 /// hands. The payload has `mass` (kg) and `inertia` (kg·m², about its centre, payload axes).
 #[allow(clippy::too_many_arguments)]
-pub fn feedforward_torques<const N: usize>(
+pub fn feedforward_torques(
     arms: [(&Chain, &mut DynamicsWork); 2],
     payload_from_hand: &[Pose; 2],
     geometry: &GraspGeometry,
     mass: f64,
     inertia: &Matrix3<f64>,
-    commands: [&ArmCommand<N>; 2],
+    commands: [CommandView<'_>; 2],
     gravity: &Vector3<f64>,
-) -> Result<[SVector<f64, N>; 2], KinematicsError> {
+    out: [&mut [f64]; 2],
+) -> Result<(), KinematicsError> {
     let (payload_pose, m) = payload_motion([arms[0].0, arms[1].0], payload_from_hand, commands)?;
     let rot = payload_pose.rotation.matrix();
     let inertia: Matrix3<f64> = rot * inertia * rot.transpose();
     let required = required_payload_wrench(mass, &inertia, &m.a, &m.w, &m.alpha, gravity);
     let shares = geometry.share(&payload_pose, &required);
-    let mut out = [SVector::<f64, N>::zeros(); 2];
-    for (i, (chain, work)) in arms.into_iter().enumerate() {
+    for (i, ((chain, work), out)) in arms.into_iter().zip(out).enumerate() {
         let c = commands[i];
-        chain.inverse_dynamics(
-            c.q.as_slice(),
-            c.qd.as_slice(),
-            c.qdd.as_slice(),
-            gravity,
-            Some(&shares[i]),
-            work,
-            out[i].as_mut_slice(),
-        )?;
+        chain.inverse_dynamics(c.q, c.qd, c.qdd, gravity, Some(&shares[i]), work, out)?;
     }
-    Ok(out)
+    Ok(())
 }
 
 /// Rate of change of a rigid body's momentum about its centre of mass, `[m a; I α + ω × I ω]`,

@@ -102,25 +102,32 @@ fn one_coordinated_step_moves_both_hands_along_the_payload_motion() {
         chains[1].fk(q0[1].as_slice()).unwrap(),
     ];
     let grasp = Grasp::from_poses(&start, &hands);
-    let mut c = Coordinator::<7>::new(chains, grasp, q0, ControlSettings::new(Level::Velocity)).unwrap();
+    let mut c = Coordinator::new(
+        chains,
+        grasp,
+        [q0[0].as_slice(), q0[1].as_slice()],
+        ControlSettings::new(Level::Velocity),
+    )
+    .unwrap();
     let dt = 0.01;
-    let mut state = q0.map(|q| JointState {
-        q,
-        qd: SVector::zeros(),
-    });
+    let mut state = q0.map(|q| JointState::at_rest(q.as_slice()));
     let sample = |t: f64| -> MotionState { traj.sample(t) };
     let mut t = 0.0;
     for _ in 0..50 {
         let info = c
-            .step(&sample(t), &sample(t + 0.5 * dt), &sample(t + dt), &state, dt)
+            .step(
+                &sample(t),
+                &sample(t + 0.5 * dt),
+                &sample(t + dt),
+                [&state[0], &state[1]],
+                dt,
+            )
             .unwrap();
         for i in 0..2 {
             // A real step reports the arm's conditioning (a default StepInfo has σ_min = 0).
             assert!(info[i].sigma_min > 0.05, "arm {i}: σ_min {}", info[i].sigma_min);
-            state[i] = JointState {
-                q: c.command(i).q,
-                qd: c.command(i).qd,
-            };
+            state[i].q.copy_from_slice(c.command(i).q);
+            state[i].qd.copy_from_slice(c.command(i).qd);
         }
         t += dt;
     }

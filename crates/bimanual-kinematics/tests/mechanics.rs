@@ -120,14 +120,19 @@ fn at_rest_the_feedforward_carries_the_arms_and_half_the_payload_each() {
     });
     let (mass, inertia) = (4.0, Matrix3::from_diagonal(&Vector3::new(0.02, 0.03, 0.04)));
     let [mut w0, mut w1] = [DynamicsWork::new(7), DynamicsWork::new(7)];
-    let tau = feedforward_torques(
+    let mut tau = [SVector::<f64, 7>::zeros(); 2];
+    feedforward_torques(
         [(&arms[0], &mut w0), (&arms[1], &mut w1)],
         &payload_from_hand,
         &geometry,
         mass,
         &inertia,
-        [&still[0], &still[1]],
+        [still[0].view(), still[1].view()],
         &G,
+        {
+            let [a, b] = &mut tau;
+            [a.as_mut_slice(), b.as_mut_slice()]
+        },
     )
     .unwrap();
     // Independently: what is left after each arm's own gravity torques is Jᵀ s_i for the wrench
@@ -166,7 +171,12 @@ fn the_payload_motion_of_two_waving_hands_matches_finite_differences_of_their_fk
             let [q, qd, qdd] = wave(&arms[i], t);
             ArmCommand { q, qd, qdd }
         });
-        let (pose, m) = payload_motion([&arms[0], &arms[1]], &payload_from_hand, [&commands[0], &commands[1]]).unwrap();
+        let (pose, m) = payload_motion(
+            [&arms[0], &arms[1]],
+            &payload_from_hand,
+            [commands[0].view(), commands[1].view()],
+        )
+        .unwrap();
         assert!(bimanual_kinematics::pose_error(&carried(&arms[0], &payload_from_hand[0], t), &pose).norm() < 1e-15);
         // Reference: central differences of each arm's carried payload, averaged.
         let h = 1e-3;
@@ -245,20 +255,30 @@ fn moving_the_feedforward_gives_a_turned_anisotropic_payload_its_newton_euler_wr
     let geometry = GraspGeometry::new(&payload_from_hand);
     let (mass, inertia) = (3.0, Matrix3::from_diagonal(&Vector3::new(0.05, 0.2, 0.4)));
     let [mut w0, mut w1] = [DynamicsWork::new(7), DynamicsWork::new(7)];
-    let tau = feedforward_torques(
+    let mut tau = [SVector::<f64, 7>::zeros(); 2];
+    feedforward_torques(
         [(&arms[0], &mut w0), (&arms[1], &mut w1)],
         &payload_from_hand,
         &geometry,
         mass,
         &inertia,
-        [&commands[0], &commands[1]],
+        [commands[0].view(), commands[1].view()],
         &G,
+        {
+            let [a, b] = &mut tau;
+            [a.as_mut_slice(), b.as_mut_slice()]
+        },
     )
     .unwrap();
     // Independently: each arm's torques beyond its own inverse dynamics are Jᵀ s_i for the
     // wrench s_i its hand applies; together they must be the payload's Newton–Euler wrench.
     let total = hands_wrench_about(&arms, &commands, &tau, &hands, &centre);
-    let (_, m) = payload_motion([&arms[0], &arms[1]], &payload_from_hand, [&commands[0], &commands[1]]).unwrap();
+    let (_, m) = payload_motion(
+        [&arms[0], &arms[1]],
+        &payload_from_hand,
+        [commands[0].view(), commands[1].view()],
+    )
+    .unwrap();
     let r = payload.rotation.matrix();
     let world_inertia = r * inertia * r.transpose();
     let f = mass * (m.a - G);

@@ -122,6 +122,7 @@ pub fn kinematics(e: KinematicsError, context: &str) -> PyErr {
                 ],
             ),
             KinematicsError::InvalidArgument { .. } => error_with(py, Kind::Argument, msg, &[]),
+            KinematicsError::UnsupportedJointCount { .. } => error_with(py, Kind::Model, msg, &[]),
         }
     })
 }

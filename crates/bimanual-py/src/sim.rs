@@ -197,6 +197,8 @@ pub struct PySimulation {
     arm_names: [String; 2],
     feedback: &'static str,
     physics: Option<PhysicsSettings>,
+    /// The joint PD gains each arm got (physics engines).
+    joint_gains: Option<[bimanual_sim::physics::JointGains; 2]>,
     record: RecordMode,
 }
 
@@ -268,6 +270,45 @@ fn parse_health(obj: Option<&Bound<'_, PyAny>>) -> PyResult<HealthLimits> {
     Ok(limits)
 }
 
+/// A 1-D array of finite numbers, of length `n` if given (else one per joint, at most
+/// `MAX_ARM_JOINTS`).
+fn numbers(obj: &Bound<'_, PyAny>, name: &str, n: Option<usize>) -> PyResult<Vec<f64>> {
+    let (values, shape) = convert::any_shape(obj, name)?;
+    let max = bimanual_kinematics::arm_control::MAX_ARM_JOINTS;
+    let ok = shape.len() == 1 && n.map_or(shape[0] >= 1 && shape[0] <= max, |n| shape[0] == n);
+    if !ok {
+        let want = n.map_or(format!("1 to {max} numbers (one per joint)"), |n| {
+            format!("{n} numbers")
+        });
+        return Err(error(
+            Kind::Shape,
+            format!("{name}: expected {want}, got shape {}", convert::shape_text(&shape)),
+        ));
+    }
+    if let Some(bad) = values.iter().find(|v| !v.is_finite()) {
+        return Err(error(Kind::NonFinite, format!("{name}: {bad} is not a finite number")));
+    }
+    Ok(values)
+}
+
+/// `arms=("a", "b")`: the arms holding the payload's left and right side.
+fn parse_arms(obj: &Bound<'_, PyAny>) -> PyResult<[String; 2]> {
+    let bad = || {
+        error(
+            Kind::ArgumentType,
+            "arms: expected two arm names (left side, right side), e.g. arms=(\"a\", \"b\")",
+        )
+    };
+    if obj.is_instance_of::<pyo3::types::PyString>() {
+        return Err(bad());
+    }
+    let items: Vec<Bound<'_, PyAny>> = obj.try_iter().map_err(|_| bad())?.collect::<PyResult<_>>()?;
+    match items.as_slice() {
+        [l, r] => Ok([convert::text(l, "arms[0]")?, convert::text(r, "arms[1]")?]),
+        _ => Err(bad()),
+    }
+}
+
 fn parse_record(mode: Option<String>, rate: Option<f64>) -> PyResult<RecordMode> {
     match (mode.as_deref(), rate) {
         (None | Some("full"), None) => Ok(RecordMode::Full),
@@ -294,10 +335,13 @@ impl PySimulation {
     #[pyo3(signature = (robot, scenario, *, level, engine = None, control_rate_hz = None, open_loop = None,
         feedback = None, feedforward = None, physics_rate_hz = None, substeps = None, pgs_iterations = None,
         log = None, overwrite = None, log_tf_rate_hz = None, strict = None, health = None, record = None,
-        record_rate_hz = None),
+        record_rate_hz = None, arms = None, gravity_m_s2 = None, effort_scale = None,
+        joint_stiffness_nm_per_rad = None, joint_damping_nms_per_rad = None),
         text_signature = "(robot, scenario, *, level, engine='kinematic', control_rate_hz=None, open_loop=False, \
             feedback=None, feedforward=None, physics_rate_hz=None, substeps=None, pgs_iterations=None, log=None, \
-            overwrite=False, log_tf_rate_hz=50.0, strict=True, health=None, record='full', record_rate_hz=None)")]
+            overwrite=False, log_tf_rate_hz=50.0, strict=True, health=None, record='full', record_rate_hz=None, \
+            arms=None, gravity_m_s2=None, effort_scale=None, joint_stiffness_nm_per_rad=None, \
+            joint_damping_nms_per_rad=None)")]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -319,15 +363,24 @@ impl PySimulation {
         health: Option<&Bound<'_, PyAny>>,
         record: Option<&Bound<'_, PyAny>>,
         record_rate_hz: Option<&Bound<'_, PyAny>>,
+        arms: Option<&Bound<'_, PyAny>>,
+        gravity_m_s2: Option<&Bound<'_, PyAny>>,
+        effort_scale: Option<&Bound<'_, PyAny>>,
+        joint_stiffness_nm_per_rad: Option<&Bound<'_, PyAny>>,
+        joint_damping_nms_per_rad: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PySimulation> {
-        let robot = convert::instance::<PyRobot>(robot, "robot", "bimanual.Robot")?
-            .get()
-            .robot
-            .clone();
         let scenario = convert::instance::<PyScenario>(scenario, "scenario", "bimanual.Scenario")?
             .get()
             .scenario
             .clone();
+        let robot = if robot.is_none() {
+            std::sync::Arc::new(bimanual_sim::scenario_robot(&scenario).map_err(sim_error)?)
+        } else {
+            convert::instance::<PyRobot>(robot, "robot", "bimanual.Robot")?
+                .get()
+                .robot
+                .clone()
+        };
         let level = parse_level(&convert::text(level, "level")?)?;
         let engine = match opt_text(engine, "engine")? {
             None => EngineKind::Kinematic,
@@ -345,6 +398,7 @@ impl PySimulation {
             opt_text(record, "record")?,
             convert::opt(record_rate_hz, |v| convert::positive(v, "record_rate_hz", " Hz"))?,
         )?;
+        options.arms = convert::opt(arms, parse_arms)?;
         let count =
             |v: Option<&Bound<'_, PyAny>>, name: &str, max: usize| convert::opt(v, |v| convert::count(v, name, 1, max));
         let physics = PhysicsOverrides {
@@ -356,6 +410,17 @@ impl PySimulation {
                 "pgs_iterations",
                 bimanual_sim::physics::MAX_PGS_ITERATIONS,
             )?,
+            gravity_m_s2: convert::opt(gravity_m_s2, |v| {
+                let g = numbers(v, "gravity_m_s2", Some(3))?;
+                Ok([g[0], g[1], g[2]])
+            })?,
+            effort_scale: convert::opt(effort_scale, |v| convert::positive(v, "effort_scale", ""))?,
+            joint_stiffness_nm_per_rad: convert::opt(joint_stiffness_nm_per_rad, |v| {
+                numbers(v, "joint_stiffness_nm_per_rad", None)
+            })?,
+            joint_damping_nms_per_rad: convert::opt(joint_damping_nms_per_rad, |v| {
+                numbers(v, "joint_damping_nms_per_rad", None)
+            })?,
         };
         let log = match convert::opt(log, |v| convert::path(v, "log"))? {
             Some(path) => Some(LogOptions {
@@ -386,6 +451,7 @@ impl PySimulation {
             arm_names: setup.arm_names.clone(),
             feedback: setup.settings.feedback.name(),
             physics: built.physics,
+            joint_gains: built.joint_gains,
             record: config.options.record,
             runner: Mutex::new(Some(built.runner)),
         })
@@ -509,8 +575,18 @@ impl PySimulation {
                     pd.set_item("substeps", p.substeps)?;
                     pd.set_item("pgs_iterations", p.pgs_iterations)?;
                     pd.set_item("feedforward", p.feedforward)?;
-                    pd.set_item("joint_stiffness_nm_per_rad", p.joint_stiffness_nm_per_rad.to_vec())?;
-                    pd.set_item("joint_damping_nms_per_rad", p.joint_damping_nms_per_rad.to_vec())?;
+                    pd.set_item("gravity_m_s2", p.gravity.as_slice().to_vec())?;
+                    pd.set_item("effort_scale", p.effort_scale)?;
+                    if let Some(gains) = &self.joint_gains {
+                        let stiffness = PyDict::new(py);
+                        let damping = PyDict::new(py);
+                        for (name, (k, c)) in self.arm_names.iter().zip(gains) {
+                            stiffness.set_item(name, k.clone())?;
+                            damping.set_item(name, c.clone())?;
+                        }
+                        pd.set_item("joint_stiffness_nm_per_rad", stiffness)?;
+                        pd.set_item("joint_damping_nms_per_rad", damping)?;
+                    }
                     d.set_item("physics", pd)?;
                 }
                 None => d.set_item("physics", py.None())?,
@@ -525,6 +601,7 @@ impl PySimulation {
 fn record_dict<'py>(py: Python<'py>, r: Record) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let Record {
+        dofs,
         time_s,
         q,
         qd,
@@ -551,13 +628,23 @@ fn record_dict<'py>(py: Python<'py>, r: Record) -> PyResult<Bound<'py, PyDict>> 
         torque_saturated,
     } = r;
     d.set_item("time_s", PyArray1::from_vec(py, time_s))?;
+    d.set_item("dofs", dofs.to_vec())?;
+    // Per-joint fields: (K, 2, n) when both arms have n joints, else (K, n_left + n_right).
+    let both = [2usize, dofs[0]];
+    let joints: &[usize] = if dofs[0] == dofs[1] {
+        &both
+    } else {
+        &[dofs[0] + dofs[1]][..]
+    };
+    let total = [dofs[0] + dofs[1]];
+    let joints = if dofs[0] == dofs[1] { joints } else { &total[..] };
     for (name, v, shape) in [
-        ("q", q, &[2usize, 7][..]),
-        ("qd", qd, &[2, 7]),
-        ("qdd", qdd, &[2, 7]),
-        ("q_cmd", q_cmd, &[2, 7]),
-        ("qd_cmd", qd_cmd, &[2, 7]),
-        ("qdd_cmd", qdd_cmd, &[2, 7]),
+        ("q", q, joints),
+        ("qd", qd, joints),
+        ("qdd", qdd, joints),
+        ("q_cmd", q_cmd, joints),
+        ("qd_cmd", qd_cmd, joints),
+        ("qdd_cmd", qdd_cmd, joints),
         ("payload_desired", payload_desired, &[4, 4]),
         ("payload_actual", payload_actual, &[4, 4]),
         ("payload_by_arm", payload_by_arm, &[2, 4, 4]),
@@ -570,8 +657,8 @@ fn record_dict<'py>(py: Python<'py>, r: Record) -> PyResult<Bound<'py, PyDict>> 
         ("wrench_sensor", wrench_sensor, &[2, 6]),
         ("wrench_torso", wrench_torso, &[2, 6]),
         ("on_payload", on_payload, &[2, 6]),
-        ("joint_torque", joint_torque, &[2, 7]),
-        ("joint_feedforward", joint_feedforward, &[2, 7]),
+        ("joint_torque", joint_torque, joints),
+        ("joint_feedforward", joint_feedforward, joints),
         ("internal", internal, &[3]),
         ("weld_error", weld_error, &[2, 2]),
         ("torque_saturated", torque_saturated, &[2]),

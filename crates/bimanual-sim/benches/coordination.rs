@@ -10,7 +10,6 @@ use bimanual_kinematics::control::Level;
 use bimanual_kinematics::coordination::{Coordinator, JointState};
 use bimanual_sim::{EngineKind, RunConfig, RunOptions, Scenario, Setup, build};
 use criterion::{Criterion, criterion_group, criterion_main};
-use nalgebra::SVector;
 
 fn setup(level: Level) -> Setup {
     let robot = humanoid::robot().unwrap();
@@ -21,11 +20,9 @@ fn setup(level: Level) -> Setup {
 fn bench(c: &mut Criterion) {
     for level in [Level::Velocity, Level::Acceleration, Level::Position] {
         let s = setup(level);
-        let mut coord = Coordinator::<7>::new([&s.chains[0], &s.chains[1]], s.grasp, s.q0, s.settings).unwrap();
-        let mut state = s.q0.map(|q| JointState {
-            q,
-            qd: SVector::zeros(),
-        });
+        let q0 = [s.q0[0].as_slice(), s.q0[1].as_slice()];
+        let mut coord = Coordinator::new([&s.chains[0], &s.chains[1]], s.grasp, q0, s.settings).unwrap();
+        let mut state = q0.map(JointState::at_rest);
         let traj = s.scenario.trajectory.clone();
         let (dt, n) = (s.control_period_s, s.n_steps);
         let mut k = 0usize;
@@ -34,20 +31,15 @@ fn bench(c: &mut Criterion) {
                 // Walk along the whole trajectory, restarting from the initial posture at the end.
                 if k == n {
                     k = 0;
-                    coord = Coordinator::<7>::new([&s.chains[0], &s.chains[1]], s.grasp, s.q0, s.settings).unwrap();
-                    state = s.q0.map(|q| JointState {
-                        q,
-                        qd: SVector::zeros(),
-                    });
+                    coord = Coordinator::new([&s.chains[0], &s.chains[1]], s.grasp, q0, s.settings).unwrap();
+                    state = q0.map(JointState::at_rest);
                 }
                 let t = k as f64 * dt;
                 let (a, m, e) = (traj.sample(t), traj.sample(t + 0.5 * dt), traj.sample(t + dt));
-                let info = coord.step(&a, &m, &e, &state, dt).unwrap();
+                let info = coord.step(&a, &m, &e, [&state[0], &state[1]], dt).unwrap();
                 for (i, s) in state.iter_mut().enumerate() {
-                    *s = JointState {
-                        q: coord.command(i).q,
-                        qd: coord.command(i).qd,
-                    };
+                    s.q.copy_from_slice(coord.command(i).q);
+                    s.qd.copy_from_slice(coord.command(i).qd);
                 }
                 k += 1;
                 black_box(info)

@@ -6,11 +6,11 @@
 use std::hint::black_box;
 
 use bimanual_humanoid as humanoid;
-use bimanual_kinematics::control::{ArmCommand, Level};
+use bimanual_kinematics::arm_control::CommandView;
+use bimanual_kinematics::control::Level;
 use bimanual_sim::engine::Engine;
 use bimanual_sim::{EngineKind, PhysicsSettings, RapierEngine, RunConfig, RunOptions, Scenario, Setup, build};
 use criterion::{Criterion, criterion_group, criterion_main};
-use nalgebra::SVector;
 
 fn bench(c: &mut Criterion) {
     let robot = humanoid::robot().unwrap();
@@ -30,19 +30,20 @@ fn bench(c: &mut Criterion) {
         },
     )
     .unwrap();
-    let hold = setup.q0.map(|q| ArmCommand {
-        q,
-        qd: SVector::zeros(),
-        qdd: SVector::zeros(),
+    let zeros = setup.q0.each_ref().map(|q| vec![0.0; q.len()]);
+    let hold = [0, 1].map(|i| CommandView {
+        q: &setup.q0[i],
+        qd: &zeros[i],
+        qdd: &zeros[i],
     });
     let mut t = 0.0;
     c.bench_function(
         "rapier engine step (1 ms: PD + feed-forward + physics + sensing)",
         |b| {
             b.iter(|| {
-                engine.advance([&hold[0], &hold[1]], t, 1e-3).unwrap();
+                engine.advance(hold, t, 1e-3).unwrap();
                 t += 1e-3;
-                black_box(engine.joint_states())
+                black_box(engine.joint_states()[0].q[0])
             })
         },
     );

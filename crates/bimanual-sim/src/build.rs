@@ -60,6 +60,13 @@ pub struct PhysicsOverrides {
     pub physics_rate_hz: Option<f64>,
     pub substeps: Option<usize>,
     pub pgs_iterations: Option<usize>,
+    /// Gravitational acceleration in the root frame (m/s²).
+    pub gravity_m_s2: Option<[f64; 3]>,
+    /// Multiplies the URDF effort limits.
+    pub effort_scale: Option<f64>,
+    /// Joint PD gains, one per joint (both arms).
+    pub joint_stiffness_nm_per_rad: Option<Vec<f64>>,
+    pub joint_damping_nms_per_rad: Option<Vec<f64>>,
 }
 
 impl PhysicsOverrides {
@@ -70,6 +77,10 @@ impl PhysicsOverrides {
             ("physics_rate_hz", self.physics_rate_hz.is_some()),
             ("substeps", self.substeps.is_some()),
             ("pgs_iterations", self.pgs_iterations.is_some()),
+            ("gravity_m_s2", self.gravity_m_s2.is_some()),
+            ("effort_scale", self.effort_scale.is_some()),
+            ("joint_stiffness_nm_per_rad", self.joint_stiffness_nm_per_rad.is_some()),
+            ("joint_damping_nms_per_rad", self.joint_damping_nms_per_rad.is_some()),
         ]
         .into_iter()
         .filter_map(|(name, set)| set.then_some(name))
@@ -87,6 +98,19 @@ impl PhysicsOverrides {
         }
         if let Some(n) = self.pgs_iterations {
             p.pgs_iterations = n;
+        }
+        if let Some(g) = self.gravity_m_s2 {
+            p.gravity = g.into();
+        }
+        if let Some(x) = self.effort_scale {
+            p.effort_scale = x;
+        }
+        if self.joint_stiffness_nm_per_rad.is_some() {
+            p.joint_stiffness_nm_per_rad
+                .clone_from(&self.joint_stiffness_nm_per_rad);
+        }
+        if self.joint_damping_nms_per_rad.is_some() {
+            p.joint_damping_nms_per_rad.clone_from(&self.joint_damping_nms_per_rad);
         }
     }
 }
@@ -115,12 +139,24 @@ impl RunConfig {
 pub struct Built {
     pub runner: Runner,
     pub physics: Option<PhysicsSettings>,
+    /// The joint PD stiffness (N·m/rad) and damping (N·m·s/rad) each arm got (physics only).
+    pub joint_gains: Option<[crate::physics::JointGains; 2]>,
+}
+
+/// The robot a scenario runs on when the caller gives none: the one its `[robot]` table names,
+/// else the built-in humanoid.
+pub fn scenario_robot(scenario: &Scenario) -> Result<Robot, SimError> {
+    match &scenario.robot {
+        Some(spec) => spec.load(&scenario.name),
+        None => bimanual_humanoid::robot().map_err(SimError::from),
+    }
 }
 
 /// Builds the run: setup (every scenario and option check), engine, log, runner. The log is
 /// opened last, so a run that cannot start writes no file.
 pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<Built, SimError> {
     let setup = Setup::new(robot, scenario, &config.options)?;
+    let mut joint_gains = None;
     let (engine, physics): (Box<dyn Engine>, Option<PhysicsSettings>) = match config.engine {
         EngineKind::Kinematic => {
             if let Some(name) = config.physics.given().next() {
@@ -128,11 +164,28 @@ pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<B
                     "{name}: only applies to engine=\"rapier\"; the kinematic engine has no dynamics"
                 )));
             }
-            (Box::new(KinematicEngine::new(setup.q0)), None)
+            (Box::new(KinematicEngine::new([&setup.q0[0], &setup.q0[1]])), None)
         }
         EngineKind::Rapier => {
             let mut p = PhysicsSettings::for_scenario(scenario);
             config.physics.apply(&mut p);
+            if let Some(spec) = &scenario.robot {
+                for i in 0..2 {
+                    p.sensor_frames[i] = spec.sensor_frame(&setup.arm_names[i]).map(str::to_string);
+                }
+            }
+            if !(p.effort_scale.is_finite() && p.effort_scale > 0.0) {
+                return Err(SimError::Setup(format!(
+                    "effort_scale: must be positive, got {}",
+                    p.effort_scale
+                )));
+            }
+            if !p.gravity.iter().all(|g| g.is_finite()) {
+                return Err(SimError::Setup(format!(
+                    "gravity_m_s2: must be finite, got {:?}",
+                    p.gravity.as_slice()
+                )));
+            }
             // The world settles for `settle_s` at the physics rate before t = 0, without a
             // chance to check for Ctrl-C: bound the rate so that takes seconds at most.
             let physics_rate = p.physics_rate_hz.unwrap_or(1.0 / setup.control_period_s);
@@ -143,6 +196,7 @@ pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<B
                 )));
             }
             let engine = RapierEngine::from_robot(&setup, robot, p.clone())?;
+            joint_gains = Some([engine.joint_gains(0), engine.joint_gains(1)]);
             (Box::new(engine), Some(p))
         }
     };
@@ -152,7 +206,7 @@ pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<B
                 &setup,
                 robot,
                 config.engine.name(),
-                physics.as_ref(),
+                physics.as_ref().zip(joint_gains.as_ref()),
                 options.tf_rate_hz,
             )?;
             Some(McapLog::create(options, context)?)
@@ -162,5 +216,6 @@ pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<B
     Ok(Built {
         runner: Runner::with_log(setup, engine, log)?,
         physics,
+        joint_gains,
     })
 }

@@ -6,6 +6,7 @@ pub mod engine;
 pub mod error;
 pub mod health;
 pub mod log;
+pub mod posture;
 pub mod record;
 pub mod runner;
 pub mod scenario;
@@ -17,8 +18,8 @@ pub mod physics {
     pub use crate::engine::rapier::*;
 }
 
-pub use build::{Built, EngineKind, PhysicsOverrides, RunConfig, build};
-pub use engine::{DOF, Engine, KinematicEngine};
+pub use build::{Built, EngineKind, PhysicsOverrides, RunConfig, build, scenario_robot};
+pub use engine::{Engine, KinematicEngine};
 pub use error::SimError;
 pub use health::{HealthLimits, Violation};
 pub use physics::{PhysicsSettings, RapierEngine};

@@ -1,13 +1,14 @@
 //! The run record: columnar, preallocated for every sample, so recording never allocates.
 
 use bimanual_kinematics::Pose;
-use bimanual_kinematics::control::{ArmCommand, StepInfo};
+use bimanual_kinematics::arm_control::CommandView;
+use bimanual_kinematics::control::StepInfo;
 use bimanual_kinematics::coordination::JointState;
-use nalgebra::Vector6;
+use nalgebra::{DVector, Vector6};
 
 use bimanual_kinematics::wrench::InternalWrench;
 
-use crate::engine::{DOF, Sensing};
+use crate::engine::Sensing;
 use crate::error::SimError;
 use crate::summary::SummaryRow;
 
@@ -26,16 +27,19 @@ fn too_large(samples: usize) -> SimError {
 }
 
 /// Samples of a run at t = 0 and after every control period. Arrays are row-major: one row per
-/// sample, arms interleaved as `[left..., right...]` where a field is per arm.
+/// sample, arms one after the other as `[left..., right...]` where a field is per arm. Per-joint
+/// fields have `dofs[0] + dofs[1]` entries per row (samples × 2 × n when both arms have n).
 #[derive(Debug, Clone, Default)]
 pub struct Record {
+    /// Joints of the left-side and right-side arm.
+    pub dofs: [usize; 2],
     pub time_s: Vec<f64>,
     /// Measured joint angles (rad), velocities (rad/s), accelerations (rad/s², from the engine
-    /// state differences): samples × 2 × 7.
+    /// state differences): samples × (n_left + n_right).
     pub q: Vec<f64>,
     pub qd: Vec<f64>,
     pub qdd: Vec<f64>,
-    /// Commanded joint angles, velocities, accelerations: samples × 2 × 7.
+    /// Commanded joint angles, velocities, accelerations: samples × (n_left + n_right).
     pub q_cmd: Vec<f64>,
     pub qd_cmd: Vec<f64>,
     pub qdd_cmd: Vec<f64>,
@@ -61,9 +65,9 @@ pub struct Record {
     /// Wrench each hand applies to the payload about its grasp point (torso axes):
     /// samples × 2 × 6.
     pub on_payload: Vec<f64>,
-    /// Actuator joint torques (N·m): samples × 2 × 7.
+    /// Actuator joint torques (N·m): samples × (n_left + n_right).
     pub joint_torque: Vec<f64>,
-    /// Feed-forward part of the joint torques (N·m): samples × 2 × 7.
+    /// Feed-forward part of the joint torques (N·m): samples × (n_left + n_right).
     pub joint_feedforward: Vec<f64>,
     /// Internal wrench of the hands on the payload: squeeze along the line between the grasp
     /// points (N, positive pressing together), |internal force| (N), |internal moment| (N·m):
@@ -94,9 +98,9 @@ pub fn pose_at(v: &[f64], k: usize) -> Pose {
 /// One sample's worth of data.
 pub struct Sample<'a> {
     pub t: f64,
-    pub state: &'a [JointState<DOF>; 2],
-    pub qdd: &'a [nalgebra::SVector<f64, DOF>; 2],
-    pub command: [&'a ArmCommand<DOF>; 2],
+    pub state: [&'a JointState; 2],
+    pub qdd: &'a [DVector<f64>; 2],
+    pub command: [CommandView<'a>; 2],
     pub desired: &'a Pose,
     pub actual: &'a Pose,
     pub by_arm: &'a [Pose; 2],
@@ -169,16 +173,20 @@ impl Sample<'_> {
 impl Record {
     /// A record with room for `samples` samples, reserved fallibly: a size no machine can
     /// hold is an error, not an abort.
-    pub fn try_with_capacity(samples: usize, sensing: bool) -> Result<Record, SimError> {
-        let mut r = Record::default();
+    pub fn try_with_capacity(samples: usize, sensing: bool, dofs: [usize; 2]) -> Result<Record, SimError> {
+        let mut r = Record {
+            dofs,
+            ..Record::default()
+        };
+        let joints = dofs[0] + dofs[1];
         let fields: [(&mut Vec<f64>, usize, bool); 24] = [
             (&mut r.time_s, 1, true),
-            (&mut r.q, 2 * DOF, true),
-            (&mut r.qd, 2 * DOF, true),
-            (&mut r.qdd, 2 * DOF, true),
-            (&mut r.q_cmd, 2 * DOF, true),
-            (&mut r.qd_cmd, 2 * DOF, true),
-            (&mut r.qdd_cmd, 2 * DOF, true),
+            (&mut r.q, joints, true),
+            (&mut r.qd, joints, true),
+            (&mut r.qdd, joints, true),
+            (&mut r.q_cmd, joints, true),
+            (&mut r.qd_cmd, joints, true),
+            (&mut r.qdd_cmd, joints, true),
             (&mut r.payload_desired, 16, true),
             (&mut r.payload_actual, 16, true),
             (&mut r.payload_by_arm, 32, true),
@@ -191,8 +199,8 @@ impl Record {
             (&mut r.wrench_sensor, 12, sensing),
             (&mut r.wrench_torso, 12, sensing),
             (&mut r.on_payload, 12, sensing),
-            (&mut r.joint_torque, 2 * DOF, sensing),
-            (&mut r.joint_feedforward, 2 * DOF, sensing),
+            (&mut r.joint_torque, joints, sensing),
+            (&mut r.joint_feedforward, joints, sensing),
             (&mut r.internal, 3, sensing),
             (&mut r.weld_error, 4, sensing),
             (&mut r.torque_saturated, 2, sensing),
@@ -260,9 +268,9 @@ impl Record {
             self.q.extend_from_slice(s.state[i].q.as_slice());
             self.qd.extend_from_slice(s.state[i].qd.as_slice());
             self.qdd.extend_from_slice(s.qdd[i].as_slice());
-            self.q_cmd.extend_from_slice(s.command[i].q.as_slice());
-            self.qd_cmd.extend_from_slice(s.command[i].qd.as_slice());
-            self.qdd_cmd.extend_from_slice(s.command[i].qdd.as_slice());
+            self.q_cmd.extend_from_slice(s.command[i].q);
+            self.qd_cmd.extend_from_slice(s.command[i].qd);
+            self.qdd_cmd.extend_from_slice(s.command[i].qdd);
             self.sigma_min.push(s.info[i].sigma_min);
             self.damping.push(s.info[i].damping);
             self.velocity_saturated

@@ -5,11 +5,11 @@ use bimanual_kinematics::Pose;
 use bimanual_kinematics::coordination::{Coordinator, JointState};
 use bimanual_kinematics::wrench::GraspGeometry;
 
-use crate::log::{LogSample, McapLog};
-use nalgebra::SVector;
+use crate::log::{JointValues, LogSample, McapLog};
+use nalgebra::DVector;
 
+use crate::engine::Engine;
 use crate::engine::checks::{self, arm_label};
-use crate::engine::{DOF, Engine};
 use crate::error::SimError;
 use crate::health::{Health, Violation};
 use crate::record::{Record, Sample};
@@ -21,10 +21,13 @@ use crate::summary::{Summary, SummaryBuilder};
 pub struct Runner {
     setup: Setup,
     engine: Box<dyn Engine>,
-    coordinator: Coordinator<DOF>,
+    coordinator: Coordinator,
     record: Record,
     step: usize,
-    last_qd: [SVector<f64, DOF>; 2],
+    /// Joint rates at the last sample and the accelerations by difference (rad/s, rad/s²),
+    /// sized once.
+    last_qd: [DVector<f64>; 2],
+    qdd: [DVector<f64>; 2],
     geometry: GraspGeometry,
     log: Option<McapLog>,
     health: Health,
@@ -43,18 +46,20 @@ impl Runner {
         let coordinator = Coordinator::new(
             [&setup.chains[0], &setup.chains[1]],
             setup.grasp,
-            setup.q0,
+            [&setup.q0[0], &setup.q0[1]],
             setup.settings,
         )?;
         let sensing = engine.sensing().is_some();
         let control_rate_hz = 1.0 / setup.control_period_s;
         let kept = setup.record.samples(control_rate_hz, setup.n_steps);
+        let dofs = [setup.chains[0].dof(), setup.chains[1].dof()];
         let mut runner = Runner {
-            record: Record::try_with_capacity(kept, sensing)?,
+            record: Record::try_with_capacity(kept, sensing, dofs)?,
             health: Health::new(setup.health, setup.strict),
             summary: SummaryBuilder::new(),
             record_stride: setup.record.stride(control_rate_hz),
-            last_qd: [SVector::zeros(); 2],
+            last_qd: dofs.map(DVector::zeros),
+            qdd: dofs.map(DVector::zeros),
             geometry: GraspGeometry::new(&setup.grasp.payload_from_hand),
             log,
             setup,
@@ -68,7 +73,7 @@ impl Runner {
         for (i, info) in start.iter_mut().enumerate() {
             info.sigma_min = runner.coordinator.arm(i).sigma_min_now()?;
         }
-        runner.record_sample(0.0, &desired, &start, &[SVector::zeros(); 2])?;
+        runner.record_sample(0.0, &desired, &start)?;
         Ok(runner)
     }
 
@@ -168,7 +173,7 @@ impl Runner {
         let measured = self.engine.joint_states();
         let info = self
             .coordinator
-            .step(&now, &mid, &next, &measured, dt)
+            .step(&now, &mid, &next, measured, dt)
             .map_err(|(i, error)| SimError::Control {
                 time_s: t,
                 arm: arm_label(i),
@@ -177,9 +182,14 @@ impl Runner {
         let commands = [self.coordinator.command(0), self.coordinator.command(1)];
         self.engine.advance(commands, t, dt)?;
         let after = self.engine.joint_states();
-        let qdd = [0, 1].map(|i| (after[i].qd - self.last_qd[i]) / dt);
+        for ((qdd, last), now) in self.qdd.iter_mut().zip(&self.last_qd).zip(after) {
+            // In place: (q̇_after − q̇_last) / dt.
+            qdd.copy_from(&now.qd);
+            *qdd -= last;
+            *qdd /= dt;
+        }
         self.step += 1;
-        self.record_sample(t_next, &next.pose, &info, &qdd)
+        self.record_sample(t_next, &next.pose, &info)
     }
 
     fn record_sample(
@@ -187,14 +197,13 @@ impl Runner {
         t: f64,
         desired: &Pose,
         info: &[bimanual_kinematics::control::StepInfo; 2],
-        qdd: &[SVector<f64, DOF>; 2],
     ) -> Result<(), SimError> {
-        let state: [JointState<DOF>; 2] = self.engine.joint_states();
+        let state: [&JointState; 2] = self.engine.joint_states();
         for (i, s) in state.iter().enumerate() {
             if let Some(j) = s.q.iter().chain(s.qd.iter()).position(|v| !v.is_finite()) {
                 return Err(SimError::Diverged {
                     time_s: t,
-                    cause: format!("{} arm joint {} state is not finite", arm_label(i), j % DOF + 1),
+                    cause: format!("{} arm joint {} state is not finite", arm_label(i), j % s.q.len() + 1),
                 });
             }
         }
@@ -212,34 +221,34 @@ impl Runner {
             grasp.ref_from_payload_via_hand(1, &hands[1]),
         ];
         let sensing = self.engine.sensing();
-        let actual = match &sensing {
+        let actual = match sensing {
             Some(s) => s.payload_pose,
             None => grasp.payload_pose(&hands),
         };
-        if let Some(s) = &sensing {
+        if let Some(s) = sensing {
             // A physical payload this far off its path has been dropped or torn away.
             checks::payload_on_path(t, desired, &actual, s.torque_saturated[0] + s.torque_saturated[1])?;
         }
         let residual = grasp.residual(&hands);
         self.health
             .check(t, desired, &by_arm, &residual, &self.setup.arm_names)
-            .map_err(|e| with_torque_context(e, sensing.as_ref()))?;
-        let internal = sensing
-            .as_ref()
-            .map(|s| self.geometry.internal(&s.payload_pose, &s.on_payload));
-        self.last_qd = [state[0].qd, state[1].qd];
+            .map_err(|e| with_torque_context(e, sensing))?;
+        let internal = sensing.map(|s| self.geometry.internal(&s.payload_pose, &s.on_payload));
+        for (last, now) in self.last_qd.iter_mut().zip(state) {
+            last.copy_from(&now.qd);
+        }
         let commands = [self.coordinator.command(0), self.coordinator.command(1)];
         let sample = Sample {
             t,
-            state: &state,
-            qdd,
+            state,
+            qdd: &self.qdd,
             command: commands,
             desired,
             actual: &actual,
             by_arm: &by_arm,
             residual: &residual,
             info,
-            sensing: sensing.as_ref(),
+            sensing,
             internal: internal.as_ref(),
         };
         self.summary.add(&sample.summary_row());
@@ -247,21 +256,17 @@ impl Runner {
             self.record.push(&sample);
         }
         if let Some(log) = &mut self.log {
-            let arr = |v: [SVector<f64, DOF>; 2]| -> [[f64; DOF]; 2] { [v[0].into(), v[1].into()] };
+            let arr = |v: [&DVector<f64>; 2]| [JointValues::new(v[0].as_slice()), JointValues::new(v[1].as_slice())];
             let w6 = |w: [nalgebra::Vector6<f64>; 2]| -> [[f64; 6]; 2] { [w[0].into(), w[1].into()] };
             log.push(LogSample {
                 t,
-                q: arr([state[0].q, state[1].q]),
-                qd: arr([state[0].qd, state[1].qd]),
-                joint_torque_nm: sensing.as_ref().map(|s| arr(s.joint_torque_nm)),
+                q: arr([&state[0].q, &state[1].q]),
+                qd: arr([&state[0].qd, &state[1].qd]),
+                joint_torque_nm: sensing.map(|s| arr([&s.joint_torque_nm[0], &s.joint_torque_nm[1]])),
                 desired: *desired,
                 actual,
-                wrench_sensor: sensing
-                    .as_ref()
-                    .map(|s| w6([s.wrist_wrench[0].in_sensor, s.wrist_wrench[1].in_sensor])),
-                wrench_torso: sensing
-                    .as_ref()
-                    .map(|s| w6([s.wrist_wrench[0].in_torso, s.wrist_wrench[1].in_torso])),
+                wrench_sensor: sensing.map(|s| w6([s.wrist_wrench[0].in_sensor, s.wrist_wrench[1].in_sensor])),
+                wrench_torso: sensing.map(|s| w6([s.wrist_wrench[0].in_torso, s.wrist_wrench[1].in_torso])),
                 internal: internal.map(|i| [i.squeeze_n, i.force_norm_n, i.moment_norm_nm]),
             })?;
         }

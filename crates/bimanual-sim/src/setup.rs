@@ -4,9 +4,8 @@
 use bimanual_humanoid::natural_seed;
 use bimanual_kinematics::control::{ControlSettings, Feedback, Level};
 use bimanual_kinematics::{Chain, IkOptions, IkSolver, Pose, Robot, closed_chain::Grasp};
-use nalgebra::{Const, SVector};
+use nalgebra::Dyn;
 
-use crate::engine::DOF;
 use crate::error::SimError;
 use crate::health::HealthLimits;
 use crate::record::RecordMode;
@@ -27,6 +26,9 @@ pub struct RunOptions {
     pub strict: bool,
     /// What the run keeps of its samples.
     pub record: RecordMode,
+    /// The robot's arms that hold the payload's left (+y) and right (−y) side, by name; None:
+    /// the scenario's `[robot]` choice, else the arms named "left" and "right".
+    pub arms: Option<[String; 2]>,
 }
 
 impl RunOptions {
@@ -39,6 +41,7 @@ impl RunOptions {
             health: HealthLimits::default(),
             strict: true,
             record: RecordMode::Full,
+            arms: None,
         }
     }
 }
@@ -82,7 +85,8 @@ pub struct Setup {
     pub chains: [Chain; 2],
     pub scenario: Scenario,
     pub settings: ControlSettings,
-    pub q0: [SVector<f64, DOF>; 2],
+    /// Initial joint angles (rad), one entry per joint of each arm.
+    pub q0: [Vec<f64>; 2],
     pub grasp: Grasp,
     pub payload_start: Pose,
     pub control_period_s: f64,
@@ -92,31 +96,39 @@ pub struct Setup {
     pub record: RecordMode,
 }
 
-/// The two arms of the robot the runner drives: "left" and "right" if present, else the first
-/// two.
-fn pick_arms(robot: &Robot) -> Result<[(String, Chain); 2], SimError> {
-    let names: Vec<&str> = robot.arm_names().collect();
-    let pair = if names.contains(&"left") && names.contains(&"right") {
-        ["left", "right"]
-    } else if names.len() == 2 {
-        [names[0], names[1]]
-    } else {
-        return Err(SimError::Setup(format!(
-            "a run needs two arms (\"left\" and \"right\"), the robot has {}",
-            names.join(", ")
-        )));
-    };
-    let get = |n: &str| -> Result<(String, Chain), SimError> {
-        let c = robot
-            .arm(n)
-            .cloned()
-            .ok_or_else(|| SimError::Setup(format!("robot has no arm {n:?}")))?;
-        if c.dof() != DOF {
+/// The two arms of the robot the runner drives, by name: `names` (left-side arm first) if
+/// given, else the arms named "left" and "right". Never by position: a robot whose arms have
+/// other names must say which holds which side.
+fn pick_arms(robot: &Robot, names: Option<&[String; 2]>) -> Result<[(String, Chain); 2], SimError> {
+    let available: Vec<&str> = robot.arm_names().collect();
+    let pair: [&str; 2] = match names {
+        Some([l, r]) => [l.as_str(), r.as_str()],
+        None if available.contains(&"left") && available.contains(&"right") => ["left", "right"],
+        None => {
             return Err(SimError::Setup(format!(
-                "arm {n:?} has {} joints; the runner drives {DOF}-joint arms",
-                c.dof()
+                "the robot's arms are {}: name the arms that hold the payload's left (+y) and right (−y) side \
+                 (scenario [robot] left_arm / right_arm, or run(..., arms=(left, right)))",
+                available
+                    .iter()
+                    .map(|n| format!("{n:?}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
             )));
         }
+    };
+    if pair[0] == pair[1] {
+        return Err(SimError::Setup(format!(
+            "both sides name the arm {:?}; a run needs two arms",
+            pair[0]
+        )));
+    }
+    let get = |n: &str| -> Result<(String, Chain), SimError> {
+        let c = robot.arm(n).cloned().ok_or_else(|| {
+            SimError::Setup(format!(
+                "the robot has no arm {n:?} (its arms: {})",
+                available.join(", ")
+            ))
+        })?;
         Ok((n.to_string(), c))
     };
     let arms = [get(pair[0])?, get(pair[1])?];
@@ -139,9 +151,47 @@ fn pick_arms(robot: &Robot) -> Result<[(String, Chain); 2], SimError> {
     Ok(arms)
 }
 
+/// The built-in humanoid's natural seed (rad) for `chain` if it is one of the humanoid's arms
+/// (recognised by its joint names), else None.
+fn humanoid_seed(chain: &Chain) -> Option<[f64; 7]> {
+    if chain.dof() != 7 {
+        return None;
+    }
+    for (side, prefix) in [(0, "left"), (1, "right")] {
+        if chain
+            .joint_names()
+            .enumerate()
+            .all(|(j, n)| n == format!("{prefix}_j{}", j + 1))
+        {
+            return Some(natural_seed(side));
+        }
+    }
+    None
+}
+
+/// The initial posture of `chain` with its hand at `hand`: IK from the humanoid's natural seed on
+/// the humanoid (the branch the paper's figures show), else the multi-start search.
+fn solve_posture(chain: &Chain, hand: &Pose) -> Result<Vec<f64>, bimanual_kinematics::KinematicsError> {
+    match humanoid_seed(chain) {
+        Some(seed) => {
+            let mut solver = IkSolver::new(Dyn(chain.dof()));
+            // No random restarts: the answer must be the branch the natural posture leads to.
+            let opts = IkOptions {
+                restarts: 0,
+                max_iterations: 200,
+                ..IkOptions::default()
+            };
+            let mut q = vec![0.0; chain.dof()];
+            solver.solve(chain, hand, &seed, &opts, &mut q)?;
+            Ok(q)
+        }
+        None => crate::posture::search(chain, hand).map(|p| p.q),
+    }
+}
+
 impl Setup {
     pub fn new(robot: &Robot, scenario: &Scenario, options: &RunOptions) -> Result<Setup, SimError> {
-        let [(n0, c0), (n1, c1)] = pick_arms(robot)?;
+        let [(n0, c0), (n1, c1)] = pick_arms(robot, options.arms.as_ref().or(scenario.arms.as_ref()))?;
         let rate = options.control_rate_hz.unwrap_or(scenario.control_rate_hz);
         let n_steps = step_count(scenario.duration_s(), rate).map_err(SimError::Setup)?;
         let dt = 1.0 / rate;
@@ -167,45 +217,52 @@ impl Setup {
         let payload_start = *scenario.trajectory.start();
         let grasp_frames = scenario.grasp_frames();
         let chains = [c0, c1];
-        let q0: [SVector<f64, DOF>; 2] = match &scenario.initial {
+        let names = [&n0, &n1];
+        let q0: [Vec<f64>; 2] = match &scenario.initial {
             Initial::Given { left, right } => {
-                let q = [SVector::from(*left), SVector::from(*right)];
+                let q = [left.clone(), right.clone()];
                 for i in 0..2 {
+                    let key = if i == 0 {
+                        "initial.q_left_deg"
+                    } else {
+                        "initial.q_right_deg"
+                    };
+                    if q[i].len() != chains[i].dof() {
+                        return Err(SimError::scenario(
+                            &scenario.name,
+                            key,
+                            format!(
+                                "arm {:?} has {} joints, got {} angles",
+                                names[i],
+                                chains[i].dof(),
+                                q[i].len()
+                            ),
+                        ));
+                    }
                     chains[i]
-                        .check_within_limits("initial joint angles", q[i].as_slice(), 1e-9)
-                        .map_err(|e| SimError::scenario(&scenario.name, "initial", e.to_string()))?;
+                        .check_within_limits("initial joint angles", &q[i], 1e-9)
+                        .map_err(|e| SimError::scenario(&scenario.name, key, format!("arm {:?}: {e}", names[i])))?;
                 }
                 q
             }
             Initial::Natural => {
-                let mut out = [SVector::<f64, DOF>::zeros(); 2];
-                let mut solver = IkSolver::new(Const::<DOF>);
-                // No random restarts: the answer must be the branch the natural posture leads to.
-                let opts = IkOptions {
-                    restarts: 0,
-                    max_iterations: 200,
-                    ..IkOptions::default()
+                let solve = |i: usize| {
+                    solve_posture(&chains[i], &(payload_start * grasp_frames[i])).map_err(|e| {
+                        SimError::scenario(
+                            &scenario.name,
+                            "initial",
+                            format!(
+                                "the hand of arm {:?} cannot reach its grasp at the start pose: {e}",
+                                names[i]
+                            ),
+                        )
+                    })
                 };
-                for i in 0..2 {
-                    let hand = payload_start * grasp_frames[i];
-                    solver
-                        .solve(&chains[i], &hand, &natural_seed(i), &opts, out[i].as_mut_slice())
-                        .map_err(|e| {
-                            SimError::scenario(
-                                &scenario.name,
-                                "initial",
-                                format!(
-                                    "{} hand cannot reach its grasp at the start pose from the natural posture: {e}",
-                                    if i == 0 { &n0 } else { &n1 }
-                                ),
-                            )
-                        })?;
-                }
-                out
+                [solve(0)?, solve(1)?]
             }
         };
         // Fix the grasp from the arms' actual FK, so the chain closes exactly.
-        let hand = |i: usize| chains[i].fk(q0[i].as_slice()).map_err(SimError::from);
+        let hand = |i: usize| chains[i].fk(&q0[i]).map_err(SimError::from);
         let hands = [hand(0)?, hand(1)?];
         let arm_names = [n0, n1];
         if matches!(scenario.initial, Initial::Given { .. }) {

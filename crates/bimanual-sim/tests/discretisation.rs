@@ -19,7 +19,7 @@ fn open_loop_error(level: Level, rule: Discretization, rate_hz: f64) -> f64 {
     setup.settings.gains = Gains::open_loop();
     setup.settings.null_space = NullSpace::None;
     setup.settings.discretization = rule;
-    let engine = Box::new(KinematicEngine::new(setup.q0));
+    let engine = Box::new(KinematicEngine::new([&setup.q0[0], &setup.q0[1]]));
     let mut runner = Runner::new(setup, engine).unwrap();
     while !runner.is_done() {
         runner.advance(10_000).unwrap();

@@ -16,7 +16,7 @@ fn run(name: &str, level: Level, open_loop: bool) -> Summary {
         },
     )
     .unwrap();
-    let engine = Box::new(KinematicEngine::new(setup.q0));
+    let engine = Box::new(KinematicEngine::new([&setup.q0[0], &setup.q0[1]]));
     let mut runner = Runner::new(setup, engine).unwrap();
     while !runner.is_done() {
         runner.advance(1000).unwrap();

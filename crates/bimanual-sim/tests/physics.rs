@@ -78,13 +78,13 @@ fn world_starts_exactly_where_the_kinematic_model_is() {
         for (a, b) in e.link_poses(i).iter().zip(&frames) {
             assert!((a.to_homogeneous() - b.to_homogeneous()).amax() < 1e-12);
         }
-        assert!((e.joint_states()[i].q - st.q0[i]).amax() < 1e-12);
+        assert!((&e.joint_states()[i].q - nalgebra::DVector::from_column_slice(&st.q0[i])).amax() < 1e-12);
     }
     // After settling at rest with feed-forward, the joints have barely moved and the welds carry
     // the payload from the first sample.
     let settled = engine(&st, PhysicsSettings::default());
     for i in 0..2 {
-        assert!((settled.joint_states()[i].q - st.q0[i]).amax() < 1e-4);
+        assert!((&settled.joint_states()[i].q - nalgebra::DVector::from_column_slice(&st.q0[i])).amax() < 1e-4);
     }
     let f: f64 = settled.sensing().unwrap().on_payload.iter().map(|w| w[2]).sum();
     assert!((f - s.payload.mass_kg * G).abs() < 1e-6 * s.payload.mass_kg * G, "{f}");

@@ -2,16 +2,17 @@
 //! (max, mean and RMS against hand computations, its JSON, its violation lines).
 
 use bimanual_kinematics::Pose;
-use bimanual_kinematics::control::{ArmCommand, StepInfo};
+use bimanual_kinematics::arm_control::CommandView;
+use bimanual_kinematics::control::StepInfo;
 use bimanual_kinematics::coordination::JointState;
 use bimanual_kinematics::se3::pose;
 use bimanual_kinematics::wrench::InternalWrench;
-use bimanual_sim::engine::{DOF, Sensing, WristWrench};
+use bimanual_sim::engine::{Sensing, WristWrench};
 use bimanual_sim::health::Quantity;
 use bimanual_sim::record::{Record, RecordMode, Sample};
 use bimanual_sim::summary::{SummaryBuilder, SummaryRow};
 use bimanual_sim::{SimError, Violation};
-use nalgebra::{Rotation3, SVector, Vector3, Vector6};
+use nalgebra::{DVector, Rotation3, Vector3, Vector6};
 use serde_json::Value;
 
 fn close(a: f64, b: f64) -> bool {
@@ -42,17 +43,21 @@ fn record_modes_keep_the_start_every_stride_th_step_and_the_last() {
 #[test]
 fn try_with_capacity_reserves_exactly_and_refuses_the_impossible() {
     let n = 37;
+    // Arms of different joint counts: per-joint fields hold both arms' joints per row.
+    let dofs = [7, 6];
+    let joints = 13;
     for sensing in [false, true] {
-        let r = Record::try_with_capacity(n, sensing).unwrap();
+        let r = Record::try_with_capacity(n, sensing, dofs).unwrap();
+        assert_eq!(r.dofs, dofs);
         assert!(r.is_empty());
         let always = [
             (&r.time_s, 1),
-            (&r.q, 2 * DOF),
-            (&r.qd, 2 * DOF),
-            (&r.qdd, 2 * DOF),
-            (&r.q_cmd, 2 * DOF),
-            (&r.qd_cmd, 2 * DOF),
-            (&r.qdd_cmd, 2 * DOF),
+            (&r.q, joints),
+            (&r.qd, joints),
+            (&r.qdd, joints),
+            (&r.q_cmd, joints),
+            (&r.qd_cmd, joints),
+            (&r.qdd_cmd, joints),
             (&r.payload_desired, 16),
             (&r.payload_actual, 16),
             (&r.payload_by_arm, 32),
@@ -67,8 +72,8 @@ fn try_with_capacity_reserves_exactly_and_refuses_the_impossible() {
             (&r.wrench_sensor, 12),
             (&r.wrench_torso, 12),
             (&r.on_payload, 12),
-            (&r.joint_torque, 2 * DOF),
-            (&r.joint_feedforward, 2 * DOF),
+            (&r.joint_torque, joints),
+            (&r.joint_feedforward, joints),
             (&r.internal, 3),
             (&r.weld_error, 4),
             (&r.torque_saturated, 2),
@@ -81,20 +86,23 @@ fn try_with_capacity_reserves_exactly_and_refuses_the_impossible() {
         }
     }
     for samples in [usize::MAX, usize::MAX / 8] {
-        match Record::try_with_capacity(samples, true) {
+        match Record::try_with_capacity(samples, true, [7, 7]) {
             Err(SimError::OutOfMemory(m)) => assert!(m.contains("record=\"decimated\""), "{m}"),
             other => panic!("expected OutOfMemory, got {other:?}"),
         }
     }
 }
 
-fn joint(k: usize, arm: usize, scale: f64) -> SVector<f64, DOF> {
-    SVector::from_fn(|i, _| scale * (1 + i + 10 * arm + 100 * k) as f64)
+/// Joints of the left-side (7) and right-side (6) arm of the record tests.
+const DOFS: [usize; 2] = [7, 6];
+
+fn joint(k: usize, arm: usize, scale: f64) -> DVector<f64> {
+    DVector::from_fn(DOFS[arm], |i, _| scale * (1 + i + 10 * arm + 100 * k) as f64)
 }
 
 #[test]
 fn summary_row_reads_back_what_push_stored() {
-    let mut record = Record::try_with_capacity(3, true).unwrap();
+    let mut record = Record::try_with_capacity(3, true, DOFS).unwrap();
     let mut expected = Vec::new();
     for k in 0..3 {
         let state = [0, 1].map(|a| JointState {
@@ -102,11 +110,12 @@ fn summary_row_reads_back_what_push_stored() {
             qd: joint(k, a, 1e-2),
         });
         let qdd = [0, 1].map(|a| joint(k, a, 0.1));
-        let commands = [0, 1].map(|a| ArmCommand {
-            q: joint(k, a, 2e-3),
-            qd: joint(k, a, 2e-2),
-            qdd: joint(k, a, 0.2),
-        });
+        let commands = [0, 1].map(|a| [joint(k, a, 2e-3), joint(k, a, 2e-2), joint(k, a, 0.2)]);
+        let view = |a: usize| CommandView {
+            q: commands[a][0].as_slice(),
+            qd: commands[a][1].as_slice(),
+            qdd: commands[a][2].as_slice(),
+        };
         let x = k as f64;
         let desired = pose(
             Rotation3::from_euler_angles(0.1 * x, -0.2, 0.3),
@@ -142,9 +151,9 @@ fn summary_row_reads_back_what_push_stored() {
         };
         let sample = Sample {
             t: 0.001 * x,
-            state: &state,
+            state: [&state[0], &state[1]],
             qdd: &qdd,
-            command: [&commands[0], &commands[1]],
+            command: [view(0), view(1)],
             desired: &desired,
             actual: &actual,
             by_arm: &by_arm,
@@ -170,8 +179,12 @@ fn summary_row_reads_back_what_push_stored() {
         assert_eq!(got.weld_error, e.weld_error, "row {k}");
         assert_eq!(got.torque_saturated, e.torque_saturated, "row {k}");
     }
-    assert_eq!(record.q[..DOF], joint(0, 0, 1e-3).as_slice()[..]);
-    assert_eq!(record.q[DOF..2 * DOF], joint(0, 1, 1e-3).as_slice()[..]);
+    // Row 1 is the left arm's 7 joints then the right arm's 6.
+    let row = 13;
+    assert_eq!(record.q[row..row + 7], joint(1, 0, 1e-3).as_slice()[..]);
+    assert_eq!(record.q[row + 7..2 * row], joint(1, 1, 1e-3).as_slice()[..]);
+    assert_eq!(record.qdd_cmd[2 * row + 7..3 * row], joint(2, 1, 0.2).as_slice()[..]);
+    assert_eq!(record.joint_feedforward[row..row + 7], joint(1, 0, 0.5).as_slice()[..]);
 }
 
 /// Three rows with errors, residuals and physics values simple enough to summarise by hand.

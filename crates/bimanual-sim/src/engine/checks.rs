@@ -5,7 +5,6 @@
 use bimanual_kinematics::coordination::JointState;
 use bimanual_kinematics::{Chain, Pose};
 
-use super::DOF;
 use crate::error::SimError;
 
 /// A physics run stops when the payload is this far (m) from where it should be.
@@ -26,14 +25,14 @@ fn torque_limit_context(lead: &str, saturated: usize) -> String {
 }
 
 /// The arm's joint angles and rates are finite.
-pub fn joint_state_finite(t: f64, arm: usize, state: &JointState<DOF>) -> Result<(), SimError> {
+pub fn joint_state_finite(t: f64, arm: usize, state: &JointState) -> Result<(), SimError> {
     match state.q.iter().chain(state.qd.iter()).position(|v| !v.is_finite()) {
         Some(j) => Err(SimError::Diverged {
             time_s: t,
             cause: format!(
                 "the {} arm's joint {} state became NaN or infinite",
                 arm_label(arm),
-                j % DOF + 1
+                j % state.q.len() + 1
             ),
         }),
         None => Ok(()),
@@ -60,8 +59,8 @@ pub fn weld_closed(t: f64, arm: usize, open: (f64, f64), max: (f64, f64), satura
 }
 
 /// No joint spins at more than ten times its velocity limit (rad/s).
-pub fn joint_speeds_bounded(t: f64, arm: usize, state: &JointState<DOF>, chain: &Chain) -> Result<(), SimError> {
-    for j in 0..DOF {
+pub fn joint_speeds_bounded(t: f64, arm: usize, state: &JointState, chain: &Chain) -> Result<(), SimError> {
+    for j in 0..state.qd.len() {
         let limit = chain.joints()[j].velocity_limit_rad_s;
         if state.qd[j].abs() > 10.0 * limit {
             return Err(SimError::Diverged {

@@ -1,25 +1,22 @@
 //! The ideal plant: no physics, the joints follow their commands exactly.
 
-use bimanual_kinematics::control::ArmCommand;
+use bimanual_kinematics::arm_control::CommandView;
 use bimanual_kinematics::coordination::JointState;
-use nalgebra::SVector;
 
-use super::{DOF, Engine};
+use super::Engine;
 use crate::error::SimError;
 
 /// The ideal plant: the joints do exactly what is commanded.
 #[derive(Debug, Clone)]
 pub struct KinematicEngine {
-    state: [JointState<DOF>; 2],
+    state: [JointState; 2],
 }
 
 impl KinematicEngine {
-    pub fn new(q0: [SVector<f64, DOF>; 2]) -> Self {
+    /// Both arms at rest at `q0` (rad; each arm its own joint count).
+    pub fn new(q0: [&[f64]; 2]) -> Self {
         KinematicEngine {
-            state: q0.map(|q| JointState {
-                q,
-                qd: SVector::zeros(),
-            }),
+            state: q0.map(JointState::at_rest),
         }
     }
 }
@@ -29,14 +26,14 @@ impl Engine for KinematicEngine {
         "kinematic"
     }
 
-    fn joint_states(&self) -> [JointState<DOF>; 2] {
-        self.state
+    fn joint_states(&self) -> [&JointState; 2] {
+        [&self.state[0], &self.state[1]]
     }
 
-    fn advance(&mut self, commands: [&ArmCommand<DOF>; 2], _t: f64, _dt: f64) -> Result<(), SimError> {
+    fn advance(&mut self, commands: [CommandView<'_>; 2], _t: f64, _dt: f64) -> Result<(), SimError> {
         for (s, c) in self.state.iter_mut().zip(commands) {
-            s.q = c.q;
-            s.qd = c.qd;
+            s.q.copy_from_slice(c.q);
+            s.qd.copy_from_slice(c.qd);
         }
         Ok(())
     }

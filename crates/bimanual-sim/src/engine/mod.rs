@@ -6,9 +6,9 @@
 //! - [`checks`]: when a physics run has left physical sense (the failure policy).
 
 use bimanual_kinematics::Pose;
-use bimanual_kinematics::control::ArmCommand;
+use bimanual_kinematics::arm_control::CommandView;
 use bimanual_kinematics::coordination::JointState;
-use nalgebra::{SVector, Vector6};
+use nalgebra::{DVector, Vector6};
 
 use crate::error::SimError;
 
@@ -18,10 +18,7 @@ pub mod rapier;
 
 pub use kinematic::KinematicEngine;
 
-/// Joints per arm the runner handles.
-pub const DOF: usize = 7;
-
-/// Wrist force/torque readings of one arm: the wrench the arm (link 7) exerts on the hand at
+/// Wrist force/torque readings of one arm: the wrench the arm's last link exerts on the hand at
 /// the sensor frame origin, `[f; τ]` (N, N·m). In a static hold its torso-frame z force is
 /// +(payload share + hand) · g: the sensor reads the load the arm carries.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -33,16 +30,16 @@ pub struct WristWrench {
 }
 
 /// What a physics engine measures beyond the joints.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Sensing {
     pub payload_pose: Pose,
     pub wrist_wrench: [WristWrench; 2],
     /// Wrench each hand applies to the payload about its grasp point, torso axes, `[f; τ]`.
     pub on_payload: [Vector6<f64>; 2],
-    /// Joint torques applied by the actuators (N·m).
-    pub joint_torque_nm: [SVector<f64, DOF>; 2],
+    /// Joint torques applied by the actuators (N·m), one entry per joint of each arm.
+    pub joint_torque_nm: [DVector<f64>; 2],
     /// Of which feed-forward (gravity compensation and load sharing), N·m.
-    pub joint_feedforward_nm: [SVector<f64, DOF>; 2],
+    pub joint_feedforward_nm: [DVector<f64>; 2],
     /// How far each weld is from closed: position (m) and angle (rad).
     pub weld_error: [(f64, f64); 2],
     /// Joints whose torque hit the effort limit in the last control period, per arm.
@@ -55,13 +52,13 @@ pub trait Engine: Send {
     fn name(&self) -> &'static str;
 
     /// Measured joint state of arm 0 (left) and 1 (right).
-    fn joint_states(&self) -> [JointState<DOF>; 2];
+    fn joint_states(&self) -> [&JointState; 2];
 
     /// Applies the commands for one control period of `dt` seconds starting at time `t`.
-    fn advance(&mut self, commands: [&ArmCommand<DOF>; 2], t: f64, dt: f64) -> Result<(), SimError>;
+    fn advance(&mut self, commands: [CommandView<'_>; 2], t: f64, dt: f64) -> Result<(), SimError>;
 
     /// Payload pose and sensor readings, for engines that simulate them.
-    fn sensing(&self) -> Option<Sensing> {
+    fn sensing(&self) -> Option<&Sensing> {
         None
     }
 }

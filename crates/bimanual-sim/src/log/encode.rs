@@ -8,7 +8,6 @@ use nalgebra::UnitQuaternion;
 
 use super::writer::{Channels, Out};
 use super::{LogContext, LogSample};
-use crate::engine::DOF;
 
 /// JSON text helpers writing into one reused buffer.
 pub(super) struct Json(pub(super) String);
@@ -90,7 +89,7 @@ pub(super) fn write_sample(
     j.time(t);
     j.0.push_str(r#","joints":["#);
     for a in 0..2 {
-        for i in 0..DOF {
+        for i in 0..s.q[a].len() {
             if a + i > 0 {
                 j.0.push(',');
             }

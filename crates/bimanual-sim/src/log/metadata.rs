@@ -4,16 +4,16 @@
 use std::collections::BTreeMap;
 
 use super::{LOG_EPOCH_NS, LogContext};
-use crate::engine::DOF;
 use crate::error::SimError;
 
 impl LogContext {
-    /// The context of a run of `setup` on `engine` (with its physics settings, if any).
+    /// The context of a run of `setup` on `engine` (with its physics settings and each arm's
+    /// joint PD gains, if any).
     pub fn for_run(
         setup: &crate::Setup,
         robot: &bimanual_kinematics::Robot,
         engine: &str,
-        physics: Option<&crate::PhysicsSettings>,
+        physics: Option<(&crate::PhysicsSettings, &[crate::physics::JointGains; 2])>,
         tf_rate_hz: f64,
     ) -> Result<LogContext, SimError> {
         let urdf = robot
@@ -22,8 +22,8 @@ impl LogContext {
                 SimError::Setup("logging needs a robot loaded from URDF (for /robot_description and /tf)".into())
             })?
             .to_string();
-        let joint_names: [[String; DOF]; 2] =
-            std::array::from_fn(|a| std::array::from_fn(|i| setup.chains[a].joints()[i].name.clone()));
+        let joint_names: [Vec<String>; 2] =
+            std::array::from_fn(|a| setup.chains[a].joint_names().map(str::to_string).collect());
         let s = &setup.settings;
         let g = &s.gains;
         let mut m = BTreeMap::new();
@@ -54,17 +54,29 @@ impl LogContext {
                 g.null_damping_per_s
             ),
         );
-        if let Some(p) = physics {
+        if let Some((p, gains)) = physics {
+            // {"<arm>": [per joint], ...}; Debug of f64 is a valid JSON number (finite gains).
+            let per_arm = |pick: fn(&crate::physics::JointGains) -> &Vec<f64>| {
+                let arms: Vec<String> = setup
+                    .arm_names
+                    .iter()
+                    .zip(gains)
+                    .map(|(n, g)| format!("{n:?}:{:?}", pick(g)))
+                    .collect();
+                format!("{{{}}}", arms.join(","))
+            };
             put(
                 "physics",
                 format!(
-                    r#"{{"physics_rate_hz":{},"substeps":{},"pgs_iterations":{},"feedforward":{},"joint_stiffness_nm_per_rad":{:?},"joint_damping_nms_per_rad":{:?}}}"#,
+                    r#"{{"physics_rate_hz":{},"substeps":{},"pgs_iterations":{},"feedforward":{},"gravity_m_s2":{:?},"effort_scale":{:?},"joint_stiffness_nm_per_rad":{},"joint_damping_nms_per_rad":{}}}"#,
                     p.physics_rate_hz.unwrap_or(1.0 / setup.control_period_s),
                     p.substeps,
                     p.pgs_iterations,
                     p.feedforward,
-                    p.joint_stiffness_nm_per_rad,
-                    p.joint_damping_nms_per_rad
+                    p.gravity.as_slice(),
+                    p.effort_scale,
+                    per_arm(|g| &g.0),
+                    per_arm(|g| &g.1)
                 ),
             );
         }

@@ -36,7 +36,6 @@ use std::thread::JoinHandle;
 
 use nalgebra::Vector3;
 
-use crate::engine::DOF;
 use crate::error::SimError;
 use file::{create_temp, move_into_place};
 use tf::TfTree;
@@ -44,7 +43,7 @@ use writer::{Msg, write_log};
 
 pub use file::check_target;
 pub use recover::{RecoverReport, recover};
-pub use sample::{LogSample, MAX_LOGGED_MAGNITUDE};
+pub use sample::{JointValues, LogSample, MAX_LOGGED_MAGNITUDE};
 
 /// Log times start here: 2026-01-01T00:00:00Z, in ns since the Unix epoch (Foxglove shows
 /// dates; simulation time 0 maps to this instant).
@@ -76,7 +75,8 @@ pub struct LogContext {
     pub urdf: String,
     pub root_frame: String,
     pub arm_names: [String; 2],
-    pub joint_names: [[String; DOF]; 2],
+    /// Joint names of each arm, in chain order.
+    pub joint_names: [Vec<String>; 2],
     pub payload_size_m: Vector3<f64>,
     pub control_rate_hz: f64,
     pub physics: bool,

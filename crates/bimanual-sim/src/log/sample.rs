@@ -2,15 +2,59 @@
 
 use bimanual_kinematics::se3::Pose;
 
-use crate::engine::DOF;
+use bimanual_kinematics::arm_control::MAX_ARM_JOINTS;
+
+/// One value per joint of an arm, on the stack (so a sample is copied to the writer thread
+/// without allocating), whatever the arm's joint count.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointValues {
+    len: usize,
+    values: [f64; MAX_ARM_JOINTS],
+}
+
+impl JointValues {
+    /// The values of `v` (at most [`MAX_ARM_JOINTS`]; the rest are dropped, which the
+    /// controllers' joint-count bound rules out).
+    pub fn new(v: &[f64]) -> Self {
+        let len = v.len().min(MAX_ARM_JOINTS);
+        let mut values = [0.0; MAX_ARM_JOINTS];
+        values[..len].copy_from_slice(&v[..len]);
+        JointValues { len, values }
+    }
+
+    pub fn as_slice(&self) -> &[f64] {
+        &self.values[..self.len]
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+impl std::ops::Index<usize> for JointValues {
+    type Output = f64;
+    fn index(&self, i: usize) -> &f64 {
+        &self.as_slice()[i]
+    }
+}
+
+impl std::ops::IndexMut<usize> for JointValues {
+    fn index_mut(&mut self, i: usize) -> &mut f64 {
+        &mut self.values[..self.len][i]
+    }
+}
 
 /// One sample of the run, copied to the writer thread.
 #[derive(Debug, Clone, Copy)]
 pub struct LogSample {
     pub t: f64,
-    pub q: [[f64; DOF]; 2],
-    pub qd: [[f64; DOF]; 2],
-    pub joint_torque_nm: Option<[[f64; DOF]; 2]>,
+    pub q: [JointValues; 2],
+    pub qd: [JointValues; 2],
+    pub joint_torque_nm: Option<[JointValues; 2]>,
     pub desired: Pose,
     pub actual: Pose,
     /// `[f; τ]` the arm exerts on the hand at the sensor origin, sensor and torso axes.
@@ -36,7 +80,9 @@ impl LogSample {
                 _ => format!("{what} [{i}] (= {})", values[i]),
             })
         };
-        let arms = |what: &str, v: &[[f64; DOF]; 2]| (0..2).find_map(|a| first(&format!("{what} of arm {a}"), &v[a]));
+        let arms = |what: &str, v: &[JointValues; 2]| {
+            (0..2).find_map(|a| first(&format!("{what} of arm {a}"), v[a].as_slice()))
+        };
         let wrench = |what: &str, w: &Option<[[f64; 6]; 2]>| {
             w.as_ref()
                 .and_then(|w| (0..2).find_map(|a| first(&format!("{what} of arm {a}"), &w[a])))

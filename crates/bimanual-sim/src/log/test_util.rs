@@ -7,8 +7,7 @@ use std::path::{Path, PathBuf};
 use bimanual_kinematics::se3::Pose;
 use nalgebra::Vector3;
 
-use super::{LogContext, LogOptions, LogSample, McapLog};
-use crate::engine::DOF;
+use super::{JointValues, LogContext, LogOptions, LogSample, McapLog};
 
 /// A fresh directory under the system temp dir (no tempfile crate in this workspace).
 pub(super) fn scratch(name: &str) -> PathBuf {
@@ -19,7 +18,7 @@ pub(super) fn scratch(name: &str) -> PathBuf {
 }
 
 pub(super) fn context() -> LogContext {
-    let names = |arm: &str| std::array::from_fn(|i| format!("{arm}_j{}", i + 1));
+    let names = |arm: &str| (1..=7).map(|i| format!("{arm}_j{i}")).collect();
     LogContext {
         urdf: bimanual_humanoid::URDF.to_string(),
         root_frame: "torso".into(),
@@ -36,9 +35,9 @@ pub(super) fn sample(k: usize) -> LogSample {
     let x = k as f64 * 1e-3;
     LogSample {
         t: x,
-        q: [[x; DOF]; 2],
-        qd: [[1.0; DOF]; 2],
-        joint_torque_nm: Some([[2.0; DOF]; 2]),
+        q: [JointValues::new(&[x; 7]); 2],
+        qd: [JointValues::new(&[1.0; 7]); 2],
+        joint_torque_nm: Some([JointValues::new(&[2.0; 7]); 2]),
         desired: Pose::identity(),
         actual: Pose::translation(x, 0.0, 0.0),
         wrench_sensor: Some([[x; 6]; 2]),

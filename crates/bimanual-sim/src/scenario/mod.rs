@@ -56,11 +56,13 @@ pub enum GraspKind {
 /// Where the arms start.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Initial {
-    /// Solved by IK from the grasp at the initial payload pose, from the humanoid's natural seed
-    /// (`bimanual_humanoid::natural_seed`).
+    /// Solved by IK from the grasp at the initial payload pose: from the humanoid's natural seed
+    /// (`bimanual_humanoid::natural_seed`) on the built-in humanoid, by the multi-start search of
+    /// [`crate::posture`] on any other robot.
     Natural,
-    /// Given in the file (rad).
-    Given { left: [f64; 7], right: [f64; 7] },
+    /// Given in the file (rad), one entry per joint of the arm holding the payload's left
+    /// (+y) and right (−y) side.
+    Given { left: Vec<f64>, right: Vec<f64> },
 }
 
 /// A validated scenario, in SI units.
@@ -89,10 +91,78 @@ pub struct Scenario {
     pub substeps: Option<usize>,
     pub pgs_iterations: Option<usize>,
     pub feedforward: Option<bool>,
-    pub joint_stiffness_nm_per_rad: Option<[f64; 7]>,
-    pub joint_damping_nms_per_rad: Option<[f64; 7]>,
+    pub joint_stiffness_nm_per_rad: Option<Vec<f64>>,
+    pub joint_damping_nms_per_rad: Option<Vec<f64>>,
+    /// Gravitational acceleration in the root frame (m/s²); None: 9.81 along −z.
+    pub gravity_m_s2: Option<[f64; 3]>,
+    /// Multiplies the URDF effort limits (what-if studies of weaker actuators).
+    pub effort_scale: Option<f64>,
     /// Deprecated keys the file used, one sentence each (the bindings warn with them).
     pub deprecations: Vec<String>,
+    /// The robot the file names (`[robot]`), if it does.
+    pub robot: Option<RobotSpec>,
+    /// The arms holding the payload's left (+y) and right (−y) side (`[robot] left_arm`,
+    /// `right_arm`); None: the arms named "left" and "right".
+    pub arms: Option<[String; 2]>,
+}
+
+/// Where a scenario's robot comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RobotSource {
+    /// A built-in robot by name ("humanoid").
+    Builtin(String),
+    /// A URDF file (resolved against the scenario file's folder).
+    Urdf(std::path::PathBuf),
+}
+
+/// One arm of a scenario's robot: its chain in the URDF and its wrist sensor frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmSpec {
+    pub name: String,
+    pub base_link: String,
+    pub tip_link: String,
+    pub sensor_frame: Option<String>,
+}
+
+/// The `[robot]` table, validated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotSpec {
+    pub source: RobotSource,
+    /// Empty for a built-in robot (its arms are its own).
+    pub arms: Vec<ArmSpec>,
+}
+
+impl RobotSpec {
+    /// Loads the robot; `scenario` names the file in errors.
+    pub fn load(&self, scenario: &str) -> Result<bimanual_kinematics::Robot, SimError> {
+        match &self.source {
+            RobotSource::Builtin(name) => match name.as_str() {
+                "humanoid" => bimanual_humanoid::robot().map_err(SimError::from),
+                other => Err(SimError::scenario(
+                    scenario,
+                    "robot.builtin",
+                    format!("expected \"humanoid\", got {other:?}"),
+                )),
+            },
+            RobotSource::Urdf(path) => {
+                let text = std::fs::read_to_string(path).map_err(|e| {
+                    SimError::scenario(scenario, "robot.urdf", format!("cannot read {}: {e}", path.display()))
+                })?;
+                let arms: Vec<(&str, &str, &str)> = self
+                    .arms
+                    .iter()
+                    .map(|a| (a.name.as_str(), a.base_link.as_str(), a.tip_link.as_str()))
+                    .collect();
+                bimanual_kinematics::Robot::from_urdf_str(&text, &arms)
+                    .map_err(|e| SimError::scenario(scenario, "robot", format!("{}: {e}", path.display())))
+            }
+        }
+    }
+
+    /// The sensor frame the file gives for arm `name`, if any.
+    pub fn sensor_frame(&self, name: &str) -> Option<&str> {
+        self.arms.iter().find(|a| a.name == name)?.sensor_frame.as_deref()
+    }
 }
 
 impl Scenario {
@@ -117,7 +187,8 @@ impl Scenario {
         Scenario::parse(&text, name_or_path)
     }
 
-    /// Parses and validates scenario text; `source` names it in errors.
+    /// Parses and validates scenario text; `source` names it in errors, and a relative
+    /// `[robot] urdf` path is resolved against `source`'s folder.
     pub fn parse(text: &str, source: &str) -> Result<Scenario, SimError> {
         let f: schema::File = toml::from_str(text).map_err(|e| {
             let msg = e.message().to_string();

@@ -22,6 +22,32 @@ pub(super) struct File {
     pub control: ControlFile,
     #[serde(default)]
     pub simulation: SimulationFile,
+    pub robot: Option<RobotFile>,
+}
+
+/// `[robot]`: the robot the scenario is for, and which of its arms holds which side.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RobotFile {
+    /// A built-in robot ("humanoid").
+    pub builtin: Option<String>,
+    /// A URDF file, relative to the scenario file.
+    pub urdf: Option<String>,
+    /// The arms that hold the payload's left (+y) and right (−y) side.
+    pub left_arm: Option<String>,
+    pub right_arm: Option<String>,
+    /// `[robot.arms.<name>]`: each arm's chain in the URDF.
+    #[serde(default)]
+    pub arms: std::collections::BTreeMap<String, ArmFile>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ArmFile {
+    pub base_link: String,
+    pub tip_link: String,
+    /// The wrist force/torque sensor frame (default: `<arm>_ft_sensor` if present, else the tip).
+    pub sensor_frame: Option<String>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -111,4 +137,8 @@ pub(super) struct SimulationFile {
     pub feedforward: Option<bool>,
     pub joint_stiffness_nm_per_rad: Option<Vec<f64>>,
     pub joint_damping_nms_per_rad: Option<Vec<f64>>,
+    /// Gravitational acceleration in the root frame (m/s²).
+    pub gravity_m_s2: Option<Vec<f64>>,
+    /// Multiplies the URDF effort limits.
+    pub effort_scale: Option<f64>,
 }

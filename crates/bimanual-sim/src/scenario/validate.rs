@@ -4,13 +4,14 @@
 //! The sections are checked in file order (payload, trajectory, grasp, initial, control, level,
 //! simulation), so a file with several problems reports the first.
 
+use bimanual_kinematics::arm_control::{MAX_ARM_JOINTS, MIN_ARM_JOINTS};
 use bimanual_kinematics::control::{Feedback, Gains, Level, NullSpace};
 use bimanual_kinematics::se3::{Pose, from_euler_xyz, pose};
 use bimanual_kinematics::trajectory::{OrientationPath, QuinticPose};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
-use super::schema::{ControlFile, File, PayloadFile, SimulationFile, TrajectoryFile, WaypointFile};
-use super::{GraspKind, Initial, Payload, Scenario};
+use super::schema::{ControlFile, File, PayloadFile, RobotFile, SimulationFile, TrajectoryFile, WaypointFile};
+use super::{ArmSpec, GraspKind, Initial, Payload, RobotSource, RobotSpec, Scenario};
 use crate::error::SimError;
 
 /// The validated scenario of `f`; `text` is its source text, `source` names it in errors.
@@ -38,6 +39,10 @@ pub(super) fn scenario(f: File, text: &str, source: &str) -> Result<Scenario, Si
     };
     let s = &f.simulation;
     let (joint_stiffness, joint_damping) = check.simulation(s, control.rate_hz)?;
+    let (robot, arms) = match &f.robot {
+        Some(r) => check.robot(r)?,
+        None => (None, None),
+    };
     Ok(Scenario {
         name: f.name,
         description: f.description,
@@ -59,7 +64,23 @@ pub(super) fn scenario(f: File, text: &str, source: &str) -> Result<Scenario, Si
         feedforward: s.feedforward,
         joint_stiffness_nm_per_rad: joint_stiffness,
         joint_damping_nms_per_rad: joint_damping,
+        gravity_m_s2: match &s.gravity_m_s2 {
+            Some(g) => {
+                let g = check.array3("simulation.gravity_m_s2", g)?;
+                check.finite("simulation.gravity_m_s2", &g)?;
+                Some(g)
+            }
+            None => None,
+        },
+        effort_scale: match s.effort_scale {
+            Some(x) if !(x.is_finite() && x > 0.0) => {
+                return Err(check.bad("simulation.effort_scale", format!("must be positive, got {x}")));
+            }
+            other => other,
+        },
         deprecations,
+        robot,
+        arms,
     })
 }
 
@@ -85,8 +106,102 @@ impl Checks<'_> {
         array::<3>(self.source, key, v)
     }
 
-    fn joints(&self, key: &str, v: &Option<Vec<f64>>) -> Result<Option<[f64; 7]>, SimError> {
-        v.as_deref().map(|v| array::<7>(self.source, key, v)).transpose()
+    /// A per-joint array: one number per joint of an arm (its length is checked against the
+    /// robot's arm when a run is set up).
+    fn joints(&self, key: &str, v: &Option<Vec<f64>>) -> Result<Option<Vec<f64>>, SimError> {
+        let Some(v) = v else { return Ok(None) };
+        if !(MIN_ARM_JOINTS..=MAX_ARM_JOINTS).contains(&v.len()) {
+            return Err(self.bad(
+                key,
+                format!(
+                    "expected one number per joint ({MIN_ARM_JOINTS} to {MAX_ARM_JOINTS}), got {}",
+                    v.len()
+                ),
+            ));
+        }
+        self.finite(key, v)?;
+        Ok(Some(v.clone()))
+    }
+
+    /// The `[robot]` table: the robot and the arms holding the payload's left and right side.
+    #[allow(clippy::type_complexity)]
+    fn robot(&self, r: &RobotFile) -> Result<(Option<RobotSpec>, Option<[String; 2]>), SimError> {
+        let source = match (&r.builtin, &r.urdf) {
+            (Some(b), None) => {
+                if !r.arms.is_empty() {
+                    return Err(self.bad(
+                        "robot.arms",
+                        "a built-in robot has its own arms; give arms only with urdf".into(),
+                    ));
+                }
+                Some(RobotSource::Builtin(b.clone()))
+            }
+            (None, Some(u)) => {
+                if r.arms.len() < 2 {
+                    return Err(self.bad(
+                        "robot.arms",
+                        format!(
+                            "a URDF robot needs at least two [robot.arms.<name>] tables, got {}",
+                            r.arms.len()
+                        ),
+                    ));
+                }
+                let path = std::path::Path::new(u);
+                let path = if path.is_absolute() {
+                    path.to_path_buf()
+                } else {
+                    std::path::Path::new(self.source)
+                        .parent()
+                        .unwrap_or(std::path::Path::new(""))
+                        .join(path)
+                };
+                Some(RobotSource::Urdf(path))
+            }
+            (None, None) => {
+                if !r.arms.is_empty() {
+                    return Err(self.bad("robot.arms", "arms need a robot: give robot.urdf".into()));
+                }
+                None
+            }
+            (Some(_), Some(_)) => {
+                return Err(self.bad("robot", "give either builtin or urdf, not both".into()));
+            }
+        };
+        let arms = match (&r.left_arm, &r.right_arm) {
+            (Some(l), Some(r)) if l == r => {
+                return Err(self.bad("robot.right_arm", format!("names the same arm as left_arm ({l:?})")));
+            }
+            (Some(l), Some(r)) => Some([l.clone(), r.clone()]),
+            (None, None) => None,
+            _ => return Err(self.bad("robot", "left_arm and right_arm go together".into())),
+        };
+        if let (Some(names), false) = (&arms, r.arms.is_empty()) {
+            for (key, n) in [("robot.left_arm", &names[0]), ("robot.right_arm", &names[1])] {
+                if !r.arms.contains_key(n) {
+                    return Err(self.bad(
+                        key,
+                        format!(
+                            "no [robot.arms.{n}] table (arms: {})",
+                            r.arms.keys().cloned().collect::<Vec<_>>().join(", ")
+                        ),
+                    ));
+                }
+            }
+        }
+        let spec = source.map(|source| RobotSpec {
+            source,
+            arms: r
+                .arms
+                .iter()
+                .map(|(name, a)| ArmSpec {
+                    name: name.clone(),
+                    base_link: a.base_link.clone(),
+                    tip_link: a.tip_link.clone(),
+                    sensor_frame: a.sensor_frame.clone(),
+                })
+                .collect(),
+        });
+        Ok((spec, arms))
     }
 
     fn finite(&self, key: &str, v: &[f64]) -> Result<(), SimError> {
@@ -186,14 +301,10 @@ impl Checks<'_> {
             (Some(s), None, None) => {
                 return Err(self.bad("initial.seed", format!("expected \"natural\", got {s:?}")));
             }
-            (None, Some(l), Some(r)) => {
-                self.finite("initial.q_left_deg", &l)?;
-                self.finite("initial.q_right_deg", &r)?;
-                Initial::Given {
-                    left: l.map(f64::to_radians),
-                    right: r.map(f64::to_radians),
-                }
-            }
+            (None, Some(l), Some(r)) => Initial::Given {
+                left: l.into_iter().map(f64::to_radians).collect(),
+                right: r.into_iter().map(f64::to_radians).collect(),
+            },
             (Some(_), _, _) => {
                 return Err(self.bad(
                     "initial",
@@ -329,7 +440,7 @@ impl Checks<'_> {
         &self,
         s: &SimulationFile,
         control_rate_hz: f64,
-    ) -> Result<(Option<[f64; 7]>, Option<[f64; 7]>), SimError> {
+    ) -> Result<(Option<Vec<f64>>, Option<Vec<f64>>), SimError> {
         let joint_stiffness = self.joints("simulation.joint_stiffness_nm_per_rad", &s.joint_stiffness_nm_per_rad)?;
         let joint_damping = self.joints("simulation.joint_damping_nms_per_rad", &s.joint_damping_nms_per_rad)?;
         if let Some(r) = s.physics_rate_hz
@@ -392,7 +503,7 @@ mod tests {
     #[test]
     fn fixed_length_arrays_check_their_length() {
         let seven = "[0, 0, 0, 0, 0, 0, 0]";
-        let eight = "[0, 0, 0, 0, 0, 0, 0, 0]";
+        let thirteen = "[0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]";
         let cases = [
             (
                 GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4, 0.5, 0.6, 99]"),
@@ -415,16 +526,12 @@ mod tests {
                 "trajectory.end.euler_xyz_deg: expected 3 numbers, got 5",
             ),
             (
-                format!("{GOOD}[initial]\nq_left_deg = {seven}\nq_right_deg = {eight}\n"),
-                "initial.q_right_deg: expected 7 numbers, got 8",
-            ),
-            (
-                format!("{GOOD}[simulation]\njoint_stiffness_nm_per_rad = {eight}\n"),
-                "simulation.joint_stiffness_nm_per_rad: expected 7 numbers, got 8",
+                format!("{GOOD}[initial]\nq_left_deg = {seven}\nq_right_deg = {thirteen}\n"),
+                "initial.q_right_deg: expected one number per joint (6 to 12), got 13",
             ),
             (
                 format!("{GOOD}[simulation]\njoint_damping_nms_per_rad = [1, 2]\n"),
-                "simulation.joint_damping_nms_per_rad: expected 7 numbers, got 2",
+                "simulation.joint_damping_nms_per_rad: expected one number per joint (6 to 12), got 2",
             ),
         ];
         for (text, expected) in cases {
@@ -435,8 +542,11 @@ mod tests {
             "{GOOD}[initial]\nq_left_deg = {seven}\nq_right_deg = [0, 0, 0, 0, 0, 0, 90]\n[simulation]\njoint_damping_nms_per_rad = [1, 2, 3, 4, 5, 6, 7]\n"
         );
         let s = Scenario::parse(&given, "t").unwrap();
-        assert_eq!(s.joint_damping_nms_per_rad, Some([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]));
-        let Initial::Given { right, .. } = s.initial else {
+        assert_eq!(
+            s.joint_damping_nms_per_rad,
+            Some(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0])
+        );
+        let Initial::Given { right, .. } = &s.initial else {
             panic!("initial angles were given")
         };
         assert_eq!(right[6], 90f64.to_radians());
@@ -481,7 +591,7 @@ mod tests {
             err(&format!(
                 "{GOOD}[initial]\nq_left_deg = [0, 0, 0]\nq_right_deg = [0, 0, 0]\n"
             )),
-            "test.toml: initial.q_left_deg: expected 7 numbers, got 3"
+            "test.toml: initial.q_left_deg: expected one number per joint (6 to 12), got 3"
         );
         assert_eq!(
             err(&GOOD.replace("size_m = [0.4, 0.4, 0.4]", "size_m = [0.4, nan, 0.4]")),

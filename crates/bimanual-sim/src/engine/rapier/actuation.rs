@@ -3,30 +3,19 @@
 //! and the effort limits. The feed-forward itself is rigid-body mechanics without Rapier
 //! ([`bimanual_kinematics::mechanics::feedforward_torques`]).
 
-use bimanual_kinematics::control::ArmCommand;
+use bimanual_kinematics::arm_control::CommandView;
 use bimanual_kinematics::mechanics::feedforward_torques;
-use nalgebra::SVector;
 
 use super::world::read_joints;
 use super::{RapierEngine, rv};
-use crate::engine::DOF;
 use crate::error::SimError;
-
-/// What the actuators did over one control period.
-pub(super) struct Actuation {
-    /// Joint torques applied at the end of the period (N·m).
-    pub applied: [SVector<f64, DOF>; 2],
-    /// Joints at their effort limit, per arm.
-    pub saturated: [usize; 2],
-    /// The feed-forward torques (N·m).
-    pub feedforward: [SVector<f64, DOF>; 2],
-}
 
 impl RapierEngine {
     /// Gravity compensation of the arm plus its share of the payload's required wrench, from
-    /// the commanded joint motion.
-    fn feedforward(&mut self, commands: [&ArmCommand<DOF>; 2]) -> Result<[SVector<f64, DOF>; 2], SimError> {
+    /// the commanded joint motion, into `sensing.joint_feedforward_nm`.
+    fn feedforward(&mut self, commands: [CommandView<'_>; 2]) -> Result<(), SimError> {
         let [a0, a1] = &mut self.arms;
+        let [f0, f1] = &mut self.sensing.joint_feedforward_nm;
         feedforward_torques(
             [(&a0.chain, &mut a0.work), (&a1.chain, &mut a1.work)],
             &self.grasp,
@@ -35,48 +24,42 @@ impl RapierEngine {
             &self.payload_props.inertia_kg_m2,
             commands,
             &self.settings.gravity,
+            [f0.as_mut_slice(), f1.as_mut_slice()],
         )
         .map_err(SimError::from)
     }
 
-    /// Drives the joints towards `commands` for one control period starting at `t` and steps
-    /// the world through it.
-    pub(super) fn actuate(&mut self, commands: [&ArmCommand<DOF>; 2], t: f64) -> Result<Actuation, SimError> {
-        let ff = if self.settings.feedforward {
-            self.feedforward(commands)?
+    /// Drives the joints towards `commands` for one control period starting at `t`, steps the
+    /// world through it, and leaves the applied torques in `sensing.joint_torque_nm`. Returns
+    /// the joints at their effort limit, per arm.
+    pub(super) fn actuate(&mut self, commands: [CommandView<'_>; 2], t: f64) -> Result<[usize; 2], SimError> {
+        if self.settings.feedforward {
+            self.feedforward(commands)?;
         } else {
-            [SVector::zeros(); 2]
-        };
-        let (k, d) = (
-            self.settings.joint_stiffness_nm_per_rad,
-            self.settings.joint_damping_nms_per_rad,
-        );
-        let mut applied = [SVector::<f64, DOF>::zeros(); 2];
+            self.sensing.joint_feedforward_nm.iter_mut().for_each(|f| f.fill(0.0));
+        }
         let mut saturated = [0usize; 2];
         // Per joint: implicit spring to q*, implicit damping, explicit d·q̇* + τ_ff; a joint whose
         // PD torque would exceed its effort limit gets the limit, applied explicitly.
-        let mut explicit = [SVector::<f64, DOF>::zeros(); 2];
-        let mut stiff = [[0.0; DOF]; 2];
-        for i in 0..2 {
-            let arm = &self.arms[i];
+        for (i, arm) in self.arms.iter_mut().enumerate() {
             let c = commands[i];
-            for j in 0..DOF {
-                let tau = k[j] * (c.q[j] - arm.state.q[j]) + d[j] * (c.qd[j] - arm.state.qd[j]) + ff[i][j];
+            let ff = &self.sensing.joint_feedforward_nm[i];
+            for j in 0..arm.dof() {
+                let (k, d) = (arm.stiffness[j], arm.damping[j]);
+                let tau = k * (c.q[j] - arm.state.q[j]) + d * (c.qd[j] - arm.state.qd[j]) + ff[j];
                 if tau.abs() > arm.effort[j] {
-                    explicit[i][j] = tau.clamp(-arm.effort[j], arm.effort[j]);
+                    arm.explicit[j] = tau.clamp(-arm.effort[j], arm.effort[j]);
+                    arm.stiff[j] = 0.0;
                     saturated[i] += 1;
                 } else {
-                    explicit[i][j] = d[j] * c.qd[j] + ff[i][j];
-                    stiff[i][j] = 1.0;
+                    arm.explicit[j] = d * c.qd[j] + ff[j];
+                    arm.stiff[j] = 1.0;
                 }
             }
         }
         for sub in 0..self.steps_per_control {
             let frac = (sub + 1) as f64 / self.steps_per_control as f64;
-            for i in 0..2 {
-                let c = commands[i];
-                let arm = &self.arms[i];
-                let target = arm.previous_target + (c.q - arm.previous_target) * frac;
+            for (arm, c) in self.arms.iter().zip(commands) {
                 let (mb, _) = self
                     .multibody_joints
                     .get_mut(arm.first_joint)
@@ -84,15 +67,16 @@ impl RapierEngine {
                         time_s: t,
                         cause: "a multibody vanished from the world".into(),
                     })?;
-                for j in 0..DOF {
+                for j in 0..arm.dof() {
+                    let target = arm.previous_target[j] + (c.q[j] - arm.previous_target[j]) * frac;
                     if let Some(link) = mb.link_mut(arm.link_ids[j]) {
-                        link.joint.set_spring(3, k[j] * stiff[i][j], target[j]);
+                        link.joint.set_spring(3, arm.stiffness[j] * arm.stiff[j], target);
                     }
-                    mb.damping_mut()[arm.dofs[j]] = d[j] * stiff[i][j];
+                    mb.damping_mut()[arm.dofs[j]] = arm.damping[j] * arm.stiff[j];
                 }
                 // Equal and opposite torques about the joint axis on its two bodies (torques are
                 // cleared after every physics step).
-                for (j, &tau) in explicit[i].iter().enumerate() {
+                for (j, &tau) in arm.explicit.iter().enumerate() {
                     let parent = &self.bodies[arm.parents[j]];
                     let torque = *parent.rotation() * rv(&(arm.axis_in_parent[j] * tau));
                     let fixed = parent.is_fixed();
@@ -103,26 +87,23 @@ impl RapierEngine {
                 }
             }
             self.step_once();
-            for i in 0..2 {
-                for j in 0..DOF {
-                    self.bodies[self.arms[i].bodies[j]].reset_torques(false);
+            for arm in &self.arms {
+                for &body in &arm.bodies {
+                    self.bodies[body].reset_torques(false);
                 }
             }
         }
-        for i in 0..2 {
-            let arm = &mut self.arms[i];
-            arm.state = read_joints(&self.multibody_joints, arm);
-            arm.previous_target = commands[i].q;
+        for (i, arm) in self.arms.iter_mut().enumerate() {
+            read_joints(&self.multibody_joints, arm);
             let c = commands[i];
-            for j in 0..DOF {
-                applied[i][j] =
-                    stiff[i][j] * (k[j] * (c.q[j] - arm.state.q[j]) - d[j] * arm.state.qd[j]) + explicit[i][j];
+            arm.previous_target.copy_from_slice(c.q);
+            let applied = &mut self.sensing.joint_torque_nm[i];
+            for j in 0..arm.dof() {
+                applied[j] = arm.stiff[j]
+                    * (arm.stiffness[j] * (c.q[j] - arm.state.q[j]) - arm.damping[j] * arm.state.qd[j])
+                    + arm.explicit[j];
             }
         }
-        Ok(Actuation {
-            applied,
-            saturated,
-            feedforward: ff,
-        })
+        Ok(saturated)
     }
 }

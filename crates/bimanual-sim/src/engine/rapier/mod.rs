@@ -21,16 +21,16 @@
 //! the wrist sensor model) are [`bimanual_kinematics::mechanics`].
 
 use bimanual_kinematics::Chain;
+use bimanual_kinematics::arm_control::CommandView;
 use bimanual_kinematics::chain::Inertial;
-use bimanual_kinematics::control::ArmCommand;
 use bimanual_kinematics::coordination::JointState;
 use bimanual_kinematics::dynamics::DynamicsWork;
 use bimanual_kinematics::se3::{Pose, pose, rot_y};
 use bimanual_kinematics::wrench::GraspGeometry;
-use nalgebra::{Isometry3, SVector, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
 use rapier3d_f64::prelude as rp;
 
-use crate::engine::{DOF, Engine, Sensing, checks};
+use crate::engine::{Engine, Sensing, checks};
 use crate::error::SimError;
 use crate::scenario::Payload;
 use crate::setup::Setup;
@@ -42,7 +42,8 @@ mod settle;
 mod world;
 
 pub use settings::{
-    MAX_PGS_ITERATIONS, MAX_PHYSICS_STEPS_PER_CONTROL, MAX_SOLVER_PASSES_PER_CONTROL, MAX_SUBSTEPS, PhysicsSettings,
+    JointGains, MAX_PGS_ITERATIONS, MAX_PHYSICS_STEPS_PER_CONTROL, MAX_SOLVER_PASSES_PER_CONTROL, MAX_SUBSTEPS,
+    PhysicsSettings, default_joint_gains,
 };
 
 fn to_rapier(p: &Pose) -> rp::Pose {
@@ -71,26 +72,45 @@ fn x_onto_z() -> Pose {
     pose(rot_y(-std::f64::consts::FRAC_PI_2), Vector3::zeros())
 }
 
+/// One arm in the world; every per-joint vector has the arm's joint count, sized once when the
+/// world is built.
 struct Arm {
     chain: Chain,
-    bodies: [rp::RigidBodyHandle; DOF],
-    parents: [rp::RigidBodyHandle; DOF],
+    bodies: Vec<rp::RigidBodyHandle>,
+    parents: Vec<rp::RigidBodyHandle>,
     first_joint: rp::MultibodyJointHandle,
     /// Link ids in the multibody and the joints' indices in its generalized vectors.
-    link_ids: [usize; DOF],
-    dofs: [usize; DOF],
+    link_ids: Vec<usize>,
+    dofs: Vec<usize>,
     weld: rp::ImpulseJointHandle,
-    link7_from_tool: Pose,
-    link7_from_sensor: Pose,
+    last_link_from_tool: Pose,
+    last_link_from_sensor: Pose,
     /// Hand beyond the sensor, in the sensor frame.
     hand: Inertial,
-    effort: [f64; DOF],
+    effort: Vec<f64>,
+    /// Joint PD gains (N·m/rad, N·m·s/rad).
+    stiffness: Vec<f64>,
+    damping: Vec<f64>,
     /// Joint axes in the parent body frames (unit).
-    axis_in_parent: [Vector3<f64>; DOF],
-    state: JointState<DOF>,
-    previous_target: SVector<f64, DOF>,
+    axis_in_parent: Vec<Vector3<f64>>,
+    state: JointState,
+    previous_target: Vec<f64>,
     hand_velocity: Option<(Vector3<f64>, Vector3<f64>)>,
     work: DynamicsWork,
+    /// Per control period: explicit torque (N·m) and whether the joint's spring is on (1 or 0).
+    explicit: Vec<f64>,
+    stiff: Vec<f64>,
+}
+
+impl Arm {
+    fn dof(&self) -> usize {
+        self.bodies.len()
+    }
+
+    /// The body of the last link, which carries the hand and the weld.
+    fn last_body(&self) -> rp::RigidBodyHandle {
+        self.bodies[self.bodies.len() - 1]
+    }
 }
 
 /// The Rapier world and what the runner reads from it.
@@ -141,9 +161,18 @@ impl RapierEngine {
         b.add_torque(rv(&Vector3::new(w[3], w[4], w[5])), true);
     }
 
-    /// Poses of the arms' link bodies in the torso frame, as Rapier holds them.
-    pub fn link_poses(&self, arm: usize) -> [Pose; DOF] {
-        std::array::from_fn(|j| from_rapier(self.bodies[self.arms[arm].bodies[j]].position()))
+    /// The joint PD stiffness (N·m/rad) and damping (N·m·s/rad) of arm `arm`.
+    pub fn joint_gains(&self, arm: usize) -> crate::physics::JointGains {
+        (self.arms[arm].stiffness.clone(), self.arms[arm].damping.clone())
+    }
+
+    /// Poses of the arm's link bodies in the root frame, as Rapier holds them.
+    pub fn link_poses(&self, arm: usize) -> Vec<Pose> {
+        self.arms[arm]
+            .bodies
+            .iter()
+            .map(|b| from_rapier(self.bodies[*b].position()))
+            .collect()
     }
 }
 
@@ -152,19 +181,18 @@ impl Engine for RapierEngine {
         "rapier"
     }
 
-    fn joint_states(&self) -> [JointState<DOF>; 2] {
-        [self.arms[0].state, self.arms[1].state]
+    fn joint_states(&self) -> [&JointState; 2] {
+        [&self.arms[0].state, &self.arms[1].state]
     }
 
-    fn advance(&mut self, commands: [&ArmCommand<DOF>; 2], t: f64, dt: f64) -> Result<(), SimError> {
-        let done = self.actuate(commands, t)?;
-        self.sensing = self.read_sensing(Some(dt), &done.applied, done.saturated);
-        self.sensing.joint_feedforward_nm = done.feedforward;
+    fn advance(&mut self, commands: [CommandView<'_>; 2], t: f64, dt: f64) -> Result<(), SimError> {
+        let saturated = self.actuate(commands, t)?;
+        self.read_sensing(Some(dt), saturated);
         self.check(t + dt)
     }
 
-    fn sensing(&self) -> Option<Sensing> {
-        Some(self.sensing)
+    fn sensing(&self) -> Option<&Sensing> {
+        Some(&self.sensing)
     }
 }
 

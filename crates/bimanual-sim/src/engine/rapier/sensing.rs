@@ -5,10 +5,10 @@
 use bimanual_kinematics::mechanics::{BodyMotion, inertial_in, wrist_wrench};
 use bimanual_kinematics::se3::so3_log;
 use bimanual_kinematics::wrench::rotate;
-use nalgebra::{SVector, Vector3, Vector6};
+use nalgebra::{Vector3, Vector6};
 
 use super::{RapierEngine, from_rapier, v3};
-use crate::engine::{DOF, Sensing, WristWrench};
+use crate::engine::WristWrench;
 
 impl RapierEngine {
     /// The substep length the weld impulses are accumulated over (s).
@@ -16,28 +16,23 @@ impl RapierEngine {
         self.params.dt / self.params.num_solver_iterations as f64
     }
 
-    pub(super) fn read_sensing(
-        &mut self,
-        control_dt: Option<f64>,
-        applied: &[SVector<f64, DOF>; 2],
-        saturated: [usize; 2],
-    ) -> Sensing {
+    /// Updates the payload pose, the weld wrenches and errors and the wrist sensors in
+    /// `self.sensing` (the joint torques are written by the actuation).
+    pub(super) fn read_sensing(&mut self, control_dt: Option<f64>, saturated: [usize; 2]) {
         let h = self.substep_s();
         let payload_pose = from_rapier(self.bodies[self.payload].position());
-        let mut s = Sensing {
-            payload_pose,
-            joint_torque_nm: *applied,
-            torque_saturated: saturated,
-            ..Default::default()
-        };
+        let s = &mut self.sensing;
+        s.payload_pose = payload_pose;
+        s.torque_saturated = saturated;
         let g = self.settings.gravity;
         for i in 0..2 {
             let arm = &mut self.arms[i];
-            let link7 = &self.bodies[arm.bodies[DOF - 1]];
-            let link7_pose = from_rapier(link7.position());
-            let tool = link7_pose * arm.link7_from_tool;
-            let sensor = link7_pose * arm.link7_from_sensor;
-            // Weld: wrench on link 7 (body 1) from the payload, tool axes, at the tool point.
+            let last = &self.bodies[arm.last_body()];
+            let last_pose = from_rapier(last.position());
+            let tool = last_pose * arm.last_link_from_tool;
+            let sensor = last_pose * arm.last_link_from_sensor;
+            // Weld: wrench on the last link (body 1) from the payload, tool axes, at the tool
+            // point.
             let (wrench_on_hand, weld_error) = match self.impulse_joints.get(arm.weld) {
                 Some(j) => {
                     let imp = j.impulses;
@@ -61,8 +56,8 @@ impl RapierEngine {
             // The hand's motion: velocities from Rapier, accelerations by differences over the
             // control period.
             let (hand_com, _) = inertial_in(&arm.hand, &sensor);
-            let w = v3(link7.angvel());
-            let v_com = v3(link7.linvel()) + w.cross(&(hand_com - v3(link7.center_of_mass())));
+            let w = v3(last.angvel());
+            let v_com = v3(last.linvel()) + w.cross(&(hand_com - v3(last.center_of_mass())));
             let (a, alpha) = match (control_dt, arm.hand_velocity) {
                 (Some(dt), Some((v0, w0))) => ((v_com - v0) / dt, (w - w0) / dt),
                 _ => (Vector3::zeros(), Vector3::zeros()),
@@ -82,6 +77,5 @@ impl RapierEngine {
                 in_sensor: rotate(&in_torso, &sensor.rotation.inverse()),
             };
         }
-        s
     }
 }

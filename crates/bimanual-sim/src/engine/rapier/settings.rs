@@ -4,7 +4,8 @@
 use nalgebra::Vector3;
 use rapier3d_f64::prelude as rp;
 
-use crate::engine::DOF;
+use bimanual_kinematics::Chain;
+
 use crate::error::SimError;
 
 /// Upper bounds of the physics settings (see [`RapierEngine::new`]).
@@ -22,9 +23,13 @@ pub struct PhysicsSettings {
     pub substeps: usize,
     /// PGS iterations per substep (`num_internal_pgs_iterations`).
     pub pgs_iterations: usize,
-    /// Joint PD stiffness (N·m/rad) and damping (N·m·s/rad), joints 1..7 of each arm.
-    pub joint_stiffness_nm_per_rad: [f64; DOF],
-    pub joint_damping_nms_per_rad: [f64; DOF],
+    /// Joint PD stiffness (N·m/rad) and damping (N·m·s/rad), one entry per joint, the same for
+    /// both arms; None: [`default_joint_gains`] for each arm.
+    pub joint_stiffness_nm_per_rad: Option<Vec<f64>>,
+    pub joint_damping_nms_per_rad: Option<Vec<f64>>,
+    /// The wrist sensor frame of the left-side and right-side arm (a link fixed to the arm's
+    /// last moving link); None: `<arm>_ft_sensor` where the chain has it, else the tip link.
+    pub sensor_frames: [Option<String>; 2],
     /// Gravity compensation of the arms plus load sharing of the payload through Jᵀ.
     pub feedforward: bool,
     /// Build both arms as one 14-joint multibody instead of two 7-joint ones (identical
@@ -50,8 +55,10 @@ impl PhysicsSettings {
             substeps: s.substeps.unwrap_or(d.substeps),
             pgs_iterations: s.pgs_iterations.unwrap_or(d.pgs_iterations),
             feedforward: s.feedforward.unwrap_or(d.feedforward),
-            joint_stiffness_nm_per_rad: s.joint_stiffness_nm_per_rad.unwrap_or(d.joint_stiffness_nm_per_rad),
-            joint_damping_nms_per_rad: s.joint_damping_nms_per_rad.unwrap_or(d.joint_damping_nms_per_rad),
+            joint_stiffness_nm_per_rad: s.joint_stiffness_nm_per_rad.clone(),
+            joint_damping_nms_per_rad: s.joint_damping_nms_per_rad.clone(),
+            gravity: s.gravity_m_s2.map_or(d.gravity, Vector3::from),
+            effort_scale: s.effort_scale.unwrap_or(d.effort_scale),
             ..d
         }
     }
@@ -63,8 +70,9 @@ impl Default for PhysicsSettings {
             physics_rate_hz: None,
             substeps: 1,
             pgs_iterations: 8,
-            joint_stiffness_nm_per_rad: [20000.0, 20000.0, 20000.0, 10000.0, 3000.0, 3000.0, 3000.0],
-            joint_damping_nms_per_rad: [400.0, 400.0, 400.0, 200.0, 40.0, 40.0, 40.0],
+            joint_stiffness_nm_per_rad: None,
+            joint_damping_nms_per_rad: None,
+            sensor_frames: [None, None],
             feedforward: true,
             single_multibody: false,
             gravity: Vector3::new(0.0, 0.0, -9.81),
@@ -114,4 +122,100 @@ pub(super) fn integration(settings: &PhysicsSettings, dt: f64) -> Result<(rp::In
         ..Default::default()
     };
     Ok((params, steps_per_control))
+}
+
+/// Joint PD stiffness (N·m/rad) and damping (N·m·s/rad) of one arm, one entry per joint.
+pub type JointGains = (Vec<f64>, Vec<f64>);
+
+/// The built-in humanoid's joint PD gains, tuned by measurement (`docs/physics.md`): stiffness
+/// (N·m/rad) and damping (N·m·s/rad) of joints 1..7.
+pub const HUMANOID_JOINT_STIFFNESS_NM_PER_RAD: [f64; 7] = [20000.0, 20000.0, 20000.0, 10000.0, 3000.0, 3000.0, 3000.0];
+pub const HUMANOID_JOINT_DAMPING_NMS_PER_RAD: [f64; 7] = [400.0, 400.0, 400.0, 200.0, 40.0, 40.0, 40.0];
+
+/// Stiffness per unit of effort limit (1/rad) and damping time (s) of the derived gains: a
+/// joint reaches its effort limit at 1/60 rad (≈ 0.95°) of error, and the damping is 2 % of the
+/// stiffness, the ratios the humanoid's tuned gains have on average.
+const STIFFNESS_PER_EFFORT_PER_RAD: f64 = 60.0;
+const DAMPING_TIME_S: f64 = 0.02;
+
+/// Default joint PD gains of `chain`: the humanoid's tuned table for the built-in humanoid's arms
+/// (recognised by their joint names and efforts), else derived from each joint's effort limit
+/// (k = 60/rad · τ_max, d = 0.02 s · k). A joint without an effort limit gets the stiffest
+/// finite gains of the arm.
+pub fn default_joint_gains(chain: &Chain) -> JointGains {
+    let humanoid_efforts = bimanual_humanoid::model::effort_limits();
+    let is_humanoid = chain.dof() == 7
+        && chain.joints().iter().enumerate().all(|(j, spec)| {
+            spec.effort_limit_nm == humanoid_efforts[j]
+                && (spec.name == format!("left_j{}", j + 1) || spec.name == format!("right_j{}", j + 1))
+        });
+    if is_humanoid {
+        return (
+            HUMANOID_JOINT_STIFFNESS_NM_PER_RAD.to_vec(),
+            HUMANOID_JOINT_DAMPING_NMS_PER_RAD.to_vec(),
+        );
+    }
+    let finite_max = chain
+        .joints()
+        .iter()
+        .map(|j| j.effort_limit_nm)
+        .filter(|e| e.is_finite())
+        .fold(0.0, f64::max);
+    let stiffness: Vec<f64> = chain
+        .joints()
+        .iter()
+        .map(|j| {
+            let effort = if j.effort_limit_nm.is_finite() {
+                j.effort_limit_nm
+            } else {
+                finite_max
+            };
+            STIFFNESS_PER_EFFORT_PER_RAD * effort
+        })
+        .collect();
+    let damping = stiffness.iter().map(|k| DAMPING_TIME_S * k).collect();
+    (stiffness, damping)
+}
+
+/// The joint PD gains the arm `name` gets: the settings' if given (one entry per joint, finite
+/// and not negative), else the arm's defaults.
+pub(super) fn joint_gains(
+    settings: &PhysicsSettings,
+    chain: &Chain,
+    name: &str,
+) -> Result<(Vec<f64>, Vec<f64>), SimError> {
+    let (default_k, default_d) = default_joint_gains(chain);
+    let pick = |given: &Option<Vec<f64>>, default: Vec<f64>, key: &str| -> Result<Vec<f64>, SimError> {
+        let Some(v) = given else { return Ok(default) };
+        if v.len() != chain.dof() {
+            return Err(SimError::Setup(format!(
+                "{key}: arm {name:?} has {} joints, got {} values",
+                chain.dof(),
+                v.len()
+            )));
+        }
+        if let Some(bad) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+            return Err(SimError::Setup(format!(
+                "{key}: gains must be finite and not negative, got {bad}"
+            )));
+        }
+        Ok(v.clone())
+    };
+    if default_k.iter().all(|k| *k == 0.0) && settings.joint_stiffness_nm_per_rad.is_none() {
+        return Err(SimError::Setup(format!(
+            "arm {name:?}: no joint has an effort limit to derive PD gains from; set joint_stiffness_nm_per_rad and joint_damping_nms_per_rad"
+        )));
+    }
+    Ok((
+        pick(
+            &settings.joint_stiffness_nm_per_rad,
+            default_k,
+            "joint_stiffness_nm_per_rad",
+        )?,
+        pick(
+            &settings.joint_damping_nms_per_rad,
+            default_d,
+            "joint_damping_nms_per_rad",
+        )?,
+    ))
 }

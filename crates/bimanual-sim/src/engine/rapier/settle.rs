@@ -1,8 +1,7 @@
 //! The settle before t = 0: the initial posture held at rest so the welds carry the payload
 //! from the first recorded sample.
 
-use bimanual_kinematics::control::ArmCommand;
-use nalgebra::SVector;
+use bimanual_kinematics::arm_control::CommandView;
 
 use super::RapierEngine;
 use crate::engine::{Engine, checks};
@@ -14,14 +13,15 @@ impl RapierEngine {
     /// from the first recorded sample instead of picking it up in the first millisecond.
     pub(super) fn settle(&mut self, setup: &Setup) -> Result<(), SimError> {
         let steps = (self.settings.settle_s / setup.control_period_s).round() as usize;
-        let hold = setup.q0.map(|q| ArmCommand {
-            q,
-            qd: SVector::zeros(),
-            qdd: SVector::zeros(),
-        });
+        let zeros = setup.q0.each_ref().map(|q| vec![0.0; q.len()]);
         for k in 0..steps {
             let t = (k as f64 - steps as f64) * setup.control_period_s;
-            self.advance([&hold[0], &hold[1]], t, setup.control_period_s)
+            let hold = [0, 1].map(|i| CommandView {
+                q: &setup.q0[i],
+                qd: &zeros[i],
+                qdd: &zeros[i],
+            });
+            self.advance(hold, t, setup.control_period_s)
                 .map_err(checks::while_settling)?;
             let saturated = self.sensing.torque_saturated[0] + self.sensing.torque_saturated[1];
             checks::holds_still(

@@ -5,12 +5,12 @@ use bimanual_kinematics::coordination::JointState;
 use bimanual_kinematics::dynamics::DynamicsWork;
 use bimanual_kinematics::se3::Pose;
 use bimanual_kinematics::wrench::GraspGeometry;
-use nalgebra::{SVector, Vector3};
+use nalgebra::{DVector, Vector3};
 use rapier3d_f64::prelude as rp;
 
-use super::settings::{PhysicsSettings, integration};
+use super::settings::{PhysicsSettings, integration, joint_gains};
 use super::{Arm, RapierEngine, rv, to_rapier, x_onto_z};
-use crate::engine::{DOF, Sensing};
+use crate::engine::Sensing;
 use crate::error::SimError;
 use crate::setup::Setup;
 
@@ -28,20 +28,22 @@ impl RapierEngine {
         let mut built = Vec::with_capacity(2);
         for i in 0..2 {
             let chain = setup.chains[i].clone();
-            let q0 = setup.q0[i];
-            let mut frames = vec![Pose::identity(); DOF];
-            chain.frames_into(q0.as_slice(), &mut frames).map_err(SimError::from)?;
+            let name = &setup.arm_names[i];
+            let n = chain.dof();
+            let q0 = &setup.q0[i];
+            let mut frames = vec![Pose::identity(); n];
+            chain.frames_into(q0, &mut frames).map_err(SimError::from)?;
             let root = if settings.single_multibody || i == 0 {
                 shared_root
             } else {
                 bodies.insert(rp::RigidBodyBuilder::fixed().pose(rp::Pose::IDENTITY).build())
             };
             let mut parent = root;
-            let mut handles = [shared_root; DOF];
-            let mut parents = [shared_root; DOF];
+            let mut handles = Vec::with_capacity(n);
+            let mut parents = Vec::with_capacity(n);
             let mut first_joint = None;
-            let mut axis_in_parent = [Vector3::z(); DOF];
-            for j in 0..DOF {
+            let mut axis_in_parent = Vec::with_capacity(n);
+            for (j, frame) in frames.iter().enumerate() {
                 let inertial = chain.inertials()[j];
                 let mp = rp::MassProperties::with_inertia_matrix(
                     rv(&inertial.com_m),
@@ -50,59 +52,55 @@ impl RapierEngine {
                 );
                 let body = bodies.insert(
                     rp::RigidBodyBuilder::dynamic()
-                        .pose(to_rapier(&frames[j]))
+                        .pose(to_rapier(frame))
                         .additional_mass_properties(mp)
                         .can_sleep(false)
                         .build(),
                 );
                 let frame1 = chain.parent_link_from_axis(j) * x_onto_z();
                 let frame2 = chain.axis_from_link(j).inverse() * x_onto_z();
-                axis_in_parent[j] = chain.parent_link_from_axis(j).rotation * Vector3::z();
+                axis_in_parent.push(chain.parent_link_from_axis(j).rotation * Vector3::z());
                 let joint = rp::GenericJointBuilder::new(rp::JointAxesMask::LOCKED_REVOLUTE_AXES)
                     .local_frame1(to_rapier(&frame1))
                     .local_frame2(to_rapier(&frame2))
                     .build();
-                let h = multibody_joints.insert(parent, body, joint, true).ok_or_else(|| {
-                    SimError::Setup(format!(
-                        "rapier refused joint {} of the {} arm",
-                        j + 1,
-                        setup.arm_names[i]
-                    ))
-                })?;
+                let h = multibody_joints
+                    .insert(parent, body, joint, true)
+                    .ok_or_else(|| SimError::Setup(format!("rapier refused joint {} of arm {name:?}", j + 1)))?;
                 first_joint.get_or_insert(h);
-                handles[j] = body;
-                parents[j] = parent;
+                handles.push(body);
+                parents.push(parent);
                 parent = body;
             }
-            let sensor_name = format!("{}_ft_sensor", setup.arm_names[i]);
-            let sensor = chain.fixed_frame(&sensor_name).ok_or_else(|| {
-                SimError::Setup(format!("the {} arm has no frame {sensor_name:?}", setup.arm_names[i]))
-            })?;
-            if sensor.link != DOF {
-                return Err(SimError::Setup(format!("{sensor_name:?} must be fixed to link 7")));
-            }
-            let hand = bimanual_kinematics::urdf::fixed_subtree_inertial(urdf, &sensor_name).map_err(SimError::from)?;
-            let effort = std::array::from_fn(|j| chain.joints()[j].effort_limit_nm * settings.effort_scale);
+            let (last_link_from_sensor, hand) =
+                sensor_and_hand(urdf, &chain, name, settings.sensor_frames[i].as_deref())?;
+            let effort = chain
+                .joints()
+                .iter()
+                .map(|j| j.effort_limit_nm * settings.effort_scale)
+                .collect();
+            let (stiffness, damping) = joint_gains(&settings, &chain, name)?;
             built.push(Arm {
-                link7_from_tool: chain.last_link_from_tool(),
-                link7_from_sensor: sensor.link_from_frame,
-                chain,
+                last_link_from_tool: chain.last_link_from_tool(),
+                last_link_from_sensor,
                 bodies: handles,
                 parents,
-                first_joint: first_joint.expect("seven joints were inserted"),
-                link_ids: [0; DOF],
-                dofs: [0; DOF],
+                first_joint: first_joint.ok_or_else(|| SimError::Setup(format!("arm {name:?} has no joints")))?,
+                link_ids: vec![0; n],
+                dofs: vec![0; n],
                 weld: rp::ImpulseJointHandle::invalid(),
                 hand,
                 effort,
+                stiffness,
+                damping,
                 axis_in_parent,
-                state: JointState {
-                    q: q0,
-                    qd: SVector::zeros(),
-                },
-                previous_target: q0,
+                state: JointState::at_rest(q0),
+                previous_target: q0.clone(),
                 hand_velocity: None,
-                work: DynamicsWork::new(DOF),
+                work: DynamicsWork::new(n),
+                explicit: vec![0.0; n],
+                stiff: vec![0.0; n],
+                chain,
             });
         }
         let mut arms: [Arm; 2] = match built.try_into() {
@@ -126,10 +124,10 @@ impl RapierEngine {
         );
         for (i, arm) in arms.iter_mut().enumerate() {
             let weld = rp::FixedJointBuilder::new()
-                .local_frame1(to_rapier(&arm.link7_from_tool))
+                .local_frame1(to_rapier(&arm.last_link_from_tool))
                 .local_frame2(to_rapier(&setup.grasp.payload_from_hand[i]))
                 .contacts_enabled(false);
-            arm.weld = impulse_joints.insert(arm.bodies[DOF - 1], payload, weld, true);
+            arm.weld = impulse_joints.insert(arm.last_body(), payload, weld, true);
         }
 
         let mut engine = RapierEngine {
@@ -152,10 +150,14 @@ impl RapierEngine {
             grasp: setup.grasp.payload_from_hand,
             geometry: GraspGeometry::new(&setup.grasp.payload_from_hand),
             steps_per_control,
-            sensing: Sensing::default(),
+            sensing: Sensing {
+                joint_torque_nm: setup.q0.each_ref().map(|q| DVector::zeros(q.len())),
+                joint_feedforward_nm: setup.q0.each_ref().map(|q| DVector::zeros(q.len())),
+                ..Sensing::default()
+            },
         };
         engine.set_initial_posture(setup)?;
-        engine.sensing = engine.read_sensing(None, &[SVector::zeros(); 2], [0, 0]);
+        engine.read_sensing(None, [0, 0]);
         engine.settle(setup)?;
         Ok(engine)
     }
@@ -165,38 +167,34 @@ impl RapierEngine {
     fn set_initial_posture(&mut self, setup: &Setup) -> Result<(), SimError> {
         let missing = || SimError::Setup("a multibody link went missing while building the world".into());
         for i in 0..2 {
-            let q0 = setup.q0[i];
-            let (stiffness, damping) = (
-                self.settings.joint_stiffness_nm_per_rad,
-                self.settings.joint_damping_nms_per_rad,
-            );
-            for j in 0..DOF {
-                self.arms[i].link_ids[j] = self
+            let q0 = &setup.q0[i];
+            let arm = &mut self.arms[i];
+            for j in 0..arm.dof() {
+                arm.link_ids[j] = self
                     .multibody_joints
-                    .rigid_body_link(self.arms[i].bodies[j])
+                    .rigid_body_link(arm.bodies[j])
                     .map(|l| l.id)
                     .ok_or_else(missing)?;
             }
-            let arm = &mut self.arms[i];
             let (mb, _) = self.multibody_joints.get_mut(arm.first_joint).ok_or_else(missing)?;
             // Until forward kinematics runs, a new multibody counts a free root's 6 DoF.
             mb.forward_kinematics(&self.bodies, true);
-            for j in 0..DOF {
+            for (j, &q) in q0.iter().enumerate() {
                 let link = mb.link_mut(arm.link_ids[j]).ok_or_else(missing)?;
                 let current = link.joint.coords()[3];
-                link.joint.apply_displacement(&[q0[j] - current]);
-                link.joint.set_spring(3, stiffness[j], q0[j]);
+                link.joint.apply_displacement(&[q - current]);
+                link.joint.set_spring(3, arm.stiffness[j], q);
                 arm.dofs[j] = link.assembly_id();
             }
             // Replaces Rapier's default damping of 0.1 on every joint.
-            for (&dof, &d) in arm.dofs.iter().zip(&damping) {
+            for (&dof, &d) in arm.dofs.iter().zip(&arm.damping) {
                 mb.damping_mut()[dof] = d;
             }
             mb.forward_kinematics(&self.bodies, true);
             mb.update_rigid_bodies(&mut self.bodies, true);
         }
         for arm in self.arms.iter_mut() {
-            arm.state = read_joints(&self.multibody_joints, arm);
+            read_joints(&self.multibody_joints, arm);
         }
         Ok(())
     }
@@ -220,20 +218,67 @@ impl RapierEngine {
     }
 }
 
-pub(super) fn read_joints(set: &rp::MultibodyJointSet, arm: &Arm) -> JointState<DOF> {
-    let mut st = JointState::<DOF> {
-        q: SVector::zeros(),
-        qd: SVector::zeros(),
-    };
-    if let Some((mb, _)) = set.get(arm.first_joint) {
-        for j in 0..DOF {
-            if let Some(link) = mb.link(arm.link_ids[j]) {
-                st.q[j] = link.joint().coords()[3];
-                st.qd[j] = mb.joint_velocity(link)[0];
-            }
-        }
-    } else {
+/// Reads the arm's joint angles and rates from its multibody into `arm.state` (NaN if the
+/// multibody is gone).
+pub(super) fn read_joints(set: &rp::MultibodyJointSet, arm: &mut Arm) {
+    let st = &mut arm.state;
+    let Some((mb, _)) = set.get(arm.first_joint) else {
         st.q.fill(f64::NAN);
+        return;
+    };
+    for (j, &id) in arm.link_ids.iter().enumerate() {
+        if let Some(link) = mb.link(id) {
+            st.q[j] = link.joint().coords()[3];
+            st.qd[j] = mb.joint_velocity(link)[0];
+        }
     }
-    st
+}
+
+/// The wrist sensor's pose on the last link and the hand's mass properties beyond it (sensor
+/// frame). The sensor is the frame named `sensor_frame` if given, else `<arm>_ft_sensor` if the
+/// chain has it, else the tip link itself; the hand is everything rigidly attached beyond it.
+fn sensor_and_hand(
+    urdf: &urdf_rs::Robot,
+    chain: &bimanual_kinematics::Chain,
+    arm: &str,
+    sensor_frame: Option<&str>,
+) -> Result<(Pose, bimanual_kinematics::chain::Inertial), SimError> {
+    let conventional = format!("{arm}_ft_sensor");
+    let name = match sensor_frame {
+        Some(n) => n.to_string(),
+        None if chain.fixed_frame(&conventional).is_some() => conventional,
+        None => chain.tool_frame().to_string(),
+    };
+    let last = chain.dof();
+    let link_from_sensor = if name == chain.tool_frame() {
+        chain.last_link_from_tool()
+    } else {
+        let frame = chain.fixed_frame(&name).ok_or_else(|| {
+            let known: Vec<&str> = chain
+                .fixed_frames()
+                .iter()
+                .filter(|f| f.link == last)
+                .map(|f| f.name.as_str())
+                .collect();
+            SimError::Setup(format!(
+                "sensor frame {name:?} of arm {arm:?} is not a link fixed to the arm's last moving link; \
+                 frames there: {}",
+                if known.is_empty() {
+                    "none".to_string()
+                } else {
+                    known.join(", ")
+                }
+            ))
+        })?;
+        if frame.link != last {
+            return Err(SimError::Setup(format!(
+                "sensor frame {name:?} of arm {arm:?} must be fixed to the arm's last moving link (link {last}), \
+                 it is on link {}",
+                frame.link
+            )));
+        }
+        frame.link_from_frame
+    };
+    let hand = bimanual_kinematics::urdf::fixed_subtree_inertial(urdf, &name).map_err(SimError::from)?;
+    Ok((link_from_sensor, hand))
 }

@@ -150,8 +150,14 @@ class Scenario:
     @property
     def payload(self) -> dict[str, Any]: ...
     @property
-    def grasp_frames(self) -> FloatArray:
-        """``payload_from_hand`` of the left and right grasps, (2, 4, 4)."""
+    def grasp_frames(self) -> FloatArray | None:
+        """``payload_from_hand`` of the left and right grasps, (2, 4, 4); None for ``from_hands``."""
+    @property
+    def grasp_kind(self) -> str:
+        """``"side_faces"``, ``"from_hands"`` or ``"given"``."""
+    @property
+    def arms(self) -> tuple[str, str] | None:
+        """Arms holding the payload's left and right side, or None (``"left"``, ``"right"``)."""
     def sample(self, t_s: ArrayLike) -> dict[str, FloatArray]: ...
 
 class Simulation:

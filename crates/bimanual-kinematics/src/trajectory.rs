@@ -225,6 +225,11 @@ mod tests {
         );
         let traj = QuinticPose::new(start, end, 10.0, OrientationPath::EulerXyz, None).unwrap();
         fd_check(&traj);
+        // The end points it reports are the ones it was given, and where it starts and stops.
+        assert_eq!((traj.start(), traj.end()), (&start, &end));
+        assert_eq!((traj.duration_s(), traj.path()), (10.0, OrientationPath::EulerXyz));
+        assert!((traj.sample(0.0).pose.translation.vector - start.translation.vector).amax() < 1e-15);
+        assert!((traj.sample(10.0).pose.translation.vector - end.translation.vector).amax() < 1e-15);
         // Mid-way the Euler angles are exactly half-way.
         let mid = to_euler_xyz(&traj.sample(5.0).pose.rotation);
         assert!((mid - Vector3::new(2.5, 5.0, 7.5).map(f64::to_radians)).amax() < 1e-14);

@@ -131,10 +131,32 @@ impl PyScenario {
         Ok(d)
     }
 
-    /// ``payload_from_hand`` of the left and right grasps, shape (2, 4, 4).
+    /// ``payload_from_hand`` of the left and right grasps, shape (2, 4, 4), as the file
+    /// describes them (``side_faces`` or ``given``); None for ``from_hands``, whose grasp is the
+    /// robot's FK at the initial posture (a run reports it as ``RunResult.grasp``).
     #[getter]
-    fn grasp_frames<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        convert::poses_array(py, &self.scenario.grasp_frames())
+    fn grasp_frames<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArrayDyn<f64>>>> {
+        self.scenario
+            .grasp_frames()
+            .map(|f| convert::poses_array(py, &f))
+            .transpose()
+    }
+
+    /// How the hands hold the payload: ``"side_faces"``, ``"from_hands"`` or ``"given"``.
+    #[getter]
+    fn grasp_kind(&self) -> &'static str {
+        match self.scenario.grasp {
+            bimanual_sim::scenario::GraspKind::SideFaces => "side_faces",
+            bimanual_sim::scenario::GraspKind::FromHands => "from_hands",
+            bimanual_sim::scenario::GraspKind::Given(_) => "given",
+        }
+    }
+
+    /// Arm names holding the payload's left and right side (``[robot] left_arm``/``right_arm``),
+    /// or None (the arms named ``"left"`` and ``"right"``).
+    #[getter]
+    fn arms(&self) -> Option<(String, String)> {
+        self.scenario.arms.as_ref().map(|[l, r]| (l.clone(), r.clone()))
     }
 
     /// The desired payload motion at times ``t_s`` (s; a number or an array of any shape S):

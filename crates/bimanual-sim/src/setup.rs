@@ -246,8 +246,16 @@ impl Setup {
                 q
             }
             Initial::Natural => {
+                // Validation refuses from_hands without given angles; say so if it ever gets here.
+                let frames = grasp_frames.ok_or_else(|| {
+                    SimError::scenario(
+                        &scenario.name,
+                        "grasp.kind",
+                        String::from("from_hands needs initial joint angles"),
+                    )
+                })?;
                 let solve = |i: usize| {
-                    solve_posture(&chains[i], &(payload_start * grasp_frames[i])).map_err(|e| {
+                    solve_posture(&chains[i], &(payload_start * frames[i])).map_err(|e| {
                         SimError::scenario(
                             &scenario.name,
                             "initial",
@@ -265,8 +273,10 @@ impl Setup {
         let hand = |i: usize| chains[i].fk(&q0[i]).map_err(SimError::from);
         let hands = [hand(0)?, hand(1)?];
         let arm_names = [n0, n1];
-        if matches!(scenario.initial, Initial::Given { .. }) {
-            crate::health::check_grasp(&options.health, &payload_start, &grasp_frames, &hands, &arm_names)
+        // Given angles must put the hands at the grasp the file describes (a from_hands grasp is
+        // whatever they give).
+        if let (Initial::Given { .. }, Some(frames)) = (&scenario.initial, &grasp_frames) {
+            crate::health::check_grasp(&options.health, &payload_start, frames, &hands, &arm_names)
                 .map_err(|why| SimError::scenario(&scenario.name, "initial", why))?;
         }
         let grasp = Grasp::from_poses(&payload_start, &hands);

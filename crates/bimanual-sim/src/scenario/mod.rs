@@ -47,10 +47,14 @@ pub struct Payload {
 }
 
 /// How the hands hold the payload.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum GraspKind {
     /// Tool frames at the centres of the ±y faces, z (approach) into the face, x along +x.
     SideFaces,
+    /// Wherever the given initial posture puts the hands, relative to the payload's start pose.
+    FromHands,
+    /// `payload_from_hand` of the left-side and right-side hand, as the file gives them.
+    Given([Pose; 2]),
 }
 
 /// Where the arms start.
@@ -205,9 +209,12 @@ impl Scenario {
         self.trajectory.duration_s() + self.hold_s
     }
 
-    /// `payload_from_hand` of the left (0) and right (1) tool frames for this grasp.
-    pub fn grasp_frames(&self) -> [Pose; 2] {
+    /// `payload_from_hand` of the left (0) and right (1) tool frames for this grasp; None for
+    /// [`GraspKind::FromHands`], whose frames come from the robot's FK at the initial posture.
+    pub fn grasp_frames(&self) -> Option<[Pose; 2]> {
         match self.grasp {
+            GraspKind::FromHands => None,
+            GraspKind::Given(frames) => Some(frames),
             GraspKind::SideFaces => {
                 let half = 0.5 * self.payload.size_m.y;
                 // Left hand on the +y face: z = -y (into the face), x = +x, so y = z × x = +z.
@@ -221,10 +228,10 @@ impl Scenario {
                     -Vector3::z(),
                     Vector3::y(),
                 ]));
-                [
+                Some([
                     pose(left, Vector3::new(0.0, half, 0.0)),
                     pose(right, Vector3::new(0.0, -half, 0.0)),
-                ]
+                ])
             }
         }
     }
@@ -245,7 +252,7 @@ mod tests {
     #[test]
     fn grasp_frames_point_into_the_faces() {
         let s = Scenario::load("paper-rmpc").unwrap();
-        let [l, r] = s.grasp_frames();
+        let [l, r] = s.grasp_frames().unwrap();
         // Tool z (third column) points from the face centre towards the payload centre.
         assert_eq!(l.rotation.matrix().column(2), -Vector3::y());
         assert_eq!(r.rotation.matrix().column(2), Vector3::y());

@@ -89,11 +89,18 @@ fn default_orientation() -> String {
 pub(super) struct GraspFile {
     #[serde(default = "default_grasp")]
     pub kind: String,
+    /// `kind = "given"`: each hand's tool frame in the payload frame.
+    pub payload_from_left_hand: Option<WaypointFile>,
+    pub payload_from_right_hand: Option<WaypointFile>,
 }
 
 impl Default for GraspFile {
     fn default() -> Self {
-        GraspFile { kind: default_grasp() }
+        GraspFile {
+            kind: default_grasp(),
+            payload_from_left_hand: None,
+            payload_from_right_hand: None,
+        }
     }
 }
 

@@ -19,13 +19,8 @@ pub(super) fn scenario(f: File, text: &str, source: &str) -> Result<Scenario, Si
     let check = Checks { source };
     let payload = check.payload(&f.payload)?;
     let (trajectory, hold_s) = check.trajectory(&f.trajectory)?;
-    let grasp = match f.grasp.kind.as_str() {
-        "side_faces" => GraspKind::SideFaces,
-        other => {
-            return Err(check.bad("grasp.kind", format!("expected \"side_faces\", got {other:?}")));
-        }
-    };
     let initial = check.initial(&f)?;
+    let grasp = check.grasp(&f, &initial)?;
     let mut deprecations = Vec::new();
     let control = check.control(&f.control, &mut deprecations)?;
     let default_level = match &f.level {
@@ -272,8 +267,8 @@ impl Checks<'_> {
                 ));
             }
         };
-        let (start, e0) = self.waypoint("start", &t.start)?;
-        let (end, e1) = self.waypoint("end", &t.end)?;
+        let (start, e0) = self.waypoint("trajectory.start", &t.start)?;
+        let (end, e1) = self.waypoint("trajectory.end", &t.end)?;
         let trajectory = QuinticPose::new(start, end, t.duration_s, path, Some((e0, e1)))
             .map_err(|e| self.bad("trajectory.duration_s", e.to_string()))?;
         Ok((trajectory, t.hold_s))
@@ -281,8 +276,8 @@ impl Checks<'_> {
 
     /// The waypoint's pose and its Euler angles (rad).
     fn waypoint(&self, key: &str, w: &WaypointFile) -> Result<(Pose, Vector3<f64>), SimError> {
-        let position_key = format!("trajectory.{key}.position_mm");
-        let euler_key = format!("trajectory.{key}.euler_xyz_deg");
+        let position_key = format!("{key}.position_mm");
+        let euler_key = format!("{key}.euler_xyz_deg");
         let position_mm = self.array3(&position_key, &w.position_mm)?;
         let euler_xyz_deg = self.array3(&euler_key, &w.euler_xyz_deg)?;
         self.finite(&position_key, &position_mm)?;
@@ -290,6 +285,48 @@ impl Checks<'_> {
         let e = Vector3::from(euler_xyz_deg).map(f64::to_radians);
         let r: Rotation3<f64> = from_euler_xyz(e.x, e.y, e.z);
         Ok((pose(r, Vector3::from(position_mm) * 1e-3), e))
+    }
+
+    fn grasp(&self, f: &File, initial: &Initial) -> Result<GraspKind, SimError> {
+        let g = &f.grasp;
+        let given = (&g.payload_from_left_hand, &g.payload_from_right_hand);
+        let kind = match g.kind.as_str() {
+            "side_faces" => GraspKind::SideFaces,
+            "from_hands" => {
+                if !matches!(initial, Initial::Given { .. }) {
+                    return Err(self.bad(
+                        "grasp.kind",
+                        "\"from_hands\" takes the grasp from the initial posture: give initial.q_left_deg and q_right_deg".into(),
+                    ));
+                }
+                GraspKind::FromHands
+            }
+            "given" => match given {
+                (Some(l), Some(r)) => GraspKind::Given([
+                    self.waypoint("grasp.payload_from_left_hand", l)?.0,
+                    self.waypoint("grasp.payload_from_right_hand", r)?.0,
+                ]),
+                _ => {
+                    return Err(self.bad(
+                        "grasp",
+                        "kind = \"given\" needs payload_from_left_hand and payload_from_right_hand".into(),
+                    ));
+                }
+            },
+            other => {
+                return Err(self.bad(
+                    "grasp.kind",
+                    format!("expected \"side_faces\", \"from_hands\" or \"given\", got {other:?}"),
+                ));
+            }
+        };
+        if !matches!(kind, GraspKind::Given(_)) && (given.0.is_some() || given.1.is_some()) {
+            return Err(self.bad(
+                "grasp",
+                "payload_from_left_hand / payload_from_right_hand only apply to kind = \"given\"".into(),
+            ));
+        }
+        Ok(kind)
     }
 
     fn initial(&self, f: &File) -> Result<Initial, SimError> {

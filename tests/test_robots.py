@@ -1,0 +1,157 @@
+"""Robots other than the built-in humanoid: TALOS, Baxter (7 joints per arm) and a dual UR5
+(6 joints per arm) from example-robot-data, run from scenario files that name their robot."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import bimanual
+from robots import (ARMS_BAXTER, ARMS_DUAL_UR5, ARMS_TALOS, CARRY_BAXTER, CARRY_DUAL_UR5, CARRY_TALOS, baxter_urdf,
+                    dual_ur5_urdf, talos_urdf)
+
+LEVELS = ("position", "velocity", "acceleration")
+
+
+def euler_xyz_deg(r):
+    """Angles (deg) of R = Rx(a) Ry(b) Rz(c), the scenario files' convention."""
+    b = np.arcsin(np.clip(r[0, 2], -1, 1))
+    if abs(r[0, 2]) > 1 - 1e-12:  # b = ±90°: only a ± c is defined; take c = 0
+        return np.degrees([np.arctan2(r[2, 1], r[1, 1]), b, 0.0])
+    return np.degrees([np.arctan2(-r[1, 2], r[2, 2]), b, np.arctan2(-r[0, 1], r[0, 0])])
+
+
+def frame(pose):
+    """A scenario waypoint table for a 4x4 pose."""
+    p = ", ".join(f"{v:.12g}" for v in 1e3 * pose[:3, 3])
+    e = ", ".join(f"{v:.12g}" for v in euler_xyz_deg(pose[:3, :3]))
+    return f"{{ position_mm = [{p}], euler_xyz_deg = [{e}] }}"
+
+
+def scenario_toml(urdf, arms, carry, *, grasp="given", names=("left", "right"), sides=None, mass_kg=2.0):
+    """A 4 s carry (lift 50 mm, turn 10° about z) plus 0.5 s hold, the robot named in the file.
+
+    (Over 2 s, RMAC's midpoint rule at 1 kHz tracks it to 2.4e-6 mm, falling 4x per halving of
+    the period: second-order discretisation, as on the humanoid.)"""
+    start = np.array(carry["root_from_payload"])
+    deg = lambda q: ", ".join(f"{v:.15g}" for v in np.degrees(q))  # noqa: E731
+    lines = [
+        'name = "carry"',
+        "[payload]",
+        "size_m = [0.3, 0.3, 0.3]",
+        f"mass_kg = {mass_kg}",
+        "inertia_kg_m2 = [0.03, 0.03, 0.03]",
+        "[trajectory]",
+        "duration_s = 4.0",
+        "hold_s = 0.5",
+        f"start = {frame(start)}",
+        f"end = {{ position_mm = [{', '.join(f'{v:.12g}' for v in 1e3 * start[:3, 3] + [0, 0, 50])}], "
+        "euler_xyz_deg = [0, 0, 10] }",
+        "[grasp]",
+        f'kind = "{grasp}"',
+    ]
+    if grasp == "given":
+        lines += [f"payload_from_left_hand = {frame(np.array(carry['payload_from_hand_left']))}",
+                  f"payload_from_right_hand = {frame(np.array(carry['payload_from_hand_right']))}"]
+    lines += ["[initial]", f"q_left_deg = [{deg(carry['initial_q_left'])}]",
+              f"q_right_deg = [{deg(carry['initial_q_right'])}]", "[robot]", f'urdf = "{Path(urdf).name}"']
+    if sides is not None:
+        lines += [f'left_arm = "{sides[0]}"', f'right_arm = "{sides[1]}"']
+    for name, (base, tip) in zip(names, (arms["left"], arms["right"])):
+        lines += [f"[robot.arms.{name}]", f'base_link = "{base}"', f'tip_link = "{tip}"']
+    return "\n".join(lines) + "\n"
+
+
+def write_scenario(tmp_path, urdf, arms, carry, **kw):
+    """The scenario file next to a copy of the URDF (the file names it by a relative path)."""
+    local = tmp_path / Path(urdf).name
+    if not local.exists():
+        local.write_text(Path(urdf).read_text())
+    path = tmp_path / "carry.toml"
+    path.write_text(scenario_toml(local, arms, carry, **kw))
+    return path
+
+
+@pytest.fixture
+def ur5_scenario(tmp_path):
+    return write_scenario(tmp_path, dual_ur5_urdf(tmp_path), ARMS_DUAL_UR5, CARRY_DUAL_UR5)
+
+
+@pytest.mark.parametrize("level", LEVELS)
+def test_dual_ur5_six_joint_arms_track_a_carry_at_every_level(ur5_scenario, level):
+    r = bimanual.run(str(ur5_scenario), level=level, progress=False)
+    assert r.dofs == (6, 6) and r.q.shape == (len(r), 2, 6)
+    assert r.arm("right").q.shape == (len(r), 6)
+    s = r.summary()
+    # Measured: RMPC 1e-10 mm, RMRC 2e-8 mm, RMAC 3e-7 mm (midpoint rule, 1 kHz).
+    assert max(s.max_position_error_mm) < 1e-6, s
+    assert s.max_residual_mm < 1e-6, s
+    # No redundancy, no null-space term: nothing pulls the joints off the task.
+    assert s.position_saturated_steps == (0, 0)
+
+
+@pytest.mark.parametrize("robot", ["talos", "baxter"])
+@pytest.mark.parametrize("level", LEVELS)
+def test_talos_and_baxter_track_a_carry_at_every_level(tmp_path, robot, level):
+    urdf, arms, carry = {"talos": (talos_urdf(), ARMS_TALOS, CARRY_TALOS),
+                         "baxter": (baxter_urdf(), ARMS_BAXTER, CARRY_BAXTER)}[robot]
+    r = bimanual.run(str(write_scenario(tmp_path, urdf, arms, carry)), level=level, progress=False)
+    s = r.summary()
+    assert r.dofs == (7, 7)
+    assert max(s.max_position_error_mm) < 1e-6, s
+    assert s.max_residual_mm < 1e-6, s
+
+
+def test_arms_named_a_and_b_are_matched_by_name_in_either_order(tmp_path):
+    urdf = dual_ur5_urdf(tmp_path)
+    # The file calls the left-side arm "b" and the right-side arm "a".
+    path = write_scenario(tmp_path, urdf, ARMS_DUAL_UR5, CARRY_DUAL_UR5, names=("b", "a"), sides=("b", "a"))
+    r = bimanual.run(str(path), level="velocity", progress=False)
+    assert r.arm_names == ["b", "a"]
+    assert max(r.summary().max_position_error_mm) < 1e-6
+    np.testing.assert_allclose(r.arm("b").q[0], CARRY_DUAL_UR5["initial_q_left"], atol=1e-12)
+    # The same robot passed from Python with its arms listed the other way round.
+    robot = bimanual.Robot.from_urdf(urdf, arms={"a": ARMS_DUAL_UR5["right"], "b": ARMS_DUAL_UR5["left"]})
+    r2 = bimanual.run(str(path), level="velocity", robot=robot, progress=False)
+    np.testing.assert_array_equal(r2.q, r.q)
+    # Swapping the sides puts the left angles on the right arm: its hand is far from its grasp,
+    # an error before the run, never a run that reports 0 error.
+    with pytest.raises(bimanual.ScenarioError, match="initial"):
+        bimanual.run(str(path), level="velocity", robot=robot, arms=("a", "b"), progress=False)
+    # Without names the runner cannot tell which arm holds which side.
+    bare = write_scenario(tmp_path, urdf, ARMS_DUAL_UR5, CARRY_DUAL_UR5, names=("b", "a"))
+    with pytest.raises(bimanual.ArgumentError, match='"a", "b".*left_arm'):
+        bimanual.run(str(bare), level="velocity", progress=False)
+
+
+def test_from_hands_grasp_is_the_initial_fk(tmp_path):
+    path = write_scenario(tmp_path, dual_ur5_urdf(tmp_path), ARMS_DUAL_UR5, CARRY_DUAL_UR5, grasp="from_hands")
+    scenario = bimanual.Scenario.load(str(path))
+    assert scenario.grasp_kind == "from_hands" and scenario.grasp_frames is None
+    r = bimanual.run(scenario, level="acceleration", progress=False)
+    np.testing.assert_allclose(r.grasp[0], CARRY_DUAL_UR5["payload_from_hand_left"], atol=1e-9)
+    np.testing.assert_allclose(r.grasp[1], CARRY_DUAL_UR5["payload_from_hand_right"], atol=1e-9)
+
+
+def test_initial_posture_is_searched_on_robots_without_a_natural_seed(tmp_path):
+    """No initial angles: the multi-start search finds a posture at the grasp, clear of limits."""
+    text = write_scenario(tmp_path, talos_urdf(), ARMS_TALOS, CARRY_TALOS).read_text()
+    head, rest = text.split("[initial]")
+    path = tmp_path / "searched.toml"
+    path.write_text(head + "[robot]" + rest.split("[robot]", 1)[1])
+    r = bimanual.run(str(path), level="velocity", progress=False)
+    robot = bimanual.Robot.from_urdf(tmp_path / Path(talos_urdf()).name, arms=ARMS_TALOS)
+    for name in ("left", "right"):
+        q0 = r.arm(name).q[0]
+        lower, upper = robot.arm(name).limits.T
+        assert np.all(q0 > lower + 0.05) and np.all(q0 < upper - 0.05), (name, q0)
+    assert max(r.summary().max_position_error_mm) < 1e-6
+
+
+def test_a_six_joint_scenario_array_of_seven_is_an_error_naming_the_key(tmp_path):
+    text = scenario_toml(dual_ur5_urdf(tmp_path), ARMS_DUAL_UR5, CARRY_DUAL_UR5)
+    text = text.replace("q_left_deg = [", "q_left_deg = [0, ", 1)
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(bimanual.ScenarioError, match=r'initial.q_left_deg: arm "left" has 6 joints, got 7'):
+        bimanual.run(str(path), level="velocity", progress=False)

@@ -155,3 +155,46 @@ def test_a_six_joint_scenario_array_of_seven_is_an_error_naming_the_key(tmp_path
     path.write_text(text)
     with pytest.raises(bimanual.ScenarioError, match=r'initial.q_left_deg: arm "left" has 6 joints, got 7'):
         bimanual.run(str(path), level="velocity", progress=False)
+
+
+def fixed_subtree_mass(urdf, link):
+    """Mass (kg) of ``link`` and every link fixed below it: the hand beyond a tip-link sensor."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(urdf).getroot()
+    mass = {l.get("name"): float(l.find("inertial/mass").get("value")) if l.find("inertial/mass") is not None else 0.0
+            for l in root.findall("link")}
+    children = {}
+    for j in root.findall("joint"):
+        if j.get("type") == "fixed":
+            children.setdefault(j.find("parent").get("link"), []).append(j.find("child").get("link"))
+    total, todo = 0.0, [link]
+    while todo:
+        name = todo.pop()
+        total += mass[name]
+        todo += children.get(name, [])
+    return total
+
+
+@pytest.mark.parametrize("robot", ["dual_ur5", "talos", "baxter"])
+def test_rapier_on_other_robots_tracks_and_the_wrist_sensors_carry_the_payload(tmp_path, robot):
+    """No URDF edits: the sensor is the tip link, the hand everything fixed beyond it, the joint
+    gains derived from the robot's effort limits."""
+    if robot == "dual_ur5":
+        urdf, arms, carry = dual_ur5_urdf(tmp_path), ARMS_DUAL_UR5, CARRY_DUAL_UR5
+    else:
+        urdf, arms, carry = {"talos": (talos_urdf(), ARMS_TALOS, CARRY_TALOS),
+                             "baxter": (baxter_urdf(), ARMS_BAXTER, CARRY_BAXTER)}[robot]
+    mass_kg = 2.0
+    r = bimanual.run(str(write_scenario(tmp_path, urdf, arms, carry, mass_kg=mass_kg)), level="velocity",
+                     engine="rapier", progress=False)
+    s = r.summary()
+    # Measured: UR5 4.6e-5 mm, TALOS 1.4e-4 mm, Baxter 1.1e-3 mm (its s1 joints near their limit).
+    assert max(s.max_position_error_mm) < 0.01, s
+    # Held still at t = 0, the two wrist sensors carry the payload and their hands: Σ f_z = m g.
+    hands = sum(fixed_subtree_mass(urdf, tip) for _, tip in arms.values())
+    fz = r.wrench_torso[0, :, 2].sum()
+    assert fz == pytest.approx((mass_kg + hands) * 9.81, abs=2e-3), (fz, hands)
+    # Gains the robot's own effort limits gave (k = 60/rad · effort), reported per arm.
+    efforts = bimanual.Robot.from_urdf(urdf, arms=arms).arm("left").effort_limits
+    np.testing.assert_allclose(r.physics["joint_stiffness_nm_per_rad"]["left"], 60.0 * np.asarray(efforts))

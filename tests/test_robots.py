@@ -198,3 +198,23 @@ def test_rapier_on_other_robots_tracks_and_the_wrist_sensors_carry_the_payload(t
     # Gains the robot's own effort limits gave (k = 60/rad · effort), reported per arm.
     efforts = bimanual.Robot.from_urdf(urdf, arms=arms).arm("left").effort_limits
     np.testing.assert_allclose(r.physics["joint_stiffness_nm_per_rad"]["left"], 60.0 * np.asarray(efforts))
+
+
+def test_talos_default_null_space_tracks_as_well_as_none_where_limits_bind(tmp_path):
+    """A 30° turn from the searched posture drives TALOS's left wrist into its limits. The default
+    null space (ramped in, joints at a limit taken out of the solve) tracks as well as no null
+    space at all; it never adds error of its own."""
+    text = write_scenario(tmp_path, talos_urdf(), ARMS_TALOS, CARRY_TALOS).read_text()
+    head, rest = text.split("[initial]")
+    base = (head + "[robot]" + rest.split("[robot]", 1)[1]).replace("duration_s = 4.0", "duration_s = 10.0")
+    base = base.replace("euler_xyz_deg = [0, 0, 10]", "euler_xyz_deg = [0, 0, 30]")
+    errors = {}
+    for label, control in [("none", 'null_space = "none"'), ("default", "")]:
+        path = tmp_path / f"{label}.toml"
+        path.write_text(base.replace("[grasp]", f"[control]\n{control}\n[grasp]"))
+        for level in ("velocity", "acceleration"):
+            r = bimanual.run(str(path), level=level, progress=False, strict=False)
+            errors[label, level] = max(r.summary().max_position_error_mm)
+    # Measured: none 11.7 / 11.6 mm, default 11.6 / 11.6 mm (the motion is beyond the limits).
+    for level in ("velocity", "acceleration"):
+        assert errors["default", level] <= 1.01 * errors["none", level], errors

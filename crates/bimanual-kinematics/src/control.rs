@@ -251,6 +251,13 @@ pub struct ControlSettings {
     pub discretization: Discretization,
     pub feedback: Feedback,
     pub ik: IkOptions,
+    /// The null-space objective ramps in over this long from the first step (s), along
+    /// 10u³ − 15u⁴ + 6u⁵: no velocity or acceleration step at t = 0. 0: full weight at once.
+    pub null_ramp_s: f64,
+    /// Joints that would pass a speed or position limit are taken out of the solve at their
+    /// limit and the task is re-solved with the others (saturation in the null space), before
+    /// any uniform slow-down; false: only the uniform slow-down and clipping.
+    pub saturate_in_null_space: bool,
 }
 
 impl ControlSettings {
@@ -268,7 +275,18 @@ impl ControlSettings {
                 max_iterations: 50,
                 ..IkOptions::default()
             },
+            null_ramp_s: 1.0,
+            saturate_in_null_space: true,
         }
+    }
+
+    /// Weight of the null-space objective after `elapsed_s` of control.
+    pub fn null_weight(&self, elapsed_s: f64) -> f64 {
+        if self.null_ramp_s.is_nan() || self.null_ramp_s <= 0.0 {
+            return 1.0;
+        }
+        let u = (elapsed_s / self.null_ramp_s).clamp(0.0, 1.0);
+        u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
     }
 }
 
@@ -324,6 +342,8 @@ pub struct ArmController<const N: usize> {
     /// Warm start of the inverse iteration for J Jᵀ's smallest eigenvector.
     v_min: Vector6<f64>,
     ik: IkSolver<Const<N>>,
+    /// Control time since the start (s), for the null-space ramp.
+    elapsed_s: f64,
 }
 
 /// The exact eigenvector of J Jᵀ's smallest eigenvalue at `q`: the warm start of the per-step
@@ -386,6 +406,7 @@ impl<const N: usize> ArmController<N> {
             j: SMatrix::zeros(),
             v_min: smallest_direction(chain, q0)?,
             ik: IkSolver::new(Const::<N>),
+            elapsed_s: 0.0,
         })
     }
 
@@ -433,11 +454,13 @@ impl<const N: usize> ArmController<N> {
             Feedback::Commanded => (&self.command.q.clone(), &self.command.qd.clone()),
             Feedback::Measured => (q, qd),
         };
-        match settings.level {
+        let info = match settings.level {
             Level::Position => self.rmpc(settings, &target.end, dt),
             Level::Velocity => self.rmrc(settings, target, q, dt),
             Level::Acceleration => self.rmac(settings, target, q, qd, dt),
-        }
+        }?;
+        self.elapsed_s += dt;
+        Ok(info)
     }
 
     fn rmpc(&mut self, s: &ControlSettings, target: &HandTarget, dt: f64) -> Result<StepInfo, KinematicsError> {
@@ -499,17 +522,31 @@ impl<const N: usize> ArmController<N> {
             .jacobian_into(q_lin.as_slice(), JacobianFrame::Base, &mut self.j)?;
         let f = self.factor(&s.damping);
         let x = feed_forward.twist + e * s.gains.velocity_kp_per_s;
-        let mut qd_new = self.j.transpose() * f.chol.solve(&x);
+        let mut z = SVector::<f64, N>::zeros();
         if Self::REDUNDANT && s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
-            let z = self.objective_gradient(s.null_space, &q_lin) * s.gains.null_gain;
-            qd_new += self.project_null(&f, &z);
+            z = self.objective_gradient(s.null_space, &q_lin) * (s.gains.null_gain * s.null_weight(self.elapsed_s));
         }
+        let mut qd_new = self.j.transpose() * f.chol.solve(&x) + self.project_null(&f, &z);
         let mut info = StepInfo {
             sigma_min: f.sigma_min,
             damping: f.damping,
             ..StepInfo::default()
         };
-        info.velocity_saturated = limit_speed(&mut qd_new, &self.speed);
+        if Self::REDUNDANT && s.saturate_in_null_space {
+            // This period's joint-rate bounds: the speed limits and what keeps q within limits.
+            let (lo, hi) = self.bounds(|i| {
+                let q = self.command.q[i];
+                (
+                    (-self.speed[i]).max((self.lower[i] - q) / dt),
+                    self.speed[i].min((self.upper[i] - q) / dt),
+                )
+            });
+            if let Some((u, fixed)) = self.solve_within(f.damping, &x, &z, &lo, &hi, qd_new) {
+                qd_new = u;
+                info.velocity_saturated |= fixed > 0;
+            }
+        }
+        info.velocity_saturated |= limit_speed(&mut qd_new, &self.speed);
         let mut q_new = self.command.q + qd_new * dt;
         info.position_saturated = self.clamp_position(&mut q_new, &mut qd_new);
         let qdd = (qd_new - self.command.qd) / dt;
@@ -557,7 +594,7 @@ impl<const N: usize> ArmController<N> {
             z -= qd_lin * s.gains.null_damping_per_s;
         }
         if Self::REDUNDANT && s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
-            z += self.objective_gradient(s.null_space, &q_lin) * s.gains.null_gain;
+            z += self.objective_gradient(s.null_space, &q_lin) * (s.gains.null_gain * s.null_weight(self.elapsed_s));
         }
         if z.iter().any(|v| *v != 0.0) {
             qdd += self.project_null(&f, &z);
@@ -570,9 +607,24 @@ impl<const N: usize> ArmController<N> {
         let ArmCommand {
             q: q_cmd, qd: qd_cmd, ..
         } = self.command;
+        if Self::REDUNDANT && s.saturate_in_null_space {
+            // Joint-acceleration bounds that keep q̇ within the speed limits and q within its
+            // limits at the end of the period (q + q̇ Δt + ½ q̈ Δt²).
+            let (lo, hi) = self.bounds(|i| {
+                let (q, v, h) = (q_cmd[i], qd_cmd[i], 0.5 * dt * dt);
+                (
+                    ((-self.speed[i] - v) / dt).max((self.lower[i] - q - v * dt) / h),
+                    ((self.speed[i] - v) / dt).min((self.upper[i] - q - v * dt) / h),
+                )
+            });
+            if let Some((u, fixed)) = self.solve_within(f.damping, &x, &z, &lo, &hi, qdd) {
+                qdd = u;
+                info.velocity_saturated |= fixed > 0;
+            }
+        }
         let mut q_new = q_cmd + qd_cmd * dt + qdd * (0.5 * dt * dt);
         let mut qd_new = qd_cmd + qdd * dt;
-        info.velocity_saturated = limit_speed(&mut qd_new, &self.speed);
+        info.velocity_saturated |= limit_speed(&mut qd_new, &self.speed);
         info.position_saturated = self.clamp_position(&mut q_new, &mut qd_new);
         let qdd_applied = (qd_new - qd_cmd) / dt;
         self.command = ArmCommand {
@@ -623,6 +675,74 @@ impl<const N: usize> ArmController<N> {
             sigma_min,
             damping,
         }
+    }
+
+    /// Per-joint bounds `(lo, hi)` from `f(i)`; an empty interval (a state already past a limit)
+    /// becomes the point nearest to it, so the solve still has an answer.
+    fn bounds(&self, f: impl Fn(usize) -> (f64, f64)) -> (SVector<f64, N>, SVector<f64, N>) {
+        let (mut lo, mut hi) = (SVector::<f64, N>::zeros(), SVector::<f64, N>::zeros());
+        for i in 0..N {
+            let (l, h) = f(i);
+            (lo[i], hi[i]) = if l <= h { (l, h) } else { (0.5 * (l + h), 0.5 * (l + h)) };
+        }
+        (lo, hi)
+    }
+
+    /// Saturation in the null space (after Flacco, De Luca and Khatib 2012, without task
+    /// scaling): while the solution `u = J⁺x + (I − J⁺J) z` puts a joint outside `[lo, hi]`,
+    /// the joint that exceeds its bound most is fixed at that bound, its column taken out of J,
+    /// and the task re-solved with the remaining joints:
+    /// `u = u_S + J_W⁺ (x − J u_S) + (I − J_W⁺ J_W) z_W`.
+    /// At most N − 6 joints are fixed (the task needs six). Returns the solution and how many
+    /// joints were fixed, or None when `first` (the unconstrained solution) is already within
+    /// the bounds or nothing can be fixed.
+    #[allow(clippy::too_many_arguments)]
+    fn solve_within(
+        &self,
+        damping: f64,
+        x: &Vector6<f64>,
+        z: &SVector<f64, N>,
+        lo: &SVector<f64, N>,
+        hi: &SVector<f64, N>,
+        first: SVector<f64, N>,
+    ) -> Option<(SVector<f64, N>, usize)> {
+        let worst = |u: &SVector<f64, N>, fixed: &[bool; N]| -> Option<usize> {
+            let mut best: Option<(usize, f64)> = None;
+            for i in (0..N).filter(|&i| !fixed[i]) {
+                let excess = (lo[i] - u[i]).max(u[i] - hi[i]);
+                let tol = 1e-12 * (1.0 + lo[i].abs().max(hi[i].abs()));
+                if excess > tol && best.is_none_or(|(_, e)| excess > e) {
+                    best = Some((i, excess));
+                }
+            }
+            best.map(|(i, _)| i)
+        };
+        let mut u = first;
+        let mut fixed = [false; N];
+        let mut u_s = SVector::<f64, N>::zeros();
+        let mut j_w = self.j;
+        let mut n_fixed = 0;
+        while let Some(i) = worst(&u, &fixed) {
+            if N - n_fixed <= 6 {
+                break;
+            }
+            fixed[i] = true;
+            n_fixed += 1;
+            u_s[i] = u[i].clamp(lo[i], hi[i]);
+            j_w.column_mut(i).fill(0.0);
+            let a: Matrix6<f64> = j_w * j_w.transpose() + Matrix6::identity() * (damping * damping);
+            // Removing columns can leave J_W J_Wᵀ singular (λ = 0 and a degenerate remainder):
+            // keep the last solution then, and let the uniform slow-down handle the rest.
+            let Some(chol) = a.cholesky() else { break };
+            let mut z_w = *z;
+            for k in (0..N).filter(|&k| fixed[k]) {
+                z_w[k] = 0.0;
+            }
+            let task = j_w.transpose() * chol.solve(&(x - self.j * u_s));
+            let null = z_w - j_w.transpose() * chol.solve(&(j_w * z_w));
+            u = u_s + task + null;
+        }
+        (n_fixed > 0).then_some((u, n_fixed))
     }
 
     /// `(I − J⁺J) z` with the same damped inverse.

@@ -230,3 +230,134 @@ fn settings_enums_parse_their_names_and_aliases_and_say_what_they_expect() {
     );
     assert!("".parse::<Feedback>().is_err() && "elbow".parse::<NullSpace>().is_err());
 }
+
+/// The humanoid's left arm (D-H) with joint 1 limited to ±`half` rad about `centre`.
+fn arm_with_tight_joint_1(centre: f64, half: f64) -> bimanual_kinematics::Chain {
+    use bimanual_humanoid::{self as humanoid, Side};
+    let mut specs: Vec<_> = humanoid::dh_arm(Side::Left).unwrap().joints().to_vec();
+    specs[0].lower_rad = centre - half;
+    specs[0].upper_rad = centre + half;
+    bimanual_kinematics::Chain::from_dh(
+        &humanoid::DH_TABLE,
+        bimanual_kinematics::DhConvention::Standard,
+        humanoid::torso_from_arm_base(Side::Left),
+        Pose::identity(),
+        Some(specs),
+    )
+    .unwrap()
+}
+
+/// Tracks `traj` with `chain` on an ideal plant: the largest hand position error (m) and the
+/// steps with a limit active.
+fn track(
+    chain: &bimanual_kinematics::Chain,
+    settings: &ControlSettings,
+    q0: [f64; 7],
+    traj: &QuinticPose,
+) -> (f64, usize) {
+    let mut c = ArmController::<7>::new(chain, &SVector::from(q0)).unwrap();
+    let steps = 2000;
+    let dt = traj.duration_s() / steps as f64;
+    let hand = |t: f64| {
+        let s = traj.sample(t);
+        HandTarget {
+            pose: s.pose,
+            twist: Vector6::new(
+                s.linear_velocity.x,
+                s.linear_velocity.y,
+                s.linear_velocity.z,
+                s.angular_velocity.x,
+                s.angular_velocity.y,
+                s.angular_velocity.z,
+            ),
+            acceleration: Vector6::new(
+                s.linear_acceleration.x,
+                s.linear_acceleration.y,
+                s.linear_acceleration.z,
+                s.angular_acceleration.x,
+                s.angular_acceleration.y,
+                s.angular_acceleration.z,
+            ),
+        }
+    };
+    let (mut worst, mut limited) = (0.0f64, 0);
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let targets = HandTargets {
+            start: hand(t),
+            mid: hand(t + dt / 2.0),
+            end: hand(t + dt),
+        };
+        let (q, qd) = (c.command().q, c.command().qd);
+        let info = c.step(settings, &targets, &q, &qd, dt).unwrap();
+        limited += (info.velocity_saturated || info.position_saturated) as usize;
+        chain.check_within_limits("q", c.command().q.as_slice(), 1e-12).unwrap();
+        let e = pose_error(&traj.sample(t + dt).pose, &chain.fk(c.command().q.as_slice()).unwrap());
+        worst = worst.max(e.fixed_rows::<3>(0).norm());
+    }
+    (worst, limited)
+}
+
+#[test]
+fn a_joint_at_its_limit_leaves_the_task_to_the_others() {
+    // Joint 1 may move only ±0.02 rad; a 10 cm sideways hand motion needs more of it, and the
+    // other six joints can do the motion alone.
+    let q0 = [0.2, 0.1, -0.3, 1.2, 0.2, 0.3, 0.5];
+    let chain = arm_with_tight_joint_1(q0[0], 0.02);
+    let start = chain.fk(&q0).unwrap();
+    let mut end = start;
+    end.translation.vector.y += 0.1;
+    let traj = QuinticPose::new(start, end, 2.0, OrientationPath::Geodesic, None).unwrap();
+    for level in [Level::Velocity, Level::Acceleration] {
+        let mut s = ControlSettings::new(level);
+        s.null_space = NullSpace::None;
+        let (sns, limited) = track(&chain, &s, q0, &traj);
+        s.saturate_in_null_space = false;
+        let (clipped, _) = track(&chain, &s, q0, &traj);
+        assert!(limited > 0, "{level:?}: the limit never engaged");
+        // Measured: RMRC 1.9e-9 m against 1.1e-3 m clipped, RMAC 2.9e-8 m against 1.4e-3 m.
+        assert!(sns < 2e-7, "{level:?}: {sns:.3e} m with joint 1 taken out of the solve");
+        assert!(clipped > 1e-4, "{level:?}: clipping alone should lag ({clipped:.3e} m)");
+    }
+}
+
+#[test]
+fn the_null_space_objective_ramps_in_without_a_step() {
+    let arm = humanoid_arm("left");
+    // Far from the limit centre, so joint centring pulls hard.
+    let q0 = [1.5, 0.3, -1.2, 1.0, 0.8, -0.5, 1.0];
+    let hold = rest(arm.fk(&q0).unwrap());
+    let targets = HandTargets {
+        start: hold,
+        mid: hold,
+        end: hold,
+    };
+    for level in [Level::Velocity, Level::Acceleration] {
+        let first = |ramp: f64| {
+            let mut s = ControlSettings::new(level);
+            s.null_ramp_s = ramp;
+            let mut c = ArmController::<7>::new(&arm, &SVector::from(q0)).unwrap();
+            c.step(&s, &targets, &SVector::from(q0), &SVector::zeros(), 1e-3)
+                .unwrap();
+            (c.command().qd.amax(), c.command().qdd.amax())
+        };
+        let (qd_ramped, qdd_ramped) = first(1.0);
+        let (qd_step, qdd_step) = first(0.0);
+        // At t = 0 the weight is 0 and its first two derivatives too.
+        assert!(
+            qd_ramped < 1e-12 && qdd_ramped < 1e-9,
+            "{level:?}: {qd_ramped} {qdd_ramped}"
+        );
+        assert!(qd_step.max(qdd_step) > 1e-2, "{level:?}: no pull without the ramp");
+    }
+    let s = ControlSettings::new(Level::Velocity);
+    assert_eq!(
+        (
+            s.null_weight(0.0),
+            s.null_weight(0.5),
+            s.null_weight(1.0),
+            s.null_weight(7.0)
+        ),
+        (0.0, 0.5, 1.0, 1.0)
+    );
+}

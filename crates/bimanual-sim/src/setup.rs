@@ -213,6 +213,12 @@ impl Setup {
         } else {
             settings.gains = scenario.gains;
             settings.null_space = scenario.null_space;
+            if let Some(ramp) = scenario.null_ramp_s {
+                settings.null_ramp_s = ramp;
+            }
+            if let Some(on) = scenario.saturate_in_null_space {
+                settings.saturate_in_null_space = on;
+            }
         }
         let payload_start = *scenario.trajectory.start();
         let grasp_frames = scenario.grasp_frames();

@@ -85,6 +85,9 @@ pub struct Scenario {
     pub initial: Initial,
     pub control_rate_hz: f64,
     pub null_space: NullSpace,
+    /// `[control] null_ramp_s` (s) and `saturate_in_null_space`; controller defaults if absent.
+    pub null_ramp_s: Option<f64>,
+    pub saturate_in_null_space: Option<bool>,
     pub gains: Gains,
     /// Joint state RMRC and RMAC close their feedback on.
     pub feedback: Feedback,

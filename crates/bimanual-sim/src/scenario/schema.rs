@@ -127,6 +127,10 @@ pub(super) struct ControlFile {
     pub acceleration_kd_per_s: Option<f64>,
     pub null_gain: Option<f64>,
     pub null_damping_per_s: Option<f64>,
+    /// The null-space objective ramps in over this long (s).
+    pub null_ramp_s: Option<f64>,
+    /// Take joints at a limit out of the solve (default true).
+    pub saturate_in_null_space: Option<bool>,
     // Deprecated spellings (before units were in every name); accepted for one release.
     pub velocity_kp: Option<f64>,
     pub acceleration_kp: Option<f64>,

@@ -50,6 +50,16 @@ pub(super) fn scenario(f: File, text: &str, source: &str) -> Result<Scenario, Si
         initial,
         control_rate_hz: control.rate_hz,
         null_space: control.null_space,
+        null_ramp_s: match f.control.null_ramp_s {
+            Some(x) if !(x.is_finite() && x >= 0.0) => {
+                return Err(check.bad(
+                    "control.null_ramp_s",
+                    format!("must be a non-negative number of seconds, got {x}"),
+                ));
+            }
+            other => other,
+        },
+        saturate_in_null_space: f.control.saturate_in_null_space,
         gains: control.gains,
         feedback: control.feedback,
         open_loop: f.control.open_loop.unwrap_or(false),

@@ -218,3 +218,22 @@ def test_talos_default_null_space_tracks_as_well_as_none_where_limits_bind(tmp_p
     # Measured: none 11.7 / 11.6 mm, default 11.6 / 11.6 mm (the motion is beyond the limits).
     for level in ("velocity", "acceleration"):
         assert errors["default", level] <= 1.01 * errors["none", level], errors
+
+
+def test_check_reports_margins_and_where_a_hand_leaves_reach(tmp_path):
+    import subprocess
+    import sys
+
+    path = write_scenario(tmp_path, talos_urdf(), ARMS_TALOS, CARRY_TALOS)
+    ok = bimanual.Scenario.load(str(path)).check()
+    assert ok["feasible"] and [a["arm"] for a in ok["arms"]] == ["left", "right"]
+    # The stored posture keeps 0.35 rad (left wrist) along a 10° turn (tests/robots.py).
+    assert all(a["min_margin_rad"] > 0.3 and a["min_sigma"] > 0.1 for a in ok["arms"]), ok["table"]
+    far = path.with_name("far.toml")
+    far.write_text(path.read_text().replace("euler_xyz_deg = [0, 0, 10]", "euler_xyz_deg = [0, 0, 60]"))
+    report = bimanual.Scenario.load(str(far)).check()
+    left, right = report["arms"]
+    assert not report["feasible"] and right["unreachable_at_s"] is None
+    assert 0.0 < left["unreachable_at_s"] < 4.0 and left["min_margin_joint"] == "arm_left_6_joint"
+    cli = subprocess.run([sys.executable, "-m", "bimanual", "check", str(far)], capture_output=True, text=True)
+    assert cli.returncode == 1 and "lost at t =" in cli.stdout, cli

@@ -159,6 +159,8 @@ class Scenario:
     def arms(self) -> tuple[str, str] | None:
         """Arms holding the payload's left and right side, or None (``"left"``, ``"right"``)."""
     def sample(self, t_s: ArrayLike) -> dict[str, FloatArray]: ...
+    def check(self, robot: Robot | None = None, *, arms: tuple[str, str] | None = None) -> dict[str, Any]:
+        """IK along both hands' paths: per-arm joint margin, σ_min and first unreachable time."""
 
 class Simulation:
     """A run in progress (used by :func:`bimanual.run`)."""

@@ -31,6 +31,15 @@ def _cmd_humanoid(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_check(args: argparse.Namespace) -> int:
+    from ._core import Scenario
+
+    report = Scenario.load(args.scenario).check(arms=tuple(args.arms) if args.arms else None)
+    print(f"{report['samples'] + 1} samples along the path")
+    print(report["table"], end="")
+    return 0 if report["feasible"] else 1
+
+
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from ._run import scenarios
 
@@ -82,6 +91,7 @@ def _run(args: argparse.Namespace) -> int:
         health=dict(args.health) if args.health else None,
         record=args.record,
         record_rate_hz=args.record_rate,
+        arms=tuple(args.arms) if args.arms else None,
     )
     extra = ", open loop" if result.open_loop else ""
     if result.physics is not None:
@@ -182,7 +192,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--record", choices=["full", "decimated", "summary"], default="full",
                    help="what the run keeps in memory (the summary always sees every step)")
     p.add_argument("--record-rate", type=float, metavar="HZ", help="samples per second kept with --record decimated")
+    p.add_argument("--arms", nargs=2, metavar=("LEFT", "RIGHT"),
+                   help="the arms holding the payload's left and right side (default: the scenario's, else left right)")
     p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("check", help="IK along both hands' paths before a run: joint margins, sigma_min, reach "
+                                     "(exit 1 if a hand leaves reach)")
+    p.add_argument("scenario", help="built-in name or a TOML file (its [robot] table names the robot)")
+    p.add_argument("--arms", nargs=2, metavar=("LEFT", "RIGHT"), help="the arms holding the left and right side")
+    p.set_defaults(func=_cmd_check)
     p = sub.add_parser("info", help="print a log's summary table and topics")
     p.add_argument("log", help="an MCAP file written by bimanual")
     p.set_defaults(func=_cmd_info)

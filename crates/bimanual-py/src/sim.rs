@@ -190,6 +190,54 @@ impl PyScenario {
         Ok(d)
     }
 
+    /// Feasibility before a run: IK along both hands' paths (warm-started from the initial
+    /// posture, at the control period, at most 4000 samples). Returns a dict with ``samples``,
+    /// ``feasible``, ``table`` (text) and ``arms``: per arm ``arm``, ``min_margin_rad`` (closest
+    /// approach of any joint to a limit), ``min_margin_joint``, ``min_margin_at_s``,
+    /// ``min_sigma`` (smallest singular value of J), ``min_sigma_at_s``, ``unreachable_at_s``
+    /// (first time the hand's target cannot be reached, or None) and ``unreachable_why``.
+    /// ``robot`` defaults to the one the file names, else the humanoid.
+    #[pyo3(signature = (robot = None, *, arms = None), text_signature = "(self, robot=None, *, arms=None)")]
+    fn check<'py>(
+        &self,
+        py: Python<'py>,
+        robot: Option<&Bound<'py, PyAny>>,
+        arms: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let robot = match robot.filter(|r| !r.is_none()) {
+            None => std::sync::Arc::new(bimanual_sim::scenario_robot(&self.scenario).map_err(sim_error)?),
+            Some(r) => convert::instance::<PyRobot>(r, "robot", "bimanual.Robot")?
+                .get()
+                .robot
+                .clone(),
+        };
+        let mut options = RunOptions::new(self.scenario.default_level.unwrap_or(Level::Position));
+        options.arms = convert::opt(arms, parse_arms)?;
+        let scenario = &self.scenario;
+        let report = py
+            .detach(|| bimanual_sim::check::check(&robot, scenario, &options))
+            .map_err(sim_error)?;
+        let d = PyDict::new(py);
+        d.set_item("samples", report.samples)?;
+        d.set_item("feasible", report.feasible())?;
+        d.set_item("table", report.table())?;
+        let arms = pyo3::types::PyList::empty(py);
+        for a in &report.arms {
+            let x = PyDict::new(py);
+            x.set_item("arm", &a.arm)?;
+            x.set_item("min_margin_rad", a.min_margin_rad)?;
+            x.set_item("min_margin_joint", &a.min_margin_joint)?;
+            x.set_item("min_margin_at_s", a.min_margin_at_s)?;
+            x.set_item("min_sigma", a.min_sigma)?;
+            x.set_item("min_sigma_at_s", a.min_sigma_at_s)?;
+            x.set_item("unreachable_at_s", a.unreachable_at_s)?;
+            x.set_item("unreachable_why", a.unreachable_why.as_deref())?;
+            arms.append(x)?;
+        }
+        d.set_item("arms", arms)?;
+        Ok(d)
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "Scenario(name={:?}, duration_s={}, control_rate_hz={}, orientation={:?}, default_level={:?})",

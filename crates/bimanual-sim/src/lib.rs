@@ -2,6 +2,7 @@
 //! Rapier physics), records the run, and summarises it.
 
 pub mod build;
+pub mod check;
 pub mod engine;
 pub mod error;
 pub mod health;

@@ -64,6 +64,8 @@ class Arm:
     def frames(self, q: ArrayLike) -> FloatArray:
         """Link frames in the base frame, (n, 4, 4)."""
     def frame_pose(self, name: str, q: ArrayLike) -> FloatArray: ...
+    def frame_jacobian(self, name: str, q: ArrayLike) -> FloatArray:
+        """(6, n) Jacobian of a frame fixed to the arm, base axes, at that frame's origin."""
     def jacobian(self, q: ArrayLike, *, frame: str = "base") -> FloatArray:
         """(6, n), linear over angular rows, reference point at the tool origin."""
     def jacobian_dot(self, q: ArrayLike, qd: ArrayLike, *, frame: str = "base") -> FloatArray: ...
@@ -106,9 +108,23 @@ class Robot:
     @staticmethod
     def humanoid() -> Robot: ...
     @staticmethod
-    def from_urdf(path: str | PathLike[str], *, arms: dict[str, tuple[str, str]]) -> Robot: ...
+    def from_urdf(
+        path: str | PathLike[str],
+        *,
+        arms: dict[str, tuple[str, str]],
+        tip_from_tool: dict[str, ArrayLike] | None = None,
+        locked: dict[str, float] | None = None,
+        limits: dict[str, tuple[float, float]] | None = None,
+    ) -> Robot: ...
     @staticmethod
-    def from_urdf_string(text: str, *, arms: dict[str, tuple[str, str]]) -> Robot: ...
+    def from_urdf_string(
+        text: str,
+        *,
+        arms: dict[str, tuple[str, str]],
+        tip_from_tool: dict[str, ArrayLike] | None = None,
+        locked: dict[str, float] | None = None,
+        limits: dict[str, tuple[float, float]] | None = None,
+    ) -> Robot: ...
     def arm(self, name: str) -> Arm: ...
     def __getitem__(self, key: str) -> Arm: ...
     @property

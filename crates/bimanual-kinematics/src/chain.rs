@@ -233,6 +233,16 @@ impl Chain {
         })
     }
 
+    /// The same chain with its tool moved by `offset` (the new tool in the old tool frame) (a tool offset on the last
+    /// link, e.g. a fingertip beyond the flange), renamed `tool_frame`.
+    pub fn with_tool_offset(mut self, offset: &Pose, tool_frame: impl Into<String>) -> Chain {
+        if let Some(last) = self.fused.last_mut() {
+            *last *= offset;
+        }
+        self.tool_frame = tool_frame.into();
+        self
+    }
+
     /// Builds a chain from a D-H table. `base` places D-H frame 0 in the chain's base frame,
     /// `tool` places the tool on the last D-H frame. `specs` gives names and limits (defaults:
     /// `joint1..n`, unlimited).

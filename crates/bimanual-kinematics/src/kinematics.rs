@@ -114,6 +114,36 @@ impl Chain {
         Ok(Some(link * frame.link_from_frame))
     }
 
+    /// Geometric Jacobian of a named fixed frame of this chain (base axes, reference point at
+    /// the frame's origin) written into `j` (6 x n: columns of joints beyond the frame's link are
+    /// zero); returns the frame's pose, or None if the chain has no such frame.
+    pub fn frame_jacobian_into<C: Dim, S: StorageMut<f64, U6, C>>(
+        &self,
+        name: &str,
+        q: &[f64],
+        j: &mut Matrix<f64, U6, C, S>,
+    ) -> Result<Option<Pose>, KinematicsError> {
+        self.check_cols("Jacobian output columns", j.ncols())?;
+        let Some(at) = self.fixed_frame_pose(name, q)? else {
+            return Ok(None);
+        };
+        let link = self.fixed_frame(name).map_or(0, |f| f.link);
+        j.fill(0.0);
+        self.forward(q, |i, r, p| {
+            if i < link {
+                j.fixed_view_mut::<3, 1>(0, i).copy_from(p);
+                j.fixed_view_mut::<3, 1>(3, i).copy_from(&r.column(2));
+            }
+        });
+        let pe = at.translation.vector;
+        for i in 0..link {
+            let z: Vector3<f64> = j.fixed_view::<3, 1>(3, i).into_owned();
+            let lever = pe - j.fixed_view::<3, 1>(0, i);
+            j.fixed_view_mut::<3, 1>(0, i).copy_from(&z.cross(&lever));
+        }
+        Ok(Some(at))
+    }
+
     fn check_cols(&self, what: &'static str, ncols: usize) -> Result<(), KinematicsError> {
         if ncols != self.dof() {
             return Err(KinematicsError::WrongLength {

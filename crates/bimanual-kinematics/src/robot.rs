@@ -45,16 +45,59 @@ impl Robot {
 
     /// Builds the arms `(name, base_link, tip_link)` from URDF text.
     pub fn from_urdf_str(text: &str, arms: &[(&str, &str, &str)]) -> Result<Robot, ModelError> {
-        let model = urdf::parse(text)?;
-        let chains = arms
+        let specs: Vec<ArmSpec> = arms
             .iter()
-            .map(|(name, base, tip)| Ok((name.to_string(), urdf::chain_from_urdf(&model, base, tip)?)))
-            .collect::<Result<Vec<_>, ModelError>>()?;
-        let mut robot = Robot::new(model.name.clone(), chains)?;
-        robot.urdf = Some(text.to_string());
-        Ok(robot)
+            .map(|(name, base, tip)| ArmSpec {
+                name: name.to_string(),
+                base_link: base.to_string(),
+                tip_link: tip.to_string(),
+                tip_from_tool: None,
+            })
+            .collect();
+        Robot::from_urdf_with(text, &specs, &urdf::Overrides::default())
     }
 
+    /// Builds the arms from URDF text with the model edited by `overrides` (locked joints,
+    /// limits) first; the robot keeps the edited model (as URDF text) for physics and logs.
+    pub fn from_urdf_with(text: &str, arms: &[ArmSpec], overrides: &urdf::Overrides) -> Result<Robot, ModelError> {
+        let mut model = urdf::parse(text)?;
+        let text = if overrides.is_empty() {
+            text.to_string()
+        } else {
+            overrides.apply(&mut model)?;
+            urdf_rs::write_to_string(&model)
+                .map_err(|e| ModelError::UrdfParse(format!("writing the edited URDF: {e}")))?
+        };
+        let chains = arms
+            .iter()
+            .map(|a| {
+                let chain = urdf::chain_from_urdf(&model, &a.base_link, &a.tip_link)?;
+                Ok((
+                    a.name.clone(),
+                    match &a.tip_from_tool {
+                        Some(offset) => chain.with_tool_offset(offset, format!("{}_tool", a.name)),
+                        None => chain,
+                    },
+                ))
+            })
+            .collect::<Result<Vec<_>, ModelError>>()?;
+        let mut robot = Robot::new(model.name.clone(), chains)?;
+        robot.urdf = Some(text);
+        Ok(robot)
+    }
+}
+
+/// One arm of a URDF robot: its chain and an optional tool offset beyond the tip link.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmSpec {
+    pub name: String,
+    pub base_link: String,
+    pub tip_link: String,
+    /// `tip_from_tool`: the tool frame on the tip link (None: the tip link itself).
+    pub tip_from_tool: Option<crate::se3::Pose>,
+}
+
+impl Robot {
     pub fn name(&self) -> &str {
         &self.name
     }

@@ -7,7 +7,7 @@ use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 
 use crate::chain::{Chain, FixedFrame, Inertial, JointDef, JointSpec};
 use crate::error::ModelError;
-use crate::se3::{Pose, from_rpy, pose, rot_x};
+use crate::se3::{Pose, from_rpy, pose, rot_x, so3_exp, to_rpy};
 
 /// Deepest element nesting accepted (URDFs are a handful of levels deep).
 pub const MAX_XML_DEPTH: usize = 256;
@@ -245,6 +245,86 @@ fn find_loop<'a>(
 pub fn origin_pose(o: &urdf_rs::Pose) -> Pose {
     let [r, p, y] = o.rpy.0;
     pose(from_rpy(r, p, y), Vector3::from(o.xyz.0))
+}
+
+/// Edits of a URDF model a user asks for instead of editing the file: joints locked at an angle
+/// (they become fixed joints, so their links join the link above them everywhere: chains, mass
+/// properties, physics) and joint limits replaced.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Overrides {
+    /// `(joint, value)`: rad for revolute and continuous joints, m for prismatic ones.
+    pub locked: Vec<(String, f64)>,
+    /// `(joint, lower, upper)` in rad.
+    pub limits: Vec<(String, f64, f64)>,
+}
+
+impl Overrides {
+    pub fn is_empty(&self) -> bool {
+        self.locked.is_empty() && self.limits.is_empty()
+    }
+
+    /// Applies the edits to `robot`; a joint that does not exist, a lock of a fixed joint or a
+    /// limit that is not an interval is an error naming the joint.
+    pub fn apply(&self, robot: &mut urdf_rs::Robot) -> Result<(), ModelError> {
+        use urdf_rs::JointType as T;
+        let find =
+            |robot: &urdf_rs::Robot, name: &str| {
+                robot.joints.iter().position(|j| j.name == name).ok_or_else(|| {
+                    ModelError::invalid(format!("joint '{name}'"), "is not in the URDF (locked or limits)")
+                })
+            };
+        for (name, value) in &self.locked {
+            let k = find(robot, name)?;
+            let j = &mut robot.joints[k];
+            if !value.is_finite() {
+                return Err(ModelError::invalid(
+                    format!("joint '{name}'"),
+                    format!("locked at {value}, not a number"),
+                ));
+            }
+            let axis = Vector3::from(j.axis.xyz.0);
+            let Some(axis) = Unit::try_new(axis, 1e-9) else {
+                return Err(ModelError::invalid(format!("joint '{name}'"), "axis has zero length"));
+            };
+            let moved = match j.joint_type {
+                T::Revolute | T::Continuous => {
+                    origin_pose(&j.origin) * pose(so3_exp(&(axis.into_inner() * *value)), Vector3::zeros())
+                }
+                T::Prismatic => origin_pose(&j.origin) * pose(Rotation3::identity(), axis.into_inner() * *value),
+                ref other => {
+                    return Err(ModelError::invalid(
+                        format!("joint '{name}'"),
+                        format!(
+                            "is {}, only revolute, continuous and prismatic joints can be locked",
+                            format!("{other:?}").to_lowercase()
+                        ),
+                    ));
+                }
+            };
+            j.origin = urdf_rs::Pose {
+                xyz: urdf_rs::Vec3(moved.translation.vector.into()),
+                rpy: urdf_rs::Vec3(to_rpy(&moved.rotation)),
+            };
+            j.joint_type = T::Fixed;
+            j.mimic = None;
+        }
+        for (name, lower, upper) in &self.limits {
+            let k = find(robot, name)?;
+            if lower.is_nan() || upper.is_nan() || lower >= upper {
+                return Err(ModelError::invalid(
+                    format!("joint '{name}'"),
+                    format!("limits [{lower}, {upper}] rad are not an interval"),
+                ));
+            }
+            let j = &mut robot.joints[k];
+            j.limit.lower = *lower;
+            j.limit.upper = *upper;
+            if j.joint_type == T::Continuous {
+                j.joint_type = T::Revolute;
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Mass properties of one URDF link in its own frame.

@@ -385,6 +385,35 @@ impl PyArm {
         }
     }
 
+    /// Geometric Jacobian of a frame fixed to the arm (e.g. a sensor or a camera link), shape
+    /// (6, n): linear over angular rows, base axes, reference point at that frame's origin;
+    /// columns of joints beyond the frame's link are zero.
+    fn frame_jacobian<'py>(
+        &self,
+        py: Python<'py>,
+        name: &Bound<'py, PyAny>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let name = convert::text(name, "name")?;
+        let q = self.q(q, "q")?;
+        let n = self.chain.dof();
+        let mut values = vec![0.0; 6 * n];
+        let found = self
+            .chain
+            .frame_jacobian_into(&name, &q, &mut jacobian_view(&mut values, n))
+            .map_err(|e| self.kin(e))?;
+        if found.is_none() {
+            return Err(error(
+                Kind::Argument,
+                format!(
+                    "name: arm has no frame {name:?}; it has {}",
+                    self.fixed_frames().join(", ")
+                ),
+            ));
+        }
+        convert::small_array2(py, 6, n, &values)
+    }
+
     /// Geometric Jacobian, shape (6, n): linear over angular rows, reference point at the tool
     /// origin.
     ///

@@ -45,13 +45,72 @@ fn arm_specs(arms: &Bound<'_, PyAny>) -> PyResult<Vec<(String, String, String)>>
     Ok(out)
 }
 
-fn from_text(text: &str, arms: &Bound<'_, PyAny>, source: &str) -> PyResult<PyRobot> {
-    let specs = arm_specs(arms)?;
-    let refs: Vec<(&str, &str, &str)> = specs
-        .iter()
-        .map(|(a, b, c)| (a.as_str(), b.as_str(), c.as_str()))
-        .collect();
-    let robot = Robot::from_urdf_str(text, &refs).map_err(|e| error(Kind::Model, format!("{source}: {e}")))?;
+/// `{name: value}` as `(name, f64)` pairs, each value read by `read`.
+fn named<T>(
+    obj: Option<&Bound<'_, PyAny>>,
+    what: &str,
+    expect: &str,
+    read: impl Fn(&Bound<'_, PyAny>, &str) -> PyResult<T>,
+) -> PyResult<Vec<(String, T)>> {
+    let Some(obj) = obj.filter(|o| !o.is_none()) else {
+        return Ok(Vec::new());
+    };
+    let dict = obj
+        .cast::<PyDict>()
+        .map_err(|_| error(Kind::ArgumentType, format!("{what}: expected a dict {expect}")))?;
+    dict.iter()
+        .map(|(k, v)| {
+            let name = convert::text(&k, &format!("{what}: key"))?;
+            let value = read(&v, &format!("{what}[{name:?}]"))?;
+            Ok((name, value))
+        })
+        .collect()
+}
+
+#[allow(clippy::too_many_arguments)]
+fn from_text(
+    text: &str,
+    arms: &Bound<'_, PyAny>,
+    source: &str,
+    tip_from_tool: Option<&Bound<'_, PyAny>>,
+    locked: Option<&Bound<'_, PyAny>>,
+    limits: Option<&Bound<'_, PyAny>>,
+) -> PyResult<PyRobot> {
+    let mut offsets = named(tip_from_tool, "tip_from_tool", "{arm: 4x4 pose}", |v, n| {
+        convert::pose(v, n)
+    })?;
+    let specs = arm_specs(arms)?
+        .into_iter()
+        .map(|(name, base_link, tip_link)| {
+            let at = offsets.iter().position(|(arm, _)| *arm == name);
+            bimanual_kinematics::robot::ArmSpec {
+                tip_from_tool: at.map(|k| offsets.swap_remove(k).1),
+                name,
+                base_link,
+                tip_link,
+            }
+        })
+        .collect::<Vec<_>>();
+    if let Some((arm, _)) = offsets.first() {
+        return Err(error(
+            Kind::Argument,
+            format!("tip_from_tool: the robot has no arm {arm:?}"),
+        ));
+    }
+    let overrides = bimanual_kinematics::urdf::Overrides {
+        locked: named(locked, "locked", "{joint: angle (rad)}", |v, n| {
+            convert::finite(v, n, " rad")
+        })?,
+        limits: named(limits, "limits", "{joint: (lower, upper) in rad}", |v, n| {
+            let pair = convert::vector(v, n, " rad", 2)?;
+            Ok((pair[0], pair[1]))
+        })?
+        .into_iter()
+        .map(|(j, (lo, hi))| (j, lo, hi))
+        .collect(),
+    };
+    let robot =
+        Robot::from_urdf_with(text, &specs, &overrides).map_err(|e| error(Kind::Model, format!("{source}: {e}")))?;
     Ok(PyRobot { robot: Arc::new(robot) })
 }
 
@@ -71,21 +130,46 @@ impl PyRobot {
     /// Args:
     ///     path: URDF file.
     ///     arms: ``{name: (base_link, tip_link)}``; every arm must start at the same base link.
+    ///     tip_from_tool: ``{arm: 4x4}`` a tool frame on the tip link (m; e.g. a fingertip
+    ///         beyond the flange); that arm's tool frame is then named ``<arm>_tool``.
+    ///     locked: ``{joint: angle}`` (rad; m for prismatic joints): joints held at an angle,
+    ///         which become fixed joints everywhere (chains, mass properties, physics), e.g. a
+    ///         torso both arms start from.
+    ///     limits: ``{joint: (lower, upper)}`` (rad) replacing the URDF's joint limits.
     #[staticmethod]
-    #[pyo3(signature = (path, *, arms))]
-    fn from_urdf(path: &Bound<'_, PyAny>, arms: &Bound<'_, PyAny>) -> PyResult<PyRobot> {
+    #[pyo3(signature = (path, *, arms, tip_from_tool = None, locked = None, limits = None))]
+    fn from_urdf(
+        path: &Bound<'_, PyAny>,
+        arms: &Bound<'_, PyAny>,
+        tip_from_tool: Option<&Bound<'_, PyAny>>,
+        locked: Option<&Bound<'_, PyAny>>,
+        limits: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<PyRobot> {
         let path = convert::path(path, "path")?;
         let text = std::fs::read_to_string(&path)
             .map_err(|e| error(Kind::Model, format!("cannot read URDF file '{}': {e}", path.display())))?;
-        from_text(&text, arms, &format!("URDF file '{}'", path.display()))
+        from_text(
+            &text,
+            arms,
+            &format!("URDF file '{}'", path.display()),
+            tip_from_tool,
+            locked,
+            limits,
+        )
     }
 
     /// Load arms from URDF text; see :meth:`from_urdf`.
     #[staticmethod]
-    #[pyo3(signature = (text, *, arms))]
-    fn from_urdf_string(text: &Bound<'_, PyAny>, arms: &Bound<'_, PyAny>) -> PyResult<PyRobot> {
+    #[pyo3(signature = (text, *, arms, tip_from_tool = None, locked = None, limits = None))]
+    fn from_urdf_string(
+        text: &Bound<'_, PyAny>,
+        arms: &Bound<'_, PyAny>,
+        tip_from_tool: Option<&Bound<'_, PyAny>>,
+        locked: Option<&Bound<'_, PyAny>>,
+        limits: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<PyRobot> {
         let text = convert::text(text, "text")?;
-        from_text(&text, arms, "URDF text")
+        from_text(&text, arms, "URDF text", tip_from_tool, locked, limits)
     }
 
     /// The arm of that name.

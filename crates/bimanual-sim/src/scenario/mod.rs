@@ -129,6 +129,8 @@ pub struct ArmSpec {
     pub base_link: String,
     pub tip_link: String,
     pub sensor_frame: Option<String>,
+    /// The tool frame on the tip link (None: the tip link).
+    pub tip_from_tool: Option<Pose>,
 }
 
 /// The `[robot]` table, validated.
@@ -137,6 +139,8 @@ pub struct RobotSpec {
     pub source: RobotSource,
     /// Empty for a built-in robot (its arms are its own).
     pub arms: Vec<ArmSpec>,
+    /// Locked joints and limit overrides (rad), applied to the URDF model.
+    pub overrides: bimanual_kinematics::urdf::Overrides,
 }
 
 impl RobotSpec {
@@ -155,12 +159,17 @@ impl RobotSpec {
                 let text = std::fs::read_to_string(path).map_err(|e| {
                     SimError::scenario(scenario, "robot.urdf", format!("cannot read {}: {e}", path.display()))
                 })?;
-                let arms: Vec<(&str, &str, &str)> = self
+                let arms: Vec<bimanual_kinematics::robot::ArmSpec> = self
                     .arms
                     .iter()
-                    .map(|a| (a.name.as_str(), a.base_link.as_str(), a.tip_link.as_str()))
+                    .map(|a| bimanual_kinematics::robot::ArmSpec {
+                        name: a.name.clone(),
+                        base_link: a.base_link.clone(),
+                        tip_link: a.tip_link.clone(),
+                        tip_from_tool: a.tip_from_tool,
+                    })
                     .collect();
-                bimanual_kinematics::Robot::from_urdf_str(&text, &arms)
+                bimanual_kinematics::Robot::from_urdf_with(&text, &arms, &self.overrides)
                     .map_err(|e| SimError::scenario(scenario, "robot", format!("{}: {e}", path.display())))
             }
         }

@@ -39,6 +39,12 @@ pub(super) struct RobotFile {
     /// `[robot.arms.<name>]`: each arm's chain in the URDF.
     #[serde(default)]
     pub arms: std::collections::BTreeMap<String, ArmFile>,
+    /// `[robot.locked_deg]`: joints held at an angle (deg), fixed joints from then on.
+    #[serde(default)]
+    pub locked_deg: std::collections::BTreeMap<String, f64>,
+    /// `[robot.limits_deg]`: joint limits replacing the URDF's, `[lower, upper]` (deg).
+    #[serde(default)]
+    pub limits_deg: std::collections::BTreeMap<String, Vec<f64>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -48,6 +54,8 @@ pub(super) struct ArmFile {
     pub tip_link: String,
     /// The wrist force/torque sensor frame (default: `<arm>_ft_sensor` if present, else the tip).
     pub sensor_frame: Option<String>,
+    /// A tool frame on the tip link (default: the tip link itself).
+    pub tip_from_tool: Option<WaypointFile>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -193,18 +193,48 @@ impl Checks<'_> {
                 }
             }
         }
+        if matches!(source, Some(RobotSource::Builtin(_)) | None)
+            && !(r.locked_deg.is_empty() && r.limits_deg.is_empty())
+        {
+            return Err(self.bad(
+                "robot",
+                "locked_deg and limits_deg apply to a URDF robot (robot.urdf)".into(),
+            ));
+        }
+        let mut overrides = bimanual_kinematics::urdf::Overrides::default();
+        for (joint, deg) in &r.locked_deg {
+            self.finite(&format!("robot.locked_deg.{joint}"), &[*deg])?;
+            overrides.locked.push((joint.clone(), deg.to_radians()));
+        }
+        for (joint, v) in &r.limits_deg {
+            let key = format!("robot.limits_deg.{joint}");
+            let [lo, hi] = array::<2>(self.source, &key, v)?;
+            if lo.is_nan() || hi.is_nan() || lo >= hi {
+                return Err(self.bad(
+                    &key,
+                    format!("[{lo}, {hi}] is not an interval (lower < upper, degrees)"),
+                ));
+            }
+            overrides.limits.push((joint.clone(), lo.to_radians(), hi.to_radians()));
+        }
+        let mut arm_specs = Vec::with_capacity(r.arms.len());
+        for (name, a) in &r.arms {
+            let tip_from_tool = match &a.tip_from_tool {
+                Some(w) => Some(self.waypoint(&format!("robot.arms.{name}.tip_from_tool"), w)?.0),
+                None => None,
+            };
+            arm_specs.push(ArmSpec {
+                name: name.clone(),
+                base_link: a.base_link.clone(),
+                tip_link: a.tip_link.clone(),
+                sensor_frame: a.sensor_frame.clone(),
+                tip_from_tool,
+            });
+        }
         let spec = source.map(|source| RobotSpec {
             source,
-            arms: r
-                .arms
-                .iter()
-                .map(|(name, a)| ArmSpec {
-                    name: name.clone(),
-                    base_link: a.base_link.clone(),
-                    tip_link: a.tip_link.clone(),
-                    sensor_frame: a.sensor_frame.clone(),
-                })
-                .collect(),
+            arms: arm_specs,
+            overrides,
         });
         Ok((spec, arms))
     }

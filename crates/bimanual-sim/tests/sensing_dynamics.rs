@@ -45,7 +45,7 @@ fn newton_residual(substeps: usize) -> (f64, f64, f64) {
     let c = payload(0);
     let mut moment = Vector3::zeros();
     let mut weights = Vector3::zeros();
-    for a in 0..2 {
+    for (a, hand) in hands.iter().enumerate() {
         let q = &r.q[a * n..(a + 1) * n];
         let s_a = setup.chains[a]
             .fixed_frame_pose(&format!("{}_ft_sensor", names[a]), q)
@@ -54,15 +54,15 @@ fn newton_residual(substeps: usize) -> (f64, f64, f64) {
         let w = &r.wrench_torso[a * 6..a * 6 + 6];
         let (f, tau) = (Vector3::new(w[0], w[1], w[2]), Vector3::new(w[3], w[4], w[5]));
         moment += tau + (s_a.translation.vector - c).cross(&f);
-        weights += (hand_com(0, a) - c).cross(&(g * -hands[a].mass_kg));
+        weights += (hand_com(0, a) - c).cross(&(g * -hand.mass_kg));
     }
     let static_moment = (moment - weights).norm();
     let mut worst = 0.0f64;
     for k in 2..r.len() - 1 {
         let mut newton = (second(&payload, k) - g) * m;
         let mut measured = Vector3::zeros();
-        for a in 0..2 {
-            newton += (second(&|k| hand_com(k, a), k) - g) * hands[a].mass_kg;
+        for (a, hand) in hands.iter().enumerate() {
+            newton += (second(&|k| hand_com(k, a), k) - g) * hand.mass_kg;
             let w = &r.wrench_torso[(2 * k + a) * 6..(2 * k + a) * 6 + 3];
             measured += Vector3::new(w[0], w[1], w[2]);
         }

@@ -138,12 +138,12 @@ def test_the_twin_is_the_scenario_files_robot(case):
     assert m.body_parentid[root] == 0 and m.body_jntnum[root] == 0
     np.testing.assert_array_equal(m.body_pos[root], 0.0)
     np.testing.assert_array_equal(m.opt.gravity, [0.0, 0.0, -G])
-    # Left out, as Rapier leaves them out: upstream of the root, and movable joints on neither
-    # chain with everything below them.
+    # Left out, as Rapier leaves them out: upstream of the root and everything not below an arm.
+    # Movable joints below an arm but on neither chain (grippers, fingers) are locked when the
+    # robot loads, so they are fixed joints here and their links count (as in Rapier).
     omitted = {"dual_ur5": set(),
-               "talos": {"torso_1_joint", "torso_2_joint", "head_1_joint", "gripper_left_joint",
-                         "gripper_right_joint", "leg_left_1_joint"},
-               "baxter": {"torso_t0", "head_pan", "l_gripper_l_finger_joint", "r_gripper_r_finger_tip_joint"}}
+               "talos": {"torso_1_joint", "torso_2_joint", "head_1_joint", "leg_left_1_joint"},
+               "baxter": {"torso_t0", "head_pan"}}
     assert omitted[case.name] <= set(twin.omitted_joints)
     if case.name == "dual_ur5":
         assert twin.omitted_joints == ()
@@ -164,7 +164,8 @@ def test_link_masses_are_rapiers_composites_and_the_hand_is_the_tip_and_what_is_
             b = m.jnt_bodyid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, joint)]
             link = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
             # Each chain body moves its link and everything fixed to it: Rapier's composite.
-            assert rigid_mass(m, b) == pytest.approx(fixed_subtree_mass(case.urdf, link), rel=1e-12, abs=1e-15)
+            chains = [j for arm_name in twin.arm_names for j in twin.robot.arm(arm_name).joint_names]
+            assert rigid_mass(m, b) == pytest.approx(fixed_subtree_mass(case.urdf, link, chains), rel=1e-12, abs=1e-15)
         hand = body_id(m, twin.hand_bodies[SIDES.index(side)])
         assert twin.hand_bodies[SIDES.index(side)] == a.tool_frame
         assert m.body_subtreemass[hand] == pytest.approx(fixed_subtree_mass(case.urdf, a.tool_frame), abs=1e-12)
@@ -261,7 +262,9 @@ def test_arms_of_different_joint_counts_take_lists(tmp_path):
     twin = MujocoTwin(scenario=str(scenario), robot=robot, q0=q0, grasp=grasp,
                       kp=[np.full(7, 3000.0), np.full(6, 3000.0)], kv=30.0, effort_limit=np.full(13, 50.0))
     assert twin.dofs == (7, 6) and twin.model.nq == 13 + 7
-    assert {"arm_right_7_joint", "gripper_right_joint"} <= set(twin.omitted_joints)
+    # Below the 6-joint arm's tip, joint 7 and the gripper are locked at 0, not left out.
+    assert not {"arm_right_7_joint", "gripper_right_joint"} & set(twin.omitted_joints)
+    assert "arm_right_7_joint" in robot.notes[0]
     assert "arm_left_7_joint" not in twin.omitted_joints
     q = twin.q
     assert isinstance(q, list) and [a.shape for a in q] == [(7,), (6,)]

@@ -157,8 +157,10 @@ def test_a_six_joint_scenario_array_of_seven_is_an_error_naming_the_key(tmp_path
         bimanual.run(str(path), level="velocity", progress=False)
 
 
-def fixed_subtree_mass(urdf, link):
-    """Mass (kg) of ``link`` and every link fixed below it: the hand beyond a tip-link sensor."""
+def fixed_subtree_mass(urdf, link, chain_joints=()):
+    """Mass (kg) of ``link`` and every link below it except through ``chain_joints``: the hand
+    beyond a tip-link sensor, or a chain link's composite (movable joints below an arm that are
+    on no chain, fingers, are locked when the robot loads, so their links count)."""
     import xml.etree.ElementTree as ET
 
     root = ET.parse(urdf).getroot()
@@ -166,7 +168,7 @@ def fixed_subtree_mass(urdf, link):
             for l in root.findall("link")}
     children = {}
     for j in root.findall("joint"):
-        if j.get("type") == "fixed":
+        if j.get("name") not in chain_joints:
             children.setdefault(j.find("parent").get("link"), []).append(j.find("child").get("link"))
     total, todo = 0.0, [link]
     while todo:

@@ -12,6 +12,7 @@ pub struct Robot {
     root_link: String,
     arms: Vec<(String, Chain)>,
     urdf: Option<String>,
+    notes: Vec<String>,
 }
 
 impl Robot {
@@ -40,6 +41,7 @@ impl Robot {
             root_link: root,
             arms,
             urdf: None,
+            notes: Vec::new(),
         })
     }
 
@@ -59,14 +61,35 @@ impl Robot {
 
     /// Builds the arms from URDF text with the model edited by `overrides` (locked joints,
     /// limits) first; the robot keeps the edited model (as URDF text) for physics and logs.
+    ///
+    /// Movable joints that move with an arm but are on no arm's chain (fingers, a gripper) are
+    /// locked at 0 the same way, so their links count in the arm's mass properties instead of
+    /// being dropped; [`Robot::notes`] says which.
     pub fn from_urdf_with(text: &str, arms: &[ArmSpec], overrides: &urdf::Overrides) -> Result<Robot, ModelError> {
         let mut model = urdf::parse(text)?;
-        let text = if overrides.is_empty() {
+        overrides.apply(&mut model)?;
+        let mut notes = Vec::new();
+        let ends: Vec<(&str, &str)> = arms
+            .iter()
+            .map(|a| (a.base_link.as_str(), a.tip_link.as_str()))
+            .collect();
+        let passengers = urdf::joints_carried_by_chains(&model, &ends)?;
+        if !passengers.is_empty() {
+            notes.push(format!(
+                "joints {} move with an arm but are on no arm's chain: locked at 0, so their links count in the \
+                 arm's mass properties (lock them at another angle with locked=)",
+                passengers.join(", ")
+            ));
+            let lock = urdf::Overrides {
+                locked: passengers.into_iter().map(|j| (j, 0.0)).collect(),
+                limits: Vec::new(),
+            };
+            lock.apply(&mut model)?;
+        }
+        let text = if overrides.is_empty() && notes.is_empty() {
             text.to_string()
         } else {
-            overrides.apply(&mut model)?;
-            urdf_rs::write_to_string(&model)
-                .map_err(|e| ModelError::UrdfParse(format!("writing the edited URDF: {e}")))?
+            urdf::to_text(&model)?
         };
         let chains = arms
             .iter()
@@ -83,7 +106,14 @@ impl Robot {
             .collect::<Result<Vec<_>, ModelError>>()?;
         let mut robot = Robot::new(model.name.clone(), chains)?;
         robot.urdf = Some(text);
+        robot.notes = notes;
         Ok(robot)
+    }
+
+    /// What loading changed in the model that a user should know (joints locked because they
+    /// ride on an arm without being on its chain).
+    pub fn notes(&self) -> &[String] {
+        &self.notes
     }
 }
 

@@ -327,6 +327,67 @@ impl Overrides {
     }
 }
 
+/// URDF text of a model [`parse`] read (and perhaps edited), which [`parse`] reads back to the
+/// same model. urdf-rs's writer leaves out zero and infinite velocity and effort limits, which
+/// its reader then refuses as missing; [`parse`] turned absent limits into +∞, so those are
+/// written as `f64::MAX` (no limit in practice), and a zero (only possible off the arm chains,
+/// which refuse it) as the smallest positive number.
+pub fn to_text(model: &urdf_rs::Robot) -> Result<String, ModelError> {
+    let mut model = model.clone();
+    for j in &mut model.joints {
+        for v in [&mut j.limit.effort, &mut j.limit.velocity] {
+            if !v.is_finite() {
+                *v = f64::MAX;
+            } else if *v == 0.0 {
+                *v = f64::MIN_POSITIVE;
+            }
+        }
+    }
+    urdf_rs::write_to_string(&model).map_err(|e| ModelError::UrdfParse(format!("writing the edited URDF: {e}")))
+}
+
+/// Movable joints below the arms' chains (`(base_link, tip_link)` each) that are on none of
+/// them: they ride on an arm (fingers, a gripper, a tool changer), in URDF order.
+pub fn joints_carried_by_chains(robot: &urdf_rs::Robot, chains: &[(&str, &str)]) -> Result<Vec<String>, ModelError> {
+    let mut on_chain = std::collections::HashSet::new();
+    for (base, tip) in chains {
+        let chain = chain_from_urdf(robot, base, tip)?;
+        on_chain.extend(chain.joint_names().map(str::to_string));
+    }
+    let moving_links: Vec<&str> = robot
+        .joints
+        .iter()
+        .filter(|j| on_chain.contains(&j.name))
+        .map(|j| j.child.link.as_str())
+        .collect();
+    // Everything below a chain link, through any joint except the chains' own.
+    let mut carried = Vec::new();
+    let mut seen: std::collections::HashSet<&str> = moving_links.iter().copied().collect();
+    let mut todo = moving_links;
+    while let Some(link) = todo.pop() {
+        for j in robot
+            .joints
+            .iter()
+            .filter(|j| j.parent.link == link && !on_chain.contains(&j.name))
+        {
+            if j.joint_type != urdf_rs::JointType::Fixed {
+                carried.push(j.name.clone());
+            }
+            if seen.insert(j.child.link.as_str()) {
+                todo.push(j.child.link.as_str());
+            }
+        }
+    }
+    let order: HashMap<&str, usize> = robot
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| (j.name.as_str(), i))
+        .collect();
+    carried.sort_by_key(|n| order.get(n.as_str()).copied().unwrap_or(usize::MAX));
+    Ok(carried)
+}
+
 /// Mass properties of one URDF link in its own frame.
 pub fn link_inertial(link: &urdf_rs::Link) -> Inertial {
     let i = &link.inertial;

@@ -67,6 +67,16 @@ fn named<T>(
         .collect()
 }
 
+/// A `UserWarning` for each change loading made to the model (joints locked because they ride
+/// on an arm without being on its chain).
+pub fn warn_notes(py: Python<'_>, robot: &Robot) -> PyResult<()> {
+    for note in robot.notes() {
+        let text = std::ffi::CString::new(format!("{}: {note}", robot.name()).replace('\0', " "))?;
+        PyErr::warn(py, &py.get_type::<pyo3::exceptions::PyUserWarning>(), &text, 2)?;
+    }
+    Ok(())
+}
+
 #[allow(clippy::too_many_arguments)]
 fn from_text(
     text: &str,
@@ -111,6 +121,7 @@ fn from_text(
     };
     let robot =
         Robot::from_urdf_with(text, &specs, &overrides).map_err(|e| error(Kind::Model, format!("{source}: {e}")))?;
+    warn_notes(arms.py(), &robot)?;
     Ok(PyRobot { robot: Arc::new(robot) })
 }
 
@@ -170,6 +181,13 @@ impl PyRobot {
     ) -> PyResult<PyRobot> {
         let text = convert::text(text, "text")?;
         from_text(&text, arms, "URDF text", tip_from_tool, locked, limits)
+    }
+
+    /// What loading changed in the model (joints locked because they move with an arm but are
+    /// on no arm's chain); each was also issued as a ``UserWarning``.
+    #[getter]
+    fn notes(&self) -> Vec<String> {
+        self.robot.notes().to_vec()
     }
 
     /// The arm of that name.

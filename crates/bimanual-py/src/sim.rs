@@ -205,7 +205,11 @@ impl PyScenario {
         arms: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let robot = match robot.filter(|r| !r.is_none()) {
-            None => std::sync::Arc::new(bimanual_sim::scenario_robot(&self.scenario).map_err(sim_error)?),
+            None => {
+                let robot = bimanual_sim::scenario_robot(&self.scenario).map_err(sim_error)?;
+                crate::robot::warn_notes(py, &robot)?;
+                std::sync::Arc::new(robot)
+            }
             Some(r) => convert::instance::<PyRobot>(r, "robot", "bimanual.Robot")?
                 .get()
                 .robot
@@ -444,7 +448,9 @@ impl PySimulation {
             .scenario
             .clone();
         let robot = if robot.is_none() {
-            std::sync::Arc::new(bimanual_sim::scenario_robot(&scenario).map_err(sim_error)?)
+            let robot = bimanual_sim::scenario_robot(&scenario).map_err(sim_error)?;
+            crate::robot::warn_notes(py, &robot)?;
+            std::sync::Arc::new(robot)
         } else {
             convert::instance::<PyRobot>(robot, "robot", "bimanual.Robot")?
                 .get()

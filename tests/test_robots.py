@@ -239,3 +239,14 @@ def test_check_reports_margins_and_where_a_hand_leaves_reach(tmp_path):
     assert 0.0 < left["unreachable_at_s"] < 4.0 and left["min_margin_joint"] == "arm_left_6_joint"
     cli = subprocess.run([sys.executable, "-m", "bimanual", "check", str(far)], capture_output=True, text=True)
     assert cli.returncode == 1 and "lost at t =" in cli.stdout, cli
+
+
+def test_a_joint_that_cannot_hold_the_start_pose_is_said_before_the_run(tmp_path):
+    """Baxter's shoulder s1 needs about 81 % of its 50 N·m to hold a 2 kg box at the start
+    (Pinocchio RNEA, tests/robots.py): weaker actuators get a warning, then an error, before
+    any step runs."""
+    path = write_scenario(tmp_path, baxter_urdf(), ARMS_BAXTER, CARRY_BAXTER)
+    with pytest.warns(UserWarning, match=r'joint "left_s1" needs .* % of its'):
+        bimanual.run(str(path), level="velocity", engine="rapier", effort_scale=0.85, progress=False)
+    with pytest.raises(bimanual.ArgumentError, match=r'"left_s1" needs .* beyond its effort limit .*after effort_scale'):
+        bimanual.run(str(path), level="velocity", engine="rapier", effort_scale=0.7, progress=False)

@@ -517,6 +517,10 @@ impl PySimulation {
         let built = py
             .detach(|| bimanual_sim::build(&robot, &scenario, &config))
             .map_err(sim_error)?;
+        for w in &built.warnings {
+            let text = std::ffi::CString::new(w.replace('\0', " "))?;
+            PyErr::warn(py, &py.get_type::<pyo3::exceptions::PyUserWarning>(), &text, 3)?;
+        }
         let setup = built.runner.setup();
         Ok(PySimulation {
             level,

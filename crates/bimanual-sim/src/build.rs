@@ -135,12 +135,75 @@ impl RunConfig {
     }
 }
 
+/// Fraction of a joint's effort limit that holding the start pose may take before a run says so.
+pub const EFFORT_WARNING_FRACTION: f64 = 0.9;
+
+/// The static joint torques holding the start pose with the payload shared between the hands
+/// (gravity compensation plus load sharing, the feed-forward at rest), against each joint's
+/// effort limit times `effort_scale`: a joint beyond its limit is an error, one beyond
+/// [`EFFORT_WARNING_FRACTION`] of it a warning (returned).
+pub fn check_static_efforts(setup: &Setup, physics: &PhysicsSettings) -> Result<Vec<String>, SimError> {
+    use bimanual_kinematics::arm_control::CommandView;
+    use bimanual_kinematics::dynamics::DynamicsWork;
+    let zeros = setup.q0.each_ref().map(|q| vec![0.0; q.len()]);
+    let hold = [0, 1].map(|i| CommandView {
+        q: &setup.q0[i],
+        qd: &zeros[i],
+        qdd: &zeros[i],
+    });
+    let mut tau = setup.q0.each_ref().map(|q| vec![0.0; q.len()]);
+    let [w0, w1] = &mut setup.chains.each_ref().map(|c| DynamicsWork::new(c.dof()));
+    let [t0, t1] = &mut tau;
+    bimanual_kinematics::mechanics::feedforward_torques(
+        [(&setup.chains[0], w0), (&setup.chains[1], w1)],
+        &setup.grasp.payload_from_hand,
+        &bimanual_kinematics::wrench::GraspGeometry::new(&setup.grasp.payload_from_hand),
+        setup.scenario.payload.mass_kg,
+        &setup.scenario.payload.inertia_kg_m2,
+        hold,
+        &physics.gravity,
+        [t0.as_mut_slice(), t1.as_mut_slice()],
+    )?;
+    let mut warnings = Vec::new();
+    for (i, chain) in setup.chains.iter().enumerate() {
+        for (spec, t) in chain.joints().iter().zip(&tau[i]) {
+            let limit = spec.effort_limit_nm * physics.effort_scale;
+            let share = t.abs() / limit;
+            let what = format!(
+                "arm {:?} joint {:?} needs {:.1} N·m to hold the payload at the start pose",
+                setup.arm_names[i],
+                spec.name,
+                t.abs()
+            );
+            if share > 1.0 {
+                return Err(SimError::Setup(format!(
+                    "{what}, beyond its effort limit of {limit:.1} N·m{}: the arms cannot hold it",
+                    if physics.effort_scale != 1.0 {
+                        " (after effort_scale)"
+                    } else {
+                        ""
+                    }
+                )));
+            }
+            if share > EFFORT_WARNING_FRACTION {
+                warnings.push(format!(
+                    "{what}: {:.0} % of its {limit:.1} N·m limit, little left for the motion",
+                    100.0 * share
+                ));
+            }
+        }
+    }
+    Ok(warnings)
+}
+
 /// A runner and the physics settings it uses (None for the kinematic engine).
 pub struct Built {
     pub runner: Runner,
     pub physics: Option<PhysicsSettings>,
     /// The joint PD stiffness (N·m/rad) and damping (N·m·s/rad) each arm got (physics only).
     pub joint_gains: Option<[crate::physics::JointGains; 2]>,
+    /// What the user should know before the run (e.g. a joint near its effort limit at rest).
+    pub warnings: Vec<String>,
 }
 
 /// The robot a scenario runs on when the caller gives none: the one its `[robot]` table names,
@@ -157,6 +220,7 @@ pub fn scenario_robot(scenario: &Scenario) -> Result<Robot, SimError> {
 pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<Built, SimError> {
     let setup = Setup::new(robot, scenario, &config.options)?;
     let mut joint_gains = None;
+    let mut warnings = Vec::new();
     let (engine, physics): (Box<dyn Engine>, Option<PhysicsSettings>) = match config.engine {
         EngineKind::Kinematic => {
             if let Some(name) = config.physics.given().next() {
@@ -195,6 +259,7 @@ pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<B
                      (the physics rate is the control rate unless set)"
                 )));
             }
+            warnings = check_static_efforts(&setup, &p)?;
             let engine = RapierEngine::from_robot(&setup, robot, p.clone())?;
             joint_gains = Some([engine.joint_gains(0), engine.joint_gains(1)]);
             (Box::new(engine), Some(p))
@@ -217,5 +282,6 @@ pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<B
         runner: Runner::with_log(setup, engine, log)?,
         physics,
         joint_gains,
+        warnings,
     })
 }

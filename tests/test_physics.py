@@ -110,17 +110,19 @@ def test_a_payload_the_arms_cannot_hold_stops_the_run():
     heavy = bimanual.Scenario.from_string(text, source="heavy.toml")
     with pytest.raises(bimanual.SimulationError) as info:
         bimanual.run(heavy, level="position", engine="rapier", progress=False)
-    # It cannot even hold still: caught while the world settles before t = 0.
-    assert -0.2 < info.value.time_s < 0
-    assert "torque limit" in str(info.value) and "cannot hold it" in str(info.value)
+    # It cannot even hold still: the static torques say so before the world is built.
+    assert info.value.time_s is None
+    assert "beyond its effort limit" in str(info.value) and "cannot hold it" in str(info.value)
+
 
 
 def test_a_payload_lost_during_the_motion_stops_the_run_with_time_and_cause():
-    text = (bimanual.Scenario.load("paper-rmac").text.replace("mass_kg = 10.0", "mass_kg = 80.0")
-            .replace("duration_s = 10.0", "duration_s = 0.3"))
+    # 45 kg is holdable at rest (the static check passes) but not through a 0.2 s motion.
+    text = (bimanual.Scenario.load("paper-rmac").text.replace("mass_kg = 10.0", "mass_kg = 45.0")
+            .replace("duration_s = 10.0", "duration_s = 0.2"))
     with pytest.raises(bimanual.SimulationError) as info:
         bimanual.run(bimanual.Scenario.from_string(text), level="position", engine="rapier", progress=False)
-    assert 0 < info.value.time_s < 0.3
+    assert 0 < info.value.time_s < 0.2
     # The health policy sees the payload sag past its tracking threshold before it is lost.
     assert info.value.quantity == "tracking_error_m" and info.value.threshold == 0.02
     assert "torque limit" in str(info.value)

@@ -145,6 +145,7 @@ pub fn sim_error(e: SimError) -> PyErr {
                 let a = arm.into_py_any(py).unwrap_or_else(|_| py.None());
                 error_with(py, Kind::Simulation, msg, &[("time_s", t), ("arm", a)])
             }
+            SimError::Infeasible(_) => error_with(py, Kind::Simulation, msg, &[("time_s", py.None())]),
             SimError::Diverged { time_s, .. } => {
                 let t = time_s.into_py_any(py).unwrap_or_else(|_| py.None());
                 error_with(py, Kind::Simulation, msg, &[("time_s", t)])

@@ -176,7 +176,7 @@ pub fn check_static_efforts(setup: &Setup, physics: &PhysicsSettings) -> Result<
                 t.abs()
             );
             if share > 1.0 {
-                return Err(SimError::Setup(format!(
+                return Err(SimError::Infeasible(format!(
                     "{what}, beyond its effort limit of {limit:.1} N·m{}: the arms cannot hold it",
                     if physics.effort_scale != 1.0 {
                         " (after effort_scale)"

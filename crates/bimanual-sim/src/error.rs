@@ -22,6 +22,10 @@ pub enum SimError {
     /// The simulation left the physically meaningful range.
     #[error("at t = {time_s:.4} s: {cause}")]
     Diverged { time_s: f64, cause: String },
+    /// A run that cannot work, found before it starts (e.g. actuators too weak to hold the
+    /// start pose).
+    #[error("before the run: {0}")]
+    Infeasible(String),
     /// The robot description does not support the run (kept with its cause).
     #[error(transparent)]
     Model(#[from] ModelError),

@@ -183,12 +183,13 @@ def test_an_interrupted_run_leaves_a_readable_log(tmp_path):
 
 def test_a_failing_run_keeps_its_log_and_says_where(tmp_path):
     path = tmp_path / "failed.mcap"
-    text = (bimanual.Scenario.load("paper-rmac").text.replace("mass_kg = 10.0", "mass_kg = 80.0")
-            .replace("duration_s = 10.0", "duration_s = 0.3"))
+    # Holdable at rest (45 kg), lost in a 0.2 s motion.
+    text = (bimanual.Scenario.load("paper-rmac").text.replace("mass_kg = 10.0", "mass_kg = 45.0")
+            .replace("duration_s = 10.0", "duration_s = 0.2"))
     with pytest.raises(bimanual.SimulationError) as exc:
         bimanual.run(bimanual.Scenario.from_string(text), level="position", engine="rapier", log=path, progress=False)
     assert str(path) in str(exc.value) and exc.value.log_path == str(path)
-    assert 0 < exc.value.time_s < 0.3
+    assert 0 < exc.value.time_s < 0.2
     log = read_log(path)
     assert log.result["status"].startswith("failed:") and "exceeds the limit" in log.result["status"]
 

@@ -248,5 +248,5 @@ def test_a_joint_that_cannot_hold_the_start_pose_is_said_before_the_run(tmp_path
     path = write_scenario(tmp_path, baxter_urdf(), ARMS_BAXTER, CARRY_BAXTER)
     with pytest.warns(UserWarning, match=r'joint "left_s1" needs .* % of its'):
         bimanual.run(str(path), level="velocity", engine="rapier", effort_scale=0.85, progress=False)
-    with pytest.raises(bimanual.ArgumentError, match=r'"left_s1" needs .* beyond its effort limit .*after effort_scale'):
+    with pytest.raises(bimanual.SimulationError, match=r'before the run: .*"left_s1" needs .* beyond its effort limit .*after effort_scale'):
         bimanual.run(str(path), level="velocity", engine="rapier", effort_scale=0.7, progress=False)

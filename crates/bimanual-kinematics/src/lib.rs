@@ -18,6 +18,7 @@ pub mod mechanics;
 pub mod rng;
 pub mod robot;
 pub mod se3;
+pub mod spline;
 pub mod trajectory;
 pub mod urdf;
 pub mod wrench;

@@ -37,6 +37,58 @@ impl MotionState {
     }
 }
 
+/// A payload's desired motion: point to point, or through timed waypoints.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PayloadTrajectory {
+    Quintic(QuinticPose),
+    Waypoints(crate::spline::SplinePose),
+}
+
+impl PayloadTrajectory {
+    #[inline]
+    pub fn sample(&self, t: f64) -> MotionState {
+        match self {
+            PayloadTrajectory::Quintic(q) => q.sample(t),
+            PayloadTrajectory::Waypoints(s) => s.sample(t),
+        }
+    }
+
+    pub fn start(&self) -> &Pose {
+        match self {
+            PayloadTrajectory::Quintic(q) => q.start(),
+            PayloadTrajectory::Waypoints(s) => s.start(),
+        }
+    }
+
+    pub fn end(&self) -> &Pose {
+        match self {
+            PayloadTrajectory::Quintic(q) => q.end(),
+            PayloadTrajectory::Waypoints(s) => s.end(),
+        }
+    }
+
+    pub fn duration_s(&self) -> f64 {
+        match self {
+            PayloadTrajectory::Quintic(q) => q.duration_s(),
+            PayloadTrajectory::Waypoints(s) => s.duration_s(),
+        }
+    }
+
+    /// How orientation is interpolated (waypoints: x-y-z Euler angles).
+    pub fn path(&self) -> OrientationPath {
+        match self {
+            PayloadTrajectory::Quintic(q) => q.path(),
+            PayloadTrajectory::Waypoints(_) => OrientationPath::EulerXyz,
+        }
+    }
+}
+
+impl From<QuinticPose> for PayloadTrajectory {
+    fn from(q: QuinticPose) -> Self {
+        PayloadTrajectory::Quintic(q)
+    }
+}
+
 /// The quintic time scaling `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵`, τ = t/T clamped to [0, 1]: zero
 /// velocity and acceleration at both ends. Returns (s, ds/dt, d²s/dt²).
 #[inline]

@@ -180,7 +180,8 @@ fn same_inputs_give_bit_identical_runs() {
         s.trajectory.path(),
         None,
     )
-    .unwrap();
+    .unwrap()
+    .into();
     let st = setup(&s, Level::Acceleration);
     let a = run(st.clone(), engine(&st, PhysicsSettings::default())).unwrap();
     let b = run(st.clone(), engine(&st, PhysicsSettings::default())).unwrap();
@@ -197,7 +198,8 @@ fn one_multibody_or_two_is_the_same_physics() {
         s.trajectory.path(),
         None,
     )
-    .unwrap();
+    .unwrap()
+    .into();
     let st = setup(&s, Level::Velocity);
     let split = run(st.clone(), engine(&st, PhysicsSettings::default())).unwrap();
     let one = run(

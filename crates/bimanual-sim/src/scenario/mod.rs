@@ -30,7 +30,7 @@ mod validate;
 
 use bimanual_kinematics::control::{Feedback, Gains, Level, NullSpace};
 use bimanual_kinematics::se3::{Pose, pose};
-use bimanual_kinematics::trajectory::QuinticPose;
+use bimanual_kinematics::trajectory::PayloadTrajectory;
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
 use crate::error::SimError;
@@ -78,7 +78,7 @@ pub struct Scenario {
     pub source_text: String,
     pub default_level: Option<Level>,
     pub payload: Payload,
-    pub trajectory: QuinticPose,
+    pub trajectory: PayloadTrajectory,
     /// Extra time at the end pose after the motion (s).
     pub hold_s: f64,
     pub grasp: GraspKind,

@@ -79,13 +79,24 @@ pub(super) struct WaypointFile {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct TrajectoryFile {
-    pub duration_s: f64,
+    /// Point to point: `duration_s`, `start`, `end` (and `orientation`).
+    pub duration_s: Option<f64>,
     #[serde(default = "default_orientation")]
     pub orientation: String,
-    pub start: WaypointFile,
-    pub end: WaypointFile,
+    pub start: Option<WaypointFile>,
+    pub end: Option<WaypointFile>,
+    /// Or through timed waypoints, the first at time 0.
+    pub waypoints: Option<Vec<TimedWaypointFile>>,
     #[serde(default)]
     pub hold_s: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct TimedWaypointFile {
+    pub time_s: f64,
+    pub position_mm: Vec<f64>,
+    pub euler_xyz_deg: Vec<f64>,
 }
 
 fn default_orientation() -> String {

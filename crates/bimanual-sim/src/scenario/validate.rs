@@ -7,10 +7,13 @@
 use bimanual_kinematics::arm_control::{MAX_ARM_JOINTS, MIN_ARM_JOINTS};
 use bimanual_kinematics::control::{Feedback, Gains, Level, NullSpace};
 use bimanual_kinematics::se3::{Pose, from_euler_xyz, pose};
-use bimanual_kinematics::trajectory::{OrientationPath, QuinticPose};
+use bimanual_kinematics::spline::SplinePose;
+use bimanual_kinematics::trajectory::{OrientationPath, PayloadTrajectory, QuinticPose};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
-use super::schema::{ControlFile, File, PayloadFile, RobotFile, SimulationFile, TrajectoryFile, WaypointFile};
+use super::schema::{
+    ControlFile, File, PayloadFile, RobotFile, SimulationFile, TimedWaypointFile, TrajectoryFile, WaypointFile,
+};
 use super::{ArmSpec, GraspKind, Initial, Payload, RobotSource, RobotSpec, Scenario};
 use crate::error::SimError;
 
@@ -285,17 +288,30 @@ impl Checks<'_> {
     }
 
     /// The motion and the hold time after it (s).
-    fn trajectory(&self, t: &TrajectoryFile) -> Result<(QuinticPose, f64), SimError> {
-        self.finite("trajectory.duration_s", &[t.duration_s])?;
-        if t.duration_s <= 0.0 {
-            return Err(self.bad(
-                "trajectory.duration_s",
-                format!("must be positive, got {}", t.duration_s),
-            ));
-        }
+    fn trajectory(&self, t: &TrajectoryFile) -> Result<(PayloadTrajectory, f64), SimError> {
         self.finite("trajectory.hold_s", &[t.hold_s])?;
         if t.hold_s < 0.0 {
             return Err(self.bad("trajectory.hold_s", format!("must not be negative, got {}", t.hold_s)));
+        }
+        let (duration_s, start, end) = match (&t.waypoints, t.duration_s, &t.start, &t.end) {
+            (Some(w), None, None, None) => return Ok((self.waypoints(w, &t.orientation)?, t.hold_s)),
+            (None, Some(d), Some(s), Some(e)) => (d, s, e),
+            (Some(_), ..) => {
+                return Err(self.bad(
+                    "trajectory",
+                    "give either waypoints or duration_s, start and end, not both".into(),
+                ));
+            }
+            (None, ..) => {
+                return Err(self.bad(
+                    "trajectory",
+                    "needs duration_s, start and end (point to point) or waypoints".into(),
+                ));
+            }
+        };
+        self.finite("trajectory.duration_s", &[duration_s])?;
+        if duration_s <= 0.0 {
+            return Err(self.bad("trajectory.duration_s", format!("must be positive, got {duration_s}")));
         }
         let path = match t.orientation.as_str() {
             "euler_xyz" => OrientationPath::EulerXyz,
@@ -307,11 +323,38 @@ impl Checks<'_> {
                 ));
             }
         };
-        let (start, e0) = self.waypoint("trajectory.start", &t.start)?;
-        let (end, e1) = self.waypoint("trajectory.end", &t.end)?;
-        let trajectory = QuinticPose::new(start, end, t.duration_s, path, Some((e0, e1)))
+        let (start, e0) = self.waypoint("trajectory.start", start)?;
+        let (end, e1) = self.waypoint("trajectory.end", end)?;
+        let trajectory = QuinticPose::new(start, end, duration_s, path, Some((e0, e1)))
             .map_err(|e| self.bad("trajectory.duration_s", e.to_string()))?;
-        Ok((trajectory, t.hold_s))
+        Ok((trajectory.into(), t.hold_s))
+    }
+
+    /// `[[trajectory.waypoints]]`: the smooth path through them (x-y-z Euler angles).
+    fn waypoints(&self, w: &[TimedWaypointFile], orientation: &str) -> Result<PayloadTrajectory, SimError> {
+        if orientation != "euler_xyz" {
+            return Err(self.bad(
+                "trajectory.orientation",
+                format!("waypoints interpolate x-y-z Euler angles (\"euler_xyz\"), got {orientation:?}"),
+            ));
+        }
+        let (mut times, mut positions, mut angles) = (Vec::new(), Vec::new(), Vec::new());
+        for (k, p) in w.iter().enumerate() {
+            let key = format!("trajectory.waypoints[{k}]");
+            self.finite(&format!("{key}.time_s"), &[p.time_s])?;
+            let (pose, e) = self.waypoint(
+                &key,
+                &WaypointFile {
+                    position_mm: p.position_mm.clone(),
+                    euler_xyz_deg: p.euler_xyz_deg.clone(),
+                },
+            )?;
+            times.push(p.time_s);
+            positions.push(pose.translation.vector);
+            angles.push(e);
+        }
+        let path = SplinePose::new(&times, &positions, &angles).map_err(|e| self.bad("trajectory.waypoints", e))?;
+        Ok(PayloadTrajectory::Waypoints(path))
     }
 
     /// The waypoint's pose and its Euler angles (rad).

@@ -148,6 +148,8 @@ impl SplinePose {
     }
 
     /// The desired motion at time `t` (s); before 0 and after the last waypoint, at rest there.
+    // One index runs over the knot arrays and the output at once: clearer than zipped iterators.
+    #[allow(clippy::needless_range_loop)]
     pub fn sample(&self, t: f64) -> MotionState {
         let n = self.times_s.len();
         let t = t.clamp(0.0, self.duration_s());

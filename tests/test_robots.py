@@ -250,3 +250,18 @@ def test_a_joint_that_cannot_hold_the_start_pose_is_said_before_the_run(tmp_path
         bimanual.run(str(path), level="velocity", engine="rapier", effort_scale=0.85, progress=False)
     with pytest.raises(bimanual.SimulationError, match=r'before the run: .*"left_s1" needs .* beyond its effort limit .*after effort_scale'):
         bimanual.run(str(path), level="velocity", engine="rapier", effort_scale=0.7, progress=False)
+
+
+def test_the_robots_walkthrough_scenario_runs(tmp_path):
+    """docs/robots.md's scenario, as written (only the URDF path changes)."""
+    import re
+    from pathlib import Path
+
+    doc = (Path(__file__).parent.parent / "docs" / "robots.md").read_text()
+    text = re.search(r"```toml\n(.*?)```", doc, re.S).group(1)
+    (tmp_path / "talos_reduced.urdf").write_text(Path(talos_urdf()).read_text())
+    path = tmp_path / "talos-carry.toml"
+    path.write_text(text)
+    assert bimanual.Scenario.load(str(path)).check()["feasible"]
+    r = bimanual.run(str(path), level="velocity", progress=False)
+    assert max(r.summary().max_position_error_mm) < 1e-6

@@ -265,3 +265,27 @@ def test_the_robots_walkthrough_scenario_runs(tmp_path):
     assert bimanual.Scenario.load(str(path)).check()["feasible"]
     r = bimanual.run(str(path), level="velocity", progress=False)
     assert max(r.summary().max_position_error_mm) < 1e-6
+
+
+def test_a_scenario_composed_from_the_hands_runs_and_saves_as_toml(tmp_path):
+    """Scenario.from_hands: the grasp from the current hand poses, the motion from arrays, no TOML
+    written by hand; to_toml() saves it and the saved file loads and runs the same."""
+    urdf = dual_ur5_urdf(tmp_path)
+    robot = bimanual.Robot.from_urdf(urdf, arms=ARMS_DUAL_UR5)
+    start = np.array(CARRY_DUAL_UR5["root_from_payload"])
+    times = np.linspace(0.0, 4.0, 41)           # a planner's samples: 10 Hz
+    poses = np.repeat(start[None], len(times), axis=0)
+    poses[:, 2, 3] += 0.05 * np.sin(0.5 * np.pi * times / 4.0) ** 2
+    s = bimanual.Scenario.from_hands(
+        robot, {"left": CARRY_DUAL_UR5["initial_q_left"], "right": CARRY_DUAL_UR5["initial_q_right"]},
+        times_s=times, poses=poses, size_m=[0.3, 0.3, 0.3], mass_kg=2.0, inertia_kg_m2=[0.03, 0.03, 0.03],
+        name="ur5-lift", urdf=urdf.name)
+    np.testing.assert_allclose(s.grasp_frames[0], CARRY_DUAL_UR5["payload_from_hand_left"], atol=1e-9)
+    r = bimanual.run(s, level="velocity", robot=robot, progress=False)
+    # Measured 2e-8 mm (RMAC 2.4e-6 mm: through 41 samples the path is C2 with a jerk jump at
+    # every sample, which the acceleration level's discretisation feels).
+    assert max(r.summary().max_position_error_mm) < 1e-6
+    saved = tmp_path / "ur5-lift.toml"
+    saved.write_text(s.to_toml())
+    again = bimanual.run(str(saved), level="velocity", progress=False)   # [robot] names the URDF
+    np.testing.assert_allclose(again.q, r.q, atol=1e-12)

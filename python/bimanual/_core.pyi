@@ -178,6 +178,24 @@ class Scenario:
     def arms(self) -> tuple[str, str] | None:
         """Arms holding the payload's left and right side, or None (``"left"``, ``"right"``)."""
     def sample(self, t_s: ArrayLike) -> dict[str, FloatArray]: ...
+    @staticmethod
+    def from_hands(
+        robot: Robot,
+        q: dict[str, ArrayLike],
+        *,
+        times_s: ArrayLike,
+        poses: ArrayLike,
+        size_m: ArrayLike,
+        mass_kg: float,
+        inertia_kg_m2: ArrayLike,
+        arms: tuple[str, str] | None = None,
+        name: str = "from-hands",
+        hold_s: float = 0.0,
+        control_rate_hz: float = 1000.0,
+        urdf: str | PathLike[str] | None = None,
+    ) -> Scenario:
+        """A scenario gripping the payload where ``robot``'s hands are at ``q``, moving through ``poses``."""
+    def to_toml(self) -> str: ...
     def check(self, robot: Robot | None = None, *, arms: tuple[str, str] | None = None) -> dict[str, Any]:
         """IK along both hands' paths: per-arm joint margin, σ_min and first unreachable time."""
 

@@ -88,6 +88,10 @@ pub fn to_euler_xyz(r: &Rotation3<f64>) -> Vector3<f64> {
     let m = r.matrix();
     // m02 = sin b, m12 = -sin a cos b, m22 = cos a cos b, m01 = -cos b sin c, m00 = cos b cos c.
     let b = m[(0, 2)].clamp(-1.0, 1.0).asin();
+    // At b = ±90° only a ± c is defined (gimbal lock): take c = 0, then m21 = sin a, m11 = cos a.
+    if m[(0, 0)].hypot(m[(0, 1)]) < 1e-12 {
+        return Vector3::new(m[(2, 1)].atan2(m[(1, 1)]), b, 0.0);
+    }
     let a = (-m[(1, 2)]).atan2(m[(2, 2)]);
     let c = (-m[(0, 1)]).atan2(m[(0, 0)]);
     Vector3::new(a, b, c)
@@ -193,6 +197,25 @@ pub fn from_isometry(iso: &Isometry3<f64>) -> Pose {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn euler_xyz_round_trips_at_the_gimbal_lock() {
+        for b in [std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2] {
+            for (a, c) in [(0.3, 0.0), (-1.2, 0.0), (0.0, 0.0)] {
+                let r = from_euler_xyz(a, b, c);
+                let e = to_euler_xyz(&r);
+                let back = from_euler_xyz(e.x, e.y, e.z);
+                assert!((back.matrix() - r.matrix()).amax() < 1e-15, "a {a} b {b}: {e}");
+            }
+        }
+        // A turned hand whose z points along x (R02 = 1): the rotation survives the round trip.
+        let r = Rotation3::from_matrix_unchecked(Matrix3::new(0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0));
+        let e = to_euler_xyz(&r);
+        assert!(
+            (from_euler_xyz(e.x, e.y, e.z).matrix() - r.matrix()).amax() < 1e-15,
+            "{e}"
+        );
+    }
     use crate::rng::SplitMix64;
 
     fn random_rotation(rng: &mut SplitMix64) -> Rotation3<f64> {

@@ -59,6 +59,113 @@ impl PyScenario {
         Ok(PyScenario { scenario })
     }
 
+    /// A scenario whose grasp is where ``robot``'s hands are at the joint angles ``q``, relative
+    /// to the payload's first pose: no TOML to write. :meth:`to_toml` gives the file it amounts
+    /// to.
+    ///
+    /// Args:
+    ///     robot: the :class:`Robot`.
+    ///     q: ``{arm: angles}`` (rad) for the two arms holding the payload; the first key holds
+    ///         its left (+y) side unless ``arms`` says otherwise.
+    ///     times_s: (N,) times of the payload poses, the first 0 (s), N ≥ 2.
+    ///     poses: (N, 4, 4) ``root_from_payload`` at those times; the path goes smoothly through
+    ///         all of them (waypoints; a planner's samples work too), at rest at both ends.
+    ///     size_m, mass_kg, inertia_kg_m2: the payload box (m), mass (kg) and principal moments
+    ///         about its centre (kg·m²).
+    ///     arms: the left-side and right-side arm names (default: the order of ``q``).
+    ///     name: the scenario's name.
+    ///     hold_s: time held at the last pose (s).
+    ///     control_rate_hz: control rate (Hz).
+    ///     urdf: a URDF path to name in the ``[robot]`` table (with the robot's arms), so
+    ///         ``bimanual run`` can load the file alone; relative paths are read relative to the
+    ///         scenario file's folder.
+    #[staticmethod]
+    #[pyo3(signature = (robot, q, *, times_s, poses, size_m, mass_kg, inertia_kg_m2, arms = None,
+        name = None, hold_s = None, control_rate_hz = None, urdf = None),
+        text_signature = "(robot, q, *, times_s, poses, size_m, mass_kg, inertia_kg_m2, arms=None, \
+            name='from-hands', hold_s=0.0, control_rate_hz=1000.0, urdf=None)")]
+    #[allow(clippy::too_many_arguments)]
+    fn from_hands(
+        robot: &Bound<'_, PyAny>,
+        q: &Bound<'_, PyAny>,
+        times_s: &Bound<'_, PyAny>,
+        poses: &Bound<'_, PyAny>,
+        size_m: &Bound<'_, PyAny>,
+        mass_kg: &Bound<'_, PyAny>,
+        inertia_kg_m2: &Bound<'_, PyAny>,
+        arms: Option<&Bound<'_, PyAny>>,
+        name: Option<&Bound<'_, PyAny>>,
+        hold_s: Option<&Bound<'_, PyAny>>,
+        control_rate_hz: Option<&Bound<'_, PyAny>>,
+        urdf: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<PyScenario> {
+        let robot = convert::instance::<PyRobot>(robot, "robot", "bimanual.Robot")?
+            .get()
+            .robot
+            .clone();
+        let dict = q
+            .cast::<PyDict>()
+            .map_err(|_| error(Kind::ArgumentType, "q: expected a dict {arm: joint angles (rad)}"))?;
+        let mut angles: Vec<(String, Vec<f64>)> = Vec::new();
+        for (k, v) in dict.iter() {
+            let arm = convert::text(&k, "q: key")?;
+            let n = robot
+                .arm(&arm)
+                .ok_or_else(|| error(Kind::Argument, format!("q: the robot has no arm {arm:?}")))?
+                .dof();
+            angles.push((arm.clone(), convert::vector(&v, &format!("q[{arm:?}]"), " rad", n)?));
+        }
+        let order = match convert::opt(arms, parse_arms)? {
+            Some(a) => a,
+            None if angles.len() == 2 => [angles[0].0.clone(), angles[1].0.clone()],
+            None => return Err(error(Kind::Argument, "q: give the angles of exactly two arms")),
+        };
+        let pick = |arm: &str| -> PyResult<Vec<f64>> {
+            angles
+                .iter()
+                .find(|(n, _)| n == arm)
+                .map(|(_, q)| q.clone())
+                .ok_or_else(|| error(Kind::Argument, format!("q: no angles for arm {arm:?}")))
+        };
+        let q = [pick(&order[0])?, pick(&order[1])?];
+        let times = convert::batch(times_s, "times_s", &[])?;
+        let poses_batch = convert::batch(poses, "poses", &[4, 4])?;
+        let mut pose_list = Vec::with_capacity(poses_batch.rows);
+        for k in 0..poses_batch.rows {
+            let m = nalgebra::Matrix4::from_row_slice(&poses_batch.values()[16 * k..16 * k + 16]);
+            pose_list.push(
+                bimanual_kinematics::se3::from_matrix4(&m, 1e-9)
+                    .map_err(|why| error(Kind::Argument, format!("poses[{k}]: not a rigid transform: {why}")))?,
+            );
+        }
+        let three = |obj: &Bound<'_, PyAny>, what: &str, unit: &str| -> PyResult<[f64; 3]> {
+            let v = convert::vector(obj, what, unit, 3)?;
+            Ok([v[0], v[1], v[2]])
+        };
+        let spec = bimanual_sim::scenario::compose::FromHands {
+            name: convert::opt(name, |v| convert::text(v, "name"))?.unwrap_or("from-hands".into()),
+            arms: order,
+            q,
+            size_m: three(size_m, "size_m", " m")?,
+            mass_kg: convert::positive(mass_kg, "mass_kg", " kg")?,
+            inertia_kg_m2: three(inertia_kg_m2, "inertia_kg_m2", " kg·m²")?,
+            times_s: times.values().to_vec(),
+            poses: pose_list,
+            hold_s: convert::opt(hold_s, |v| convert::finite(v, "hold_s", " s"))?.unwrap_or(0.0),
+            control_rate_hz: convert::opt(control_rate_hz, |v| convert::positive(v, "control_rate_hz", " Hz"))?
+                .unwrap_or(1000.0),
+            urdf: convert::opt(urdf, |v| convert::path(v, "urdf"))?.map(|p| p.display().to_string()),
+        };
+        let scenario = bimanual_sim::scenario::compose::from_hands(&robot, &spec).map_err(sim_error)?;
+        Ok(PyScenario { scenario })
+    }
+
+    /// The scenario as TOML text, to save with ``open(path, "w").write(s.to_toml())``: a file's
+    /// own text for a loaded scenario (comments kept), the equivalent file for a composed one.
+    fn to_toml(&self) -> &str {
+        &self.scenario.source_text
+    }
+
     /// Names of the built-in scenarios.
     #[staticmethod]
     fn builtin_names() -> Vec<&'static str> {

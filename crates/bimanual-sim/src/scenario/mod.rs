@@ -25,6 +25,7 @@
 //! ```
 
 mod builtin;
+pub mod compose;
 mod schema;
 mod validate;
 

@@ -73,7 +73,9 @@ pub(super) struct PayloadFile {
 #[serde(deny_unknown_fields)]
 pub(super) struct WaypointFile {
     pub position_mm: Vec<f64>,
-    pub euler_xyz_deg: Vec<f64>,
+    /// x-y-z Euler angles, or (exactly one of the two) a unit quaternion `[w, x, y, z]`.
+    pub euler_xyz_deg: Option<Vec<f64>>,
+    pub quaternion_wxyz: Option<Vec<f64>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

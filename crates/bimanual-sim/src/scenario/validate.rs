@@ -346,7 +346,8 @@ impl Checks<'_> {
                 &key,
                 &WaypointFile {
                     position_mm: p.position_mm.clone(),
-                    euler_xyz_deg: p.euler_xyz_deg.clone(),
+                    euler_xyz_deg: Some(p.euler_xyz_deg.clone()),
+                    quaternion_wxyz: None,
                 },
             )?;
             times.push(p.time_s);
@@ -360,14 +361,33 @@ impl Checks<'_> {
     /// The waypoint's pose and its Euler angles (rad).
     fn waypoint(&self, key: &str, w: &WaypointFile) -> Result<(Pose, Vector3<f64>), SimError> {
         let position_key = format!("{key}.position_mm");
-        let euler_key = format!("{key}.euler_xyz_deg");
         let position_mm = self.array3(&position_key, &w.position_mm)?;
-        let euler_xyz_deg = self.array3(&euler_key, &w.euler_xyz_deg)?;
         self.finite(&position_key, &position_mm)?;
-        self.finite(&euler_key, &euler_xyz_deg)?;
-        let e = Vector3::from(euler_xyz_deg).map(f64::to_radians);
-        let r: Rotation3<f64> = from_euler_xyz(e.x, e.y, e.z);
-        Ok((pose(r, Vector3::from(position_mm) * 1e-3), e))
+        let at = Vector3::from(position_mm) * 1e-3;
+        match (&w.euler_xyz_deg, &w.quaternion_wxyz) {
+            (Some(euler), None) => {
+                let euler_key = format!("{key}.euler_xyz_deg");
+                let euler_xyz_deg = self.array3(&euler_key, euler)?;
+                self.finite(&euler_key, &euler_xyz_deg)?;
+                let e = Vector3::from(euler_xyz_deg).map(f64::to_radians);
+                let r: Rotation3<f64> = from_euler_xyz(e.x, e.y, e.z);
+                Ok((pose(r, at), e))
+            }
+            (None, Some(q)) => {
+                // Exact where Euler angles are not (near b = ±90°, where f64 keeps only ~1e-8 rad).
+                let quat_key = format!("{key}.quaternion_wxyz");
+                let [w, x, y, z] = array::<4>(self.source, &quat_key, q)?;
+                self.finite(&quat_key, &[w, x, y, z])?;
+                let norm = (w * w + x * x + y * y + z * z).sqrt();
+                if (norm - 1.0).abs() > 1e-9 {
+                    return Err(self.bad(&quat_key, format!("must be a unit quaternion, its norm is {norm}")));
+                }
+                let r = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+                    .to_rotation_matrix();
+                Ok((pose(r, at), bimanual_kinematics::se3::to_euler_xyz(&r)))
+            }
+            _ => Err(self.bad(key, "give euler_xyz_deg or quaternion_wxyz (one of them)".into())),
+        }
     }
 
     fn grasp(&self, f: &File, initial: &Initial) -> Result<GraspKind, SimError> {

@@ -361,3 +361,83 @@ fn the_null_space_objective_ramps_in_without_a_step() {
         (0.0, 0.5, 1.0, 1.0)
     );
 }
+
+/// How many times too fast the step `dq` in `dt` is for the joint speed limits.
+fn ratio_before(dq: &SVector<f64, 7>, speeds: &SVector<f64, 7>, dt: f64) -> f64 {
+    (dq / dt).abs().component_div(speeds).amax()
+}
+
+#[test]
+fn rmpc_shortens_a_too_fast_step_to_the_speed_limit_along_the_same_direction() {
+    let arm = humanoid_arm("left");
+    let q0 = [0.2, 0.1, -0.3, 1.2, 0.2, 0.3, 0.5];
+    let mut q1 = q0;
+    q1[0] += 0.05; // 50 rad/s at 1 ms against a 2 rad/s limit
+    q1[3] -= 0.02;
+    let target = rest(arm.fk(&q1).unwrap());
+    let t = HandTargets {
+        start: target,
+        mid: target,
+        end: target,
+    };
+    let mut s = ControlSettings::new(Level::Position);
+    s.ik.restarts = 0;
+    let mut c = ArmController::<7>::new(&arm, &SVector::from(q0)).unwrap();
+    let dt = 1e-3;
+    let info = c.step(&s, &t, &SVector::from(q0), &SVector::zeros(), dt).unwrap();
+    assert!(info.velocity_saturated);
+    let step = c.command().q - SVector::from(q0);
+    let speeds = SVector::<f64, 7>::from_iterator(arm.joints().iter().map(|j| j.velocity_limit_rad_s));
+    // The fastest joint moves at exactly its limit; the step points where IK wanted to go.
+    let ratio = (step / dt).abs().component_div(&speeds).amax();
+    assert!((ratio - 1.0).abs() < 1e-9, "speed ratio {ratio}");
+    // Where IK goes from the same warm start (the arm is redundant: not necessarily q1).
+    let mut solver = bimanual_kinematics::IkSolver::new(nalgebra::Const::<7>);
+    let mut q_ik = [0.0; 7];
+    solver.solve(&arm, &target.pose, &q0, &s.ik, &mut q_ik).unwrap();
+    let wanted = SVector::from(q_ik) - SVector::from(q0);
+    let cos = step.dot(&wanted) / (step.norm() * wanted.norm());
+    assert!(cos > 1.0 - 1e-12, "direction changed: cos {cos}");
+    assert!((wanted.norm() / step.norm() - ratio_before(&wanted, &speeds, dt)).abs() < 1e-9);
+}
+
+#[test]
+fn rmpc_feeds_forward_the_joint_rates_and_accelerations_of_the_hand_motion() {
+    // Mid-motion the command's q̇ and q̈ must realise the target twist and acceleration:
+    // J q̇ = v_d and J q̈ + J̇ q̇ = a_d (undamped, away from singularities).
+    let arm = humanoid_arm("left");
+    let q0 = [0.2, 0.1, -0.3, 1.2, 0.2, 0.3, 0.5];
+    let start = arm.fk(&q0).unwrap();
+    let mut end = start;
+    end.translation.vector += nalgebra::Vector3::new(0.05, 0.04, -0.03);
+    let traj = QuinticPose::new(start, end, 1.0, OrientationPath::Geodesic, None).unwrap();
+    let mut c = ArmController::<7>::new(&arm, &SVector::from(q0)).unwrap();
+    let s = ControlSettings::new(Level::Position);
+    let dt = 1e-3;
+    let six = |a: nalgebra::Vector3<f64>, b: nalgebra::Vector3<f64>| Vector6::new(a.x, a.y, a.z, b.x, b.y, b.z);
+    for k in 0..400 {
+        let m = traj.sample((k + 1) as f64 * dt);
+        let hand = HandTarget {
+            pose: m.pose,
+            twist: six(m.linear_velocity, m.angular_velocity),
+            acceleration: six(m.linear_acceleration, m.angular_acceleration),
+        };
+        let t = HandTargets {
+            start: hand,
+            mid: hand,
+            end: hand,
+        };
+        let (q, qd) = (c.command().q, c.command().qd);
+        c.step(&s, &t, &q, &qd, dt).unwrap();
+        if k == 399 {
+            let cmd = c.command();
+            let mut j = SMatrix::<f64, 6, 7>::zeros();
+            arm.jacobian_into(cmd.q.as_slice(), JacobianFrame::Base, &mut j)
+                .unwrap();
+            let (bias, _) = arm.bias_acceleration(cmd.q.as_slice(), cmd.qd.as_slice()).unwrap();
+            assert!((j * cmd.qd - hand.twist).amax() < 1e-9, "J q̇ ≠ v_d");
+            assert!((j * cmd.qdd + bias - hand.acceleration).amax() < 1e-8, "J q̈ + J̇q̇ ≠ a_d");
+            assert!(hand.acceleration.amax() > 0.01, "the test point should be accelerating");
+        }
+    }
+}

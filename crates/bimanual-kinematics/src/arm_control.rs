@@ -41,6 +41,8 @@ pub trait ArmControl: Send + Sync + std::fmt::Debug {
     ) -> Result<StepInfo, KinematicsError>;
     /// The exact smallest singular value of J at the current command.
     fn sigma_min_now(&self) -> Result<f64, KinematicsError>;
+    /// Restarts from the joint state `q` (rad), `qd` (rad/s); see [`ArmController::reset`].
+    fn reset(&mut self, q: &[f64], qd: &[f64]) -> Result<(), KinematicsError>;
     fn box_clone(&self) -> Box<dyn ArmControl>;
 }
 
@@ -93,6 +95,11 @@ impl<const N: usize> ArmControl for ArmController<N> {
 
     fn sigma_min_now(&self) -> Result<f64, KinematicsError> {
         ArmController::sigma_min_now(self)
+    }
+
+    fn reset(&mut self, q: &[f64], qd: &[f64]) -> Result<(), KinematicsError> {
+        let (q, qd) = (vector::<N>("q", q)?, vector::<N>("qd", qd)?);
+        ArmController::reset(self, &q, &qd)
     }
 
     fn box_clone(&self) -> Box<dyn ArmControl> {

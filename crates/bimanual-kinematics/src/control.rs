@@ -410,6 +410,22 @@ impl<const N: usize> ArmController<N> {
         })
     }
 
+    /// Restarts the controller from the joint state `q` (rad, within the limits), `qd` (rad/s):
+    /// the command becomes that state with zero acceleration and the null-space ramp starts
+    /// again.
+    pub fn reset(&mut self, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> Result<(), KinematicsError> {
+        self.chain.check_within_limits("q", q.as_slice(), 1e-9)?;
+        self.chain.check_q("qd", qd.as_slice())?;
+        self.v_min = smallest_direction(&self.chain, q)?;
+        self.command = ArmCommand {
+            q: *q,
+            qd: *qd,
+            qdd: SVector::zeros(),
+        };
+        self.elapsed_s = 0.0;
+        Ok(())
+    }
+
     /// The smallest singular value of J at the current command (exact, by eigen-decomposition;
     /// the per-step estimate is the warm-started inverse iteration).
     pub fn sigma_min_now(&self) -> Result<f64, KinematicsError> {

@@ -53,6 +53,15 @@ impl Coordinator {
         &self.grasp
     }
 
+    /// Restarts both arms from the joint state `q` (rad), `qd` (rad/s), with `grasp`.
+    pub fn reset(&mut self, q: [&[f64]; 2], qd: [&[f64]; 2], grasp: Grasp) -> Result<(), (usize, KinematicsError)> {
+        for i in 0..2 {
+            self.arms[i].reset(q[i], qd[i]).map_err(|e| (i, e))?;
+        }
+        self.grasp = grasp;
+        Ok(())
+    }
+
     pub fn arm(&self, i: usize) -> &dyn ArmControl {
         &*self.arms[i]
     }

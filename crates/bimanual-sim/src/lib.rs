@@ -3,6 +3,7 @@
 
 pub mod build;
 pub mod check;
+pub mod controller;
 pub mod engine;
 pub mod error;
 pub mod health;
@@ -20,6 +21,7 @@ pub mod physics {
 }
 
 pub use build::{Built, EngineKind, PhysicsOverrides, RunConfig, build, scenario_robot};
+pub use controller::Controller;
 pub use engine::{Engine, KinematicEngine};
 pub use error::SimError;
 pub use health::{HealthLimits, Violation};

@@ -2,12 +2,13 @@
 //! grasp, steps both arms' controllers, advances the engine and records the result.
 
 use bimanual_kinematics::Pose;
-use bimanual_kinematics::coordination::{Coordinator, JointState};
+use bimanual_kinematics::coordination::JointState;
 use bimanual_kinematics::wrench::GraspGeometry;
 
 use crate::log::{JointValues, LogSample, McapLog};
 use nalgebra::DVector;
 
+use crate::controller::Controller;
 use crate::engine::Engine;
 use crate::engine::checks::{self, arm_label};
 use crate::error::SimError;
@@ -19,9 +20,9 @@ use crate::summary::{Summary, SummaryBuilder};
 /// A run in progress. `advance` runs a number of steps at a time, so callers can report
 /// progress and honour Ctrl-C between chunks.
 pub struct Runner {
-    setup: Setup,
     engine: Box<dyn Engine>,
-    coordinator: Coordinator,
+    /// The controller (it holds the setup).
+    controller: Controller,
     record: Record,
     step: usize,
     /// Joint rates at the last sample and the accelerations by difference (rad/s, rad/s²),
@@ -43,12 +44,6 @@ impl Runner {
 
     /// A run that also writes every sample to an MCAP log (see [`crate::log`]).
     pub fn with_log(setup: Setup, engine: Box<dyn Engine>, log: Option<McapLog>) -> Result<Runner, SimError> {
-        let coordinator = Coordinator::new(
-            [&setup.chains[0], &setup.chains[1]],
-            setup.grasp,
-            [&setup.q0[0], &setup.q0[1]],
-            setup.settings,
-        )?;
         let sensing = engine.sensing().is_some();
         let control_rate_hz = 1.0 / setup.control_period_s;
         let kept = setup.record.samples(control_rate_hz, setup.n_steps);
@@ -62,23 +57,22 @@ impl Runner {
             qdd: dofs.map(DVector::zeros),
             geometry: GraspGeometry::new(&setup.grasp.payload_from_hand),
             log,
-            setup,
+            controller: Controller::new(setup)?,
             engine,
-            coordinator,
             step: 0,
         };
-        let desired = runner.setup.scenario.trajectory.sample(0.0).pose;
+        let desired = runner.setup().scenario.trajectory.sample(0.0).pose;
         // Sample 0 has no control step yet: its σ_min is the exact one at the start posture.
         let mut start = [bimanual_kinematics::control::StepInfo::default(); 2];
         for (i, info) in start.iter_mut().enumerate() {
-            info.sigma_min = runner.coordinator.arm(i).sigma_min_now()?;
+            info.sigma_min = runner.controller.coordinator().arm(i).sigma_min_now()?;
         }
         runner.record_sample(0.0, &desired, &start)?;
         Ok(runner)
     }
 
     pub fn setup(&self) -> &Setup {
-        &self.setup
+        self.controller.setup()
     }
 
     pub fn engine(&self) -> &dyn Engine {
@@ -90,11 +84,11 @@ impl Runner {
     }
 
     pub fn steps_total(&self) -> usize {
-        self.setup.n_steps
+        self.controller.setup().n_steps
     }
 
     pub fn is_done(&self) -> bool {
-        self.step >= self.setup.n_steps
+        self.step >= self.controller.setup().n_steps
     }
 
     pub fn record(&self) -> &Record {
@@ -112,7 +106,8 @@ impl Runner {
 
     /// The paper's table over every control period so far, with the health violations.
     pub fn summary(&self) -> Summary {
-        self.summary.summary(self.health.violations(), &self.setup.arm_names)
+        self.summary
+            .summary(self.health.violations(), &self.controller.setup().arm_names)
     }
 
     /// Health thresholds exceeded so far (lenient runs; a strict run stops at the first).
@@ -146,18 +141,18 @@ impl Runner {
 
     /// Time at the end of step `k` (s).
     fn time(&self, k: usize) -> f64 {
-        k as f64 * self.setup.control_period_s
+        k as f64 * self.controller.setup().control_period_s
     }
 
     /// Whether sample `k` (0 = the start) goes into the record.
     fn keeps(&self, k: usize) -> bool {
         self.record_stride
-            .is_some_and(|stride| k.is_multiple_of(stride) || k == self.setup.n_steps)
+            .is_some_and(|stride| k.is_multiple_of(stride) || k == self.controller.setup().n_steps)
     }
 
     /// Runs up to `max_steps` control periods; returns how many ran.
     pub fn advance(&mut self, max_steps: usize) -> Result<usize, SimError> {
-        let end = self.step.saturating_add(max_steps).min(self.setup.n_steps);
+        let end = self.step.saturating_add(max_steps).min(self.controller.setup().n_steps);
         let start = self.step;
         while self.step < end {
             self.one_step()?;
@@ -166,20 +161,12 @@ impl Runner {
     }
 
     fn one_step(&mut self) -> Result<(), SimError> {
-        let dt = self.setup.control_period_s;
+        let dt = self.controller.setup().control_period_s;
         let (t, t_next) = (self.time(self.step), self.time(self.step + 1));
-        let traj = &self.setup.scenario.trajectory;
-        let (now, mid, next) = (traj.sample(t), traj.sample(t + 0.5 * dt), traj.sample(t_next));
         let measured = self.engine.joint_states();
-        let info = self
-            .coordinator
-            .step(&now, &mid, &next, measured, dt)
-            .map_err(|(i, error)| SimError::Control {
-                time_s: t,
-                arm: arm_label(i),
-                error,
-            })?;
-        let commands = [self.coordinator.command(0), self.coordinator.command(1)];
+        let info = self.controller.step(t, Some(measured))?;
+        let next = self.controller.setup().scenario.trajectory.sample(t_next);
+        let commands = [self.controller.command(0), self.controller.command(1)];
         self.engine.advance(commands, t, dt)?;
         let after = self.engine.joint_states();
         for ((qdd, last), now) in self.qdd.iter_mut().zip(&self.last_qd).zip(after) {
@@ -207,7 +194,7 @@ impl Runner {
                 });
             }
         }
-        let chains = &self.setup.chains;
+        let chains = &self.controller.setup().chains;
         let hand = |i: usize| {
             chains[i].fk(state[i].q.as_slice()).map_err(|e| SimError::Diverged {
                 time_s: t,
@@ -215,7 +202,7 @@ impl Runner {
             })
         };
         let hands = [hand(0)?, hand(1)?];
-        let grasp = self.coordinator.grasp();
+        let grasp = self.controller.grasp();
         let by_arm = [
             grasp.ref_from_payload_via_hand(0, &hands[0]),
             grasp.ref_from_payload_via_hand(1, &hands[1]),
@@ -231,13 +218,13 @@ impl Runner {
         }
         let residual = grasp.residual(&hands);
         self.health
-            .check(t, desired, &by_arm, &residual, &self.setup.arm_names)
+            .check(t, desired, &by_arm, &residual, &self.controller.setup().arm_names)
             .map_err(|e| with_torque_context(e, sensing))?;
         let internal = sensing.map(|s| self.geometry.internal(&s.payload_pose, &s.on_payload));
         for (last, now) in self.last_qd.iter_mut().zip(state) {
             last.copy_from(&now.qd);
         }
-        let commands = [self.coordinator.command(0), self.coordinator.command(1)];
+        let commands = [self.controller.command(0), self.controller.command(1)];
         let sample = Sample {
             t,
             state,

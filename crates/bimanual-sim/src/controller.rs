@@ -1,0 +1,188 @@
+//! The coordinated dual-arm controller for a loop someone else runs: each control period it
+//! takes the time (and, if the loop has them, the measured joints), resolves the payload's
+//! desired motion through the grasp into both hands' targets and steps both arms'
+//! resolved-motion controllers. The runner ([`crate::Runner`]) drives exactly this type against
+//! our engines; a user's loop drives it against a real robot or another simulator.
+//!
+//! Timing: `step(t)` computes the command for the control period `[t, t + Δt]`, Δt the setup's
+//! control period; successive calls must not go back in time.
+
+use bimanual_kinematics::arm_control::CommandView;
+use bimanual_kinematics::closed_chain::Grasp;
+use bimanual_kinematics::control::StepInfo;
+use bimanual_kinematics::coordination::{Coordinator, JointState};
+use bimanual_kinematics::se3::so3_exp;
+use bimanual_kinematics::trajectory::MotionState;
+use bimanual_kinematics::{KinematicsError, Pose};
+
+use crate::engine::checks::arm_label;
+use crate::error::SimError;
+use crate::setup::Setup;
+
+/// The coordinated controller of one robot, grasp and trajectory.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    setup: Setup,
+    coordinator: Coordinator,
+    /// The time of the last step (s); None before the first.
+    last_t: Option<f64>,
+    /// The measured state used when the caller gives none: the controller's own command.
+    own: [JointState; 2],
+}
+
+fn control_error(t: f64, (i, error): (usize, KinematicsError)) -> SimError {
+    SimError::Control {
+        time_s: t,
+        arm: arm_label(i),
+        error,
+    }
+}
+
+impl Controller {
+    /// A controller ready to step from the setup's initial posture at t = 0.
+    pub fn new(setup: Setup) -> Result<Controller, SimError> {
+        let coordinator = Coordinator::new(
+            [&setup.chains[0], &setup.chains[1]],
+            setup.grasp,
+            [&setup.q0[0], &setup.q0[1]],
+            setup.settings,
+        )?;
+        let own = [JointState::at_rest(&setup.q0[0]), JointState::at_rest(&setup.q0[1])];
+        Ok(Controller {
+            setup,
+            coordinator,
+            last_t: None,
+            own,
+        })
+    }
+
+    pub fn setup(&self) -> &Setup {
+        &self.setup
+    }
+
+    pub fn coordinator(&self) -> &Coordinator {
+        &self.coordinator
+    }
+
+    pub fn grasp(&self) -> &Grasp {
+        self.coordinator.grasp()
+    }
+
+    /// The current command of arm `i` (for the coming control period).
+    pub fn command(&self, i: usize) -> CommandView<'_> {
+        self.coordinator.command(i)
+    }
+
+    /// The control period (s).
+    pub fn period_s(&self) -> f64 {
+        self.setup.control_period_s
+    }
+
+    /// Restarts from the measured joints `q` (rad) and `qd` (rad/s) at time `t_s`. With
+    /// `regrasp` the grasp is taken from the hands' poses at `q` relative to the desired payload
+    /// pose at `t_s`; otherwise the hands must be on the setup's grasp (within the health
+    /// grasp tolerance), or it is an error naming the arm.
+    pub fn reset(&mut self, q: [&[f64]; 2], qd: [&[f64]; 2], t_s: f64, regrasp: bool) -> Result<(), SimError> {
+        if !t_s.is_finite() {
+            return Err(SimError::Setup(format!("t_s: must be a finite time, got {t_s}")));
+        }
+        let payload = self.setup.scenario.trajectory.sample(t_s).pose;
+        let hand = |i: usize| self.setup.chains[i].fk(q[i]).map_err(|e| control_error(t_s, (i, e)));
+        let hands = [hand(0)?, hand(1)?];
+        let grasp = if regrasp {
+            Grasp::from_poses(&payload, &hands)
+        } else {
+            crate::health::check_grasp(
+                &self.setup.health,
+                &payload,
+                &self.setup.grasp.payload_from_hand,
+                &hands,
+                &self.setup.arm_names,
+            )
+            .map_err(|why| SimError::Setup(format!("q: {why}")))?;
+            self.setup.grasp
+        };
+        self.coordinator
+            .reset(q, qd, grasp)
+            .map_err(|e| control_error(t_s, e))?;
+        for i in 0..2 {
+            self.own[i].q.copy_from_slice(q[i]);
+            self.own[i].qd.copy_from_slice(qd[i]);
+        }
+        self.last_t = None;
+        Ok(())
+    }
+
+    fn check_time(&mut self, t_s: f64) -> Result<(), SimError> {
+        if !t_s.is_finite() {
+            return Err(SimError::Setup(format!("t_s: must be a finite time, got {t_s}")));
+        }
+        if let Some(last) = self.last_t
+            && t_s < last
+        {
+            return Err(SimError::Setup(format!(
+                "t_s: time went backwards, from {last} s to {t_s} s"
+            )));
+        }
+        self.last_t = Some(t_s);
+        Ok(())
+    }
+
+    /// One control period from `t_s` along the scenario's payload trajectory, closing the loop on
+    /// `measured` (None: on the controller's own command).
+    pub fn step(&mut self, t_s: f64, measured: Option<[&JointState; 2]>) -> Result<[StepInfo; 2], SimError> {
+        let dt = self.setup.control_period_s;
+        let traj = &self.setup.scenario.trajectory;
+        let (now, mid, next) = (traj.sample(t_s), traj.sample(t_s + 0.5 * dt), traj.sample(t_s + dt));
+        self.step_along(t_s, &now, &mid, &next, measured)
+    }
+
+    /// One control period from `t_s` towards an online target (teleoperation, a planner): the
+    /// payload's `pose`, twist `[v; ω]` and acceleration `[a; α]` now (root frame), carried to the
+    /// middle and the end of the period at constant acceleration.
+    pub fn step_toward(
+        &mut self,
+        t_s: f64,
+        target: &MotionState,
+        measured: Option<[&JointState; 2]>,
+    ) -> Result<[StepInfo; 2], SimError> {
+        let dt = self.setup.control_period_s;
+        let ahead = |h: f64| -> MotionState {
+            let p = target.pose.translation.vector
+                + target.linear_velocity * h
+                + target.linear_acceleration * (0.5 * h * h);
+            let turn = so3_exp(&(target.angular_velocity * h + target.angular_acceleration * (0.5 * h * h)));
+            MotionState {
+                pose: Pose::from_parts(p.into(), turn * target.pose.rotation),
+                linear_velocity: target.linear_velocity + target.linear_acceleration * h,
+                angular_velocity: target.angular_velocity + target.angular_acceleration * h,
+                ..*target
+            }
+        };
+        let (mid, next) = (ahead(0.5 * dt), ahead(dt));
+        self.step_along(t_s, target, &mid, &next, measured)
+    }
+
+    fn step_along(
+        &mut self,
+        t_s: f64,
+        now: &MotionState,
+        mid: &MotionState,
+        next: &MotionState,
+        measured: Option<[&JointState; 2]>,
+    ) -> Result<[StepInfo; 2], SimError> {
+        self.check_time(t_s)?;
+        let dt = self.setup.control_period_s;
+        let own = [&self.own[0], &self.own[1]];
+        let info = self
+            .coordinator
+            .step(now, mid, next, measured.unwrap_or(own), dt)
+            .map_err(|e| control_error(t_s, e))?;
+        for i in 0..2 {
+            let c = self.coordinator.command(i);
+            self.own[i].q.copy_from_slice(c.q);
+            self.own[i].qd.copy_from_slice(c.qd);
+        }
+        Ok(info)
+    }
+}

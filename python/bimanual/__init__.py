@@ -17,7 +17,7 @@ Units are SI throughout (m, rad, s, N, N·m); poses are 4x4 homogeneous transfor
 from __future__ import annotations
 
 from . import assets
-from ._core import Arm, IkResult, Robot, Scenario, __version__
+from ._core import Arm, Command, Controller, IkResult, Robot, Scenario, __version__
 from ._run import ArmTrace, RunResult, Summary, run, scenarios
 from ._errors import (
     ArgumentError,
@@ -40,6 +40,8 @@ __all__ = [
     "IkResult",
     "Robot",
     "Scenario",
+    "Controller",
+    "Command",
     "run",
     "scenarios",
     "RunResult",

@@ -199,6 +199,67 @@ class Scenario:
     def check(self, robot: Robot | None = None, *, arms: tuple[str, str] | None = None) -> dict[str, Any]:
         """IK along both hands' paths: per-arm joint margin, σ_min and first unreachable time."""
 
+class Command:
+    """What one :meth:`Controller.step` commands for the coming control period."""
+
+    @property
+    def t_s(self) -> float: ...
+    @property
+    def arm_names(self) -> list[str]: ...
+    @property
+    def q(self) -> FloatArray:
+        """(2, n) commanded joint angles (rad); both arms must have n joints."""
+    @property
+    def qd(self) -> FloatArray: ...
+    @property
+    def qdd(self) -> FloatArray: ...
+    def arm(self, name: str) -> dict[str, Any]:
+        """One arm's ``q``, ``qd``, ``qdd``, ``sigma_min``, ``damping``, saturation flags."""
+
+class Controller:
+    """The coordinated dual-arm controller, stepped from your own loop."""
+
+    def __init__(
+        self,
+        scenario: Scenario | str | PathLike[str],
+        *,
+        robot: Robot | None = None,
+        level: str | None = None,
+        arms: tuple[str, str] | None = None,
+        feedback: str | None = None,
+        control_rate_hz: float | None = None,
+    ) -> None: ...
+    @property
+    def arm_names(self) -> list[str]: ...
+    @property
+    def dofs(self) -> tuple[int, int]: ...
+    @property
+    def level(self) -> str: ...
+    @property
+    def period_s(self) -> float: ...
+    @property
+    def initial_q(self) -> dict[str, FloatArray]: ...
+    @property
+    def grasp(self) -> FloatArray: ...
+    def reset(
+        self,
+        q: ArrayLike | dict[str, ArrayLike],
+        qd: ArrayLike | dict[str, ArrayLike] | None = None,
+        t_s: float = 0.0,
+        *,
+        regrasp: bool = False,
+    ) -> None: ...
+    def step(
+        self,
+        t_s: float,
+        q: ArrayLike | dict[str, ArrayLike] | None = None,
+        qd: ArrayLike | dict[str, ArrayLike] | None = None,
+        *,
+        payload_pose: ArrayLike | None = None,
+        payload_twist: ArrayLike | None = None,
+        payload_accel: ArrayLike | None = None,
+    ) -> Command: ...
+
 class Simulation:
     """A run in progress (used by :func:`bimanual.run`)."""
 

@@ -3,6 +3,7 @@
 use pyo3::prelude::*;
 
 mod arm;
+mod controller;
 mod convert;
 mod errors;
 mod logs;
@@ -58,6 +59,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<robot::PyRobot>()?;
     m.add_class::<sim::PyScenario>()?;
     m.add_class::<sim::PySimulation>()?;
+    m.add_class::<controller::PyController>()?;
+    m.add_class::<controller::PyCommand>()?;
     m.add_function(wrap_pyfunction!(asset_text, m)?)?;
     m.add_function(wrap_pyfunction!(asset_names, m)?)?;
     m.add_function(wrap_pyfunction!(logs::recover_log, m)?)?;

@@ -473,7 +473,7 @@ fn numbers(obj: &Bound<'_, PyAny>, name: &str, n: Option<usize>) -> PyResult<Vec
 }
 
 /// `arms=("a", "b")`: the arms holding the payload's left and right side.
-fn parse_arms(obj: &Bound<'_, PyAny>) -> PyResult<[String; 2]> {
+pub fn parse_arms(obj: &Bound<'_, PyAny>) -> PyResult<[String; 2]> {
     let bad = || {
         error(
             Kind::ArgumentType,

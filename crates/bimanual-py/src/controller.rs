@@ -1,0 +1,422 @@
+//! `bimanual.Controller` and its `Command`: the coordinated controller stepped from the user's
+//! own loop. Argument conversion and error mapping only; the controller is
+//! `bimanual_sim::Controller`.
+
+use std::sync::Mutex;
+
+use bimanual_kinematics::control::{Level, StepInfo};
+use bimanual_kinematics::coordination::JointState;
+use bimanual_kinematics::trajectory::MotionState;
+use bimanual_sim::{Controller, RunOptions, Setup};
+use numpy::PyArrayDyn;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::convert;
+use crate::errors::{Kind, error, sim_error};
+use crate::robot::PyRobot;
+use crate::sim::{PyScenario, parse_level};
+
+/// Joint values of both arms from `{arm: (n,)}` or a (2, n) array in `names` order.
+fn per_arm(obj: &Bound<'_, PyAny>, what: &str, names: &[String; 2], dofs: [usize; 2]) -> PyResult<[Vec<f64>; 2]> {
+    if let Ok(d) = obj.cast::<PyDict>() {
+        let mut out: [Option<Vec<f64>>; 2] = [None, None];
+        for (k, v) in d.iter() {
+            let arm = convert::text(&k, &format!("{what}: key"))?;
+            let i = names.iter().position(|n| *n == arm).ok_or_else(|| {
+                error(
+                    Kind::Argument,
+                    format!("{what}: the controller's arms are {names:?}, not {arm:?}"),
+                )
+            })?;
+            out[i] = Some(convert::vector(&v, &format!("{what}[{arm:?}]"), "", dofs[i])?);
+        }
+        let [a, b] = out;
+        return match (a, b) {
+            (Some(a), Some(b)) => Ok([a, b]),
+            _ => Err(error(Kind::Argument, format!("{what}: give both arms {names:?}"))),
+        };
+    }
+    if dofs[0] != dofs[1] {
+        return Err(error(
+            Kind::ArgumentType,
+            format!(
+                "{what}: the arms have {} and {} joints; give a dict {{arm: values}}",
+                dofs[0], dofs[1]
+            ),
+        ));
+    }
+    let v = convert::batch(obj, what, &[dofs[0]])?;
+    if v.rows != 2 {
+        return Err(error(
+            Kind::Shape,
+            format!(
+                "{what}: expected shape (2, {}) (arms {names:?}), got {} rows",
+                dofs[0], v.rows
+            ),
+        ));
+    }
+    let n = dofs[0];
+    Ok([v.values()[..n].to_vec(), v.values()[n..].to_vec()])
+}
+
+/// What one `Controller.step` commands, per arm: joint angles ``q`` (rad), rates ``qd`` (rad/s)
+/// and accelerations ``qdd`` (rad/s²) for the coming control period, with ``sigma_min``,
+/// ``damping`` and which limits were active. ``arm(name)`` gives one arm's values; ``q`` etc.
+/// are (2, n) arrays when both arms have n joints.
+#[pyclass(frozen, module = "bimanual", name = "Command")]
+pub struct PyCommand {
+    t_s: f64,
+    arm_names: [String; 2],
+    q: [Vec<f64>; 2],
+    qd: [Vec<f64>; 2],
+    qdd: [Vec<f64>; 2],
+    info: [StepInfo; 2],
+}
+
+impl PyCommand {
+    fn stacked<'py>(&self, py: Python<'py>, v: &[Vec<f64>; 2], what: &str) -> PyResult<Bound<'py, PyAny>> {
+        if v[0].len() != v[1].len() {
+            return Err(error(
+                Kind::Shape,
+                format!(
+                    "{what}: the arms have {} and {} joints; use command.arm(name)",
+                    v[0].len(),
+                    v[1].len()
+                ),
+            ));
+        }
+        let mut all = v[0].clone();
+        all.extend_from_slice(&v[1]);
+        convert::from_vec(py, all, &[2, v[0].len()])
+    }
+}
+
+#[pymethods]
+impl PyCommand {
+    /// The start of the control period this command is for (s).
+    #[getter]
+    fn t_s(&self) -> f64 {
+        self.t_s
+    }
+
+    #[getter]
+    fn arm_names(&self) -> Vec<String> {
+        self.arm_names.to_vec()
+    }
+
+    /// (2, n) commanded joint angles (rad).
+    #[getter]
+    fn q<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        self.stacked(py, &self.q, "q")
+    }
+
+    /// (2, n) commanded joint rates (rad/s).
+    #[getter]
+    fn qd<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        self.stacked(py, &self.qd, "qd")
+    }
+
+    /// (2, n) commanded joint accelerations (rad/s²).
+    #[getter]
+    fn qdd<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        self.stacked(py, &self.qdd, "qdd")
+    }
+
+    /// One arm's command: ``q``, ``qd``, ``qdd`` ((n,) arrays), ``sigma_min`` (smallest singular
+    /// value of the Jacobian inverted), ``damping`` (the DLS λ), ``velocity_saturated`` and
+    /// ``position_saturated`` (a joint limit shaped the command), ``ik_iterations`` (RMPC).
+    fn arm<'py>(&self, py: Python<'py>, name: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+        let name = convert::text(name, "name")?;
+        let i = self.arm_names.iter().position(|n| *n == name).ok_or_else(|| {
+            error(
+                Kind::Argument,
+                format!("name: the command has arms {:?}, not {name:?}", self.arm_names),
+            )
+        })?;
+        let d = PyDict::new(py);
+        d.set_item("q", convert::array1(py, &self.q[i]))?;
+        d.set_item("qd", convert::array1(py, &self.qd[i]))?;
+        d.set_item("qdd", convert::array1(py, &self.qdd[i]))?;
+        let info = &self.info[i];
+        d.set_item("sigma_min", info.sigma_min)?;
+        d.set_item("damping", info.damping)?;
+        d.set_item("velocity_saturated", info.velocity_saturated)?;
+        d.set_item("position_saturated", info.position_saturated)?;
+        d.set_item("ik_iterations", info.ik_iterations)?;
+        Ok(d)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Command(t_s={}, arms=('{}', '{}'), sigma_min=({:.4}, {:.4}))",
+            self.t_s, self.arm_names[0], self.arm_names[1], self.info[0].sigma_min, self.info[1].sigma_min
+        )
+    }
+}
+
+/// The coordinated dual-arm controller, for your own control loop (a real robot, another
+/// simulator, a teleoperation device). Built from a scenario (the payload motion, the grasp, the
+/// control settings) and a robot, at one level; call :meth:`reset` with the measured joints,
+/// then :meth:`step` once per control period (``period_s``). :func:`bimanual.run` drives this
+/// same controller against its own engines.
+#[pyclass(frozen, module = "bimanual", name = "Controller")]
+pub struct PyController {
+    inner: Mutex<Controller>,
+    ready: std::sync::atomic::AtomicBool,
+    arm_names: [String; 2],
+    dofs: [usize; 2],
+    level: Level,
+}
+
+impl PyController {
+    fn with<T>(&self, f: impl FnOnce(&mut Controller) -> PyResult<T>) -> PyResult<T> {
+        let mut guard = self
+            .inner
+            .try_lock()
+            .map_err(|_| error(Kind::Simulation, "the controller is busy in another thread"))?;
+        f(&mut guard)
+    }
+
+    fn command(&self, c: &Controller, t_s: f64, info: [StepInfo; 2]) -> PyCommand {
+        let take = |f: fn(bimanual_kinematics::arm_control::CommandView<'_>) -> &[f64]| {
+            [f(c.command(0)).to_vec(), f(c.command(1)).to_vec()]
+        };
+        PyCommand {
+            t_s,
+            arm_names: self.arm_names.clone(),
+            q: take(|v| v.q),
+            qd: take(|v| v.qd),
+            qdd: take(|v| v.qdd),
+            info,
+        }
+    }
+}
+
+#[pymethods]
+impl PyController {
+    /// Args:
+    ///     scenario: a :class:`Scenario` (or a built-in name or TOML path).
+    ///     robot: default: the one the scenario names, else the humanoid.
+    ///     level: ``"position"``, ``"velocity"`` or ``"acceleration"`` (RMPC/RMRC/RMAC);
+    ///         default: the scenario's, else position.
+    ///     arms: the arms holding the payload's left and right side (default: the scenario's,
+    ///         else ``"left"`` and ``"right"``).
+    ///     feedback: ``"commanded"`` (default) or ``"measured"``: which joint state the Cartesian
+    ///         feedback closes on when ``step`` is given measured joints.
+    ///     control_rate_hz: overrides the scenario's control rate.
+    #[new]
+    #[pyo3(signature = (scenario, *, robot = None, level = None, arms = None, feedback = None, control_rate_hz = None),
+        text_signature = "(scenario, *, robot=None, level=None, arms=None, feedback=None, control_rate_hz=None)")]
+    fn new(
+        py: Python<'_>,
+        scenario: &Bound<'_, PyAny>,
+        robot: Option<&Bound<'_, PyAny>>,
+        level: Option<&Bound<'_, PyAny>>,
+        arms: Option<&Bound<'_, PyAny>>,
+        feedback: Option<&Bound<'_, PyAny>>,
+        control_rate_hz: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<PyController> {
+        let scenario = match scenario.cast::<PyScenario>() {
+            Ok(s) => s.get().scenario.clone(),
+            Err(_) => {
+                let path = convert::path(scenario, "scenario")?;
+                bimanual_sim::Scenario::load(&path.to_string_lossy()).map_err(sim_error)?
+            }
+        };
+        let robot = match robot.filter(|r| !r.is_none()) {
+            None => {
+                let r = bimanual_sim::scenario_robot(&scenario).map_err(sim_error)?;
+                crate::robot::warn_notes(py, &r)?;
+                std::sync::Arc::new(r)
+            }
+            Some(r) => convert::instance::<PyRobot>(r, "robot", "bimanual.Robot")?
+                .get()
+                .robot
+                .clone(),
+        };
+        let level = match convert::opt(level, |v| convert::text(v, "level"))? {
+            Some(l) => parse_level(&l)?,
+            None => scenario.default_level.unwrap_or(Level::Position),
+        };
+        let mut options = RunOptions::new(level);
+        options.arms = convert::opt(arms, crate::sim::parse_arms)?;
+        options.control_rate_hz = convert::opt(control_rate_hz, |v| convert::positive(v, "control_rate_hz", " Hz"))?;
+        options.feedback = convert::opt(feedback, |v| {
+            convert::text(v, "feedback")?
+                .parse()
+                .map_err(|why: String| error(Kind::Argument, format!("feedback: {why}")))
+        })?;
+        let setup = Setup::new(&robot, &scenario, &options).map_err(sim_error)?;
+        let arm_names = setup.arm_names.clone();
+        let dofs = [setup.chains[0].dof(), setup.chains[1].dof()];
+        Ok(PyController {
+            inner: Mutex::new(Controller::new(setup).map_err(sim_error)?),
+            ready: std::sync::atomic::AtomicBool::new(false),
+            arm_names,
+            dofs,
+            level,
+        })
+    }
+
+    /// Arm names, left side first.
+    #[getter]
+    fn arm_names(&self) -> Vec<String> {
+        self.arm_names.to_vec()
+    }
+
+    /// Joints of each arm.
+    #[getter]
+    fn dofs(&self) -> (usize, usize) {
+        (self.dofs[0], self.dofs[1])
+    }
+
+    /// ``"position"``, ``"velocity"`` or ``"acceleration"``.
+    #[getter]
+    fn level(&self) -> &'static str {
+        self.level.name()
+    }
+
+    /// The control period (s): each :meth:`step` commands one period.
+    #[getter]
+    fn period_s(&self) -> PyResult<f64> {
+        self.with(|c| Ok(c.period_s()))
+    }
+
+    /// The scenario's initial posture, ``{arm: (n,)}`` (rad): where a run starts.
+    #[getter]
+    fn initial_q<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.with(|c| {
+            let d = PyDict::new(py);
+            for (name, q) in self.arm_names.iter().zip(&c.setup().q0) {
+                d.set_item(name, convert::array1(py, q))?;
+            }
+            Ok(d)
+        })
+    }
+
+    /// ``payload_from_hand`` of both hands, (2, 4, 4).
+    #[getter]
+    fn grasp<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        self.with(|c| convert::poses_array(py, &c.grasp().payload_from_hand))
+    }
+
+    /// Starts (or restarts) from the measured joints ``q`` (rad; ``{arm: (n,)}`` or (2, n)) and
+    /// ``qd`` (rad/s, default 0) at time ``t_s``. The hands must hold the scenario's grasp (1 mm,
+    /// 0.1°) unless ``regrasp=True`` takes the grasp from where they are.
+    #[pyo3(signature = (q, qd = None, t_s = None, *, regrasp = None), text_signature = "(self, q, qd=None, t_s=0.0, *, regrasp=False)")]
+    fn reset(
+        &self,
+        q: &Bound<'_, PyAny>,
+        qd: Option<&Bound<'_, PyAny>>,
+        t_s: Option<&Bound<'_, PyAny>>,
+        regrasp: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        let q = per_arm(q, "q", &self.arm_names, self.dofs)?;
+        let qd = match qd.filter(|v| !v.is_none()) {
+            Some(v) => per_arm(v, "qd", &self.arm_names, self.dofs)?,
+            None => [vec![0.0; self.dofs[0]], vec![0.0; self.dofs[1]]],
+        };
+        let t = convert::opt(t_s, |v| convert::finite(v, "t_s", " s"))?.unwrap_or(0.0);
+        let regrasp = convert::opt(regrasp, |v| convert::flag(v, "regrasp"))?.unwrap_or(false);
+        self.with(|c| c.reset([&q[0], &q[1]], [&qd[0], &qd[1]], t, regrasp).map_err(sim_error))?;
+        self.ready.store(true, std::sync::atomic::Ordering::SeqCst);
+        Ok(())
+    }
+
+    /// One control period from ``t_s`` (s; not before the last step's): the :class:`Command`
+    /// for ``[t_s, t_s + period_s]``. With ``q`` (and ``qd``) the measured joints are fed back
+    /// (with ``feedback="measured"``; the default commanded feedback closes on the controller's
+    /// own state); without, the controller's own command state. By default the payload follows
+    /// the scenario's motion; ``payload_pose`` (4x4, root frame) with ``payload_twist``
+    /// ``[v; ω]`` and ``payload_accel`` ``[a; α]`` (default 0) stream an online target instead.
+    #[pyo3(signature = (t_s, q = None, qd = None, *, payload_pose = None, payload_twist = None, payload_accel = None),
+        text_signature = "(self, t_s, q=None, qd=None, *, payload_pose=None, payload_twist=None, payload_accel=None)")]
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        &self,
+        t_s: &Bound<'_, PyAny>,
+        q: Option<&Bound<'_, PyAny>>,
+        qd: Option<&Bound<'_, PyAny>>,
+        payload_pose: Option<&Bound<'_, PyAny>>,
+        payload_twist: Option<&Bound<'_, PyAny>>,
+        payload_accel: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<PyCommand> {
+        if !self.ready.load(std::sync::atomic::Ordering::SeqCst) {
+            return Err(error(
+                Kind::Argument,
+                "step: call reset(q) with the measured joints first (controller.initial_q is the scenario's start)",
+            ));
+        }
+        let t = convert::finite(t_s, "t_s", " s")?;
+        let measured = match (q.filter(|v| !v.is_none()), qd.filter(|v| !v.is_none())) {
+            (None, None) => None,
+            (Some(q), qd) => {
+                let q = per_arm(q, "q", &self.arm_names, self.dofs)?;
+                let qd = match qd {
+                    Some(v) => per_arm(v, "qd", &self.arm_names, self.dofs)?,
+                    None => [vec![0.0; self.dofs[0]], vec![0.0; self.dofs[1]]],
+                };
+                Some([0, 1].map(|i| JointState {
+                    q: nalgebra::DVector::from_column_slice(&q[i]),
+                    qd: nalgebra::DVector::from_column_slice(&qd[i]),
+                }))
+            }
+            (None, Some(_)) => return Err(error(Kind::Argument, "qd: give q with it")),
+        };
+        let target = match payload_pose.filter(|v| !v.is_none()) {
+            None => {
+                if payload_twist.is_some_and(|v| !v.is_none()) || payload_accel.is_some_and(|v| !v.is_none()) {
+                    return Err(error(
+                        Kind::Argument,
+                        "payload_twist/payload_accel: give payload_pose with them",
+                    ));
+                }
+                None
+            }
+            Some(p) => {
+                let pose = convert::pose(p, "payload_pose")?;
+                let six = |v: Option<&Bound<'_, PyAny>>, what: &str| -> PyResult<[f64; 6]> {
+                    match v.filter(|v| !v.is_none()) {
+                        None => Ok([0.0; 6]),
+                        Some(v) => {
+                            let x = convert::vector(v, what, "", 6)?;
+                            Ok([x[0], x[1], x[2], x[3], x[4], x[5]])
+                        }
+                    }
+                };
+                let (tw, ac) = (
+                    six(payload_twist, "payload_twist")?,
+                    six(payload_accel, "payload_accel")?,
+                );
+                Some(MotionState {
+                    pose,
+                    linear_velocity: nalgebra::Vector3::new(tw[0], tw[1], tw[2]),
+                    angular_velocity: nalgebra::Vector3::new(tw[3], tw[4], tw[5]),
+                    linear_acceleration: nalgebra::Vector3::new(ac[0], ac[1], ac[2]),
+                    angular_acceleration: nalgebra::Vector3::new(ac[3], ac[4], ac[5]),
+                })
+            }
+        };
+        self.with(|c| {
+            let m = measured.as_ref().map(|s| [&s[0], &s[1]]);
+            let info = match &target {
+                None => c.step(t, m),
+                Some(target) => c.step_toward(t, target, m),
+            }
+            .map_err(sim_error)?;
+            Ok(self.command(c, t, info))
+        })
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Controller(level='{}', arms=('{}', '{}'), dofs=({}, {}))",
+            self.level.name(),
+            self.arm_names[0],
+            self.arm_names[1],
+            self.dofs[0],
+            self.dofs[1]
+        )
+    }
+}

@@ -1,0 +1,76 @@
+"""bimanual.Controller in the user's own loop: the same controller bimanual.run drives."""
+
+import numpy as np
+import pytest
+
+import bimanual
+
+
+@pytest.mark.parametrize("level", ["position", "velocity", "acceleration"])
+def test_stepping_the_controller_reproduces_a_kinematic_run_bit_for_bit(level):
+    r = bimanual.run("paper-rmrc", level=level, progress=False)
+    c = bimanual.Controller("paper-rmrc", level=level)
+    c.reset(c.initial_q)
+    np.testing.assert_array_equal(c.grasp, r.grasp)
+    dt = c.period_s
+    for k in range(len(r) - 1):
+        # The kinematic engine's measured joints are the last command: feed them back.
+        command = c.step(k * dt, q=r.q[k], qd=r.qd[k])
+        if k % 997 == 0 or k == len(r) - 2:
+            np.testing.assert_array_equal(command.q, r.q_cmd[k + 1])
+            np.testing.assert_array_equal(command.qd, r.qd_cmd[k + 1])
+    np.testing.assert_array_equal(command.qdd, r.qdd_cmd[-1])
+
+
+def test_without_measurements_it_closes_on_its_own_command():
+    c = bimanual.Controller("paper-rmac", level="acceleration")
+    c.reset(c.initial_q)
+    r = bimanual.run("paper-rmac", level="acceleration", progress=False)
+    for k in range(200):
+        command = c.step(k * c.period_s)
+    np.testing.assert_array_equal(command.q, r.q_cmd[200])
+    left = command.arm("left")
+    assert left["q"].shape == (7,) and left["sigma_min"] > 0.1 and not left["velocity_saturated"]
+
+
+def test_streaming_an_online_target_follows_it():
+    """Teleoperation: a payload target given each period instead of the scenario's motion."""
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    c.reset(c.initial_q)
+    start = bimanual.Scenario.load("paper-rmrc").start_pose
+    robot = bimanual.Robot.humanoid()
+    v = np.array([0.02, 0.0, 0.0, 0.0, 0.0, 0.0])     # 2 cm/s along x
+    for k in range(1000):
+        t = k * c.period_s
+        pose = start.copy()
+        pose[0, 3] += v[0] * t
+        command = c.step(t, payload_pose=pose, payload_twist=v)
+    # After 1 s both hands carry the payload 2 cm along x: each hand's pose through the grasp.
+    want = start.copy()
+    want[0, 3] += 0.02
+    for i, arm in enumerate(("left", "right")):
+        hand = robot.arm(arm).fk(command.arm(arm)["q"])
+        np.testing.assert_allclose(hand @ np.linalg.inv(c.grasp[i]), want, atol=1e-6)
+
+
+def test_bad_use_is_a_typed_error_naming_the_argument():
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    with pytest.raises(bimanual.ArgumentError, match="call reset"):
+        c.step(0.0)
+    q0 = c.initial_q
+    c.reset(q0)
+    c.step(0.5)
+    with pytest.raises(bimanual.ArgumentError, match="time went backwards"):
+        c.step(0.4)
+    with pytest.raises(bimanual.ShapeError, match=r"q\[.left.\]"):
+        c.step(0.6, q={"left": np.zeros(6), "right": q0["right"]})
+    with pytest.raises(bimanual.NonFiniteError):
+        c.step(0.6, q={"left": np.full(7, np.nan), "right": q0["right"]})
+    with pytest.raises(bimanual.ArgumentError, match='not "middle"'):
+        c.reset({"middle": q0["left"], "right": q0["right"]})
+    # Hands that do not hold the grasp are an error, unless the grasp is taken from them.
+    off = {"left": q0["left"] + 0.05, "right": q0["right"]}
+    with pytest.raises(bimanual.ArgumentError, match="from its grasp"):
+        c.reset(off)
+    c.reset(off, regrasp=True)
+    assert repr(c).startswith("Controller(level='velocity'")

@@ -104,3 +104,29 @@ def test_frame_jacobian_of_a_named_frame_matches_pinocchio():
     np.testing.assert_allclose(j, jp[:, cols], atol=1e-12)
     with pytest.raises(bimanual.ArgumentError, match="no frame"):
         arm.frame_jacobian("nope", q)
+
+
+def test_option_mistakes_are_errors_naming_the_joint():
+    with pytest.raises(bimanual.ModelError, match="locked at 10, outside its limits"):
+        bimanual.Robot.from_urdf(talos_urdf(), arms=FROM_BASE, locked={"torso_1_joint": 10.0, "torso_2_joint": 0.0})
+    with pytest.raises(bimanual.ModelError, match="both locked and given limits"):
+        bimanual.Robot.from_urdf(talos_urdf(), arms=ARMS_TALOS, locked={"arm_left_4_joint": -1.0},
+                                 limits={"arm_left_4_joint": (-2.0, -0.5)})
+    with pytest.raises(bimanual.ModelError, match="on no arm's chain"):
+        bimanual.Robot.from_urdf(talos_urdf(), arms=ARMS_TALOS, limits={"leg_left_1_joint": (0.0, 1.0)})
+    with pytest.raises(bimanual.ModelError, match="needs a name"):
+        bimanual.Robot.from_urdf(talos_urdf(), arms={"": ARMS_TALOS["left"], "right": ARMS_TALOS["right"]})
+    text = open(talos_urdf()).read().replace('name="arm_left_3_joint"', 'name="arm_left_2_joint"')
+    with pytest.raises(bimanual.ModelError, match="joint 'arm_left_2_joint': is defined more than once"):
+        bimanual.Robot.from_urdf_string(text, arms=ARMS_TALOS)
+
+
+def test_a_five_joint_arm_loads_for_kinematics_but_checks_and_runs_refuse_it(tmp_path):
+    five = {"left": ("torso_2_link", "arm_left_5_link"), "right": ("torso_2_link", "arm_right_5_link")}
+    robot = bimanual.Robot.from_urdf(talos_urdf(), arms=five)
+    assert robot.arm("left").dof == 5
+    scenario = write_scenario(tmp_path, talos_urdf(), ARMS_TALOS, CARRY_TALOS)
+    for call in (lambda: bimanual.Scenario.load(str(scenario)).check(robot),
+                 lambda: bimanual.run(str(scenario), robot=robot, progress=False)):
+        with pytest.raises(bimanual.ArgumentError, match="has 5 joints; the controllers drive arms of 6 to 12"):
+            call()

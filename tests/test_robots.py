@@ -289,3 +289,54 @@ def test_a_scenario_composed_from_the_hands_runs_and_saves_as_toml(tmp_path):
     saved.write_text(s.to_toml())
     again = bimanual.run(str(saved), level="velocity", progress=False)   # [robot] names the URDF
     np.testing.assert_allclose(again.q, r.q, atol=1e-12)
+
+
+def test_review_findings_composed_scenarios_keep_their_arms_and_refuse_gimbal_lock(tmp_path):
+    urdf = dual_ur5_urdf(tmp_path)
+    robot = bimanual.Robot.from_urdf(urdf, arms=ARMS_DUAL_UR5)
+    start = np.array(CARRY_DUAL_UR5["root_from_payload"])
+    q = {"left": CARRY_DUAL_UR5["initial_q_left"], "right": CARRY_DUAL_UR5["initial_q_right"]}
+    kw = dict(times_s=[0.0, 2.0], poses=[start, start], size_m=[0.3] * 3, mass_kg=2.0, inertia_kg_m2=[0.03] * 3)
+    # The side order given is the one the file keeps: a run needs no arms= again.
+    s = bimanual.Scenario.from_hands(robot, q, arms=("right", "left"), **kw)
+    assert s.arms == ("right", "left")
+    bimanual.run(s, robot=robot, level="velocity", progress=False)
+    with pytest.raises(bimanual.ScenarioError, match="both sides name the arm"):
+        bimanual.Scenario.from_hands(robot, q, arms=("left", "left"), **kw)
+    # Through pitch 90°: Euler waypoints would spin; refused, naming the pose.
+    ry = lambda a: np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])  # noqa: E731
+    poses = np.repeat(start[None], 41, axis=0)
+    for i, a in enumerate(np.radians(np.linspace(80, 100, 41))):
+        poses[i, :3, :3] = ry(a)
+    with pytest.raises(bimanual.ScenarioError, match=r"poses\[\d+\]: .*gimbal lock"):
+        bimanual.Scenario.from_hands(robot, q, **{**kw, "times_s": np.linspace(0, 4, 41), "poses": poses})
+
+
+def test_check_reports_when_a_joint_reaches_its_limit_and_a_motion_too_fast(tmp_path):
+    path = write_scenario(tmp_path, talos_urdf(), ARMS_TALOS, CARRY_TALOS)
+    far = path.with_name("far.toml")
+    far.write_text(path.read_text().replace("euler_xyz_deg = [0, 0, 10]", "euler_xyz_deg = [0, 0, 60]"))
+    left = bimanual.Scenario.load(str(far)).check()["arms"][0]
+    # The limit comes before IK gives up, and that is near where a run fails (1.86 s).
+    assert left["first_limit_at_s"] < left["unreachable_at_s"] and 1.6 < left["first_limit_at_s"] < 2.1
+    fast = path.with_name("fast.toml")
+    fast.write_text(path.read_text().replace("duration_s = 4.0", "duration_s = 0.05"))
+    report = bimanual.Scenario.load(str(fast)).check()
+    assert not report["feasible"] and max(a["max_speed_ratio"] for a in report["arms"]) > 1.0
+    assert "too fast" in report["table"]
+
+
+def test_waypoints_closer_than_a_control_period_and_bad_sensor_frames_are_refused(tmp_path):
+    path = write_scenario(tmp_path, talos_urdf(), ARMS_TALOS, CARRY_TALOS)
+    text = path.read_text()
+    near = text.replace("duration_s = 4.0\n", "").replace(
+        text[text.index("start = "):text.index("[grasp]")],
+        "waypoints = [\n  { time_s = 0.0, position_mm = [400, 0, 50], euler_xyz_deg = [0, 0, 0] },\n"
+        "  { time_s = 0.0005, position_mm = [400, 0, 50], euler_xyz_deg = [0, 0, 0] },\n"
+        "  { time_s = 4.0, position_mm = [400, 0, 100], euler_xyz_deg = [0, 0, 10] },\n]\n")
+    path.write_text(near)
+    with pytest.raises(bimanual.ScenarioError, match=r"waypoints\[1\]: .*less than a control period"):
+        bimanual.run(str(path), level="velocity", progress=False)
+    path.write_text(text.replace('tip_link = "arm_left_7_link"', 'tip_link = "arm_left_7_link"\nsensor_frame = "nope"'))
+    with pytest.raises(bimanual.ScenarioError, match=r'sensor_frame: "nope" is not a link'):
+        bimanual.run(str(path), level="velocity", progress=False)

@@ -13,6 +13,8 @@ pub struct Robot {
     arms: Vec<(String, Chain)>,
     urdf: Option<String>,
     notes: Vec<String>,
+    /// Loaded with locked joints, limit overrides or tool offsets.
+    has_options: bool,
 }
 
 impl Robot {
@@ -23,6 +25,9 @@ impl Robot {
         };
         let root = first.base_frame().to_string();
         for (arm_name, c) in &arms {
+            if arm_name.trim().is_empty() {
+                return Err(ModelError::invalid("arm ''", "needs a name"));
+            }
             if c.base_frame() != root {
                 return Err(ModelError::invalid(
                     format!("arm '{arm_name}'"),
@@ -42,6 +47,7 @@ impl Robot {
             arms,
             urdf: None,
             notes: Vec::new(),
+            has_options: false,
         })
     }
 
@@ -104,10 +110,28 @@ impl Robot {
                 ))
             })
             .collect::<Result<Vec<_>, ModelError>>()?;
+        if let Some((joint, ..)) = overrides
+            .limits
+            .iter()
+            .find(|(j, ..)| !chains.iter().any(|(_, c)| c.joint_names().any(|n| n == j)))
+        {
+            return Err(ModelError::invalid(
+                format!("joint '{joint}'"),
+                "is given limits but is on no arm's chain; limits apply to arm joints",
+            ));
+        }
+        let has_options = !overrides.is_empty() || arms.iter().any(|a| a.tip_from_tool.is_some());
         let mut robot = Robot::new(model.name.clone(), chains)?;
         robot.urdf = Some(text);
+        robot.has_options = has_options;
         robot.notes = notes;
         Ok(robot)
+    }
+
+    /// Whether the robot was loaded with locked joints, limit overrides or tool offsets (which a
+    /// scenario file must then repeat in its `[robot]` table).
+    pub fn has_options(&self) -> bool {
+        self.has_options
     }
 
     /// What loading changed in the model that a user should know (joints locked because they

@@ -119,6 +119,13 @@ fn validate(robot: &urdf_rs::Robot) -> Result<(), ModelError> {
             "is defined more than once",
         ));
     }
+    let mut joint_names = std::collections::HashSet::with_capacity(robot.joints.len());
+    if let Some(dup) = robot.joints.iter().find(|j| !joint_names.insert(j.name.as_str())) {
+        return Err(ModelError::invalid(
+            format!("URDF joint '{}'", dup.name),
+            "is defined more than once",
+        ));
+    }
     let mut parent_joint: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
     for j in &robot.joints {
         for (role, link) in [("parent", &j.parent.link), ("child", &j.child.link)] {
@@ -286,6 +293,13 @@ impl Overrides {
             let Some(axis) = Unit::try_new(axis, 1e-9) else {
                 return Err(ModelError::invalid(format!("joint '{name}'"), "axis has zero length"));
             };
+            let (lo, hi) = (j.limit.lower, j.limit.upper);
+            if matches!(j.joint_type, T::Revolute | T::Prismatic) && (lo < hi) && !(lo..=hi).contains(value) {
+                return Err(ModelError::invalid(
+                    format!("joint '{name}'"),
+                    format!("locked at {value}, outside its limits [{lo}, {hi}]"),
+                ));
+            }
             let moved = match j.joint_type {
                 T::Revolute | T::Continuous => {
                     origin_pose(&j.origin) * pose(so3_exp(&(axis.into_inner() * *value)), Vector3::zeros())
@@ -309,6 +323,12 @@ impl Overrides {
             j.mimic = None;
         }
         for (name, lower, upper) in &self.limits {
+            if self.locked.iter().any(|(l, _)| l == name) {
+                return Err(ModelError::invalid(
+                    format!("joint '{name}'"),
+                    "is both locked and given limits; a locked joint has none",
+                ));
+            }
             let k = find(robot, name)?;
             if lower.is_nan() || upper.is_nan() || lower >= upper {
                 return Err(ModelError::invalid(

@@ -341,6 +341,10 @@ impl PyScenario {
             x.set_item("min_margin_at_s", a.min_margin_at_s)?;
             x.set_item("min_sigma", a.min_sigma)?;
             x.set_item("min_sigma_at_s", a.min_sigma_at_s)?;
+            x.set_item("first_limit_at_s", a.first_limit_at_s)?;
+            x.set_item("max_speed_ratio", a.max_speed_ratio)?;
+            x.set_item("max_speed_joint", &a.max_speed_joint)?;
+            x.set_item("max_speed_at_s", a.max_speed_at_s)?;
             x.set_item("unreachable_at_s", a.unreachable_at_s)?;
             x.set_item("unreachable_why", a.unreachable_why.as_deref())?;
             arms.append(x)?;

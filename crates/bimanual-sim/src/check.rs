@@ -27,6 +27,14 @@ pub struct ArmReport {
     /// Smallest singular value of the Jacobian along the path, and when (s).
     pub min_sigma: f64,
     pub min_sigma_at_s: f64,
+    /// The first time a joint reaches a limit (within 1e-6 rad): where a run's controller
+    /// starts to lose the task if the others cannot take it over.
+    pub first_limit_at_s: Option<f64>,
+    /// The largest joint speed along the path as a multiple of the joint's limit, the joint, and
+    /// when; above 1 the motion is too fast for the arm.
+    pub max_speed_ratio: f64,
+    pub max_speed_joint: String,
+    pub max_speed_at_s: f64,
     /// The first time the hand's target could not be reached (IK failed), with why.
     pub unreachable_at_s: Option<f64>,
     pub unreachable_why: Option<String>,
@@ -40,26 +48,42 @@ pub struct Report {
 }
 
 impl Report {
-    /// True when both hands stay within reach along the whole path.
+    /// True when both hands stay within reach along the whole path and no joint needs more than
+    /// its speed limit.
     pub fn feasible(&self) -> bool {
-        self.arms.iter().all(|a| a.unreachable_at_s.is_none())
+        self.arms
+            .iter()
+            .all(|a| a.unreachable_at_s.is_none() && a.max_speed_ratio <= 1.0)
     }
 
     /// A few lines for a terminal.
     pub fn table(&self) -> String {
         let mut out = format!(
-            "{:<10} {:>16} {:>14} {:>10} {:>12}  reach\n",
-            "arm", "min margin (rad)", "joint", "min σ", "at (s)"
+            "{:<10} {:>16} {:>18} {:>8} {:>8} {:>12} {:>10}  reach\n",
+            "arm", "min margin (rad)", "joint", "min σ", "at (s)", "max speed", "at limit"
         );
         for a in &self.arms {
             let reach = match (a.unreachable_at_s, &a.unreachable_why) {
                 (Some(t), Some(why)) => format!("lost at t = {t:.3} s: {why}"),
                 _ => "whole path".to_string(),
             };
+            let limit = a.first_limit_at_s.map_or("-".to_string(), |t| format!("{t:.3} s"));
             out.push_str(&format!(
-                "{:<10} {:>16.4} {:>14} {:>10.4} {:>12.3}  {reach}\n",
-                a.arm, a.min_margin_rad, a.min_margin_joint, a.min_sigma, a.min_sigma_at_s
+                "{:<10} {:>16.4} {:>18} {:>8.4} {:>8.3} {:>11.0}% {:>10}  {reach}\n",
+                a.arm,
+                a.min_margin_rad,
+                a.min_margin_joint,
+                a.min_sigma,
+                a.min_sigma_at_s,
+                100.0 * a.max_speed_ratio,
+                limit
             ));
+            if a.max_speed_ratio > 1.0 {
+                out.push_str(&format!(
+                    "{:<10} too fast: {} needs {:.1}x its speed limit at t = {:.3} s\n",
+                    "", a.max_speed_joint, a.max_speed_ratio, a.max_speed_at_s
+                ));
+            }
         }
         out
     }
@@ -89,6 +113,10 @@ pub fn check(robot: &Robot, scenario: &Scenario, options: &RunOptions) -> Result
             min_margin_at_s: 0.0,
             min_sigma: f64::INFINITY,
             min_sigma_at_s: 0.0,
+            first_limit_at_s: None,
+            max_speed_ratio: 0.0,
+            max_speed_joint: String::new(),
+            max_speed_at_s: 0.0,
             unreachable_at_s: None,
             unreachable_why: None,
         };
@@ -96,7 +124,20 @@ pub fn check(robot: &Robot, scenario: &Scenario, options: &RunOptions) -> Result
             let t = duration * k as f64 / samples as f64;
             let hand = scenario.trajectory.sample(t).pose * setup.grasp.payload_from_hand[i];
             match solver.solve(chain, &hand, &q, &opts, &mut next) {
-                Ok(_) => q.copy_from_slice(&next),
+                Ok(_) => {
+                    if k > 0 {
+                        let h = duration / samples as f64;
+                        for (j, spec) in chain.joints().iter().enumerate() {
+                            let ratio = (next[j] - q[j]).abs() / h / spec.velocity_limit_rad_s;
+                            if ratio > report.max_speed_ratio {
+                                report.max_speed_ratio = ratio;
+                                report.max_speed_joint.clone_from(&spec.name);
+                                report.max_speed_at_s = t;
+                            }
+                        }
+                    }
+                    q.copy_from_slice(&next)
+                }
                 Err(e) => {
                     report.unreachable_at_s = Some(t);
                     report.unreachable_why = Some(e.to_string());
@@ -105,6 +146,9 @@ pub fn check(robot: &Robot, scenario: &Scenario, options: &RunOptions) -> Result
             }
             for (j, spec) in chain.joints().iter().enumerate() {
                 let margin = (q[j] - spec.lower_rad).min(spec.upper_rad - q[j]);
+                if margin < 1e-6 && report.first_limit_at_s.is_none() {
+                    report.first_limit_at_s = Some(t);
+                }
                 if margin < report.min_margin_rad {
                     report.min_margin_rad = margin;
                     report.min_margin_joint.clone_from(&spec.name);

@@ -132,6 +132,15 @@ fn pick_arms(robot: &Robot, names: Option<&[String; 2]>) -> Result<[(String, Cha
         Ok((n.to_string(), c))
     };
     let arms = [get(pair[0])?, get(pair[1])?];
+    for (name, chain) in &arms {
+        use bimanual_kinematics::arm_control::{MAX_ARM_JOINTS, MIN_ARM_JOINTS};
+        if !(MIN_ARM_JOINTS..=MAX_ARM_JOINTS).contains(&chain.dof()) {
+            return Err(SimError::Setup(format!(
+                "arm {name:?} has {} joints; the controllers drive arms of {MIN_ARM_JOINTS} to {MAX_ARM_JOINTS} revolute joints",
+                chain.dof()
+            )));
+        }
+    }
     // Each arm's controller drives its joints alone: a joint on both chains (a shared waist)
     // would get two different commands, and each arm's FK would assume its own.
     let shared: Vec<&str> = arms[0]
@@ -195,6 +204,18 @@ impl Setup {
         let rate = options.control_rate_hz.unwrap_or(scenario.control_rate_hz);
         let n_steps = step_count(scenario.duration_s(), rate).map_err(SimError::Setup)?;
         let dt = 1.0 / rate;
+        if let bimanual_kinematics::trajectory::PayloadTrajectory::Waypoints(w) = &scenario.trajectory
+            && let Some(k) = w.times_s().windows(2).position(|p| p[1] - p[0] < dt)
+        {
+            return Err(SimError::scenario(
+                &scenario.name,
+                &format!("trajectory.waypoints[{}]", k + 1),
+                format!(
+                    "is {} s after the one before, less than a control period ({dt} s): the controllers would see a jump",
+                    w.times_s()[k + 1] - w.times_s()[k]
+                ),
+            ));
+        }
         if let RecordMode::Decimated { rate_hz } = options.record
             && !(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= rate)
         {
@@ -223,6 +244,22 @@ impl Setup {
         let payload_start = *scenario.trajectory.start();
         let grasp_frames = scenario.grasp_frames();
         let chains = [c0, c1];
+        // A sensor frame the file names must exist on its arm whatever the engine, so a typo
+        // does not wait for the first physics run.
+        if let Some(spec) = &scenario.robot {
+            for (name, chain) in [(&n0, &chains[0]), (&n1, &chains[1])] {
+                if let Some(frame) = spec.sensor_frame(name)
+                    && frame != chain.tool_frame()
+                    && chain.fixed_frame(frame).is_none_or(|f| f.link != chain.dof())
+                {
+                    return Err(SimError::scenario(
+                        &scenario.name,
+                        &format!("robot.arms.{name}.sensor_frame"),
+                        format!("{frame:?} is not a link fixed to arm {name:?}'s last moving link"),
+                    ));
+                }
+            }
+        }
         let names = [&n0, &n1];
         let q0: [Vec<f64>; 2] = match &scenario.initial {
             Initial::Given { left, right } => {

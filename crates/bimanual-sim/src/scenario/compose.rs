@@ -86,6 +86,42 @@ pub fn from_hands(robot: &Robot, spec: &FromHands) -> Result<Scenario, SimError>
             ),
         ));
     }
+    if spec.arms[0] == spec.arms[1] {
+        return Err(SimError::scenario(
+            &source,
+            "arms",
+            format!("both sides name the arm {:?}; a grasp needs two arms", spec.arms[0]),
+        ));
+    }
+    if spec.urdf.is_some() && robot.has_options() {
+        return Err(SimError::scenario(
+            &source,
+            "urdf",
+            "the robot was loaded with locked joints, limits or tool offsets, which a composed file cannot repeat yet; \
+             write the [robot] table by hand, or compose without urdf= and pass the robot to runs"
+                .to_string(),
+        ));
+    }
+    // Euler-angle waypoints cannot follow an orientation through pitch ±90° (the angles jump
+    // while the rotation barely moves): refuse rather than write a path that spins.
+    for (k, pair) in spec.poses.windows(2).enumerate() {
+        let turn = bimanual_kinematics::se3::so3_log(&(pair[0].rotation.inverse() * pair[1].rotation)).norm();
+        let (a, b) = (to_euler_xyz(&pair[0].rotation), to_euler_xyz(&pair[1].rotation));
+        let mut jump = 0.0f64;
+        for i in 0..3 {
+            let d = b[i] - a[i];
+            jump = jump.max((d - std::f64::consts::TAU * (d / std::f64::consts::TAU).round()).abs());
+        }
+        if jump > 10.0 * turn + 1e-3 {
+            return Err(SimError::scenario(
+                &source,
+                &format!("poses[{}]", k + 1),
+                "the orientation passes near pitch ±90° (x-y-z Euler gimbal lock), which Euler-angle waypoints \
+                 cannot follow; rotate the payload frame so the motion stays away from it"
+                    .to_string(),
+            ));
+        }
+    }
     let mut hands = Vec::with_capacity(2);
     for (name, q) in spec.arms.iter().zip(&spec.q) {
         let chain = robot.arm(name).ok_or_else(|| {
@@ -135,12 +171,13 @@ pub fn from_hands(robot: &Robot, spec: &FromHands) -> Result<Scenario, SimError>
         deg(&spec.q[1])
     );
     let _ = writeln!(t, "[control]\ncontrol_rate_hz = {:?}", spec.control_rate_hz);
+    let _ = writeln!(
+        t,
+        "[robot]\nleft_arm = {:?}\nright_arm = {:?}",
+        spec.arms[0], spec.arms[1]
+    );
     if let Some(urdf) = &spec.urdf {
-        let _ = writeln!(
-            t,
-            "[robot]\nurdf = {urdf:?}\nleft_arm = {:?}\nright_arm = {:?}",
-            spec.arms[0], spec.arms[1]
-        );
+        let _ = writeln!(t, "urdf = {urdf:?}");
         for (name, chain) in robot.arms() {
             let _ = writeln!(
                 t,

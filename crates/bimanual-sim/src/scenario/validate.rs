@@ -379,7 +379,8 @@ impl Checks<'_> {
                 let [w, x, y, z] = array::<4>(self.source, &quat_key, q)?;
                 self.finite(&quat_key, &[w, x, y, z])?;
                 let norm = (w * w + x * x + y * y + z * z).sqrt();
-                if (norm - 1.0).abs() > 1e-9 {
+                // Six printed digits are a unit quaternion to ~1e-6; it is normalised below.
+                if (norm - 1.0).abs() > 1e-5 {
                     return Err(self.bad(&quat_key, format!("must be a unit quaternion, its norm is {norm}")));
                 }
                 let r = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))

@@ -42,6 +42,16 @@ fn log_manipulability_gradient_matches_differences() {
     }
 }
 
+/// A hand target moving like `s`: its pose, twist `[v; ω]` and acceleration `[a; α]`.
+fn hand_target(s: bimanual_kinematics::trajectory::MotionState) -> HandTarget {
+    let six = |a: nalgebra::Vector3<f64>, b: nalgebra::Vector3<f64>| Vector6::new(a.x, a.y, a.z, b.x, b.y, b.z);
+    HandTarget {
+        pose: s.pose,
+        twist: six(s.linear_velocity, s.angular_velocity),
+        acceleration: six(s.linear_acceleration, s.angular_acceleration),
+    }
+}
+
 fn rest(pose: Pose) -> HandTarget {
     HandTarget {
         pose,
@@ -66,25 +76,7 @@ fn drive(
     let dt = traj.duration_s() / steps as f64;
     let (mut q, mut qd) = (SVector::from(q0), SVector::zeros());
     let (mut damped, mut limited, mut min_sigma) = (0, 0, f64::INFINITY);
-    let hand = |s: bimanual_kinematics::trajectory::MotionState| HandTarget {
-        pose: s.pose,
-        twist: Vector6::new(
-            s.linear_velocity.x,
-            s.linear_velocity.y,
-            s.linear_velocity.z,
-            s.angular_velocity.x,
-            s.angular_velocity.y,
-            s.angular_velocity.z,
-        ),
-        acceleration: Vector6::new(
-            s.linear_acceleration.x,
-            s.linear_acceleration.y,
-            s.linear_acceleration.z,
-            s.angular_acceleration.x,
-            s.angular_acceleration.y,
-            s.angular_acceleration.z,
-        ),
-    };
+    let hand = hand_target;
     for k in 0..steps {
         let t = k as f64 * dt;
         let targets = HandTargets {
@@ -258,28 +250,7 @@ fn track(
     let mut c = ArmController::<7>::new(chain, &SVector::from(q0)).unwrap();
     let steps = 2000;
     let dt = traj.duration_s() / steps as f64;
-    let hand = |t: f64| {
-        let s = traj.sample(t);
-        HandTarget {
-            pose: s.pose,
-            twist: Vector6::new(
-                s.linear_velocity.x,
-                s.linear_velocity.y,
-                s.linear_velocity.z,
-                s.angular_velocity.x,
-                s.angular_velocity.y,
-                s.angular_velocity.z,
-            ),
-            acceleration: Vector6::new(
-                s.linear_acceleration.x,
-                s.linear_acceleration.y,
-                s.linear_acceleration.z,
-                s.angular_acceleration.x,
-                s.angular_acceleration.y,
-                s.angular_acceleration.z,
-            ),
-        }
-    };
+    let hand = |t: f64| hand_target(traj.sample(t));
     let (mut worst, mut limited) = (0.0f64, 0);
     for k in 0..steps {
         let t = k as f64 * dt;
@@ -414,14 +385,8 @@ fn rmpc_feeds_forward_the_joint_rates_and_accelerations_of_the_hand_motion() {
     let mut c = ArmController::<7>::new(&arm, &SVector::from(q0)).unwrap();
     let s = ControlSettings::new(Level::Position);
     let dt = 1e-3;
-    let six = |a: nalgebra::Vector3<f64>, b: nalgebra::Vector3<f64>| Vector6::new(a.x, a.y, a.z, b.x, b.y, b.z);
     for k in 0..400 {
-        let m = traj.sample((k + 1) as f64 * dt);
-        let hand = HandTarget {
-            pose: m.pose,
-            twist: six(m.linear_velocity, m.angular_velocity),
-            acceleration: six(m.linear_acceleration, m.angular_acceleration),
-        };
+        let hand = hand_target(traj.sample((k + 1) as f64 * dt));
         let t = HandTargets {
             start: hand,
             mid: hand,

@@ -86,6 +86,15 @@ impl IkArgs<'_, '_> {
 }
 
 impl PyArm {
+    /// The error for a frame name the arm does not have, listing the ones it has.
+    fn no_frame(&self, name: &str) -> PyErr {
+        let names: Vec<&str> = self.chain.fixed_frames().iter().map(|f| f.name.as_str()).collect();
+        error(
+            Kind::Argument,
+            format!("name: arm has no frame {name:?}; it has {}", names.join(", ")),
+        )
+    }
+
     pub fn new(chain: Chain, name: Option<String>) -> Self {
         PyArm {
             chain: Arc::new(chain),
@@ -375,13 +384,7 @@ impl PyArm {
         let q = self.q(q, "q")?;
         match self.chain.fixed_frame_pose(&name, &q).map_err(|e| self.kin(e))? {
             Some(p) => pose_array(py, &p),
-            None => Err(error(
-                Kind::Argument,
-                format!(
-                    "name: arm has no frame {name:?}; it has {}",
-                    self.fixed_frames().join(", ")
-                ),
-            )),
+            None => Err(self.no_frame(&name)),
         }
     }
 
@@ -403,13 +406,7 @@ impl PyArm {
             .frame_jacobian_into(&name, &q, &mut jacobian_view(&mut values, n))
             .map_err(|e| self.kin(e))?;
         if found.is_none() {
-            return Err(error(
-                Kind::Argument,
-                format!(
-                    "name: arm has no frame {name:?}; it has {}",
-                    self.fixed_frames().join(", ")
-                ),
-            ));
+            return Err(self.no_frame(&name));
         }
         convert::small_array2(py, 6, n, &values)
     }

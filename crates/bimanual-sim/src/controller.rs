@@ -15,7 +15,6 @@ use bimanual_kinematics::se3::so3_exp;
 use bimanual_kinematics::trajectory::MotionState;
 use bimanual_kinematics::{KinematicsError, Pose};
 
-use crate::engine::checks::arm_label;
 use crate::error::SimError;
 use crate::setup::Setup;
 
@@ -30,10 +29,10 @@ pub struct Controller {
     own: [JointState; 2],
 }
 
-fn control_error(t: f64, (i, error): (usize, KinematicsError)) -> SimError {
+fn control_error(names: &[String; 2], t: f64, (i, error): (usize, KinematicsError)) -> SimError {
     SimError::Control {
         time_s: t,
-        arm: arm_label(i),
+        arm: names[i].clone(),
         error,
     }
 }
@@ -87,7 +86,11 @@ impl Controller {
             return Err(SimError::Setup(format!("t_s: must be a finite time, got {t_s}")));
         }
         let payload = self.setup.scenario.trajectory.sample(t_s).pose;
-        let hand = |i: usize| self.setup.chains[i].fk(q[i]).map_err(|e| control_error(t_s, (i, e)));
+        let hand = |i: usize| {
+            self.setup.chains[i]
+                .fk(q[i])
+                .map_err(|e| control_error(&self.setup.arm_names, t_s, (i, e)))
+        };
         let hands = [hand(0)?, hand(1)?];
         let grasp = if regrasp {
             Grasp::from_poses(&payload, &hands)
@@ -104,7 +107,7 @@ impl Controller {
         };
         self.coordinator
             .reset(q, qd, grasp)
-            .map_err(|e| control_error(t_s, e))?;
+            .map_err(|e| control_error(&self.setup.arm_names, t_s, e))?;
         for i in 0..2 {
             self.own[i].q.copy_from_slice(q[i]);
             self.own[i].qd.copy_from_slice(qd[i]);
@@ -177,7 +180,7 @@ impl Controller {
         let info = self
             .coordinator
             .step(now, mid, next, measured.unwrap_or(own), dt)
-            .map_err(|e| control_error(t_s, e))?;
+            .map_err(|e| control_error(&self.setup.arm_names, t_s, e))?;
         for i in 0..2 {
             let c = self.coordinator.command(i);
             self.own[i].q.copy_from_slice(c.q);

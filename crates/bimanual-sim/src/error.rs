@@ -13,10 +13,11 @@ pub enum SimError {
         problem: String,
     },
     /// The controller of an arm failed (e.g. IK could not reach the target).
-    #[error("at t = {time_s:.4} s, {arm} arm: {error}")]
+    #[error("at t = {time_s:.4} s, arm {arm:?}: {error}")]
     Control {
         time_s: f64,
-        arm: &'static str,
+        /// The arm's name.
+        arm: String,
         error: KinematicsError,
     },
     /// The simulation left the physically meaningful range.

@@ -74,3 +74,48 @@ def test_bad_use_is_a_typed_error_naming_the_argument():
         c.reset(off)
     c.reset(off, regrasp=True)
     assert repr(c).startswith("Controller(level='velocity'")
+
+
+def test_step_into_writes_the_same_command_into_the_callers_arrays_without_new_ones():
+    import tracemalloc
+
+    a = bimanual.Controller("paper-rmac", level="acceleration")
+    b = bimanual.Controller("paper-rmac", level="acceleration")
+    a.reset(a.initial_q)
+    b.reset(b.initial_q)
+    q, qd, qdd = np.zeros((2, 7)), np.zeros((2, 7)), np.zeros((2, 7))
+    measured_q = np.array([a.initial_q["left"], a.initial_q["right"]])
+    measured_qd = np.zeros((2, 7))
+    for k in range(50):
+        t = k * a.period_s
+        a.step_into(t, q, qd, qdd, q=measured_q, qd=measured_qd)
+        cmd = b.step(t, q=measured_q, qd=measured_qd)
+        np.testing.assert_array_equal(q, cmd.q)
+        np.testing.assert_array_equal(qdd, cmd.qdd)
+        measured_q[:], measured_qd[:] = q, qd
+    # The loop itself creates no arrays: Python-level allocations stay flat over 1000 calls.
+    tracemalloc.start()
+    before = tracemalloc.take_snapshot()
+    for k in range(50, 1050):
+        a.step_into(k * a.period_s, q, qd, qdd, q=measured_q, qd=measured_qd)
+    after = tracemalloc.take_snapshot()
+    tracemalloc.stop()
+    grown = sum(s.size_diff for s in after.compare_to(before, "filename") if s.size_diff > 0)
+    assert grown < 10_000, f"{grown} bytes allocated over 1000 step_into calls"
+    with pytest.raises(bimanual.ShapeError, match=r"q_out: expected shape \[2, 7\]"):
+        a.step_into(2.0, np.zeros((2, 6)), qd)
+    with pytest.raises(bimanual.ArgumentError, match="C-contiguous"):
+        a.step_into(2.0, np.zeros((7, 2)).T, qd)
+
+
+def test_step_into_reads_measured_joints_by_logical_index_whatever_their_strides():
+    a = bimanual.Controller("paper-rmrc", level="velocity", feedback="measured")
+    b = bimanual.Controller("paper-rmrc", level="velocity", feedback="measured")
+    a.reset(a.initial_q)
+    b.reset(b.initial_q)
+    q_c = np.array([a.initial_q["left"], a.initial_q["right"]]) + 1e-4
+    q_f = np.asfortranarray(q_c)
+    out_a, out_b, qd = np.zeros((2, 7)), np.zeros((2, 7)), np.zeros((2, 7))
+    a.step_into(0.0, out_a, qd.copy(), q=q_f, qd=np.asfortranarray(qd))
+    b.step_into(0.0, out_b, qd.copy(), q=q_c, qd=qd)
+    np.testing.assert_array_equal(out_a, out_b)

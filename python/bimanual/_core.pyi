@@ -259,6 +259,16 @@ class Controller:
         payload_twist: ArrayLike | None = None,
         payload_accel: ArrayLike | None = None,
     ) -> Command: ...
+    def step_into(
+        self,
+        t_s: float,
+        q_out: FloatArray,
+        qd_out: FloatArray,
+        qdd_out: FloatArray | None = None,
+        *,
+        q: FloatArray | None = None,
+        qd: FloatArray | None = None,
+    ) -> None: ...
 
 class Simulation:
     """A run in progress (used by :func:`bimanual.run`)."""

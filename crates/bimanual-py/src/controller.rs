@@ -8,7 +8,7 @@ use bimanual_kinematics::control::{Level, StepInfo};
 use bimanual_kinematics::coordination::JointState;
 use bimanual_kinematics::trajectory::MotionState;
 use bimanual_sim::{Controller, RunOptions, Setup};
-use numpy::PyArrayDyn;
+use numpy::{PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -160,9 +160,75 @@ impl PyCommand {
 /// control settings) and a robot, at one level; call :meth:`reset` with the measured joints,
 /// then :meth:`step` once per control period (``period_s``). :func:`bimanual.run` drives this
 /// same controller against its own engines.
+/// A caller's float64 array of `shape`, C-contiguous, for reading without a copy.
+fn read_into(obj: &Bound<'_, PyAny>, name: &str, shape: &[usize], out: &mut [f64]) -> PyResult<()> {
+    let a = obj.cast::<PyArrayDyn<f64>>().map_err(|_| {
+        error(
+            Kind::ArgumentType,
+            format!("{name}: step_into takes float64 NumPy arrays of shape {shape:?}"),
+        )
+    })?;
+    if a.shape() != shape {
+        return Err(error(
+            Kind::Shape,
+            format!("{name}: expected shape {shape:?}, got {:?}", a.shape()),
+        ));
+    }
+    let ro = a
+        .try_readonly()
+        .map_err(|e| error(Kind::Argument, format!("{name}: {e}")))?;
+    // By logical index whatever the strides: a slice only for C order (an F-ordered array's
+    // memory order is not its logical order).
+    match ro.as_slice() {
+        Ok(s) if a.is_c_contiguous() => out.copy_from_slice(s),
+        _ => out.iter_mut().zip(ro.as_array().iter()).for_each(|(o, v)| *o = *v),
+    }
+    if let Some(k) = out.iter().position(|v| !v.is_finite()) {
+        return Err(error(
+            Kind::NonFinite,
+            format!("{name}: entry {k} is {}, not a finite number", out[k]),
+        ));
+    }
+    Ok(())
+}
+
+/// Writes `values` into the caller's C-contiguous float64 array of `shape`.
+fn write_into(obj: &Bound<'_, PyAny>, name: &str, shape: &[usize], values: [&[f64]; 2]) -> PyResult<()> {
+    let a = obj.cast::<PyArrayDyn<f64>>().map_err(|_| {
+        error(
+            Kind::ArgumentType,
+            format!("{name}: step_into writes into float64 NumPy arrays of shape {shape:?}"),
+        )
+    })?;
+    if a.shape() != shape {
+        return Err(error(
+            Kind::Shape,
+            format!("{name}: expected shape {shape:?}, got {:?}", a.shape()),
+        ));
+    }
+    if !a.is_c_contiguous() {
+        return Err(error(
+            Kind::Argument,
+            format!("{name}: must be C-contiguous and writable"),
+        ));
+    }
+    let mut rw = a
+        .try_readwrite()
+        .map_err(|e| error(Kind::Argument, format!("{name}: {e}")))?;
+    let out = rw
+        .as_slice_mut()
+        .map_err(|_| error(Kind::Argument, format!("{name}: must be C-contiguous and writable")))?;
+    let n = values[0].len();
+    out[..n].copy_from_slice(values[0]);
+    out[n..].copy_from_slice(values[1]);
+    Ok(())
+}
+
 #[pyclass(frozen, module = "bimanual", name = "Controller")]
 pub struct PyController {
     inner: Mutex<Controller>,
+    /// Measured-state buffers for `step_into` (sized once).
+    measured: Mutex<[JointState; 2]>,
     ready: std::sync::atomic::AtomicBool,
     arm_names: [String; 2],
     dofs: [usize; 2],
@@ -251,6 +317,7 @@ impl PyController {
         let arm_names = setup.arm_names.clone();
         let dofs = [setup.chains[0].dof(), setup.chains[1].dof()];
         Ok(PyController {
+            measured: Mutex::new([JointState::at_rest(&setup.q0[0]), JointState::at_rest(&setup.q0[1])]),
             inner: Mutex::new(Controller::new(setup).map_err(sim_error)?),
             ready: std::sync::atomic::AtomicBool::new(false),
             arm_names,
@@ -406,6 +473,75 @@ impl PyController {
             }
             .map_err(sim_error)?;
             Ok(self.command(c, t, info))
+        })
+    }
+
+    /// :meth:`step` for loops that must not allocate: writes the command into the caller's
+    /// (2, n) float64 C-contiguous arrays ``q_out`` (rad), ``qd_out`` (rad/s) and, if given,
+    /// ``qdd_out`` (rad/s²), reading measured ``q``/``qd`` ((2, n) float64) the same way. Both
+    /// arms must have n joints. Returns nothing; :meth:`step` gives the per-arm details.
+    #[pyo3(signature = (t_s, q_out, qd_out, qdd_out = None, *, q = None, qd = None),
+        text_signature = "(self, t_s, q_out, qd_out, qdd_out=None, *, q=None, qd=None)")]
+    #[allow(clippy::too_many_arguments)]
+    fn step_into(
+        &self,
+        t_s: &Bound<'_, PyAny>,
+        q_out: &Bound<'_, PyAny>,
+        qd_out: &Bound<'_, PyAny>,
+        qdd_out: Option<&Bound<'_, PyAny>>,
+        q: Option<&Bound<'_, PyAny>>,
+        qd: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        if !self.ready.load(std::sync::atomic::Ordering::SeqCst) {
+            return Err(error(
+                Kind::Argument,
+                "step_into: call reset(q) with the measured joints first",
+            ));
+        }
+        if self.dofs[0] != self.dofs[1] {
+            return Err(error(
+                Kind::Shape,
+                format!(
+                    "step_into: the arms have {} and {} joints; use step()",
+                    self.dofs[0], self.dofs[1]
+                ),
+            ));
+        }
+        let t = convert::finite(t_s, "t_s", " s")?;
+        let shape = [2, self.dofs[0]];
+        let n = self.dofs[0];
+        let mut buffers = self
+            .measured
+            .try_lock()
+            .map_err(|_| error(Kind::Simulation, "the controller is busy in another thread"))?;
+        let given = match q.filter(|v| !v.is_none()) {
+            Some(q) => {
+                let mut flat = [0.0; 2 * bimanual_kinematics::arm_control::MAX_ARM_JOINTS];
+                read_into(q, "q", &shape, &mut flat[..2 * n])?;
+                buffers[0].q.copy_from_slice(&flat[..n]);
+                buffers[1].q.copy_from_slice(&flat[n..2 * n]);
+                match qd.filter(|v| !v.is_none()) {
+                    Some(qd) => {
+                        read_into(qd, "qd", &shape, &mut flat[..2 * n])?;
+                        buffers[0].qd.copy_from_slice(&flat[..n]);
+                        buffers[1].qd.copy_from_slice(&flat[n..2 * n]);
+                    }
+                    None => buffers.iter_mut().for_each(|b| b.qd.fill(0.0)),
+                }
+                true
+            }
+            None if qd.is_some_and(|v| !v.is_none()) => return Err(error(Kind::Argument, "qd: give q with it")),
+            None => false,
+        };
+        self.with(|c| {
+            let measured = given.then(|| [&buffers[0], &buffers[1]]);
+            c.step(t, measured).map_err(sim_error)?;
+            write_into(q_out, "q_out", &shape, [c.command(0).q, c.command(1).q])?;
+            write_into(qd_out, "qd_out", &shape, [c.command(0).qd, c.command(1).qd])?;
+            if let Some(out) = qdd_out.filter(|v| !v.is_none()) {
+                write_into(out, "qdd_out", &shape, [c.command(0).qdd, c.command(1).qdd])?;
+            }
+            Ok(())
         })
     }
 

@@ -10,7 +10,7 @@ use nalgebra::DVector;
 
 use crate::controller::Controller;
 use crate::engine::Engine;
-use crate::engine::checks::{self, arm_label};
+use crate::engine::checks;
 use crate::error::SimError;
 use crate::health::{Health, Violation};
 use crate::record::{Record, Sample};
@@ -190,7 +190,11 @@ impl Runner {
             if let Some(j) = s.q.iter().chain(s.qd.iter()).position(|v| !v.is_finite()) {
                 return Err(SimError::Diverged {
                     time_s: t,
-                    cause: format!("{} arm joint {} state is not finite", arm_label(i), j % s.q.len() + 1),
+                    cause: format!(
+                        "arm {:?}: joint {} state is not finite",
+                        self.controller.setup().arm_names[i],
+                        j % s.q.len() + 1
+                    ),
                 });
             }
         }

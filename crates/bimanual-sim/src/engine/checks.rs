@@ -10,11 +10,6 @@ use crate::error::SimError;
 /// A physics run stops when the payload is this far (m) from where it should be.
 pub const MAX_PAYLOAD_DEVIATION_M: f64 = 0.05;
 
-/// "left" for arm 0, "right" for arm 1.
-pub fn arm_label(i: usize) -> &'static str {
-    if i == 0 { "left" } else { "right" }
-}
-
 /// ", with n joint(s) at their torque limit" (`lead` before it) when n > 0, else nothing.
 fn torque_limit_context(lead: &str, saturated: usize) -> String {
     if saturated > 0 {
@@ -25,13 +20,12 @@ fn torque_limit_context(lead: &str, saturated: usize) -> String {
 }
 
 /// The arm's joint angles and rates are finite.
-pub fn joint_state_finite(t: f64, arm: usize, state: &JointState) -> Result<(), SimError> {
+pub fn joint_state_finite(t: f64, arm: &str, state: &JointState) -> Result<(), SimError> {
     match state.q.iter().chain(state.qd.iter()).position(|v| !v.is_finite()) {
         Some(j) => Err(SimError::Diverged {
             time_s: t,
             cause: format!(
-                "the {} arm's joint {} state became NaN or infinite",
-                arm_label(arm),
+                "arm {arm:?}: joint {} state became NaN or infinite",
                 j % state.q.len() + 1
             ),
         }),
@@ -41,7 +35,7 @@ pub fn joint_state_finite(t: f64, arm: usize, state: &JointState) -> Result<(), 
 
 /// The hand's weld is open by no more than `max` (m, rad): otherwise the hand lost the payload
 /// (`saturated` of the arm's joints at their torque limit say why).
-pub fn weld_closed(t: f64, arm: usize, open: (f64, f64), max: (f64, f64), saturated: usize) -> Result<(), SimError> {
+pub fn weld_closed(t: f64, arm: &str, open: (f64, f64), max: (f64, f64), saturated: usize) -> Result<(), SimError> {
     let (dp, da) = open;
     if dp <= max.0 && da <= max.1 {
         return Ok(());
@@ -50,24 +44,21 @@ pub fn weld_closed(t: f64, arm: usize, open: (f64, f64), max: (f64, f64), satura
     Err(SimError::Diverged {
         time_s: t,
         cause: format!(
-            "the {} hand lost the payload{why}: its weld is open by {dp:.4} m and {da:.4} rad (limits {} m, {} rad)",
-            arm_label(arm),
-            max.0,
-            max.1
+            "the hand of arm {arm:?} lost the payload{why}: its weld is open by {dp:.4} m and {da:.4} rad (limits {} m, {} rad)",
+            max.0, max.1
         ),
     })
 }
 
 /// No joint spins at more than ten times its velocity limit (rad/s).
-pub fn joint_speeds_bounded(t: f64, arm: usize, state: &JointState, chain: &Chain) -> Result<(), SimError> {
+pub fn joint_speeds_bounded(t: f64, arm: &str, state: &JointState, chain: &Chain) -> Result<(), SimError> {
     for j in 0..state.qd.len() {
         let limit = chain.joints()[j].velocity_limit_rad_s;
         if state.qd[j].abs() > 10.0 * limit {
             return Err(SimError::Diverged {
                 time_s: t,
                 cause: format!(
-                    "the {} arm's joint {} spins at {:.1} rad/s, ten times its limit",
-                    arm_label(arm),
+                    "arm {arm:?}: joint {} spins at {:.1} rad/s, ten times its limit",
                     j + 1,
                     state.qd[j]
                 ),

@@ -75,6 +75,8 @@ fn x_onto_z() -> Pose {
 /// One arm in the world; every per-joint vector has the arm's joint count, sized once when the
 /// world is built.
 struct Arm {
+    /// The arm's name.
+    name: String,
     chain: Chain,
     bodies: Vec<rp::RigidBodyHandle>,
     parents: Vec<rp::RigidBodyHandle>,
@@ -200,16 +202,16 @@ impl RapierEngine {
     /// Stops a run that has left physical sense, naming the time and the cause.
     fn check(&self, t: f64) -> Result<(), SimError> {
         for (i, arm) in self.arms.iter().enumerate() {
-            checks::joint_state_finite(t, i, &arm.state)?;
+            checks::joint_state_finite(t, &arm.name, &arm.state)?;
             let saturated = self.sensing.torque_saturated[i];
             checks::weld_closed(
                 t,
-                i,
+                &arm.name,
                 self.sensing.weld_error[i],
                 self.settings.max_weld_error,
                 saturated,
             )?;
-            checks::joint_speeds_bounded(t, i, &arm.state, &arm.chain)?;
+            checks::joint_speeds_bounded(t, &arm.name, &arm.state, &arm.chain)?;
         }
         checks::payload_finite(t, &self.sensing.payload_pose)
     }

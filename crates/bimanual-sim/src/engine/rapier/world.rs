@@ -81,6 +81,7 @@ impl RapierEngine {
                 .collect();
             let (stiffness, damping) = joint_gains(&settings, &chain, name)?;
             built.push(Arm {
+                name: name.clone(),
                 last_link_from_tool: chain.last_link_from_tool(),
                 last_link_from_sensor,
                 bodies: handles,

@@ -119,3 +119,15 @@ def test_step_into_reads_measured_joints_by_logical_index_whatever_their_strides
     a.step_into(0.0, out_a, qd.copy(), q=q_f, qd=np.asfortranarray(qd))
     b.step_into(0.0, out_b, qd.copy(), q=q_c, qd=qd)
     np.testing.assert_array_equal(out_a, out_b)
+
+
+def test_measured_joints_outside_their_limits_are_reported_not_clamped():
+    c = bimanual.Controller("paper-rmrc", level="velocity", feedback="measured")
+    c.reset(c.initial_q)
+    q = np.array([c.initial_q["left"], c.initial_q["right"]])
+    lower, upper = bimanual.Robot.humanoid().arm("left").limits.T
+    q[0, 6] = upper[6] + 0.01          # the left wrist 0.01 rad past its limit
+    command = c.step(0.0, q=q)
+    assert command.arm("left")["measured_outside_limits"] == ["left_j7"]
+    assert command.arm("right")["measured_outside_limits"] == []
+    assert c.step(0.001).arm("left")["measured_outside_limits"] == []   # own state: none to report

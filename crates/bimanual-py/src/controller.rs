@@ -72,6 +72,8 @@ pub struct PyCommand {
     qd: [Vec<f64>; 2],
     qdd: [Vec<f64>; 2],
     info: [StepInfo; 2],
+    /// Joints whose measured angle was outside its limits, per arm (reported, not clamped).
+    outside_limits: [Vec<String>; 2],
 }
 
 impl PyCommand {
@@ -125,7 +127,9 @@ impl PyCommand {
 
     /// One arm's command: ``q``, ``qd``, ``qdd`` ((n,) arrays), ``sigma_min`` (smallest singular
     /// value of the Jacobian inverted), ``damping`` (the DLS λ), ``velocity_saturated`` and
-    /// ``position_saturated`` (a joint limit shaped the command), ``ik_iterations`` (RMPC).
+    /// ``position_saturated`` (a joint limit shaped the command), ``ik_iterations`` (RMPC), and
+    /// ``measured_outside_limits``: the joints whose measured angle was outside its limits (a
+    /// fact about the robot, reported rather than clamped).
     fn arm<'py>(&self, py: Python<'py>, name: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
         let name = convert::text(name, "name")?;
         let i = self.arm_names.iter().position(|n| *n == name).ok_or_else(|| {
@@ -144,6 +148,7 @@ impl PyCommand {
         d.set_item("velocity_saturated", info.velocity_saturated)?;
         d.set_item("position_saturated", info.position_saturated)?;
         d.set_item("ik_iterations", info.ik_iterations)?;
+        d.set_item("measured_outside_limits", self.outside_limits[i].clone())?;
         Ok(d)
     }
 
@@ -244,7 +249,17 @@ impl PyController {
         f(&mut guard)
     }
 
-    fn command(&self, c: &Controller, t_s: f64, info: [StepInfo; 2]) -> PyCommand {
+    fn command(&self, c: &Controller, t_s: f64, info: [StepInfo; 2], measured: Option<[&JointState; 2]>) -> PyCommand {
+        let outside = |i: usize| -> Vec<String> {
+            let Some(m) = measured else { return Vec::new() };
+            c.setup().chains[i]
+                .joints()
+                .iter()
+                .zip(m[i].q.iter())
+                .filter(|(j, q)| **q < j.lower_rad || **q > j.upper_rad)
+                .map(|(j, _)| j.name.clone())
+                .collect()
+        };
         let take = |f: fn(bimanual_kinematics::arm_control::CommandView<'_>) -> &[f64]| {
             [f(c.command(0)).to_vec(), f(c.command(1)).to_vec()]
         };
@@ -255,6 +270,7 @@ impl PyController {
             qd: take(|v| v.qd),
             qdd: take(|v| v.qdd),
             info,
+            outside_limits: [outside(0), outside(1)],
         }
     }
 }
@@ -472,7 +488,7 @@ impl PyController {
                 Some(target) => c.step_toward(t, target, m),
             }
             .map_err(sim_error)?;
-            Ok(self.command(c, t, info))
+            Ok(self.command(c, t, info, m))
         })
     }
 

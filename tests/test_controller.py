@@ -122,7 +122,9 @@ def test_step_into_reads_measured_joints_by_logical_index_whatever_their_strides
 
 
 def test_measured_joints_outside_their_limits_are_reported_not_clamped():
-    c = bimanual.Controller("paper-rmrc", level="velocity", feedback="measured")
+    # The wrist jumps past its limit, further than the health limits allow: turn the check off.
+    off = {key: float("inf") for key in ("max_tracking_error_m", "max_tracking_error_rad", "max_residual_m", "max_residual_rad")}
+    c = bimanual.Controller("paper-rmrc", level="velocity", feedback="measured", health=off)
     c.reset(c.initial_q)
     q = np.array([c.initial_q["left"], c.initial_q["right"]])
     lower, upper = bimanual.Robot.humanoid().arm("left").limits.T
@@ -131,3 +133,59 @@ def test_measured_joints_outside_their_limits_are_reported_not_clamped():
     assert command.arm("left")["measured_outside_limits"] == ["left_j7"]
     assert command.arm("right")["measured_outside_limits"] == []
     assert c.step(0.001).arm("left")["measured_outside_limits"] == []   # own state: none to report
+
+
+def test_the_command_reports_the_hand_targets_and_the_measured_pose_error():
+    c = bimanual.Controller("paper-rmrc", level="velocity", feedback="measured")
+    c.reset(c.initial_q)
+    robot = bimanual.Robot.humanoid()
+    desired = c.trajectory.sample(0.25)
+    grasp = bimanual.Grasp(c.grasp)
+    hands = grasp.resolve(desired["pose"], desired["velocity"], desired["acceleration"])
+    for k in range(250):
+        c.step(k * c.period_s)
+    # Measured left joints 2e-4 rad off: the pose error is the target minus the measured hand.
+    q = {arm: c.step(0.25 - c.period_s).arm(arm)["q"] for arm in c.arm_names}
+    q["left"] = q["left"] + 2e-4
+    command = c.step(0.25, q=q)
+    for i, arm in enumerate(c.arm_names):
+        a = command.arm(arm)
+        np.testing.assert_allclose(a["target_pose"], hands["pose"][i], atol=1e-15)
+        np.testing.assert_allclose(a["target_twist"], hands["twist"][i], atol=1e-15)
+        np.testing.assert_allclose(a["target_accel"], hands["accel"][i], atol=1e-15)
+        hand = robot.arm(arm).fk(q[arm])
+        dp = a["target_pose"][:3, 3] - hand[:3, 3]
+        np.testing.assert_allclose(a["pose_error"][:3], dp, atol=1e-15)
+    assert np.linalg.norm(command.arm("left")["pose_error"][:3]) > 5e-5
+    assert np.linalg.norm(command.arm("right")["pose_error"][:3]) < 1e-5
+
+
+def test_measured_hands_far_from_the_command_are_an_error_naming_the_arm():
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    c.reset(c.initial_q)
+    c.step(0.0)
+    off = {"left": c.initial_q["left"], "right": c.initial_q["right"] + np.r_[0.05, np.zeros(6)]}
+    with pytest.raises(bimanual.SimulationError, match=r"measured q: far from the command.*right arm") as e:
+        c.step(0.001, q=off)
+    assert e.value.quantity.startswith("tracking_error") and e.value.arm == "right"
+    # Loosened limits let the same state through.
+    loose = bimanual.Controller("paper-rmrc", level="velocity", health={"max_tracking_error_m": 1.0,
+                                "max_tracking_error_rad": 1.0, "max_residual_m": 1.0, "max_residual_rad": 1.0})
+    loose.reset(loose.initial_q)
+    loose.step(0.0, q=off)
+
+
+def test_a_streamed_target_can_start_anywhere_the_hands_hold_the_payload():
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    robot = bimanual.Robot.humanoid()
+    q = c.initial_q
+    here = c.scenario.start_pose.copy()
+    here[2, 3] += 0.05                     # where the payload really is: 5 cm higher
+    q_up = {arm: robot.arm(arm).ik(here @ c.grasp[i], q[arm])
+            for i, arm in enumerate(c.arm_names)}
+    with pytest.raises(bimanual.ArgumentError, match="from its grasp"):
+        c.reset(q_up)                      # not where the scenario's motion has it at t = 0
+    c.reset(q_up, payload_pose=here)       # the same grasp, the payload where it is
+    command = c.step(0.0, payload_pose=here)
+    np.testing.assert_allclose(command.arm("left")["pose_error"], 0.0, atol=1e-9)
+    np.testing.assert_allclose(command.q[0], q_up["left"], atol=1e-9)

@@ -17,7 +17,19 @@ Units are SI throughout (m, rad, s, N, N·m); poses are 4x4 homogeneous transfor
 from __future__ import annotations
 
 from . import assets
-from ._core import Arm, Command, Controller, IkResult, Robot, Scenario, __version__
+from ._core import (
+    Arm,
+    ArmController,
+    Command,
+    Controller,
+    Grasp,
+    IkResult,
+    PayloadTrajectory,
+    Robot,
+    Scenario,
+    __version__,
+    payload_wrench,
+)
 from ._run import ArmTrace, RunResult, Summary, run, scenarios
 from ._errors import (
     ArgumentError,
@@ -42,6 +54,10 @@ __all__ = [
     "Scenario",
     "Controller",
     "Command",
+    "ArmController",
+    "Grasp",
+    "PayloadTrajectory",
+    "payload_wrench",
     "run",
     "scenarios",
     "RunResult",

@@ -178,6 +178,9 @@ class Scenario:
     def arms(self) -> tuple[str, str] | None:
         """Arms holding the payload's left and right side, or None (``"left"``, ``"right"``)."""
     def sample(self, t_s: ArrayLike) -> dict[str, FloatArray]: ...
+    @property
+    def trajectory(self) -> PayloadTrajectory:
+        """The payload's desired motion as a :class:`PayloadTrajectory`."""
     @staticmethod
     def from_hands(
         robot: Robot,
@@ -208,13 +211,17 @@ class Command:
     def arm_names(self) -> list[str]: ...
     @property
     def q(self) -> FloatArray:
-        """(2, n) commanded joint angles (rad); both arms must have n joints."""
+        """(2, n) joint angles (rad) for the END of the period, ``t_s + period_s``; both arms must have n joints."""
     @property
-    def qd(self) -> FloatArray: ...
+    def qd(self) -> FloatArray:
+        """(2, n) joint rates (rad/s): RMRC holds it over the period, RMAC and RMPC give it at the end."""
     @property
-    def qdd(self) -> FloatArray: ...
+    def qdd(self) -> FloatArray:
+        """(2, n) joint accelerations (rad/s²) over the period."""
     def arm(self, name: str) -> dict[str, Any]:
-        """One arm's ``q``, ``qd``, ``qdd``, ``sigma_min``, ``damping``, saturation flags."""
+        """One arm's ``q``, ``qd``, ``qdd``, ``sigma_min``, ``damping``, saturation flags,
+        ``measured_outside_limits``, the resolved hand target at ``t_s`` (``target_pose``,
+        ``target_twist``, ``target_accel``) and ``pose_error`` [Δp; Δθ] (m, rad) against it."""
 
 class Controller:
     """The coordinated dual-arm controller, stepped from your own loop."""
@@ -228,6 +235,7 @@ class Controller:
         arms: tuple[str, str] | None = None,
         feedback: str | None = None,
         control_rate_hz: float | None = None,
+        health: Mapping[str, float] | None = None,
     ) -> None: ...
     @property
     def arm_names(self) -> list[str]: ...
@@ -240,7 +248,12 @@ class Controller:
     @property
     def initial_q(self) -> dict[str, FloatArray]: ...
     @property
-    def grasp(self) -> FloatArray: ...
+    def scenario(self) -> Scenario: ...
+    @property
+    def trajectory(self) -> PayloadTrajectory: ...
+    @property
+    def grasp(self) -> FloatArray:
+        """(2, 4, 4) ``payload_from_hand``; ``Grasp(controller.grasp)`` for the grasp functions."""
     def reset(
         self,
         q: ArrayLike | dict[str, ArrayLike],
@@ -248,6 +261,7 @@ class Controller:
         t_s: float = 0.0,
         *,
         regrasp: bool = False,
+        payload_pose: ArrayLike | None = None,
     ) -> None: ...
     def step(
         self,
@@ -269,6 +283,101 @@ class Controller:
         q: FloatArray | None = None,
         qd: FloatArray | None = None,
     ) -> None: ...
+
+class PayloadTrajectory:
+    """A payload's desired motion (root frame): pose, twist [v; ω] and acceleration [a; α]."""
+
+    @staticmethod
+    def quintic(
+        start_pose: ArrayLike, end_pose: ArrayLike, duration_s: float, *, orientation: str = "euler_xyz"
+    ) -> PayloadTrajectory:
+        """Point to point along a quintic (at rest at both ends); ``orientation``: ``"euler_xyz"`` or ``"geodesic"``."""
+    @staticmethod
+    def waypoints(times_s: ArrayLike, poses: ArrayLike) -> PayloadTrajectory:
+        """Through (K, 4, 4) ``poses`` at (K,) ``times_s`` (the first 0), C² smooth, at rest at both ends."""
+    @property
+    def duration_s(self) -> float: ...
+    @property
+    def start_pose(self) -> FloatArray: ...
+    @property
+    def end_pose(self) -> FloatArray: ...
+    def sample(self, t_s: ArrayLike) -> dict[str, FloatArray]:
+        """``pose`` (S + (4, 4)), ``velocity`` (S + (6,)) and ``acceleration`` (S + (6,)) at times of shape S."""
+
+class Grasp:
+    """Two hands rigidly holding one payload: closed-chain resolution and grasp-matrix functions."""
+
+    def __init__(self, payload_from_hand: ArrayLike) -> None: ...
+    @staticmethod
+    def from_poses(payload_pose: ArrayLike, hand_poses: ArrayLike) -> Grasp:
+        """The grasp of hands at ``hand_poses`` (2, 4, 4) on a payload at ``payload_pose`` (root frame)."""
+    @property
+    def payload_from_hand(self) -> FloatArray: ...
+    def resolve(
+        self, payload_pose: ArrayLike, payload_twist: ArrayLike | None = None, payload_accel: ArrayLike | None = None
+    ) -> dict[str, FloatArray]:
+        """Each hand's ``pose`` (2, 4, 4), ``twist`` (2, 6) and ``accel`` (2, 6) for the payload's motion."""
+    def payload_pose(self, hand_poses: ArrayLike) -> FloatArray:
+        """The payload pose (4x4) the hands hold: the midpoint of both hands' estimates."""
+    def residual(self, hand_poses: ArrayLike) -> FloatArray:
+        """Closed-chain residual [Δp; Δθ] (m, rad) in the left-side hand's frame."""
+    def grasp_matrix(self, payload_pose: ArrayLike) -> FloatArray:
+        """G (6, 12): stacked hand wrenches (about their grasp points) to the net wrench about the payload origin."""
+    def share_load(self, payload_pose: ArrayLike, wrench: ArrayLike) -> FloatArray:
+        """(2, 6) hand wrenches on the payload making ``wrench`` with no internal part (G⁺ w)."""
+    def internal_wrench(self, payload_pose: ArrayLike, hand_wrenches: ArrayLike) -> dict[str, Any]:
+        """``per_hand`` (2, 6) = (I − G⁺G) h, ``squeeze_n``, ``force_norm_n``, ``moment_norm_nm``."""
+
+def payload_wrench(
+    mass_kg: float,
+    inertia_kg_m2: ArrayLike,
+    payload_pose: ArrayLike,
+    payload_twist: ArrayLike | None = None,
+    payload_accel: ArrayLike | None = None,
+    *,
+    gravity_m_s2: ArrayLike = (0.0, 0.0, -9.81),
+) -> FloatArray:
+    """The wrench [f; m] (about the payload origin, root axes) the hands must apply together."""
+
+class ArmController:
+    """One arm's resolved-motion controller (RMPC/RMRC/RMAC) following a hand target."""
+
+    def __init__(
+        self,
+        arm: Arm,
+        q0: ArrayLike,
+        *,
+        level: str = "velocity",
+        feedback: str = "commanded",
+        discretization: str = "midpoint",
+        null_space: str = "joint_centring",
+        velocity_kp_per_s: float | None = None,
+        acceleration_kp_per_s2: float | None = None,
+        acceleration_kd_per_s: float | None = None,
+        null_gain: float | None = None,
+        null_damping_per_s: float | None = None,
+        null_ramp_s: float | None = None,
+        saturate_in_null_space: bool = True,
+    ) -> None: ...
+    @property
+    def dof(self) -> int: ...
+    @property
+    def level(self) -> str: ...
+    @property
+    def command(self) -> dict[str, FloatArray]:
+        """The current command ``q``, ``qd``, ``qdd``."""
+    def reset(self, q: ArrayLike, qd: ArrayLike | None = None) -> None: ...
+    def step(
+        self,
+        target_pose: ArrayLike,
+        q: ArrayLike | None = None,
+        qd: ArrayLike | None = None,
+        *,
+        dt_s: float,
+        target_twist: ArrayLike | None = None,
+        target_accel: ArrayLike | None = None,
+    ) -> dict[str, Any]:
+        """One period of ``dt_s`` toward the hand target (arm base frame); the command and its details."""
 
 class Simulation:
     """A run in progress (used by :func:`bimanual.run`)."""

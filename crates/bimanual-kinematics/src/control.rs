@@ -25,6 +25,22 @@ pub struct HandTargets {
     pub mid: HandTarget,
     pub end: HandTarget,
 }
+
+impl HandTargets {
+    /// Holding `pose` still over the whole period.
+    pub fn at_rest(pose: crate::se3::Pose) -> Self {
+        let still = HandTarget {
+            pose,
+            twist: Vector6::zeros(),
+            acceleration: Vector6::zeros(),
+        };
+        HandTargets {
+            start: still,
+            mid: still,
+            end: still,
+        }
+    }
+}
 use crate::error::KinematicsError;
 use crate::ik::{IkOptions, IkSolver};
 use crate::kinematics::JacobianFrame;

@@ -35,6 +35,8 @@ pub struct Coordinator {
     pub settings: ControlSettings,
     grasp: Grasp,
     arms: [Box<dyn ArmControl>; 2],
+    /// Each hand's targets of the last step (at rest at the grasp before the first).
+    targets: [HandTargets; 2],
 }
 
 impl Coordinator {
@@ -46,7 +48,17 @@ impl Coordinator {
         settings: ControlSettings,
     ) -> Result<Self, KinematicsError> {
         let arms = [arm_controller(chains[0], q0[0])?, arm_controller(chains[1], q0[1])?];
-        Ok(Coordinator { settings, grasp, arms })
+        let at_rest = |i: usize| -> Result<HandTargets, KinematicsError> {
+            let hand = chains[i].fk(q0[i])?;
+            Ok(HandTargets::at_rest(hand))
+        };
+        let targets = [at_rest(0)?, at_rest(1)?];
+        Ok(Coordinator {
+            settings,
+            grasp,
+            arms,
+            targets,
+        })
     }
 
     pub fn grasp(&self) -> &Grasp {
@@ -70,6 +82,12 @@ impl Coordinator {
         self.arms[i].command()
     }
 
+    /// Hand `i`'s desired motion at the start, middle and end of the last step's period, as
+    /// the grasp resolved it.
+    pub fn targets(&self, i: usize) -> &HandTargets {
+        &self.targets[i]
+    }
+
     /// One control period of length `dt`. `start`, `mid` and `end` are the payload's desired
     /// motion at the start, middle and end of the period (RMPC aims at `end`; RMRC and RMAC
     /// correct errors against `start` and feed forward `mid`).
@@ -88,7 +106,7 @@ impl Coordinator {
         );
         let mut info = [StepInfo::default(); 2];
         for i in 0..2 {
-            let targets = HandTargets {
+            self.targets[i] = HandTargets {
                 start: a[i],
                 mid: b[i],
                 end: c[i],
@@ -96,7 +114,7 @@ impl Coordinator {
             info[i] = self.arms[i]
                 .step(
                     &self.settings,
-                    &targets,
+                    &self.targets[i],
                     measured[i].q.as_slice(),
                     measured[i].qd.as_slice(),
                     dt,

@@ -35,6 +35,20 @@ impl MotionState {
             angular_acceleration: Vector3::zeros(),
         }
     }
+
+    /// The motion `h` seconds on at constant linear and angular acceleration (the angular
+    /// velocity integrated as a rotation vector applied in the reference frame): the middle and
+    /// end of a control period for an online target that gives only the motion now.
+    pub fn extrapolate(&self, h: f64) -> MotionState {
+        let p = self.pose.translation.vector + self.linear_velocity * h + self.linear_acceleration * (0.5 * h * h);
+        let turn = so3_exp(&(self.angular_velocity * h + self.angular_acceleration * (0.5 * h * h)));
+        MotionState {
+            pose: Pose::from_parts(p.into(), turn * self.pose.rotation),
+            linear_velocity: self.linear_velocity + self.linear_acceleration * h,
+            angular_velocity: self.angular_velocity + self.angular_acceleration * h,
+            ..*self
+        }
+    }
 }
 
 /// A payload's desired motion: point to point, or through timed waypoints.

@@ -72,6 +72,11 @@ pub struct PyCommand {
     qd: [Vec<f64>; 2],
     qdd: [Vec<f64>; 2],
     info: [StepInfo; 2],
+    /// Each hand's resolved target at `t_s` (root frame).
+    targets: [bimanual_kinematics::closed_chain::HandTarget; 2],
+    /// Each hand's pose error `[Δp; Δθ]` at `t_s` (m, rad, root frame): the measured hand (or
+    /// the commanded one, without measurements) against its target.
+    pose_error: [nalgebra::Vector6<f64>; 2],
     /// Joints whose measured angle was outside its limits, per arm (reported, not clamped).
     outside_limits: [Vec<String>; 2],
 }
@@ -107,13 +112,16 @@ impl PyCommand {
         self.arm_names.to_vec()
     }
 
-    /// (2, n) commanded joint angles (rad).
+    /// (2, n) commanded joint angles (rad): where each joint should be at the END of the
+    /// period, ``t_s + period_s`` (send it as the servo set-point for that instant; a servo that
+    /// tracks its set-point at the start of the period wants the previous command's ``q``).
     #[getter]
     fn q<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         self.stacked(py, &self.q, "q")
     }
 
-    /// (2, n) commanded joint rates (rad/s).
+    /// (2, n) commanded joint rates (rad/s): RMRC holds it over the period, RMAC and RMPC give it
+    /// at the end (for velocity feed-forward).
     #[getter]
     fn qd<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         self.stacked(py, &self.qd, "qd")
@@ -129,7 +137,11 @@ impl PyCommand {
     /// value of the Jacobian inverted), ``damping`` (the DLS λ), ``velocity_saturated`` and
     /// ``position_saturated`` (a joint limit shaped the command), ``ik_iterations`` (RMPC), and
     /// ``measured_outside_limits``: the joints whose measured angle was outside its limits (a
-    /// fact about the robot, reported rather than clamped).
+    /// fact about the robot, reported rather than clamped). ``target_pose`` (4x4),
+    /// ``target_twist`` [v; ω] and ``target_accel`` [a; α] are the hand's desired motion at
+    /// ``t_s`` as the grasp resolved it (root frame, at the tool origin); ``pose_error`` is
+    /// ``[Δp; Δθ]`` (m, rad, root frame) of the measured hand (the commanded one when ``step``
+    /// was given no joints) against that target.
     fn arm<'py>(&self, py: Python<'py>, name: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
         let name = convert::text(name, "name")?;
         let i = self.arm_names.iter().position(|n| *n == name).ok_or_else(|| {
@@ -149,6 +161,11 @@ impl PyCommand {
         d.set_item("position_saturated", info.position_saturated)?;
         d.set_item("ik_iterations", info.ik_iterations)?;
         d.set_item("measured_outside_limits", self.outside_limits[i].clone())?;
+        let target = &self.targets[i];
+        d.set_item("target_pose", convert::pose_array(py, &target.pose)?)?;
+        d.set_item("target_twist", convert::array1(py, target.twist.as_slice()))?;
+        d.set_item("target_accel", convert::array1(py, target.acceleration.as_slice()))?;
+        d.set_item("pose_error", convert::array1(py, self.pose_error[i].as_slice()))?;
         Ok(d)
     }
 
@@ -160,11 +177,6 @@ impl PyCommand {
     }
 }
 
-/// The coordinated dual-arm controller, for your own control loop (a real robot, another
-/// simulator, a teleoperation device). Built from a scenario (the payload motion, the grasp, the
-/// control settings) and a robot, at one level; call :meth:`reset` with the measured joints,
-/// then :meth:`step` once per control period (``period_s``). :func:`bimanual.run` drives this
-/// same controller against its own engines.
 /// A caller's float64 array of `shape`, C-contiguous, for reading without a copy.
 fn read_into(obj: &Bound<'_, PyAny>, name: &str, shape: &[usize], out: &mut [f64]) -> PyResult<()> {
     let a = obj.cast::<PyArrayDyn<f64>>().map_err(|_| {
@@ -229,6 +241,11 @@ fn write_into(obj: &Bound<'_, PyAny>, name: &str, shape: &[usize], values: [&[f6
     Ok(())
 }
 
+/// The coordinated dual-arm controller, for your own control loop (a real robot, another
+/// simulator, a teleoperation device). Built from a scenario (the payload motion, the grasp, the
+/// control settings) and a robot, at one level; call :meth:`reset` with the measured joints,
+/// then :meth:`step` once per control period (``period_s``). :func:`bimanual.run` drives this
+/// same controller against its own engines.
 #[pyclass(frozen, module = "bimanual", name = "Controller")]
 pub struct PyController {
     inner: Mutex<Controller>,
@@ -249,7 +266,14 @@ impl PyController {
         f(&mut guard)
     }
 
-    fn command(&self, c: &Controller, t_s: f64, info: [StepInfo; 2], measured: Option<[&JointState; 2]>) -> PyCommand {
+    fn command(
+        &self,
+        c: &Controller,
+        t_s: f64,
+        info: [StepInfo; 2],
+        measured: Option<[&JointState; 2]>,
+        hands: [bimanual_kinematics::Pose; 2],
+    ) -> PyCommand {
         let outside = |i: usize| -> Vec<String> {
             let Some(m) = measured else { return Vec::new() };
             c.setup().chains[i]
@@ -270,6 +294,8 @@ impl PyController {
             qd: take(|v| v.qd),
             qdd: take(|v| v.qdd),
             info,
+            targets: [c.targets(0).start, c.targets(1).start],
+            pose_error: [0, 1].map(|i| bimanual_kinematics::pose_error(&c.targets(i).start.pose, &hands[i])),
             outside_limits: [outside(0), outside(1)],
         }
     }
@@ -287,9 +313,15 @@ impl PyController {
     ///     feedback: ``"commanded"`` (default) or ``"measured"``: which joint state the Cartesian
     ///         feedback closes on when ``step`` is given measured joints.
     ///     control_rate_hz: overrides the scenario's control rate.
+    ///     health: thresholds over the defaults, as for :func:`bimanual.run`: each step given
+    ///         measured joints checks the payload as each hand carries it against the target
+    ///         (``max_tracking_error_m``/``_rad``) and the hands against their grasp
+    ///         (``max_residual_m``/``_rad``), and raises :class:`SimulationError` naming the arm
+    ///         when a hand is that far off (``float("inf")`` turns a check off).
     #[new]
-    #[pyo3(signature = (scenario, *, robot = None, level = None, arms = None, feedback = None, control_rate_hz = None),
-        text_signature = "(scenario, *, robot=None, level=None, arms=None, feedback=None, control_rate_hz=None)")]
+    #[pyo3(signature = (scenario, *, robot = None, level = None, arms = None, feedback = None, control_rate_hz = None, health = None),
+        text_signature = "(scenario, *, robot=None, level=None, arms=None, feedback=None, control_rate_hz=None, health=None)")]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         scenario: &Bound<'_, PyAny>,
@@ -298,6 +330,7 @@ impl PyController {
         arms: Option<&Bound<'_, PyAny>>,
         feedback: Option<&Bound<'_, PyAny>>,
         control_rate_hz: Option<&Bound<'_, PyAny>>,
+        health: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyController> {
         let scenario = match scenario.cast::<PyScenario>() {
             Ok(s) => s.get().scenario.clone(),
@@ -329,6 +362,7 @@ impl PyController {
                 .parse()
                 .map_err(|why: String| error(Kind::Argument, format!("feedback: {why}")))
         })?;
+        options.health = crate::sim::parse_health(health)?;
         let setup = Setup::new(&robot, &scenario, &options).map_err(sim_error)?;
         let arm_names = setup.arm_names.clone();
         let dofs = [setup.chains[0].dof(), setup.chains[1].dof()];
@@ -378,7 +412,28 @@ impl PyController {
         })
     }
 
-    /// ``payload_from_hand`` of both hands, (2, 4, 4).
+    /// The scenario the controller follows (its payload, motion and settings).
+    #[getter]
+    fn scenario(&self) -> PyResult<PyScenario> {
+        self.with(|c| {
+            Ok(PyScenario {
+                scenario: c.setup().scenario.clone(),
+            })
+        })
+    }
+
+    /// The payload's desired motion (the scenario's), for the desired pose at any time.
+    #[getter]
+    fn trajectory(&self) -> PyResult<crate::trajectory::PyPayloadTrajectory> {
+        self.with(|c| {
+            Ok(crate::trajectory::PyPayloadTrajectory {
+                trajectory: c.setup().scenario.trajectory.clone(),
+            })
+        })
+    }
+
+    /// ``payload_from_hand`` of both hands, (2, 4, 4) (wrap it in :class:`Grasp` for the
+    /// closed-chain and grasp-matrix functions).
     #[getter]
     fn grasp<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         self.with(|c| convert::poses_array(py, &c.grasp().payload_from_hand))
@@ -386,14 +441,18 @@ impl PyController {
 
     /// Starts (or restarts) from the measured joints ``q`` (rad; ``{arm: (n,)}`` or (2, n)) and
     /// ``qd`` (rad/s, default 0) at time ``t_s``. The hands must hold the scenario's grasp (1 mm,
-    /// 0.1°) unless ``regrasp=True`` takes the grasp from where they are.
-    #[pyo3(signature = (q, qd = None, t_s = None, *, regrasp = None), text_signature = "(self, q, qd=None, t_s=0.0, *, regrasp=False)")]
+    /// 0.1°) unless ``regrasp=True`` takes the grasp from where they are. The payload is where
+    /// the scenario's motion has it at ``t_s``, or at ``payload_pose`` (4x4, root frame) when
+    /// given (a streamed target's start).
+    #[pyo3(signature = (q, qd = None, t_s = None, *, regrasp = None, payload_pose = None),
+        text_signature = "(self, q, qd=None, t_s=0.0, *, regrasp=False, payload_pose=None)")]
     fn reset(
         &self,
         q: &Bound<'_, PyAny>,
         qd: Option<&Bound<'_, PyAny>>,
         t_s: Option<&Bound<'_, PyAny>>,
         regrasp: Option<&Bound<'_, PyAny>>,
+        payload_pose: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
         let q = per_arm(q, "q", &self.arm_names, self.dofs)?;
         let qd = match qd.filter(|v| !v.is_none()) {
@@ -402,7 +461,11 @@ impl PyController {
         };
         let t = convert::opt(t_s, |v| convert::finite(v, "t_s", " s"))?.unwrap_or(0.0);
         let regrasp = convert::opt(regrasp, |v| convert::flag(v, "regrasp"))?.unwrap_or(false);
-        self.with(|c| c.reset([&q[0], &q[1]], [&qd[0], &qd[1]], t, regrasp).map_err(sim_error))?;
+        let payload = convert::opt(payload_pose, |v| convert::pose(v, "payload_pose"))?;
+        self.with(|c| {
+            c.reset([&q[0], &q[1]], [&qd[0], &qd[1]], t, regrasp, payload.as_ref())
+                .map_err(sim_error)
+        })?;
         self.ready.store(true, std::sync::atomic::Ordering::SeqCst);
         Ok(())
     }
@@ -483,12 +546,20 @@ impl PyController {
         };
         self.with(|c| {
             let m = measured.as_ref().map(|s| [&s[0], &s[1]]);
+            // The hands at the start of the period: measured, else as last commanded.
+            let hand = |i: usize| {
+                let q = m.map_or(c.command(i).q, |m| m[i].q.as_slice());
+                c.setup().chains[i]
+                    .fk(q)
+                    .map_err(|e| error(Kind::Argument, format!("q: {e}")))
+            };
+            let hands = [hand(0)?, hand(1)?];
             let info = match &target {
                 None => c.step(t, m),
                 Some(target) => c.step_toward(t, target, m),
             }
             .map_err(sim_error)?;
-            Ok(self.command(c, t, info, m))
+            Ok(self.command(c, t, info, m, hands))
         })
     }
 

@@ -298,6 +298,13 @@ pub fn vector(obj: &Bound<'_, PyAny>, name: &str, unit: &str, n: usize) -> PyRes
     Ok(out)
 }
 
+/// A 3x3 matrix.
+pub fn matrix3(obj: &Bound<'_, PyAny>, name: &str, unit: &str) -> PyResult<nalgebra::Matrix3<f64>> {
+    let mut m = [0.0; 9];
+    copy_exact(obj, name, &[3, 3], unit, &mut m)?;
+    Ok(nalgebra::Matrix3::from_row_slice(&m))
+}
+
 /// A 4x4 homogeneous transform.
 pub fn pose(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Pose> {
     let mut m = [0.0; 16];
@@ -305,6 +312,20 @@ pub fn pose(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Pose> {
     let mat = Matrix4::from_row_slice(&m);
     from_matrix4(&mat, POSE_TOLERANCE)
         .map_err(|why| error(Kind::Argument, format!("{name}: not a rigid transform: {why}")))
+}
+
+/// A (K, 4, 4) array of homogeneous transforms.
+pub fn poses(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Pose>> {
+    let batch = batch(obj, name, &[4, 4])?;
+    batch
+        .values()
+        .chunks_exact(16)
+        .enumerate()
+        .map(|(k, m)| {
+            from_matrix4(&Matrix4::from_row_slice(m), POSE_TOLERANCE)
+                .map_err(|why| error(Kind::Argument, format!("{name}[{k}]: not a rigid transform: {why}")))
+        })
+        .collect()
 }
 
 /// A batch of shape `(N, *inner)` with finite entries, held in C order (borrowed from the

@@ -3,12 +3,15 @@
 use pyo3::prelude::*;
 
 mod arm;
+mod arm_controller;
 mod controller;
 mod convert;
 mod errors;
+mod grasp;
 mod logs;
 mod robot;
 mod sim;
+mod trajectory;
 
 /// The Foxglove layout shipped with the package (this crate's copy of
 /// `assets/foxglove/bimanual-layout.json`, kept byte-identical by a test).
@@ -61,6 +64,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<sim::PySimulation>()?;
     m.add_class::<controller::PyController>()?;
     m.add_class::<controller::PyCommand>()?;
+    m.add_class::<arm_controller::PyArmController>()?;
+    m.add_class::<grasp::PyGrasp>()?;
+    m.add_class::<trajectory::PyPayloadTrajectory>()?;
+    m.add_function(wrap_pyfunction!(grasp::payload_wrench, m)?)?;
     m.add_function(wrap_pyfunction!(asset_text, m)?)?;
     m.add_function(wrap_pyfunction!(asset_names, m)?)?;
     m.add_function(wrap_pyfunction!(logs::recover_log, m)?)?;

@@ -14,7 +14,7 @@ use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{self, array1, fill, new_array, pose_array};
+use crate::convert::{self, array1, pose_array};
 use crate::errors::{Kind, error, sim_error};
 use crate::robot::PyRobot;
 
@@ -129,15 +129,7 @@ impl PyScenario {
         };
         let q = [pick(&order[0])?, pick(&order[1])?];
         let times = convert::batch(times_s, "times_s", &[])?;
-        let poses_batch = convert::batch(poses, "poses", &[4, 4])?;
-        let mut pose_list = Vec::with_capacity(poses_batch.rows);
-        for k in 0..poses_batch.rows {
-            let m = nalgebra::Matrix4::from_row_slice(&poses_batch.values()[16 * k..16 * k + 16]);
-            pose_list.push(
-                bimanual_kinematics::se3::from_matrix4(&m, 1e-9)
-                    .map_err(|why| error(Kind::Argument, format!("poses[{k}]: not a rigid transform: {why}")))?,
-            );
-        }
+        let pose_list = convert::poses(poses, "poses")?;
         let three = |obj: &Bound<'_, PyAny>, what: &str, unit: &str| -> PyResult<[f64; 3]> {
             let v = convert::vector(obj, what, unit, 3)?;
             Ok([v[0], v[1], v[2]])
@@ -270,31 +262,15 @@ impl PyScenario {
     /// a dict with ``pose`` (S + (4, 4)), ``velocity`` (S + (6,)) [v; ω] and ``acceleration``
     /// (S + (6,)) [a; α], torso frame.
     fn sample<'py>(&self, py: Python<'py>, t_s: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
-        let (times, shape) = convert::any_shape(t_s, "t_s")?;
-        let with = |tail: &[usize]| -> Vec<usize> { shape.iter().chain(tail).copied().collect() };
-        let poses = new_array(py, &with(&[4, 4]))?;
-        let vel = new_array(py, &with(&[6]))?;
-        let acc = new_array(py, &with(&[6]))?;
-        let trajectory = &self.scenario.trajectory;
-        fill(&poses, |ps| {
-            fill(&vel, |vs| {
-                fill(&acc, |as_| {
-                    for (k, &t) in times.iter().enumerate() {
-                        let m = trajectory.sample(t);
-                        crate::convert::write_pose(&m.pose, &mut ps[16 * k..16 * k + 16]);
-                        vs[6 * k..6 * k + 3].copy_from_slice(m.linear_velocity.as_slice());
-                        vs[6 * k + 3..6 * k + 6].copy_from_slice(m.angular_velocity.as_slice());
-                        as_[6 * k..6 * k + 3].copy_from_slice(m.linear_acceleration.as_slice());
-                        as_[6 * k + 3..6 * k + 6].copy_from_slice(m.angular_acceleration.as_slice());
-                    }
-                })
-            })
-        })???;
-        let d = PyDict::new(py);
-        d.set_item("pose", poses)?;
-        d.set_item("velocity", vel)?;
-        d.set_item("acceleration", acc)?;
-        Ok(d)
+        crate::trajectory::sample_dict(py, &self.scenario.trajectory, t_s)
+    }
+
+    /// The payload's desired motion as a :class:`PayloadTrajectory` (the same as :meth:`sample`).
+    #[getter]
+    fn trajectory(&self) -> crate::trajectory::PyPayloadTrajectory {
+        crate::trajectory::PyPayloadTrajectory {
+            trajectory: self.scenario.trajectory.clone(),
+        }
     }
 
     /// Feasibility before a run: IK along both hands' paths (warm-started from the initial
@@ -430,7 +406,7 @@ fn parse_feedback(text: Option<String>) -> PyResult<Option<Feedback>> {
 }
 
 /// `health={"max_tracking_error_m": 0.05, ...}` over the defaults.
-fn parse_health(obj: Option<&Bound<'_, PyAny>>) -> PyResult<HealthLimits> {
+pub(crate) fn parse_health(obj: Option<&Bound<'_, PyAny>>) -> PyResult<HealthLimits> {
     let mut limits = HealthLimits::default();
     let Some(obj) = obj.filter(|o| !o.is_none()) else {
         return Ok(limits);

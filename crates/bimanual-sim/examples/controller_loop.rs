@@ -22,7 +22,7 @@ fn main() -> Result<(), SimError> {
     let q0 = controller.setup().q0.clone();
     let mut measured = [JointState::at_rest(&q0[0]), JointState::at_rest(&q0[1])];
     let at_rest = q0.each_ref().map(|q| vec![0.0; q.len()]);
-    controller.reset([&q0[0], &q0[1]], [&at_rest[0], &at_rest[1]], 0.0, false)?;
+    controller.reset([&q0[0], &q0[1]], [&at_rest[0], &at_rest[1]], 0.0, false, None)?;
 
     let dt = controller.period_s();
     let steps = (scenario.duration_s() / dt).round() as usize;

@@ -7,15 +7,16 @@
 //! Timing: `step(t)` computes the command for the control period `[t, t + Δt]`, Δt the setup's
 //! control period; successive calls must not go back in time.
 
+use bimanual_kinematics::KinematicsError;
 use bimanual_kinematics::arm_control::CommandView;
 use bimanual_kinematics::closed_chain::Grasp;
+use bimanual_kinematics::control::HandTargets;
 use bimanual_kinematics::control::StepInfo;
 use bimanual_kinematics::coordination::{Coordinator, JointState};
-use bimanual_kinematics::se3::so3_exp;
 use bimanual_kinematics::trajectory::MotionState;
-use bimanual_kinematics::{KinematicsError, Pose};
 
 use crate::error::SimError;
+use crate::health::Health;
 use crate::setup::Setup;
 
 /// The coordinated controller of one robot, grasp and trajectory.
@@ -27,6 +28,9 @@ pub struct Controller {
     last_t: Option<f64>,
     /// The measured state used when the caller gives none: the controller's own command.
     own: [JointState; 2],
+    /// Check measured joints against the grasp and the targets each step (a user's loop);
+    /// off for the runner, which checks every engine's state itself after the step.
+    guard: Option<Health>,
 }
 
 fn control_error(names: &[String; 2], t: f64, (i, error): (usize, KinematicsError)) -> SimError {
@@ -47,12 +51,27 @@ impl Controller {
             setup.settings,
         )?;
         let own = [JointState::at_rest(&setup.q0[0]), JointState::at_rest(&setup.q0[1])];
+        let setup_health = setup.health;
         Ok(Controller {
             setup,
             coordinator,
             last_t: None,
             own,
+            guard: Some(Health::new(setup_health, true)),
         })
+    }
+
+    /// Whether each step checks the measured joints it is given (on by default): each hand's
+    /// pose against its target and the hands against their grasp, within the setup's health
+    /// limits, or [`SimError::Unhealthy`] naming the arm. The runner turns it off (it checks
+    /// the engine's state after each step, strictly or not as the run asks).
+    pub fn check_measured(&mut self, on: bool) {
+        self.guard = on.then(|| Health::new(self.setup.health, true));
+    }
+
+    /// Hand `i`'s desired motion over the last step's period (start, middle, end), root frame.
+    pub fn targets(&self, i: usize) -> &HandTargets {
+        self.coordinator.targets(i)
     }
 
     pub fn setup(&self) -> &Setup {
@@ -79,13 +98,23 @@ impl Controller {
 
     /// Restarts from the measured joints `q` (rad) and `qd` (rad/s) at time `t_s`. With
     /// `regrasp` the grasp is taken from the hands' poses at `q` relative to the desired payload
-    /// pose at `t_s`; otherwise the hands must be on the setup's grasp (within the health
-    /// grasp tolerance), or it is an error naming the arm.
-    pub fn reset(&mut self, q: [&[f64]; 2], qd: [&[f64]; 2], t_s: f64, regrasp: bool) -> Result<(), SimError> {
+    /// pose at `t_s` (or `payload`, where the payload is now, for a streamed target); otherwise
+    /// the hands must be on the setup's grasp (within the health grasp tolerance), or it is an
+    /// error naming the arm.
+    pub fn reset(
+        &mut self,
+        q: [&[f64]; 2],
+        qd: [&[f64]; 2],
+        t_s: f64,
+        regrasp: bool,
+        payload: Option<&bimanual_kinematics::Pose>,
+    ) -> Result<(), SimError> {
         if !t_s.is_finite() {
             return Err(SimError::Setup(format!("t_s: must be a finite time, got {t_s}")));
         }
-        let payload = self.setup.scenario.trajectory.sample(t_s).pose;
+        let payload = payload
+            .copied()
+            .unwrap_or_else(|| self.setup.scenario.trajectory.sample(t_s).pose);
         let hand = |i: usize| {
             self.setup.chains[i]
                 .fk(q[i])
@@ -150,19 +179,7 @@ impl Controller {
         measured: Option<[&JointState; 2]>,
     ) -> Result<[StepInfo; 2], SimError> {
         let dt = self.setup.control_period_s;
-        let ahead = |h: f64| -> MotionState {
-            let p = target.pose.translation.vector
-                + target.linear_velocity * h
-                + target.linear_acceleration * (0.5 * h * h);
-            let turn = so3_exp(&(target.angular_velocity * h + target.angular_acceleration * (0.5 * h * h)));
-            MotionState {
-                pose: Pose::from_parts(p.into(), turn * target.pose.rotation),
-                linear_velocity: target.linear_velocity + target.linear_acceleration * h,
-                angular_velocity: target.angular_velocity + target.angular_acceleration * h,
-                ..*target
-            }
-        };
-        let (mid, next) = (ahead(0.5 * dt), ahead(dt));
+        let (mid, next) = (target.extrapolate(0.5 * dt), target.extrapolate(dt));
         self.step_along(t_s, target, &mid, &next, measured)
     }
 
@@ -175,6 +192,9 @@ impl Controller {
         measured: Option<[&JointState; 2]>,
     ) -> Result<[StepInfo; 2], SimError> {
         self.check_time(t_s)?;
+        if let (Some(guard), Some(m)) = (&mut self.guard, measured) {
+            check_measured(guard, &self.setup, self.coordinator.grasp(), t_s, now, m)?;
+        }
         let dt = self.setup.control_period_s;
         let own = [&self.own[0], &self.own[1]];
         let info = self
@@ -188,4 +208,39 @@ impl Controller {
         }
         Ok(info)
     }
+}
+
+/// The measured joints against the payload's desired motion `now`: the payload as each hand
+/// carries it and the hands against each other, within the health limits (strict), or an
+/// error naming the argument and the arm.
+fn check_measured(
+    guard: &mut Health,
+    setup: &Setup,
+    grasp: &Grasp,
+    t_s: f64,
+    now: &MotionState,
+    measured: [&JointState; 2],
+) -> Result<(), SimError> {
+    let hand = |i: usize| {
+        setup.chains[i]
+            .fk(measured[i].q.as_slice())
+            .map_err(|e| control_error(&setup.arm_names, t_s, (i, e)))
+    };
+    let hands = [hand(0)?, hand(1)?];
+    let by_arm = [
+        grasp.ref_from_payload_via_hand(0, &hands[0]),
+        grasp.ref_from_payload_via_hand(1, &hands[1]),
+    ];
+    guard
+        .check(t_s, &now.pose, &by_arm, &grasp.residual(&hands), &setup.arm_names)
+        .map_err(|mut e| {
+            if let SimError::Unhealthy { message, .. } = &mut e {
+                // The run's advice (strict=False) does not apply to a loop: the health limits do.
+                let what = message.split("; pass strict=False").next().unwrap_or_default();
+                *message = format!(
+                    "measured q: far from the command: {what}; a hand is off its grasp or its target (Controller(health={{...}}) sets the limits)"
+                );
+            }
+            e
+        })
 }

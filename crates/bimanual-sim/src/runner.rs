@@ -48,16 +48,24 @@ impl Runner {
         let control_rate_hz = 1.0 / setup.control_period_s;
         let kept = setup.record.samples(control_rate_hz, setup.n_steps);
         let dofs = [setup.chains[0].dof(), setup.chains[1].dof()];
+        let geometry = GraspGeometry::new(&setup.grasp.payload_from_hand);
+        let (health, record_stride) = (
+            Health::new(setup.health, setup.strict),
+            setup.record.stride(control_rate_hz),
+        );
+        let mut controller = Controller::new(setup)?;
+        // The runner checks the engine's state after each step (strictly or not, as asked).
+        controller.check_measured(false);
         let mut runner = Runner {
             record: Record::try_with_capacity(kept, sensing, dofs)?,
-            health: Health::new(setup.health, setup.strict),
+            health,
             summary: SummaryBuilder::new(),
-            record_stride: setup.record.stride(control_rate_hz),
+            record_stride,
             last_qd: dofs.map(DVector::zeros),
             qdd: dofs.map(DVector::zeros),
-            geometry: GraspGeometry::new(&setup.grasp.payload_from_hand),
+            geometry,
             log,
-            controller: Controller::new(setup)?,
+            controller,
             engine,
             step: 0,
         };

@@ -1,0 +1,281 @@
+//! `bimanual.ArmController`: one arm's resolved-motion controller on its own (RMPC, RMRC or
+//! RMAC), following a hand target the caller gives each period.
+
+use std::sync::Mutex;
+
+use bimanual_kinematics::arm_control::{ArmControl, arm_controller};
+use bimanual_kinematics::closed_chain::HandTarget;
+use bimanual_kinematics::control::{ControlSettings, Discretization, Feedback, HandTargets, Level, NullSpace};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::arm::PyArm;
+use crate::convert;
+use crate::errors::{Kind, error, kinematics};
+use crate::grasp::motion;
+use crate::sim::parse_level;
+
+fn gain(obj: Option<&Bound<'_, PyAny>>, name: &str, unit: &str, slot: &mut f64) -> PyResult<()> {
+    if let Some(v) = convert::opt(obj, |v| convert::finite(v, name, unit))? {
+        if v < 0.0 {
+            return Err(error(Kind::Argument, format!("{name}: must be ≥ 0{unit}, got {v}")));
+        }
+        *slot = v;
+    }
+    Ok(())
+}
+
+fn choice<T>(
+    obj: Option<&Bound<'_, PyAny>>,
+    name: &str,
+    parse: fn(&str) -> Option<T>,
+    names: &str,
+) -> PyResult<Option<T>> {
+    convert::opt(obj, |v| {
+        let text = convert::text(v, name)?;
+        parse(&text).ok_or_else(|| error(Kind::Argument, format!("{name}: expected one of {names}, got {text:?}")))
+    })
+}
+
+fn command_dict<'py>(py: Python<'py>, arm: &dyn ArmControl) -> PyResult<Bound<'py, PyDict>> {
+    let c = arm.command();
+    let d = PyDict::new(py);
+    d.set_item("q", convert::array1(py, c.q))?;
+    d.set_item("qd", convert::array1(py, c.qd))?;
+    d.set_item("qdd", convert::array1(py, c.qdd))?;
+    Ok(d)
+}
+
+/// One arm's resolved-motion controller, for a hand target you give each period: at position
+/// level (RMPC: IK to the target pose), velocity level (RMRC: q̇ = J⁺(v + K_p e)) or
+/// acceleration level (RMAC: q̈ = J⁺(a − J̇q̇ + K_d ė + K_p e)), with damped least squares near
+/// singularities, joint speed and position limits and (for more than 6 joints) a null-space
+/// term. The same controller each arm of :class:`Controller` runs; the keyword settings are the
+/// scenario files' ``[control]`` keys.
+///
+/// Args:
+///     arm: the :class:`Arm` (6 to 12 joints).
+///     q0: starting joint angles (rad, within the limits), at rest.
+///     level: ``"position"``, ``"velocity"`` (default) or ``"acceleration"``.
+///     feedback: ``"commanded"`` (default; errors are taken at the controller's own command)
+///         or ``"measured"`` (at the ``q``/``qd`` given to :meth:`step`).
+///     discretization: ``"midpoint"`` (default) or ``"euler"`` (the paper's).
+///     null_space: ``"joint_centring"`` (default), ``"manipulability"`` or ``"none"``.
+///     velocity_kp_per_s, acceleration_kp_per_s2, acceleration_kd_per_s, null_gain,
+///         null_damping_per_s: gains (≥ 0; defaults as in a run).
+///     null_ramp_s: the null-space term ramps in over this long (s).
+///     saturate_in_null_space: joints at a limit leave the solve (default True).
+#[pyclass(frozen, module = "bimanual", name = "ArmController")]
+pub struct PyArmController {
+    inner: Mutex<Box<dyn ArmControl>>,
+    settings: ControlSettings,
+}
+
+impl PyArmController {
+    fn with<T>(&self, f: impl FnOnce(&mut Box<dyn ArmControl>) -> PyResult<T>) -> PyResult<T> {
+        let mut guard = self
+            .inner
+            .try_lock()
+            .map_err(|_| error(Kind::Simulation, "the arm controller is busy in another thread"))?;
+        f(&mut guard)
+    }
+}
+
+#[pymethods]
+impl PyArmController {
+    #[new]
+    #[pyo3(signature = (arm, q0, *, level = None, feedback = None, discretization = None, null_space = None,
+        velocity_kp_per_s = None, acceleration_kp_per_s2 = None, acceleration_kd_per_s = None, null_gain = None,
+        null_damping_per_s = None, null_ramp_s = None, saturate_in_null_space = None),
+        text_signature = "(arm, q0, *, level='velocity', feedback='commanded', discretization='midpoint', \
+            null_space='joint_centring', velocity_kp_per_s=None, acceleration_kp_per_s2=None, \
+            acceleration_kd_per_s=None, null_gain=None, null_damping_per_s=None, null_ramp_s=None, \
+            saturate_in_null_space=True)")]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        arm: &Bound<'_, PyAny>,
+        q0: &Bound<'_, PyAny>,
+        level: Option<&Bound<'_, PyAny>>,
+        feedback: Option<&Bound<'_, PyAny>>,
+        discretization: Option<&Bound<'_, PyAny>>,
+        null_space: Option<&Bound<'_, PyAny>>,
+        velocity_kp_per_s: Option<&Bound<'_, PyAny>>,
+        acceleration_kp_per_s2: Option<&Bound<'_, PyAny>>,
+        acceleration_kd_per_s: Option<&Bound<'_, PyAny>>,
+        null_gain: Option<&Bound<'_, PyAny>>,
+        null_damping_per_s: Option<&Bound<'_, PyAny>>,
+        null_ramp_s: Option<&Bound<'_, PyAny>>,
+        saturate_in_null_space: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<PyArmController> {
+        let arm = convert::instance::<PyArm>(arm, "arm", "bimanual.Arm")?;
+        let chain = &arm.get().chain;
+        let q0 = convert::vector(q0, "q0", " rad", chain.dof())?;
+        let level = match convert::opt(level, |v| convert::text(v, "level"))? {
+            Some(l) => parse_level(&l)?,
+            None => Level::Velocity,
+        };
+        let mut s = ControlSettings::new(level);
+        if let Some(f) = choice(feedback, "feedback", Feedback::parse, "\"commanded\", \"measured\"")? {
+            s.feedback = f;
+        }
+        if let Some(d) = choice(
+            discretization,
+            "discretization",
+            Discretization::parse,
+            "\"midpoint\", \"euler\"",
+        )? {
+            s.discretization = d;
+        }
+        if let Some(n) = choice(
+            null_space,
+            "null_space",
+            NullSpace::parse,
+            "\"joint_centring\", \"manipulability\", \"none\"",
+        )? {
+            s.null_space = n;
+        }
+        let g = &mut s.gains;
+        gain(velocity_kp_per_s, "velocity_kp_per_s", " 1/s", &mut g.velocity_kp_per_s)?;
+        gain(
+            acceleration_kp_per_s2,
+            "acceleration_kp_per_s2",
+            " 1/s²",
+            &mut g.acceleration_kp_per_s2,
+        )?;
+        gain(
+            acceleration_kd_per_s,
+            "acceleration_kd_per_s",
+            " 1/s",
+            &mut g.acceleration_kd_per_s,
+        )?;
+        gain(null_gain, "null_gain", "", &mut g.null_gain)?;
+        gain(
+            null_damping_per_s,
+            "null_damping_per_s",
+            " 1/s",
+            &mut g.null_damping_per_s,
+        )?;
+        gain(null_ramp_s, "null_ramp_s", " s", &mut s.null_ramp_s)?;
+        if let Some(b) = convert::opt(saturate_in_null_space, |v| convert::flag(v, "saturate_in_null_space"))? {
+            s.saturate_in_null_space = b;
+        }
+        let controller = arm_controller(chain, &q0).map_err(|e| kinematics(e, "q0"))?;
+        Ok(PyArmController {
+            inner: Mutex::new(controller),
+            settings: s,
+        })
+    }
+
+    /// Joints of the arm.
+    #[getter]
+    fn dof(&self) -> PyResult<usize> {
+        self.with(|c| Ok(c.dof()))
+    }
+
+    /// ``"position"``, ``"velocity"`` or ``"acceleration"``.
+    #[getter]
+    fn level(&self) -> &'static str {
+        self.settings.level.name()
+    }
+
+    /// The current command: ``{"q": (n,), "qd": (n,), "qdd": (n,)}`` (rad, rad/s, rad/s²).
+    #[getter]
+    fn command<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.with(|c| command_dict(py, &**c))
+    }
+
+    /// Restarts from the joint state ``q`` (rad, within the limits) and ``qd`` (rad/s,
+    /// default 0); the null-space ramp starts again.
+    #[pyo3(signature = (q, qd = None))]
+    fn reset(&self, q: &Bound<'_, PyAny>, qd: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        self.with(|c| {
+            let n = c.dof();
+            let q = convert::vector(q, "q", " rad", n)?;
+            let qd = convert::opt(qd, |v| convert::vector(v, "qd", " rad/s", n))?.unwrap_or_else(|| vec![0.0; n]);
+            c.reset(&q, &qd).map_err(|e| kinematics(e, "reset"))
+        })
+    }
+
+    /// One control period of ``dt_s`` seconds toward the hand target ``target_pose`` (4x4, the
+    /// arm's base frame, at the tool origin) moving with ``target_twist`` [v; ω] and
+    /// ``target_accel`` [a; α] (default 0) at the start of the period; the target is carried
+    /// to the middle and end of the period at constant acceleration. ``q``/``qd`` are the
+    /// measured joints (used with ``feedback="measured"``; default: the controller's own
+    /// command). Returns the command for the period, ``{"q", "qd", "qdd"}`` ((n,) arrays) with
+    /// ``sigma_min``, ``damping``, ``velocity_saturated``, ``position_saturated`` and
+    /// ``ik_iterations``.
+    #[pyo3(signature = (target_pose, q = None, qd = None, *, dt_s, target_twist = None, target_accel = None))]
+    #[allow(clippy::too_many_arguments)]
+    fn step<'py>(
+        &self,
+        py: Python<'py>,
+        target_pose: &Bound<'py, PyAny>,
+        q: Option<&Bound<'py, PyAny>>,
+        qd: Option<&Bound<'py, PyAny>>,
+        dt_s: &Bound<'py, PyAny>,
+        target_twist: Option<&Bound<'py, PyAny>>,
+        target_accel: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let dt = convert::positive(dt_s, "dt_s", " s")?;
+        let now = motion(target_pose, target_twist, target_accel, "target_")?;
+        let hand = |m: bimanual_kinematics::trajectory::MotionState| HandTarget {
+            pose: m.pose,
+            twist: nalgebra::Vector6::new(
+                m.linear_velocity.x,
+                m.linear_velocity.y,
+                m.linear_velocity.z,
+                m.angular_velocity.x,
+                m.angular_velocity.y,
+                m.angular_velocity.z,
+            ),
+            acceleration: nalgebra::Vector6::new(
+                m.linear_acceleration.x,
+                m.linear_acceleration.y,
+                m.linear_acceleration.z,
+                m.angular_acceleration.x,
+                m.angular_acceleration.y,
+                m.angular_acceleration.z,
+            ),
+        };
+        let targets = HandTargets {
+            start: hand(now),
+            mid: hand(now.extrapolate(0.5 * dt)),
+            end: hand(now.extrapolate(dt)),
+        };
+        self.with(|c| {
+            let n = c.dof();
+            let (q, qd) = match (q.filter(|v| !v.is_none()), qd.filter(|v| !v.is_none())) {
+                (None, None) => {
+                    let own = c.command();
+                    (own.q.to_vec(), own.qd.to_vec())
+                }
+                (Some(q), qd) => (
+                    convert::vector(q, "q", " rad", n)?,
+                    convert::opt(qd, |v| convert::vector(v, "qd", " rad/s", n))?.unwrap_or_else(|| vec![0.0; n]),
+                ),
+                (None, Some(_)) => return Err(error(Kind::Argument, "qd: give q with it")),
+            };
+            let info = c
+                .step(&self.settings, &targets, &q, &qd, dt)
+                .map_err(|e| kinematics(e, "step"))?;
+            let d = command_dict(py, &**c)?;
+            d.set_item("sigma_min", info.sigma_min)?;
+            d.set_item("damping", info.damping)?;
+            d.set_item("velocity_saturated", info.velocity_saturated)?;
+            d.set_item("position_saturated", info.position_saturated)?;
+            d.set_item("ik_iterations", info.ik_iterations)?;
+            Ok(d)
+        })
+    }
+
+    fn __repr__(&self) -> PyResult<String> {
+        self.with(|c| {
+            Ok(format!(
+                "ArmController(level='{}', dof={}, tool='{}')",
+                self.settings.level.name(),
+                c.dof(),
+                c.chain().tool_frame()
+            ))
+        })
+    }
+}

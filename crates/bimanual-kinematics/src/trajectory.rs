@@ -241,6 +241,26 @@ pub fn euler_xyz_rates(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn extrapolation_is_constant_acceleration_motion() {
+        let start = MotionState {
+            pose: pose(from_euler_xyz(0.1, -0.2, 0.3), Vector3::new(0.5, 0.1, 0.2)),
+            linear_velocity: Vector3::new(0.1, -0.2, 0.05),
+            angular_velocity: Vector3::new(0.3, 0.0, -0.4),
+            linear_acceleration: Vector3::new(1.0, 0.5, -0.3),
+            angular_acceleration: Vector3::zeros(),
+        };
+        let h = 0.01;
+        let m = start.extrapolate(h);
+        let p = Vector3::new(0.5, 0.1, 0.2) + start.linear_velocity * h + start.linear_acceleration * (0.5 * h * h);
+        assert!((m.pose.translation.vector - p).amax() < 1e-16);
+        assert!((m.linear_velocity - (start.linear_velocity + start.linear_acceleration * h)).amax() < 1e-16);
+        // Constant ω: the rotation turns by exp(ω h) in the reference frame, exactly.
+        let turn = so3_log(&(m.pose.rotation * start.pose.rotation.inverse()));
+        assert!((turn - start.angular_velocity * h).amax() < 1e-15);
+        assert_eq!(start.extrapolate(0.0), start);
+    }
     use crate::se3::{from_rpy, pose_error};
 
     fn fd_check(traj: &QuinticPose) {

@@ -188,3 +188,34 @@ fn a_record_no_machine_can_hold_is_an_error_before_the_run() {
         Ok(_) => panic!("a 160 GB record was reserved"),
     }
 }
+
+/// A user's loop: measured joints that put a hand off its grasp are an error naming the arm
+/// before anything is commanded; the same joints pass with the check turned off.
+#[test]
+fn the_controller_refuses_measured_hands_off_their_grasp_naming_the_arm() {
+    use bimanual_kinematics::coordination::JointState;
+    use bimanual_sim::{Controller, Setup};
+    let robot = humanoid::robot().unwrap();
+    let s = scenario(|t| t);
+    let setup = Setup::new(&robot, &s, &RunOptions::new(Level::Velocity)).unwrap();
+    let q0 = setup.q0.clone();
+    let mut c = Controller::new(setup).unwrap();
+    let good = [JointState::at_rest(&q0[0]), JointState::at_rest(&q0[1])];
+    c.step(0.0, Some([&good[0], &good[1]])).unwrap();
+    let mut off = good.clone();
+    off[1].q[0] += 0.05;
+    let before = c.command(1).q.to_vec();
+    match c.step(0.001, Some([&off[0], &off[1]])) {
+        Err(SimError::Unhealthy {
+            arm, quantity, message, ..
+        }) => {
+            assert_eq!(arm.as_deref(), Some("right"));
+            assert!(quantity.starts_with("tracking_error"), "{quantity}");
+            assert!(message.starts_with("measured q: far from the command"), "{message}");
+        }
+        other => panic!("expected Unhealthy, got {other:?}"),
+    }
+    assert_eq!(c.command(1).q, &before[..], "nothing was commanded");
+    c.check_measured(false);
+    c.step(0.001, Some([&off[0], &off[1]])).unwrap();
+}

@@ -189,3 +189,20 @@ def test_a_streamed_target_can_start_anywhere_the_hands_hold_the_payload():
     command = c.step(0.0, payload_pose=here)
     np.testing.assert_allclose(command.arm("left")["pose_error"], 0.0, atol=1e-9)
     np.testing.assert_allclose(command.q[0], q_up["left"], atol=1e-9)
+
+
+def test_control_settings_by_their_scenario_keys():
+    # The paper's open loop written as settings: zero gains, Euler, no null space.
+    keys = {"velocity_kp_per_s": 0.0, "discretization": "euler", "null_space": "none"}
+    c = bimanual.Controller("paper-rmrc", level="velocity", control=keys)
+    c.reset(c.initial_q)
+    r = bimanual.run("paper-rmrc", level="velocity", open_loop=True, progress=False)
+    for k in range(300):
+        command = c.step(k * c.period_s)
+    np.testing.assert_array_equal(command.q, r.q_cmd[300])
+    with pytest.raises(bimanual.ArgumentError, match=r'control\["velocity_kp"\]: "velocity_kp" is not a control setting'):
+        bimanual.Controller("paper-rmrc", control={"velocity_kp": 1.0})
+    with pytest.raises(bimanual.ArgumentError, match="must be ≥ 0"):
+        bimanual.Controller("paper-rmrc", control={"null_gain": -1.0})
+    with pytest.raises(bimanual.ArgumentTypeError, match="control: expected a dict"):
+        bimanual.Controller("paper-rmrc", control=[("null_gain", 1.0)])

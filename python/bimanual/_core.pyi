@@ -236,6 +236,7 @@ class Controller:
         feedback: str | None = None,
         control_rate_hz: float | None = None,
         health: Mapping[str, float] | None = None,
+        control: Mapping[str, Any] | None = None,
     ) -> None: ...
     @property
     def arm_names(self) -> list[str]: ...

@@ -15,26 +15,66 @@ use crate::errors::{Kind, error, kinematics};
 use crate::grasp::motion;
 use crate::sim::parse_level;
 
-fn gain(obj: Option<&Bound<'_, PyAny>>, name: &str, unit: &str, slot: &mut f64) -> PyResult<()> {
-    if let Some(v) = convert::opt(obj, |v| convert::finite(v, name, unit))? {
-        if v < 0.0 {
-            return Err(error(Kind::Argument, format!("{name}: must be ≥ 0{unit}, got {v}")));
-        }
-        *slot = v;
+fn gain(value: &Bound<'_, PyAny>, name: &str, unit: &str, slot: &mut f64) -> PyResult<()> {
+    let v = convert::finite(value, name, unit)?;
+    if v < 0.0 {
+        return Err(error(Kind::Argument, format!("{name}: must be ≥ 0{unit}, got {v}")));
     }
+    *slot = v;
     Ok(())
 }
 
-fn choice<T>(
-    obj: Option<&Bound<'_, PyAny>>,
-    name: &str,
-    parse: fn(&str) -> Option<T>,
-    names: &str,
-) -> PyResult<Option<T>> {
-    convert::opt(obj, |v| {
-        let text = convert::text(v, name)?;
-        parse(&text).ok_or_else(|| error(Kind::Argument, format!("{name}: expected one of {names}, got {text:?}")))
-    })
+fn choice<T>(value: &Bound<'_, PyAny>, name: &str, parse: fn(&str) -> Option<T>, names: &str) -> PyResult<T> {
+    let text = convert::text(value, name)?;
+    parse(&text).ok_or_else(|| error(Kind::Argument, format!("{name}: expected one of {names}, got {text:?}")))
+}
+
+/// The control settings a caller may set by name (the scenario files' `[control]` keys).
+pub const CONTROL_KEYS: [&str; 10] = [
+    "feedback",
+    "discretization",
+    "null_space",
+    "velocity_kp_per_s",
+    "acceleration_kp_per_s2",
+    "acceleration_kd_per_s",
+    "null_gain",
+    "null_damping_per_s",
+    "null_ramp_s",
+    "saturate_in_null_space",
+];
+
+/// Sets one control setting by its `[control]` key; `name` is how the caller spelled it.
+pub fn set_control(s: &mut ControlSettings, key: &str, value: &Bound<'_, PyAny>, name: &str) -> PyResult<()> {
+    let g = &mut s.gains;
+    match key {
+        "feedback" => s.feedback = choice(value, name, Feedback::parse, "\"commanded\", \"measured\"")?,
+        "discretization" => s.discretization = choice(value, name, Discretization::parse, "\"midpoint\", \"euler\"")?,
+        "null_space" => {
+            s.null_space = choice(
+                value,
+                name,
+                NullSpace::parse,
+                "\"joint_centring\", \"manipulability\", \"none\"",
+            )?
+        }
+        "velocity_kp_per_s" => gain(value, name, " 1/s", &mut g.velocity_kp_per_s)?,
+        "acceleration_kp_per_s2" => gain(value, name, " 1/s²", &mut g.acceleration_kp_per_s2)?,
+        "acceleration_kd_per_s" => gain(value, name, " 1/s", &mut g.acceleration_kd_per_s)?,
+        "null_gain" => gain(value, name, "", &mut g.null_gain)?,
+        "null_damping_per_s" => gain(value, name, " 1/s", &mut g.null_damping_per_s)?,
+        "null_ramp_s" => gain(value, name, " s", &mut s.null_ramp_s)?,
+        "saturate_in_null_space" => s.saturate_in_null_space = convert::flag(value, name)?,
+        other => {
+            return Err(error(
+                Kind::Argument,
+                format!(
+                    "{name}: {other:?} is not a control setting; expected one of {}",
+                    CONTROL_KEYS.join(", ")
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn command_dict<'py>(py: Python<'py>, arm: &dyn ArmControl) -> PyResult<Bound<'py, PyDict>> {
@@ -115,49 +155,22 @@ impl PyArmController {
             None => Level::Velocity,
         };
         let mut s = ControlSettings::new(level);
-        if let Some(f) = choice(feedback, "feedback", Feedback::parse, "\"commanded\", \"measured\"")? {
-            s.feedback = f;
-        }
-        if let Some(d) = choice(
+        let given = [
+            feedback,
             discretization,
-            "discretization",
-            Discretization::parse,
-            "\"midpoint\", \"euler\"",
-        )? {
-            s.discretization = d;
-        }
-        if let Some(n) = choice(
             null_space,
-            "null_space",
-            NullSpace::parse,
-            "\"joint_centring\", \"manipulability\", \"none\"",
-        )? {
-            s.null_space = n;
-        }
-        let g = &mut s.gains;
-        gain(velocity_kp_per_s, "velocity_kp_per_s", " 1/s", &mut g.velocity_kp_per_s)?;
-        gain(
+            velocity_kp_per_s,
             acceleration_kp_per_s2,
-            "acceleration_kp_per_s2",
-            " 1/s²",
-            &mut g.acceleration_kp_per_s2,
-        )?;
-        gain(
             acceleration_kd_per_s,
-            "acceleration_kd_per_s",
-            " 1/s",
-            &mut g.acceleration_kd_per_s,
-        )?;
-        gain(null_gain, "null_gain", "", &mut g.null_gain)?;
-        gain(
+            null_gain,
             null_damping_per_s,
-            "null_damping_per_s",
-            " 1/s",
-            &mut g.null_damping_per_s,
-        )?;
-        gain(null_ramp_s, "null_ramp_s", " s", &mut s.null_ramp_s)?;
-        if let Some(b) = convert::opt(saturate_in_null_space, |v| convert::flag(v, "saturate_in_null_space"))? {
-            s.saturate_in_null_space = b;
+            null_ramp_s,
+            saturate_in_null_space,
+        ];
+        for (key, value) in CONTROL_KEYS.iter().zip(given) {
+            if let Some(v) = value.filter(|v| !v.is_none()) {
+                set_control(&mut s, key, v, key)?;
+            }
         }
         let controller = arm_controller(chain, &q0).map_err(|e| kinematics(e, "q0"))?;
         Ok(PyArmController {

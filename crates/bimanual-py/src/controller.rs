@@ -318,9 +318,12 @@ impl PyController {
     ///         (``max_tracking_error_m``/``_rad``) and the hands against their grasp
     ///         (``max_residual_m``/``_rad``), and raises :class:`SimulationError` naming the arm
     ///         when a hand is that far off (``float("inf")`` turns a check off).
+    ///     control: settings over the scenario's, by their ``[control]`` keys
+    ///         (``{"velocity_kp_per_s": 30.0, "null_space": "none", "discretization": "euler",
+    ///         ...}``; :class:`ArmController` takes the same keys).
     #[new]
-    #[pyo3(signature = (scenario, *, robot = None, level = None, arms = None, feedback = None, control_rate_hz = None, health = None),
-        text_signature = "(scenario, *, robot=None, level=None, arms=None, feedback=None, control_rate_hz=None, health=None)")]
+    #[pyo3(signature = (scenario, *, robot = None, level = None, arms = None, feedback = None, control_rate_hz = None, health = None, control = None),
+        text_signature = "(scenario, *, robot=None, level=None, arms=None, feedback=None, control_rate_hz=None, health=None, control=None)")]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -331,6 +334,7 @@ impl PyController {
         feedback: Option<&Bound<'_, PyAny>>,
         control_rate_hz: Option<&Bound<'_, PyAny>>,
         health: Option<&Bound<'_, PyAny>>,
+        control: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyController> {
         let scenario = match scenario.cast::<PyScenario>() {
             Ok(s) => s.get().scenario.clone(),
@@ -363,7 +367,25 @@ impl PyController {
                 .map_err(|why: String| error(Kind::Argument, format!("feedback: {why}")))
         })?;
         options.health = crate::sim::parse_health(health)?;
-        let setup = Setup::new(&robot, &scenario, &options).map_err(sim_error)?;
+        let mut setup = Setup::new(&robot, &scenario, &options).map_err(sim_error)?;
+        if let Some(c) = control.filter(|c| !c.is_none()) {
+            let d = c.cast::<PyDict>().map_err(|_| {
+                error(
+                    Kind::ArgumentType,
+                    format!(
+                        "control: expected a dict of [control] settings, got {}",
+                        convert::type_name(c)
+                    ),
+                )
+            })?;
+            for (k, v) in d.iter() {
+                let key = convert::text(&k, "control: key")?;
+                if key == "feedback" {
+                    return Err(error(Kind::Argument, "control: give feedback= as its own argument"));
+                }
+                crate::arm_controller::set_control(&mut setup.settings, &key, &v, &format!("control[{key:?}]"))?;
+            }
+        }
         let arm_names = setup.arm_names.clone();
         let dofs = [setup.chains[0].dof(), setup.chains[1].dof()];
         Ok(PyController {

@@ -264,3 +264,20 @@ def test_arm_controller_errors_name_the_argument(left):
     c.reset(Q0 + 0.01)
     np.testing.assert_array_equal(c.command["q"], Q0 + 0.01)
     assert repr(c) == "ArmController(level='velocity', dof=7, tool='left_tool')"
+
+
+def test_review_findings_measured_feedback_needs_measurements_and_inertia_is_physical(left):
+    c = ArmController(left, Q0, feedback="measured")
+    with pytest.raises(bimanual.ArgumentError, match="pass q"):
+        c.step(left.fk(Q0), dt_s=0.001)
+    a = ArmController(left, Q0, level="acceleration", feedback="measured")
+    with pytest.raises(bimanual.ArgumentError, match="qd: the acceleration level"):
+        a.step(left.fk(Q0), Q0, dt_s=0.001)
+    # pose_error is the target minus the hand where the feedback closes.
+    target = left.fk(Q0)
+    target[:3, 3] += [0.001, 0.0, -0.002]
+    r = c.step(target, Q0, np.zeros(7), dt_s=0.001)
+    np.testing.assert_allclose(r["pose_error"], [0.001, 0.0, -0.002, 0, 0, 0], atol=1e-15)
+    for bad in (-np.eye(3), np.diag([1.0, 1.0, 5.0])):
+        with pytest.raises(bimanual.ArgumentError, match="not a rigid body's"):
+            payload_wrench(1.0, bad, END)

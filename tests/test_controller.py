@@ -206,3 +206,16 @@ def test_control_settings_by_their_scenario_keys():
         bimanual.Controller("paper-rmrc", control={"null_gain": -1.0})
     with pytest.raises(bimanual.ArgumentTypeError, match="control: expected a dict"):
         bimanual.Controller("paper-rmrc", control=[("null_gain", 1.0)])
+
+
+def test_a_streamed_target_that_jumps_away_is_an_error_not_a_broken_chain():
+    """Found by review: a target 5 m off let velocity saturation open the commanded chain."""
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    c.reset(c.initial_q)
+    here = c.trajectory.sample(0.0)["pose"]
+    c.step(0.0, payload_pose=here)
+    far = here.copy()
+    far[0, 3] += 5.0
+    with pytest.raises(bimanual.SimulationError, match="the target is far from the commanded hands"):
+        for k in range(1, 2000):
+            c.step(k * c.period_s, payload_pose=far)

@@ -327,7 +327,8 @@ class Grasp:
     def share_load(self, payload_pose: ArrayLike, wrench: ArrayLike) -> FloatArray:
         """(2, 6) hand wrenches on the payload making ``wrench`` with no internal part (G⁺ w)."""
     def internal_wrench(self, payload_pose: ArrayLike, hand_wrenches: ArrayLike) -> dict[str, Any]:
-        """``per_hand`` (2, 6) = (I − G⁺G) h, ``squeeze_n``, ``force_norm_n``, ``moment_norm_nm``."""
+        """``per_hand`` (2, 6) = (I − G⁺G) h, ``squeeze_n`` (½ (f₁ − f₂)·e₁₂: positive when the hands
+        press the payload together, negative when they pull it apart), ``force_norm_n``, ``moment_norm_nm``."""
 
 def payload_wrench(
     mass_kg: float,
@@ -338,7 +339,8 @@ def payload_wrench(
     *,
     gravity_m_s2: ArrayLike = (0.0, 0.0, -9.81),
 ) -> FloatArray:
-    """The wrench [f; m] (about the payload origin, root axes) the hands must apply together."""
+    """The wrench [f; m] (about the payload origin, root axes) the hands must apply together;
+    ``inertia_kg_m2`` about the centre of mass (the payload origin) in PAYLOAD axes."""
 
 class ArmController:
     """One arm's resolved-motion controller (RMPC/RMRC/RMAC) following a hand target."""
@@ -378,7 +380,9 @@ class ArmController:
         target_twist: ArrayLike | None = None,
         target_accel: ArrayLike | None = None,
     ) -> dict[str, Any]:
-        """One period of ``dt_s`` toward the hand target (arm base frame); the command and its details."""
+        """One period of ``dt_s`` toward the hand target (arm base frame): ``q`` (end of the period),
+        ``qd``, ``qdd``, ``pose_error``, ``sigma_min``, ``damping``, saturation flags, ``ik_iterations``.
+        With ``feedback="measured"`` ``q`` (and at acceleration level ``qd``) are required."""
 
 class Simulation:
     """A run in progress (used by :func:`bimanual.run`)."""

@@ -214,9 +214,13 @@ impl PyArmController {
     /// ``target_accel`` [a; α] (default 0) at the start of the period; the target is carried
     /// to the middle and end of the period at constant acceleration. ``q``/``qd`` are the
     /// measured joints (used with ``feedback="measured"``; default: the controller's own
-    /// command). Returns the command for the period, ``{"q", "qd", "qdd"}`` ((n,) arrays) with
-    /// ``sigma_min``, ``damping``, ``velocity_saturated``, ``position_saturated`` and
-    /// ``ik_iterations``.
+    /// command; required with ``feedback="measured"``). Returns the command for the period,
+    /// ``{"q", "qd", "qdd"}`` ((n,) arrays; q for the end of the period) with ``pose_error``
+    /// ([Δp; Δθ], m and rad, target minus the hand where the feedback closes, at the start of
+    /// the period), ``sigma_min``, ``damping``, ``velocity_saturated``, ``position_saturated``
+    /// and ``ik_iterations``. An unreachable target is not an error at velocity and
+    /// acceleration level (the arm goes as far as its limits let it; ``pose_error`` and the
+    /// saturation flags say so); RMPC raises :class:`IkError` when its IK does not converge.
     #[pyo3(signature = (target_pose, q = None, qd = None, *, dt_s, target_twist = None, target_accel = None))]
     #[allow(clippy::too_many_arguments)]
     fn step<'py>(
@@ -255,12 +259,25 @@ impl PyArmController {
             mid: hand(now.extrapolate(0.5 * dt)),
             end: hand(now.extrapolate(dt)),
         };
+        let measured = self.settings.feedback == Feedback::Measured;
         self.with(|c| {
             let n = c.dof();
             let (q, qd) = match (q.filter(|v| !v.is_none()), qd.filter(|v| !v.is_none())) {
+                (None, None) if measured => {
+                    return Err(error(
+                        Kind::Argument,
+                        "q: feedback=\"measured\" closes on the measured joints; pass q (and qd)",
+                    ));
+                }
                 (None, None) => {
                     let own = c.command();
                     (own.q.to_vec(), own.qd.to_vec())
+                }
+                (Some(_), None) if measured && self.settings.level == Level::Acceleration => {
+                    return Err(error(
+                        Kind::Argument,
+                        "qd: the acceleration level with feedback=\"measured\" needs the measured joint rates",
+                    ));
                 }
                 (Some(q), qd) => (
                     convert::vector(q, "q", " rad", n)?,
@@ -268,10 +285,15 @@ impl PyArmController {
                 ),
                 (None, Some(_)) => return Err(error(Kind::Argument, "qd: give q with it")),
             };
+            // The hand where the feedback closes, against the target at the start of the period.
+            let fed_back = if measured { q.clone() } else { c.command().q.to_vec() };
+            let hand = c.chain().fk(&fed_back).map_err(|e| kinematics(e, "q"))?;
+            let pose_error = bimanual_kinematics::pose_error(&targets.start.pose, &hand);
             let info = c
                 .step(&self.settings, &targets, &q, &qd, dt)
                 .map_err(|e| kinematics(e, "step"))?;
             let d = command_dict(py, &**c)?;
+            d.set_item("pose_error", convert::array1(py, pose_error.as_slice()))?;
             d.set_item("sigma_min", info.sigma_min)?;
             d.set_item("damping", info.damping)?;
             d.set_item("velocity_saturated", info.velocity_saturated)?;

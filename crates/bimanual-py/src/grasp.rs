@@ -252,6 +252,18 @@ pub fn payload_wrench<'py>(
     if (inertia - inertia.transpose()).amax() > 1e-9 * inertia.amax().max(1e-12) {
         return Err(error(Kind::Argument, "inertia_kg_m2: must be symmetric"));
     }
+    // A rigid body's principal moments are positive and each at most the sum of the other two.
+    let m = inertia.symmetric_eigenvalues();
+    let tol = 1e-9 * m.amax();
+    if m.iter().any(|v| *v <= 0.0) || (0..3).any(|i| m[i] > m[(i + 1) % 3] + m[(i + 2) % 3] + tol) {
+        return Err(error(
+            Kind::Argument,
+            format!(
+                "inertia_kg_m2: principal moments {:?} kg·m² are not a rigid body's (each must be positive and at most the sum of the other two)",
+                m.as_slice()
+            ),
+        ));
+    }
     let m = motion(payload_pose, payload_twist, payload_accel, "payload_")?;
     let g = match convert::opt(gravity_m_s2, |v| convert::vector(v, "gravity_m_s2", " m/s²", 3))? {
         Some(g) => Vector3::new(g[0], g[1], g[2]),

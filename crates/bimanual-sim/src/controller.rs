@@ -28,7 +28,7 @@ pub struct Controller {
     last_t: Option<f64>,
     /// The measured state used when the caller gives none: the controller's own command.
     own: [JointState; 2],
-    /// Check measured joints against the grasp and the targets each step (a user's loop);
+    /// Check the commanded and measured hands against the grasp and the target each step;
     /// off for the runner, which checks every engine's state itself after the step.
     guard: Option<Health>,
 }
@@ -61,11 +61,12 @@ impl Controller {
         })
     }
 
-    /// Whether each step checks the measured joints it is given (on by default): each hand's
-    /// pose against its target and the hands against their grasp, within the setup's health
-    /// limits, or [`SimError::Unhealthy`] naming the arm. The runner turns it off (it checks
-    /// the engine's state after each step, strictly or not as the run asks).
-    pub fn check_measured(&mut self, on: bool) {
+    /// Whether each step first checks the hands as last commanded and the measured joints it is
+    /// given (on by default): each hand's payload against the target and the hands against
+    /// their grasp, within the setup's health limits, or [`SimError::Unhealthy`] naming the arm.
+    /// The runner turns it off (it checks the engine's state after each step, strictly or not
+    /// as the run asks).
+    pub fn check_states(&mut self, on: bool) {
         self.guard = on.then(|| Health::new(self.setup.health, true));
     }
 
@@ -192,8 +193,31 @@ impl Controller {
         measured: Option<[&JointState; 2]>,
     ) -> Result<[StepInfo; 2], SimError> {
         self.check_time(t_s)?;
-        if let (Some(guard), Some(m)) = (&mut self.guard, measured) {
-            check_measured(guard, &self.setup, self.coordinator.grasp(), t_s, now, m)?;
+        if let Some(guard) = &mut self.guard {
+            // The hands as last commanded must still hold the payload on its target (a streamed
+            // target that jumps, or a command that saturated one arm, breaks the chain), and the
+            // measured hands must be there too.
+            let own = [&self.own[0], &self.own[1]];
+            check_state(
+                guard,
+                &self.setup,
+                self.coordinator.grasp(),
+                t_s,
+                now,
+                own,
+                Checked::Command,
+            )?;
+            if let Some(m) = measured {
+                check_state(
+                    guard,
+                    &self.setup,
+                    self.coordinator.grasp(),
+                    t_s,
+                    now,
+                    m,
+                    Checked::Measured,
+                )?;
+            }
         }
         let dt = self.setup.control_period_s;
         let own = [&self.own[0], &self.own[1]];
@@ -210,16 +234,24 @@ impl Controller {
     }
 }
 
-/// The measured joints against the payload's desired motion `now`: the payload as each hand
-/// carries it and the hands against each other, within the health limits (strict), or an
-/// error naming the argument and the arm.
-fn check_measured(
+/// Which joint state a step checks.
+#[derive(Clone, Copy)]
+enum Checked {
+    Command,
+    Measured,
+}
+
+/// Joint states against the payload's desired motion `now`: the payload as each hand carries
+/// it and the hands against each other, within the health limits (strict), or an error naming
+/// what was checked and the arm.
+fn check_state(
     guard: &mut Health,
     setup: &Setup,
     grasp: &Grasp,
     t_s: f64,
     now: &MotionState,
     measured: [&JointState; 2],
+    checked: Checked,
 ) -> Result<(), SimError> {
     let hand = |i: usize| {
         setup.chains[i]
@@ -237,9 +269,17 @@ fn check_measured(
             if let SimError::Unhealthy { message, .. } = &mut e {
                 // The run's advice (strict=False) does not apply to a loop: the health limits do.
                 let what = message.split("; pass strict=False").next().unwrap_or_default();
-                *message = format!(
-                    "measured q: far from the command: {what}; a hand is off its grasp or its target (Controller(health={{...}}) sets the limits)"
-                );
+                let (subject, why) = match checked {
+                    Checked::Measured => (
+                        "measured q: far from the command",
+                        "a hand is off its grasp or its target",
+                    ),
+                    Checked::Command => (
+                        "the target is far from the commanded hands",
+                        "a streamed target jumped, or a limit kept one arm from following and the chain opened",
+                    ),
+                };
+                *message = format!("{subject}: {what}; {why} (Controller(health={{...}}) sets the limits)");
             }
             e
         })

@@ -55,7 +55,7 @@ impl Runner {
         );
         let mut controller = Controller::new(setup)?;
         // The runner checks the engine's state after each step (strictly or not, as asked).
-        controller.check_measured(false);
+        controller.check_states(false);
         let mut runner = Runner {
             record: Record::try_with_capacity(kept, sensing, dofs)?,
             health,

@@ -216,6 +216,6 @@ fn the_controller_refuses_measured_hands_off_their_grasp_naming_the_arm() {
         other => panic!("expected Unhealthy, got {other:?}"),
     }
     assert_eq!(c.command(1).q, &before[..], "nothing was commanded");
-    c.check_measured(false);
+    c.check_states(false);
     c.step(0.001, Some([&off[0], &off[1]])).unwrap();
 }

@@ -281,3 +281,15 @@ def test_review_findings_measured_feedback_needs_measurements_and_inertia_is_phy
     for bad in (-np.eye(3), np.diag([1.0, 1.0, 5.0])):
         with pytest.raises(bimanual.ArgumentError, match="not a rigid body's"):
             payload_wrench(1.0, bad, END)
+
+
+def test_grasp_inputs_have_exact_shapes_and_say_so():
+    g = Grasp(GRASP)
+    for bad in (np.ones(12), np.ones((3, 6))):
+        with pytest.raises(bimanual.ShapeError, match=r"hand_wrenches: expected shape \(2, 6\)"):
+            g.internal_wrench(END, bad)
+    with pytest.raises(bimanual.ShapeError, match=r"hand_poses: expected shape \(2, 4, 4\)"):
+        g.residual(np.stack([END, END, END]))
+    # Any memory layout reads the same.
+    hands = END @ GRASP
+    np.testing.assert_array_equal(g.residual(hands[::-1][::-1]), g.residual(np.asfortranarray(hands)))

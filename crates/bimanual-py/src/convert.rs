@@ -27,7 +27,7 @@ use pyo3::types::{PyBool, PyByteArray, PyBytes, PyFloat, PyInt, PyMemoryView, Py
 use crate::errors::{Kind, error};
 
 /// Rotation blocks of input poses may be off orthonormal by this much (float32 sources).
-const POSE_TOLERANCE: f64 = 1e-6;
+pub const POSE_TOLERANCE: f64 = 1e-6;
 
 /// Outputs up to this many elements are created directly (their allocation cannot
 /// meaningfully fail); larger ones go through `numpy.empty`, which raises `MemoryError`.
@@ -283,6 +283,11 @@ fn copy_exact(obj: &Bound<'_, PyAny>, name: &str, shape: &[usize], unit: &str, o
         }
     }
     check_finite(name, shape, out)
+}
+
+/// An array of exactly `shape` (finite numbers) into `out`, in C order.
+pub fn exact_into(obj: &Bound<'_, PyAny>, name: &str, shape: &[usize], unit: &str, out: &mut [f64]) -> PyResult<()> {
+    copy_exact(obj, name, shape, unit, out)
 }
 
 /// A vector of exactly `out.len()` numbers.

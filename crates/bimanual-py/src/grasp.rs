@@ -14,16 +14,16 @@ use crate::convert;
 use crate::errors::{Kind, error};
 
 fn pair(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<[Pose; 2]> {
-    let poses = convert::poses(obj, name)?;
-    <[Pose; 2]>::try_from(poses).map_err(|p| {
-        error(
-            Kind::Shape,
-            format!(
-                "{name}: expected shape (2, 4, 4) (left hand, right hand), got {} poses",
-                p.len()
-            ),
+    let mut m = [0.0; 32];
+    convert::exact_into(obj, name, &[2, 4, 4], " (left-side hand, right-side hand)", &mut m)?;
+    let one = |k: usize| {
+        bimanual_kinematics::se3::from_matrix4(
+            &nalgebra::Matrix4::from_row_slice(&m[16 * k..16 * k + 16]),
+            convert::POSE_TOLERANCE,
         )
-    })
+        .map_err(|why| error(Kind::Argument, format!("{name}[{k}]: not a rigid transform: {why}")))
+    };
+    Ok([one(0)?, one(1)?])
 }
 
 fn six(obj: Option<&Bound<'_, PyAny>>, name: &str, unit: &str) -> PyResult<Vector6<f64>> {
@@ -202,14 +202,14 @@ impl PyGrasp {
         hand_wrenches: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let payload = convert::pose(payload_pose, "payload_pose")?;
-        let h = convert::batch(hand_wrenches, "hand_wrenches", &[6])?;
-        if h.rows != 2 {
-            return Err(error(
-                Kind::Shape,
-                format!("hand_wrenches: expected shape (2, 6), got {} rows", h.rows),
-            ));
-        }
-        let v = h.values();
+        let mut v = [0.0; 12];
+        convert::exact_into(
+            hand_wrenches,
+            "hand_wrenches",
+            &[2, 6],
+            " ([f; m] of each hand, N and N·m)",
+            &mut v,
+        )?;
         let w = [Vector6::from_column_slice(&v[..6]), Vector6::from_column_slice(&v[6..])];
         let internal = self.geometry.internal(&payload, &w);
         let d = PyDict::new(py);

@@ -113,6 +113,7 @@ impl Controller {
         if !t_s.is_finite() {
             return Err(SimError::Setup(format!("t_s: must be a finite time, got {t_s}")));
         }
+        let payload_given = payload.is_some();
         let payload = payload
             .copied()
             .unwrap_or_else(|| self.setup.scenario.trajectory.sample(t_s).pose);
@@ -132,7 +133,13 @@ impl Controller {
                 &hands,
                 &self.setup.arm_names,
             )
-            .map_err(|why| SimError::Setup(format!("q: {why}")))?;
+            .map_err(|why| {
+                let why = match payload_given {
+                    true => why.replace("at the start pose", "at the given payload_pose"),
+                    false => why,
+                };
+                SimError::Setup(format!("q: {why}"))
+            })?;
             self.setup.grasp
         };
         self.coordinator

@@ -156,6 +156,8 @@ def main(argv=None) -> dict:
     parser.add_argument("--feedback", default="commanded", choices=["commanded", "measured"],
                         help="what the controller's Cartesian feedback closes on (docs/controllers.md)")
     parser.add_argument("--duration-s", type=float, default=None, help="default: the scenario's")
+    parser.add_argument("--log", default=None, metavar="PATH.mcap",
+                        help="write an MCAP log of the loop as it goes (opens in Foxglove)")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
 
@@ -219,53 +221,67 @@ def main(argv=None) -> dict:
     wrench_sensor = np.empty((steps, 2, 6))            # [f N; τ N·m], each sensor's axes
     sensor_mat = np.empty((steps, 2, 3, 3))            # world_from_sensor rotations
     t_bimanual = t_mujoco = 0.0
+    # The log of the loop, if asked: measured joints and the MuJoCo payload each period. Closed
+    # "interrupted" when the loop stops on an exception (Ctrl-C included), readable either way.
+    log = controller.open_log(args.log) if args.log else None
     loop_start = time.perf_counter()
-    for k in range(steps):
-        t = k * period
-        # mj_step1 + mj_step2 is one mj_step, split where a controller goes: positions and
-        # velocities (and qfrc_bias) are computed for this state, the actuators not yet.
-        t0 = time.perf_counter()
-        mujoco.mj_step1(model, data)
-        t1 = time.perf_counter()
+    try:
+        for k in range(steps):
+            t = k * period
+            # mj_step1 + mj_step2 is one mj_step, split where a controller goes: positions and
+            # velocities (and qfrc_bias) are computed for this state, the actuators not yet.
+            t0 = time.perf_counter()
+            mujoco.mj_step1(model, data)
+            t1 = time.perf_counter()
 
-        times[k] = data.time
-        payload_pos[k] = data.xpos[payload_body]
-        payload_mat[k] = data.xmat[payload_body].reshape(3, 3)
-        q, qd = data.qpos[qadr], data.qvel[dadr]      # measured, (2, n) copies
+            times[k] = data.time
+            payload_pos[k] = data.xpos[payload_body]
+            payload_mat[k] = data.xmat[payload_body].reshape(3, 3)
+            q, qd = data.qpos[qadr], data.qvel[dadr]      # measured, (2, n) copies
+            if log is not None:
+                T = np.eye(4)
+                T[:3, :3], T[:3, 3] = payload_mat[k], payload_pos[k]
+                log.write(t, q, qd, payload_pose=T)
 
-        t2 = time.perf_counter()
-        command = controller.step(t, q=q, qd=qd)      # for [t, t + period]
-        t3 = time.perf_counter()
+            t2 = time.perf_counter()
+            command = controller.step(t, q=q, qd=qd)      # for [t, t + period]
+            t3 = time.perf_counter()
 
-        # The servos. command.q is where the joints are to be at the END of the period, and
-        # command.qd their rate over it. MuJoCo's position actuator pulls on the joint angle at
-        # the start of the step (it is explicit in position), so a servo given command.q would
-        # settle one period ahead of the path (0.063 mm at paper-rmrc's peak speed); its
-        # reference for this step is where the joints are to be now, the previous command's q,
-        # and the velocity servo's is command.qd.
-        data.ctrl[act_pos] = q_ref
-        data.ctrl[act_vel] = command.qd
-        q_ref = command.q
-        desired = trajectory.sample(t)
-        need = bimanual.payload_wrench(payload["mass_kg"], payload["inertia_kg_m2"], desired["pose"],
-                                       desired["velocity"], desired["acceleration"],
-                                       gravity_m_s2=model.opt.gravity)
-        hands = grasp_model.share_load(desired["pose"], need)     # (2, 6) [f; τ], world axes
-        qfrc_payload[:] = 0.0
-        for i in range(2):
-            mujoco.mj_applyFT(model, data, hands[i, :3], hands[i, 3:],
-                              data.site_xpos[tool_sites[i]], tool_bodies[i], qfrc_payload)
-        data.ctrl[act_ff] = data.qfrc_bias[dadr] + qfrc_payload[dadr]
+            # The servos. command.q is where the joints are to be at the END of the period, and
+            # command.qd their rate over it. MuJoCo's position actuator pulls on the joint angle at
+            # the start of the step (it is explicit in position), so a servo given command.q would
+            # settle one period ahead of the path (0.063 mm at paper-rmrc's peak speed); its
+            # reference for this step is where the joints are to be now, the previous command's q,
+            # and the velocity servo's is command.qd.
+            data.ctrl[act_pos] = q_ref
+            data.ctrl[act_vel] = command.qd
+            q_ref = command.q
+            desired = trajectory.sample(t)
+            need = bimanual.payload_wrench(payload["mass_kg"], payload["inertia_kg_m2"], desired["pose"],
+                                           desired["velocity"], desired["acceleration"],
+                                           gravity_m_s2=model.opt.gravity)
+            hands = grasp_model.share_load(desired["pose"], need)     # (2, 6) [f; τ], world axes
+            qfrc_payload[:] = 0.0
+            for i in range(2):
+                mujoco.mj_applyFT(model, data, hands[i, :3], hands[i, 3:],
+                                  data.site_xpos[tool_sites[i]], tool_bodies[i], qfrc_payload)
+            data.ctrl[act_ff] = data.qfrc_bias[dadr] + qfrc_payload[dadr]
 
-        t4 = time.perf_counter()
-        mujoco.mj_step2(model, data)                  # actuation, welds, sensors, integration
-        t5 = time.perf_counter()
-        t_mujoco += (t1 - t0) + (t5 - t4)
-        t_bimanual += t3 - t2
+            t4 = time.perf_counter()
+            mujoco.mj_step2(model, data)                  # actuation, welds, sensors, integration
+            t5 = time.perf_counter()
+            t_mujoco += (t1 - t0) + (t5 - t4)
+            t_bimanual += t3 - t2
 
-        # The sensors were evaluated at this period's state (site_xmat is still that state's).
-        wrench_sensor[k] = data.sensordata[wrench_adr]
-        sensor_mat[k] = data.site_xmat[ft_sites].reshape(2, 3, 3)
+            # The sensors were evaluated at this period's state (site_xmat is still that state's).
+            wrench_sensor[k] = data.sensordata[wrench_adr]
+            sensor_mat[k] = data.site_xmat[ft_sites].reshape(2, 3, 3)
+    except BaseException as e:
+        if log is not None:
+            log.close(f"interrupted: {type(e).__name__}")
+        raise
+    if log is not None:
+        log.close()
     t_loop = time.perf_counter() - loop_start
 
     # The wrist wrenches in world (= torso) axes, same point: rotate force and torque.

@@ -217,7 +217,7 @@ def test_stubs_list_every_public_member():
     for name, members in declared.items():
         obj = getattr(bimanual._core, name)
         if isinstance(obj, type):
-            public = {m for m in dir(obj) if not m.startswith("_")} | ({"__getitem__"} & set(dir(obj)))
+            public = {m for m in dir(obj) if not m.startswith("_")} | ({"__getitem__", "__enter__", "__exit__"} & set(dir(obj)))
             members = members - {"__init__"}
             assert public == members, f"{name}: stub lacks {public - members}, runtime lacks {members - public}"
     runtime = {n for n in dir(bimanual._core) if not n.startswith("_")}

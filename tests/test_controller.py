@@ -219,3 +219,37 @@ def test_a_streamed_target_that_jumps_away_is_an_error_not_a_broken_chain():
     with pytest.raises(bimanual.SimulationError, match="the target is far from the commanded hands"):
         for k in range(1, 2000):
             c.step(k * c.period_s, payload_pose=far)
+
+
+def test_a_loop_writes_the_same_log_a_run_does_and_an_interrupt_leaves_it_readable(tmp_path):
+    from bimanual.logs import read_log
+
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    c.reset(c.initial_q)
+    path = tmp_path / "loop.mcap"
+    commands = []
+    with c.open_log(path) as log:
+        for k in range(200):
+            command = c.step(k * c.period_s)
+            log.write((k + 1) * c.period_s, command.q, command.qd)
+            commands.append(command.q)
+    data = read_log(path)
+    assert data.result["status"] == "complete" and data.run["engine"] == "your loop"
+    np.testing.assert_array_equal(data.q, np.array(commands))
+    np.testing.assert_allclose(data.time_s, (np.arange(200) + 1) * c.period_s, atol=1e-9)
+    # Never over an existing file; time must go forward.
+    with pytest.raises(bimanual.LogExistsError):
+        c.open_log(path)
+    other = c.open_log(tmp_path / "other.mcap")
+    other.write(0.5, commands[0])
+    with pytest.raises(bimanual.ArgumentError, match="forward in time"):
+        other.write(0.5, commands[0])
+    other.close()
+    # Ctrl-C in the loop: the with block closes the log, marked interrupted, readable.
+    with pytest.raises(KeyboardInterrupt):
+        with c.open_log(tmp_path / "cut.mcap") as log:
+            for k in range(50):
+                log.write(1.0 + k * c.period_s, commands[k])
+            raise KeyboardInterrupt
+    cut = read_log(tmp_path / "cut.mcap")
+    assert cut.result["status"].startswith("interrupted: KeyboardInterrupt") and len(cut.time_s) == 50

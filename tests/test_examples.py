@@ -106,3 +106,15 @@ def test_mujoco_loop_carries_the_payload_on_its_path():
     d = np.linalg.norm(arm.fk(q)[:3, 3] - arm.frame_pose("left_ft_sensor", q)[:3, 3])
     tau = np.linalg.norm(r["wrench_sensor"][settled, :, 3:], axis=2)
     assert np.abs(tau - (d * m / 2 + d / 2 * hands) * g).max() < 0.1
+
+
+def test_mujoco_loop_writes_a_log_as_it_goes(tmp_path):
+    pytest.importorskip("mujoco", minversion="3.2.7")
+    from bimanual.logs import read_log
+
+    loop = load("mujoco_loop")
+    path = tmp_path / "mujoco.mcap"
+    r = loop.main(["--duration-s", "0.2", "--quiet", "--log", str(path)])
+    data = read_log(path)
+    assert data.result["status"] == "complete" and data.q.shape == (r["steps"], 2, 7)
+    np.testing.assert_allclose(data.time_s, r["times_s"] - r["times_s"][0], atol=1e-9)

@@ -274,6 +274,10 @@ class Controller:
         payload_twist: ArrayLike | None = None,
         payload_accel: ArrayLike | None = None,
     ) -> Command: ...
+    def open_log(
+        self, path: str | PathLike[str], *, overwrite: bool = False, tf_rate_hz: float = 50.0
+    ) -> ControllerLog:
+        """An MCAP log of this loop (the file ``run(log=...)`` writes); open it after :meth:`reset`."""
     def step_into(
         self,
         t_s: float,
@@ -284,6 +288,25 @@ class Controller:
         q: FloatArray | None = None,
         qd: FloatArray | None = None,
     ) -> None: ...
+
+class ControllerLog:
+    """An MCAP log written from your own loop; a context manager (closes, "interrupted" on an exception)."""
+
+    @property
+    def path(self) -> str: ...
+    def write(
+        self,
+        t_s: float,
+        q: ArrayLike | dict[str, ArrayLike],
+        qd: ArrayLike | dict[str, ArrayLike] | None = None,
+        *,
+        payload_pose: ArrayLike | None = None,
+    ) -> None:
+        """One sample: measured joints (rad, rad/s) and the payload pose (default: where the hands hold it)."""
+    def close(self, status: str = "complete") -> str:
+        """Finishes the file and moves it into place; returns its path."""
+    def __enter__(self) -> ControllerLog: ...
+    def __exit__(self, kind: object = None, value: object = None, _traceback: object = None) -> bool: ...
 
 class PayloadTrajectory:
     """A payload's desired motion (root frame): pose, twist [v; ω] and acceleration [a; α]."""

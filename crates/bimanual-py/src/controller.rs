@@ -18,7 +18,7 @@ use crate::robot::PyRobot;
 use crate::sim::{PyScenario, parse_level};
 
 /// Joint values of both arms from `{arm: (n,)}` or a (2, n) array in `names` order.
-fn per_arm(obj: &Bound<'_, PyAny>, what: &str, names: &[String; 2], dofs: [usize; 2]) -> PyResult<[Vec<f64>; 2]> {
+pub fn per_arm(obj: &Bound<'_, PyAny>, what: &str, names: &[String; 2], dofs: [usize; 2]) -> PyResult<[Vec<f64>; 2]> {
     if let Ok(d) = obj.cast::<PyDict>() {
         let mut out: [Option<Vec<f64>>; 2] = [None, None];
         for (k, v) in d.iter() {
@@ -255,6 +255,8 @@ pub struct PyController {
     arm_names: [String; 2],
     dofs: [usize; 2],
     level: Level,
+    /// The robot, for a log's robot description.
+    robot: std::sync::Arc<bimanual_kinematics::Robot>,
 }
 
 impl PyController {
@@ -395,6 +397,7 @@ impl PyController {
             arm_names,
             dofs,
             level,
+            robot,
         })
     }
 
@@ -651,6 +654,36 @@ impl PyController {
                 write_into(out, "qdd_out", &shape, [c.command(0).qdd, c.command(1).qdd])?;
             }
             Ok(())
+        })
+    }
+
+    /// An MCAP log of this loop at ``path`` (the file :func:`bimanual.run` writes: joints,
+    /// desired and actual payload, ``/tf``, the robot description; opens in Foxglove): a
+    /// :class:`ControllerLog` to :meth:`~ControllerLog.write` once per period, as a context
+    /// manager or closed by hand. It records the grasp as it is now (open it after
+    /// :meth:`reset`). An existing file is an error unless ``overwrite=True``.
+    #[pyo3(signature = (path, *, overwrite = false, tf_rate_hz = 50.0))]
+    fn open_log(
+        &self,
+        path: &Bound<'_, PyAny>,
+        overwrite: bool,
+        tf_rate_hz: f64,
+    ) -> PyResult<crate::loop_log::PyControllerLog> {
+        let path = convert::path(path, "path")?;
+        self.with(|c| {
+            let mut options = bimanual_sim::log::LogOptions::new(path);
+            options.overwrite = overwrite;
+            options.tf_rate_hz = tf_rate_hz;
+            let context = bimanual_sim::log::LogContext::for_run(c.setup(), &self.robot, "your loop", None, tf_rate_hz)
+                .map_err(sim_error)?;
+            let log = bimanual_sim::log::McapLog::create(&options, context).map_err(sim_error)?;
+            Ok(crate::loop_log::PyControllerLog::new(
+                log,
+                c.setup().chains.clone(),
+                *c.grasp(),
+                c.setup().scenario.trajectory.clone(),
+                self.arm_names.clone(),
+            ))
         })
     }
 

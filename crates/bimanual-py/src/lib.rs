@@ -9,6 +9,7 @@ mod convert;
 mod errors;
 mod grasp;
 mod logs;
+mod loop_log;
 mod robot;
 mod sim;
 mod trajectory;
@@ -66,6 +67,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<controller::PyCommand>()?;
     m.add_class::<arm_controller::PyArmController>()?;
     m.add_class::<grasp::PyGrasp>()?;
+    m.add_class::<loop_log::PyControllerLog>()?;
     m.add_class::<trajectory::PyPayloadTrajectory>()?;
     m.add_function(wrap_pyfunction!(grasp::payload_wrench, m)?)?;
     m.add_function(wrap_pyfunction!(asset_text, m)?)?;

@@ -1,0 +1,185 @@
+//! `bimanual.ControllerLog`: the MCAP log of a run written from the user's own loop, the same
+//! file `bimanual.run(log=...)` writes (joints, desired and actual payload, `/tf`, the robot
+//! description), opened by `Controller.open_log`.
+
+use std::collections::BTreeMap;
+use std::sync::Mutex;
+
+use bimanual_kinematics::closed_chain::Grasp;
+use bimanual_kinematics::trajectory::PayloadTrajectory;
+use bimanual_kinematics::{Chain, Pose};
+use bimanual_sim::log::{JointValues, LogSample, McapLog};
+use pyo3::prelude::*;
+
+use crate::convert;
+use crate::errors::{Kind, error, sim_error};
+
+/// An MCAP log written from your own loop: call :meth:`write` once per control period with the
+/// measured joints (and, if you measure it, the payload pose), then :meth:`close`; or use it as
+/// a context manager, which closes it — with status ``"interrupted"`` when the block raised
+/// (Ctrl-C included). The file is written to a temporary name and moved into place at the
+/// end, never over an existing file unless ``overwrite=True``; an unclosed log is still
+/// closed readable when the object goes away. Opens in Foxglove like a run's log;
+/// :func:`bimanual.logs.read_log` reads it.
+#[pyclass(module = "bimanual", name = "ControllerLog")]
+pub struct PyControllerLog {
+    log: Mutex<Option<McapLog>>,
+    path: std::path::PathBuf,
+    chains: [Chain; 2],
+    grasp: Grasp,
+    trajectory: PayloadTrajectory,
+    dofs: [usize; 2],
+    arm_names: [String; 2],
+    samples: Mutex<(usize, Option<f64>)>,
+}
+
+impl PyControllerLog {
+    pub fn new(
+        log: McapLog,
+        chains: [Chain; 2],
+        grasp: Grasp,
+        trajectory: PayloadTrajectory,
+        arm_names: [String; 2],
+    ) -> PyControllerLog {
+        PyControllerLog {
+            path: log.path().to_path_buf(),
+            dofs: [chains[0].dof(), chains[1].dof()],
+            log: Mutex::new(Some(log)),
+            chains,
+            grasp,
+            trajectory,
+            arm_names,
+            samples: Mutex::new((0, None)),
+        }
+    }
+
+    fn finish(&self, status: &str) -> PyResult<String> {
+        let log = self
+            .log
+            .try_lock()
+            .map_err(|_| error(Kind::Log, "the log is busy in another thread"))?
+            .take()
+            .ok_or_else(|| error(Kind::Log, "the log is already closed"))?;
+        let (samples, last) = *self
+            .samples
+            .lock()
+            .map_err(|_| error(Kind::Log, "log state poisoned"))?;
+        let mut m = BTreeMap::new();
+        m.insert("status".to_string(), status.to_string());
+        m.insert("samples".to_string(), samples.to_string());
+        m.insert("end_time_s".to_string(), format!("{}", last.unwrap_or(0.0)));
+        log.finish(m).map(|p| p.display().to_string()).map_err(sim_error)
+    }
+}
+
+#[pymethods]
+impl PyControllerLog {
+    /// Where the log will be once closed.
+    #[getter]
+    fn path(&self) -> String {
+        self.path.display().to_string()
+    }
+
+    /// One sample at ``t_s`` (s, increasing): the measured joints ``q`` (rad) and ``qd`` (rad/s,
+    /// default 0), ``{arm: (n,)}`` or (2, n), and the payload pose you measured
+    /// (``payload_pose``, 4x4, root frame; default: where the hands at ``q`` hold it). The
+    /// desired payload pose is the controller's trajectory at ``t_s``.
+    #[pyo3(signature = (t_s, q, qd = None, *, payload_pose = None))]
+    fn write(
+        &self,
+        t_s: &Bound<'_, PyAny>,
+        q: &Bound<'_, PyAny>,
+        qd: Option<&Bound<'_, PyAny>>,
+        payload_pose: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        let t = convert::finite(t_s, "t_s", " s")?;
+        let q = crate::controller::per_arm(q, "q", &self.arm_names, self.dofs)?;
+        let qd = match qd.filter(|v| !v.is_none()) {
+            Some(v) => crate::controller::per_arm(v, "qd", &self.arm_names, self.dofs)?,
+            None => [vec![0.0; self.dofs[0]], vec![0.0; self.dofs[1]]],
+        };
+        let actual: Pose = match convert::opt(payload_pose, |v| convert::pose(v, "payload_pose"))? {
+            Some(p) => p,
+            None => {
+                let hand = |i: usize| {
+                    self.chains[i]
+                        .fk(&q[i])
+                        .map_err(|e| crate::errors::kinematics(e, &format!("q[{:?}]", self.arm_names[i])))
+                };
+                self.grasp.payload_pose(&[hand(0)?, hand(1)?])
+            }
+        };
+        let mut state = self
+            .samples
+            .try_lock()
+            .map_err(|_| error(Kind::Log, "the log is busy in another thread"))?;
+        if let Some(last) = state.1
+            && t <= last
+        {
+            return Err(error(
+                Kind::Argument,
+                format!("t_s: log samples must go forward in time, got {t} s after {last} s"),
+            ));
+        }
+        let mut guard = self
+            .log
+            .try_lock()
+            .map_err(|_| error(Kind::Log, "the log is busy in another thread"))?;
+        let log = guard.as_mut().ok_or_else(|| error(Kind::Log, "the log is closed"))?;
+        log.push(LogSample {
+            t,
+            q: [JointValues::new(&q[0]), JointValues::new(&q[1])],
+            qd: [JointValues::new(&qd[0]), JointValues::new(&qd[1])],
+            joint_torque_nm: None,
+            desired: self.trajectory.sample(t).pose,
+            actual,
+            wrench_sensor: None,
+            wrench_torso: None,
+            internal: None,
+        })
+        .map_err(sim_error)?;
+        *state = (state.0 + 1, Some(t));
+        Ok(())
+    }
+
+    /// Finishes the file with ``status`` and moves it into place; returns its path.
+    #[pyo3(signature = (status = "complete"))]
+    fn close(&self, status: &str) -> PyResult<String> {
+        self.finish(status)
+    }
+
+    fn __enter__(slf: Py<Self>) -> Py<Self> {
+        slf
+    }
+
+    #[pyo3(signature = (kind = None, value = None, _traceback = None))]
+    fn __exit__(
+        &self,
+        kind: Option<&Bound<'_, PyAny>>,
+        value: Option<&Bound<'_, PyAny>>,
+        _traceback: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<bool> {
+        let open = self.log.try_lock().map(|g| g.is_some()).unwrap_or(false);
+        if open {
+            let status = match kind.filter(|k| !k.is_none()) {
+                None => "complete".to_string(),
+                Some(k) => {
+                    let name = k.getattr("__name__").map(|n| n.to_string()).unwrap_or_default();
+                    let why = value.map(|v| v.to_string()).unwrap_or_default();
+                    format!("interrupted: {name}: {why}")
+                }
+            };
+            self.finish(&status)?;
+        }
+        Ok(false)
+    }
+
+    fn __repr__(&self) -> String {
+        let open = self.log.try_lock().map(|g| g.is_some()).unwrap_or(true);
+        format!(
+            "ControllerLog('{}', {})",
+            self.path.display(),
+            if open { "open" } else { "closed" }
+        )
+    }
+}

@@ -293,3 +293,12 @@ def test_grasp_inputs_have_exact_shapes_and_say_so():
     # Any memory layout reads the same.
     hands = END @ GRASP
     np.testing.assert_array_equal(g.residual(hands[::-1][::-1]), g.residual(np.asfortranarray(hands)))
+
+
+def test_an_impossible_sample_is_an_out_of_memory_error():
+    """The outputs are made before the input is read (review: 1e9 real times took 25 s to be
+    refused); a zero-stride view stands in for a huge input without the memory."""
+    tr = PayloadTrajectory.quintic(START, END, 1.0)
+    times = np.broadcast_to(0.0, (10**6, 10**6))        # 1e12 times, no memory behind them
+    with pytest.raises(bimanual.OutOfMemoryError):
+        tr.sample(times)

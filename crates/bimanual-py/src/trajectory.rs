@@ -6,6 +6,7 @@ use bimanual_kinematics::se3::to_euler_xyz;
 use bimanual_kinematics::spline::SplinePose;
 use bimanual_kinematics::trajectory::{OrientationPath, PayloadTrajectory, QuinticPose};
 use nalgebra::Vector3;
+use numpy::PyUntypedArrayMethods;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -19,11 +20,13 @@ pub fn sample_dict<'py>(
     trajectory: &PayloadTrajectory,
     t_s: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let (times, shape) = convert::any_shape(t_s, "t_s")?;
+    // The outputs first: an impossible size is refused before the input is read.
+    let shape = convert::float_array(t_s, "t_s")?.shape().to_vec();
     let with = |tail: &[usize]| -> Vec<usize> { shape.iter().chain(tail).copied().collect() };
     let poses = convert::new_array(py, &with(&[4, 4]))?;
     let vel = convert::new_array(py, &with(&[6]))?;
     let acc = convert::new_array(py, &with(&[6]))?;
+    let (times, _) = convert::any_shape(t_s, "t_s")?;
     convert::fill(&poses, |ps| {
         convert::fill(&vel, |vs| {
             convert::fill(&acc, |as_| {

@@ -25,6 +25,24 @@ pub struct HandTarget {
     pub acceleration: Vector6<f64>,
 }
 
+impl HandTarget {
+    /// A hand target that is `motion` itself (a hand target given directly, not resolved from
+    /// a payload's motion).
+    pub fn from_motion(m: &MotionState) -> Self {
+        let (v, w, a, alpha) = (
+            m.linear_velocity,
+            m.angular_velocity,
+            m.linear_acceleration,
+            m.angular_acceleration,
+        );
+        HandTarget {
+            pose: m.pose,
+            twist: Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z),
+            acceleration: Vector6::new(a.x, a.y, a.z, alpha.x, alpha.y, alpha.z),
+        }
+    }
+}
+
 /// The rigid grasp of a payload by two hands.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Grasp {

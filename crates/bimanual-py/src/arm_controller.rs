@@ -235,29 +235,10 @@ impl PyArmController {
     ) -> PyResult<Bound<'py, PyDict>> {
         let dt = convert::positive(dt_s, "dt_s", " s")?;
         let now = motion(target_pose, target_twist, target_accel, "target_")?;
-        let hand = |m: bimanual_kinematics::trajectory::MotionState| HandTarget {
-            pose: m.pose,
-            twist: nalgebra::Vector6::new(
-                m.linear_velocity.x,
-                m.linear_velocity.y,
-                m.linear_velocity.z,
-                m.angular_velocity.x,
-                m.angular_velocity.y,
-                m.angular_velocity.z,
-            ),
-            acceleration: nalgebra::Vector6::new(
-                m.linear_acceleration.x,
-                m.linear_acceleration.y,
-                m.linear_acceleration.z,
-                m.angular_acceleration.x,
-                m.angular_acceleration.y,
-                m.angular_acceleration.z,
-            ),
-        };
         let targets = HandTargets {
-            start: hand(now),
-            mid: hand(now.extrapolate(0.5 * dt)),
-            end: hand(now.extrapolate(dt)),
+            start: HandTarget::from_motion(&now),
+            mid: HandTarget::from_motion(&now.extrapolate(0.5 * dt)),
+            end: HandTarget::from_motion(&now.extrapolate(dt)),
         };
         let measured = self.settings.feedback == Feedback::Measured;
         self.with(|c| {

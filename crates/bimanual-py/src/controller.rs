@@ -6,7 +6,6 @@ use std::sync::Mutex;
 
 use bimanual_kinematics::control::{Level, StepInfo};
 use bimanual_kinematics::coordination::JointState;
-use bimanual_kinematics::trajectory::MotionState;
 use bimanual_sim::{Controller, RunOptions, Setup};
 use numpy::{PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -545,29 +544,7 @@ impl PyController {
                 }
                 None
             }
-            Some(p) => {
-                let pose = convert::pose(p, "payload_pose")?;
-                let six = |v: Option<&Bound<'_, PyAny>>, what: &str| -> PyResult<[f64; 6]> {
-                    match v.filter(|v| !v.is_none()) {
-                        None => Ok([0.0; 6]),
-                        Some(v) => {
-                            let x = convert::vector(v, what, "", 6)?;
-                            Ok([x[0], x[1], x[2], x[3], x[4], x[5]])
-                        }
-                    }
-                };
-                let (tw, ac) = (
-                    six(payload_twist, "payload_twist")?,
-                    six(payload_accel, "payload_accel")?,
-                );
-                Some(MotionState {
-                    pose,
-                    linear_velocity: nalgebra::Vector3::new(tw[0], tw[1], tw[2]),
-                    angular_velocity: nalgebra::Vector3::new(tw[3], tw[4], tw[5]),
-                    linear_acceleration: nalgebra::Vector3::new(ac[0], ac[1], ac[2]),
-                    angular_acceleration: nalgebra::Vector3::new(ac[3], ac[4], ac[5]),
-                })
-            }
+            Some(p) => Some(crate::grasp::motion(p, payload_twist, payload_accel, "payload_")?),
         };
         self.with(|c| {
             let m = measured.as_ref().map(|s| [&s[0], &s[1]]);

@@ -23,14 +23,20 @@ use crate::errors::{Kind, error, sim_error};
 /// :func:`bimanual.logs.read_log` reads it.
 #[pyclass(module = "bimanual", name = "ControllerLog")]
 pub struct PyControllerLog {
-    log: Mutex<Option<McapLog>>,
+    /// The open log with its sample count and last time; None once closed.
+    log: Mutex<Option<Open>>,
     path: std::path::PathBuf,
     chains: [Chain; 2],
     grasp: Grasp,
     trajectory: PayloadTrajectory,
     dofs: [usize; 2],
     arm_names: [String; 2],
-    samples: Mutex<(usize, Option<f64>)>,
+}
+
+struct Open {
+    log: McapLog,
+    samples: usize,
+    last_t: Option<f64>,
 }
 
 impl PyControllerLog {
@@ -44,31 +50,30 @@ impl PyControllerLog {
         PyControllerLog {
             path: log.path().to_path_buf(),
             dofs: [chains[0].dof(), chains[1].dof()],
-            log: Mutex::new(Some(log)),
+            log: Mutex::new(Some(Open {
+                log,
+                samples: 0,
+                last_t: None,
+            })),
             chains,
             grasp,
             trajectory,
             arm_names,
-            samples: Mutex::new((0, None)),
         }
     }
 
     fn finish(&self, status: &str) -> PyResult<String> {
-        let log = self
+        let open = self
             .log
             .try_lock()
             .map_err(|_| error(Kind::Log, "the log is busy in another thread"))?
             .take()
             .ok_or_else(|| error(Kind::Log, "the log is already closed"))?;
-        let (samples, last) = *self
-            .samples
-            .lock()
-            .map_err(|_| error(Kind::Log, "log state poisoned"))?;
         let mut m = BTreeMap::new();
         m.insert("status".to_string(), status.to_string());
-        m.insert("samples".to_string(), samples.to_string());
-        m.insert("end_time_s".to_string(), format!("{}", last.unwrap_or(0.0)));
-        log.finish(m).map(|p| p.display().to_string()).map_err(sim_error)
+        m.insert("samples".to_string(), open.samples.to_string());
+        m.insert("end_time_s".to_string(), format!("{}", open.last_t.unwrap_or(0.0)));
+        open.log.finish(m).map(|p| p.display().to_string()).map_err(sim_error)
     }
 }
 
@@ -109,11 +114,12 @@ impl PyControllerLog {
                 self.grasp.payload_pose(&[hand(0)?, hand(1)?])
             }
         };
-        let mut state = self
-            .samples
+        let mut guard = self
+            .log
             .try_lock()
             .map_err(|_| error(Kind::Log, "the log is busy in another thread"))?;
-        if let Some(last) = state.1
+        let open = guard.as_mut().ok_or_else(|| error(Kind::Log, "the log is closed"))?;
+        if let Some(last) = open.last_t
             && t <= last
         {
             return Err(error(
@@ -121,24 +127,21 @@ impl PyControllerLog {
                 format!("t_s: log samples must go forward in time, got {t} s after {last} s"),
             ));
         }
-        let mut guard = self
-            .log
-            .try_lock()
-            .map_err(|_| error(Kind::Log, "the log is busy in another thread"))?;
-        let log = guard.as_mut().ok_or_else(|| error(Kind::Log, "the log is closed"))?;
-        log.push(LogSample {
-            t,
-            q: [JointValues::new(&q[0]), JointValues::new(&q[1])],
-            qd: [JointValues::new(&qd[0]), JointValues::new(&qd[1])],
-            joint_torque_nm: None,
-            desired: self.trajectory.sample(t).pose,
-            actual,
-            wrench_sensor: None,
-            wrench_torso: None,
-            internal: None,
-        })
-        .map_err(sim_error)?;
-        *state = (state.0 + 1, Some(t));
+        open.log
+            .push(LogSample {
+                t,
+                q: [JointValues::new(&q[0]), JointValues::new(&q[1])],
+                qd: [JointValues::new(&qd[0]), JointValues::new(&qd[1])],
+                joint_torque_nm: None,
+                desired: self.trajectory.sample(t).pose,
+                actual,
+                wrench_sensor: None,
+                wrench_torso: None,
+                internal: None,
+            })
+            .map_err(sim_error)?;
+        open.samples += 1;
+        open.last_t = Some(t);
         Ok(())
     }
 

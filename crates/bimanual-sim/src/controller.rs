@@ -205,25 +205,10 @@ impl Controller {
             // target that jumps, or a command that saturated one arm, breaks the chain), and the
             // measured hands must be there too.
             let own = [&self.own[0], &self.own[1]];
-            check_state(
-                guard,
-                &self.setup,
-                self.coordinator.grasp(),
-                t_s,
-                now,
-                own,
-                Checked::Command,
-            )?;
-            if let Some(m) = measured {
-                check_state(
-                    guard,
-                    &self.setup,
-                    self.coordinator.grasp(),
-                    t_s,
-                    now,
-                    m,
-                    Checked::Measured,
-                )?;
+            for (state, checked) in [(Some(own), Checked::Command), (measured, Checked::Measured)] {
+                if let Some(state) = state {
+                    check_state(guard, &self.setup, self.coordinator.grasp(), t_s, now, state, checked)?;
+                }
             }
         }
         let dt = self.setup.control_period_s;

@@ -10,13 +10,18 @@ use bimanual_sim::record::pose_at;
 use bimanual_sim::{EngineKind, PhysicsSettings, RunConfig, RunOptions, Scenario, build};
 use nalgebra::Vector3;
 
-/// Largest |Σ F_wrist − Newton| (N) over a paper-rmac run with `substeps` Rapier substeps, m g
-/// for scale, and the static moment balance's residual at t = 0 (N·m).
-fn newton_residual(substeps: usize) -> (f64, f64, f64) {
+/// Largest |Σ F_wrist − Newton| (N) over a paper-rmac run with `substeps` Rapier substeps per
+/// physics step, m g for scale, and the static moment balance's residual at t = 0 (N·m).
+///
+/// Sample k's wrenches are the averages over the control period (t_{k−1}, t_k], so they balance
+/// the momentum gained in it: m (v_k − v_{k−1}) / Δt with v_k = (x_k − x_{k−1}) / Δt, the second
+/// difference centred on k − 1.
+fn newton_residual(substeps: usize, physics_rate_hz: Option<f64>) -> (f64, f64, f64) {
     let robot = humanoid::robot().unwrap();
     let scenario = Scenario::load("paper-rmac").unwrap();
     let mut config = RunConfig::new(RunOptions::new(Level::Acceleration), EngineKind::Rapier);
     config.physics.substeps = Some(substeps);
+    config.physics.physics_rate_hz = physics_rate_hz;
     let mut built = build(&robot, &scenario, &config).unwrap();
     built.runner.advance(usize::MAX).unwrap();
     let setup = built.runner.setup().clone();
@@ -58,11 +63,11 @@ fn newton_residual(substeps: usize) -> (f64, f64, f64) {
     }
     let static_moment = (moment - weights).norm();
     let mut worst = 0.0f64;
-    for k in 2..r.len() - 1 {
-        let mut newton = (second(&payload, k) - g) * m;
+    for k in 3..r.len() - 1 {
+        let mut newton = (second(&payload, k - 1) - g) * m;
         let mut measured = Vector3::zeros();
         for (a, hand) in hands.iter().enumerate() {
-            newton += (second(&|k| hand_com(k, a), k) - g) * hand.mass_kg;
+            newton += (second(&|k| hand_com(k, a), k - 1) - g) * hand.mass_kg;
             let w = &r.wrench_torso[(2 * k + a) * 6..(2 * k + a) * 6 + 3];
             measured += Vector3::new(w[0], w[1], w[2]);
         }
@@ -71,18 +76,41 @@ fn newton_residual(substeps: usize) -> (f64, f64, f64) {
     (worst, m * g.norm(), static_moment)
 }
 
-#[test]
-fn wrist_forces_obey_newton_for_payload_and_hands_during_a_motion() {
-    let (worst, mg, static_moment) = newton_residual(1);
-    // Measured 3.6e-3 N of m g = 98 N: the one-step frame lag of the weld readout (issue 12).
-    // (With 2 substeps it is 0.32 N, the known substep error; not asserted here.)
+/// Asserts the balance for one physics setting. Measured (paper-rmac, 10 s, 1 kHz control):
+/// 3.4e-5 N at 1 substep, 3.5e-5 N at 2, 1.1e-4 N at 4, against m g = 98 N; before the sensing
+/// summed the substeps' impulses and expressed them where the weld frame was, 3.6e-3 N, 0.32 N
+/// and 1.5 N.
+fn assert_newton(substeps: usize, physics_rate_hz: Option<f64>) {
+    let (worst, mg, static_moment) = newton_residual(substeps, physics_rate_hz);
     assert!(
-        worst < 1e-2,
-        "Σ wrist force misses Newton by {worst:.3e} N (m g = {mg:.1} N)"
+        worst < 5e-4,
+        "{substeps} substep(s), physics at {physics_rate_hz:?} Hz: Σ wrist force misses Newton by {worst:.3e} N \
+         (m g = {mg:.1} N)"
     );
     // Measured 7.1e-5 N·m.
     assert!(
         static_moment < 5e-4,
         "wrist moments miss the static balance by {static_moment:.3e} N·m"
     );
+}
+
+#[test]
+fn wrist_forces_obey_newton_during_a_motion_at_one_substep() {
+    assert_newton(1, None);
+}
+
+#[test]
+fn wrist_forces_obey_newton_during_a_motion_at_two_substeps() {
+    assert_newton(2, None);
+}
+
+#[test]
+fn wrist_forces_obey_newton_during_a_motion_at_four_substeps() {
+    assert_newton(4, None);
+}
+
+#[test]
+fn wrist_forces_obey_newton_with_physics_faster_than_control() {
+    // Two physics steps of two substeps per control period.
+    assert_newton(2, Some(2000.0));
 }

@@ -5,6 +5,7 @@
 
 use bimanual_kinematics::arm_control::CommandView;
 use bimanual_kinematics::mechanics::feedforward_torques;
+use nalgebra::Vector3;
 
 use super::world::read_joints;
 use super::{RapierEngine, rv};
@@ -57,6 +58,9 @@ impl RapierEngine {
                 }
             }
         }
+        for arm in self.arms.iter_mut() {
+            arm.weld_impulse = [Vector3::zeros(); 2];
+        }
         for sub in 0..self.steps_per_control {
             let frac = (sub + 1) as f64 / self.steps_per_control as f64;
             for (arm, c) in self.arms.iter().zip(commands) {
@@ -86,7 +90,9 @@ impl RapierEngine {
                     }
                 }
             }
+            let before = self.tool_poses();
             self.step_once();
+            self.accumulate_weld_impulses(&before);
             for arm in &self.arms {
                 for &body in &arm.bodies {
                     self.bodies[body].reset_torques(false);

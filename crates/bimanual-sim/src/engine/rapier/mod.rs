@@ -3,9 +3,12 @@
 //! feed-forward, and wrist force/torque sensing from the weld impulses.
 //!
 //! Facts this module relies on (checked by `tests/physics.rs`; see `docs/physics.md`):
-//! - A weld's `impulses` are those of the last substep of length h = dt / substeps:
-//!   F = λ_lin / h, T = ½ λ_ang / h, in frame 1's axes, acting on body 1 (the arm) at frame 1's
-//!   origin (the tool point).
+//! - A weld's `impulses` are the whole physics step's, summed over its substeps (our patch of
+//!   Rapier, `third_party/PATCHES.md`): force λ_lin, moment ½ λ_ang, in frame 1's axes, acting
+//!   on body 1 (the arm) at frame 1's origin (the tool point). The rows of each substep are
+//!   built at the substep's start, so the sum is expressed with frame 1 where it was on average
+//!   over those instants; the sensing adds the steps of a control period in torso axes and
+//!   divides by the period.
 //! - The joint PD is realised by Rapier's implicit joint spring (`set_spring`) and damping
 //!   (`damping_mut`), which hold their law exactly; motor rows coupled with the welds did not.
 //!   The velocity feed-forward d·q̇* and the torque feed-forward are applied as equal and opposite
@@ -85,6 +88,9 @@ struct Arm {
     link_ids: Vec<usize>,
     dofs: Vec<usize>,
     weld: rp::ImpulseJointHandle,
+    /// The weld's impulse on the last link over the current control period, torso axes: force
+    /// (N·s) and moment about the torso origin (N·m·s).
+    weld_impulse: [Vector3<f64>; 2],
     last_link_from_tool: Pose,
     last_link_from_sensor: Pose,
     /// Hand beyond the sensor, in the sensor frame.

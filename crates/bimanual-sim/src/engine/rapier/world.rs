@@ -90,6 +90,7 @@ impl RapierEngine {
                 link_ids: vec![0; n],
                 dofs: vec![0; n],
                 weld: rp::ImpulseJointHandle::invalid(),
+                weld_impulse: [Vector3::zeros(); 2],
                 hand,
                 effort,
                 stiffness,

@@ -34,8 +34,8 @@ def per_step_mujoco(steps: int = 5000, repeats: int = 5) -> tuple[float, float]:
     import mujoco
 
     r = bimanual.run("paper-rmac", level="position", engine="rapier", control_rate_hz=1000, progress=False)
-    kp = np.tile(r.physics["joint_stiffness_nm_per_rad"], (2, 1))
-    kv = np.tile(r.physics["joint_damping_nms_per_rad"], (2, 1))
+    kp, kv = (np.array([r.physics[key][arm] for arm in r.arm_names])
+              for key in ("joint_stiffness_nm_per_rad", "joint_damping_nms_per_rad"))
     twin = MujocoTwin(scenario="paper-rmac", q0=r.q[0], grasp=r.grasp, kp=kp, kv=kv)
     model, data = twin.model, twin.data
     z = np.zeros((2, 7))

@@ -57,11 +57,14 @@ def test_a_scenario_replayed_in_mujoco_follows_the_same_payload_path_and_loads()
     angle = np.degrees(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)))
     assert angle.max() <= 0.01
     # Wrist wrenches agree once both have taken up the load (the first 0.1 s, in which the
-    # welds start from zero force, differ by up to 8 N): measured ≤ 0.2 N and 0.2 N·m, i.e.
-    # 0.3 % of each hand's 59 N.
+    # welds start from zero force, differ by up to 8 N). Measured, as a fraction of each hand's
+    # wrench along the whole motion: force 0.028 %, torque 0.15 % (0.3 % and 6.5 % when the
+    # payload hung from two welds that 8 PGS iterations did not close).
     settled = r.time_s[1:] >= 0.1
-    d = mj["wrench_torso"][settled] - r.wrench_torso[1:][settled]
-    assert np.abs(d[..., :3]).max() <= 0.5
-    assert np.abs(d[..., 3:]).max() <= 0.5
+    theirs = mj["wrench_torso"][settled]
+    d = theirs - r.wrench_torso[1:][settled]
+    force = np.linalg.norm(d[..., :3], axis=-1) / np.linalg.norm(theirs[..., :3], axis=-1)
+    torque = np.linalg.norm(d[..., 3:], axis=-1) / np.linalg.norm(theirs[..., 3:], axis=-1)
+    assert force.max() <= 1e-3 and torque.max() <= 5e-3, (force.max(), torque.max())
     # And the joints follow the same path.
     assert np.abs(mj["q"] - r.q[1:]).max() <= 1e-3

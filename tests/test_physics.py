@@ -79,6 +79,18 @@ def test_internal_force_is_reported(runs):
     assert r.weld_error.shape == (len(r), 2, 2) and r.weld_error.max() < 1e-4
 
 
+@pytest.mark.parametrize("scenario, level", [("paper-rmpc", "position"), ("paper-rmrc", "velocity"),
+                                             ("paper-rmac", "acceleration")])
+def test_with_feedforward_the_hands_do_not_squeeze_the_payload(scenario, level):
+    """The feed-forward splits the payload's wrench with no internal part, and the loop closes
+    exactly (one weld against the multibody dynamics), so what internal force remains is the
+    servos' tracking error. Measured peak: 0.0086, 0.0125, 0.0104 N (0.30-0.45 N with two
+    welds)."""
+    s = bimanual.run(scenario, level=level, engine="rapier", progress=False).summary()
+    assert s.internal["peak_internal_force_n"] <= 0.02
+    assert s.internal["peak_internal_moment_nm"] <= 0.01
+
+
 def test_measured_feedback_makes_the_arms_fight():
     """Closing each arm's loop on its own measured pose integrates the part of the error the
     rigid grasp will not let it fix: internal force grows (the paper's velocity-level remark)."""

@@ -1,8 +1,11 @@
 //! The Rapier (rapier3d-f64) engine: both arms as reduced-coordinate multibodies on the fixed
-//! torso, the payload a free rigid body welded to both hands, joint PD actuators with optional
-//! feed-forward, and wrist force/torque sensing from the weld impulses.
+//! torso, the payload a link of the first arm's multibody fixed to its hand and welded to the
+//! other hand (one loop closure), joint PD actuators with optional feed-forward, and wrist
+//! force/torque sensing from the weld impulse and the payload's Newton–Euler.
 //!
 //! Facts this module relies on (checked by `tests/physics.rs`; see `docs/physics.md`):
+//! - The welded hand's wrench is the weld's; the carrying hand's is what the payload's momentum
+//!   change over the control period needs beyond it, gravity and the external load.
 //! - A weld's `impulses` are the whole physics step's, summed over its substeps (our patch of
 //!   Rapier, `third_party/PATCHES.md`): force λ_lin, moment ½ λ_ang, in frame 1's axes, acting
 //!   on body 1 (the arm) at frame 1's origin (the tool point). The rows of each substep are
@@ -75,6 +78,10 @@ fn x_onto_z() -> Pose {
     pose(rot_y(-std::f64::consts::FRAC_PI_2), Vector3::zeros())
 }
 
+/// The arm whose multibody carries the payload as a link; the other arm's hand closes the loop
+/// with a weld.
+const CARRIER: usize = 0;
+
 /// One arm in the world; every per-joint vector has the arm's joint count, sized once when the
 /// world is built.
 struct Arm {
@@ -87,7 +94,9 @@ struct Arm {
     /// Link ids in the multibody and the joints' indices in its generalized vectors.
     link_ids: Vec<usize>,
     dofs: Vec<usize>,
-    weld: rp::ImpulseJointHandle,
+    /// The weld that closes the loop at this hand; None for the arm that carries the payload
+    /// as a link of its multibody.
+    weld: Option<rp::ImpulseJointHandle>,
     /// The weld's impulse on the last link over the current control period, torso axes: force
     /// (N·s) and moment about the torso origin (N·m·s).
     weld_impulse: [Vector3<f64>; 2],
@@ -137,8 +146,13 @@ pub struct RapierEngine {
     soft_bodies: rp::SoftBodySet,
     ccd: rp::CCDSolver,
     arms: [Arm; 2],
+    /// The payload: a link of arm [`CARRIER`]'s multibody, welded to the other hand.
     payload: rp::RigidBodyHandle,
     payload_props: Payload,
+    /// The extra wrench on the payload, `[f; τ]` at its centre, torso axes (N, N·m).
+    payload_external: Vector6<f64>,
+    /// The payload's momentum at the start of the control period (see `sensing`).
+    payload_start_momentum: Option<[Vector3<f64>; 2]>,
     grasp: [Pose; 2],
     geometry: GraspGeometry,
     steps_per_control: usize,
@@ -162,6 +176,7 @@ impl RapierEngine {
     /// An extra wrench on the payload, `[f; τ]` (N, N·m) at its centre, torso axes, kept until
     /// changed (a disturbance, or a known load for checking the sensors).
     pub fn set_payload_external_wrench(&mut self, w: &Vector6<f64>) {
+        self.payload_external = *w;
         let b = &mut self.bodies[self.payload];
         b.reset_forces(true);
         b.reset_torques(true);

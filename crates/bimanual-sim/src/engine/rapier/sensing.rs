@@ -12,7 +12,7 @@ use bimanual_kinematics::se3::{Pose, so3_log};
 use bimanual_kinematics::wrench::rotate;
 use nalgebra::{Vector3, Vector6};
 
-use super::{RapierEngine, from_rapier, v3};
+use super::{CARRIER, RapierEngine, from_rapier, v3};
 use crate::engine::WristWrench;
 
 impl RapierEngine {
@@ -33,7 +33,7 @@ impl RapierEngine {
         let frac = (n - 1.0) / (2.0 * n);
         let after = self.tool_poses();
         for (i, arm) in self.arms.iter_mut().enumerate() {
-            let Some(joint) = self.impulse_joints.get(arm.weld) else {
+            let Some(joint) = arm.weld.and_then(|w| self.impulse_joints.get(w)) else {
                 continue;
             };
             let imp = joint.impulses;
@@ -46,41 +46,89 @@ impl RapierEngine {
         }
     }
 
-    /// Updates the payload pose, the weld wrenches and errors and the wrist sensors in
-    /// `self.sensing` after a control period of `control_dt` (None: before the first; the joint
-    /// torques are written by the actuation).
+    /// The payload's linear momentum (N·s) and angular momentum about its centre (N·m·s),
+    /// torso axes.
+    fn payload_momentum(&self) -> [Vector3<f64>; 2] {
+        let body = &self.bodies[self.payload];
+        let rot = from_rapier(body.position()).rotation;
+        let inertia = rot * self.payload_props.inertia_kg_m2 * rot.transpose();
+        [
+            v3(body.linvel()) * self.payload_props.mass_kg,
+            inertia * v3(body.angvel()),
+        ]
+    }
+
+    /// The wrench the carrying hand applies to the payload over the control period, `[f; τ]` at
+    /// its tool point `at`, torso axes: the payload's Newton–Euler over the period less the other
+    /// hand's weld (`other`, at `other_at`), gravity and the external load.
+    fn carrier_wrench_on_payload(
+        &self,
+        dt: f64,
+        start: &[Vector3<f64>; 2],
+        at: &Vector3<f64>,
+        other: &Vector6<f64>,
+        other_at: &Vector3<f64>,
+    ) -> Vector6<f64> {
+        let [p1, l1] = self.payload_momentum();
+        let c = self.sensing.payload_pose.translation.vector;
+        let m = self.payload_props.mass_kg;
+        let ext = &self.payload_external;
+        let other_f = other.fixed_rows::<3>(0).into_owned();
+        let force = (p1 - start[0]) / dt - self.settings.gravity * m - other_f - ext.fixed_rows::<3>(0);
+        let moment_c =
+            (l1 - start[1]) / dt - (other.fixed_rows::<3>(3) + (other_at - c).cross(&other_f)) - ext.fixed_rows::<3>(3);
+        let moment = moment_c - (at - c).cross(&force);
+        Vector6::new(force.x, force.y, force.z, moment.x, moment.y, moment.z)
+    }
+
+    /// Updates the payload pose, the hands' wrenches on it, the weld errors and the wrist sensors
+    /// in `self.sensing` after a control period of `control_dt` (None: before the first; the
+    /// joint torques are written by the actuation).
     pub(super) fn read_sensing(&mut self, control_dt: Option<f64>, saturated: [usize; 2]) {
         let payload_pose = from_rapier(self.bodies[self.payload].position());
-        let s = &mut self.sensing;
-        s.payload_pose = payload_pose;
-        s.torque_saturated = saturated;
-        let g = self.settings.gravity;
-        for i in 0..2 {
-            let arm = &mut self.arms[i];
-            let last = &self.bodies[arm.last_body()];
-            let last_pose = from_rapier(last.position());
-            let tool = last_pose * arm.last_link_from_tool;
-            let sensor = last_pose * arm.last_link_from_sensor;
-            // Weld: wrench on the last link (body 1) from the payload over the period, torso
-            // axes, moments about the tool point at the period's end.
-            let wrench_on_hand = match control_dt {
-                Some(dt) => {
+        self.sensing.payload_pose = payload_pose;
+        self.sensing.torque_saturated = saturated;
+        let tools = self.tool_poses();
+        // The welded hand's wrench from the weld impulses: on the last link (body 1) from the
+        // payload over the period, moments about the tool point at the period's end.
+        for (i, arm) in self.arms.iter().enumerate() {
+            let tool = &tools[i];
+            let frame2 = payload_pose * self.grasp[i];
+            let dp = (frame2.translation.vector - tool.translation.vector).norm();
+            let da = so3_log(&(frame2.rotation * tool.rotation.inverse())).norm();
+            self.sensing.weld_error[i] = (dp, da);
+            let Some(weld) = arm.weld else { continue };
+            self.sensing.on_payload[i] = match (control_dt, self.impulse_joints.get(weld)) {
+                (Some(dt), Some(_)) => {
                     let [f, m_origin] = arm.weld_impulse;
                     let m = m_origin - tool.translation.vector.cross(&f);
-                    Vector6::new(f.x, f.y, f.z, m.x, m.y, m.z) / dt
+                    -Vector6::new(f.x, f.y, f.z, m.x, m.y, m.z) / dt
                 }
-                None => Vector6::zeros(),
-            };
-            s.weld_error[i] = match self.impulse_joints.get(arm.weld) {
-                Some(_) => {
-                    let frame2 = payload_pose * self.grasp[i];
-                    let dp = (frame2.translation.vector - tool.translation.vector).norm();
-                    let da = so3_log(&(frame2.rotation * tool.rotation.inverse())).norm();
-                    (dp, da)
+                (None, Some(_)) => Vector6::zeros(),
+                (_, None) => {
+                    self.sensing.weld_error[i] = (f64::INFINITY, f64::INFINITY);
+                    Vector6::zeros()
                 }
-                None => (f64::INFINITY, f64::INFINITY),
             };
-            s.on_payload[i] = -wrench_on_hand;
+        }
+        // The carrying hand's from the payload's Newton–Euler.
+        let momentum = self.payload_momentum();
+        if let (Some(dt), Some(start)) = (control_dt, self.payload_start_momentum) {
+            let (c, w) = (CARRIER, 1 - CARRIER);
+            self.sensing.on_payload[c] = self.carrier_wrench_on_payload(
+                dt,
+                &start,
+                &tools[c].translation.vector,
+                &self.sensing.on_payload[w],
+                &tools[w].translation.vector,
+            );
+        }
+        self.payload_start_momentum = Some(momentum);
+        let g = self.settings.gravity;
+        for (i, arm) in self.arms.iter_mut().enumerate() {
+            let last = &self.bodies[arm.last_body()];
+            let sensor = from_rapier(last.position()) * arm.last_link_from_sensor;
+            let wrench_on_hand = -self.sensing.on_payload[i];
             // The hand's motion: velocities from Rapier, accelerations by differences over the
             // control period.
             let (hand_com, _) = inertial_in(&arm.hand, &sensor);
@@ -97,10 +145,10 @@ impl RapierEngine {
                 &sensor,
                 &motion,
                 &wrench_on_hand,
-                &tool.translation.vector,
+                &tools[i].translation.vector,
                 &g,
             );
-            s.wrist_wrench[i] = WristWrench {
+            self.sensing.wrist_wrench[i] = WristWrench {
                 in_torso,
                 in_sensor: rotate(&in_torso, &sensor.rotation.inverse()),
             };

@@ -1,11 +1,12 @@
 //! Building the world: both arms as multibodies on the fixed torso at the initial posture, the
-//! payload welded to both hands; stepping it and reading the joints back.
+//! payload a link of the first arm welded to the second hand; stepping it and reading the joints
+//! back.
 
 use bimanual_kinematics::coordination::JointState;
 use bimanual_kinematics::dynamics::DynamicsWork;
 use bimanual_kinematics::se3::Pose;
 use bimanual_kinematics::wrench::GraspGeometry;
-use nalgebra::{DVector, Vector3};
+use nalgebra::{DVector, Vector3, Vector6};
 use rapier3d_f64::prelude as rp;
 
 use super::settings::{PhysicsSettings, integration, joint_gains};
@@ -16,7 +17,7 @@ use crate::setup::Setup;
 
 impl RapierEngine {
     /// Builds the world at the setup's initial posture, the payload at its start pose and the
-    /// welds closed exactly.
+    /// loop closed exactly.
     pub fn new(setup: &Setup, urdf: &urdf_rs::Robot, settings: PhysicsSettings) -> Result<RapierEngine, SimError> {
         let (params, steps_per_control) = integration(&settings, setup.control_period_s)?;
         let mut bodies = rp::RigidBodySet::new();
@@ -89,7 +90,7 @@ impl RapierEngine {
                 first_joint: first_joint.ok_or_else(|| SimError::Setup(format!("arm {name:?} has no joints")))?,
                 link_ids: vec![0; n],
                 dofs: vec![0; n],
-                weld: rp::ImpulseJointHandle::invalid(),
+                weld: None,
                 weld_impulse: [Vector3::zeros(); 2],
                 hand,
                 effort,
@@ -110,7 +111,10 @@ impl RapierEngine {
             Err(_) => return Err(SimError::Setup("two arms expected".into())),
         };
 
-        // Payload and welds, created at the actual hand poses so the loop closes exactly.
+        // The payload is a link of the first arm's multibody, fixed to its hand, and the second
+        // hand closes the loop with one weld: the grasp is one set of six rows, solved against
+        // the reduced-coordinate dynamics, instead of two welds that hold the loop shut only
+        // as far as the iterations converge (0.3-0.45 N of spurious squeeze at 8 iterations).
         let payload_props = setup.scenario.payload;
         let mp = rp::MassProperties::with_inertia_matrix(
             rp::Vector::ZERO,
@@ -124,13 +128,18 @@ impl RapierEngine {
                 .can_sleep(false)
                 .build(),
         );
-        for (i, arm) in arms.iter_mut().enumerate() {
-            let weld = rp::FixedJointBuilder::new()
-                .local_frame1(to_rapier(&arm.last_link_from_tool))
-                .local_frame2(to_rapier(&setup.grasp.payload_from_hand[i]))
-                .contacts_enabled(false);
-            arm.weld = impulse_joints.insert(arm.last_body(), payload, weld, true);
-        }
+        let [carrier, closer] = &mut arms;
+        let grip = rp::FixedJointBuilder::new()
+            .local_frame1(to_rapier(&carrier.last_link_from_tool))
+            .local_frame2(to_rapier(&setup.grasp.payload_from_hand[0]));
+        multibody_joints
+            .insert(carrier.last_body(), payload, grip, true)
+            .ok_or_else(|| SimError::Setup("rapier refused the payload as a link of the first arm".into()))?;
+        let weld = rp::FixedJointBuilder::new()
+            .local_frame1(to_rapier(&closer.last_link_from_tool))
+            .local_frame2(to_rapier(&setup.grasp.payload_from_hand[1]))
+            .contacts_enabled(false);
+        closer.weld = Some(impulse_joints.insert(closer.last_body(), payload, weld, true));
 
         let mut engine = RapierEngine {
             params,
@@ -149,6 +158,8 @@ impl RapierEngine {
             arms,
             payload,
             payload_props,
+            payload_external: Vector6::zeros(),
+            payload_start_momentum: None,
             grasp: setup.grasp.payload_from_hand,
             geometry: GraspGeometry::new(&setup.grasp.payload_from_hand),
             steps_per_control,

@@ -54,7 +54,11 @@ def per_step_pinocchio(steps: int = 3000) -> float:
             # Closed-chain resolution of the hand target.
             Th = P @ grasp[i]
             r = Th[:3, 3] - P[:3, 3]
-            vd = np.concatenate([V[:3] + np.cross(V[3:], r), V[3:]])
+            # ω × r written out: np.cross costs ~15 µs per call on 3-vectors, more than the
+            # rest of the step, and would inflate the ratio.
+            w_, v_ = V[3:], V[:3]
+            vd = np.array([v_[0] + w_[1] * r[2] - w_[2] * r[1], v_[1] + w_[2] * r[0] - w_[0] * r[2],
+                           v_[2] + w_[0] * r[1] - w_[1] * r[0], w_[0], w_[1], w_[2]])
             J = pin.computeFrameJacobian(model, data, q, fids[i], pin.LOCAL_WORLD_ALIGNED)[:, idx[i]]
             M = data.oMf[fids[i]]
             e = np.concatenate([Th[:3, 3] - M.translation, pin.log3(Th[:3, :3] @ M.rotation.T)])

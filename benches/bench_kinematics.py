@@ -23,17 +23,18 @@ def best_per_call(stmt, number: int, repeat: int = 7) -> float:
 def main() -> None:
     robot = bimanual.Robot.humanoid()
     arm = robot.arm("left")
-    model = pin.buildModelFromUrdf(str(bimanual.assets.path("robots/humanoid.urdf")))
+    full = pin.buildModelFromUrdf(str(bimanual.assets.path("robots/humanoid.urdf")))
+    # Like for like: Pinocchio on this arm's 7 joints alone (the other arm locked), updating only
+    # the tool frame, as bimanual's per-arm calls do.
+    locked = [full.getJointId(n) for n in full.names[1:] if n not in arm.joint_names]
+    model = pin.buildReducedModel(full, locked, pin.neutral(full))
     data = model.createData()
     fid = model.getFrameId(arm.tool_frame)
     rng = np.random.default_rng(0)
     q = rng.uniform(arm.limits[:, 0], arm.limits[:, 1])
     qd = rng.uniform(-1, 1, 7)
-    qp = pin.neutral(model)
-    vp = np.zeros(model.nv)
-    idx = [model.joints[model.getJointId(n)].idx_q for n in arm.joint_names]
-    qp[idx] = q
-    vp[idx] = qd
+    assert model.nq == 7 and list(model.names[1:]) == list(arm.joint_names)
+    qp, vp = q.copy(), qd.copy()
     zero = np.zeros(model.nv)
     T = arm.fk(q)
 
@@ -43,7 +44,7 @@ def main() -> None:
         rows.append((name, ours, theirs))
 
     n = 20000
-    row("fk (tool pose)", best_per_call(lambda: arm.fk(q), n), best_per_call(lambda: (pin.framesForwardKinematics(model, data, qp), data.oMf[fid].homogeneous), n))
+    row("fk (tool pose)", best_per_call(lambda: arm.fk(q), n), best_per_call(lambda: (pin.forwardKinematics(model, data, qp), pin.updateFramePlacement(model, data, fid).homogeneous), n))
     row(
         "jacobian (base/LWA)",
         best_per_call(lambda: arm.jacobian(q), n),
@@ -66,7 +67,7 @@ def main() -> None:
         best_per_call(
             lambda: (
                 pin.computeJointJacobiansTimeVariation(model, data, qp, vp),
-                pin.updateFramePlacements(model, data),
+                pin.updateFramePlacement(model, data, fid),
                 pin.getFrameJacobianTimeVariation(model, data, fid, pin.LOCAL_WORLD_ALIGNED),
             ),
             n,

@@ -313,8 +313,9 @@ def run(
         level: ``"position"``, ``"velocity"`` or ``"acceleration"`` (``"RMPC"``, ``"RMRC"``,
             ``"RMAC"`` accepted too); default: the scenario's own level, else position.
         engine: ``"kinematic"`` (the joints do exactly what is commanded) or ``"rapier"`` (a
-            rapier3d-f64 multibody co-simulation with joint PD actuators, the payload welded to
-            both hands, and wrist force/torque sensors).
+            rapier3d-f64 multibody co-simulation with joint PD actuators, the payload held
+            rigidly by both hands (a link of the left-side arm, welded to the other hand), and
+            wrist force/torque sensors).
         feedforward: (rapier) gravity compensation of the arms plus load sharing of the
             payload through Jᵀ; default on (or the scenario's ``[simulation] feedforward``).
         control_rate_hz: overrides the scenario's control rate.

@@ -23,7 +23,8 @@ pub const MAX_PHYSICS_RATE_HZ: f64 = 100_000.0;
 pub enum EngineKind {
     /// The joints do exactly what is commanded.
     Kinematic,
-    /// A rapier3d-f64 multibody co-simulation with the payload welded to both hands.
+    /// A rapier3d-f64 multibody co-simulation with the payload held rigidly by both hands (a
+    /// link of the first arm, welded to the second hand).
     Rapier,
 }
 

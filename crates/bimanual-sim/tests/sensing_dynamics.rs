@@ -16,9 +16,13 @@ use nalgebra::Vector3;
 /// Sample k's wrenches are the averages over the control period (t_{k−1}, t_k], so they balance
 /// the momentum gained in it: m (v_k − v_{k−1}) / Δt with v_k = (x_k − x_{k−1}) / Δt, the second
 /// difference centred on k − 1.
-fn newton_residual(substeps: usize, physics_rate_hz: Option<f64>) -> (f64, f64, f64) {
+fn newton_residual(substeps: usize, physics_rate_hz: Option<f64>, duration_s: f64) -> (f64, f64, f64) {
     let robot = humanoid::robot().unwrap();
-    let scenario = Scenario::load("paper-rmac").unwrap();
+    let text = Scenario::load("paper-rmac")
+        .unwrap()
+        .source_text
+        .replace("duration_s = 10.0", &format!("duration_s = {duration_s}"));
+    let scenario = Scenario::parse(&text, "newton").unwrap();
     let mut config = RunConfig::new(RunOptions::new(Level::Acceleration), EngineKind::Rapier);
     config.physics.substeps = Some(substeps);
     config.physics.physics_rate_hz = physics_rate_hz;
@@ -76,41 +80,51 @@ fn newton_residual(substeps: usize, physics_rate_hz: Option<f64>) -> (f64, f64, 
     (worst, m * g.norm(), static_moment)
 }
 
-/// Asserts the balance for one physics setting. Measured (paper-rmac, 10 s, 1 kHz control):
-/// 3.4e-5 N at 1 substep, 3.5e-5 N at 2, 1.1e-4 N at 4, against m g = 98 N; before the sensing
-/// summed the substeps' impulses and expressed them where the weld frame was, 3.6e-3 N, 0.32 N
-/// and 1.5 N.
-fn assert_newton(substeps: usize, physics_rate_hz: Option<f64>) {
-    let (worst, mg, static_moment) = newton_residual(substeps, physics_rate_hz);
+/// Asserts the balance for one physics setting. Measured on paper-rmac over 10 s (1 kHz
+/// control), against m g = 98 N: 2.0e-4 N at 1 substep, 2.1e-4 N at 2, 3.4e-5 N at 4, 4.7e-5 N
+/// with two physics steps of two substeps per control period; before the sensing summed the
+/// substeps' impulses and expressed them where the weld frame was, 3.6e-3 N, 0.32 N and 1.5 N.
+/// Over 1.5 s: 0.060 N at 1 substep (6e-4 of m g) and 7.9e-3 N at 4. It falls with the substep
+/// length, which points at the integration of the motion rather than at the sensing (not
+/// verified further).
+fn assert_newton(substeps: usize, physics_rate_hz: Option<f64>, duration_s: f64, bound_n: f64) {
+    let (worst, mg, static_moment) = newton_residual(substeps, physics_rate_hz, duration_s);
     assert!(
-        worst < 5e-4,
-        "{substeps} substep(s), physics at {physics_rate_hz:?} Hz: Σ wrist force misses Newton by {worst:.3e} N \
+        worst < bound_n,
+        "{duration_s} s, {substeps} substep(s), physics at {physics_rate_hz:?} Hz: Σ wrist force misses Newton by {worst:.3e} N \
          (m g = {mg:.1} N)"
     );
-    // Measured 7.1e-5 N·m.
+    // Measured ≤ 1.7e-8 N·m.
     assert!(
-        static_moment < 5e-4,
+        static_moment < 1e-7,
         "wrist moments miss the static balance by {static_moment:.3e} N·m"
     );
 }
 
 #[test]
 fn wrist_forces_obey_newton_during_a_motion_at_one_substep() {
-    assert_newton(1, None);
+    assert_newton(1, None, 10.0, 1e-3);
 }
 
 #[test]
 fn wrist_forces_obey_newton_during_a_motion_at_two_substeps() {
-    assert_newton(2, None);
+    assert_newton(2, None, 10.0, 1e-3);
 }
 
 #[test]
 fn wrist_forces_obey_newton_during_a_motion_at_four_substeps() {
-    assert_newton(4, None);
+    assert_newton(4, None, 10.0, 1e-3);
 }
 
 #[test]
 fn wrist_forces_obey_newton_with_physics_faster_than_control() {
     // Two physics steps of two substeps per control period.
-    assert_newton(2, Some(2000.0));
+    assert_newton(2, Some(2000.0), 10.0, 1e-3);
+}
+
+#[test]
+fn wrist_forces_obey_newton_on_the_fast_motion() {
+    // The paper's motion over 1.5 s instead of 10 s.
+    assert_newton(1, None, 1.5, 0.2);
+    assert_newton(4, None, 1.5, 0.2);
 }

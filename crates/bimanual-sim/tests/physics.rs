@@ -10,6 +10,10 @@ use nalgebra::{Vector3, Vector6};
 
 const G: f64 = 9.81;
 const HAND_KG: f64 = 1.0;
+/// How far each hand's wrench may be from its share of a static load (N, N·m); measured
+/// 0.009 N and 0.007 N·m.
+const SPLIT_N: f64 = 0.03;
+const SPLIT_NM: f64 = 0.03;
 
 /// The paper-rmpc payload held still at its start pose for `seconds`.
 fn hold(seconds: f64) -> Scenario {
@@ -112,9 +116,19 @@ fn static_hold_balances_the_payload_weight() {
             (sum.fixed_rows::<3>(0) - Vector3::new(0.0, 0.0, (m + 2.0 * HAND_KG) * G)).norm() <= 1e-6 * m * G,
             "sensors {sum}"
         );
-        // With load sharing each hand takes about half (the grasp is symmetric).
-        let f0 = row6(&rec.on_payload, k, 0)[2];
-        assert!((f0 - 0.5 * m * G).abs() < 0.02 * m * G, "left share {f0}");
+        // Each hand's own wrench (the weld's and the carrier's readings separately): the grasp
+        // points are symmetric about the centre, so the feed-forward's minimum-norm split is
+        // half the weight at each grasp point and no moment; the closed loop adds only the
+        // servos' residual internal force.
+        for i in 0..2 {
+            let w = row6(&rec.on_payload, k, i);
+            let expected = Vector6::new(0.0, 0.0, 0.5 * m * G, 0.0, 0.0, 0.0);
+            assert!(
+                (w.fixed_rows::<3>(0) - expected.fixed_rows::<3>(0)).norm() < SPLIT_N,
+                "hand {i} force {w}"
+            );
+            assert!(w.fixed_rows::<3>(3).norm() < SPLIT_NM, "hand {i} moment {w}");
+        }
     }
     let k = 2000;
     let (f, mo) = net_on_payload(&rec, &st, k);

@@ -283,3 +283,38 @@ fn a_simulation_that_turns_to_nan_stops_at_once_with_the_time() {
         other => panic!("expected a diverged run, got {:?}", other.map(|r| r.len())),
     }
 }
+
+#[test]
+fn the_hands_moments_turn_an_anisotropic_payload_by_euler_s_law() {
+    // The paper's motion over 2 s with a payload whose inertia matters: the hands' net moment
+    // about the centre must equal d(R I Rᵀ ω)/dt, with ω and R from the payload poses alone.
+    let text = Scenario::load("paper-rmac")
+        .unwrap()
+        .source_text
+        .replace(
+            "inertia_kg_m2 = [0.013418, 0.013418, 0.013418]",
+            "inertia_kg_m2 = [0.6, 0.9, 1.2]",
+        )
+        .replace("duration_s = 10.0", "duration_s = 2.0");
+    let s = Scenario::parse(&text, "anisotropic").unwrap();
+    let st = setup(&s, Level::Acceleration);
+    let rec = run(st.clone(), engine(&st, PhysicsSettings::default())).unwrap();
+    let dt = st.control_period_s;
+    let inertia = s.payload.inertia_kg_m2;
+    let rot = |k: usize| pose_at(&rec.payload_actual, k).rotation;
+    // Angular velocity over (k − 1, k] and the angular momentum it gives at k.
+    let omega = |k: usize| bimanual_kinematics::se3::so3_log(&(rot(k) * rot(k - 1).inverse())) / dt;
+    let momentum = |k: usize| rot(k) * inertia * rot(k).inverse() * omega(k);
+    let (mut worst, mut largest) = (0.0f64, 0.0f64);
+    for k in 2..rec.len() {
+        let (_, moment) = net_on_payload(&rec, &st, k);
+        let euler = (momentum(k) - momentum(k - 1)) / dt;
+        worst = worst.max((moment - euler).norm());
+        largest = largest.max(euler.norm());
+    }
+    // Measured 2.7e-3 N·m of up to 0.53 N·m.
+    assert!(
+        worst < 1e-2,
+        "net moment misses Euler's law by {worst:.3e} N·m (largest I·α + ω × Iω: {largest:.3e} N·m)"
+    );
+}

@@ -1,16 +1,14 @@
 //! The changes to Rapier that only make it faster (third_party/PATCHES.md) must not change its
 //! results: a 1.5 s paper-rmac run on the Rapier engine, recorded before them
-//! (`tests/data/rapier_reference.txt`, every 50th sample), is reproduced to 1e-12 (relative to
+//! (`tests/data/rapier_reference_*.txt`, every 50th sample), is reproduced to 1e-12 (relative to
 //! magnitudes above 1) in every joint angle, rate and torque, payload pose entry and hand wrench.
 //!
 //! Regenerate the reference only on purpose, for a change that is meant to alter the physics:
-//! `BIMANUAL_WRITE_RAPIER_REFERENCE=1 cargo test -p bimanual-sim --test rapier_patches -- --test-threads=1`.
+//! `BIMANUAL_WRITE_RAPIER_REFERENCE=1 cargo test -p bimanual-sim --test rapier_patches`.
 
 use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::Level;
 use bimanual_sim::{PhysicsSettings, RapierEngine, RunOptions, Runner, Scenario, Setup};
-
-const REFERENCE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/rapier_reference.txt");
 
 /// Every recorded number of the run, in a fixed order.
 fn run(single_multibody: bool) -> Vec<f64> {
@@ -48,25 +46,17 @@ fn run(single_multibody: bool) -> Vec<f64> {
     out
 }
 
-fn check(single_multibody: bool, line: usize) {
+fn check(single_multibody: bool, file: &str) {
+    let path = format!("{}/tests/data/{file}", env!("CARGO_MANIFEST_DIR"));
     let ours = run(single_multibody);
     if std::env::var_os("BIMANUAL_WRITE_RAPIER_REFERENCE").is_some() {
-        let mut lines: Vec<String> = std::fs::read_to_string(REFERENCE)
-            .unwrap_or_default()
-            .lines()
-            .map(str::to_string)
-            .collect();
-        lines.resize(2, String::new());
-        lines[line] = ours.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(" ");
-        std::fs::write(REFERENCE, lines.join("\n") + "\n").unwrap();
+        let text: Vec<String> = ours.iter().map(|x| format!("{x:e}")).collect();
+        std::fs::write(&path, text.join(" ") + "\n").unwrap();
         return;
     }
-    let text = std::fs::read_to_string(REFERENCE).unwrap();
-    let reference: Vec<f64> = text
-        .lines()
-        .nth(line)
+    let reference: Vec<f64> = std::fs::read_to_string(&path)
         .unwrap()
-        .split(' ')
+        .split_whitespace()
         .map(|x| x.parse().unwrap())
         .collect();
     assert_eq!(ours.len(), reference.len());
@@ -80,10 +70,10 @@ fn check(single_multibody: bool, line: usize) {
 
 #[test]
 fn two_multibodies_reproduce_the_reference() {
-    check(false, 0);
+    check(false, "rapier_reference_two_multibodies.txt");
 }
 
 #[test]
 fn one_multibody_reproduces_the_reference() {
-    check(true, 1);
+    check(true, "rapier_reference_one_multibody.txt");
 }

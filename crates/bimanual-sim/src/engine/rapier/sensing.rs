@@ -9,7 +9,7 @@
 
 use bimanual_kinematics::mechanics::{BodyMotion, inertial_in, wrist_wrench};
 use bimanual_kinematics::se3::{Pose, so3_log};
-use bimanual_kinematics::wrench::rotate;
+use bimanual_kinematics::wrench::{rotate, transport};
 use nalgebra::{Vector3, Vector6};
 
 use super::{CARRIER, RapierEngine, from_rapier, v3};
@@ -59,26 +59,24 @@ impl RapierEngine {
     }
 
     /// The wrench the carrying hand applies to the payload over the control period, `[f; τ]` at
-    /// its tool point `at`, torso axes: the payload's Newton–Euler over the period less the other
-    /// hand's weld (`other`, at `other_at`), gravity and the external load.
+    /// its tool point `at`, torso axes: the payload's Newton–Euler over the period (momentum
+    /// `start` → `now`, as [`Self::payload_momentum`]) less the other hand's weld (`other`, at
+    /// `other_at`), gravity and the external load.
     fn carrier_wrench_on_payload(
         &self,
         dt: f64,
-        start: &[Vector3<f64>; 2],
+        [start, now]: [&[Vector3<f64>; 2]; 2],
         at: &Vector3<f64>,
         other: &Vector6<f64>,
         other_at: &Vector3<f64>,
     ) -> Vector6<f64> {
-        let [p1, l1] = self.payload_momentum();
         let c = self.sensing.payload_pose.translation.vector;
-        let m = self.payload_props.mass_kg;
-        let ext = &self.payload_external;
-        let other_f = other.fixed_rows::<3>(0).into_owned();
-        let force = (p1 - start[0]) / dt - self.settings.gravity * m - other_f - ext.fixed_rows::<3>(0);
-        let moment_c =
-            (l1 - start[1]) / dt - (other.fixed_rows::<3>(3) + (other_at - c).cross(&other_f)) - ext.fixed_rows::<3>(3);
-        let moment = moment_c - (at - c).cross(&force);
-        Vector6::new(force.x, force.y, force.z, moment.x, moment.y, moment.z)
+        let (dp, dl) = ((now[0] - start[0]) / dt, (now[1] - start[1]) / dt);
+        let weight = self.settings.gravity * self.payload_props.mass_kg;
+        let at_centre = Vector6::new(dp.x - weight.x, dp.y - weight.y, dp.z - weight.z, dl.x, dl.y, dl.z)
+            - transport(other, other_at, &c)
+            - self.payload_external;
+        transport(&at_centre, &c, at)
     }
 
     /// Updates the payload pose, the hands' wrenches on it, the weld errors and the wrist sensors
@@ -101,8 +99,8 @@ impl RapierEngine {
             self.sensing.on_payload[i] = match (control_dt, self.impulse_joints.get(weld)) {
                 (Some(dt), Some(_)) => {
                     let [f, m_origin] = arm.weld_impulse;
-                    let m = m_origin - tool.translation.vector.cross(&f);
-                    -Vector6::new(f.x, f.y, f.z, m.x, m.y, m.z) / dt
+                    let about_origin = Vector6::new(f.x, f.y, f.z, m_origin.x, m_origin.y, m_origin.z);
+                    -transport(&about_origin, &Vector3::zeros(), &tool.translation.vector) / dt
                 }
                 (None, Some(_)) => Vector6::zeros(),
                 (_, None) => {
@@ -117,7 +115,7 @@ impl RapierEngine {
             let (c, w) = (CARRIER, 1 - CARRIER);
             self.sensing.on_payload[c] = self.carrier_wrench_on_payload(
                 dt,
-                &start,
+                [&start, &momentum],
                 &tools[c].translation.vector,
                 &self.sensing.on_payload[w],
                 &tools[w].translation.vector,

@@ -10,7 +10,7 @@ use nalgebra::{DVector, Vector3, Vector6};
 use rapier3d_f64::prelude as rp;
 
 use super::settings::{PhysicsSettings, integration, joint_gains};
-use super::{Arm, RapierEngine, rv, to_rapier, x_onto_z};
+use super::{Arm, CARRIER, RapierEngine, rv, to_rapier, x_onto_z};
 use crate::engine::Sensing;
 use crate::error::SimError;
 use crate::setup::Setup;
@@ -128,18 +128,18 @@ impl RapierEngine {
                 .can_sleep(false)
                 .build(),
         );
-        let [carrier, closer] = &mut arms;
+        let (carrier, closer) = (CARRIER, 1 - CARRIER);
         let grip = rp::FixedJointBuilder::new()
-            .local_frame1(to_rapier(&carrier.last_link_from_tool))
-            .local_frame2(to_rapier(&setup.grasp.payload_from_hand[0]));
+            .local_frame1(to_rapier(&arms[carrier].last_link_from_tool))
+            .local_frame2(to_rapier(&setup.grasp.payload_from_hand[carrier]));
         multibody_joints
-            .insert(carrier.last_body(), payload, grip, true)
+            .insert(arms[carrier].last_body(), payload, grip, true)
             .ok_or_else(|| SimError::Setup("rapier refused the payload as a link of the first arm".into()))?;
         let weld = rp::FixedJointBuilder::new()
-            .local_frame1(to_rapier(&closer.last_link_from_tool))
-            .local_frame2(to_rapier(&setup.grasp.payload_from_hand[1]))
+            .local_frame1(to_rapier(&arms[closer].last_link_from_tool))
+            .local_frame2(to_rapier(&setup.grasp.payload_from_hand[closer]))
             .contacts_enabled(false);
-        closer.weld = Some(impulse_joints.insert(closer.last_body(), payload, weld, true));
+        arms[closer].weld = Some(impulse_joints.insert(arms[closer].last_body(), payload, weld, true));
 
         let mut engine = RapierEngine {
             params,

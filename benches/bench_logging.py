@@ -1,38 +1,81 @@
-"""What MCAP logging costs: whole paper-rmac runs on the Rapier engine with and without a log,
-best of seven each, and the file size per simulated second.
+"""What logging costs: CPU time (all threads: the run and the log writer) and wall time of a run
+without a log, with one, with reduced rates and with a live view nobody watches; bytes per
+simulated second; and how long ``read_log`` takes on 10 s and 120 s logs.
 
-    python benches/bench_logging.py
-"""
+    python benches/bench_logging.py                 # this build
+    python benches/bench_logging.py --seconds 20    # shorter runs
+
+Every figure is the best of ``--repeat`` runs in this process, and the overheads are ratios
+against the run without a log measured in the same invocation. Run it with an older install's
+interpreter to compare releases (options the older one lacks are skipped)."""
 
 from __future__ import annotations
 
+import argparse
+import inspect
 import os
 import tempfile
 import time
 from pathlib import Path
 
 import bimanual
+from bimanual.logs import read_log
+
+LOW_RATES = {"joints": 100, "wrenches": 100, "payload": 100, "tf": 10}
 
 
-def best(level: str, log: Path | None, n: int = 7) -> float:
-    t_best = float("inf")
-    for _ in range(n):
-        if log is not None and log.exists():
-            log.unlink()
-        t = time.perf_counter()
-        bimanual.run("paper-rmac", level=level, engine="rapier", log=log, progress=False)
-        t_best = min(t_best, time.perf_counter() - t)
-    return t_best
+def scenario(seconds: float) -> bimanual.Scenario:
+    text = bimanual.Scenario.load("paper-rmac").text.replace("duration_s = 10.0", f"duration_s = {seconds}")
+    return bimanual.Scenario.from_string(text)
+
+
+def timed(fn, repeat: int) -> tuple[float, float]:
+    """Best (CPU s, wall s) of ``repeat`` calls; CPU is the whole process, every thread."""
+    best_cpu = best_wall = float("inf")
+    for _ in range(repeat):
+        c0, w0 = time.process_time(), time.perf_counter()
+        fn()
+        best_cpu = min(best_cpu, time.process_time() - c0)
+        best_wall = min(best_wall, time.perf_counter() - w0)
+    return best_cpu, best_wall
 
 
 def main() -> None:
-    with tempfile.TemporaryDirectory() as d:
-        log = Path(d) / "bench.mcap"
-        print(f"{'level':<14} {'no log (s)':>11} {'with log (s)':>13} {'extra':>7} {'MB per simulated s':>19}")
-        for level in ("position", "velocity", "acceleration"):
-            a, b = best(level, None), best(level, log)
-            size = os.path.getsize(log) / 1e6 / 10.0
-            print(f"{level:<14} {a:>11.3f} {b:>13.3f} {100 * (b / a - 1):>6.1f}% {size:>19.2f}")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per run (default 60)")
+    ap.add_argument("--repeat", type=int, default=2)
+    args = ap.parse_args()
+    params = inspect.signature(bimanual.run).parameters
+    new = "log_rate_hz" in params and "live" in params
+    sc = scenario(args.seconds)
+    tmp = Path(tempfile.mkdtemp(prefix="bimanual-bench-log-"))
+    print(f"bimanual {bimanual.__version__}, {args.seconds:g} s simulated (paper-rmac motion), best of {args.repeat}")
+    print(f"{'engine':<10} {'logging':<22} {'CPU s':>7} {'wall s':>7} {'CPU +%':>7} {'wall +%':>7} {'kB/sim-s':>9}")
+    for engine in ("kinematic", "rapier"):
+        base = dict(level="acceleration", engine=engine, record="summary", progress=False)
+        modes = [("none", {})]
+        modes.append(("file, full rate", {"log": tmp / "full.mcap"}))
+        if new:
+            modes.append(("file, 100 Hz / tf 10", {"log": tmp / "low.mcap", "log_rate_hz": LOW_RATES}))
+            modes.append(("live, nobody watching", {"live": True, "live_port": 0}))
+            modes.append(("file + live", {"log": tmp / "both.mcap", "live": True, "live_port": 0}))
+        ref = None
+        for name, extra in modes:
+            def go(extra=extra):
+                bimanual.run(sc, overwrite=True, **base, **extra) if "log" in extra else bimanual.run(sc, **base, **extra)
+            cpu, wall = timed(go, args.repeat)
+            ref = ref or (cpu, wall)
+            size = os.path.getsize(extra["log"]) / 1e3 / args.seconds if "log" in extra else float("nan")
+            print(f"{engine:<10} {name:<22} {cpu:>7.2f} {wall:>7.2f} {100 * (cpu / ref[0] - 1):>7.1f} "
+                  f"{100 * (wall / ref[1] - 1):>7.1f} {size:>9.1f}")
+    print()
+    print(f"{'read_log':<28} {'MB':>6} {'s':>7}")
+    for seconds in (10.0, 120.0):
+        path = tmp / f"read{seconds:g}.mcap"
+        bimanual.run(scenario(seconds), level="acceleration", engine="rapier", record="summary", progress=False,
+                     log=path, overwrite=True)
+        _, wall = timed(lambda path=path: read_log(path), args.repeat)
+        print(f"{f'rapier, {seconds:g} s simulated':<28} {os.path.getsize(path) / 1e6:>6.2f} {wall:>7.2f}")
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ ASSETS = ROOT / "assets"
 CRATE_COPIES = {
     "robots/humanoid.urdf": "crates/bimanual-humanoid/data/humanoid.urdf",
     "foxglove/bimanual-layout.json": "crates/bimanual-py/assets/bimanual-layout.json",
+    "foxglove/bimanual-layout-kinematic.json": "crates/bimanual-py/assets/bimanual-layout-kinematic.json",
     **{
         f"scenarios/{p.name}": f"crates/bimanual-sim/scenarios/{p.name}"
         for p in sorted((ROOT / "crates/bimanual-sim/scenarios").glob("*.toml"))

@@ -1,6 +1,7 @@
-"""MCAP logs read back with the Python mcap package: topics, schemas, counts, times, the URDF,
-the /tf tree, values against the RunResult, interruption, overwriting, figures; and bad inputs:
-one-line CLI errors, LogError from the readers, log targets checked before the run."""
+"""MCAP logs read back with the Python mcap package and mcap-protobuf-support (independently of
+bimanual's own reader): topics, schemas, counts, times, the URDF, the /tf tree, values against
+the RunResult, interruption, overwriting, figures; and bad inputs: one-line CLI errors, LogError
+from the readers, log targets checked before the run."""
 
 import _thread
 import json
@@ -14,6 +15,7 @@ import pytest
 import bimanual
 
 mcap_reader = pytest.importorskip("mcap.reader")
+protobuf_decoder = pytest.importorskip("mcap_protobuf.decoder")
 from bimanual.logs import LOG_EPOCH_NS, info, plot, read_log  # noqa: E402
 
 
@@ -33,17 +35,31 @@ def read_all(path):
     return summary, messages, meta
 
 
+_DECODERS = {}
+
+
+def decode(schema, msg):
+    """A protobuf message decoded from the schema stored in the file."""
+    if schema.id not in _DECODERS:
+        _DECODERS[schema.id] = protobuf_decoder.DecoderFactory().decoder_for("protobuf", schema)
+    return _DECODERS[schema.id](msg.data)
+
+
+def stamp_ns(ts) -> int:
+    return ts.seconds * 1_000_000_000 + ts.nanos
+
+
 EXPECTED = {
     "/robot_description": ("std_msgs/String", "ros1msg", "ros1"),
-    "/tf": ("foxglove.FrameTransforms", "jsonschema", "json"),
-    "/joint_states": ("foxglove.JointStates", "jsonschema", "json"),
-    "/wrench/left": ("bimanual.WrenchStamped", "jsonschema", "json"),
-    "/wrench/right": ("bimanual.WrenchStamped", "jsonschema", "json"),
-    "/payload/desired": ("foxglove.PoseInFrame", "jsonschema", "json"),
-    "/payload/actual": ("foxglove.PoseInFrame", "jsonschema", "json"),
-    "/tracking_error": ("bimanual.TrackingError", "jsonschema", "json"),
-    "/internal_force": ("bimanual.InternalForce", "jsonschema", "json"),
-    "/scene": ("foxglove.SceneUpdate", "jsonschema", "json"),
+    "/tf": ("foxglove.FrameTransforms", "protobuf", "protobuf"),
+    "/joint_states": ("foxglove.JointStates", "protobuf", "protobuf"),
+    "/wrench/left": ("bimanual.WrenchStamped", "protobuf", "protobuf"),
+    "/wrench/right": ("bimanual.WrenchStamped", "protobuf", "protobuf"),
+    "/payload/desired": ("foxglove.PoseInFrame", "protobuf", "protobuf"),
+    "/payload/actual": ("foxglove.PoseInFrame", "protobuf", "protobuf"),
+    "/tracking_error": ("bimanual.TrackingError", "protobuf", "protobuf"),
+    "/internal_force": ("bimanual.InternalForce", "protobuf", "protobuf"),
+    "/scene": ("foxglove.SceneUpdate", "protobuf", "protobuf"),
 }
 
 
@@ -65,10 +81,14 @@ def test_every_topic_with_its_schema_encoding_and_count(rapier_log):
         want = 1 if topic == "/robot_description" else tf_ticks if topic in ("/tf", "/scene") else K
         assert counts[topic] == want, (topic, counts[topic], want)
     assert summary.statistics.message_count == sum(counts.values())
-    # The schemas are JSON Schemas whose titles are the names Foxglove looks for.
+    # The protobuf schemas are FileDescriptorSets that define the message they are named after.
+    from google.protobuf import descriptor_pb2
+
     for sch in summary.schemas.values():
-        if sch.encoding == "jsonschema":
-            assert json.loads(sch.data)["title"] == sch.name
+        if sch.encoding == "protobuf":
+            fds = descriptor_pb2.FileDescriptorSet.FromString(sch.data)
+            package, _, name = sch.name.rpartition(".")
+            assert any(f.package == package and name in [m.name for m in f.message_type] for f in fds.file), sch.name
     run = meta["bimanual.run"]
     assert (run["scenario"], run["level"], run["engine"]) == ("paper-rmac", "acceleration", "rapier")
     assert json.loads(run["gains"])["acceleration_kp_per_s2"] == 400.0 and json.loads(run["physics"])["pgs_iterations"] == 8
@@ -80,18 +100,23 @@ def test_times_are_sim_time_and_match_the_timestamps(rapier_log):
     path, _ = rapier_log
     _, messages, _ = read_all(path)
     last = defaultdict(lambda: -1)
-    for topic, _, msg in messages:
+    for topic, sch, msg in messages:
         assert msg.publish_time == msg.log_time
         assert msg.log_time > last[topic], topic
         last[topic] = msg.log_time
         if topic == "/robot_description":
             assert msg.log_time == LOG_EPOCH_NS
             continue
-        d = json.loads(msg.data)
-        stamps = [d["timestamp"]] if "timestamp" in d else [t["timestamp"] for t in d.get("transforms", [])] + [e["timestamp"] for e in d.get("entities", [])]
+        d = decode(sch, msg)
+        if topic == "/tf":
+            stamps = [t.timestamp for t in d.transforms]
+        elif topic == "/scene":
+            stamps = [e.timestamp for e in d.entities]
+        else:
+            stamps = [d.timestamp]
         assert stamps
         for s in stamps:
-            assert s["sec"] * 1_000_000_000 + s["nsec"] == msg.log_time, topic
+            assert stamp_ns(s) == msg.log_time, topic
     assert max(last.values()) == LOG_EPOCH_NS + 10_000_000_000
 
 
@@ -102,11 +127,11 @@ def test_the_logged_urdf_names_the_logged_joints_and_tf_is_one_tree(rapier_log):
     robot = bimanual.Robot.from_urdf_string(log.urdf, arms={"left": ("torso", "left_tool"), "right": ("torso", "right_tool")})
     assert log.joint_names == robot.arm("left").joint_names + robot.arm("right").joint_names
     _, messages, _ = read_all(path)
-    tf = json.loads(next(m for t, _, m in messages if t == "/tf").data)["transforms"]
+    tf = next(decode(sch, m) for t, sch, m in messages if t == "/tf").transforms
     parent = {}
     for t in tf:
-        assert t["child_frame_id"] not in parent, "a frame with two parents"
-        parent[t["child_frame_id"]] = t["parent_frame_id"]
+        assert t.child_frame_id not in parent, "a frame with two parents"
+        parent[t.child_frame_id] = t.parent_frame_id
     for frame in parent:
         seen, f = set(), frame
         while f in parent:
@@ -123,6 +148,8 @@ def test_logged_values_equal_the_run_result(rapier_log):
     log = read_log(path)
     # Log times are whole nanoseconds; the record's are k·Δt in floating point.
     np.testing.assert_array_equal(np.round(log.time_s * 1e9), np.round(r.time_s * 1e9))
+    np.testing.assert_array_equal(log.payload_time_s, log.time_s)
+    np.testing.assert_array_equal(log.wrench_time_s, log.time_s)
     np.testing.assert_array_equal(log.q, r.q)
     np.testing.assert_array_equal(log.qd, r.qd)
     np.testing.assert_array_equal(log.effort, r.joint_torque)
@@ -358,3 +385,50 @@ def test_recover_of_a_finished_log_keeps_everything(tmp_path, small_log):
     assert b.result["status"] == "complete"
     with pytest.raises(bimanual.LogExistsError):
         bimanual.logs.recover(small_log, out)
+
+
+LEGACY = __import__("pathlib").Path(__file__).parent / "data" / "legacy-json-0.1.mcap"
+
+
+def test_json_logs_of_release_0_1_still_read():
+    """A 1 s Rapier log written by bimanual 0.1 (JSON messages, 100 Hz control), kept as a file."""
+    log = read_log(LEGACY)
+    assert log.run["engine"] == "rapier" and log.result["status"] == "complete"
+    assert log.q.shape == (101, 2, 7) and log.wrench_sensor.shape == (101, 2, 6) and log.internal.shape == (101, 3)
+    np.testing.assert_allclose(log.time_s[[0, -1]], [0.0, 1.0])
+    np.testing.assert_array_equal(log.payload_time_s, log.time_s)
+    # Against the JSON itself, decoded here.
+    _, messages, _ = read_all(LEGACY)
+    js = [json.loads(m.data) for t, _, m in messages if t == "/joint_states"]
+    assert log.q[50, 1, 3] == js[50]["joints"][7 + 3]["position"]
+    err = [json.loads(m.data) for t, _, m in messages if t == "/tracking_error"]
+    assert log.error_mm[-1, 2] == err[-1]["position_mm"]["z"]
+    assert "foxglove.JointStates" in info(LEGACY)
+
+
+def test_read_log_decodes_only_the_topics_asked_for(rapier_log):
+    path, r = rapier_log
+    some = read_log(path, topics=["/internal_force"])
+    np.testing.assert_array_equal(some.q, r.q)  # /joint_states is always read
+    np.testing.assert_array_equal(some.internal[:, 0], r.squeeze_n)
+    assert some.wrench_sensor is None and some.payload_actual.shape == (0, 4, 4) and len(some.tf_time_s) == 0
+
+
+def test_each_topic_group_keeps_its_rate_and_its_own_times(tmp_path):
+    path = tmp_path / "rates.mcap"
+    r = bimanual.run("paper-rmac", level="acceleration", engine="rapier", log=path,
+                     log_rate_hz={"joints": 500, "wrenches": None, "payload": 100, "tf": 50}, progress=False)
+    log = read_log(path)
+    assert len(r) == 10001
+    np.testing.assert_allclose(log.time_s, r.time_s[::2], atol=1e-12)
+    np.testing.assert_allclose(log.wrench_time_s, r.time_s, atol=1e-12)
+    np.testing.assert_allclose(log.payload_time_s, r.time_s[::10], atol=1e-12)
+    np.testing.assert_allclose(log.tf_time_s, r.time_s[::20], atol=1e-12)
+    np.testing.assert_array_equal(log.q, r.q[::2])
+    np.testing.assert_array_equal(log.wrench_sensor, r.wrench_sensor)
+    assert json.loads(log.run["log_rates_hz"]) == {"joints": 500.0, "wrenches": None, "payload": 100.0, "tf": 50.0}
+    with pytest.raises(ValueError, match="unknown log rate group 'joint'"):
+        bimanual.run("paper-rmac", log=tmp_path / "x.mcap", log_rate_hz={"joint": 10}, progress=False)
+    with pytest.raises(ValueError, match=r"log_rate_hz\[\"tf\"\]"):
+        bimanual.run("paper-rmac", log=tmp_path / "x.mcap", log_rate_hz={"tf": -1}, progress=False)
+    assert not (tmp_path / "x.mcap").exists()

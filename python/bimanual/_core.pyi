@@ -275,9 +275,18 @@ class Controller:
         payload_accel: ArrayLike | None = None,
     ) -> Command: ...
     def open_log(
-        self, path: str | PathLike[str], *, overwrite: bool = False, tf_rate_hz: float = 50.0
+        self,
+        path: str | PathLike[str] | None = None,
+        *,
+        overwrite: bool = False,
+        tf_rate_hz: float | None = None,
+        log_rate_hz: Mapping[str, float | None] | None = None,
+        live: bool = False,
+        live_host: str | None = None,
+        live_port: int | None = None,
     ) -> ControllerLog:
-        """An MCAP log of this loop (the file ``run(log=...)`` writes); open it after :meth:`reset`."""
+        """An MCAP log of this loop (the file ``run(log=...)`` writes) and/or a live view of it
+        (``live=True``); open it after :meth:`reset`."""
     def step_into(
         self,
         t_s: float,
@@ -293,7 +302,9 @@ class ControllerLog:
     """An MCAP log written from your own loop; a context manager (closes, "interrupted" on an exception)."""
 
     @property
-    def path(self) -> str: ...
+    def path(self) -> str | None: ...
+    @property
+    def live_port(self) -> int | None: ...
     def write(
         self,
         t_s: float,
@@ -303,8 +314,9 @@ class ControllerLog:
         payload_pose: ArrayLike | None = None,
     ) -> None:
         """One sample: measured joints (rad, rad/s) and the payload pose (default: where the hands hold it)."""
-    def close(self, status: str = "complete") -> str:
-        """Finishes the file and moves it into place; returns its path."""
+    def close(self, status: str = "complete") -> str | None:
+        """Finishes the file and moves it into place, stops the live view; returns the file's path
+        (None for a live view only)."""
     def __enter__(self) -> ControllerLog: ...
     def __exit__(self, kind: object = None, value: object = None, _traceback: object = None) -> bool: ...
 
@@ -426,7 +438,12 @@ class Simulation:
         pgs_iterations: int | None = None,
         log: str | PathLike[str] | None = None,
         overwrite: bool = False,
-        log_tf_rate_hz: float = 50.0,
+        log_tf_rate_hz: float | None = None,
+        log_rate_hz: Mapping[str, float | None] | None = None,
+        live: bool = False,
+        live_host: str | None = None,
+        live_port: int | None = None,
+        realtime: bool = False,
         strict: bool = True,
         health: Mapping[str, float] | None = None,
         record: str = "full",
@@ -438,6 +455,9 @@ class Simulation:
         joint_damping_nms_per_rad: ArrayLike | None = None,
     ) -> None: ...
     def advance(self, steps: int) -> int: ...
+    @property
+    def live_port(self) -> int | None:
+        """The TCP port of the live view (None without one)."""
     @property
     def steps_done(self) -> int: ...
     @property
@@ -454,3 +474,5 @@ def asset_names() -> list[str]: ...
 def recover_log(partial: str | PathLike[str], output: str | PathLike[str], overwrite: bool = False) -> dict[str, Any]:
     """Recovers an unfinished log into a complete MCAP; keys ``output``, ``messages``, ``chunks``,
     ``start_s``, ``end_s``, ``dropped_bytes``, ``bad_chunks``, ``was_complete``."""
+def read_log(path: str | PathLike[str], topics: list[str] | None = None) -> dict[str, Any]:
+    """A log's columns (``bimanual.logs.read_log`` builds its ``LogData`` from them)."""

@@ -295,7 +295,12 @@ def run(
     progress: bool = True,
     log: str | os.PathLike[str] | None = None,
     overwrite: bool = False,
-    log_tf_rate_hz: float = 50.0,
+    log_tf_rate_hz: float | None = None,
+    log_rate_hz: Mapping[str, float | None] | None = None,
+    live: bool = False,
+    live_host: str | None = None,
+    live_port: int | None = None,
+    realtime: bool = False,
     strict: bool = True,
     health: Mapping[str, float] | None = None,
     record: str = "full",
@@ -343,8 +348,21 @@ def run(
             at the end; on Ctrl-C or an error what was written is kept as a complete file and
             the exception says where.
         overwrite: replace an existing log file (otherwise :class:`LogExistsError`).
-        log_tf_rate_hz: rate of ``/tf`` and ``/scene`` in the log; joints, wrenches and poses
-            are logged at the control rate.
+        log_rate_hz: how often each topic group is logged (and served live), in Hz, e.g.
+            ``{"joints": 100, "tf": 30}``: ``"joints"`` (``/joint_states``), ``"wrenches"``
+            (``/wrench/*``, ``/internal_force``), ``"payload"`` (``/payload/*``,
+            ``/tracking_error``) — every control step by default (None) — and ``"tf"``
+            (``/tf``, ``/scene``, 50 Hz by default). A group is logged every
+            round(control rate / rate)-th step.
+        log_tf_rate_hz: the same as ``log_rate_hz={"tf": ...}`` (kept from 0.1).
+        live: serve the run's topics live over Foxglove's WebSocket protocol while it runs
+            (in the Foxglove app: Open connection → Foxglove WebSocket →
+            ``ws://127.0.0.1:8765``), with or without ``log``. A client that connects late
+            gets the robot description; with nobody connected it costs next to nothing.
+        live_host, live_port: where the live view listens: ``"127.0.0.1"`` (this machine only)
+            and 8765 by default; port 0 picks a free one (``sim.live_port`` says which).
+        realtime: with ``live``, pace the run to the wall clock (one simulated second per
+            second), so the view moves as the motion would; otherwise it runs flat out.
         strict: a run whose tracking error or closed-chain residual exceeds the health
             thresholds raises :class:`SimulationError` (with ``time_s``, ``arm``, ``quantity``,
             ``value``, ``threshold``); with ``strict=False`` it keeps running and the result's
@@ -382,10 +400,14 @@ def run(
                      control_rate_hz=control_rate_hz, open_loop=open_loop, feedback=feedback,
                      feedforward=feedforward, physics_rate_hz=physics_rate_hz, substeps=substeps,
                      pgs_iterations=pgs_iterations, log=log, overwrite=overwrite,
-                     log_tf_rate_hz=log_tf_rate_hz if log is not None else None, strict=strict, health=health,
+                     log_tf_rate_hz=log_tf_rate_hz, log_rate_hz=log_rate_hz, live=live, live_host=live_host,
+                     live_port=live_port, realtime=realtime, strict=strict, health=health,
                      record=record, record_rate_hz=record_rate_hz, arms=arms, gravity_m_s2=gravity_m_s2,
                      effort_scale=effort_scale, joint_stiffness_nm_per_rad=joint_stiffness_nm_per_rad,
                      joint_damping_nms_per_rad=joint_damping_nms_per_rad)
+    if sim.live_port is not None and progress:
+        print(f"bimanual: live view on ws://{live_host or '127.0.0.1'}:{sim.live_port} "
+              "(Foxglove: Open connection → Foxglove WebSocket)", file=sys.stderr, flush=True)
     total = sim.steps_total
     chunk = max(1, total // 200)
     bar = _Progress(total, f"{scenario.name} {level}", progress)

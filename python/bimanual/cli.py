@@ -87,6 +87,11 @@ def _run(args: argparse.Namespace) -> int:
         log=args.log,
         overwrite=args.overwrite,
         log_tf_rate_hz=args.tf_rate,
+        log_rate_hz=dict(args.log_rate) if args.log_rate else None,
+        live=args.live,
+        live_host=args.live_host,
+        live_port=args.live_port,
+        realtime=args.realtime,
         strict=not args.no_strict,
         health=dict(args.health) if args.health else None,
         record=args.record,
@@ -119,6 +124,19 @@ def _health_item(text: str) -> tuple[str, float]:
         return key.strip(), float(value)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{key}: expected a number, got {value!r}") from None
+
+
+def _rate_item(text: str) -> tuple[str, float | None]:
+    """``GROUP=HZ`` (or ``GROUP=full``, every control step) for ``--log-rate``."""
+    key, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected GROUP=HZ (e.g. joints=100), got {text!r}")
+    if value.strip() == "full":
+        return key.strip(), None
+    try:
+        return key.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{key}: expected a number of Hz or 'full', got {value!r}") from None
 
 
 def _cmd_recover(args: argparse.Namespace) -> int:
@@ -156,11 +174,12 @@ def _cmd_layout(args: argparse.Namespace) -> int:
         print(f"bimanual: {out} exists; pass --overwrite to replace it", file=sys.stderr)
         return 2
     try:
-        out.write_text(assets.text("foxglove/bimanual-layout.json"))
+        name = "bimanual-layout.json" if args.engine == "rapier" else "bimanual-layout-kinematic.json"
+        out.write_text(assets.text(f"foxglove/{name}"))
     except OSError as exc:
         print(f"bimanual: cannot write {out}: {exc.strerror or exc}", file=sys.stderr)
         return 2
-    print(f"wrote {out}: in Foxglove, Layouts → Import from file…")
+    print(f"wrote {out} (for {args.engine}-engine logs): in Foxglove, Layouts → Import from file…")
     return 0
 
 
@@ -184,7 +203,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--log", metavar="FILE.mcap", help="write an MCAP log of the run (opens in Foxglove)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing log file")
-    p.add_argument("--tf-rate", type=float, default=50.0, metavar="HZ", help="rate of /tf and /scene in the log (default 50)")
+    p.add_argument("--tf-rate", type=float, metavar="HZ", help="rate of /tf and /scene in the log (default 50; "
+                                                               "the same as --log-rate tf=HZ)")
+    p.add_argument("--log-rate", type=_rate_item, action="append", metavar="GROUP=HZ",
+                   help="rate of a topic group in the log and the live view: joints, wrenches, payload (default: every "
+                        "control step, also GROUP=full) or tf (default 50); repeatable")
+    p.add_argument("--live", action="store_true",
+                   help="serve the run live to the Foxglove app (ws://127.0.0.1:8765; Open connection → Foxglove WebSocket)")
+    p.add_argument("--live-host", metavar="HOST", help="interface the live view binds (default 127.0.0.1, this machine only)")
+    p.add_argument("--live-port", type=int, metavar="PORT", help="port of the live view (default 8765; 0 picks a free one)")
+    p.add_argument("--realtime", action="store_true", help="with --live: pace the run to the wall clock")
     p.add_argument("--no-strict", action="store_true",
                    help="keep running past a health threshold; print the violations and exit 1")
     p.add_argument("--health", type=_health_item, action="append", metavar="KEY=VALUE",
@@ -214,6 +242,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_recover)
     p = sub.add_parser("layout", help="write the Foxglove layout for bimanual logs")
     p.add_argument("-o", "--output", default="bimanual-layout.json", help="file to write (default bimanual-layout.json)")
+    p.add_argument("--engine", default="rapier", choices=["rapier", "kinematic"],
+                   help="the engine of the logs it shows: rapier (default; with wrist wrenches and internal force) or "
+                        "kinematic")
     p.add_argument("--overwrite", action="store_true", help="replace an existing file")
     p.set_defaults(func=_cmd_layout)
     return parser

@@ -1,8 +1,9 @@
 """Reading bimanual's MCAP logs back: arrays, the run summary, and the paper-style figures, and
 recovering the log of a run that was killed.
 
-Reading needs the ``mcap`` package and plotting matplotlib (``pip install 'bimanual[plot]'``);
-:func:`recover` needs neither (it is written in Rust).
+:func:`read_log` and :func:`recover` are written in Rust and need no optional package (logs of
+bimanual 0.1, whose messages were JSON, are read with the ``mcap`` package); :func:`info` needs
+``mcap`` and :func:`plot` matplotlib (``pip install 'bimanual[plot]'``).
 
 >>> log = read_log("run.mcap")                  # doctest: +SKIP
 >>> log.q.shape, log.wrench_sensor.shape        # (K, 2, 7), (K, 2, 6)  # doctest: +SKIP
@@ -27,7 +28,7 @@ import numpy as np
 
 from ._errors import LogError
 
-__all__ = ["LogData", "TopicInfo", "Recovered", "UnfinishedLogError", "read_log", "info", "plot", "recover"]
+__all__ = ["LogData", "TopicInfo", "Recovered", "UnfinishedLogError", "LOG_TOPICS", "read_log", "info", "plot", "recover"]
 
 #: Log times are this (ns since the Unix epoch) plus simulation time.
 LOG_EPOCH_NS = 1_767_225_600_000_000_000
@@ -124,6 +125,11 @@ class LogData:
     internal: np.ndarray | None = None
     #: /tf message times (s) and the number of transforms in each.
     tf_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: Times (s) of the payload topics (``payload_*``, ``error_*``) and of the wrench topics
+    #: (``wrench_*``, ``internal``), which may be logged at their own rates (``log_rate_hz``);
+    #: equal to ``time_s`` at the default rates.
+    payload_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    wrench_time_s: np.ndarray | None = None
 
     def __repr__(self) -> str:
         return (f"LogData(path={str(self.path)!r}, scenario={self.run.get('scenario')!r}, level={self.run.get('level')!r}, "
@@ -146,15 +152,86 @@ def _pose(p: dict) -> np.ndarray:
     return T
 
 
-def read_log(path: str | os.PathLike[str]) -> LogData:
-    """Reads a bimanual MCAP log into arrays."""
+#: The topics :func:`read_log` decodes, by the ``LogData`` fields they fill.
+LOG_TOPICS = ("/joint_states", "/payload/desired", "/payload/actual", "/tracking_error", "/internal_force", "/tf",
+              "/wrench/<arm>")
+
+
+def _quat_pose(rows: np.ndarray) -> np.ndarray:
+    """(K, 7) position + quaternion (x, y, z, w) rows as (K, 4, 4) transforms."""
+    K = rows.shape[0]
+    x, y, z, w = rows[:, 3], rows[:, 4], rows[:, 5], rows[:, 6]
+    T = np.zeros((K, 4, 4))
+    T[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    T[:, 0, 1] = 2 * (x * y - z * w)
+    T[:, 0, 2] = 2 * (x * z + y * w)
+    T[:, 1, 0] = 2 * (x * y + z * w)
+    T[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    T[:, 1, 2] = 2 * (y * z - x * w)
+    T[:, 2, 0] = 2 * (x * z - y * w)
+    T[:, 2, 1] = 2 * (y * z + x * w)
+    T[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    T[:, :3, 3] = rows[:, :3]
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def read_log(path: str | os.PathLike[str], *, topics: list[str] | None = None) -> LogData:
+    """Reads a bimanual MCAP log into arrays, in bulk (a 120 s log in about a second).
+
+    ``topics`` limits what is decoded (names from :data:`LOG_TOPICS`, wrenches as
+    ``/wrench/left``...); the fields of topics left out are empty. ``/joint_states`` is always
+    read, since its times are ``time_s``."""
+    from ._core import read_log as _read
+
+    path = _check_log_file(path)
+    wanted = None if topics is None else sorted(set(topics) | {"/joint_states"})
+    d = _read(os.fspath(path), wanted)
+    if d["legacy_json"]:
+        return _read_json_log(path)
+    meta = d["metadata"]
+    if "bimanual.run" not in meta:
+        raise LogError(f"'{path}' is not a bimanual log (no bimanual.run metadata)")
+    time_s, q = d["position"]
+    if len(time_s) == 0:
+        raise LogError(f"'{path}' has no /joint_states messages")
+    run_meta = meta["bimanual.run"]
+    arms = json.loads(run_meta["arm_names"]) if "arm_names" in run_meta else ["left", "right"]
+    K = len(time_s)
+    per_arm = lambda a: a.reshape(K, len(arms), -1)  # noqa: E731
+    topic_infos = [TopicInfo(*t) for t in d["topics"]]
+    payload_t, desired = d["payload_desired"]
+    _, actual = d["payload_actual"]
+    _, err = d["tracking_error"]
+    out = LogData(
+        path=path, run=run_meta, result=meta.get("bimanual.result", {}), topics=topic_infos, urdf=d["urdf"],
+        arm_names=arms, joint_names=list(d["joint_names"]), time_s=time_s, q=per_arm(q),
+        qd=per_arm(d["velocity"][1]), effort=per_arm(d["effort"][1]),
+        payload_desired=_quat_pose(desired), payload_actual=_quat_pose(actual),
+        error_mm=err[:, :3], error_euler_xyz_deg=err[:, 3:], tf_time_s=d["tf"][0],
+        payload_time_s=payload_t,
+    )
+    wrench = d["wrench"]
+    if arms and all(a in wrench for a in arms):
+        w = np.stack([wrench[a][1] for a in arms], axis=1)  # (K, 2, 12)
+        out.wrench_sensor, out.wrench_torso = w[:, :, :6], w[:, :, 6:]
+        out.wrench_time_s = wrench[arms[0]][0]
+    internal_t, internal = d["internal"]
+    if len(internal_t):
+        out.internal = internal
+        if out.wrench_time_s is None:
+            out.wrench_time_s = internal_t
+    return out
+
+
+def _read_json_log(path: Path) -> LogData:
+    """Reads a log of bimanual 0.1 (JSON messages) with the ``mcap`` package."""
     make_reader, DecoderFactory = _mcap()
 
     class _Json(DecoderFactory):
         def decoder_for(self, message_encoding, schema):
             return json.loads if message_encoding == "json" else None
 
-    path = _check_log_file(path)
     with _reading(path), open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[_Json()])
         summary = reader.get_summary()
@@ -199,6 +276,7 @@ def _arrays(path: Path, meta: dict, topics: list[TopicInfo], urdf: str, data: di
         error_mm=np.array([[m["position_mm"][k] for k in "xyz"] for _, m in err]),
         error_euler_xyz_deg=np.array([[m["euler_xyz_deg"][k] for k in "xyz"] for _, m in err]),
         tf_time_s=np.array([(t - LOG_EPOCH_NS) * 1e-9 for t, _ in data.get("/tf", [])]),
+        payload_time_s=time_s,
     )
     if all(f"/wrench/{a}" in data for a in arms):
         w = lambda key: np.stack([np.array([[m[key][0][k] for k in "xyz"] + [m[key][1][k] for k in "xyz"]  # noqa: E731
@@ -206,6 +284,7 @@ def _arrays(path: Path, meta: dict, topics: list[TopicInfo], urdf: str, data: di
                                    for a in arms], axis=1)
         out.wrench_sensor = w(("force", "torque"))
         out.wrench_torso = w(("force_in_torso", "torque_in_torso"))
+        out.wrench_time_s = time_s
     if "/internal_force" in data:
         out.internal = np.array([[m["squeeze_n"], m["internal_force_n"], m["internal_moment_nm"]] for _, m in data["/internal_force"]])
     return out
@@ -277,8 +356,8 @@ def plot(path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *, dpi: 
         if log.wrench_sensor is not None:
             fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
             for k, ax_name in enumerate("xyz"):
-                a1.plot(log.time_s, log.wrench_sensor[:, i, k], label=f"F{ax_name}")
-                a2.plot(log.time_s, log.wrench_sensor[:, i, 3 + k], label=f"T{ax_name}")
+                a1.plot(log.wrench_time_s, log.wrench_sensor[:, i, k], label=f"F{ax_name}")
+                a2.plot(log.wrench_time_s, log.wrench_sensor[:, i, 3 + k], label=f"T{ax_name}")
             a1.set(ylabel="force (N)", title=f"End force/torque of the {arm} arm (sensor frame)")
             fig.suptitle(title, fontsize=9, color="0.35")
             a2.set(xlabel="time (s)", ylabel="torque (N·m)")
@@ -288,8 +367,8 @@ def plot(path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *, dpi: 
             written.append(_save(fig, out / f"end_wrench_{arm}.png", dpi))
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     for k, ax_name in enumerate("xyz"):
-        a1.plot(log.time_s, log.error_mm[:, k], label=ax_name)
-        a2.plot(log.time_s, log.error_euler_xyz_deg[:, k], label=ax_name)
+        a1.plot(log.payload_time_s, log.error_mm[:, k], label=ax_name)
+        a2.plot(log.payload_time_s, log.error_euler_xyz_deg[:, k], label=ax_name)
     a1.set(ylabel="position error (mm)", title="Payload error, desired − actual (torso frame)")
     fig.suptitle(title, fontsize=9, color="0.35")
     a2.set(xlabel="time (s)", ylabel="x-y-z Euler error (deg)")
@@ -299,9 +378,9 @@ def plot(path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *, dpi: 
     written.append(_save(fig, out / "payload_error.png", dpi))
     if log.internal is not None:
         fig, ax = plt.subplots(figsize=(7, 4))
-        ax.plot(log.time_s, log.internal[:, 0], label="squeeze (N)")
-        ax.plot(log.time_s, log.internal[:, 1], label="|internal force| (N)")
-        ax.plot(log.time_s, log.internal[:, 2], label="|internal moment| (N·m)")
+        ax.plot(log.wrench_time_s, log.internal[:, 0], label="squeeze (N)")
+        ax.plot(log.wrench_time_s, log.internal[:, 1], label="|internal force| (N)")
+        ax.plot(log.wrench_time_s, log.internal[:, 2], label="|internal moment| (N·m)")
         ax.set(xlabel="time (s)", title="Internal force on the payload")
         fig.suptitle(title, fontsize=9, color="0.35")
         ax.grid(alpha=0.3)

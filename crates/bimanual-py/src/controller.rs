@@ -639,21 +639,41 @@ impl PyController {
     /// :class:`ControllerLog` to :meth:`~ControllerLog.write` once per period, as a context
     /// manager or closed by hand. It records the grasp as it is now (open it after
     /// :meth:`reset`). An existing file is an error unless ``overwrite=True``.
-    #[pyo3(signature = (path, *, overwrite = false, tf_rate_hz = 50.0))]
+    ///
+    /// ``path=None`` with ``live=True`` serves the loop live only. ``log_rate_hz`` sets the rate
+    /// of each topic group (``{"joints": 100, "tf": 30}``; None = every period); ``live=True``
+    /// serves the same topics to the Foxglove app on ``ws://live_host:live_port`` while the loop
+    /// runs (see :func:`bimanual.run`).
+    #[pyo3(signature = (path = None, *, overwrite = false, tf_rate_hz = None, log_rate_hz = None, live = false,
+        live_host = None, live_port = None))]
+    #[allow(clippy::too_many_arguments)]
     fn open_log(
         &self,
-        path: &Bound<'_, PyAny>,
+        path: Option<&Bound<'_, PyAny>>,
         overwrite: bool,
-        tf_rate_hz: f64,
+        tf_rate_hz: Option<f64>,
+        log_rate_hz: Option<&Bound<'_, PyAny>>,
+        live: bool,
+        live_host: Option<String>,
+        live_port: Option<u16>,
     ) -> PyResult<crate::loop_log::PyControllerLog> {
-        let path = convert::path(path, "path")?;
+        let path = convert::opt(path, |v| convert::path(v, "path"))?;
+        let options = crate::logs::log_options(
+            path,
+            overwrite,
+            tf_rate_hz,
+            log_rate_hz,
+            live,
+            live_host,
+            live_port,
+            false,
+        )?
+        .ok_or_else(|| error(Kind::Argument, "open_log: give a path, live=True, or both"))?;
         self.with(|c| {
-            let mut options = bimanual_sim::log::LogOptions::new(path);
-            options.overwrite = overwrite;
-            options.tf_rate_hz = tf_rate_hz;
-            let context = bimanual_sim::log::LogContext::for_run(c.setup(), &self.robot, "your loop", None, tf_rate_hz)
-                .map_err(sim_error)?;
-            let log = bimanual_sim::log::McapLog::create(&options, context).map_err(sim_error)?;
+            let context =
+                bimanual_sim::log::LogContext::for_run(c.setup(), &self.robot, "your loop", None, &options.rates)
+                    .map_err(sim_error)?;
+            let log = bimanual_sim::log::RunLog::create(&options, context).map_err(sim_error)?;
             Ok(crate::loop_log::PyControllerLog::new(
                 log,
                 c.setup().chains.clone(),

@@ -14,9 +14,10 @@ mod robot;
 mod sim;
 mod trajectory;
 
-/// The Foxglove layout shipped with the package (this crate's copy of
-/// `assets/foxglove/bimanual-layout.json`, kept byte-identical by a test).
+/// The Foxglove layouts shipped with the package, for Rapier and for kinematic-engine logs (this
+/// crate's copies of `assets/foxglove/bimanual-layout*.json`, kept byte-identical by a test).
 const FOXGLOVE_LAYOUT: &str = include_str!("../assets/bimanual-layout.json");
+const FOXGLOVE_LAYOUT_KINEMATIC: &str = include_str!("../assets/bimanual-layout-kinematic.json");
 
 /// Text of a bundled asset (URDF, scenario, layout) by its path under `assets/`.
 #[pyfunction]
@@ -24,6 +25,7 @@ fn asset_text(name: &str) -> PyResult<&'static str> {
     match name {
         "robots/humanoid.urdf" => Ok(bimanual_humanoid::URDF),
         "foxglove/bimanual-layout.json" => Ok(FOXGLOVE_LAYOUT),
+        "foxglove/bimanual-layout-kinematic.json" => Ok(FOXGLOVE_LAYOUT_KINEMATIC),
         other if other.starts_with("scenarios/") => bimanual_sim::scenario::BUILT_IN
             .iter()
             .find(|(n, _)| other == format!("scenarios/{n}.toml"))
@@ -47,6 +49,7 @@ fn asset_names() -> Vec<String> {
     let mut names = vec![
         "robots/humanoid.urdf".to_string(),
         "foxglove/bimanual-layout.json".to_string(),
+        "foxglove/bimanual-layout-kinematic.json".to_string(),
     ];
     names.extend(
         bimanual_sim::scenario::BUILT_IN
@@ -73,6 +76,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(asset_text, m)?)?;
     m.add_function(wrap_pyfunction!(asset_names, m)?)?;
     m.add_function(wrap_pyfunction!(logs::recover_log, m)?)?;
+    m.add_function(wrap_pyfunction!(logs::read_log, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     // The IK defaults from their one source, for the test that the signatures show them.
     let ik = bimanual_kinematics::IkOptions::default();

@@ -1,12 +1,13 @@
 //! Log recovery for Python: `bimanual.logs.recover` and `bimanual recover` call this, so they
 //! work without the optional `mcap` Python package.
 
-use bimanual_sim::log::{LOG_EPOCH_NS, recover};
+use bimanual_sim::log::{LOG_EPOCH_NS, LiveOptions, LogOptions, LogRates, RATE_GROUPS, recover};
+use numpy::PyArrayMethods;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert;
-use crate::errors::sim_error;
+use crate::errors::{Kind, error, sim_error};
 
 /// Recovers an unfinished log (the ``.partial`` file of a killed run) into a complete MCAP at
 /// ``output``; returns what was recovered as a dict (times in s of simulation time).
@@ -33,4 +34,131 @@ pub fn recover_log(
     d.set_item("bad_chunks", report.bad_chunks)?;
     d.set_item("was_complete", report.was_complete)?;
     Ok(d.unbind())
+}
+
+/// The log (file and/or live view) a run or a loop asked for, or None. `rates` is a dict of
+/// group name ("joints", "wrenches", "payload", "tf") to Hz, or None for every control step;
+/// `tf_rate_hz` is the older spelling of its "tf" entry.
+#[allow(clippy::too_many_arguments)]
+pub fn log_options(
+    path: Option<std::path::PathBuf>,
+    overwrite: bool,
+    tf_rate_hz: Option<f64>,
+    rates: Option<&Bound<'_, PyAny>>,
+    live: bool,
+    live_host: Option<String>,
+    live_port: Option<u16>,
+    realtime: bool,
+) -> PyResult<Option<LogOptions>> {
+    let mut r = LogRates::default();
+    if let Some(tf) = tf_rate_hz {
+        r.set("tf", Some(tf)).map_err(|e| error(Kind::Argument, e))?;
+    }
+    if let Some(rates) = rates {
+        let dict = rates.cast::<PyDict>().map_err(|_| {
+            error(
+                Kind::Argument,
+                format!(
+                    "log_rate_hz: expected a dict of group to Hz (groups: {}), got {}",
+                    RATE_GROUPS.join(", "),
+                    crate::convert::type_name(rates)
+                ),
+            )
+        })?;
+        for (k, v) in dict.iter() {
+            let name = convert::text(&k, "log_rate_hz key")?;
+            let hz = if v.is_none() {
+                None
+            } else {
+                Some(convert::positive(&v, &format!("log_rate_hz[{name:?}]"), " Hz")?)
+            };
+            r.set(&name, hz)
+                .map_err(|e| error(Kind::Argument, format!("log_rate_hz: {e}")))?;
+        }
+    }
+    if !live && (live_host.is_some() || live_port.is_some() || realtime) {
+        return Err(error(
+            Kind::Argument,
+            "live_host, live_port and realtime apply to the live view: pass live=True as well",
+        ));
+    }
+    let live = live.then(|| {
+        let d = LiveOptions::default();
+        LiveOptions {
+            host: live_host.unwrap_or(d.host),
+            port: live_port.unwrap_or(d.port),
+            realtime,
+        }
+    });
+    if path.is_none() && live.is_none() {
+        return Ok(None);
+    }
+    Ok(Some(LogOptions {
+        path,
+        overwrite,
+        rates: r,
+        live,
+    }))
+}
+
+/// Reads a bimanual log into a dict of NumPy arrays (see `bimanual.logs.read_log`); `topics`
+/// limits what is decoded. A JSON log of an older release comes back with only
+/// ``legacy_json=True`` and the metadata, for the JSON reader.
+#[pyfunction]
+#[pyo3(signature = (path, topics = None))]
+pub fn read_log<'py>(
+    py: Python<'py>,
+    path: &Bound<'py, PyAny>,
+    topics: Option<Vec<String>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let path = convert::path(path, "path")?;
+    let wanted: Option<Vec<&str>> = topics.as_ref().map(|t| t.iter().map(String::as_str).collect());
+    let log = py
+        .detach(|| bimanual_sim::log::read::read_log(&path, wanted.as_deref()))
+        .map_err(sim_error)?;
+    let d = PyDict::new(py);
+    d.set_item("metadata", log.metadata.into_pyobject(py)?)?;
+    let topics: Vec<_> = log
+        .topics
+        .iter()
+        .map(|t| {
+            (
+                t.topic.clone(),
+                t.schema.clone(),
+                t.schema_encoding.clone(),
+                t.message_encoding.clone(),
+                t.count,
+            )
+        })
+        .collect();
+    d.set_item("topics", topics)?;
+    d.set_item("legacy_json", log.legacy_json)?;
+    d.set_item("urdf", log.urdf)?;
+    d.set_item("joint_names", log.joint_names)?;
+    let series = |s: bimanual_sim::log::read::Series| -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let rows = s.time_s.len();
+        let t = numpy::PyArray1::from_vec(py, s.time_s).into_any();
+        let v = numpy::PyArray1::from_vec(py, s.values)
+            .reshape([rows, s.width])?
+            .into_any();
+        Ok((t, v))
+    };
+    for (name, s) in [
+        ("position", log.position),
+        ("velocity", log.velocity),
+        ("effort", log.effort),
+        ("payload_desired", log.payload_desired),
+        ("payload_actual", log.payload_actual),
+        ("tracking_error", log.tracking_error),
+        ("internal", log.internal),
+        ("tf", log.tf),
+    ] {
+        d.set_item(name, series(s)?)?;
+    }
+    let wrench = PyDict::new(py);
+    for (arm, s) in log.wrench {
+        wrench.set_item(arm, series(s)?)?;
+    }
+    d.set_item("wrench", wrench)?;
+    Ok(d)
 }

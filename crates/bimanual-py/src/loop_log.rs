@@ -8,7 +8,7 @@ use std::sync::Mutex;
 use bimanual_kinematics::closed_chain::Grasp;
 use bimanual_kinematics::trajectory::PayloadTrajectory;
 use bimanual_kinematics::{Chain, Pose};
-use bimanual_sim::log::{JointValues, LogSample, McapLog};
+use bimanual_sim::log::{JointValues, LogSample, RunLog};
 use pyo3::prelude::*;
 
 use crate::convert;
@@ -25,7 +25,9 @@ use crate::errors::{Kind, error, sim_error};
 pub struct PyControllerLog {
     /// The open log with its sample count and last time; None once closed.
     log: Mutex<Option<Open>>,
-    path: std::path::PathBuf,
+    /// The file (None: live view only) and the live view's port.
+    path: Option<std::path::PathBuf>,
+    live_port: Option<u16>,
     chains: [Chain; 2],
     grasp: Grasp,
     trajectory: PayloadTrajectory,
@@ -34,21 +36,22 @@ pub struct PyControllerLog {
 }
 
 struct Open {
-    log: McapLog,
+    log: RunLog,
     samples: usize,
     last_t: Option<f64>,
 }
 
 impl PyControllerLog {
     pub fn new(
-        log: McapLog,
+        log: RunLog,
         chains: [Chain; 2],
         grasp: Grasp,
         trajectory: PayloadTrajectory,
         arm_names: [String; 2],
     ) -> PyControllerLog {
         PyControllerLog {
-            path: log.path().to_path_buf(),
+            path: log.path().map(|p| p.to_path_buf()),
+            live_port: log.live_port(),
             dofs: [chains[0].dof(), chains[1].dof()],
             log: Mutex::new(Some(Open {
                 log,
@@ -62,7 +65,7 @@ impl PyControllerLog {
         }
     }
 
-    fn finish(&self, status: &str) -> PyResult<String> {
+    fn finish(&self, status: &str) -> PyResult<Option<String>> {
         let open = self
             .log
             .try_lock()
@@ -73,16 +76,25 @@ impl PyControllerLog {
         m.insert("status".to_string(), status.to_string());
         m.insert("samples".to_string(), open.samples.to_string());
         m.insert("end_time_s".to_string(), format!("{}", open.last_t.unwrap_or(0.0)));
-        open.log.finish(m).map(|p| p.display().to_string()).map_err(sim_error)
+        open.log
+            .finish(m)
+            .map(|p| p.map(|p| p.display().to_string()))
+            .map_err(sim_error)
     }
 }
 
 #[pymethods]
 impl PyControllerLog {
-    /// Where the log will be once closed.
+    /// Where the log file will be once closed (None for a live view only).
     #[getter]
-    fn path(&self) -> String {
-        self.path.display().to_string()
+    fn path(&self) -> Option<String> {
+        self.path.as_ref().map(|p| p.display().to_string())
+    }
+
+    /// The TCP port of the live view (None without one).
+    #[getter]
+    fn live_port(&self) -> Option<u16> {
+        self.live_port
     }
 
     /// One sample at ``t_s`` (s, increasing): the measured joints ``q`` (rad) and ``qd`` (rad/s,
@@ -145,9 +157,10 @@ impl PyControllerLog {
         Ok(())
     }
 
-    /// Finishes the file with ``status`` and moves it into place; returns its path.
+    /// Finishes the file with ``status`` and moves it into place, and stops the live view;
+    /// returns the file's path (None for a live view only).
     #[pyo3(signature = (status = "complete"))]
-    fn close(&self, status: &str) -> PyResult<String> {
+    fn close(&self, status: &str) -> PyResult<Option<String>> {
         self.finish(status)
     }
 
@@ -179,10 +192,11 @@ impl PyControllerLog {
 
     fn __repr__(&self) -> String {
         let open = self.log.try_lock().map(|g| g.is_some()).unwrap_or(true);
-        format!(
-            "ControllerLog('{}', {})",
-            self.path.display(),
-            if open { "open" } else { "closed" }
-        )
+        let state = if open { "open" } else { "closed" };
+        match (&self.path, self.live_port) {
+            (Some(p), None) => format!("ControllerLog('{}', {state})", p.display()),
+            (Some(p), Some(port)) => format!("ControllerLog('{}', live_port={port}, {state})", p.display()),
+            (None, port) => format!("ControllerLog(live_port={}, {state})", port.unwrap_or(0)),
+        }
     }
 }

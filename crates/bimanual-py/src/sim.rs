@@ -4,7 +4,6 @@ use std::sync::Mutex;
 
 use bimanual_kinematics::control::Feedback;
 use bimanual_kinematics::control::Level;
-use bimanual_sim::log::LogOptions;
 use bimanual_sim::record::Record;
 use bimanual_sim::{
     EngineKind, HealthLimits, PhysicsOverrides, PhysicsSettings, RecordMode, RunConfig, RunOptions, Runner, Scenario,
@@ -495,12 +494,14 @@ impl PySimulation {
     #[new]
     #[pyo3(signature = (robot, scenario, *, level, engine = None, control_rate_hz = None, open_loop = None,
         feedback = None, feedforward = None, physics_rate_hz = None, substeps = None, pgs_iterations = None,
-        log = None, overwrite = None, log_tf_rate_hz = None, strict = None, health = None, record = None,
+        log = None, overwrite = None, log_tf_rate_hz = None, log_rate_hz = None, live = None, live_host = None,
+        live_port = None, realtime = None, strict = None, health = None, record = None,
         record_rate_hz = None, arms = None, gravity_m_s2 = None, effort_scale = None,
         joint_stiffness_nm_per_rad = None, joint_damping_nms_per_rad = None),
         text_signature = "(robot, scenario, *, level, engine='kinematic', control_rate_hz=None, open_loop=False, \
             feedback=None, feedforward=None, physics_rate_hz=None, substeps=None, pgs_iterations=None, log=None, \
-            overwrite=False, log_tf_rate_hz=50.0, strict=True, health=None, record='full', record_rate_hz=None, \
+            overwrite=False, log_tf_rate_hz=None, log_rate_hz=None, live=False, live_host=None, \
+            live_port=None, realtime=False, strict=True, health=None, record='full', record_rate_hz=None, \
             arms=None, gravity_m_s2=None, effort_scale=None, joint_stiffness_nm_per_rad=None, \
             joint_damping_nms_per_rad=None)")]
     #[allow(clippy::too_many_arguments)]
@@ -520,6 +521,11 @@ impl PySimulation {
         log: Option<&Bound<'_, PyAny>>,
         overwrite: Option<&Bound<'_, PyAny>>,
         log_tf_rate_hz: Option<&Bound<'_, PyAny>>,
+        log_rate_hz: Option<&Bound<'_, PyAny>>,
+        live: Option<&Bound<'_, PyAny>>,
+        live_host: Option<&Bound<'_, PyAny>>,
+        live_port: Option<&Bound<'_, PyAny>>,
+        realtime: Option<&Bound<'_, PyAny>>,
         strict: Option<&Bound<'_, PyAny>>,
         health: Option<&Bound<'_, PyAny>>,
         record: Option<&Bound<'_, PyAny>>,
@@ -585,15 +591,16 @@ impl PySimulation {
                 numbers(v, "joint_damping_nms_per_rad", None)
             })?,
         };
-        let log = match convert::opt(log, |v| convert::path(v, "log"))? {
-            Some(path) => Some(LogOptions {
-                path,
-                overwrite: opt_flag(overwrite, "overwrite")?.unwrap_or(false),
-                tf_rate_hz: convert::opt(log_tf_rate_hz, |v| convert::positive(v, "log_tf_rate_hz", " Hz"))?
-                    .unwrap_or(50.0),
-            }),
-            None => None,
-        };
+        let log = crate::logs::log_options(
+            convert::opt(log, |v| convert::path(v, "log"))?,
+            opt_flag(overwrite, "overwrite")?.unwrap_or(false),
+            convert::opt(log_tf_rate_hz, |v| convert::positive(v, "log_tf_rate_hz", " Hz"))?,
+            log_rate_hz.filter(|v| !v.is_none()),
+            opt_flag(live, "live")?.unwrap_or(false),
+            opt_text(live_host, "live_host")?,
+            convert::opt(live_port, |v| convert::count(v, "live_port", 0, u16::MAX as usize))?.map(|p| p as u16),
+            opt_flag(realtime, "realtime")?.unwrap_or(false),
+        )?;
         let config = RunConfig {
             options,
             engine,
@@ -686,6 +693,13 @@ impl PySimulation {
     #[getter]
     fn time_s(&self) -> PyResult<f64> {
         self.with_runner(|r| Ok(r.time_s()))
+    }
+
+    /// The TCP port of the live view (None without one): connect Foxglove to
+    /// ``ws://<live_host>:<live_port>``.
+    #[getter]
+    fn live_port(&self) -> PyResult<Option<u16>> {
+        self.with_runner(|r| Ok(r.live_port()))
     }
 
     #[getter]

@@ -9,7 +9,7 @@ use bimanual_kinematics::Robot;
 
 use crate::engine::{Engine, KinematicEngine};
 use crate::error::SimError;
-use crate::log::{LogContext, LogOptions, McapLog};
+use crate::log::{LogContext, LogOptions, RunLog};
 use crate::physics::{PhysicsSettings, RapierEngine};
 use crate::runner::Runner;
 use crate::scenario::Scenario;
@@ -273,9 +273,9 @@ pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<B
                 robot,
                 config.engine.name(),
                 physics.as_ref().zip(joint_gains.as_ref()),
-                options.tf_rate_hz,
+                &options.rates,
             )?;
-            Some(McapLog::create(options, context)?)
+            Some(RunLog::create(options, context)?)
         }
         None => None,
     };

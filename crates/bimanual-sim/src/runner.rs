@@ -5,7 +5,7 @@ use bimanual_kinematics::Pose;
 use bimanual_kinematics::coordination::JointState;
 use bimanual_kinematics::wrench::GraspGeometry;
 
-use crate::log::{JointValues, LogSample, McapLog};
+use crate::log::{JointValues, LogSample, RunLog};
 use nalgebra::DVector;
 
 use crate::controller::Controller;
@@ -30,7 +30,7 @@ pub struct Runner {
     last_qd: [DVector<f64>; 2],
     qdd: [DVector<f64>; 2],
     geometry: GraspGeometry,
-    log: Option<McapLog>,
+    log: Option<RunLog>,
     health: Health,
     summary: SummaryBuilder,
     /// Keep every this many control periods in the record (None: keep none).
@@ -43,7 +43,7 @@ impl Runner {
     }
 
     /// A run that also writes every sample to an MCAP log (see [`crate::log`]).
-    pub fn with_log(setup: Setup, engine: Box<dyn Engine>, log: Option<McapLog>) -> Result<Runner, SimError> {
+    pub fn with_log(setup: Setup, engine: Box<dyn Engine>, log: Option<RunLog>) -> Result<Runner, SimError> {
         let sensing = engine.sensing().is_some();
         let control_rate_hz = 1.0 / setup.control_period_s;
         let kept = setup.record.samples(control_rate_hz, setup.n_steps);
@@ -128,9 +128,14 @@ impl Runner {
         self.time(self.step)
     }
 
-    /// Whether a log is being written, and where it will be.
+    /// Whether a log file is being written, and where it will be.
     pub fn log_path(&self) -> Option<&std::path::Path> {
-        self.log.as_ref().map(|l| l.path())
+        self.log.as_ref().and_then(|l| l.path())
+    }
+
+    /// The port of the live view, if the run serves one.
+    pub fn live_port(&self) -> Option<u16> {
+        self.log.as_ref().and_then(|l| l.live_port())
     }
 
     /// Finishes the log (if any) with `status` ("complete", "interrupted ...", "failed ...")
@@ -144,7 +149,7 @@ impl Runner {
         m.insert("end_time_s".to_string(), format!("{}", self.time_s()));
         m.insert("summary_table".to_string(), s.table());
         m.insert("summary".to_string(), s.to_json());
-        log.finish(m).map(Some)
+        log.finish(m)
     }
 
     /// Time at the end of step `k` (s).

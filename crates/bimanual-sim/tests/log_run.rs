@@ -1,13 +1,17 @@
-//! The MCAP log of a short run through `build`, read back with the mcap crate: every topic at its
-//! rate, timestamps equal to log time, the run and result metadata, and the no-clobber rule.
+//! The MCAP log of a short run through `build`, read back with the mcap crate and the Foxglove
+//! SDK's protobuf types: every topic at its rate, timestamps equal to log time, the run and
+//! result metadata, and the no-clobber rule.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::Level;
-use bimanual_sim::log::{LOG_EPOCH_NS, LogOptions};
+use bimanual_sim::log::messages::TrackingError;
+use bimanual_sim::log::{LOG_EPOCH_NS, LogOptions, LogRates};
 use bimanual_sim::{Built, EngineKind, RunConfig, RunOptions, Scenario, SimError, build};
+use foxglove::messages::{FrameTransforms, JointStates, PoseInFrame, SceneUpdate, Timestamp};
+use prost::Message;
 use serde_json::Value;
 
 /// The paper's velocity case (10 s) at a 100 Hz control rate: 1000 control periods.
@@ -60,9 +64,9 @@ fn metadata(bytes: &[u8], name: &str) -> BTreeMap<String, String> {
     mcap::read::metadata(bytes, index).unwrap().metadata
 }
 
-/// `{sec, nsec}` as ns.
-fn ns(time: &Value) -> u64 {
-    time["sec"].as_u64().unwrap() * 1_000_000_000 + time["nsec"].as_u64().unwrap()
+/// A message's own timestamp (ns).
+fn ns(time: &Option<Timestamp>) -> u64 {
+    time.expect("every message is stamped").total_nanos()
 }
 
 #[test]
@@ -91,23 +95,50 @@ fn a_short_run_logs_every_topic_at_its_rate_with_timestamps_at_log_time() {
             assert_eq!(m.log_time, LOG_EPOCH_NS);
             continue;
         }
-        let v: Value = serde_json::from_slice(&m.data).unwrap_or_else(|e| panic!("{topic}: {e}"));
+        let data = m.data.as_ref();
+        let schema = m.channel.schema.as_ref().unwrap();
+        assert_eq!(
+            (schema.encoding.as_str(), m.channel.message_encoding.as_str()),
+            ("protobuf", "protobuf"),
+            "{topic}"
+        );
         match topic.as_str() {
             "/tf" => {
-                let tf = v["transforms"].as_array().unwrap();
+                let tf = FrameTransforms::decode(data).unwrap().transforms;
                 assert!(tf.len() > 2, "the URDF joints and the two payload frames");
-                for t in tf {
-                    assert_eq!(ns(&t["timestamp"]), m.log_time);
+                for t in &tf {
+                    assert_eq!(ns(&t.timestamp), m.log_time);
                 }
-                let children: Vec<_> = tf.iter().map(|t| t["child_frame_id"].as_str().unwrap()).collect();
+                let children: Vec<_> = tf.iter().map(|t| t.child_frame_id.as_str()).collect();
                 assert!(children.contains(&"payload") && children.contains(&"payload_desired"));
+                assert_eq!(schema.name, "foxglove.FrameTransforms");
             }
             "/scene" => {
-                for e in v["entities"].as_array().unwrap() {
-                    assert_eq!(ns(&e["timestamp"]), m.log_time);
+                for e in SceneUpdate::decode(data).unwrap().entities {
+                    assert_eq!(ns(&e.timestamp), m.log_time);
                 }
             }
-            _ => assert_eq!(ns(&v["timestamp"]), m.log_time, "{topic}"),
+            "/joint_states" => {
+                let js = JointStates::decode(data).unwrap();
+                assert_eq!(ns(&js.timestamp), m.log_time);
+                assert_eq!(js.joints.len(), 14);
+                assert!(
+                    js.joints.iter().all(|j| j.effort.is_none()),
+                    "no efforts without physics"
+                );
+            }
+            "/payload/desired" | "/payload/actual" => {
+                let p = PoseInFrame::decode(data).unwrap();
+                assert_eq!(ns(&p.timestamp), m.log_time);
+                assert_eq!(p.frame_id, "torso");
+            }
+            "/tracking_error" => {
+                let e = TrackingError::decode(data).unwrap();
+                assert_eq!(ns(&e.timestamp), m.log_time);
+                assert!(e.position_norm_mm < 1e-3, "{e:?}");
+                assert_eq!(schema.name, "bimanual.TrackingError");
+            }
+            other => panic!("unexpected topic {other}"),
         }
     }
     // 1000 control periods and the start: 1001 samples; /tf and /scene every 2nd (50 Hz).
@@ -148,7 +179,8 @@ fn a_short_run_logs_every_topic_at_its_rate_with_timestamps_at_log_time() {
         "log_epoch_ns",
         "arm_names",
         "joint_names",
-        "tf_rate_hz",
+        "log_rates_hz",
+        "log_encoding",
     ] {
         assert!(run.contains_key(key), "bimanual.run has no {key}: {:?}", run.keys());
     }
@@ -160,8 +192,12 @@ fn a_short_run_logs_every_topic_at_its_rate_with_timestamps_at_log_time() {
     assert_eq!(run["engine"], "kinematic");
     assert_eq!(run["control_rate_hz"], "100");
     assert_eq!(run["log_epoch_ns"], LOG_EPOCH_NS.to_string());
-    assert_eq!(run["tf_rate_hz"], "50");
-    for key in ["gains", "arm_names", "joint_names"] {
+    assert_eq!(
+        run["log_rates_hz"],
+        r#"{"joints":null,"wrenches":null,"payload":null,"tf":50.0}"#
+    );
+    assert_eq!(run["log_encoding"], "protobuf");
+    for key in ["gains", "arm_names", "joint_names", "log_rates_hz"] {
         serde_json::from_str::<Value>(&run[key]).unwrap_or_else(|e| panic!("{key}: {e}"));
     }
     let result = metadata(&bytes, "bimanual.result");
@@ -213,5 +249,53 @@ fn an_existing_log_is_never_replaced_unless_asked() {
     built.runner.finish_log("complete").unwrap();
     let bytes = std::fs::read(&path).unwrap();
     assert_eq!(metadata(&bytes, "bimanual.result")["status"], "complete");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn each_topic_group_is_logged_at_its_own_rate() {
+    let dir = scratch("rates");
+    let path = dir.join("run.mcap");
+    let mut rates = LogRates::default();
+    rates.set("joints", Some(20.0)).unwrap(); // every 5th period of 100 Hz
+    rates.set("payload", Some(50.0)).unwrap(); // every 2nd
+    rates.set("tf", Some(10.0)).unwrap(); // every 10th
+    let mut built = start(LogOptions {
+        rates,
+        ..LogOptions::new(&path)
+    })
+    .unwrap();
+    run_to_end(&mut built);
+    built.runner.finish_log("complete").unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let mut times: BTreeMap<String, Vec<u64>> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        times.entry(m.channel.topic.clone()).or_default().push(m.log_time);
+    }
+    let at = |every: usize| {
+        (0..=1000u64)
+            .step_by(every)
+            .map(|k| LOG_EPOCH_NS + k * 10_000_000)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(times["/joint_states"], at(5));
+    assert_eq!(times["/payload/actual"], at(2));
+    assert_eq!(times["/tracking_error"], at(2));
+    assert_eq!(times["/tf"], at(10));
+    assert_eq!(times["/scene"], at(10));
+    let bad = LogRates {
+        joints_hz: Some(0.0),
+        ..LogRates::default()
+    };
+    let e = start(LogOptions {
+        rates: bad,
+        ..LogOptions::new(dir.join("bad.mcap"))
+    })
+    .err()
+    .expect("a zero rate is an error")
+    .to_string();
+    assert!(e.contains("log rate of joints"), "{e}");
+    assert!(!dir.join("bad.mcap").exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }

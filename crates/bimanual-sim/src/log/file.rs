@@ -134,7 +134,7 @@ pub(super) fn move_into_place(temp: &Path, target: &Path, overwrite: bool) -> Re
 mod tests {
     use super::*;
     use crate::log::test_util::{context, scratch};
-    use crate::log::{LogOptions, McapLog};
+    use crate::log::{LogOptions, RunLog};
 
     #[test]
     fn bad_log_targets_fail_before_the_run_and_say_what_is_wrong() {
@@ -164,8 +164,8 @@ mod tests {
             assert!(e.contains("dangling symbolic link") && e.contains("gone.mcap"), "{e}");
         }
         // create() checks too, and leaves nothing behind.
-        assert!(McapLog::create(&LogOptions::new(""), context()).is_err());
-        assert!(McapLog::create(&LogOptions::new(dir.join("no/run.mcap")), context()).is_err());
+        assert!(RunLog::create(&LogOptions::new(""), context()).is_err());
+        assert!(RunLog::create(&LogOptions::new(dir.join("no/run.mcap")), context()).is_err());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

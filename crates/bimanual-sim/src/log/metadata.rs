@@ -14,7 +14,7 @@ impl LogContext {
         robot: &bimanual_kinematics::Robot,
         engine: &str,
         physics: Option<(&crate::PhysicsSettings, &[crate::physics::JointGains; 2])>,
-        tf_rate_hz: f64,
+        rates: &super::LogRates,
     ) -> Result<LogContext, SimError> {
         let urdf = robot
             .urdf()
@@ -87,7 +87,19 @@ impl LogContext {
             "joint_names",
             format!("[[{}],[{}]]", quoted(&joint_names[0]), quoted(&joint_names[1])),
         );
-        put("tf_rate_hz", format!("{tf_rate_hz}"));
+        // {"joints": Hz or null (every control step), ...}
+        let rate = |r: Option<f64>| r.map_or("null".to_string(), |r| format!("{r:?}"));
+        put(
+            "log_rates_hz",
+            format!(
+                r#"{{"joints":{},"wrenches":{},"payload":{},"tf":{}}}"#,
+                rate(rates.joints_hz),
+                rate(rates.wrenches_hz),
+                rate(rates.payload_hz),
+                rate(rates.tf_hz)
+            ),
+        );
+        put("log_encoding", "protobuf".to_string());
         Ok(LogContext {
             urdf,
             root_frame: robot.root_link().to_string(),

@@ -1,7 +1,9 @@
-//! MCAP logs of a run that open in Foxglove, written from Rust while the run goes.
+//! MCAP logs of a run that open in Foxglove, written from Rust while the run goes, and the live
+//! view that serves the same topics to the Foxglove app while it runs.
 //!
-//! A writer thread on the other core formats and compresses the messages (zstd chunks), so the control and
-//! physics loop only copies one fixed-size sample per step into a bounded channel (no
+//! A writer thread on the other core encodes the messages (protobuf, Foxglove's own schemas where
+//! Foxglove has one, [`messages`] for bimanual's) and compresses them (zstd chunks), so the
+//! control and physics loop only copies one fixed-size sample per step into a bounded channel (no
 //! allocation, no I/O). The file is written under a temporary name next to the target and moved
 //! into place when the log is finished, which happens on success, on error and on Ctrl-C alike,
 //! so what was written is always a complete, indexed file. An existing file is never replaced
@@ -10,21 +12,24 @@
 //! What cannot be finished (SIGKILL, power loss) is recoverable: every chunk is handed to the OS
 //! as soon as it is complete, and [`recover`] turns the temporary `.partial` file into a complete,
 //! indexed log of everything up to the last complete chunk. A write error mid-run (a full disk)
-//! stops the log, not the run: the error is reported by [`McapLog::finish`].
+//! stops the log, not the run: the error is reported by [`RunLog::finish`].
 //!
 //! Log time = publish time = every message's own `timestamp` = [`LOG_EPOCH_NS`] + sim time.
 
 mod encode;
 mod file;
+mod live;
+pub mod messages;
 mod metadata;
+pub mod read;
 mod recover;
 mod salvage;
 mod sample;
 mod scene;
-mod schemas;
 #[cfg(test)]
 mod test_util;
 mod tf;
+mod topics;
 mod writer;
 
 use std::collections::BTreeMap;
@@ -33,38 +38,57 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{SyncSender, sync_channel};
 use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
 use nalgebra::Vector3;
 
 use crate::error::SimError;
 use file::{create_temp, move_into_place};
+use live::Live;
 use tf::TfTree;
 use writer::{Msg, write_log};
 
 pub use file::check_target;
+pub use live::LiveOptions;
 pub use recover::{RecoverReport, recover};
 pub use sample::{JointValues, LogSample, MAX_LOGGED_MAGNITUDE};
+pub use topics::{LogRates, RATE_GROUPS};
 
 /// Log times start here: 2026-01-01T00:00:00Z, in ns since the Unix epoch (Foxglove shows
 /// dates; simulation time 0 maps to this instant).
 pub const LOG_EPOCH_NS: u64 = 1_767_225_600_000_000_000;
 
-/// Where and how to log.
+/// Where and how to log: an MCAP file, a live view, or both.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LogOptions {
-    pub path: PathBuf,
+    /// The MCAP file (None: live view only).
+    pub path: Option<PathBuf>,
     /// Replace an existing file (otherwise that is an error before the run starts).
     pub overwrite: bool,
-    /// Rate of `/tf` and `/scene` (Hz); joints, wrenches and poses go at the control rate.
-    pub tf_rate_hz: f64,
+    /// How often each group of topics is logged.
+    pub rates: LogRates,
+    /// Serve the topics live over Foxglove's WebSocket protocol as well.
+    pub live: Option<LiveOptions>,
 }
 
 impl LogOptions {
+    /// A log file at `path`, default rates, no live view.
     pub fn new(path: impl Into<PathBuf>) -> Self {
         LogOptions {
-            path: path.into(),
+            path: Some(path.into()),
             overwrite: false,
-            tf_rate_hz: 50.0,
+            rates: LogRates::default(),
+            live: None,
+        }
+    }
+
+    /// A live view only, no file.
+    pub fn live_only(live: LiveOptions) -> Self {
+        LogOptions {
+            path: None,
+            overwrite: false,
+            rates: LogRates::default(),
+            live: Some(live),
         }
     }
 }
@@ -84,13 +108,16 @@ pub struct LogContext {
     pub metadata: BTreeMap<String, String>,
 }
 
-/// A log being written.
-pub struct McapLog {
+/// A log being written (to a file, a live view, or both).
+pub struct RunLog {
     tx: Option<SyncSender<Msg>>,
     thread: Option<JoinHandle<Result<(), String>>>,
-    temp: PathBuf,
-    target: PathBuf,
+    /// (temporary file, target) of the file log.
+    file: Option<(PathBuf, PathBuf)>,
     overwrite: bool,
+    live_port: Option<u16>,
+    /// Real-time pacing: the wall-clock instant and sim time of the first sample.
+    pace: Option<Option<(Instant, f64)>>,
     /// Set when the writer stopped on an error mid-run: what happened and where the file is.
     failed: Option<String>,
     /// Set at the first sample holding a value that cannot be logged (see [`LogSample::unloggable`]):
@@ -102,70 +129,114 @@ fn log_error(e: impl std::fmt::Display) -> SimError {
     SimError::Log(e.to_string())
 }
 
-impl McapLog {
-    /// Checks the target ([`check_target`]), creates the temporary file and starts the writer.
-    /// Fails before anything is written if the target cannot be written.
-    pub fn create(options: &LogOptions, context: LogContext) -> Result<McapLog, SimError> {
-        if !(options.tf_rate_hz.is_finite() && options.tf_rate_hz > 0.0) {
-            return Err(SimError::Setup(format!(
-                "log tf_rate_hz must be positive, got {}",
-                options.tf_rate_hz
-            )));
+impl RunLog {
+    /// Checks the target ([`check_target`]) and the rates, binds the live view's port, creates
+    /// the temporary file and starts the writer. Fails before anything is written if the target
+    /// cannot be written or the port cannot be bound.
+    pub fn create(options: &LogOptions, context: LogContext) -> Result<RunLog, SimError> {
+        options.rates.validate().map_err(SimError::Setup)?;
+        if options.path.is_none() && options.live.is_none() {
+            return Err(SimError::Setup("a log needs a file, a live view, or both".into()));
         }
-        let dir = check_target(&options.path, options.overwrite)?;
+        let target = match &options.path {
+            Some(path) => Some((check_target(path, options.overwrite)?, path)),
+            None => None,
+        };
         let tree = TfTree::new(&context)?;
-        let (file, temp) = create_temp(&dir, &options.path)?;
-        let tf_every = ((context.control_rate_hz / options.tf_rate_hz).round() as usize).max(1);
-        McapLog::start(file, temp, options, context, tree, tf_every)
+        let live = match &options.live {
+            Some(l) => Some(Live::start(
+                l,
+                &context,
+                &writer::topic_list(&context),
+                writer::description_message(&context.urdf),
+            )?),
+            None => None,
+        };
+        let file = match target {
+            Some((dir, path)) => {
+                let (file, temp) = create_temp(&dir, path)?;
+                Some((file, temp, path.clone()))
+            }
+            None => None,
+        };
+        RunLog::start(file, live, options, context, tree)
     }
 
     /// Starts the writer thread on an open file (tests hand it `/dev/full`).
     fn start(
-        file: File,
-        temp: PathBuf,
+        file: Option<(File, PathBuf, PathBuf)>,
+        live: Option<Live>,
         options: &LogOptions,
         context: LogContext,
         tree: TfTree,
-        tf_every: usize,
-    ) -> Result<McapLog, SimError> {
+    ) -> Result<RunLog, SimError> {
+        let every = options.rates.every(context.control_rate_hz);
+        let live_port = live.as_ref().map(Live::port);
+        let (file, paths) = match file {
+            Some((f, temp, target)) => (Some(BufWriter::with_capacity(1 << 20, f)), Some((temp, target))),
+            None => (None, None),
+        };
         // Room for a few hundred samples: a slow disk stalls the run briefly, never loses data.
         let (tx, rx) = sync_channel::<Msg>(512);
         let thread = std::thread::Builder::new()
-            .name("bimanual-mcap".into())
-            .spawn(move || write_log(BufWriter::with_capacity(1 << 20, file), context, tree, tf_every, rx))
+            .name("bimanual-log".into())
+            .spawn(move || write_log(file, live, context, tree, every, rx))
             .map_err(log_error)?;
-        Ok(McapLog {
+        Ok(RunLog {
             tx: Some(tx),
             thread: Some(thread),
-            temp,
-            target: options.path.clone(),
+            file: paths,
             overwrite: options.overwrite,
+            live_port,
+            pace: options.live.as_ref().filter(|l| l.realtime).map(|_| None),
             failed: None,
             stopped: None,
         })
     }
 
-    /// The file the log ends up in.
-    pub fn path(&self) -> &Path {
-        &self.target
+    /// The file the log ends up in (None for a live view only).
+    pub fn path(&self) -> Option<&Path> {
+        self.file.as_ref().map(|(_, target)| target.as_path())
+    }
+
+    /// The port the live view listens on (None without one).
+    pub fn live_port(&self) -> Option<u16> {
+        self.live_port
+    }
+
+    /// Where the unfinished file is (for messages).
+    fn temp_display(&self) -> String {
+        self.file
+            .as_ref()
+            .map_or_else(String::new, |(temp, _)| temp.display().to_string())
+    }
+
+    /// With real-time pacing, waits until the wall clock has caught up with `t` (s).
+    fn keep_pace(&mut self, t: f64) {
+        let Some(pace) = &mut self.pace else { return };
+        let (start, t0) = *pace.get_or_insert((Instant::now(), t));
+        let due = start + Duration::from_secs_f64((t - t0).max(0.0));
+        let now = Instant::now();
+        if due > now {
+            std::thread::sleep(due - now);
+        }
     }
 
     /// Queues one sample (blocks only if the writer is hundreds of samples behind). If the
     /// writer has stopped on an error (a full disk), the sample is dropped and the run goes on:
-    /// losing the log must not lose the run. [`McapLog::finish`] reports the error.
+    /// losing the log must not lose the run. [`RunLog::finish`] reports the error.
     ///
     /// A sample holding a non-finite value (a diverging run) is not written, nor is any after it:
-    /// the log ends, complete and indexed, at the last sample it can hold faithfully, rather than
-    /// carrying `null` into `/tf` and every other topic (JSON has no NaN). The run goes on (the
-    /// run-health policy, not the log, decides whether it should); [`McapLog::finish`] reports
-    /// where the log stopped, and `bimanual.result` records it under `log_stopped`.
+    /// the log ends, complete and indexed, at the last sample it can hold faithfully. The run goes
+    /// on (the run-health policy, not the log, decides whether it should); [`RunLog::finish`]
+    /// reports where the log stopped, and `bimanual.result` records it under `log_stopped`.
     pub fn push(&mut self, sample: LogSample) -> Result<(), SimError> {
         if self.failed.is_some() || self.stopped.is_some() {
             return Ok(());
         }
-        let Some(tx) = &self.tx else {
+        if self.tx.is_none() {
             return Err(log_error("the log is already finished"));
-        };
+        }
         if let Some(what) = sample.unloggable() {
             self.stopped = Some(format!(
                 "at t = {} s the {what} cannot be logged (not finite, or beyond ±{MAX_LOGGED_MAGNITUDE:e}); \
@@ -174,7 +245,9 @@ impl McapLog {
             ));
             return Ok(());
         }
-        if tx.send(Msg::Sample(sample)).is_err() {
+        self.keep_pace(sample.t);
+        let sent = self.tx.as_ref().is_some_and(|tx| tx.send(Msg::Sample(sample)).is_ok());
+        if !sent {
             self.failed = Some(self.writer_error());
         }
         Ok(())
@@ -188,20 +261,20 @@ impl McapLog {
             Some(Err(_)) => "the log writer thread panicked".to_string(),
             _ => "the log writer stopped".to_string(),
         };
+        let temp = self.temp_display();
         format!(
-            "{why}; the run went on without its log; what was written is at '{}' \
-             (recover it with: bimanual recover '{}' -o OUT.mcap)",
-            self.temp.display(),
-            self.temp.display()
+            "{why}; the run went on without its log; what was written is at '{temp}' \
+             (recover it with: bimanual recover '{temp}' -o OUT.mcap)"
         )
     }
 
     /// Writes the closing metadata (`bimanual.result`), finishes the MCAP (summary, indexes),
-    /// syncs it and moves it into place. Returns where it is.
+    /// syncs it and moves it into place, and stops the live view. Returns where the file is
+    /// (None for a live view only).
     ///
     /// A log that stopped at a non-finite value is finished and moved into place all the same;
     /// the error then says so and where it is.
-    pub fn finish(mut self, mut result: BTreeMap<String, String>) -> Result<PathBuf, SimError> {
+    pub fn finish(mut self, mut result: BTreeMap<String, String>) -> Result<Option<PathBuf>, SimError> {
         if let Some(failed) = self.failed.take() {
             return Err(log_error(failed));
         }
@@ -213,34 +286,35 @@ impl McapLog {
         let _ = tx.send(Msg::Finish(result));
         drop(tx);
         let outcome = self.thread.take().map(|t| t.join());
+        let temp = self.temp_display();
         match outcome {
             Some(Ok(Ok(_))) => {}
             Some(Ok(Err(e))) => {
                 return Err(log_error(format!(
-                    "{e}; the unfinished log is at '{}' (recover it with: bimanual recover '{}' -o OUT.mcap)",
-                    self.temp.display(),
-                    self.temp.display()
+                    "{e}; the unfinished log is at '{temp}' (recover it with: bimanual recover '{temp}' -o OUT.mcap)"
                 )));
             }
             _ => {
                 return Err(log_error(format!(
-                    "the log writer thread panicked (partial log kept at '{}')",
-                    self.temp.display()
+                    "the log writer thread panicked (partial log kept at '{temp}')"
                 )));
             }
         }
-        move_into_place(&self.temp, &self.target, self.overwrite)?;
+        let Some((temp, target)) = self.file.take() else {
+            return Ok(None);
+        };
+        move_into_place(&temp, &target, self.overwrite)?;
         match stopped {
             Some(why) => Err(log_error(format!(
                 "{why}; the log up to then is complete at '{}'",
-                self.target.display()
+                target.display()
             ))),
-            None => Ok(self.target.clone()),
+            None => Ok(Some(target)),
         }
     }
 }
 
-impl Drop for McapLog {
+impl Drop for RunLog {
     fn drop(&mut self) {
         // Dropped without finish (a panic upstream): still close the file properly.
         if let Some(tx) = self.tx.take() {
@@ -250,8 +324,9 @@ impl Drop for McapLog {
             drop(tx);
             if let Some(t) = self.thread.take()
                 && let Ok(Ok(_)) = t.join()
+                && let Some((temp, target)) = &self.file
             {
-                let _ = move_into_place(&self.temp, &self.target, self.overwrite);
+                let _ = move_into_place(temp, target, self.overwrite);
             }
         }
     }
@@ -260,7 +335,7 @@ impl Drop for McapLog {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::log::test_util::{context, metadata, sample, scratch};
+    use crate::log::test_util::{context, messages, metadata, sample, scratch};
 
     #[test]
     fn a_full_disk_stops_the_log_not_the_run_and_finish_says_why_and_where() {
@@ -271,7 +346,8 @@ mod tests {
         let options = LogOptions::new("/nonexistent/run.mcap");
         let c = context();
         let tree = TfTree::new(&c).unwrap();
-        let mut log = McapLog::start(file, PathBuf::from("/dev/full"), &options, c, tree, 20).unwrap();
+        let paths = (PathBuf::from("/dev/full"), PathBuf::from("/nonexistent/run.mcap"));
+        let mut log = RunLog::start(Some((file, paths.0, paths.1)), None, &options, c, tree).unwrap();
         for k in 0..3000 {
             log.push(sample(k)).expect("a failing log must not stop the run");
         }
@@ -284,7 +360,7 @@ mod tests {
     fn a_diverging_value_ends_the_log_complete_and_never_writes_null() {
         let dir = scratch("nonfinite");
         let path = dir.join("run.mcap");
-        let mut log = McapLog::create(&LogOptions::new(&path), context()).unwrap();
+        let mut log = RunLog::create(&LogOptions::new(&path), context()).unwrap();
         for k in 0..100 {
             log.push(sample(k)).unwrap();
         }
@@ -305,25 +381,74 @@ mod tests {
         );
         assert!(e.contains(&path.display().to_string()), "{e}");
         let bytes = std::fs::read(&path).expect("the log is moved into place");
-        let mut last = 0;
-        for m in mcap::MessageStream::new(&bytes).unwrap() {
-            let m = m.unwrap();
-            let text = String::from_utf8_lossy(&m.data);
-            assert!(
-                !text.contains("null") && !text.contains("NaN") && !text.contains("inf"),
-                "{text}"
-            );
-            last = last.max(m.log_time);
-        }
+        let last = messages(&bytes).iter().map(|(_, t)| *t).max().unwrap();
         assert_eq!(
             last,
             LOG_EPOCH_NS + 99_000_000,
             "the log ends at the last finite sample"
         );
+        let read = read::read_log(&path, None).unwrap();
+        for s in [
+            &read.position,
+            &read.payload_actual,
+            &read.wrench["right"],
+            &read.internal,
+        ] {
+            assert_eq!(s.len(), 100);
+            assert!(s.values.iter().all(|v| v.is_finite()), "every logged number is finite");
+        }
         let result = metadata(&bytes, "bimanual.result");
         assert_eq!(result["status"], "complete");
         assert!(result["log_stopped"].contains("actual payload position"), "{result:?}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_live_view_binds_before_the_run_and_a_taken_port_is_a_clear_error() {
+        let live = LiveOptions {
+            port: 0,
+            ..LiveOptions::default()
+        };
+        let mut log = RunLog::create(&LogOptions::live_only(live.clone()), context()).unwrap();
+        let port = log.live_port().expect("a live view has a port");
+        assert_ne!(port, 0);
+        assert_eq!(log.path(), None);
+        let taken = LiveOptions { port, ..live };
+        let e = RunLog::create(&LogOptions::live_only(taken), context())
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains(&format!("cannot listen on 127.0.0.1:{port}")) && e.contains("--live-port"),
+            "{e}"
+        );
+        for k in 0..50 {
+            log.push(sample(k)).unwrap(); // nobody connected: nothing is encoded, nothing waits
+        }
+        assert_eq!(log.finish(BTreeMap::new()).unwrap(), None);
+        let nothing = LogOptions {
+            path: None,
+            ..LogOptions::new("unused")
+        };
+        let e = RunLog::create(&nothing, context()).err().unwrap().to_string();
+        assert!(e.contains("a file, a live view, or both"), "{e}");
+    }
+
+    #[test]
+    fn realtime_pacing_keeps_the_run_behind_the_wall_clock() {
+        let live = LiveOptions {
+            port: 0,
+            realtime: true,
+            ..LiveOptions::default()
+        };
+        let mut log = RunLog::create(&LogOptions::live_only(live), context()).unwrap();
+        let start = Instant::now();
+        for k in 0..=100 {
+            log.push(sample(k)).unwrap(); // 0.1 s of samples at 1 kHz
+        }
+        // Not a timing test: sleeping can only make it later, never earlier.
+        assert!(start.elapsed() >= Duration::from_millis(100), "{:?}", start.elapsed());
+        log.finish(BTreeMap::new()).unwrap();
     }
 
     #[test]

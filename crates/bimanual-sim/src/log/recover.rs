@@ -171,7 +171,7 @@ mod tests {
     #[test]
     fn a_truncated_log_recovers_every_complete_chunk_and_only_those() {
         let dir = scratch("truncated");
-        let full = write(&dir.join("full.mcap"), 1500);
+        let full = write(&dir.join("full.mcap"), 6000);
         let bytes = std::fs::read(&full).unwrap();
         let all = messages(&bytes);
         let cut = dir.join("cut.partial");

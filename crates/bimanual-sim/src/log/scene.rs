@@ -1,12 +1,13 @@
 //! The `/scene` entities: the payload and its desired pose as boxes, and each wrist's force and
 //! torque as arrows.
 
-use std::fmt::Write as _;
-
+use foxglove::messages::{
+    ArrowPrimitive, Color, CubePrimitive, Duration, Pose as FgPose, Quaternion, SceneEntity, SceneUpdate,
+    Vector3 as FgVector3,
+};
 use nalgebra::{UnitQuaternion, Vector3};
 
-use super::encode::Json;
-use super::writer::{Channels, Out};
+use super::encode::{encode, quat, stamp};
 use super::{LogContext, LogSample};
 
 /// Rotation taking +x onto `v` (for arrows, which point along +x).
@@ -15,89 +16,102 @@ fn x_onto(v: &Vector3<f64>) -> UnitQuaternion<f64> {
         .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI))
 }
 
-fn entity_start(j: &mut Json, t: u64, frame: &str, id: &str) {
-    j.0.push_str(r#"{"timestamp":"#);
-    j.time(t);
-    j.0.push_str(r#","frame_id":"#);
-    j.string(frame);
-    j.0.push_str(r#","id":"#);
-    j.string(id);
-    j.0.push_str(r#","lifetime":{"sec":0,"nsec":0},"frame_locked":true,"metadata":[]"#);
-}
-
-const EMPTY_REST: &str = r#","spheres":[],"cylinders":[],"lines":[],"triangles":[],"texts":[],"models":[]}"#;
-
-fn cube(j: &mut Json, size: &Vector3<f64>, rgba: [f64; 4]) {
-    j.0.push_str(r#"{"pose":{"position":{"x":0,"y":0,"z":0},"orientation":{"x":0,"y":0,"z":0,"w":1}},"size":"#);
-    j.vec3(size.as_slice());
-    let _ = write!(
-        j.0,
-        r#","color":{{"r":{},"g":{},"b":{},"a":{}}}}}"#,
-        rgba[0], rgba[1], rgba[2], rgba[3]
-    );
-}
-
-fn arrow(j: &mut Json, v: &Vector3<f64>, metres_per_unit: f64, rgba: [f64; 4]) {
-    let len = v.norm() * metres_per_unit;
-    j.0.push_str(r#"{"pose":{"position":{"x":0,"y":0,"z":0},"orientation":"#);
-    j.quat(&x_onto(v));
-    j.0.push_str(r#"},"shaft_length":"#);
-    j.num(len);
-    let _ = write!(
-        j.0,
-        r#","shaft_diameter":0.01,"head_length":0.03,"head_diameter":0.025,"color":{{"r":{},"g":{},"b":{},"a":{}}}}}"#,
-        rgba[0], rgba[1], rgba[2], rgba[3]
-    );
-}
-
 /// Force arrows: 5 mm per N; torque arrows: 20 mm per N·m.
 const FORCE_SCALE_M_PER_N: f64 = 0.005;
 const TORQUE_SCALE_M_PER_NM: f64 = 0.02;
 
-pub(super) fn write_scene(
-    out: &mut Out,
-    j: &mut Json,
-    c: &LogContext,
-    ch: &Channels,
-    s: &LogSample,
-    t: u64,
-) -> Result<(), String> {
-    j.0.clear();
-    j.0.push_str(r#"{"deletions":[],"entities":["#);
-    entity_start(j, t, "payload", "payload");
-    j.0.push_str(r#","arrows":[],"cubes":["#);
-    cube(j, &c.payload_size_m, [0.85, 0.65, 0.2, 0.9]);
-    j.0.push(']');
-    j.0.push_str(EMPTY_REST);
-    j.0.push(',');
-    entity_start(j, t, "payload_desired", "payload_desired");
-    j.0.push_str(r#","arrows":[],"cubes":["#);
-    cube(j, &c.payload_size_m, [0.3, 0.8, 0.3, 0.25]);
-    j.0.push(']');
-    j.0.push_str(EMPTY_REST);
-    if let Some(ws) = &s.wrench_sensor {
-        for (w, arm) in ws.iter().zip(&c.arm_names) {
-            j.0.push(',');
-            let frame = format!("{arm}_ft_sensor");
-            entity_start(j, t, &frame, &format!("{arm}_wrench"));
-            j.0.push_str(r#","arrows":["#);
-            arrow(
-                j,
-                &Vector3::new(w[0], w[1], w[2]),
-                FORCE_SCALE_M_PER_N,
-                [0.9, 0.2, 0.2, 1.0],
-            );
-            j.0.push(',');
-            arrow(
-                j,
-                &Vector3::new(w[3], w[4], w[5]),
-                TORQUE_SCALE_M_PER_NM,
-                [0.2, 0.4, 0.95, 1.0],
-            );
-            j.0.push_str(r#"],"cubes":[]"#);
-            j.0.push_str(EMPTY_REST);
+fn color([r, g, b, a]: [f64; 4]) -> Option<Color> {
+    Some(Color { r, g, b, a })
+}
+
+fn at_origin() -> Option<FgPose> {
+    Some(FgPose {
+        position: Some(FgVector3::default()),
+        orientation: Some(Quaternion {
+            w: 1.0,
+            ..Default::default()
+        }),
+    })
+}
+
+fn entity(frame: &str, id: &str) -> SceneEntity {
+    SceneEntity {
+        frame_id: frame.to_string(),
+        id: id.to_string(),
+        lifetime: Some(Duration::new(0, 0)), // forever
+        frame_locked: true,
+        ..Default::default()
+    }
+}
+
+fn cube(size: &Vector3<f64>, rgba: [f64; 4]) -> CubePrimitive {
+    CubePrimitive {
+        pose: at_origin(),
+        size: Some(FgVector3 {
+            x: size.x,
+            y: size.y,
+            z: size.z,
+        }),
+        color: color(rgba),
+    }
+}
+
+fn arrow(rgba: [f64; 4]) -> ArrowPrimitive {
+    ArrowPrimitive {
+        pose: at_origin(),
+        shaft_length: 0.0,
+        shaft_diameter: 0.01,
+        head_length: 0.03,
+        head_diameter: 0.025,
+        color: color(rgba),
+    }
+}
+
+/// Points arrow `a` along `v`, `metres_per_unit` long per unit of |v|.
+fn point(a: &mut ArrowPrimitive, v: Vector3<f64>, metres_per_unit: f64) {
+    a.shaft_length = v.norm() * metres_per_unit;
+    if let Some(p) = &mut a.pose {
+        p.orientation = quat(&x_onto(&v));
+    }
+}
+
+/// The `/scene` message, built once; each sample updates its times and arrows.
+pub(super) struct Scene {
+    message: SceneUpdate,
+}
+
+impl Scene {
+    pub(super) fn new(c: &LogContext) -> Scene {
+        let mut payload = entity("payload", "payload");
+        payload.cubes.push(cube(&c.payload_size_m, [0.85, 0.65, 0.2, 0.9]));
+        let mut desired = entity("payload_desired", "payload_desired");
+        desired.cubes.push(cube(&c.payload_size_m, [0.3, 0.8, 0.3, 0.25]));
+        let mut entities = vec![payload, desired];
+        if c.physics {
+            for arm in &c.arm_names {
+                let mut e = entity(&format!("{arm}_ft_sensor"), &format!("{arm}_wrench"));
+                e.arrows = vec![arrow([0.9, 0.2, 0.2, 1.0]), arrow([0.2, 0.4, 0.95, 1.0])];
+                entities.push(e);
+            }
+        }
+        Scene {
+            message: SceneUpdate {
+                deletions: Vec::new(),
+                entities,
+            },
         }
     }
-    j.0.push_str("]}");
-    out.send(ch.scene, t, j.0.as_bytes())
+
+    pub(super) fn encode<'b>(&mut self, s: &LogSample, t: u64, buf: &'b mut Vec<u8>) -> &'b [u8] {
+        for e in &mut self.message.entities {
+            e.timestamp = stamp(t);
+        }
+        if let Some(ws) = &s.wrench_sensor {
+            for (e, w) in self.message.entities[2..].iter_mut().zip(ws) {
+                point(&mut e.arrows[0], Vector3::new(w[0], w[1], w[2]), FORCE_SCALE_M_PER_N);
+                point(&mut e.arrows[1], Vector3::new(w[3], w[4], w[5]), TORQUE_SCALE_M_PER_NM);
+            }
+        }
+        encode(&self.message, buf)
+    }
 }

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use bimanual_kinematics::se3::Pose;
 use nalgebra::Vector3;
 
-use super::{JointValues, LogContext, LogOptions, LogSample, McapLog};
+use super::{JointValues, LogContext, LogOptions, LogSample, RunLog};
 
 /// A fresh directory under the system temp dir (no tempfile crate in this workspace).
 pub(super) fn scratch(name: &str) -> PathBuf {
@@ -48,12 +48,13 @@ pub(super) fn sample(k: usize) -> LogSample {
 
 /// A finished log of `n` samples at 1 kHz.
 pub(super) fn write(path: &Path, n: usize) -> PathBuf {
-    let mut log = McapLog::create(&LogOptions::new(path), context()).unwrap();
+    let mut log = RunLog::create(&LogOptions::new(path), context()).unwrap();
     for k in 0..n {
         log.push(sample(k)).unwrap();
     }
     log.finish(BTreeMap::from([("status".to_string(), "complete".to_string())]))
         .unwrap()
+        .expect("a file log ends in a file")
 }
 
 /// (channel topic, log time) of every message, in file order.

@@ -1,18 +1,23 @@
-//! The writer thread: takes samples from a bounded channel, encodes every topic, and writes them
-//! in zstd chunks cut between samples and handed to the OS as each is complete.
+//! The writer thread: takes samples from a bounded channel, encodes every topic once (protobuf),
+//! and hands the bytes to the MCAP file (zstd chunks cut between samples and handed to the OS as
+//! each is complete) and to the live view.
 
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::sync::mpsc::Receiver;
 
+use foxglove::Encode;
+use foxglove::messages::{FrameTransforms, JointStates, PoseInFrame, SceneUpdate};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, McapError, WriteOptions, Writer};
 
-use super::encode::{Json, write_sample};
-use super::scene::write_scene;
-use super::schemas;
-use super::tf::{TfTree, write_tf};
+use super::encode::SampleMessages;
+use super::live::Live;
+use super::messages::{InternalForce, TrackingError, WrenchStamped};
+use super::scene::Scene;
+use super::tf::TfTree;
+use super::topics::{self, Every, TOPIC_COUNT, Topic};
 use super::{LOG_EPOCH_NS, LogContext, LogSample};
 
 #[allow(clippy::large_enum_variant)] // samples travel by value: no allocation per step
@@ -30,37 +35,90 @@ pub(super) fn describe(e: &McapError) -> String {
     }
 }
 
-pub(super) struct Channels {
-    pub(super) tf: u16,
-    pub(super) joints: u16,
-    pub(super) wrench: [u16; 2],
-    pub(super) desired: u16,
-    pub(super) actual: u16,
-    pub(super) error: u16,
-    pub(super) internal: u16,
-    pub(super) scene: u16,
+/// Every topic this run logs: (topic, name, schema). The wrench topics and `/internal_force`
+/// only with physics.
+pub(super) fn topic_list(c: &LogContext) -> Vec<(Topic, String, foxglove::Schema)> {
+    let schema = |s: Option<foxglove::Schema>| s.expect("every logged message has a schema");
+    let mut list = vec![
+        (
+            topics::DESCRIPTION,
+            "/robot_description".to_string(),
+            foxglove::Schema::new("std_msgs/String", "ros1msg", b"string data".to_vec()),
+        ),
+        (topics::TF, "/tf".into(), schema(FrameTransforms::get_schema())),
+        (
+            topics::JOINTS,
+            "/joint_states".into(),
+            schema(JointStates::get_schema()),
+        ),
+    ];
+    if c.physics {
+        for a in 0..2 {
+            list.push((
+                topics::WRENCH[a],
+                format!("/wrench/{}", c.arm_names[a]),
+                schema(WrenchStamped::get_schema()),
+            ));
+        }
+    }
+    list.push((
+        topics::DESIRED,
+        "/payload/desired".into(),
+        schema(PoseInFrame::get_schema()),
+    ));
+    list.push((
+        topics::ACTUAL,
+        "/payload/actual".into(),
+        schema(PoseInFrame::get_schema()),
+    ));
+    list.push((
+        topics::ERROR,
+        "/tracking_error".into(),
+        schema(TrackingError::get_schema()),
+    ));
+    if c.physics {
+        list.push((
+            topics::INTERNAL,
+            "/internal_force".into(),
+            schema(InternalForce::get_schema()),
+        ));
+    }
+    list.push((topics::SCENE, "/scene".into(), schema(SceneUpdate::get_schema())));
+    list
+}
+
+/// The ROS 1 `std_msgs/String` of the URDF: u32 little-endian length, then the UTF-8 bytes.
+pub(super) fn description_message(urdf: &str) -> Vec<u8> {
+    let mut bytes = (urdf.len() as u32).to_le_bytes().to_vec();
+    bytes.extend_from_slice(urdf.as_bytes());
+    bytes
 }
 
 /// Uncompressed bytes per chunk. Chunks are cut here rather than by the mcap writer so that each
 /// one is flushed to the OS the moment it is complete: a SIGKILL then loses at most the chunk in
-/// progress (about 0.3 s of a 1 kHz physics run).
-pub(super) const CHUNK_BYTES: usize = 1 << 20;
+/// progress (about 0.2 s of a 1 kHz physics run at full rate: 1.3 kB of protobuf per sample).
+pub(super) const CHUNK_BYTES: usize = 256 << 10;
 
+/// The MCAP file being written.
 pub(super) struct Out {
     w: Writer<BufWriter<File>>,
-    seq: BTreeMap<u16, u32>,
+    channel: [Option<u16>; TOPIC_COUNT],
+    seq: [u32; TOPIC_COUNT],
     /// Message bytes in the chunk being written.
     in_chunk: usize,
 }
 
 impl Out {
-    pub(super) fn send(&mut self, channel: u16, t_ns: u64, data: &[u8]) -> Result<(), String> {
-        let s = self.seq.entry(channel).or_insert(0);
+    fn send(&mut self, topic: Topic, t_ns: u64, data: &[u8]) -> Result<(), String> {
+        let Some(channel_id) = self.channel[topic.index()] else {
+            return Ok(());
+        };
+        let s = &mut self.seq[topic.index()];
         *s += 1;
         self.w
             .write_to_known_channel(
                 &MessageHeader {
-                    channel_id: channel,
+                    channel_id,
                     sequence: *s,
                     log_time: t_ns,
                     publish_time: t_ns,
@@ -92,6 +150,30 @@ impl Out {
     }
 }
 
+/// Where the encoded messages go: the file, the live view, or both.
+struct Sinks {
+    file: Option<Out>,
+    live: Option<Live>,
+}
+
+impl Sinks {
+    /// Whether anyone takes `topic`: the file always, the live view only while a client
+    /// subscribes to it (so a live-only run with nobody watching encodes nothing).
+    fn wants(&self, topic: Topic) -> bool {
+        self.file.is_some() || self.live.as_ref().is_some_and(|l| l.wants(topic))
+    }
+
+    fn send(&mut self, topic: Topic, t_ns: u64, data: &[u8]) -> Result<(), String> {
+        if let Some(live) = &self.live {
+            live.send(topic, t_ns, data);
+        }
+        match &mut self.file {
+            Some(out) => out.send(topic, t_ns, data),
+            None => Ok(()),
+        }
+    }
+}
+
 /// The options of every file bimanual writes: zstd chunks, all indexes, a library string naming
 /// bimanual. One compression thread (0 = on the writer thread): the other core runs the sim.
 pub(super) fn write_options(chunk_size: Option<u64>) -> WriteOptions {
@@ -106,13 +188,9 @@ pub(super) fn write_options(chunk_size: Option<u64>) -> WriteOptions {
         ))
 }
 
-pub(super) fn write_log(
-    file: BufWriter<File>,
-    c: LogContext,
-    tree: TfTree,
-    tf_every: usize,
-    rx: Receiver<Msg>,
-) -> Result<(), String> {
+/// Opens the MCAP file: the `bimanual.run` metadata, every schema and channel, and the robot
+/// description at the first instant.
+fn open_file(file: BufWriter<File>, c: &LogContext) -> Result<Out, String> {
     let err = |e: McapError| format!("writing the log failed: {}", describe(&e));
     // Chunks are cut by `Out::send` (see CHUNK_BYTES), not by the mcap writer.
     let mut w = write_options(None).create(file).map_err(err)?;
@@ -123,90 +201,31 @@ pub(super) fn write_log(
     })
     .map_err(err)?;
     let none = BTreeMap::new();
-    let mut channel = |schema: &str, data: String, topic: &str| -> Result<u16, String> {
-        let id = w.add_schema(schema, "jsonschema", data.as_bytes()).map_err(err)?;
-        w.add_channel(id, topic, "json", &none).map_err(err)
-    };
-    let ch = Channels {
-        tf: channel("foxglove.FrameTransforms", schemas::frame_transforms(), "/tf")?,
-        joints: channel("foxglove.JointStates", schemas::joint_states(), "/joint_states")?,
-        wrench: [
-            if c.physics {
-                channel(
-                    "bimanual.WrenchStamped",
-                    schemas::wrench(),
-                    &format!("/wrench/{}", c.arm_names[0]),
-                )?
-            } else {
-                0
-            },
-            if c.physics {
-                channel(
-                    "bimanual.WrenchStamped",
-                    schemas::wrench(),
-                    &format!("/wrench/{}", c.arm_names[1]),
-                )?
-            } else {
-                0
-            },
-        ],
-        desired: channel("foxglove.PoseInFrame", schemas::pose_in_frame(), "/payload/desired")?,
-        actual: channel("foxglove.PoseInFrame", schemas::pose_in_frame(), "/payload/actual")?,
-        error: channel("bimanual.TrackingError", schemas::tracking_error(), "/tracking_error")?,
-        internal: if c.physics {
-            channel("bimanual.InternalForce", schemas::internal_force(), "/internal_force")?
+    let mut channel = [None; TOPIC_COUNT];
+    for (topic, name, schema) in topic_list(c) {
+        let id = w
+            .add_schema(&schema.name, &schema.encoding, &schema.data)
+            .map_err(err)?;
+        let encoding = if topic == topics::DESCRIPTION {
+            "ros1"
         } else {
-            0
-        },
-        scene: channel("foxglove.SceneUpdate", schemas::scene_update(), "/scene")?,
-    };
-    let desc_schema = w
-        .add_schema("std_msgs/String", "ros1msg", b"string data")
-        .map_err(err)?;
-    let desc = w
-        .add_channel(desc_schema, "/robot_description", "ros1", &none)
-        .map_err(err)?;
+            "protobuf"
+        };
+        channel[topic.index()] = Some(w.add_channel(id, &name, encoding, &none).map_err(err)?);
+    }
     let mut out = Out {
         w,
-        seq: BTreeMap::new(),
+        channel,
+        seq: [0; TOPIC_COUNT],
         in_chunk: 0,
     };
-    // ROS 1 std_msgs/String: u32 little-endian length, then the UTF-8 bytes.
-    let mut bytes = (c.urdf.len() as u32).to_le_bytes().to_vec();
-    bytes.extend_from_slice(c.urdf.as_bytes());
-    out.send(desc, LOG_EPOCH_NS, &bytes)?;
+    out.send(topics::DESCRIPTION, LOG_EPOCH_NS, &description_message(&c.urdf))?;
+    Ok(out)
+}
 
-    let mut j = Json(String::with_capacity(16 * 1024));
-    let mut k = 0usize;
-    let mut last_t = None;
-    let result = loop {
-        let msg = match rx.recv() {
-            Ok(m) => m,
-            Err(_) => {
-                // The run side went away without finishing: close the file anyway.
-                let mut m = BTreeMap::new();
-                m.insert("status".to_string(), "aborted".to_string());
-                break m;
-            }
-        };
-        let s = match msg {
-            Msg::Sample(s) => s,
-            Msg::Finish(m) => break m,
-        };
-        let t_ns = LOG_EPOCH_NS + (s.t * 1e9).round() as u64;
-        if last_t.is_some_and(|l| t_ns <= l) {
-            return Err(format!("log time did not increase at t = {} s", s.t));
-        }
-        last_t = Some(t_ns);
-        let at = |e: String| format!("at t = {} s, {e}", s.t);
-        write_sample(&mut out, &mut j, &c, &ch, &s, t_ns).map_err(at)?;
-        if k.is_multiple_of(tf_every) {
-            write_tf(&mut out, &mut j, &c, &tree, &ch, &s, t_ns).map_err(at)?;
-            write_scene(&mut out, &mut j, &c, &ch, &s, t_ns).map_err(at)?;
-        }
-        out.end_chunk_if_full().map_err(at)?;
-        k += 1;
-    };
+/// Writes the closing metadata (`bimanual.result`) and the summary, and makes the file durable.
+fn close_file(mut out: Out, result: BTreeMap<String, String>) -> Result<(), String> {
+    let err = |e: McapError| format!("writing the log failed: {}", describe(&e));
     out.w
         .write_metadata(&Metadata {
             name: "bimanual.result".into(),
@@ -224,6 +243,97 @@ pub(super) fn write_log(
     Ok(())
 }
 
+/// The writer thread's loop: every sample's topics, each group at its rate, until Finish.
+pub(super) fn write_log(
+    file: Option<BufWriter<File>>,
+    live: Option<Live>,
+    c: LogContext,
+    mut tree: TfTree,
+    every: Every,
+    rx: Receiver<Msg>,
+) -> Result<(), String> {
+    let mut sinks = Sinks {
+        file: file.map(|f| open_file(f, &c)).transpose()?,
+        live,
+    };
+    let mut messages = SampleMessages::new(&c);
+    let mut scene = Scene::new(&c);
+    let mut buf = Vec::with_capacity(16 * 1024);
+    let mut k = 0usize;
+    let mut last_t = None;
+    let result = loop {
+        let msg = match rx.recv() {
+            Ok(m) => m,
+            Err(_) => {
+                // The run side went away without finishing: close the file anyway.
+                let mut m = BTreeMap::new();
+                m.insert("status".to_string(), "aborted".to_string());
+                break m;
+            }
+        };
+        let s = match msg {
+            Msg::Sample(s) => s,
+            Msg::Finish(m) => break m,
+        };
+        let t = LOG_EPOCH_NS + (s.t * 1e9).round() as u64;
+        if last_t.is_some_and(|l| t <= l) {
+            return Err(format!("log time did not increase at t = {} s", s.t));
+        }
+        last_t = Some(t);
+        let at = |e: String| format!("at t = {} s, {e}", s.t);
+        let due = |n: usize, topic: Topic, sinks: &Sinks| k.is_multiple_of(n) && sinks.wants(topic);
+        if due(every.joints, topics::JOINTS, &sinks) {
+            sinks
+                .send(topics::JOINTS, t, messages.joints(&s, t, &mut buf))
+                .map_err(at)?;
+        }
+        for a in 0..2 {
+            if due(every.wrenches, topics::WRENCH[a], &sinks)
+                && let Some(m) = messages.wrench(a, &s, t, &mut buf)
+            {
+                sinks.send(topics::WRENCH[a], t, m).map_err(at)?;
+            }
+        }
+        if due(every.wrenches, topics::INTERNAL, &sinks)
+            && let Some(m) = messages.internal(&s, t, &mut buf)
+        {
+            sinks.send(topics::INTERNAL, t, m).map_err(at)?;
+        }
+        if due(every.payload, topics::DESIRED, &sinks) {
+            sinks
+                .send(topics::DESIRED, t, messages.payload(&s.desired, t, &mut buf))
+                .map_err(at)?;
+        }
+        if due(every.payload, topics::ACTUAL, &sinks) {
+            sinks
+                .send(topics::ACTUAL, t, messages.payload(&s.actual, t, &mut buf))
+                .map_err(at)?;
+        }
+        if due(every.payload, topics::ERROR, &sinks) {
+            sinks
+                .send(topics::ERROR, t, messages.error(&s, t, &mut buf))
+                .map_err(at)?;
+        }
+        if due(every.tf, topics::TF, &sinks) {
+            sinks.send(topics::TF, t, tree.encode(&s, t, &mut buf)).map_err(at)?;
+        }
+        if due(every.tf, topics::SCENE, &sinks) {
+            sinks
+                .send(topics::SCENE, t, scene.encode(&s, t, &mut buf))
+                .map_err(at)?;
+        }
+        if let Some(out) = &mut sinks.file {
+            out.end_chunk_if_full().map_err(at)?;
+        }
+        k += 1;
+    };
+    drop(sinks.live.take()); // the viewers see the run end before the file is closed
+    match sinks.file {
+        Some(out) => close_file(out, result),
+        None => Ok(()),
+    }
+}
+
 #[cfg(test)]
 mod throughput {
     /// `cargo test --release -p bimanual-sim writer_throughput -- --ignored --nocapture`: the
@@ -239,7 +349,7 @@ mod throughput {
             let _ = std::fs::remove_file(&path);
             let start = std::time::Instant::now();
             let mut log =
-                crate::log::McapLog::create(&crate::log::LogOptions::new(&path), crate::log::test_util::context())
+                crate::log::RunLog::create(&crate::log::LogOptions::new(&path), crate::log::test_util::context())
                     .unwrap();
             for k in 0..10_001 {
                 log.push(crate::log::test_util::sample(k)).unwrap();

@@ -1,0 +1,145 @@
+//! The live view: the log's topics served over Foxglove's WebSocket protocol (the official
+//! `foxglove` SDK) while the run goes, for the Foxglove app to connect to
+//! (`ws://127.0.0.1:8765` by default).
+//!
+//! The writer thread encodes every message once and hands the same bytes to the MCAP file and to
+//! the server. A channel nobody subscribes to costs one atomic load per message, so a live run
+//! with no client connected runs as fast as one without. A client that connects late is sent the
+//! robot description when it subscribes to `/robot_description`; the other topics stream on.
+
+use std::sync::Arc;
+
+use foxglove::websocket::{ChannelView, Client, ServerListener};
+use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
+
+use super::topics::{DESCRIPTION, TOPIC_COUNT, Topic};
+use super::{LOG_EPOCH_NS, LogContext};
+use crate::error::SimError;
+
+/// Where the live view listens, and whether the run keeps to the wall clock.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveOptions {
+    /// Interface to bind: loopback by default, so nothing is exposed beyond this machine.
+    pub host: String,
+    /// TCP port (0 picks a free one; [`super::RunLog::live_port`] says which).
+    pub port: u16,
+    /// Pace the run to real time (one simulated second per wall-clock second), so the view
+    /// moves as the motion would; otherwise the run goes flat out.
+    pub realtime: bool,
+}
+
+impl Default for LiveOptions {
+    fn default() -> Self {
+        LiveOptions {
+            host: "127.0.0.1".into(),
+            port: 8765,
+            realtime: false,
+        }
+    }
+}
+
+/// Sends the robot description to each client as it subscribes to it.
+struct SendDescription {
+    channel: Arc<RawChannel>,
+    message: Vec<u8>,
+}
+
+impl ServerListener for SendDescription {
+    fn on_subscribe(&self, client: Client, channel: ChannelView) {
+        if channel.id() == self.channel.id() {
+            self.channel.log_with_meta_to_sink(
+                &self.message,
+                PartialMetadata::with_log_time(LOG_EPOCH_NS),
+                client.sink_id(),
+            );
+        }
+    }
+}
+
+/// The running server and one channel per topic.
+pub(super) struct Live {
+    channels: [Option<Arc<RawChannel>>; TOPIC_COUNT],
+    server: Option<WebSocketServerHandle>,
+    port: u16,
+    /// Keeps the channels and the server's sink bound together.
+    _context: Arc<Context>,
+}
+
+impl Live {
+    /// Advertises `topics` (with their schemas) and starts the server; fails before the run if
+    /// the port cannot be bound.
+    pub(super) fn start(
+        options: &LiveOptions,
+        c: &LogContext,
+        topics: &[(Topic, String, Schema)],
+        description: Vec<u8>,
+    ) -> Result<Live, SimError> {
+        let context = Context::new();
+        let mut channels: [Option<Arc<RawChannel>>; TOPIC_COUNT] = Default::default();
+        for (topic, name, schema) in topics {
+            let encoding = if *topic == DESCRIPTION { "ros1" } else { "protobuf" };
+            let channel = context
+                .channel_builder(name.as_str())
+                .message_encoding(encoding)
+                .schema(schema.clone())
+                .build_raw()
+                .map_err(|e| SimError::Log(format!("the live view cannot advertise {name}: {e}")))?;
+            channels[topic.index()] = Some(channel);
+        }
+        let listener = SendDescription {
+            channel: channels[DESCRIPTION.index()]
+                .clone()
+                .ok_or_else(|| SimError::Log("the live view needs /robot_description".into()))?,
+            message: description,
+        };
+        let server = WebSocketServer::new()
+            .name(format!(
+                "bimanual {} ({})",
+                env!("CARGO_PKG_VERSION"),
+                c.metadata.get("scenario").map_or("run", String::as_str)
+            ))
+            .bind(options.host.as_str(), options.port)
+            .context(&context)
+            .listener(Arc::new(listener))
+            .start_blocking()
+            .map_err(|e| {
+                SimError::Log(format!(
+                    "the live view cannot listen on {}:{} ({e}); pick another port with --live-port",
+                    options.host, options.port
+                ))
+            })?;
+        Ok(Live {
+            channels,
+            port: server.port(),
+            server: Some(server),
+            _context: context,
+        })
+    }
+
+    pub(super) fn port(&self) -> u16 {
+        self.port
+    }
+
+    /// Whether a client subscribes to `topic` now.
+    pub(super) fn wants(&self, topic: Topic) -> bool {
+        self.channels[topic.index()].as_ref().is_some_and(|ch| ch.has_sinks())
+    }
+
+    /// Publishes one message to whoever subscribes to `topic` (nobody: nothing is done).
+    pub(super) fn send(&self, topic: Topic, t_ns: u64, data: &[u8]) {
+        if let Some(ch) = &self.channels[topic.index()]
+            && ch.has_sinks()
+        {
+            ch.log_with_meta(data, PartialMetadata::with_log_time(t_ns));
+        }
+    }
+}
+
+impl Drop for Live {
+    fn drop(&mut self) {
+        if let Some(server) = self.server.take() {
+            // Waits for the clients to be told, so a viewer sees the run end, not a dropped socket.
+            server.stop().wait_blocking();
+        }
+    }
+}

@@ -1,0 +1,303 @@
+//! Reading a bimanual log back into columns, in bulk: one pass over the file's chunks, only the
+//! topics asked for decoded. This is what `bimanual.read_log` and `plot` use.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use foxglove::messages::{FrameTransforms, JointStates, PoseInFrame, Quaternion, Timestamp, Vector3};
+use prost::Message;
+
+use super::LOG_EPOCH_NS;
+use super::messages::{InternalForce, TrackingError, WrenchStamped};
+use crate::error::SimError;
+
+/// One channel of the file, as its summary lists it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TopicInfo {
+    pub topic: String,
+    pub schema: String,
+    pub schema_encoding: String,
+    pub message_encoding: String,
+    pub count: u64,
+}
+
+/// Samples of one topic: their times (s since the start of the run) and `width` numbers each,
+/// row after row.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Series {
+    pub time_s: Vec<f64>,
+    pub width: usize,
+    pub values: Vec<f64>,
+}
+
+impl Series {
+    fn new(width: usize) -> Self {
+        Series {
+            width,
+            ..Default::default()
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.time_s.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.time_s.is_empty()
+    }
+
+    fn push(&mut self, t_ns: u64, row: impl IntoIterator<Item = f64>) {
+        self.time_s.push(seconds(t_ns));
+        let before = self.values.len();
+        self.values.extend(row);
+        debug_assert_eq!(self.values.len() - before, self.width);
+    }
+}
+
+/// Simulation time (s) of a log time (ns since the Unix epoch).
+fn seconds(t_ns: u64) -> f64 {
+    t_ns.saturating_sub(LOG_EPOCH_NS) as f64 / 1e9
+}
+
+/// A log's contents.
+#[derive(Debug, Clone, Default)]
+pub struct LogColumns {
+    /// `bimanual.run` and `bimanual.result` metadata (and any other record, by name).
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    pub topics: Vec<TopicInfo>,
+    pub urdf: String,
+    /// Names of the joints in `/joint_states`, in message order.
+    pub joint_names: Vec<String>,
+    /// `/joint_states`: per joint, position (rad), velocity (rad/s), effort (N·m; NaN without
+    /// physics), as three series of one value per joint.
+    pub position: Series,
+    pub velocity: Series,
+    pub effort: Series,
+    /// `/payload/desired` and `/payload/actual`: torso_from_payload as position (m) then
+    /// quaternion (x, y, z, w).
+    pub payload_desired: Series,
+    pub payload_actual: Series,
+    /// `/tracking_error`: position error (mm, 3) then x-y-z Euler error (deg, 3).
+    pub tracking_error: Series,
+    /// `/wrench/<arm>` by arm topic suffix: [f; τ] in sensor axes, then [f; τ] in torso axes.
+    pub wrench: BTreeMap<String, Series>,
+    /// `/internal_force`: squeeze (N), |internal force| (N), |internal moment| (N·m).
+    pub internal: Series,
+    /// `/tf`: the times, and the transform count of each message as its one value.
+    pub tf: Series,
+    /// The file holds the JSON messages of bimanual before 0.2: nothing above is filled; read it
+    /// with the JSON reader.
+    pub legacy_json: bool,
+}
+
+fn v3(v: &Option<Vector3>) -> [f64; 3] {
+    v.map_or([f64::NAN; 3], |v| [v.x, v.y, v.z])
+}
+
+fn q4(q: &Option<Quaternion>) -> [f64; 4] {
+    q.map_or([f64::NAN; 4], |q| [q.x, q.y, q.z, q.w])
+}
+
+/// Whether a message's own timestamp agrees with its log time (the log writes them equal).
+fn check_stamp(ts: &Option<Timestamp>, log_time: u64, topic: &str) -> Result<(), String> {
+    match ts {
+        Some(ts) if ts.total_nanos() == log_time => Ok(()),
+        Some(ts) => Err(format!(
+            "a {topic} message is stamped {} ns but logged at {log_time} ns",
+            ts.total_nanos()
+        )),
+        None => Err(format!("a {topic} message has no timestamp")),
+    }
+}
+
+/// Reads the log at `path`. `topics` limits what is decoded (None: every topic bimanual writes);
+/// metadata, the topic list and the robot description are always read.
+pub fn read_log(path: &Path, topics: Option<&[&str]>) -> Result<LogColumns, SimError> {
+    let fail = |what: String| SimError::Log(format!("cannot read log '{}': {what}", path.display()));
+    let bytes = std::fs::read(path).map_err(|e| fail(e.to_string()))?;
+    read_bytes(&bytes, topics).map_err(fail)
+}
+
+fn read_bytes(bytes: &[u8], topics: Option<&[&str]>) -> Result<LogColumns, String> {
+    let summary = mcap::Summary::read(bytes)
+        .map_err(|e| e.to_string())?
+        .ok_or("it has no MCAP summary section")?;
+    let mut out = LogColumns::default();
+    for index in &summary.metadata_indexes {
+        let m = mcap::read::metadata(bytes, index).map_err(|e| e.to_string())?;
+        out.metadata.insert(m.name, m.metadata);
+    }
+    let counts = summary
+        .stats
+        .as_ref()
+        .map(|s| s.channel_message_counts.clone())
+        .unwrap_or_default();
+    let mut channels: Vec<_> = summary.channels.iter().collect();
+    channels.sort_by_key(|(id, _)| **id);
+    for (id, ch) in channels {
+        let (schema, encoding) = ch
+            .schema
+            .as_ref()
+            .map_or((String::new(), String::new()), |s| (s.name.clone(), s.encoding.clone()));
+        out.topics.push(TopicInfo {
+            topic: ch.topic.clone(),
+            schema,
+            schema_encoding: encoding,
+            message_encoding: ch.message_encoding.clone(),
+            count: counts.get(id).copied().unwrap_or(0),
+        });
+        if ch.message_encoding == "json" {
+            out.legacy_json = true;
+        }
+    }
+    if out.legacy_json {
+        return Ok(out);
+    }
+    let wanted = |t: &str| t == "/robot_description" || topics.is_none_or(|ts| ts.contains(&t));
+    let mut joints = (Series::new(0), Series::new(0), Series::new(0));
+    out.payload_desired = Series::new(7);
+    out.payload_actual = Series::new(7);
+    out.tracking_error = Series::new(6);
+    out.internal = Series::new(3);
+    out.tf = Series::new(1);
+    for m in mcap::MessageStream::new(bytes).map_err(|e| e.to_string())? {
+        let m = m.map_err(|e| e.to_string())?;
+        let topic = m.channel.topic.as_str();
+        if !wanted(topic) {
+            continue;
+        }
+        let t = m.log_time;
+        let bad = |e: prost::DecodeError| format!("a {topic} message does not decode ({e})");
+        let data = m.data.as_ref();
+        match topic {
+            "/robot_description" => {
+                let n = data
+                    .get(..4)
+                    .map_or(0, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+                let text = data.get(4..4 + n).ok_or("the robot description is cut short")?;
+                out.urdf = String::from_utf8_lossy(text).into_owned();
+            }
+            "/joint_states" => {
+                let js = JointStates::decode(data).map_err(bad)?;
+                check_stamp(&js.timestamp, t, topic)?;
+                if out.joint_names.is_empty() {
+                    out.joint_names = js.joints.iter().map(|j| j.name.clone()).collect();
+                    let n = out.joint_names.len();
+                    joints = (Series::new(n), Series::new(n), Series::new(n));
+                }
+                if js.joints.len() != out.joint_names.len() {
+                    return Err(format!(
+                        "a /joint_states message has {} joints, the first had {}",
+                        js.joints.len(),
+                        out.joint_names.len()
+                    ));
+                }
+                let nan = |v: Option<f64>| v.unwrap_or(f64::NAN);
+                joints.0.push(t, js.joints.iter().map(|j| nan(j.position)));
+                joints.1.push(t, js.joints.iter().map(|j| nan(j.velocity)));
+                joints.2.push(t, js.joints.iter().map(|j| nan(j.effort)));
+            }
+            "/payload/desired" | "/payload/actual" => {
+                let p = PoseInFrame::decode(data).map_err(bad)?;
+                check_stamp(&p.timestamp, t, topic)?;
+                let pose = p.pose.unwrap_or_default();
+                let row = v3(&pose.position).into_iter().chain(q4(&pose.orientation));
+                match topic {
+                    "/payload/desired" => out.payload_desired.push(t, row),
+                    _ => out.payload_actual.push(t, row),
+                }
+            }
+            "/tracking_error" => {
+                let e = TrackingError::decode(data).map_err(bad)?;
+                check_stamp(&e.timestamp, t, topic)?;
+                out.tracking_error
+                    .push(t, v3(&e.position_mm).into_iter().chain(v3(&e.euler_xyz_deg)));
+            }
+            "/internal_force" => {
+                let i = InternalForce::decode(data).map_err(bad)?;
+                check_stamp(&i.timestamp, t, topic)?;
+                out.internal
+                    .push(t, [i.squeeze_n, i.internal_force_n, i.internal_moment_nm]);
+            }
+            "/tf" => {
+                let tf = FrameTransforms::decode(data).map_err(bad)?;
+                out.tf.push(t, [tf.transforms.len() as f64]);
+            }
+            _ => {
+                if let Some(arm) = topic.strip_prefix("/wrench/") {
+                    let w = WrenchStamped::decode(data).map_err(bad)?;
+                    check_stamp(&w.timestamp, t, topic)?;
+                    let row = [&w.force, &w.torque, &w.force_in_torso, &w.torque_in_torso]
+                        .into_iter()
+                        .flat_map(v3);
+                    out.wrench
+                        .entry(arm.to_string())
+                        .or_insert_with(|| Series::new(12))
+                        .push(t, row);
+                }
+            }
+        }
+    }
+    (out.position, out.velocity, out.effort) = joints;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::log::test_util::{sample, scratch, write};
+
+    #[test]
+    fn every_topic_reads_back_what_was_logged_bit_for_bit() {
+        let dir = scratch("read");
+        let path = write(&dir.join("run.mcap"), 300);
+        let log = read_log(&path, None).unwrap();
+        assert!(!log.legacy_json);
+        assert_eq!(log.metadata["bimanual.result"]["status"], "complete");
+        assert!(
+            log.urdf.starts_with("<?xml") || log.urdf.contains("<robot"),
+            "{}",
+            &log.urdf[..60]
+        );
+        assert_eq!(log.joint_names.len(), 14);
+        assert_eq!(log.position.len(), 300);
+        for k in [0, 17, 299] {
+            let s = sample(k);
+            assert_eq!(log.position.time_s[k], s.t, "times are exact to the ns");
+            let row = |series: &Series| series.values[k * series.width..(k + 1) * series.width].to_vec();
+            assert_eq!(row(&log.position)[..7], *s.q[0].as_slice());
+            assert_eq!(row(&log.velocity)[7..], *s.qd[1].as_slice());
+            assert_eq!(row(&log.effort)[3], s.joint_torque_nm.unwrap()[0][3]);
+            assert_eq!(row(&log.payload_actual)[..3], *s.actual.translation.vector.as_slice());
+            let w = row(&log.wrench["left"]);
+            assert_eq!(w[..6], s.wrench_sensor.unwrap()[0]);
+            assert_eq!(w[6..], s.wrench_torso.unwrap()[0]);
+            assert_eq!(row(&log.internal), s.internal.unwrap());
+            let dx_mm = (s.desired.translation.vector.x - s.actual.translation.vector.x) * 1e3;
+            assert_eq!(row(&log.tracking_error)[0], dx_mm);
+        }
+        // /tf at 50 Hz of a 1 kHz run: every 20th sample, with every URDF joint and both payloads.
+        assert_eq!(log.tf.len(), 15);
+        assert_eq!(log.tf.time_s[1], 0.02);
+        let counts: BTreeMap<_, _> = log.topics.iter().map(|t| (t.topic.as_str(), t.count)).collect();
+        assert_eq!(counts["/joint_states"], 300);
+        assert_eq!(counts["/tf"], 15);
+        // Only the topics asked for are decoded.
+        let some = read_log(&path, Some(&["/internal_force"])).unwrap();
+        assert!(some.position.is_empty() && some.wrench.is_empty());
+        assert_eq!(some.internal.len(), 300);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_damaged_file_is_an_error_naming_it() {
+        let dir = scratch("read-bad");
+        let path = dir.join("bad.mcap");
+        std::fs::write(&path, b"\x89MCAP0\r\nnot really").unwrap();
+        let e = read_log(&path, None).unwrap_err().to_string();
+        assert!(e.contains("bad.mcap"), "{e}");
+        let e = read_log(&dir.join("missing.mcap"), None).unwrap_err().to_string();
+        assert!(e.contains("missing.mcap"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

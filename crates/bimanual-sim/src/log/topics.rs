@@ -1,0 +1,157 @@
+//! The logged topics, their groups and the rate of each group.
+
+/// One logged topic (an index into per-topic tables).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Topic(usize);
+
+pub(super) const DESCRIPTION: Topic = Topic(0);
+pub(super) const TF: Topic = Topic(1);
+pub(super) const JOINTS: Topic = Topic(2);
+pub(super) const WRENCH: [Topic; 2] = [Topic(3), Topic(4)];
+pub(super) const DESIRED: Topic = Topic(5);
+pub(super) const ACTUAL: Topic = Topic(6);
+pub(super) const ERROR: Topic = Topic(7);
+pub(super) const INTERNAL: Topic = Topic(8);
+pub(super) const SCENE: Topic = Topic(9);
+pub(super) const TOPIC_COUNT: usize = 10;
+
+impl Topic {
+    pub(super) fn index(self) -> usize {
+        self.0
+    }
+}
+
+/// How often each group of topics is logged (Hz). `None` logs every control step. A rate at or
+/// above the control rate logs every step; below it, every round(control / rate)-th step, so the
+/// kept rate is control / that (400 Hz asked at 1 kHz keeps every 3rd step: 333 Hz).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LogRates {
+    /// `/joint_states`.
+    pub joints_hz: Option<f64>,
+    /// `/wrench/<arm>` and `/internal_force` (physics runs).
+    pub wrenches_hz: Option<f64>,
+    /// `/payload/desired`, `/payload/actual` and `/tracking_error`.
+    pub payload_hz: Option<f64>,
+    /// `/tf` and `/scene` (what the 3D panel draws).
+    pub tf_hz: Option<f64>,
+}
+
+impl Default for LogRates {
+    /// Joints, wrenches and the payload at the control rate; the 3D view at 50 Hz.
+    fn default() -> Self {
+        LogRates {
+            joints_hz: None,
+            wrenches_hz: None,
+            payload_hz: None,
+            tf_hz: Some(50.0),
+        }
+    }
+}
+
+/// The group names [`LogRates::set`] takes.
+pub const RATE_GROUPS: [&str; 4] = ["joints", "wrenches", "payload", "tf"];
+
+impl LogRates {
+    /// Sets the rate of group `name` (one of [`RATE_GROUPS`]; `None` = every control step).
+    pub fn set(&mut self, name: &str, rate_hz: Option<f64>) -> Result<(), String> {
+        if let Some(r) = rate_hz
+            && !(r.is_finite() && r > 0.0)
+        {
+            return Err(format!("log rate of {name} must be a positive number of Hz, got {r}"));
+        }
+        let slot = match name {
+            "joints" => &mut self.joints_hz,
+            "wrenches" => &mut self.wrenches_hz,
+            "payload" => &mut self.payload_hz,
+            "tf" => &mut self.tf_hz,
+            _ => {
+                return Err(format!(
+                    "unknown log rate group '{name}' (expected one of: {})",
+                    RATE_GROUPS.join(", ")
+                ));
+            }
+        };
+        *slot = rate_hz;
+        Ok(())
+    }
+
+    /// Checks every rate (positive and finite).
+    pub fn validate(&self) -> Result<(), String> {
+        let mut copy = *self;
+        for (name, r) in RATE_GROUPS.iter().zip(self.as_array()) {
+            copy.set(name, r)?;
+        }
+        Ok(())
+    }
+
+    fn as_array(&self) -> [Option<f64>; 4] {
+        [self.joints_hz, self.wrenches_hz, self.payload_hz, self.tf_hz]
+    }
+
+    /// Control steps between two messages of each group, in [`RATE_GROUPS`] order.
+    pub(super) fn every(&self, control_rate_hz: f64) -> Every {
+        let steps = |r: Option<f64>| r.map_or(1, |r| ((control_rate_hz / r).round() as usize).max(1));
+        let [joints, wrenches, payload, tf] = self.as_array().map(steps);
+        Every {
+            joints,
+            wrenches,
+            payload,
+            tf,
+        }
+    }
+}
+
+/// Control steps between two messages of each group.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Every {
+    pub(super) joints: usize,
+    pub(super) wrenches: usize,
+    pub(super) payload: usize,
+    pub(super) tf: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rates_become_whole_steps_and_bad_ones_are_named() {
+        let mut r = LogRates::default();
+        assert_eq!(
+            r.every(1000.0),
+            Every {
+                joints: 1,
+                wrenches: 1,
+                payload: 1,
+                tf: 20
+            }
+        );
+        r.set("joints", Some(100.0)).unwrap();
+        r.set("wrenches", Some(5000.0)).unwrap(); // above the control rate: every step
+        r.set("payload", Some(400.0)).unwrap();
+        r.set("tf", None).unwrap();
+        assert_eq!(
+            r.every(1000.0),
+            Every {
+                joints: 10,
+                wrenches: 1,
+                payload: 3,
+                tf: 1
+            }
+        );
+        assert!(
+            r.set("joint", Some(1.0))
+                .unwrap_err()
+                .contains("joints, wrenches, payload, tf")
+        );
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let e = r.set("tf", Some(bad)).unwrap_err();
+            assert!(e.contains("log rate of tf"), "{e}");
+        }
+        let bad = LogRates {
+            payload_hz: Some(-3.0),
+            ..LogRates::default()
+        };
+        assert!(bad.validate().unwrap_err().contains("payload"));
+    }
+}

@@ -1,0 +1,175 @@
+"""The live view: a WebSocket client (the ``websockets`` package, speaking Foxglove's
+``foxglove.sdk.v1`` protocol as the Foxglove app does) connects to a run on loopback, subscribes,
+and receives ``/joint_states`` and ``/tf`` with Foxglove's schemas; a client connecting late gets
+the robot description. Messages are decoded from the schemas the server advertises (protobuf
+FileDescriptorSets), with Google's protobuf runtime, not bimanual's code."""
+
+from __future__ import annotations
+
+import base64
+import json
+import struct
+
+import pytest
+
+import bimanual
+from bimanual import LogError
+from bimanual._core import Simulation
+
+sync_client = pytest.importorskip("websockets.sync.client")
+pytest.importorskip("google.protobuf")
+
+SUBPROTOCOL = "foxglove.sdk.v1"
+
+
+def short(engine_seconds: float = 1.0) -> bimanual.Scenario:
+    text = bimanual.Scenario.load("paper-rmrc").text.replace("duration_s = 10.0", f"duration_s = {engine_seconds}")
+    return bimanual.Scenario.from_string(text)
+
+
+def connect(port: int):
+    return sync_client.connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], open_timeout=10)
+
+
+class Client:
+    """A minimal Foxglove WebSocket client on an open connection: advertisements,
+    subscriptions, message data."""
+
+    def __init__(self, ws):
+        self.ws = ws
+        assert self.ws.subprotocol == SUBPROTOCOL
+        self.channels: dict[str, dict] = {}
+        self.subscribed: dict[int, str] = {}
+        while "/joint_states" not in self.channels:
+            self._handle(self.ws.recv(timeout=10))
+
+    def _handle(self, frame) -> tuple[str, int, bytes] | None:
+        if isinstance(frame, str):
+            msg = json.loads(frame)
+            if msg["op"] == "advertise":
+                for ch in msg["channels"]:
+                    self.channels[ch["topic"]] = ch
+            return None
+        assert frame[0] == 1, f"binary opcode {frame[0]}"  # message data
+        sub, log_time = struct.unpack_from("<IQ", frame, 1)
+        return self.subscribed[sub], log_time, frame[13:]
+
+    def subscribe(self, *topics: str) -> None:
+        subs = []
+        for i, topic in enumerate(topics, start=len(self.subscribed) + 1):
+            self.subscribed[i] = topic
+            subs.append({"id": i, "channelId": self.channels[topic]["id"]})
+        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+
+    def receive(self, until, timeout_s: float = 10.0) -> list[tuple[str, int, bytes]]:
+        """Messages until ``until(messages)`` holds."""
+        got: list[tuple[str, int, bytes]] = []
+        while not until(got):
+            m = self._handle(self.ws.recv(timeout=timeout_s))
+            if m is not None:
+                got.append(m)
+        return got
+
+    def decoder(self, topic: str):
+        """A protobuf class for the topic, built from the advertised schema."""
+        from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+        ch = self.channels[topic]
+        assert (ch["encoding"], ch["schemaEncoding"]) == ("protobuf", "protobuf"), ch
+        fds = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(ch["schema"]))
+        pool = descriptor_pool.DescriptorPool()
+        for f in fds.file:
+            pool.Add(f)
+        return message_factory.GetMessageClass(pool.FindMessageTypeByName(ch["schemaName"]))
+
+
+
+def description(data: bytes) -> str:
+    n = struct.unpack_from("<I", data)[0]
+    return data[4:4 + n].decode()
+
+
+def test_a_client_receives_joint_states_and_tf_with_foxglove_schemas_and_late_clients_get_the_robot():
+    sim = Simulation(None, short(), level="velocity", engine="rapier", live=True, live_port=0)
+    port = sim.live_port
+    assert isinstance(port, int) and port > 0
+    with connect(port) as ws:
+        client = Client(ws)
+        assert client.channels["/joint_states"]["schemaName"] == "foxglove.JointStates"
+        assert client.channels["/tf"]["schemaName"] == "foxglove.FrameTransforms"
+        assert client.channels["/wrench/left"]["schemaName"] == "bimanual.WrenchStamped"
+        assert client.channels["/robot_description"]["schemaName"] == "std_msgs/String"
+        # The description last: receiving it means every subscription before it is in place.
+        client.subscribe("/joint_states", "/tf", "/wrench/left", "/robot_description")
+        urdf = client.receive(lambda got: any(t == "/robot_description" for t, _, _ in got))
+        assert "<robot" in description(urdf[-1][2])
+        sim.advance(100)
+        got = client.receive(lambda got: sum(t == "/joint_states" for t, _, _ in got) >= 100)
+        JointStates = client.decoder("/joint_states")
+        FrameTransforms = client.decoder("/tf")
+        Wrench = client.decoder("/wrench/left")
+        joints = [(t, JointStates.FromString(d)) for topic, t, d in got if topic == "/joint_states"]
+        assert len(joints[0][1].joints) == 14 and joints[0][1].joints[0].name == "left_j1"
+        for log_time, js in joints:
+            stamp = js.timestamp.seconds * 1_000_000_000 + js.timestamp.nanos
+            assert stamp == log_time, "the message's timestamp is its log time"
+        times = [t for t, _ in joints]
+        assert times == sorted(times) and len(set(times)) == len(times)
+        tf = [FrameTransforms.FromString(d) for topic, _, d in got if topic == "/tf"]
+        assert tf, "/tf streams at its own rate"
+        children = {t.child_frame_id for t in tf[0].transforms}
+        assert {"payload", "payload_desired", "left_link7"} <= children, children
+        w = [Wrench.FromString(d) for topic, _, d in got if topic == "/wrench/left"]
+        assert w and w[-1].frame_id == "left_ft_sensor" and abs(w[-1].force_in_torso.z) > 1.0
+
+        with connect(port) as late_ws:
+            late = Client(late_ws)
+            late.subscribe("/robot_description")
+            again = late.receive(lambda got: len(got) >= 1)
+            assert again[0][0] == "/robot_description" and description(again[0][2]) == description(urdf[-1][2])
+    assert sim.finish_log("complete") is None, "a live view only writes no file"
+
+
+def test_a_live_run_with_a_file_writes_the_same_log():
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "run.mcap"
+        result = bimanual.run("paper-rmrc", level="velocity", control_rate_hz=50, log=path, live=True, live_port=0,
+                              progress=False)
+        assert Path(result.log_path) == path
+        log = bimanual.logs.read_log(path)
+        assert len(log.time_s) == len(result) == 501
+
+
+def test_a_taken_port_is_a_log_error_before_the_run_and_live_options_need_live():
+    first = Simulation(None, short(), level="velocity", live=True, live_port=0)
+    try:
+        with pytest.raises(LogError, match=f"cannot listen on 127.0.0.1:{first.live_port}"):
+            Simulation(None, short(), level="velocity", live=True, live_port=first.live_port)
+    finally:
+        first.finish_log("complete")
+    with pytest.raises(ValueError, match="live=True"):
+        Simulation(None, short(), level="velocity", live_port=9000)
+    with pytest.raises(ValueError, match="live_port"):
+        Simulation(None, short(), level="velocity", live=True, live_port=70000)
+
+
+def test_your_own_loop_serves_live_through_its_log():
+    ctl = bimanual.Controller("paper-rmrc")
+    ctl.reset(ctl.initial_q)
+    log = ctl.open_log(live=True, live_port=0)
+    assert log.path is None and log.live_port > 0 and "live_port=" in repr(log)
+    with connect(log.live_port) as ws:
+        client = Client(ws)
+        client.subscribe("/joint_states", "/robot_description")
+        client.receive(lambda got: any(t == "/robot_description" for t, _, _ in got))
+        q = ctl.initial_q
+        for k in range(5):
+            log.write(0.01 * k, q)
+        got = client.receive(lambda got: sum(t == "/joint_states" for t, _, _ in got) >= 5)
+        JointStates = client.decoder("/joint_states")
+        js = [JointStates.FromString(d) for t, _, d in got if t == "/joint_states"]
+        assert [round(m.timestamp.nanos / 1e7) for m in js] == [0, 1, 2, 3, 4]
+    assert log.close() is None

@@ -152,6 +152,10 @@ impl PyControllerLog {
                 internal: None,
             })
             .map_err(sim_error)?;
+        if self.live_port.is_some() {
+            // Your loop paces itself: a live view shows each period as it is written.
+            open.log.flush();
+        }
         open.samples += 1;
         open.last_t = Some(t);
         Ok(())

@@ -167,10 +167,18 @@ impl Runner {
     pub fn advance(&mut self, max_steps: usize) -> Result<usize, SimError> {
         let end = self.step.saturating_add(max_steps).min(self.controller.setup().n_steps);
         let start = self.step;
-        while self.step < end {
-            self.one_step()?;
+        let outcome = (|| {
+            while self.step < end {
+                self.one_step()?;
+            }
+            Ok(end - start)
+        })();
+        // The run pauses here (Python between chunks, a caller's loop): a live view sees every
+        // step so far, not only full batches.
+        if let Some(log) = &mut self.log {
+            log.flush();
         }
-        Ok(end - start)
+        outcome
     }
 
     fn one_step(&mut self) -> Result<(), SimError> {

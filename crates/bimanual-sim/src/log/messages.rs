@@ -8,10 +8,10 @@
 //! JSON logs had (`/wrench/left.force.x`).
 
 use foxglove::messages::{Timestamp, Vector3};
-use foxglove::prost_types::field_descriptor_proto::{Label, Type};
-use foxglove::prost_types::{DescriptorProto, FieldDescriptorProto, FileDescriptorProto, FileDescriptorSet};
 use foxglove::{Encode, Schema};
 use prost::Message;
+use prost_types::field_descriptor_proto::{Label, Type};
+use prost_types::{DescriptorProto, FieldDescriptorProto, FileDescriptorProto, FileDescriptorSet};
 
 /// Wrist force/torque: the wrench the arm exerts on the hand at the sensor origin (N, N·m), in
 /// the sensor frame `frame_id` and in the torso frame `torso_frame_id`.

@@ -36,7 +36,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::{SyncSender, sync_channel};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -108,9 +108,21 @@ pub struct LogContext {
     pub metadata: BTreeMap<String, String>,
 }
 
+/// Samples handed to the writer at once: one thread wake-up per batch rather than per step
+/// (the wake-ups cost more CPU than the encoding at 1 kHz).
+const BATCH_SAMPLES: usize = 64;
+/// A batch is sent sooner once it spans this much simulated time, so a live view lags the run
+/// by at most about this much (and by one control period at slow rates).
+const BATCH_SPAN_S: f64 = 0.05;
+/// Batches in flight: about 512 samples, so a slow disk stalls the run briefly, never loses data.
+const BATCHES_IN_FLIGHT: usize = 8;
+
 /// A log being written (to a file, a live view, or both).
 pub struct RunLog {
     tx: Option<SyncSender<Msg>>,
+    /// The samples not yet sent, and emptied batches coming back from the writer.
+    batch: Vec<LogSample>,
+    free: Receiver<Vec<LogSample>>,
     thread: Option<JoinHandle<Result<(), String>>>,
     /// (temporary file, target) of the file log.
     file: Option<(PathBuf, PathBuf)>,
@@ -176,14 +188,16 @@ impl RunLog {
             Some((f, temp, target)) => (Some(BufWriter::with_capacity(1 << 20, f)), Some((temp, target))),
             None => (None, None),
         };
-        // Room for a few hundred samples: a slow disk stalls the run briefly, never loses data.
-        let (tx, rx) = sync_channel::<Msg>(512);
+        let (tx, rx) = sync_channel::<Msg>(BATCHES_IN_FLIGHT);
+        let (free_tx, free) = sync_channel::<Vec<LogSample>>(BATCHES_IN_FLIGHT + 1);
         let thread = std::thread::Builder::new()
             .name("bimanual-log".into())
-            .spawn(move || write_log(file, live, context, tree, every, rx))
+            .spawn(move || write_log(file, live, context, tree, every, rx, free_tx))
             .map_err(log_error)?;
         Ok(RunLog {
             tx: Some(tx),
+            batch: Vec::with_capacity(BATCH_SAMPLES),
+            free,
             thread: Some(thread),
             file: paths,
             overwrite: options.overwrite,
@@ -246,11 +260,37 @@ impl RunLog {
             return Ok(());
         }
         self.keep_pace(sample.t);
-        let sent = self.tx.as_ref().is_some_and(|tx| tx.send(Msg::Sample(sample)).is_ok());
+        self.batch.push(sample);
+        let span = sample.t - self.batch[0].t;
+        if self.batch.len() >= BATCH_SAMPLES || span >= BATCH_SPAN_S || self.pace.is_some() {
+            self.send_batch();
+        }
+        Ok(())
+    }
+
+    /// Hands every sample pushed so far to the writer now (the file and the live view get them
+    /// without waiting for a full batch). Call it when the run pauses.
+    pub fn flush(&mut self) {
+        if self.failed.is_none() && self.tx.is_some() {
+            self.send_batch();
+        }
+    }
+
+    /// Hands the samples so far to the writer (in an emptied batch it gave back, when there is
+    /// one: no allocation once the pool is full).
+    fn send_batch(&mut self) {
+        if self.batch.is_empty() {
+            return;
+        }
+        let next = self
+            .free
+            .try_recv()
+            .unwrap_or_else(|_| Vec::with_capacity(BATCH_SAMPLES));
+        let batch = std::mem::replace(&mut self.batch, next);
+        let sent = self.tx.as_ref().is_some_and(|tx| tx.send(Msg::Batch(batch)).is_ok());
         if !sent {
             self.failed = Some(self.writer_error());
         }
-        Ok(())
     }
 
     /// The writer stopped early: its error, and where the unfinished file is.
@@ -275,6 +315,7 @@ impl RunLog {
     /// A log that stopped at a non-finite value is finished and moved into place all the same;
     /// the error then says so and where it is.
     pub fn finish(mut self, mut result: BTreeMap<String, String>) -> Result<Option<PathBuf>, SimError> {
+        self.flush();
         if let Some(failed) = self.failed.take() {
             return Err(log_error(failed));
         }
@@ -317,6 +358,7 @@ impl RunLog {
 impl Drop for RunLog {
     fn drop(&mut self) {
         // Dropped without finish (a panic upstream): still close the file properly.
+        self.flush();
         if let Some(tx) = self.tx.take() {
             let mut meta = BTreeMap::new();
             meta.insert("status".to_string(), "aborted".to_string());

@@ -70,10 +70,37 @@ pub struct LogSample {
 pub const MAX_LOGGED_MAGNITUDE: f64 = 1e150;
 
 impl LogSample {
+    /// Every number of the sample.
+    fn values(&self) -> impl Iterator<Item = f64> + '_ {
+        let joints = self
+            .q
+            .iter()
+            .chain(&self.qd)
+            .chain(self.joint_torque_nm.iter().flatten());
+        let poses = [&self.desired, &self.actual]
+            .into_iter()
+            .flat_map(|p| p.translation.vector.iter().chain(p.rotation.matrix().iter()).copied());
+        let wrenches = self
+            .wrench_sensor
+            .iter()
+            .chain(&self.wrench_torso)
+            .flatten()
+            .flat_map(|w| w.iter().copied());
+        std::iter::once(self.t)
+            .chain(joints.flat_map(|j| j.as_slice().iter().copied()))
+            .chain(poses)
+            .chain(wrenches)
+            .chain(self.internal.iter().flatten().copied())
+    }
+
     /// The first value that cannot be logged faithfully — not finite, or beyond
     /// ±[`MAX_LOGGED_MAGNITUDE`] — as "what (= value)"; None when the whole sample can be.
     pub fn unloggable(&self) -> Option<String> {
         let bad = |v: f64| !(v.is_finite() && v.abs() <= MAX_LOGGED_MAGNITUDE);
+        // The common case, checked without building any text: every value is fine.
+        if !self.values().any(bad) {
+            return None;
+        }
         let first = |what: &str, values: &[f64]| {
             values.iter().position(|v| bad(*v)).map(|i| match values.len() {
                 1 => format!("{what} (= {})", values[i]),

@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
-use std::sync::mpsc::Receiver;
+use std::sync::mpsc::{Receiver, SyncSender};
 
 use foxglove::Encode;
 use foxglove::messages::{FrameTransforms, JointStates, PoseInFrame, SceneUpdate};
@@ -20,9 +20,10 @@ use super::tf::TfTree;
 use super::topics::{self, Every, TOPIC_COUNT, Topic};
 use super::{LOG_EPOCH_NS, LogContext, LogSample};
 
-#[allow(clippy::large_enum_variant)] // samples travel by value: no allocation per step
 pub(super) enum Msg {
-    Sample(LogSample),
+    /// Samples in time order. The writer hands the emptied vector back on the free channel, so
+    /// batches are reused, not allocated, once a few are in flight.
+    Batch(Vec<LogSample>),
     Finish(BTreeMap<String, String>),
 }
 
@@ -174,8 +175,9 @@ impl Sinks {
     }
 }
 
-/// The options of every file bimanual writes: zstd chunks, all indexes, a library string naming
-/// bimanual. One compression thread (0 = on the writer thread): the other core runs the sim.
+/// The options of every file bimanual writes: zstd chunks (the default level: level 1 wrote 8 %
+/// more bytes for no measurable writer time, `writer_throughput` 137 against 133 ms), all
+/// indexes, a library string naming bimanual. One compression thread (0 = on the writer thread): the other core runs the sim.
 pub(super) fn write_options(chunk_size: Option<u64>) -> WriteOptions {
     WriteOptions::new()
         .compression(Some(Compression::Zstd))
@@ -251,6 +253,7 @@ pub(super) fn write_log(
     mut tree: TfTree,
     every: Every,
     rx: Receiver<Msg>,
+    free: SyncSender<Vec<LogSample>>,
 ) -> Result<(), String> {
     let mut sinks = Sinks {
         file: file.map(|f| open_file(f, &c)).transpose()?,
@@ -271,61 +274,65 @@ pub(super) fn write_log(
                 break m;
             }
         };
-        let s = match msg {
-            Msg::Sample(s) => s,
+        let mut batch = match msg {
+            Msg::Batch(b) => b,
             Msg::Finish(m) => break m,
         };
-        let t = LOG_EPOCH_NS + (s.t * 1e9).round() as u64;
-        if last_t.is_some_and(|l| t <= l) {
-            return Err(format!("log time did not increase at t = {} s", s.t));
-        }
-        last_t = Some(t);
-        let at = |e: String| format!("at t = {} s, {e}", s.t);
-        let due = |n: usize, topic: Topic, sinks: &Sinks| k.is_multiple_of(n) && sinks.wants(topic);
-        if due(every.joints, topics::JOINTS, &sinks) {
-            sinks
-                .send(topics::JOINTS, t, messages.joints(&s, t, &mut buf))
-                .map_err(at)?;
-        }
-        for a in 0..2 {
-            if due(every.wrenches, topics::WRENCH[a], &sinks)
-                && let Some(m) = messages.wrench(a, &s, t, &mut buf)
-            {
-                sinks.send(topics::WRENCH[a], t, m).map_err(at)?;
+        for s in &batch {
+            let t = LOG_EPOCH_NS + (s.t * 1e9).round() as u64;
+            if last_t.is_some_and(|l| t <= l) {
+                return Err(format!("log time did not increase at t = {} s", s.t));
             }
+            last_t = Some(t);
+            let at = |e: String| format!("at t = {} s, {e}", s.t);
+            let due = |n: usize, topic: Topic, sinks: &Sinks| k.is_multiple_of(n) && sinks.wants(topic);
+            if due(every.joints, topics::JOINTS, &sinks) {
+                sinks
+                    .send(topics::JOINTS, t, messages.joints(s, t, &mut buf))
+                    .map_err(at)?;
+            }
+            for a in 0..2 {
+                if due(every.wrenches, topics::WRENCH[a], &sinks)
+                    && let Some(m) = messages.wrench(a, s, t, &mut buf)
+                {
+                    sinks.send(topics::WRENCH[a], t, m).map_err(at)?;
+                }
+            }
+            if due(every.wrenches, topics::INTERNAL, &sinks)
+                && let Some(m) = messages.internal(s, t, &mut buf)
+            {
+                sinks.send(topics::INTERNAL, t, m).map_err(at)?;
+            }
+            if due(every.payload, topics::DESIRED, &sinks) {
+                sinks
+                    .send(topics::DESIRED, t, messages.payload(&s.desired, t, &mut buf))
+                    .map_err(at)?;
+            }
+            if due(every.payload, topics::ACTUAL, &sinks) {
+                sinks
+                    .send(topics::ACTUAL, t, messages.payload(&s.actual, t, &mut buf))
+                    .map_err(at)?;
+            }
+            if due(every.payload, topics::ERROR, &sinks) {
+                sinks
+                    .send(topics::ERROR, t, messages.error(s, t, &mut buf))
+                    .map_err(at)?;
+            }
+            if due(every.tf, topics::TF, &sinks) {
+                sinks.send(topics::TF, t, tree.encode(s, t, &mut buf)).map_err(at)?;
+            }
+            if due(every.tf, topics::SCENE, &sinks) {
+                sinks
+                    .send(topics::SCENE, t, scene.encode(s, t, &mut buf))
+                    .map_err(at)?;
+            }
+            if let Some(out) = &mut sinks.file {
+                out.end_chunk_if_full().map_err(at)?;
+            }
+            k += 1;
         }
-        if due(every.wrenches, topics::INTERNAL, &sinks)
-            && let Some(m) = messages.internal(&s, t, &mut buf)
-        {
-            sinks.send(topics::INTERNAL, t, m).map_err(at)?;
-        }
-        if due(every.payload, topics::DESIRED, &sinks) {
-            sinks
-                .send(topics::DESIRED, t, messages.payload(&s.desired, t, &mut buf))
-                .map_err(at)?;
-        }
-        if due(every.payload, topics::ACTUAL, &sinks) {
-            sinks
-                .send(topics::ACTUAL, t, messages.payload(&s.actual, t, &mut buf))
-                .map_err(at)?;
-        }
-        if due(every.payload, topics::ERROR, &sinks) {
-            sinks
-                .send(topics::ERROR, t, messages.error(&s, t, &mut buf))
-                .map_err(at)?;
-        }
-        if due(every.tf, topics::TF, &sinks) {
-            sinks.send(topics::TF, t, tree.encode(&s, t, &mut buf)).map_err(at)?;
-        }
-        if due(every.tf, topics::SCENE, &sinks) {
-            sinks
-                .send(topics::SCENE, t, scene.encode(&s, t, &mut buf))
-                .map_err(at)?;
-        }
-        if let Some(out) = &mut sinks.file {
-            out.end_chunk_if_full().map_err(at)?;
-        }
-        k += 1;
+        batch.clear();
+        let _ = free.try_send(batch); // a full pool just drops it
     };
     drop(sinks.live.take()); // the viewers see the run end before the file is closed
     match sinks.file {

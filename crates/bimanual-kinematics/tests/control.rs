@@ -331,6 +331,89 @@ fn the_null_space_objective_ramps_in_without_a_step() {
         ),
         (0.0, 0.5, 1.0, 1.0)
     );
+    // The ramp's length scales the time: half way along a 2 s ramp is the weight 0.5.
+    let mut slow = ControlSettings::new(Level::Velocity);
+    slow.null_ramp_s = 2.0;
+    assert_eq!((slow.null_weight(1.0), slow.null_weight(0.5)), (0.5, 0.103515625));
+}
+
+#[test]
+fn open_loop_gains_are_all_zero() {
+    let g = bimanual_kinematics::control::Gains::open_loop();
+    assert_eq!(
+        [
+            g.velocity_kp_per_s,
+            g.acceleration_kp_per_s2,
+            g.acceleration_kd_per_s,
+            g.null_gain,
+            g.null_damping_per_s
+        ],
+        [0.0; 5]
+    );
+}
+
+#[test]
+fn sigma_min_now_is_the_smallest_singular_value_of_the_jacobian() {
+    // Against nalgebra's SVD of the same Jacobian (sigma_min_now uses an eigen-decomposition).
+    let arm = humanoid_arm("left");
+    let mut rng = SplitMix64::new(5);
+    for _ in 0..20 {
+        let q = SVector::<f64, 7>::from_column_slice(&random_q(&arm, &mut rng));
+        let c = ArmController::<7>::new(&arm, &q).unwrap();
+        let mut j = SMatrix::<f64, 6, 7>::zeros();
+        arm.jacobian_into(q.as_slice(), JacobianFrame::Base, &mut j).unwrap();
+        let svd = j.svd(false, false).singular_values.min();
+        let got = c.sigma_min_now().unwrap();
+        assert!((got - svd).abs() < 1e-9 * (1.0 + svd), "{got} vs {svd}");
+    }
+}
+
+#[test]
+fn reset_restarts_from_the_given_state_and_refuses_one_outside_the_limits() {
+    let arm = humanoid_arm("left");
+    let q0 = SVector::<f64, 7>::from([0.2, 0.3, -0.4, 1.0, 0.5, -0.2, 0.1]);
+    let mut c = ArmController::<7>::new(&arm, &q0).unwrap();
+    let start = arm.fk(q0.as_slice()).unwrap();
+    let mut moved = start;
+    moved.translation.vector.x += 0.01;
+    let targets = HandTargets {
+        start: rest(moved),
+        mid: rest(moved),
+        end: rest(moved),
+    };
+    let settings = ControlSettings::new(Level::Velocity);
+    c.step(&settings, &targets, &q0, &SVector::zeros(), 1e-2).unwrap();
+    assert_ne!(c.command().qd, SVector::<f64, 7>::zeros(), "the step moved the command");
+    let q1 = SVector::<f64, 7>::from([0.1, 0.2, -0.3, 0.9, 0.4, -0.1, 0.0]);
+    let qd1 = SVector::<f64, 7>::from([0.01, -0.02, 0.0, 0.03, 0.0, 0.0, 0.05]);
+    c.reset(&q1, &qd1).unwrap();
+    assert_eq!(
+        (c.command().q, c.command().qd, c.command().qdd),
+        (q1, qd1, SVector::zeros())
+    );
+    let mut outside = q1;
+    outside[3] = 100.0;
+    assert!(c.reset(&outside, &qd1).is_err());
+}
+
+#[test]
+fn a_period_that_is_not_positive_and_finite_is_an_error() {
+    let arm = humanoid_arm("left");
+    let q0 = SVector::<f64, 7>::from([0.2, 0.3, -0.4, 1.0, 0.5, -0.2, 0.1]);
+    let hold = rest(arm.fk(q0.as_slice()).unwrap());
+    let targets = HandTargets {
+        start: hold,
+        mid: hold,
+        end: hold,
+    };
+    let settings = ControlSettings::new(Level::Velocity);
+    for dt in [0.0, -1e-3, f64::NAN, f64::INFINITY] {
+        let mut c = ArmController::<7>::new(&arm, &q0).unwrap();
+        assert!(
+            c.step(&settings, &targets, &q0, &SVector::zeros(), dt).is_err(),
+            "dt = {dt}"
+        );
+    }
 }
 
 /// How many times too fast the step `dq` in `dt` is for the joint speed limits.

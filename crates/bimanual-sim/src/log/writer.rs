@@ -322,9 +322,7 @@ pub(super) fn write_log(
                 sinks.send(topics::TF, t, tree.encode(s, t, &mut buf)).map_err(at)?;
             }
             if due(every.tf, topics::SCENE, &sinks) {
-                sinks
-                    .send(topics::SCENE, t, scene.encode(s, t, &mut buf))
-                    .map_err(at)?;
+                sinks.send(topics::SCENE, t, scene.encode(s, t, &mut buf)).map_err(at)?;
             }
             if let Some(out) = &mut sinks.file {
                 out.end_chunk_if_full().map_err(at)?;

@@ -173,3 +173,21 @@ def test_your_own_loop_serves_live_through_its_log():
         js = [JointStates.FromString(d) for t, _, d in got if t == "/joint_states"]
         assert [round(m.timestamp.nanos / 1e7) for m in js] == [0, 1, 2, 3, 4]
     assert log.close() is None
+
+
+def test_open_log_checks_its_arguments_like_run_and_refuses_times_the_log_cannot_stamp(tmp_path):
+    ctl = bimanual.Controller("paper-rmrc")
+    ctl.reset(ctl.initial_q)
+    for kwargs, error in [({"live": True, "live_port": True}, bimanual.ArgumentTypeError),
+                          ({"live": True, "live_port": 70000}, ValueError),
+                          ({"live": 1}, bimanual.ArgumentTypeError),
+                          ({"tf_rate_hz": "5", "live": True}, bimanual.ArgumentTypeError)]:
+        with pytest.raises(error):
+            ctl.open_log(tmp_path / "never.mcap", **kwargs)
+    assert not (tmp_path / "never.mcap").exists()
+    with ctl.open_log(tmp_path / "times.mcap") as log:
+        log.write(0.0, ctl.initial_q)
+        with pytest.raises(ValueError, match="at least 1 ns apart"):
+            log.write(1e-10, ctl.initial_q)
+        log.write(0.01, ctl.initial_q)
+    assert len(bimanual.logs.read_log(tmp_path / "times.mcap").time_s) == 2

@@ -432,3 +432,23 @@ def test_each_topic_group_keeps_its_rate_and_its_own_times(tmp_path):
     with pytest.raises(ValueError, match=r"log_rate_hz\[\"tf\"\]"):
         bimanual.run("paper-rmac", log=tmp_path / "x.mcap", log_rate_hz={"tf": -1}, progress=False)
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_a_damaged_chunk_is_a_log_error_never_wrong_numbers_and_bad_topics_are_refused(tmp_path, rapier_log):
+    path, _ = rapier_log
+    data = bytearray(path.read_bytes())
+    # Flip bytes inside the first chunk's compressed data (after the header, metadata, schemas).
+    with open(path, "rb") as f:
+        first = mcap_reader.make_reader(f).get_summary().chunk_indexes[0]
+    for offset in (first.chunk_start_offset + 200, first.chunk_start_offset + 5000):
+        bad = bytearray(data)
+        for k in range(10):
+            bad[offset + k] ^= 0x5A
+        damaged = tmp_path / f"damaged{offset}.mcap"
+        damaged.write_bytes(bytes(bad))
+        with pytest.raises(bimanual.LogError, match=str(damaged.name)):
+            read_log(damaged)
+    with pytest.raises(bimanual.ArgumentTypeError, match="list of topic names"):
+        read_log(path, topics="/tf")
+    with pytest.raises(bimanual.ArgumentError, match="'/nonexistent' is not a topic"):
+        read_log(path, topics=["/tf", "/nonexistent"])

@@ -152,9 +152,8 @@ def _pose(p: dict) -> np.ndarray:
     return T
 
 
-#: The topics :func:`read_log` decodes, by the ``LogData`` fields they fill.
-LOG_TOPICS = ("/joint_states", "/payload/desired", "/payload/actual", "/tracking_error", "/internal_force", "/tf",
-              "/wrench/<arm>")
+#: The topics :func:`read_log` decodes (besides ``/wrench/<arm>`` for each arm).
+LOG_TOPICS = ("/joint_states", "/payload/desired", "/payload/actual", "/tracking_error", "/internal_force", "/tf")
 
 
 def _quat_pose(rows: np.ndarray) -> np.ndarray:
@@ -184,7 +183,16 @@ def read_log(path: str | os.PathLike[str], *, topics: list[str] | None = None) -
     read, since its times are ``time_s``."""
     from ._core import read_log as _read
 
+    from ._errors import ArgumentError, ArgumentTypeError
+
     path = _check_log_file(path)
+    if topics is not None:
+        if isinstance(topics, (str, bytes)) or not all(isinstance(t, str) for t in topics):
+            raise ArgumentTypeError(f"topics: expected a list of topic names, got {topics!r}")
+        bad = [t for t in topics if t not in LOG_TOPICS and not t.startswith("/wrench/")]
+        if bad:
+            raise ArgumentError(f"topics: {', '.join(map(repr, bad))} is not a topic read_log decodes "
+                                f"(expected {', '.join(LOG_TOPICS)} or /wrench/<arm>)")
     wanted = None if topics is None else sorted(set(topics) | {"/joint_states"})
     d = _read(os.fspath(path), wanted)
     if d["legacy_json"]:
@@ -198,6 +206,9 @@ def read_log(path: str | os.PathLike[str], *, topics: list[str] | None = None) -
     run_meta = meta["bimanual.run"]
     arms = json.loads(run_meta["arm_names"]) if "arm_names" in run_meta else ["left", "right"]
     K = len(time_s)
+    if q.shape[1] % len(arms):
+        raise LogError(f"'{path}': its arms have different joint counts ({q.shape[1]} joints in all); "
+                       "LogData holds (K, 2, n) arrays of equal arms only")
     per_arm = lambda a: a.reshape(K, len(arms), -1)  # noqa: E731
     topic_infos = [TopicInfo(*t) for t in d["topics"]]
     payload_t, desired = d["payload_desired"]

@@ -644,28 +644,32 @@ impl PyController {
     /// of each topic group (``{"joints": 100, "tf": 30}``; None = every period); ``live=True``
     /// serves the same topics to the Foxglove app on ``ws://live_host:live_port`` while the loop
     /// runs (see :func:`bimanual.run`).
-    #[pyo3(signature = (path = None, *, overwrite = false, tf_rate_hz = None, log_rate_hz = None, live = false,
-        live_host = None, live_port = None))]
+    #[pyo3(signature = (path = None, *, overwrite = None, tf_rate_hz = None, log_rate_hz = None, live = None,
+        live_host = None, live_port = None),
+        text_signature = "(self, path=None, *, overwrite=False, tf_rate_hz=None, log_rate_hz=None, live=False, \
+            live_host=None, live_port=None)")]
     #[allow(clippy::too_many_arguments)]
     fn open_log(
         &self,
         path: Option<&Bound<'_, PyAny>>,
-        overwrite: bool,
-        tf_rate_hz: Option<f64>,
+        overwrite: Option<&Bound<'_, PyAny>>,
+        tf_rate_hz: Option<&Bound<'_, PyAny>>,
         log_rate_hz: Option<&Bound<'_, PyAny>>,
-        live: bool,
-        live_host: Option<String>,
-        live_port: Option<u16>,
+        live: Option<&Bound<'_, PyAny>>,
+        live_host: Option<&Bound<'_, PyAny>>,
+        live_port: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<crate::loop_log::PyControllerLog> {
+        // The same converters as run(): one message per mistake, naming the argument.
+        let flag = |v: Option<&Bound<'_, PyAny>>, name: &str| convert::opt(v, |v| convert::flag(v, name));
         let path = convert::opt(path, |v| convert::path(v, "path"))?;
         let options = crate::logs::log_options(
             path,
-            overwrite,
-            tf_rate_hz,
-            log_rate_hz,
-            live,
-            live_host,
-            live_port,
+            flag(overwrite, "overwrite")?.unwrap_or(false),
+            convert::opt(tf_rate_hz, |v| convert::positive(v, "tf_rate_hz", " Hz"))?,
+            log_rate_hz.filter(|v| !v.is_none()),
+            flag(live, "live")?.unwrap_or(false),
+            convert::opt(live_host, |v| convert::text(v, "live_host"))?,
+            convert::opt(live_port, |v| convert::count(v, "live_port", 0, u16::MAX as usize))?.map(|p| p as u16),
             false,
         )?
         .ok_or_else(|| error(Kind::Argument, "open_log: give a path, live=True, or both"))?;

@@ -138,8 +138,9 @@ impl Live {
 impl Drop for Live {
     fn drop(&mut self) {
         if let Some(server) = self.server.take() {
-            // Waits for the clients to be told, so a viewer sees the run end, not a dropped socket.
-            server.stop().wait_blocking();
+            // Not waited for: a client that stopped reading must never hold up the log's finish
+            // (the SDK's close handshake has no timeout). The port is released at once.
+            server.stop().detach_all();
         }
     }
 }

@@ -58,6 +58,16 @@ pub use topics::{LogRates, RATE_GROUPS};
 /// dates; simulation time 0 maps to this instant).
 pub const LOG_EPOCH_NS: u64 = 1_767_225_600_000_000_000;
 
+/// The latest simulation time a log holds (s): about 31 years, well inside the u32 seconds of
+/// Foxglove's timestamps counted from [`LOG_EPOCH_NS`].
+pub const MAX_LOG_TIME_S: f64 = 1e9;
+
+/// The log time (ns since the Unix epoch) of simulation time `t` (s), as every message is
+/// stamped.
+pub fn log_time_ns(t: f64) -> u64 {
+    LOG_EPOCH_NS + (t * 1e9).round() as u64
+}
+
 /// Where and how to log: an MCAP file, a live view, or both.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LogOptions {
@@ -130,6 +140,8 @@ pub struct RunLog {
     live_port: Option<u16>,
     /// Real-time pacing: the wall-clock instant and sim time of the first sample.
     pace: Option<Option<(Instant, f64)>>,
+    /// Log time (ns) of the last sample taken: times must increase by at least 1 ns.
+    last_ns: Option<u64>,
     /// Set when the writer stopped on an error mid-run: what happened and where the file is.
     failed: Option<String>,
     /// Set at the first sample holding a value that cannot be logged (see [`LogSample::unloggable`]):
@@ -203,6 +215,7 @@ impl RunLog {
             overwrite: options.overwrite,
             live_port,
             pace: options.live.as_ref().filter(|l| l.realtime).map(|_| None),
+            last_ns: None,
             failed: None,
             stopped: None,
         })
@@ -251,6 +264,24 @@ impl RunLog {
         if self.tx.is_none() {
             return Err(log_error("the log is already finished"));
         }
+        // A time the log cannot stamp is the caller's mistake: refused here, not by the writer
+        // (which would end the log).
+        if !(sample.t >= 0.0 && sample.t <= MAX_LOG_TIME_S) {
+            return Err(SimError::Setup(format!(
+                "t_s: a log sample's time must be between 0 and {MAX_LOG_TIME_S:e} s, got {} s",
+                sample.t
+            )));
+        }
+        let ns = log_time_ns(sample.t);
+        if let Some(last) = self.last_ns
+            && ns <= last
+        {
+            return Err(SimError::Setup(format!(
+                "t_s: log samples must be at least 1 ns apart in time, got {} s after {} s",
+                sample.t,
+                (last - LOG_EPOCH_NS) as f64 / 1e9
+            )));
+        }
         if let Some(what) = sample.unloggable() {
             self.stopped = Some(format!(
                 "at t = {} s the {what} cannot be logged (not finite, or beyond ±{MAX_LOGGED_MAGNITUDE:e}); \
@@ -259,6 +290,7 @@ impl RunLog {
             ));
             return Ok(());
         }
+        self.last_ns = Some(ns);
         self.keep_pace(sample.t);
         self.batch.push(sample);
         let span = sample.t - self.batch[0].t;
@@ -474,6 +506,24 @@ mod tests {
         };
         let e = RunLog::create(&nothing, context()).err().unwrap().to_string();
         assert!(e.contains("a file, a live view, or both"), "{e}");
+    }
+
+    #[test]
+    fn times_the_log_cannot_stamp_are_refused_and_the_log_goes_on() {
+        let dir = scratch("times");
+        let path = dir.join("run.mcap");
+        let mut log = RunLog::create(&LogOptions::new(&path), context()).unwrap();
+        log.push(sample(0)).unwrap();
+        for bad in [1e-10, -1.0, 2e9, f64::NAN] {
+            let mut s = sample(1);
+            s.t = bad;
+            let e = log.push(s).unwrap_err().to_string();
+            assert!(e.contains("t_s:"), "{bad}: {e}");
+        }
+        log.push(sample(1)).unwrap();
+        let done = log.finish(BTreeMap::new()).unwrap().unwrap();
+        assert_eq!(read::read_log(&done, None).unwrap().position.len(), 2);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -160,7 +160,10 @@ fn read_bytes(bytes: &[u8], topics: Option<&[&str]>) -> Result<LogColumns, Strin
     out.tracking_error = Series::new(6);
     out.internal = Series::new(3);
     out.tf = Series::new(1);
-    for m in mcap::MessageStream::new(bytes).map_err(|e| e.to_string())? {
+    // With the chunk CRCs checked, a damaged chunk is an error before its records are parsed:
+    // never wrong numbers, never a garbage length to allocate.
+    let checked = enumset::EnumSet::only(mcap::read::Options::ValidateChunkCrcs);
+    for m in mcap::MessageStream::new_with_options(bytes, checked).map_err(|e| e.to_string())? {
         let m = m.map_err(|e| e.to_string())?;
         let topic = m.channel.topic.as_str();
         if !wanted(topic) {

@@ -279,7 +279,7 @@ pub(super) fn write_log(
             Msg::Finish(m) => break m,
         };
         for s in &batch {
-            let t = LOG_EPOCH_NS + (s.t * 1e9).round() as u64;
+            let t = super::log_time_ns(s.t);
             if last_t.is_some_and(|l| t <= l) {
                 return Err(format!("log time did not increase at t = {} s", s.t));
             }

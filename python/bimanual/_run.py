@@ -406,7 +406,9 @@ def run(
                      effort_scale=effort_scale, joint_stiffness_nm_per_rad=joint_stiffness_nm_per_rad,
                      joint_damping_nms_per_rad=joint_damping_nms_per_rad)
     if sim.live_port is not None and progress:
-        print(f"bimanual: live view on ws://{live_host or '127.0.0.1'}:{sim.live_port} "
+        host = live_host or "127.0.0.1"
+        host = f"[{host}]" if ":" in host and not host.startswith("[") else host  # IPv6 in a URL
+        print(f"bimanual: live view on ws://{host}:{sim.live_port} "
               "(Foxglove: Open connection → Foxglove WebSocket)", file=sys.stderr, flush=True)
     total = sim.steps_total
     chunk = max(1, total // 200)

@@ -196,6 +196,10 @@ fn a_short_run_logs_every_topic_at_its_rate_with_timestamps_at_log_time() {
         run["log_rates_hz"],
         r#"{"joints":null,"wrenches":null,"payload":null,"tf":50.0}"#
     );
+    assert_eq!(
+        run["log_rates_kept_hz"],
+        r#"{"joints":100.0,"wrenches":100.0,"payload":100.0,"tf":50.0}"#
+    );
     assert_eq!(run["log_encoding"], "protobuf");
     for key in ["gains", "arm_names", "joint_names", "log_rates_hz"] {
         serde_json::from_str::<Value>(&run[key]).unwrap_or_else(|e| panic!("{key}: {e}"));

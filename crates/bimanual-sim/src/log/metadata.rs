@@ -99,6 +99,20 @@ impl LogContext {
                 rate(rates.tf_hz)
             ),
         );
+        // What is kept: the control rate over each group's whole number of steps.
+        let control_hz = 1.0 / setup.control_period_s;
+        let e = rates.every(control_hz);
+        let kept = |n: usize| format!("{:?}", control_hz / n as f64);
+        put(
+            "log_rates_kept_hz",
+            format!(
+                r#"{{"joints":{},"wrenches":{},"payload":{},"tf":{}}}"#,
+                kept(e.joints),
+                kept(e.wrenches),
+                kept(e.payload),
+                kept(e.tf)
+            ),
+        );
         put("log_encoding", "protobuf".to_string());
         Ok(LogContext {
             urdf,

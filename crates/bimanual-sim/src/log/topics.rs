@@ -89,7 +89,7 @@ impl LogRates {
     }
 
     /// Control steps between two messages of each group, in [`RATE_GROUPS`] order.
-    pub(super) fn every(&self, control_rate_hz: f64) -> Every {
+    pub(crate) fn every(&self, control_rate_hz: f64) -> Every {
         let steps = |r: Option<f64>| r.map_or(1, |r| ((control_rate_hz / r).round() as usize).max(1));
         let [joints, wrenches, payload, tf] = self.as_array().map(steps);
         Every {
@@ -103,11 +103,11 @@ impl LogRates {
 
 /// Control steps between two messages of each group.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) struct Every {
-    pub(super) joints: usize,
-    pub(super) wrenches: usize,
-    pub(super) payload: usize,
-    pub(super) tf: usize,
+pub(crate) struct Every {
+    pub(crate) joints: usize,
+    pub(crate) wrenches: usize,
+    pub(crate) payload: usize,
+    pub(crate) tf: usize,
 }
 
 #[cfg(test)]

@@ -403,6 +403,11 @@ def test_json_logs_of_release_0_1_still_read():
     assert log.q[50, 1, 3] == js[50]["joints"][7 + 3]["position"]
     err = [json.loads(m.data) for t, _, m in messages if t == "/tracking_error"]
     assert log.error_mm[-1, 2] == err[-1]["position_mm"]["z"]
+    actual = [json.loads(m.data)["pose"] for t, _, m in messages if t == "/payload/actual"]
+    assert log.payload_actual.shape == (101, 4, 4)
+    assert log.payload_actual[60, 1, 3] == actual[60]["position"]["y"]
+    R = log.payload_actual[:, :3, :3]
+    np.testing.assert_allclose(R @ R.transpose(0, 2, 1), np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
     assert "foxglove.JointStates" in info(LEGACY)
 
 

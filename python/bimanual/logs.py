@@ -141,17 +141,6 @@ class LogData:
         return json.loads(self.result.get("summary", "{}"))
 
 
-def _pose(p: dict) -> np.ndarray:
-    x, y, z, w = (p["orientation"][k] for k in "xyzw")
-    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = [p["position"][k] for k in "xyz"]
-    return T
-
-
 #: The topics :func:`read_log` decodes (besides ``/wrench/<arm>`` for each arm).
 LOG_TOPICS = ("/joint_states", "/payload/desired", "/payload/actual", "/tracking_error", "/internal_force", "/tf")
 
@@ -278,7 +267,9 @@ def _arrays(path: Path, meta: dict, topics: list[TopicInfo], urdf: str, data: di
     K = len(js)
     time_s = np.array([(t - LOG_EPOCH_NS) * 1e-9 for t, _ in js])
     arr = lambda key: np.array([[j.get(key, np.nan) for j in m["joints"]] for _, m in js], dtype=float).reshape(K, len(arms), -1)  # noqa: E731
-    poses = lambda topic: np.array([_pose(m["pose"]) for _, m in data.get(topic, [])])  # noqa: E731
+    poses = lambda topic: _quat_pose(np.array(  # noqa: E731
+        [[m["pose"]["position"][k] for k in "xyz"] + [m["pose"]["orientation"][k] for k in "xyzw"]
+         for _, m in data.get(topic, [])], dtype=float).reshape(-1, 7))
     err = data.get("/tracking_error", [])
     out = LogData(
         path=path, run=run_meta, result=meta.get("bimanual.result", {}), topics=topics, urdf=urdf,

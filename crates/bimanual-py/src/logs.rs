@@ -1,7 +1,7 @@
 //! Log recovery for Python: `bimanual.logs.recover` and `bimanual recover` call this, so they
 //! work without the optional `mcap` Python package.
 
-use bimanual_sim::log::{LOG_EPOCH_NS, LiveOptions, LogOptions, LogRates, RATE_GROUPS, recover};
+use bimanual_sim::log::{LiveOptions, LogOptions, LogRates, RATE_GROUPS, recover};
 use numpy::PyArrayMethods;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -23,7 +23,7 @@ pub fn recover_log(
     let output = convert::path(output, "output")?;
     let overwrite = convert::opt(overwrite, |v| convert::flag(v, "overwrite"))?.unwrap_or(false);
     let report = py.detach(|| recover(&partial, &output, overwrite)).map_err(sim_error)?;
-    let seconds = |ns: u64| ns.saturating_sub(LOG_EPOCH_NS) as f64 * 1e-9;
+    let seconds = bimanual_sim::log::read::seconds;
     let d = PyDict::new(py);
     d.set_item("output", report.output.display().to_string())?;
     d.set_item("messages", report.messages)?;

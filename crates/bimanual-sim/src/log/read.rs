@@ -55,7 +55,7 @@ impl Series {
 }
 
 /// Simulation time (s) of a log time (ns since the Unix epoch).
-fn seconds(t_ns: u64) -> f64 {
+pub fn seconds(t_ns: u64) -> f64 {
     t_ns.saturating_sub(LOG_EPOCH_NS) as f64 / 1e9
 }
 

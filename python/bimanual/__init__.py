@@ -32,6 +32,7 @@ from ._core import (
     payload_wrench,
 )
 from ._run import ArmTrace, RunResult, Summary, run, scenarios
+from ._sweep import Choice, LogUniform, Normal, SweepResult, Uniform, load_study, plot_sweep, sweep
 from ._errors import (
     ArgumentError,
     ArgumentTypeError,
@@ -65,6 +66,14 @@ __all__ = [
     "RunResult",
     "ArmTrace",
     "Summary",
+    "sweep",
+    "SweepResult",
+    "Uniform",
+    "LogUniform",
+    "Normal",
+    "Choice",
+    "load_study",
+    "plot_sweep",
     "assets",
     "__version__",
     "BimanualError",

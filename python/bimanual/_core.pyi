@@ -153,6 +153,9 @@ class Scenario:
     @property
     def description(self) -> str: ...
     @property
+    def source(self) -> str:
+        """The file path, built-in name or ``from_string`` source that errors name."""
+    @property
     def text(self) -> str: ...
     @property
     def default_level(self) -> str | None: ...
@@ -199,6 +202,8 @@ class Scenario:
     ) -> Scenario:
         """A scenario gripping the payload where ``robot``'s hands are at ``q``, moving through ``poses``."""
     def to_toml(self) -> str: ...
+    def with_values(self, values: dict[str, Any]) -> Scenario:
+        """This scenario with keys set by their dotted names (``{"payload.mass_kg": 5.0}``), validated."""
     def check(self, robot: Robot | None = None, *, arms: tuple[str, str] | None = None) -> dict[str, Any]:
         """IK along both hands' paths: per-arm joint margin, σ_min and first unreachable time."""
 

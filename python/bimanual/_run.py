@@ -246,14 +246,14 @@ class RunResult:
 class _Progress:
     """tqdm when available, else a one-line text bar on stderr."""
 
-    def __init__(self, total: int, description: str, enabled: bool):
+    def __init__(self, total: int, description: str, enabled: bool, unit: str = "step"):
         self.total, self.done, self.enabled = total, 0, enabled and total > 0
         self._bar = None
         if self.enabled:
             try:
                 from tqdm.auto import tqdm
 
-                self._bar = tqdm(total=total, desc=description, unit="step", leave=False)
+                self._bar = tqdm(total=total, desc=description, unit=unit, leave=False)
             except ImportError:
                 self._description = description
 

@@ -183,6 +183,49 @@ def _cmd_layout(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ._sweep import load_study, sweep
+
+    out = Path(args.output)
+    if out.suffix not in (".parquet", ".csv"):
+        print(f"bimanual: -o {out}: expected a .parquet or .csv file", file=sys.stderr)
+        return 2
+    if out.exists() and not args.overwrite:
+        print(f"bimanual: {out} exists; pass --overwrite to replace it", file=sys.stderr)
+        return 2
+    study = load_study(args.study)
+    executor = args.executor if args.executor != "process" else None
+    result = sweep(**study, executor=executor, max_workers=args.workers, log_dir=args.log_dir,
+                   overwrite=args.overwrite, progress=not args.no_progress)
+    (result.to_parquet if out.suffix == ".parquet" else result.to_csv)(out)
+    failed = len(result.failed)
+    print(f"{len(result)} of {result.runs} runs in {result.wall_time_s:.1f} s, {failed} failed; table written to {out}")
+    for row in result.failed[:5]:
+        print(f"  run {row['run']}: {row['error_type']}: {_one_line(row['error'])}", file=sys.stderr)
+    return 130 if result.interrupted else (1 if failed else 0)
+
+
+def _cmd_plot_sweep(args: argparse.Namespace) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from pathlib import Path
+
+    from ._sweep import plot_sweep
+
+    out = Path(args.output)
+    if out.exists() and not args.overwrite:
+        print(f"bimanual: {out} exists; pass --overwrite to replace it", file=sys.stderr)
+        return 2
+    ax = plot_sweep(args.table, args.value, args.x, args.y, by=args.by)
+    ax.figure.tight_layout()
+    ax.figure.savefig(out, dpi=120)
+    print(out)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bimanual", description="Coordinated dual-arm manipulation.")
     parser.add_argument("--version", action="version", version=f"bimanual {__version__}")
@@ -240,6 +283,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, metavar="OUT.mcap", help="the complete log to write")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     p.set_defaults(func=_cmd_recover)
+    p = sub.add_parser("sweep", help="run a study (a grid or random design over scenario keys) into a table")
+    p.add_argument("study", help="a study file (TOML: scenario, engine, [grid], [random], [run]; see docs/sweeps.md)")
+    p.add_argument("-o", "--output", required=True, metavar="TABLE", help="results table: .parquet or .csv")
+    p.add_argument("--executor", default="process", metavar="WHERE",
+                   help="process (a local process pool, default), serial, or dask://HOST:PORT (a Dask scheduler)")
+    p.add_argument("--workers", type=int, metavar="N", help="processes of the local pool (default: all cores)")
+    p.add_argument("--log-dir", metavar="DIR", help="write each run's MCAP log into this folder")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing table or logs")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_sweep)
+    p = sub.add_parser("plot-sweep", help="draw a figure (line plot or heat map) from a sweep's table")
+    p.add_argument("table", help="a .parquet or .csv table written by `bimanual sweep`")
+    p.add_argument("--value", required=True, help="the column to draw, e.g. peak_squeeze_n or max_position_error_mm")
+    p.add_argument("--x", required=True, help="the parameter on the x axis (a column, e.g. payload.mass_kg)")
+    p.add_argument("--y", help="a second parameter: draws a heat map")
+    p.add_argument("--by", help="one line per value of this parameter (line plots)")
+    p.add_argument("-o", "--output", default="sweep.png", help="image file to write (default sweep.png)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing image")
+    p.set_defaults(func=_cmd_plot_sweep)
     p = sub.add_parser("layout", help="write the Foxglove layout for bimanual logs")
     p.add_argument("-o", "--output", default="bimanual-layout.json", help="file to write (default bimanual-layout.json)")
     p.add_argument("--engine", default="rapier", choices=["rapier", "kinematic"],

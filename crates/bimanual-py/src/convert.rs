@@ -545,6 +545,77 @@ pub fn text(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<String> {
     }
 }
 
+/// Deepest nesting of lists and dicts a TOML value may have.
+const MAX_TOML_DEPTH: usize = 8;
+
+/// A scenario value as TOML: bool, whole number, real number, str, a sequence of values or a
+/// dict of them (NumPy scalars and arrays too). `name` names it in errors.
+pub fn toml_value(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<bimanual_sim::scenario::TomlValue> {
+    toml_value_at(obj, name, 0)
+}
+
+fn toml_value_at(obj: &Bound<'_, PyAny>, name: &str, depth: usize) -> PyResult<bimanual_sim::scenario::TomlValue> {
+    use bimanual_sim::scenario::TomlValue as V;
+    if depth > MAX_TOML_DEPTH {
+        return Err(error(
+            Kind::Argument,
+            format!("{name}: nested deeper than {MAX_TOML_DEPTH} levels"),
+        ));
+    }
+    if obj.is_instance_of::<PyBool>() || numpy_scalar_kind(obj)? == Some(b'b') {
+        return Ok(V::Boolean(flag(obj, name)?));
+    }
+    if let Ok(i) = integer(obj, name) {
+        return match i.extract::<i64>() {
+            Ok(v) => Ok(V::Integer(v)),
+            Err(_) => Err(error(Kind::Argument, format!("{name}: {i} does not fit in 64 bits"))),
+        };
+    }
+    if let Ok(x) = real(obj, name) {
+        return Ok(V::Float(x));
+    }
+    if let Ok(s) = obj.cast::<PyString>() {
+        return Ok(V::String(s.to_str()?.to_owned()));
+    }
+    if let Ok(d) = obj.cast::<pyo3::types::PyDict>() {
+        let mut table = bimanual_sim::scenario::TomlTable::new();
+        for (k, v) in d.iter() {
+            let key = text(&k, &format!("{name} (a key)"))?;
+            let value = toml_value_at(&v, &format!("{name}.{key}"), depth + 1)?;
+            table.insert(key, value);
+        }
+        return Ok(V::Table(table));
+    }
+    if let Ok(a) = obj.cast::<PyUntypedArray>() {
+        let list = a.call_method0("tolist")?;
+        return toml_value_at(&list, name, depth);
+    }
+    if !is_text_or_bytes(obj)? && obj.hasattr("__len__")? && obj.hasattr("__getitem__")? {
+        let n = obj.len()?;
+        if n > bimanual_sim::scenario::MAX_VALUE_ITEMS {
+            return Err(error(
+                Kind::Argument,
+                format!(
+                    "{name}: {n} entries, more than a scenario value has ({})",
+                    bimanual_sim::scenario::MAX_VALUE_ITEMS
+                ),
+            ));
+        }
+        let mut items = Vec::with_capacity(n);
+        for (i, item) in obj.try_iter()?.enumerate() {
+            items.push(toml_value_at(&item?, &format!("{name}[{i}]"), depth + 1)?);
+        }
+        return Ok(V::Array(items));
+    }
+    Err(error(
+        Kind::ArgumentType,
+        format!(
+            "{name}: expected a bool, number, str, list or dict for a scenario key, got {}",
+            type_name(obj)
+        ),
+    ))
+}
+
 /// A bool (Python or NumPy); not a number or a string.
 pub fn flag(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<bool> {
     if obj.is_instance_of::<PyBool>() {

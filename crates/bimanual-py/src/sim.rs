@@ -157,6 +157,31 @@ impl PyScenario {
         &self.scenario.source_text
     }
 
+    /// This scenario with keys set to other values, by their dotted names:
+    /// ``s.with_values({"payload.mass_kg": 5.0, "payload.size_m[1]": 0.5})``. Missing tables
+    /// are created; the result is validated like a file, and errors (``ScenarioError``) name
+    /// the dotted key. Its :attr:`text` is the file it amounts to (comments are not kept).
+    fn with_values(&self, py: Python<'_>, values: &Bound<'_, PyAny>) -> PyResult<PyScenario> {
+        let Ok(dict) = values.cast::<pyo3::types::PyDict>() else {
+            return Err(error(
+                Kind::ArgumentType,
+                format!(
+                    "values: expected a dict of dotted key → value, got {}",
+                    convert::type_name(values)
+                ),
+            ));
+        };
+        let mut pairs = Vec::with_capacity(dict.len());
+        for (k, v) in dict.iter() {
+            let key = convert::text(&k, "values (a key)")?;
+            let value = convert::toml_value(&v, &format!("values[{key:?}]"))?;
+            pairs.push((key, value));
+        }
+        let scenario = py.detach(|| self.scenario.with_values(&pairs)).map_err(sim_error)?;
+        warn_deprecations(py, &scenario)?;
+        Ok(PyScenario { scenario })
+    }
+
     /// Names of the built-in scenarios.
     #[staticmethod]
     fn builtin_names() -> Vec<&'static str> {
@@ -171,6 +196,13 @@ impl PyScenario {
     #[getter]
     fn description(&self) -> &str {
         &self.scenario.description
+    }
+
+    /// What errors call the scenario: the file path it was read from, its built-in name, or
+    /// the ``source`` given to :meth:`from_string`.
+    #[getter]
+    fn source(&self) -> &str {
+        &self.scenario.source_name
     }
 
     /// The TOML text the scenario was read from.

@@ -229,6 +229,15 @@ pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<B
                     "{name}: only applies to engine=\"rapier\"; the kinematic engine has no dynamics"
                 )));
             }
+            // A misplaced grasp is physics: the kinematic engine has no payload body to hold
+            // off the controller's grasp, so it would run as if the offset were zero.
+            for (side, offset) in ["left", "right"].iter().zip(&scenario.grasp_offset_m) {
+                if offset.norm() > 0.0 {
+                    return Err(SimError::Setup(format!(
+                        "simulation.grasp_offset_{side}_mm: only applies to engine=\"rapier\"; the kinematic engine has no payload body"
+                    )));
+                }
+            }
             (Box::new(KinematicEngine::new([&setup.q0[0], &setup.q0[1]])), None)
         }
         EngineKind::Rapier => {

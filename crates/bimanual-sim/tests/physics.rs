@@ -318,3 +318,47 @@ fn the_hands_moments_turn_an_anisotropic_payload_by_euler_s_law() {
         "net moment misses Euler's law by {worst:.3e} N·m (largest I·α + ω × Iω: {largest:.3e} N·m)"
     );
 }
+
+#[test]
+fn a_misplaced_grasp_strains_the_chain_but_the_payload_still_balances() {
+    // The right hand holds the payload 1 mm nearer its centre than the controller assumes: the
+    // hold points are 1 mm closer together than the hands, and the arms' joint springs pull
+    // the payload apart. Newton still holds: the hands' forces sum to m·g; what the offset adds
+    // is internal, equal and opposite along the line between the hands.
+    let text = hold(1.0).source_text + "\n[simulation]\ngrasp_offset_right_mm = [0, 1, 0]\n";
+    let s = Scenario::parse(&text, "offset").unwrap();
+    assert_eq!(s.grasp_offset_m[1], Vector3::new(0.0, 1e-3, 0.0));
+    let st = setup(&s, Level::Position);
+    let rec = run(st.clone(), engine(&st, PhysicsSettings::default())).unwrap();
+    let m = s.payload.mass_kg;
+    let position = |k: usize| pose_at(&rec.payload_actual, k).translation.vector;
+    for k in [2, 500, 1000] {
+        // m·a over the period that ends at sample k, from the recorded positions (the
+        // integrator's p_k = p_k−1 + v_k·h): the welds have not fully stopped ringing.
+        let a = (position(k) - 2.0 * position(k - 1) + position(k - 2)) / 1e-6;
+        let (f, _) = net_on_payload(&rec, &st, k);
+        assert!(
+            (f - m * (a + Vector3::new(0.0, 0.0, G))).norm() <= 2e-5 * m * G,
+            "net force {f}"
+        );
+        let (left, right) = (row6(&rec.on_payload, k, 0), row6(&rec.on_payload, k, 1));
+        // Tension: the left hand (+y side) pulls towards +y, the right one towards −y.
+        assert!(left[1] > 10.0 && right[1] < -10.0, "{left} {right}");
+        // The pulls cancel but for the payload's own ringing (m·a above, milli-newtons).
+        assert!(((left[1] + right[1]) / left[1]).abs() < 1e-3, "{left} {right}");
+        // The squeeze the runner reports is that pull, with the sign of pressing together.
+        assert!(
+            (rec.internal[3 * k] + left[1]).abs() < 0.05 * left[1],
+            "{} {}",
+            rec.internal[3 * k],
+            left[1]
+        );
+    }
+    // The closed chain the controller sees from the measured joints is open by the offset.
+    let residual_m = Vector3::new(
+        rec.residual[6 * 1000],
+        rec.residual[6 * 1000 + 1],
+        rec.residual[6 * 1000 + 2],
+    );
+    assert!((residual_m.norm() - 1e-3).abs() < 1e-5, "{residual_m}");
+}

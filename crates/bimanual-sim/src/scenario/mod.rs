@@ -26,6 +26,7 @@
 
 mod builtin;
 pub mod compose;
+mod edit;
 mod schema;
 mod validate;
 
@@ -37,6 +38,9 @@ use nalgebra::{Matrix3, Rotation3, Vector3};
 use crate::error::SimError;
 
 pub use builtin::BUILT_IN;
+pub use edit::MAX_VALUE_ITEMS;
+/// A TOML value, as [`Scenario::with_values`] takes it.
+pub use toml::{Table as TomlTable, Value as TomlValue};
 
 /// The payload: a box with its mass properties about its centre, in its own frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -77,6 +81,9 @@ pub struct Scenario {
     pub description: String,
     /// Source text (for logs and reproducibility).
     pub source_text: String,
+    /// What errors call the scenario: its file path or built-in name (relative `[robot] urdf`
+    /// paths were resolved against its folder).
+    pub source_name: String,
     pub default_level: Option<Level>,
     pub payload: Payload,
     pub trajectory: PayloadTrajectory,
@@ -105,6 +112,11 @@ pub struct Scenario {
     pub gravity_m_s2: Option<[f64; 3]>,
     /// Multiplies the URDF effort limits (what-if studies of weaker actuators).
     pub effort_scale: Option<f64>,
+    /// Physics engines only: where the left-side (0) and right-side (1) hand really hold the
+    /// payload, relative to the grasp frames the controller uses, in payload axes (m). A
+    /// misplaced grasp: the controller's model (its feed-forward, the closed chain it resolves)
+    /// keeps the nominal grasp, the welds hold the payload here. Zero by default.
+    pub grasp_offset_m: [Vector3<f64>; 2],
     /// Deprecated keys the file used, one sentence each (the bindings warn with them).
     pub deprecations: Vec<String>,
     /// The robot the file names (`[robot]`), if it does.

@@ -173,4 +173,8 @@ pub(super) struct SimulationFile {
     pub gravity_m_s2: Option<Vec<f64>>,
     /// Multiplies the URDF effort limits.
     pub effort_scale: Option<f64>,
+    /// Where each hand really holds the payload, relative to the grasp the controller uses
+    /// (payload frame, mm).
+    pub grasp_offset_left_mm: Option<Vec<f64>>,
+    pub grasp_offset_right_mm: Option<Vec<f64>>,
 }

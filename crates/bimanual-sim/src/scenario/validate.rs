@@ -45,6 +45,7 @@ pub(super) fn scenario(f: File, text: &str, source: &str) -> Result<Scenario, Si
         name: f.name,
         description: f.description,
         source_text: text.to_string(),
+        source_name: source.to_string(),
         default_level,
         payload,
         trajectory,
@@ -86,6 +87,10 @@ pub(super) fn scenario(f: File, text: &str, source: &str) -> Result<Scenario, Si
             }
             other => other,
         },
+        grasp_offset_m: [
+            check.offset_mm("simulation.grasp_offset_left_mm", &s.grasp_offset_left_mm)?,
+            check.offset_mm("simulation.grasp_offset_right_mm", &s.grasp_offset_right_mm)?,
+        ],
         deprecations,
         robot,
         arms,
@@ -112,6 +117,14 @@ impl Checks<'_> {
 
     fn array3(&self, key: &str, v: &[f64]) -> Result<[f64; 3], SimError> {
         array::<3>(self.source, key, v)
+    }
+
+    /// An optional displacement in mm (three finite numbers), in metres; zero if absent.
+    fn offset_mm(&self, key: &str, v: &Option<Vec<f64>>) -> Result<Vector3<f64>, SimError> {
+        let Some(v) = v else { return Ok(Vector3::zeros()) };
+        let mm = self.array3(key, v)?;
+        self.finite(key, &mm)?;
+        Ok(Vector3::from(mm) * 1e-3)
     }
 
     /// A per-joint array: one number per joint of an arm (its length is checked against the

@@ -19,7 +19,7 @@ impl RapierEngine {
         let [f0, f1] = &mut self.sensing.joint_feedforward_nm;
         feedforward_torques(
             [(&a0.chain, &mut a0.work), (&a1.chain, &mut a1.work)],
-            &self.grasp,
+            &self.model_grasp,
             &self.geometry,
             self.payload_props.mass_kg,
             &self.payload_props.inertia_kg_m2,

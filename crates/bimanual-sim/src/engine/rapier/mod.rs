@@ -153,7 +153,12 @@ pub struct RapierEngine {
     payload_external: Vector6<f64>,
     /// The payload's momentum at the start of the control period (see `sensing`).
     payload_start_momentum: Option<[Vector3<f64>; 2]>,
+    /// `payload_from_hand` where the welds hold the payload: the grasp plus any
+    /// `grasp_offset_m` (what the sensing reads).
     grasp: [Pose; 2],
+    /// `payload_from_hand` the controller assumes, and its load-sharing geometry (what the
+    /// feed-forward uses).
+    model_grasp: [Pose; 2],
     geometry: GraspGeometry,
     steps_per_control: usize,
     sensing: Sensing,

@@ -129,15 +129,20 @@ impl RapierEngine {
                 .build(),
         );
         let (carrier, closer) = (CARRIER, 1 - CARRIER);
+        // A misplaced grasp moves where the welds hold the payload, not the controller's model.
+        let held = [0, 1].map(|i| {
+            let o = setup.scenario.grasp_offset_m[i];
+            Pose::translation(o.x, o.y, o.z) * setup.grasp.payload_from_hand[i]
+        });
         let grip = rp::FixedJointBuilder::new()
             .local_frame1(to_rapier(&arms[carrier].last_link_from_tool))
-            .local_frame2(to_rapier(&setup.grasp.payload_from_hand[carrier]));
+            .local_frame2(to_rapier(&held[carrier]));
         multibody_joints
             .insert(arms[carrier].last_body(), payload, grip, true)
             .ok_or_else(|| SimError::Setup("rapier refused the payload as a link of the first arm".into()))?;
         let weld = rp::FixedJointBuilder::new()
             .local_frame1(to_rapier(&arms[closer].last_link_from_tool))
-            .local_frame2(to_rapier(&setup.grasp.payload_from_hand[closer]))
+            .local_frame2(to_rapier(&held[closer]))
             .contacts_enabled(false);
         arms[closer].weld = Some(impulse_joints.insert(arms[closer].last_body(), payload, weld, true));
 
@@ -160,7 +165,8 @@ impl RapierEngine {
             payload_props,
             payload_external: Vector6::zeros(),
             payload_start_momentum: None,
-            grasp: setup.grasp.payload_from_hand,
+            grasp: held,
+            model_grasp: setup.grasp.payload_from_hand,
             geometry: GraspGeometry::new(&setup.grasp.payload_from_hand),
             steps_per_control,
             sensing: Sensing {

@@ -48,7 +48,7 @@ def figure(result: bimanual.SweepResult, path: str) -> None:
         bimanual.plot_sweep(part, "peak_squeeze_n", "simulation.grasp_offset_right_mm[1]", "payload.mass_kg", ax=ax)
         ax.set_title(f"peak |squeeze| (N), feed-forward {'on' if ff else 'off'}")
         ax.set_xlabel("right grasp offset along y (mm)")
-    axes[0].set_ylabel("payload mass (kg)")
+        ax.set_ylabel("payload mass (kg)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 

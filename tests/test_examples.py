@@ -118,3 +118,18 @@ def test_mujoco_loop_writes_a_log_as_it_goes(tmp_path):
     data = read_log(path)
     assert data.result["status"] == "complete" and data.q.shape == (r["steps"], 2, 7)
     np.testing.assert_allclose(data.time_s, r["times_s"] - r["times_s"][0], atol=1e-9)
+
+
+def test_sweep_study_runs_and_draws_its_figure(tmp_path):
+    """examples/sweep_study.py, briefly: a 1 s motion, two offsets, one mass, in this process."""
+    study = load("sweep_study")
+    result = study.study(duration_s=1.0, offsets_mm=[0.0, 1.0], masses_kg=[10.0], executor="serial", progress=False)
+    assert len(result) == 4 and not result.failed
+    rows = {(r["run.feedforward"], r["simulation.grasp_offset_right_mm[1]"]): r["peak_squeeze_n"] for r in result}
+    # With feed-forward the squeeze is the misplacement's alone: none without it, ~33 N at 1 mm.
+    assert rows[(True, 0.0)] < 0.1 and 20 < rows[(True, 1.0)] < 50
+    # Without, the arms' unshared load squeezes the payload too.
+    assert rows[(False, 0.0)] > 1.0
+    out = tmp_path / "study.png"
+    study.figure(result, str(out))
+    assert out.stat().st_size > 10_000

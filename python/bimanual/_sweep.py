@@ -718,6 +718,13 @@ def plot_sweep(table: Any, value: str, x: str, y: str | None = None, *, by: str 
             image = ax.imshow(grid.to_numpy(dtype=float), origin="lower", aspect="auto", cmap="viridis")
             ax.set_xticks(range(len(grid.columns)), [f"{v:g}" if isinstance(v, float) else str(v) for v in grid.columns])
             ax.set_yticks(range(len(grid.index)), [f"{v:g}" if isinstance(v, float) else str(v) for v in grid.index])
+            if grid.size <= 100:  # small grids: the numbers in the cells
+                values = grid.to_numpy(dtype=float)
+                middle = np.nanmean(values)
+                for (i, j), v in np.ndenumerate(values):
+                    if np.isfinite(v):
+                        ax.text(j, i, f"{v:.3g}", ha="center", va="center", fontsize=8,
+                                color="white" if v < middle else "black")
         else:
             image = ax.scatter(frame[x], frame[y], c=frame[value], cmap="viridis", s=16)
         ax.figure.colorbar(image, ax=ax, label=value)

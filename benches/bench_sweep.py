@@ -8,6 +8,8 @@ each executor adds.
 - efficiency: (runs/s) / (serial runs/s × workers).
 - overhead per run: (wall time × workers − Σ run wall times) / runs: what the executor costs
   a run beyond the run itself (process start, pickling, scheduling, idle workers at the end).
+- "by hand": the same runs split over plain processes with no executor, the most this machine
+  gives in parallel (its cores may not scale linearly): the named peer for the executors.
 """
 
 from __future__ import annotations
@@ -34,6 +36,30 @@ def measure(label: str, scenario, params, samples, engine, executor, workers) ->
     assert not r.failed, r.failed[:1]
     busy = sum(row["wall_time_s"] for row in r.rows)
     return {"label": label, "runs": len(r), "wall_s": wall, "busy_s": busy, "workers": workers}
+
+
+def ceiling(engine: str, n: int, workers: int) -> dict:
+    """The machine's own parallel rate: the same design split into `workers` plain Python
+    processes started by hand, each running its share serially (no executor at all). Import
+    and start-up are counted, as a pool's are."""
+    import subprocess
+    import sys
+
+    code = (
+        "import bimanual, sys, json\n"
+        "s = bimanual.Scenario.load('paper-rmrc').with_values({'trajectory.duration_s': 1.0})\n"
+        "p = {'payload.mass_kg': bimanual.Uniform(5.0, 20.0), 'control.velocity_kp_per_s': bimanual.LogUniform(10, 100)}\n"
+        "r = bimanual.sweep(s, p, samples=int(sys.argv[1]), seed=int(sys.argv[2]), engine=sys.argv[3], "
+        "executor='serial', progress=False)\n"
+        "print(json.dumps(sum(row['wall_time_s'] for row in r.rows)))\n"
+    )
+    shares = [n // workers + (1 if i < n % workers else 0) for i in range(workers)]
+    started = time.perf_counter()
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(k), str(i), engine], stdout=subprocess.PIPE, text=True)
+             for i, k in enumerate(shares)]
+    busy = sum(float(p.communicate()[0]) for p in procs)
+    return {"label": f"by hand ({workers} processes)", "runs": n, "wall_s": time.perf_counter() - started,
+            "busy_s": busy, "workers": workers}
 
 
 def report(engine: str, rows: list[dict]) -> None:
@@ -67,6 +93,7 @@ def main() -> None:
                 measure("serial (this process)", scenario, PARAMS, n, engine, "serial", 1),
                 measure(f"process pool ({args.workers})", scenario, PARAMS, n, engine, None, args.workers),
                 measure(f"Dask LocalCluster ({args.workers})", scenario, PARAMS, n, engine, client, args.workers),
+                ceiling(engine, n, args.workers),
             ]
             report(engine, rows)
     finally:

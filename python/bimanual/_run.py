@@ -324,8 +324,10 @@ def run(
         feedforward: (rapier) gravity compensation of the arms plus load sharing of the
             payload through Jᵀ; default on (or the scenario's ``[simulation] feedforward``).
         control_rate_hz: overrides the scenario's control rate.
-        physics_rate_hz, substeps, pgs_iterations: (rapier) override the physics settings
-            (defaults in ``docs/physics.md``).
+        physics_rate_hz: (rapier) the physics rate (Hz); default: the control rate (see
+            ``docs/physics.md``).
+        substeps: (rapier) physics substeps per physics step.
+        pgs_iterations: (rapier) solver iterations per substep.
         feedback: ``"commanded"`` (default) or ``"measured"``: which joint state RMRC/RMAC close
             their Cartesian feedback on (see ``docs/physics.md``).
         open_loop: all feedback gains zero and Euler integration: the paper's pure resolution,
@@ -339,9 +341,11 @@ def run(
         gravity_m_s2: (rapier) gravitational acceleration in the root frame, default
             ``(0, 0, -9.81)`` (or the scenario's ``[simulation] gravity_m_s2``).
         effort_scale: (rapier) multiplies the URDF effort limits (default 1).
-        joint_stiffness_nm_per_rad, joint_damping_nms_per_rad: (rapier) joint PD gains, one per
-            joint (both arms); default: the built-in humanoid's tuned gains, else derived from
-            each joint's effort limit (see ``docs/physics.md``).
+        joint_stiffness_nm_per_rad: (rapier) joint PD stiffness (N·m/rad), one per joint (both
+            arms); default: the built-in humanoid's tuned gains, else derived from each joint's
+            effort limit (see ``docs/physics.md``).
+        joint_damping_nms_per_rad: (rapier) joint PD damping (N·m·s/rad), one per joint, with
+            the same defaults.
         progress: show a progress bar.
         log: write an MCAP log of the run here (opens in Foxglove; see ``docs/logging.md``).
             Written from Rust while the run goes, under a temporary name, and moved into place
@@ -359,8 +363,10 @@ def run(
             (in the Foxglove app: Open connection → Foxglove WebSocket →
             ``ws://127.0.0.1:8765``), with or without ``log``. A client that connects late
             gets the robot description; with nobody connected it costs next to nothing.
-        live_host, live_port: where the live view listens: ``"127.0.0.1"`` (this machine only)
-            and 8765 by default; port 0 picks a free one (``sim.live_port`` says which).
+        live_host: the interface the live view listens on: ``"127.0.0.1"`` (this machine only)
+            by default.
+        live_port: the live view's port, 8765 by default; 0 picks a free one
+            (``sim.live_port`` says which).
         realtime: with ``live``, pace the run to the wall clock (one simulated second per
             second), so the view moves as the motion would; otherwise it runs flat out.
         strict: a run whose tracking error or closed-chain residual exceeds the health

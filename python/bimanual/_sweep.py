@@ -467,7 +467,8 @@ def sweep(
             ``"simulation.grasp_offset_right_mm"``, ``"payload.size_m[1]"``) or run arguments
             (``"run.feedforward"``, ``"run.control_rate_hz"``, ``"run.level"``).
         samples: how many random draws (random designs only).
-        engine, level: as for :func:`bimanual.run` (``level`` default: the scenario's own).
+        engine: ``"kinematic"`` or ``"rapier"``, as for :func:`bimanual.run`.
+        level: as for :func:`bimanual.run`; default: the scenario's own.
         seed: seeds the random draws: the same seed gives the same design, on any executor.
         executor: where the runs go: None (a local process pool, ``max_workers`` processes,
             default all cores), ``"serial"`` (this process), ``"dask://host:port"`` (a Dask
@@ -488,9 +489,10 @@ def sweep(
         not started, waits for those running, and returns what finished (``interrupted=True``).
 
     Raises:
-        ArgumentError, ArgumentTypeError, ScenarioError: a design that cannot run, before any
-        run starts: an unknown or misspelt key, a value of the wrong type or out of range (every
-        point is validated), an unknown run argument.
+        ScenarioError: before any run starts, a design with an unknown or misspelt key, or a
+            value of the wrong type or out of range at any point of the design.
+        ArgumentError: before any run starts, an unknown run argument or a bad one.
+        ArgumentTypeError: before any run starts, an argument of the wrong type.
     """
     if not isinstance(scenario, Scenario):
         if not isinstance(scenario, (str, os.PathLike)):

@@ -27,7 +27,8 @@ for arch in "${targets[@]}"; do
   triple="$arch-unknown-linux-gnu"
   rustup target list --installed | grep -qx "$triple" || rustup target add "$triple"
   echo "== building $triple (manylinux2014)"
-  "$work/build/bin/maturin" build --release --locked --zig --target "$triple" \
+  # maturin finds zig as `python -m ziglang`: the build venv's python must come first.
+  PATH="$work/build/bin:$PATH" maturin build --release --locked --zig --target "$triple" \
     --compatibility manylinux2014 --out "$work/wheels-$arch"
   wheel=$(ls "$work/wheels-$arch"/*.whl)
   "$work/build/bin/auditwheel" show "$wheel" | tee "$work/audit-$arch.txt"

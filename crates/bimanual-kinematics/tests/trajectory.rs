@@ -21,12 +21,19 @@ fn close(a: &Pose, b: &Pose) -> bool {
 #[test]
 fn a_trajectory_says_where_it_starts_and_ends_and_how_long_it_takes() {
     let (start, end) = start_end();
-    let quintic = PayloadTrajectory::Quintic(
-        QuinticPose::new(start, end, 2.5, OrientationPath::Geodesic, None).unwrap(),
-    );
+    let quintic =
+        PayloadTrajectory::Quintic(QuinticPose::new(start, end, 2.5, OrientationPath::Geodesic, None).unwrap());
     let times = [0.0, 1.0, 4.0];
-    let positions = [Vector3::new(0.6, 0.0, 0.272), Vector3::new(0.7, 0.05, 0.2), Vector3::new(0.8, 0.1, 0.0)];
-    let euler = [Vector3::new(0.1, -0.2, 0.3), Vector3::new(0.15, 0.0, 0.0), Vector3::new(0.2, 0.1, -0.4)];
+    let positions = [
+        Vector3::new(0.6, 0.0, 0.272),
+        Vector3::new(0.7, 0.05, 0.2),
+        Vector3::new(0.8, 0.1, 0.0),
+    ];
+    let euler = [
+        Vector3::new(0.1, -0.2, 0.3),
+        Vector3::new(0.15, 0.0, 0.0),
+        Vector3::new(0.2, 0.1, -0.4),
+    ];
     let waypoints = PayloadTrajectory::Waypoints(SplinePose::new(&times, &positions, &euler).unwrap());
     for (trajectory, duration) in [(&quintic, 2.5), (&waypoints, 4.0)] {
         assert_eq!(trajectory.duration_s(), duration);

@@ -322,3 +322,90 @@ def test_study_file_errors_name_the_key(tmp_path, text, message):
     study.write_text(text)
     with pytest.raises(bimanual.ScenarioError, match=message.replace("(", "\\(")):
         bimanual.load_study(study)
+
+
+def test_more_mistakes_are_typed_and_early(tmp_path):
+    """What a hostile review found: each a typed error before any run."""
+    counted = _Counting()
+    one = {"payload.mass_kg": [5.0]}
+    shut = cf.ThreadPoolExecutor(1)
+    shut.shutdown()
+    cases = [
+        (dict(params={"payload.mass_kg": Choice(5)}, samples=2), bimanual.ArgumentError, "Choice needs a non-empty list"),
+        (dict(params={"payload.mass_kg": Uniform(-1e308, 1e308)}, samples=2), bimanual.ArgumentError, "finite distance"),
+        (dict(params=one, run_args="feedforward"), bimanual.ArgumentTypeError, "run_args: expected a dict"),
+        (dict(params=one, log_dir=5), bimanual.ArgumentTypeError, "log_dir: expected a folder path"),
+        (dict(params=one, overwrite="no"), bimanual.ArgumentTypeError, "overwrite: expected True or False"),
+        (dict(params=one, engine=None), bimanual.ArgumentTypeError, "engine: expected"),
+        (dict(params=one, executor="garbage"), bimanual.ArgumentError, "expected 'process', 'serial' or 'dask://"),
+        (dict(params=one, executor="dask://"), bimanual.ArgumentError, "names no scheduler"),
+        (dict(params=one, executor=shut), bimanual.ArgumentError, "refuses work"),
+        (dict(params={"payload.size_m": [[0.4, 0.4, 0.4]], "payload.size_m[1]": [0.5]}), bimanual.ArgumentError,
+         "set the same value"),
+        (dict(params=one, run_args={"strict": "yes"}), bimanual.ArgumentTypeError, "strict"),
+        (dict(params={"run.level": ["velocity", "bogus"]}), bimanual.ArgumentError, "run 1 of the design"),
+        (dict(params={"payload.mass_kg": [None]}), bimanual.ArgumentTypeError, "run 0 of the design"),
+    ]
+    for kwargs, kind, text in cases:
+        kwargs.setdefault("executor", counted)
+        with pytest.raises(kind) as info:
+            bimanual.sweep(short(), progress=False, **kwargs)
+        assert text in str(info.value), (kwargs, str(info.value))
+    assert counted.submitted == 0
+    # NumPy whole numbers are whole numbers.
+    r = bimanual.sweep(short(), {"simulation.grasp_offset_left_mm": Normal(0, 0.1, size=np.int64(3))},
+                       samples=np.int64(1), max_workers=np.int64(1), engine="rapier", executor="serial", progress=False)
+    assert len(r) == 1 and not r.failed
+
+
+def test_a_broken_executor_gives_failed_rows_not_the_end():
+    class Broken(cf.Executor):
+        def submit(self, fn, /, *args, **kwargs):
+            raise cf.process.BrokenProcessPool("a worker was killed")
+
+    r = bimanual.sweep(short(), {"payload.mass_kg": [5.0, 6.0]}, executor=Broken(), progress=False)
+    assert [row["status"] for row in r] == ["failed", "failed"]
+    assert "the executor is broken" in r.rows[0]["error"]
+
+
+@pytest.mark.parametrize("text, message", [
+    ("scenario = 'paper-rmrc'\ngrid = 5", "grid: expected a table"),
+    ("scenario = 'paper-rmrc'\nrun = 5", "run: expected a table"),
+    ("scenario = 'paper-rmrc'\nrandom = 5", "random: expected a table"),
+    ("scenario = 'paper-rmrc'\n[random]\nx = { choice = 5 }", "random.x: choice"),
+])
+def test_malformed_study_tables_are_scenario_errors(tmp_path, text, message):
+    study = tmp_path / "study.toml"
+    study.write_text(text)
+    with pytest.raises(bimanual.ScenarioError, match=message):
+        bimanual.load_study(study)
+    study.write_bytes(b"\xff\xfe scenario")
+    with pytest.raises(bimanual.ScenarioError, match="not UTF-8"):
+        bimanual.load_study(study)
+
+
+def test_cli_checks_its_outputs_before_the_work(tmp_path, capsys):
+    study = tmp_path / "study.toml"
+    study.write_text(STUDY)
+    assert main(["sweep", str(study), "-o", str(tmp_path / "missing" / "r.csv"), "--executor", "serial"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    (tmp_path / "d.csv").mkdir()
+    assert main(["sweep", str(study), "-o", str(tmp_path / "d.csv"), "--executor", "serial"]) == 2
+    assert "is a folder" in capsys.readouterr().err
+    table = tmp_path / "r.csv"
+    assert main(["sweep", str(study), "-o", str(table), "--executor", "serial", "--no-progress"]) == 0
+    capsys.readouterr()
+    for args, message in [
+        (["--value", "status", "--x", "payload.mass_kg", "-o", str(tmp_path / "a.png")], "not a numeric column"),
+        (["--value", "samples", "--x", "payload.mass_kg", "-o", str(tmp_path / "a.xyz")], "expected an image file"),
+        (["--value", "samples", "--x", "payload.mass_kg", "-o", str(tmp_path / "no" / "a.png")], "does not exist"),
+    ]:
+        assert main(["plot-sweep", str(table)] + args) == 2, args
+        assert message in capsys.readouterr().err
+    assert main(["plot-sweep", str(tmp_path / "none.csv"), "--value", "samples", "--x", "x", "-o",
+                 str(tmp_path / "b.png")]) == 2
+    assert "is not a file" in capsys.readouterr().err
+    bad = tmp_path / "bad.parquet"
+    bad.write_bytes(b"not parquet")
+    assert main(["plot-sweep", str(bad), "--value", "samples", "--x", "x", "-o", str(tmp_path / "c.png")]) == 2
+    assert "cannot read" in capsys.readouterr().err

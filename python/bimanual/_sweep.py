@@ -14,6 +14,7 @@ import concurrent.futures as cf
 import inspect
 import itertools
 import math
+import numbers
 import os
 import re
 import sys
@@ -60,8 +61,9 @@ class Uniform:
 
     def _check(self, key: str) -> None:
         _finite(key, self.low, self.high)
-        if not self.low < self.high:
-            raise ArgumentError(f"params[{key!r}]: Uniform needs low < high, got {self.low} and {self.high}")
+        if not self.low < self.high or not math.isfinite(self.high - self.low):
+            raise ArgumentError(f"params[{key!r}]: Uniform needs low < high, a finite distance apart, "
+                                f"got {self.low} and {self.high}")
         _check_size(key, self.size)
 
     def _draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -111,8 +113,8 @@ class Choice:
     values: Sequence[Any]
 
     def _check(self, key: str) -> None:
-        if isinstance(self.values, (str, bytes)) or len(self.values) == 0:
-            raise ArgumentError(f"params[{key!r}]: Choice needs a non-empty list of values")
+        if not isinstance(self.values, (list, tuple)) or len(self.values) == 0:
+            raise ArgumentError(f"params[{key!r}]: Choice needs a non-empty list of values, got {self.values!r}")
 
     def _draw(self, rng: np.random.Generator, n: int) -> list[Any]:
         picks = rng.integers(0, len(self.values), n)
@@ -128,13 +130,18 @@ def _finite(key: str, *values: Any) -> None:
             raise ArgumentError(f"params[{key!r}]: distribution parameters must be finite numbers, got {v!r}")
 
 
+def _whole(v: Any) -> bool:
+    """A whole number (Python or NumPy), not a bool."""
+    return isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_))
+
+
 def _check_size(key: str, size: int | None) -> None:
-    if size is not None and (isinstance(size, bool) or not isinstance(size, int) or not 1 <= size <= MAX_DRAW_SIZE):
+    if size is not None and (not _whole(size) or not 1 <= size <= MAX_DRAW_SIZE):
         raise ArgumentError(f"params[{key!r}]: size must be a whole number from 1 to {MAX_DRAW_SIZE}, got {size!r}")
 
 
 def _shape(n: int, size: int | None) -> tuple[int, ...]:
-    return (n,) if size is None else (n, size)
+    return (n,) if size is None else (n, int(size))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -188,10 +195,11 @@ def _design(params: Mapping[str, Any], samples: int | None, seed: int) -> tuple[
     if random and samples is None:
         raise ArgumentError("samples: a random design needs the number of samples, e.g. samples=100")
     if samples is not None:
-        if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+        if not _whole(samples) or samples < 1:
             raise ArgumentError(f"samples: expected a whole number ≥ 1, got {samples!r}")
         if not random:
             raise ArgumentError("samples: only for random designs (a distribution in params); a grid runs each point once")
+    _check_overlaps(list(params))
     n_grid = math.prod(len(v) for v in grid.values())
     n_draws = int(samples) if random else 1
     if n_grid * n_draws > MAX_RUNS:
@@ -207,6 +215,15 @@ def _design(params: Mapping[str, Any], samples: int | None, seed: int) -> tuple[
                 point[k] = v.tolist() if isinstance(v, np.ndarray) else (float(v) if isinstance(v, np.floating) else v)
             points.append(point)
     return list(params), points
+
+
+def _check_overlaps(names: list[str]) -> None:
+    """Two names for one value (``payload.size_m`` and ``payload.size_m[1]``) would let the
+    later one win silently."""
+    for a in names:
+        for b in names:
+            if a != b and b.startswith(a) and b[len(a)] in ".[":
+                raise ArgumentError(f"params: {a!r} and {b!r} set the same value; give one of them")
 
 
 def _split(point: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -314,6 +331,9 @@ class SweepResult:
 
     ``interrupted`` is True when Ctrl-C stopped the sweep: the rows are those that finished.
     """
+
+    #: The summary figures of each row, in column order.
+    FIGURES = FIGURES
 
     def __init__(self, rows: list[dict[str, Any]], params: list[str], *, runs: int, interrupted: bool,
                  wall_time_s: float, engine: str, level: str):
@@ -426,13 +446,20 @@ def _executor(executor: Any, max_workers: int | None) -> tuple[cf.Executor, int,
         except ImportError as exc:
             raise ImportError("a Dask executor needs dask.distributed: pip install 'bimanual[sweep]'") from exc
         address = "tcp://" + executor[len("dask://"):] if executor.startswith("dask://") else executor
-        client = Client(address)
+        if address.partition("://")[2].strip() in ("", ":"):
+            raise ArgumentError(f"executor: {executor!r} names no scheduler; expected dask://host:port")
+        try:
+            client = Client(address, timeout="20s")
+        except (OSError, ValueError, TimeoutError) as exc:
+            raise ArgumentError(f"executor: cannot reach the Dask scheduler at {address}: {exc}") from None
         return client.get_executor(pure=False), max(1, sum(client.nthreads().values())), client
     if hasattr(executor, "get_executor") and hasattr(executor, "nthreads"):  # a dask Client
         return executor.get_executor(pure=False), max(1, sum(executor.nthreads().values())), None
     if isinstance(executor, cf.Executor):
         n = getattr(executor, "_max_workers", None) or workers
         return executor, int(n), None
+    if isinstance(executor, str):
+        raise ArgumentError(f"executor: expected 'process', 'serial' or 'dask://host:port', got {executor!r}")
     raise ArgumentTypeError("executor: expected None (a local process pool), 'serial', 'dask://host:port', "
                             f"a dask.distributed.Client or a concurrent.futures.Executor, got {type(executor).__name__}")
 
@@ -500,8 +527,19 @@ def sweep(
         scenario = Scenario.load(scenario)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ArgumentError(f"seed: expected a whole number ≥ 0, got {seed!r}")
-    if max_workers is not None and (isinstance(max_workers, bool) or not isinstance(max_workers, int) or max_workers < 1):
+    if max_workers is not None and (not _whole(max_workers) or max_workers < 1):
         raise ArgumentError(f"max_workers: expected a whole number ≥ 1, got {max_workers!r}")
+    if max_workers is not None:
+        max_workers = int(max_workers)
+    if run_args is not None and not isinstance(run_args, Mapping):
+        raise ArgumentTypeError(f"run_args: expected a dict of run() arguments, got {type(run_args).__name__}")
+    for flag, value in (("overwrite", overwrite), ("progress", progress)):
+        if not isinstance(value, (bool, np.bool_)):
+            raise ArgumentTypeError(f"{flag}: expected True or False, got {type(value).__name__}")
+    if not isinstance(engine, str):
+        raise ArgumentTypeError(f"engine: expected 'kinematic' or 'rapier', got {type(engine).__name__}")
+    if log_dir is not None and not isinstance(log_dir, (str, os.PathLike)):
+        raise ArgumentTypeError(f"log_dir: expected a folder path, got {type(log_dir).__name__}")
     fixed = dict(run_args or {})
     for name in fixed:
         if name not in _RUN_ARGS:
@@ -525,8 +563,8 @@ def sweep(
         if key not in texts:
             try:
                 varied = scenario.with_values(scenario_values) if scenario_values else scenario
-            except ScenarioError as exc:
-                raise ScenarioError(f"run {index} of the design ({_describe(point)}): {exc}") from None
+            except BimanualError as exc:
+                raise type(exc)(f"run {index} of the design ({_describe(point)}): {exc}") from None
             texts[key] = (varied.text, varied.source)
         text, source = texts[key]
         log = None
@@ -536,28 +574,52 @@ def sweep(
                 raise LogExistsError(f"log_dir: {log!r} exists (pass overwrite=True to replace it)")
         tasks.append({"index": index, "columns": _columns(point), "text": text, "source": source,
                       "run_args": {**fixed, **run_values}, "log": log, "overwrite": overwrite})
-    if tasks:
-        _check_run_args(tasks[0])
+    _check_run_args(tasks)
 
     started = time.perf_counter()
-    pool, window, owned = _executor(executor, max_workers)
+    pool, workers, owned = _executor(executor, max_workers)
+    # How many runs are in flight: a process pool's queued calls cannot be cancelled, so it
+    # gets exactly one per worker (Ctrl-C then leaves nothing queued); Dask and others twice
+    # that, to keep workers busy between results. A million-run design is never a million
+    # queued futures.
+    window = workers if isinstance(pool, cf.ProcessPoolExecutor) else 2 * workers
     rows: list[dict[str, Any]] = []
     bar = _Progress(len(tasks), f"sweep {scenario.name}", progress, unit="run")
     interrupted = False
     pending: dict[cf.Future, dict[str, Any]] = {}
+    queue = iter(tasks)
+
+    def submit(count: int) -> None:
+        nonlocal pool, owned
+        for task in itertools.islice(queue, count):
+            try:
+                try:
+                    pending[pool.submit(_run_point, task)] = task
+                except cf.BrokenExecutor:
+                    # A worker died (killed, out of memory): the runs it took down are failed
+                    # rows already; a pool of our own starts again and takes this run.
+                    if not (pool is owned and isinstance(pool, cf.ProcessPoolExecutor)):
+                        raise
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    pool, _, owned = _executor(executor, max_workers)
+                    pending[pool.submit(_run_point, task)] = task
+            except cf.BrokenExecutor as exc:
+                rows.append(_failed_row(task, exc, "the executor is broken"))
+                bar.update(1)
+            except RuntimeError as exc:
+                if not rows and not pending:
+                    raise ArgumentError(f"executor: it refuses work ({exc}); is it shut down?") from None
+                rows.append(_failed_row(task, exc, "the executor refused the run"))
+                bar.update(1)
+
     try:
-        # A bounded window in flight: a million-run design is not a million queued futures,
-        # and Ctrl-C has little to cancel.
-        queue = iter(tasks)
-        for task in itertools.islice(queue, 2 * window):
-            pending[pool.submit(_run_point, task)] = task
+        submit(window)
         while pending:
             done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
             for future in done:
                 rows.append(_row_of(future, pending.pop(future)))
                 bar.update(1)
-            for task in itertools.islice(queue, len(done)):
-                pending[pool.submit(_run_point, task)] = task
+            submit(len(done))
     except KeyboardInterrupt:
         interrupted = True
         for future in pending:
@@ -588,20 +650,30 @@ def _describe(point: Mapping[str, Any]) -> str:
     return ", ".join(f"{k}={v!r}" for k, v in point.items())
 
 
-def _check_run_args(task: Mapping[str, Any]) -> None:
-    """Sets up (does not step) the first run here, so a bad run argument fails before any run."""
-    args = dict(task["run_args"])
-    for drop in ("strict",):
-        args.pop(drop, None)
-    scenario = Scenario.from_string(task["text"], source=task["source"])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            Simulation(None, scenario, **args)
-        except BimanualError as exc:
-            # Only argument mistakes stop the sweep; a run that cannot start is that run's row.
-            if isinstance(exc, (ArgumentError, ArgumentTypeError)) and not isinstance(exc, ScenarioError):
-                raise type(exc)(f"run 0 of the design: {exc}") from None
+#: Most distinct combinations of run() arguments set up before a sweep starts.
+MAX_RUN_ARG_CHECKS = 32
+
+
+def _check_run_args(tasks: list[dict[str, Any]]) -> None:
+    """Sets up (does not step) the first run of each distinct combination of run() arguments
+    (up to :data:`MAX_RUN_ARG_CHECKS` of them), so a bad run argument fails before any run."""
+    seen: set[str] = set()
+    for task in tasks:
+        key = repr(sorted(task["run_args"].items()))
+        if key in seen:
+            continue
+        if len(seen) == MAX_RUN_ARG_CHECKS:
+            break
+        seen.add(key)
+        scenario = Scenario.from_string(task["text"], source=task["source"])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                Simulation(None, scenario, **task["run_args"])
+            except BimanualError as exc:
+                # Only argument mistakes stop the sweep; a run that cannot start is that run's row.
+                if isinstance(exc, (ArgumentError, ArgumentTypeError)) and not isinstance(exc, ScenarioError):
+                    raise type(exc)(f"run {task['index']} of the design: {exc}") from None
 
 
 def _is_dask(pool: Any) -> bool:
@@ -616,8 +688,12 @@ def _row_of(future: cf.Future, task: Mapping[str, Any]) -> dict[str, Any]:
         return future.result()
     if isinstance(exc, KeyboardInterrupt):
         raise exc
+    return _failed_row(task, exc, "the worker failed")
+
+
+def _failed_row(task: Mapping[str, Any], exc: BaseException, what: str) -> dict[str, Any]:
     row: dict[str, Any] = {"run": task["index"], **task["columns"], **dict.fromkeys(FIGURES)}
-    row.update(status="failed", error_type=type(exc).__name__, error=f"the worker failed: {exc}",
+    row.update(status="failed", error_type=type(exc).__name__, error=f"{what}: {exc}",
                error_time_s=None, wall_time_s=None, log_path=task["log"])
     return row
 
@@ -642,9 +718,14 @@ def load_study(path: str | os.PathLike[str]) -> dict[str, Any]:
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read: {exc}") from None
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: {exc}") from None
+    for table in ("run", "grid", "random"):
+        if not isinstance(data.get(table, {}), dict):
+            raise ScenarioError(f"{path}: {table}: expected a table ([{table}]), got {data[table]!r}")
     known = {"scenario", "engine", "level", "seed", "samples", "run", "grid", "random"}
     for key in data:
         if key not in known:
@@ -668,13 +749,15 @@ def load_study(path: str | os.PathLike[str]) -> dict[str, Any]:
                                 "{log_uniform = [low, high]}, {normal = [mean, std]}, {choice = [...]}, with an optional size")
         (kind,) = set(spec) - {"size"}
         args = spec[kind]
-        if kind == "choice":
+        if kind == "choice" and isinstance(args, list):
             params[key] = Choice(args)
         elif kind in kinds and isinstance(args, list) and len(args) == 2:
             params[key] = kinds[kind](args[0], args[1], spec.get("size"))
         else:
             raise ScenarioError(f"{path}: random.{key}: {kind} = {args!r}: expected uniform, log_uniform or normal "
                                 "with two numbers, or choice with a list")
+        if "size" in spec and kind == "choice":
+            raise ScenarioError(f"{path}: random.{key}: choice takes no size")
     for key in set(data.get("grid", {})) & set(data.get("random", {})):
         raise ScenarioError(f"{path}: {key}: in both [grid] and [random]")
     out: dict[str, Any] = {"scenario": name, "params": params, "run_args": data.get("run", {})}
@@ -700,6 +783,12 @@ def plot_sweep(table: Any, value: str, x: str, y: str | None = None, *, by: str 
             raise ArgumentError(f"{name!r}: the table has no such column (it has {', '.join(map(str, frame.columns))})")
     if "status" in frame.columns:
         frame = frame[frame["status"] == "ok"]
+    if frame.empty:
+        raise ArgumentError("table: no run succeeded, so there is nothing to draw")
+    import pandas as pd
+
+    if not pd.api.types.is_numeric_dtype(frame[value]):
+        raise ArgumentError(f"value: {value!r} is not a numeric column (its values are like {frame[value].iloc[0]!r})")
     if ax is None:
         _, ax = plt.subplots(figsize=(6.4, 4.4))
     if y is None:
@@ -743,8 +832,11 @@ def _frame(table: Any):
     if isinstance(table, pd.DataFrame):
         return table
     path = Path(table)
-    if path.suffix == ".parquet":
-        return pd.read_parquet(path)
-    if path.suffix == ".csv":
-        return pd.read_csv(path)
-    raise ArgumentError(f"table: expected a SweepResult, a DataFrame or a .parquet/.csv path, got {str(table)!r}")
+    if path.suffix not in (".parquet", ".csv"):
+        raise ArgumentError(f"table: expected a SweepResult, a DataFrame or a .parquet/.csv path, got {str(table)!r}")
+    if not path.is_file():
+        raise ArgumentError(f"table: {str(path)!r} is not a file")
+    try:
+        return pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
+    except (OSError, ValueError) as exc:  # pyarrow's and pandas' errors for damaged files are ValueErrors
+        raise ArgumentError(f"table: cannot read {str(path)!r}: {exc}") from None

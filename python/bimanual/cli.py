@@ -192,14 +192,22 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if out.suffix not in (".parquet", ".csv"):
         print(f"bimanual: -o {out}: expected a .parquet or .csv file", file=sys.stderr)
         return 2
-    if out.exists() and not args.overwrite:
-        print(f"bimanual: {out} exists; pass --overwrite to replace it", file=sys.stderr)
+    if not _writable(out, args.overwrite):
         return 2
     study = load_study(args.study)
     executor = args.executor if args.executor != "process" else None
     result = sweep(**study, executor=executor, max_workers=args.workers, log_dir=args.log_dir,
                    overwrite=args.overwrite, progress=not args.no_progress)
-    (result.to_parquet if out.suffix == ".parquet" else result.to_csv)(out)
+    try:
+        (result.to_parquet if out.suffix == ".parquet" else result.to_csv)(out)
+    except OSError as exc:
+        # The runs are done: keep their table somewhere rather than lose it.
+        import tempfile
+
+        fallback = Path(tempfile.mkdtemp(prefix="bimanual-sweep-")) / "results.csv"
+        result.to_csv(fallback)
+        print(f"bimanual: cannot write {out} ({exc.strerror or exc}); the table is in {fallback}", file=sys.stderr)
+        return 2
     failed = len(result.failed)
     print(f"{len(result)} of {result.runs} runs in {result.wall_time_s:.1f} s, {failed} failed; table written to {out}")
     for row in result.failed[:5]:
@@ -209,6 +217,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _cmd_plot_sweep(args: argparse.Namespace) -> int:
     import matplotlib
+    import matplotlib.figure
 
     matplotlib.use("Agg")
     from pathlib import Path
@@ -216,14 +225,36 @@ def _cmd_plot_sweep(args: argparse.Namespace) -> int:
     from ._sweep import plot_sweep
 
     out = Path(args.output)
-    if out.exists() and not args.overwrite:
-        print(f"bimanual: {out} exists; pass --overwrite to replace it", file=sys.stderr)
+    formats = {f".{e}" for e in matplotlib.figure.Figure().canvas.get_supported_filetypes()}
+    if out.suffix.lower() not in formats:
+        print(f"bimanual: -o {out}: expected an image file ({', '.join(sorted(formats))})", file=sys.stderr)
+        return 2
+    if not _writable(out, args.overwrite):
         return 2
     ax = plot_sweep(args.table, args.value, args.x, args.y, by=args.by)
     ax.figure.tight_layout()
-    ax.figure.savefig(out, dpi=120)
+    try:
+        ax.figure.savefig(out, dpi=120)
+    except OSError as exc:
+        print(f"bimanual: cannot write {out}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     print(out)
     return 0
+
+
+def _writable(out, overwrite: bool) -> bool:
+    """An output path a command may write: its folder exists, it is not a folder, and it is
+    new unless ``overwrite``. Checked before the work, not after it."""
+    if out.is_dir():
+        print(f"bimanual: {out} is a folder; give a file name", file=sys.stderr)
+        return False
+    if not out.parent.is_dir():
+        print(f"bimanual: {out.parent} does not exist", file=sys.stderr)
+        return False
+    if out.exists() and not overwrite:
+        print(f"bimanual: {out} exists; pass --overwrite to replace it", file=sys.stderr)
+        return False
+    return True
 
 
 def build_parser() -> argparse.ArgumentParser:

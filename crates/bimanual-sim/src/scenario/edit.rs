@@ -84,6 +84,15 @@ fn set(table: &mut Table, name: &str, value: Value) -> Result<(), String> {
     Ok(())
 }
 
+/// A dotted name as errors show it: a name past [`MAX_KEY_LEN`] is cut, not repeated whole.
+fn shown(name: &str) -> String {
+    if name.len() <= MAX_KEY_LEN {
+        return name.to_string();
+    }
+    let cut = (0..=64).rev().find(|&i| name.is_char_boundary(i)).unwrap_or(0);
+    format!("{}… ({} bytes)", &name[..cut], name.len())
+}
+
 impl Scenario {
     /// This scenario with each dotted key set to its value, validated as a file would be.
     ///
@@ -99,8 +108,9 @@ impl Scenario {
         let mut scenario = None;
         // One key at a time, so an error names the key that caused it.
         for (name, value) in values {
-            set(&mut table, name, value.clone()).map_err(|problem| SimError::scenario(source, name, problem))?;
-            let text = toml::to_string(&table).map_err(|e| SimError::scenario(source, name, e.to_string()))?;
+            set(&mut table, name, value.clone())
+                .map_err(|problem| SimError::scenario(source, &shown(name), problem))?;
+            let text = toml::to_string(&table).map_err(|e| SimError::scenario(source, &shown(name), e.to_string()))?;
             scenario = Some(Scenario::parse(&text, source).map_err(|e| match e {
                 SimError::Scenario { problem, key, .. } => SimError::scenario(
                     source,
@@ -191,11 +201,8 @@ mod tests {
             let e = with(&[(bad, Value::Float(1.0))]).unwrap_err();
             assert!(e.starts_with(&format!("paper-rmrc: {bad}: ")), "{e}");
         }
-        let long = "a".repeat(300);
-        assert!(
-            with(&[(&long, Value::Float(1.0))])
-                .unwrap_err()
-                .contains("dotted key of 1 to 256")
-        );
+        let long = "a".repeat(100_000);
+        let e = with(&[(&long, Value::Float(1.0))]).unwrap_err();
+        assert!(e.contains("dotted key of 1 to 256") && e.len() < 200, "{e}");
     }
 }

@@ -489,3 +489,31 @@ fn rmpc_feeds_forward_the_joint_rates_and_accelerations_of_the_hand_motion() {
         }
     }
 }
+
+#[test]
+fn rmpc_warm_starts_along_the_last_velocity_so_one_step_lands() {
+    // On a smooth motion the previous command extrapolated by q̇·dt is within the solver's
+    // tolerance of the answer or one Gauss–Newton step from it.
+    let arm = humanoid_arm("left");
+    let q0 = [0.2, 0.1, -0.3, 1.2, 0.2, 0.3, 0.5];
+    let start = arm.fk(&q0).unwrap();
+    let mut end = start;
+    end.translation.vector += nalgebra::Vector3::new(0.1, 0.08, -0.06);
+    let traj = QuinticPose::new(start, end, 1.0, OrientationPath::Geodesic, None).unwrap();
+    let mut c = ArmController::<7>::new(&arm, &SVector::from(q0)).unwrap();
+    let s = ControlSettings::new(Level::Position);
+    let dt = 1e-3;
+    let mut iterations = 0;
+    for k in 0..1000 {
+        let hand = hand_target(traj.sample((k + 1) as f64 * dt));
+        let t = HandTargets {
+            start: hand,
+            mid: hand,
+            end: hand,
+        };
+        let (q, qd) = (c.command().q, c.command().qd);
+        iterations += c.step(&s, &t, &q, &qd, dt).unwrap().ik_iterations;
+    }
+    // Measured: 1000, one per step; extrapolating the wrong way (a mutation) took 1934.
+    assert!(iterations <= 1200, "{iterations} IK iterations over 1000 steps");
+}

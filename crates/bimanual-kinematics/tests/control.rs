@@ -455,20 +455,24 @@ fn rmpc_shortens_a_too_fast_step_to_the_speed_limit_along_the_same_direction() {
     assert!((wanted.norm() / step.norm() - ratio_before(&wanted, &speeds, dt)).abs() < 1e-9);
 }
 
-#[test]
-fn rmpc_feeds_forward_the_joint_rates_and_accelerations_of_the_hand_motion() {
-    // Mid-motion the command's q̇ and q̈ must realise the target twist and acceleration:
-    // J q̇ = v_d and J q̈ + J̇ q̇ = a_d (undamped, away from singularities).
+/// RMPC on the left arm from a fixed posture along a 1 s straight move of the hand by
+/// `offset_m`, 1 ms steps, the command fed back as the state: calls `each(k, hand target,
+/// step info, controller)` after each of `steps` steps.
+fn rmpc_along(
+    offset_m: nalgebra::Vector3<f64>,
+    steps: usize,
+    mut each: impl FnMut(usize, &HandTarget, &bimanual_kinematics::control::StepInfo, &ArmController<7>),
+) {
     let arm = humanoid_arm("left");
     let q0 = [0.2, 0.1, -0.3, 1.2, 0.2, 0.3, 0.5];
     let start = arm.fk(&q0).unwrap();
     let mut end = start;
-    end.translation.vector += nalgebra::Vector3::new(0.05, 0.04, -0.03);
+    end.translation.vector += offset_m;
     let traj = QuinticPose::new(start, end, 1.0, OrientationPath::Geodesic, None).unwrap();
     let mut c = ArmController::<7>::new(&arm, &SVector::from(q0)).unwrap();
     let s = ControlSettings::new(Level::Position);
     let dt = 1e-3;
-    for k in 0..400 {
+    for k in 0..steps {
         let hand = hand_target(traj.sample((k + 1) as f64 * dt));
         let t = HandTargets {
             start: hand,
@@ -476,7 +480,17 @@ fn rmpc_feeds_forward_the_joint_rates_and_accelerations_of_the_hand_motion() {
             end: hand,
         };
         let (q, qd) = (c.command().q, c.command().qd);
-        c.step(&s, &t, &q, &qd, dt).unwrap();
+        let info = c.step(&s, &t, &q, &qd, dt).unwrap();
+        each(k, &hand, &info, &c);
+    }
+}
+
+#[test]
+fn rmpc_feeds_forward_the_joint_rates_and_accelerations_of_the_hand_motion() {
+    // Mid-motion the command's q̇ and q̈ must realise the target twist and acceleration:
+    // J q̇ = v_d and J q̈ + J̇ q̇ = a_d (undamped, away from singularities).
+    let arm = humanoid_arm("left");
+    rmpc_along(nalgebra::Vector3::new(0.05, 0.04, -0.03), 400, |k, hand, _, c| {
         if k == 399 {
             let cmd = c.command();
             let mut j = SMatrix::<f64, 6, 7>::zeros();
@@ -487,33 +501,21 @@ fn rmpc_feeds_forward_the_joint_rates_and_accelerations_of_the_hand_motion() {
             assert!((j * cmd.qdd + bias - hand.acceleration).amax() < 1e-8, "J q̈ + J̇q̇ ≠ a_d");
             assert!(hand.acceleration.amax() > 0.01, "the test point should be accelerating");
         }
-    }
+    });
 }
 
 #[test]
 fn rmpc_warm_starts_along_the_last_velocity_so_one_step_lands() {
     // On a smooth motion the previous command extrapolated by q̇·dt is within the solver's
     // tolerance of the answer or one Gauss–Newton step from it.
-    let arm = humanoid_arm("left");
-    let q0 = [0.2, 0.1, -0.3, 1.2, 0.2, 0.3, 0.5];
-    let start = arm.fk(&q0).unwrap();
-    let mut end = start;
-    end.translation.vector += nalgebra::Vector3::new(0.1, 0.08, -0.06);
-    let traj = QuinticPose::new(start, end, 1.0, OrientationPath::Geodesic, None).unwrap();
-    let mut c = ArmController::<7>::new(&arm, &SVector::from(q0)).unwrap();
-    let s = ControlSettings::new(Level::Position);
-    let dt = 1e-3;
     let mut iterations = 0;
-    for k in 0..1000 {
-        let hand = hand_target(traj.sample((k + 1) as f64 * dt));
-        let t = HandTargets {
-            start: hand,
-            mid: hand,
-            end: hand,
-        };
-        let (q, qd) = (c.command().q, c.command().qd);
-        iterations += c.step(&s, &t, &q, &qd, dt).unwrap().ik_iterations;
-    }
-    // Measured: 1000, one per step; extrapolating the wrong way (a mutation) took 1934.
-    assert!(iterations <= 1200, "{iterations} IK iterations over 1000 steps");
+    rmpc_along(nalgebra::Vector3::new(0.1, 0.08, -0.06), 1000, |_, _, info, _| {
+        iterations += info.ik_iterations
+    });
+    // Measured: 1000, one per step; extrapolating the wrong way (a mutation) took 1934. The
+    // count is reported, not left at zero.
+    assert!(
+        (900..=1200).contains(&iterations),
+        "{iterations} IK iterations over 1000 steps"
+    );
 }

@@ -316,6 +316,10 @@ def test_cli_sweep_and_plot_sweep(tmp_path, capsys):
     ("scenario = 'paper-rmrc'\n[grid]\nx = 5", "grid.x: expected a list"),
     ("scenario = 'paper-rmrc'\n[grid]\nx = [1]\n[random]\nx = { normal = [0, 1] }", "x: in both"),
     ("scenario = [", "study.toml"),
+    ("scenario = 'paper-rmrc'\ngrid = 5", "grid: expected a table"),
+    ("scenario = 'paper-rmrc'\nrun = 5", "run: expected a table"),
+    ("scenario = 'paper-rmrc'\nrandom = 5", "random: expected a table"),
+    ("scenario = 'paper-rmrc'\n[random]\nx = { choice = 5 }", "random.x: choice"),
 ])
 def test_study_file_errors_name_the_key(tmp_path, text, message):
     study = tmp_path / "study.toml"
@@ -368,17 +372,8 @@ def test_a_broken_executor_gives_failed_rows_not_the_end():
     assert "the executor is broken" in r.rows[0]["error"]
 
 
-@pytest.mark.parametrize("text, message", [
-    ("scenario = 'paper-rmrc'\ngrid = 5", "grid: expected a table"),
-    ("scenario = 'paper-rmrc'\nrun = 5", "run: expected a table"),
-    ("scenario = 'paper-rmrc'\nrandom = 5", "random: expected a table"),
-    ("scenario = 'paper-rmrc'\n[random]\nx = { choice = 5 }", "random.x: choice"),
-])
-def test_malformed_study_tables_are_scenario_errors(tmp_path, text, message):
+def test_a_study_file_that_is_not_utf8_is_a_scenario_error(tmp_path):
     study = tmp_path / "study.toml"
-    study.write_text(text)
-    with pytest.raises(bimanual.ScenarioError, match=message):
-        bimanual.load_study(study)
     study.write_bytes(b"\xff\xfe scenario")
     with pytest.raises(bimanual.ScenarioError, match="not UTF-8"):
         bimanual.load_study(study)

@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! The paper's humanoid: two identical 7-DOF S-R-S arms on a fixed torso.
 //!
 //! The paper's D-H table was lost with its figures; this model is the project's choice (see

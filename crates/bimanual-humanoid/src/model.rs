@@ -62,6 +62,7 @@ pub const VELOCITY_LIMITS: [f64; 7] = [2.0, 2.0, 2.0, 2.5, 3.0, 3.0, 3.0];
 
 /// Arm base positions in the torso frame (m): y = ±0.30, z = 0.25.
 pub const SHOULDER_Y_M: f64 = 0.30;
+/// Height of both arm bases above the torso origin (m); see [`SHOULDER_Y_M`].
 pub const SHOULDER_Z_M: f64 = 0.25;
 
 /// Distance from the wrist centre to the flange (and F/T sensor frame) along joint 7's axis (m).
@@ -72,6 +73,7 @@ pub const G: f64 = 9.81;
 
 /// Payload the effort limits are sized for (kg) and its centre beyond the tool point (m).
 pub const SIZING_PAYLOAD_KG: f64 = 10.0;
+/// Distance of the sizing payload's centre beyond the tool point, along the stretched arm (m).
 pub const SIZING_PAYLOAD_OFFSET_M: f64 = 0.20;
 
 /// Effort limits are this multiple of the static one-arm holding torque at full reach.
@@ -80,13 +82,17 @@ pub const EFFORT_MARGIN: f64 = 1.5;
 /// The two arms.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Side {
+    /// The left arm (arm 0), its base at y = +[`SHOULDER_Y_M`] in the torso frame.
     Left,
+    /// The right arm (arm 1), its base at y = −[`SHOULDER_Y_M`] in the torso frame.
     Right,
 }
 
 impl Side {
+    /// Both sides, left first (the arm order everywhere: 0 left, 1 right).
     pub const BOTH: [Side; 2] = [Side::Left, Side::Right];
 
+    /// `left` or `right`: the prefix of the arm's joint and frame names.
     pub fn name(self) -> &'static str {
         match self {
             Side::Left => "left",
@@ -112,16 +118,27 @@ pub fn torso_from_arm_base(side: Side) -> Pose {
 #[derive(Debug, Clone, Copy)]
 pub enum Shape {
     /// Solid cylinder along its local z axis.
-    Cylinder { radius: f64, length: f64 },
+    Cylinder {
+        /// Radius (m).
+        radius: f64,
+        /// Length along z (m), centred on the shape origin.
+        length: f64,
+    },
     /// Solid box with full side lengths.
-    Box { size: [f64; 3] },
+    Box {
+        /// Full side lengths along the shape's x, y and z axes (m), centred on the shape origin.
+        size: [f64; 3],
+    },
 }
 
 /// One rigid body of the model: mass, shape, and where the shape sits in the link frame.
 #[derive(Debug, Clone, Copy)]
 pub struct Body {
+    /// Mass (kg).
     pub mass_kg: f64,
+    /// Geometry, which with the mass gives the inertia (uniform density).
     pub shape: Shape,
+    /// Pose of the shape in the link frame (a cylinder lies along the shape's z axis).
     pub link_from_shape: Pose,
     /// Distance of its centre from the shoulder along a fully stretched arm (m); for sizing.
     pub reach_m: f64,

@@ -17,8 +17,11 @@ pub const MAX_ARM_JOINTS: usize = 12;
 /// The joint command of one arm, whatever its joint count: rad, rad/s, rad/s².
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommandView<'a> {
+    /// Commanded joint angles (rad), one per joint.
     pub q: &'a [f64],
+    /// Commanded joint velocities (rad/s).
     pub qd: &'a [f64],
+    /// Commanded joint accelerations (rad/s²).
     pub qdd: &'a [f64],
 }
 
@@ -26,6 +29,7 @@ pub struct CommandView<'a> {
 pub trait ArmControl: Send + Sync + std::fmt::Debug {
     /// Joints of the arm.
     fn dof(&self) -> usize;
+    /// The chain this controller drives.
     fn chain(&self) -> &Chain;
     /// The current command (for the coming control period).
     fn command(&self) -> CommandView<'_>;
@@ -43,6 +47,7 @@ pub trait ArmControl: Send + Sync + std::fmt::Debug {
     fn sigma_min_now(&self) -> Result<f64, KinematicsError>;
     /// Restarts from the joint state `q` (rad), `qd` (rad/s); see [`ArmController::reset`].
     fn reset(&mut self, q: &[f64], qd: &[f64]) -> Result<(), KinematicsError>;
+    /// A boxed copy of this controller (what `Clone` for `Box<dyn ArmControl>` uses).
     fn box_clone(&self) -> Box<dyn ArmControl>;
 }
 

@@ -2,7 +2,7 @@
 //! local z axis, with fixed joints folded into the placements.
 //!
 //! Every joint i has an *axis frame* (origin on the joint axis, z along it) and a *link frame*
-//! (the frame of the body the joint moves, the one users see in [`Chain::frames`]):
+//! (the frame of the body the joint moves, the one users see in [`Chain::frames_into`]):
 //!
 //! ```text
 //! base_from_link[i] = base_from_link[i-1] · parent_from_axis[i] · Rz(q[i]) · axis_from_link[i]
@@ -20,6 +20,7 @@ use crate::se3::{Pose, rot_x, rot_z, rotation, translation};
 /// Mass properties of one body, in that body's frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Inertial {
+    /// Mass (kg).
     pub mass_kg: f64,
     /// Centre of mass in the body frame.
     pub com_m: Vector3<f64>,
@@ -28,6 +29,7 @@ pub struct Inertial {
 }
 
 impl Inertial {
+    /// No mass at all: zero mass and inertia, centre of mass at the origin.
     pub const ZERO: Inertial = Inertial {
         mass_kg: 0.0,
         com_m: Vector3::new(0.0, 0.0, 0.0),
@@ -68,6 +70,7 @@ impl Inertial {
 /// Limits and name of one revolute joint.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointSpec {
+    /// Joint name, unique within a chain.
     pub name: String,
     /// `-inf` for a continuous joint.
     pub lower_rad: f64,
@@ -80,6 +83,8 @@ pub struct JointSpec {
 }
 
 impl JointSpec {
+    /// A joint named `name` with limits `lower`..`upper` (rad) and no velocity or effort limit
+    /// (both +inf).
     pub fn new(name: impl Into<String>, lower: f64, upper: f64) -> Self {
         JointSpec {
             name: name.into(),
@@ -97,6 +102,7 @@ pub const MAX_JOINTS: usize = 1024;
 /// One revolute joint as the chain builder takes it.
 #[derive(Debug, Clone)]
 pub struct JointDef {
+    /// Name and limits of the joint.
     pub spec: JointSpec,
     /// From the previous link frame (the chain base for the first joint) to this joint's axis
     /// frame at q = 0.
@@ -110,9 +116,12 @@ pub struct JointDef {
 /// A named frame rigidly attached to one link of the chain (sensor, hand, tool, ...).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FixedFrame {
+    /// Name of the frame (for a URDF chain: the name of a link fixed to `link`, or of that
+    /// link itself).
     pub name: String,
     /// 0 for the chain base, i for the link moved by joint i (1-based).
     pub link: usize,
+    /// Pose of this frame in the link frame of `link`.
     pub link_from_frame: Pose,
 }
 
@@ -130,9 +139,13 @@ pub enum DhConvention {
 /// D-H angle is `q + theta0`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DhRow {
+    /// Link length (m) along the common normal: along x_i (standard) or x_(i-1) (modified).
     pub a: f64,
+    /// Link twist (rad) about that same x axis.
     pub alpha: f64,
+    /// Link offset (m) along the joint's z axis.
     pub d: f64,
+    /// Joint angle offset (rad): the D-H angle is `q + theta0`.
     pub theta0: f64,
 }
 
@@ -323,10 +336,12 @@ impl Chain {
         self.joints.len()
     }
 
+    /// Names and limits of the joints, base to tool.
     pub fn joints(&self) -> &[JointSpec] {
         &self.joints
     }
 
+    /// Joint names, base to tool.
     pub fn joint_names(&self) -> impl Iterator<Item = &str> {
         self.joints.iter().map(|j| j.name.as_str())
     }

@@ -18,6 +18,7 @@ use crate::trajectory::MotionState;
 /// Desired motion of one hand (reference frame, at the tool origin).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HandTarget {
+    /// Desired pose of the hand's tool frame in the reference frame (`ref_from_hand`).
     pub pose: Pose,
     /// [v; ω] (m/s, rad/s)
     pub twist: Vector6<f64>,

@@ -21,8 +21,12 @@ use crate::closed_chain::HandTarget;
 /// A hand's desired motion at the start, middle and end of one control period.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HandTargets {
+    /// At the start of the period: RMRC and RMAC take their pose (and velocity) error against
+    /// it, and the Euler discretisation also its feed-forward.
     pub start: HandTarget,
+    /// At the middle of the period: the feed-forward of the midpoint discretisation.
     pub mid: HandTarget,
+    /// At the end of the period: the pose RMPC solves for.
     pub end: HandTarget,
 }
 
@@ -68,6 +72,7 @@ impl Level {
         }
     }
 
+    /// Lower-case name (`position`, `velocity`, `acceleration`), as `Display` prints it.
     pub fn name(self) -> &'static str {
         match self {
             Level::Position => "position",
@@ -76,6 +81,7 @@ impl Level {
         }
     }
 
+    /// Acronym: `RMPC`, `RMRC` or `RMAC`.
     pub fn acronym(self) -> &'static str {
         match self {
             Level::Position => "RMPC",
@@ -85,9 +91,11 @@ impl Level {
     }
 }
 
-/// What the redundant joint (7 joints, 6 task rows) is used for.
+/// What the redundant joints (those beyond the 6 task rows, e.g. the 7th of a 7-joint arm) are
+/// used for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum NullSpace {
+    /// No secondary objective (RMAC still damps the null-space joint velocity with k_n).
     None,
     /// Pull every joint towards the middle of its range.
     JointCentring,
@@ -96,6 +104,8 @@ pub enum NullSpace {
 }
 
 impl NullSpace {
+    /// Accepts `none`, `joint_centring` (also `joint_centering`, `centring`, `centering`) and
+    /// `manipulability`, in any case and with `-` for `_`.
     pub fn parse(text: &str) -> Option<NullSpace> {
         match text.to_ascii_lowercase().replace('-', "_").as_str() {
             "none" => Some(NullSpace::None),
@@ -105,6 +115,7 @@ impl NullSpace {
         }
     }
 
+    /// Canonical name (`none`, `joint_centring`, `manipulability`), as `Display` prints it.
     pub fn name(self) -> &'static str {
         match self {
             NullSpace::None => "none",
@@ -184,6 +195,7 @@ pub enum Discretization {
 }
 
 impl Discretization {
+    /// Accepts `midpoint` or `euler` (any case).
     pub fn parse(text: &str) -> Option<Discretization> {
         match text.to_ascii_lowercase().as_str() {
             "midpoint" => Some(Discretization::Midpoint),
@@ -192,6 +204,7 @@ impl Discretization {
         }
     }
 
+    /// Name (`midpoint` or `euler`), as `Display` prints it.
     pub fn name(self) -> &'static str {
         match self {
             Discretization::Midpoint => "midpoint",
@@ -215,6 +228,7 @@ pub enum Feedback {
 }
 
 impl Feedback {
+    /// Accepts `commanded` or `measured` (any case).
     pub fn parse(text: &str) -> Option<Feedback> {
         match text.to_ascii_lowercase().as_str() {
             "commanded" => Some(Feedback::Commanded),
@@ -223,6 +237,7 @@ impl Feedback {
         }
     }
 
+    /// Name (`commanded` or `measured`), as `Display` prints it.
     pub fn name(self) -> &'static str {
         match self {
             Feedback::Commanded => "commanded",
@@ -260,12 +275,19 @@ text_setting!(Feedback, "\"commanded\" or \"measured\"");
 /// Everything a controller needs besides the chain.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControlSettings {
+    /// Resolution level: position (RMPC), velocity (RMRC) or acceleration (RMAC).
     pub level: Level,
+    /// Feedback and null-space gains (RMRC and RMAC).
     pub gains: Gains,
+    /// Secondary objective in the null space (RMRC and RMAC, arms with more than 6 joints).
     pub null_space: NullSpace,
+    /// Damped least-squares schedule of `J⁺`.
     pub damping: Damping,
+    /// How RMRC and RMAC are discretised over the control period.
     pub discretization: Discretization,
+    /// Which joint state RMRC and RMAC close their Cartesian feedback on.
     pub feedback: Feedback,
+    /// Options of RMPC's per-period IK solve.
     pub ik: IkOptions,
     /// The null-space objective ramps in over this long from the first step (s), along
     /// 10u³ − 15u⁴ + 6u⁵: no velocity or acceleration step at t = 0. 0: full weight at once.
@@ -277,6 +299,9 @@ pub struct ControlSettings {
 }
 
 impl ControlSettings {
+    /// The defaults for `level`: default gains and damping, joint centring in the null space,
+    /// midpoint discretisation, commanded-state feedback, warm-started IK without restarts (at
+    /// most 50 iterations), a 1 s null-space ramp and saturation in the null space.
     pub fn new(level: Level) -> Self {
         ControlSettings {
             level,
@@ -455,6 +480,7 @@ impl<const N: usize> ArmController<N> {
         Ok(e.min().max(0.0).sqrt())
     }
 
+    /// The chain this controller drives.
     pub fn chain(&self) -> &Chain {
         &self.chain
     }

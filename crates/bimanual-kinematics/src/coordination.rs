@@ -14,7 +14,9 @@ use crate::trajectory::MotionState;
 /// Measured joint state of one arm: angles (rad) and velocities (rad/s), one entry per joint.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointState {
+    /// Joint angles (rad).
     pub q: DVector<f64>,
+    /// Joint velocities (rad/s).
     pub qd: DVector<f64>,
 }
 
@@ -32,6 +34,7 @@ impl JointState {
 /// counts.
 #[derive(Debug, Clone)]
 pub struct Coordinator {
+    /// Settings both arms' controllers use at every step (may be changed between steps).
     pub settings: ControlSettings,
     grasp: Grasp,
     arms: [Box<dyn ArmControl>; 2],
@@ -61,6 +64,7 @@ impl Coordinator {
         })
     }
 
+    /// The grasp that couples the hands to the payload.
     pub fn grasp(&self) -> &Grasp {
         &self.grasp
     }
@@ -74,10 +78,12 @@ impl Coordinator {
         Ok(())
     }
 
+    /// Arm `i`'s controller (0 left, 1 right); panics for any other `i`.
     pub fn arm(&self, i: usize) -> &dyn ArmControl {
         &*self.arms[i]
     }
 
+    /// Arm `i`'s current joint command (for the coming control period); panics for `i` > 1.
     pub fn command(&self, i: usize) -> CommandView<'_> {
         self.arms[i].command()
     }

@@ -19,6 +19,7 @@ pub struct DynamicsWork {
 }
 
 impl DynamicsWork {
+    /// Buffers for a chain of `dof` joints.
     pub fn new(dof: usize) -> Self {
         let v = vec![Vector3::zeros(); dof];
         DynamicsWork {

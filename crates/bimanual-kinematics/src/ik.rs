@@ -86,6 +86,8 @@ impl<C: Dim> IkSolver<C>
 where
     DefaultAllocator: Allocator<U6, C> + Allocator<C>,
 {
+    /// A solver for chains of `dof` joints (`Const::<N>` or `Dyn(n)`); [`IkSolver::solve`]
+    /// rejects a chain of any other joint count.
     pub fn new(dof: C) -> Self {
         IkSolver {
             j: OMatrix::zeros_generic(U6, dof),

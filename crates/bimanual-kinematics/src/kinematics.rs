@@ -15,8 +15,11 @@ use crate::se3::{Pose, pose};
 /// Which frame a Jacobian's rows are expressed in; the reference point is the tool origin.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum JacobianFrame {
+    /// Rows in the chain's base frame (Pinocchio's LOCAL_WORLD_ALIGNED when the base is the
+    /// world); the default.
     #[default]
     Base,
+    /// Rows in the tool frame (Pinocchio's LOCAL).
     Body,
 }
 

@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! Kinematics core of bimanual: serial-chain models (D-H, URDF), forward kinematics,
 //! Jacobians and their time derivatives, inverse kinematics, and (in later modules)
 //! trajectories, closed-chain resolution and resolved-motion control.

@@ -19,8 +19,11 @@ use crate::wrench::{GraspGeometry, required_payload_wrench, transport};
 /// velocity (rad/s) and acceleration (rad/s²), torso axes.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct BodyMotion {
+    /// Linear acceleration of the reference point (m/s²).
     pub a: Vector3<f64>,
+    /// Angular velocity (rad/s).
     pub w: Vector3<f64>,
+    /// Angular acceleration (rad/s²).
     pub alpha: Vector3<f64>,
 }
 

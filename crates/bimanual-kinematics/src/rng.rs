@@ -1,14 +1,17 @@
 //! A tiny deterministic random generator (SplitMix64), so that restarts and tests give the
 //! same answer on every machine without pulling in a dependency.
 
+/// The SplitMix64 generator; its whole state is one `u64`.
 #[derive(Debug, Clone)]
 pub struct SplitMix64(u64);
 
 impl SplitMix64 {
+    /// A generator starting from `seed` (the same seed gives the same sequence).
     pub fn new(seed: u64) -> Self {
         SplitMix64(seed)
     }
 
+    /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;

@@ -144,14 +144,18 @@ impl Robot {
 /// One arm of a URDF robot: its chain and an optional tool offset beyond the tip link.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmSpec {
+    /// Name of the arm in the robot, e.g. `left`.
     pub name: String,
+    /// URDF link the chain starts at (the frame its poses and Jacobians are in).
     pub base_link: String,
+    /// URDF link the chain ends at (the tool frame unless `tip_from_tool` is given).
     pub tip_link: String,
     /// `tip_from_tool`: the tool frame on the tip link (None: the tip link itself).
     pub tip_from_tool: Option<crate::se3::Pose>,
 }
 
 impl Robot {
+    /// Name of the robot (the URDF `<robot name>` for a URDF robot).
     pub fn name(&self) -> &str {
         &self.name
     }
@@ -161,18 +165,23 @@ impl Robot {
         &self.root_link
     }
 
+    /// The arm of that name, if any.
     pub fn arm(&self, name: &str) -> Option<&Chain> {
         self.arms.iter().find(|(n, _)| n == name).map(|(_, c)| c)
     }
 
+    /// All arms with their names, in the order given.
     pub fn arms(&self) -> &[(String, Chain)] {
         &self.arms
     }
 
+    /// Names of the arms, in order.
     pub fn arm_names(&self) -> impl Iterator<Item = &str> {
         self.arms.iter().map(|(n, _)| n.as_str())
     }
 
+    /// The URDF text of the robot: the model as loaded, edited if overrides or locked joints
+    /// changed it; `None` for a robot built with [`Robot::new`].
     pub fn urdf(&self) -> Option<&str> {
         self.urdf.as_deref()
     }

@@ -130,14 +130,17 @@ impl SplinePose {
         })
     }
 
+    /// Time of the last waypoint (s).
     pub fn duration_s(&self) -> f64 {
         self.times_s[self.times_s.len() - 1]
     }
 
+    /// Pose at the first waypoint (t = 0).
     pub fn start(&self) -> &Pose {
         &self.start
     }
 
+    /// Pose at the last waypoint.
     pub fn end(&self) -> &Pose {
         &self.end
     }

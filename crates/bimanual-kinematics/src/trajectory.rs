@@ -14,6 +14,7 @@ use crate::se3::{Pose, from_euler_xyz, pose, rot_x, so3_exp, so3_log, to_euler_x
 /// refer to the body origin.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MotionState {
+    /// Pose of the body in the reference frame.
     pub pose: Pose,
     /// m/s
     pub linear_velocity: Vector3<f64>,
@@ -26,6 +27,7 @@ pub struct MotionState {
 }
 
 impl MotionState {
+    /// At `pose` with zero velocity and acceleration.
     pub fn at_rest(pose: Pose) -> Self {
         MotionState {
             pose,
@@ -54,11 +56,15 @@ impl MotionState {
 /// A payload's desired motion: point to point, or through timed waypoints.
 #[derive(Debug, Clone, PartialEq)]
 pub enum PayloadTrajectory {
+    /// Point to point: a quintic between two poses.
     Quintic(QuinticPose),
+    /// Through timed waypoints: a smooth spline.
     Waypoints(crate::spline::SplinePose),
 }
 
 impl PayloadTrajectory {
+    /// The desired motion at time `t` (s); at rest at the start before 0 and at the end after
+    /// the duration.
     #[inline]
     pub fn sample(&self, t: f64) -> MotionState {
         match self {
@@ -67,6 +73,7 @@ impl PayloadTrajectory {
         }
     }
 
+    /// Pose at t = 0.
     pub fn start(&self) -> &Pose {
         match self {
             PayloadTrajectory::Quintic(q) => q.start(),
@@ -74,6 +81,7 @@ impl PayloadTrajectory {
         }
     }
 
+    /// Pose at the end of the trajectory.
     pub fn end(&self) -> &Pose {
         match self {
             PayloadTrajectory::Quintic(q) => q.end(),
@@ -81,6 +89,7 @@ impl PayloadTrajectory {
         }
     }
 
+    /// Duration (s): the time at which the end pose is reached.
     pub fn duration_s(&self) -> f64 {
         match self {
             PayloadTrajectory::Quintic(q) => q.duration_s(),
@@ -169,18 +178,22 @@ impl QuinticPose {
         })
     }
 
+    /// Duration (s).
     pub fn duration_s(&self) -> f64 {
         self.duration_s
     }
 
+    /// The start pose, as given.
     pub fn start(&self) -> &Pose {
         &self.start
     }
 
+    /// The end pose, as given.
     pub fn end(&self) -> &Pose {
         &self.end
     }
 
+    /// How the orientation is interpolated.
     pub fn path(&self) -> OrientationPath {
         self.path
     }

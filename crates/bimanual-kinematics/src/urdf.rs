@@ -266,6 +266,7 @@ pub struct Overrides {
 }
 
 impl Overrides {
+    /// True when there is nothing to edit (no locked joints, no limits).
     pub fn is_empty(&self) -> bool {
         self.locked.is_empty() && self.limits.is_empty()
     }

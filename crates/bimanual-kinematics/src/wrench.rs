@@ -82,6 +82,7 @@ pub struct InternalWrench {
     /// |internal force| and |internal moment| of hand 1's share (N, N·m); hand 2's are equal
     /// and opposite for the force.
     pub force_norm_n: f64,
+    /// |internal moment| of hand 1's share (N·m), about its grasp point.
     pub moment_norm_nm: f64,
 }
 

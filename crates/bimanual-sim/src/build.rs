@@ -29,6 +29,7 @@ pub enum EngineKind {
 }
 
 impl EngineKind {
+    /// The engine's name as the CLI and logs spell it: `"kinematic"` or `"rapier"`.
     pub fn name(self) -> &'static str {
         match self {
             EngineKind::Kinematic => "kinematic",
@@ -57,9 +58,13 @@ impl FromStr for EngineKind {
 /// Physics settings a run overrides on top of the scenario's `[simulation]` table.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PhysicsOverrides {
+    /// Turns the feed-forward (gravity compensation and load sharing) on or off.
     pub feedforward: Option<bool>,
+    /// Physics steps per second (Hz), a whole multiple of the control rate.
     pub physics_rate_hz: Option<f64>,
+    /// Rapier substeps per physics step.
     pub substeps: Option<usize>,
+    /// PGS iterations per substep.
     pub pgs_iterations: Option<usize>,
     /// Gravitational acceleration in the root frame (m/s²).
     pub gravity_m_s2: Option<[f64; 3]>,
@@ -67,6 +72,7 @@ pub struct PhysicsOverrides {
     pub effort_scale: Option<f64>,
     /// Joint PD gains, one per joint (both arms).
     pub joint_stiffness_nm_per_rad: Option<Vec<f64>>,
+    /// Joint PD damping (N·m·s/rad), one per joint, the same for both arms.
     pub joint_damping_nms_per_rad: Option<Vec<f64>>,
 }
 
@@ -119,13 +125,19 @@ impl PhysicsOverrides {
 /// Everything a user chooses for one run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunConfig {
+    /// The per-run choices on top of the scenario (level, rate, health, record, arms).
     pub options: RunOptions,
+    /// Which plant the controllers drive.
     pub engine: EngineKind,
+    /// Physics settings that override the scenario's `[simulation]` table (Rapier only: setting
+    /// any with the kinematic engine is an error).
     pub physics: PhysicsOverrides,
+    /// Where and how to log the run (None: no log).
     pub log: Option<LogOptions>,
 }
 
 impl RunConfig {
+    /// `options` on `engine`, with no physics overrides and no log.
     pub fn new(options: RunOptions, engine: EngineKind) -> Self {
         RunConfig {
             options,
@@ -199,7 +211,9 @@ pub fn check_static_efforts(setup: &Setup, physics: &PhysicsSettings) -> Result<
 
 /// A runner and the physics settings it uses (None for the kinematic engine).
 pub struct Built {
+    /// The runner, ready to advance from t = 0.
     pub runner: Runner,
+    /// The physics settings after the overrides (None for the kinematic engine).
     pub physics: Option<PhysicsSettings>,
     /// The joint PD stiffness (N·m/rad) and damping (N·m·s/rad) each arm got (physics only).
     pub joint_gains: Option<[crate::physics::JointGains; 2]>,

@@ -19,13 +19,17 @@ pub const MAX_SAMPLES: usize = 4000;
 /// What the sweep found for one arm.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmReport {
+    /// The arm's name.
     pub arm: String,
     /// Smallest distance of any joint to its nearest limit (rad), the joint, and when (s).
     pub min_margin_rad: f64,
+    /// The joint with the smallest margin.
     pub min_margin_joint: String,
+    /// When the smallest margin occurred (s).
     pub min_margin_at_s: f64,
     /// Smallest singular value of the Jacobian along the path, and when (s).
     pub min_sigma: f64,
+    /// When the smallest singular value occurred (s).
     pub min_sigma_at_s: f64,
     /// The first time a joint reaches a limit (within 1e-6 rad): where a run's controller
     /// starts to lose the task if the others cannot take it over.
@@ -33,17 +37,23 @@ pub struct ArmReport {
     /// The largest joint speed along the path as a multiple of the joint's limit, the joint, and
     /// when; above 1 the motion is too fast for the arm.
     pub max_speed_ratio: f64,
+    /// The joint with the largest speed ratio.
     pub max_speed_joint: String,
+    /// When the largest speed ratio occurred (s).
     pub max_speed_at_s: f64,
     /// The first time the hand's target could not be reached (IK failed), with why.
     pub unreachable_at_s: Option<f64>,
+    /// The IK (or Jacobian) error at `unreachable_at_s`.
     pub unreachable_why: Option<String>,
 }
 
 /// The whole check.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Report {
+    /// Intervals the path was split into: IK was solved at `samples + 1` evenly spaced times
+    /// from 0 to the scenario's duration (fewer if a hand left reach).
     pub samples: usize,
+    /// What the sweep found for the left-side and the right-side arm.
     pub arms: [ArmReport; 2],
 }
 

@@ -75,14 +75,18 @@ impl Controller {
         self.coordinator.targets(i)
     }
 
+    /// The setup the controller was built from.
     pub fn setup(&self) -> &Setup {
         &self.setup
     }
 
+    /// The coordinator that steps both arms' resolved-motion controllers.
     pub fn coordinator(&self) -> &Coordinator {
         &self.coordinator
     }
 
+    /// The grasp the controller resolves through: each hand's `payload_from_hand` (the setup's,
+    /// or the one a [`Controller::reset`] with `regrasp` took).
     pub fn grasp(&self) -> &Grasp {
         self.coordinator.grasp()
     }

@@ -3,26 +3,40 @@
 use bimanual_kinematics::{KinematicsError, ModelError};
 use thiserror::Error;
 
+/// Everything that can stop a run or keep it from starting, with what went wrong and where.
 #[derive(Debug, Clone, Error, PartialEq)]
 pub enum SimError {
-    /// A scenario file or setting is invalid; `key` is the dotted TOML path.
+    /// A scenario file or setting is invalid; `key` is the dotted TOML path (or the position,
+    /// for a file that is not valid TOML).
     #[error("{source_name}: {key}: {problem}")]
     Scenario {
+        /// What names the scenario: its file path or built-in name (its `name` for errors found
+        /// when a run is set up).
         source_name: String,
+        /// The dotted TOML path of the bad setting (e.g. `payload.size_m`), or `line L, column C`
+        /// (or `(whole file)`) for a file that is not valid TOML.
         key: String,
+        /// What is wrong with it.
         problem: String,
     },
     /// The controller of an arm failed (e.g. IK could not reach the target).
     #[error("at t = {time_s:.4} s, arm {arm:?}: {error}")]
     Control {
+        /// Simulation time of the step that failed (s).
         time_s: f64,
         /// The arm's name.
         arm: String,
+        /// The controller's error.
         error: KinematicsError,
     },
     /// The simulation left the physically meaningful range.
     #[error("at t = {time_s:.4} s: {cause}")]
-    Diverged { time_s: f64, cause: String },
+    Diverged {
+        /// Simulation time of the check that failed (s).
+        time_s: f64,
+        /// What left the range, naming the arm, joint or quantity.
+        cause: String,
+    },
     /// A run that cannot work, found before it starts (e.g. actuators too weak to hold the
     /// start pose).
     #[error("before the run: {0}")]
@@ -43,11 +57,18 @@ pub enum SimError {
     /// closed chain.
     #[error("{message}")]
     Unhealthy {
+        /// Simulation time of the sample (s).
         time_s: f64,
+        /// The arm's name, or None for the closed chain.
         arm: Option<String>,
+        /// The quantity's name with its unit, e.g. `tracking_error_m` (see
+        /// [`crate::health::Quantity::name`]).
         quantity: &'static str,
+        /// Its value (m or rad, as the name says).
         value: f64,
+        /// The limit it exceeded (same unit).
         threshold: f64,
+        /// The whole sentence the error displays.
         message: String,
     },
     /// Memory for what the run asked for could not be reserved.
@@ -59,6 +80,7 @@ pub enum SimError {
 }
 
 impl SimError {
+    /// A [`SimError::Scenario`]: `problem` with `key` of the scenario `source_name`.
     pub fn scenario(source_name: &str, key: &str, problem: impl Into<String>) -> Self {
         SimError::Scenario {
             source_name: source_name.to_string(),

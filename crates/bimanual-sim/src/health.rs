@@ -19,12 +19,16 @@ use crate::error::SimError;
 pub struct HealthLimits {
     /// At setup, each hand within this of its grasp on the payload (m, rad).
     pub grasp_tolerance_m: f64,
+    /// At setup, each hand within this angle of its grasp on the payload (rad).
     pub grasp_tolerance_rad: f64,
     /// During the run, the payload as each hand carries it within this of the desired pose.
     pub max_tracking_error_m: f64,
+    /// During the run, the payload as each hand carries it within this angle of the desired
+    /// attitude (rad).
     pub max_tracking_error_rad: f64,
     /// During the run, the hands within this of their grasp relative to each other.
     pub max_residual_m: f64,
+    /// During the run, the hands within this angle of their grasp relative to each other (rad).
     pub max_residual_rad: f64,
 }
 
@@ -81,9 +85,15 @@ impl HealthLimits {
 /// What a check measures.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Quantity {
+    /// Distance (m) between the desired payload position and the payload as one hand carries it.
     TrackingPosition,
+    /// Rotation angle (rad) between the desired payload attitude and the payload as one hand
+    /// carries it.
     TrackingAttitude,
+    /// Position part (m) of the closed-chain residual: hand 1 relative to hand 0 against the
+    /// grasp.
     ResidualPosition,
+    /// Angle part (rad) of the closed-chain residual.
     ResidualAngle,
 }
 
@@ -153,13 +163,19 @@ impl Quantity {
 /// One quantity over its threshold, for one arm (or the closed chain, `arm = None`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Violation {
+    /// What was over its threshold.
     pub quantity: Quantity,
     /// Index of the arm (0, 1), or None for the closed chain.
     pub arm: Option<usize>,
+    /// The threshold it exceeded (m or rad, as `quantity`).
     pub threshold: f64,
+    /// When it was first over the threshold (s).
     pub first_time_s: f64,
+    /// Its value then (m or rad).
     pub first_value: f64,
+    /// The worst value seen (NaN if it ever was NaN).
     pub peak_value: f64,
+    /// When the worst value was seen (s).
     pub peak_time_s: f64,
     /// Samples over the threshold.
     pub samples: usize,
@@ -196,6 +212,7 @@ const MAX_VIOLATIONS: usize = 6;
 /// The policy as a run applies it.
 #[derive(Debug, Clone)]
 pub struct Health {
+    /// The thresholds it applies.
     pub limits: HealthLimits,
     /// Stop at the first violation (otherwise record and continue).
     pub strict: bool,
@@ -203,6 +220,7 @@ pub struct Health {
 }
 
 impl Health {
+    /// The policy with `limits`; `strict` stops at the first violation.
     pub fn new(limits: HealthLimits, strict: bool) -> Self {
         Health {
             limits,
@@ -211,6 +229,7 @@ impl Health {
         }
     }
 
+    /// The violations recorded so far, one per quantity and arm, in the order first seen.
     pub fn violations(&self) -> &[Violation] {
         &self.violations
     }

@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! The bimanual runner: drives the coordinated controllers against an engine (ideal kinematic,
 //! Rapier physics), records the run, and summarises it.
 

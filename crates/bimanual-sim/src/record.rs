@@ -33,20 +33,27 @@ fn too_large(samples: usize) -> SimError {
 pub struct Record {
     /// Joints of the left-side and right-side arm.
     pub dofs: [usize; 2],
+    /// Sample times (s).
     pub time_s: Vec<f64>,
     /// Measured joint angles (rad), velocities (rad/s), accelerations (rad/s², from the engine
     /// state differences): samples × (n_left + n_right).
     pub q: Vec<f64>,
+    /// Measured joint velocities (rad/s): samples × (n_left + n_right).
     pub qd: Vec<f64>,
+    /// Measured joint accelerations (rad/s², zero at t = 0): samples × (n_left + n_right).
     pub qdd: Vec<f64>,
     /// Commanded joint angles, velocities, accelerations: samples × (n_left + n_right).
     pub q_cmd: Vec<f64>,
+    /// Commanded joint velocities (rad/s): samples × (n_left + n_right).
     pub qd_cmd: Vec<f64>,
+    /// Commanded joint accelerations (rad/s²): samples × (n_left + n_right).
     pub qdd_cmd: Vec<f64>,
     /// Payload pose desired, actual (engine body, or the two arms' FK midpoint), and as seen
     /// through each arm's FK: samples × 16 (row-major 4x4), the last samples × 2 × 16.
     pub payload_desired: Vec<f64>,
+    /// Actual payload pose (`root_from_payload`): samples × 16.
     pub payload_actual: Vec<f64>,
+    /// The payload as each arm's FK and grasp carry it: samples × 2 × 16.
     pub payload_by_arm: Vec<f64>,
     /// Pose error desired − actual `[Δp; Δθ]` (m, rad), torso frame: samples × 6.
     pub error: Vec<f64>,
@@ -54,13 +61,17 @@ pub struct Record {
     pub residual: Vec<f64>,
     /// Smallest singular value of each arm's J and the damping used: samples × 2.
     pub sigma_min: Vec<f64>,
+    /// λ of each arm's damped inverse (0 away from singularities): samples × 2.
     pub damping: Vec<f64>,
     /// Per-step saturation flags (1.0 or 0.0): samples × 2.
     pub velocity_saturated: Vec<f64>,
+    /// Whether a joint position limit clipped each arm's command (1.0 or 0.0): samples × 2.
     pub position_saturated: Vec<f64>,
     /// Wrist wrenches `[f; τ]` at the sensor origin, in sensor and torso axes: samples × 2 × 6
     /// (physics engines only; empty otherwise).
     pub wrench_sensor: Vec<f64>,
+    /// The same wrist wrenches in torso axes (same point): samples × 2 × 6 (physics engines
+    /// only).
     pub wrench_torso: Vec<f64>,
     /// Wrench each hand applies to the payload about its grasp point (torso axes):
     /// samples × 2 × 6.
@@ -97,16 +108,28 @@ pub fn pose_at(v: &[f64], k: usize) -> Pose {
 
 /// One sample's worth of data.
 pub struct Sample<'a> {
+    /// Simulation time (s).
     pub t: f64,
+    /// Measured joint state of each arm.
     pub state: [&'a JointState; 2],
+    /// Measured joint accelerations (rad/s²) of each arm, by difference over the last control
+    /// period.
     pub qdd: &'a [DVector<f64>; 2],
+    /// Each arm's command for the coming control period.
     pub command: [CommandView<'a>; 2],
+    /// Desired payload pose, root frame.
     pub desired: &'a Pose,
+    /// Actual payload pose, root frame: the engine's payload body, or the two arms' FK midpoint.
     pub actual: &'a Pose,
+    /// The payload as each arm's FK and grasp carry it, root frame.
     pub by_arm: &'a [Pose; 2],
+    /// Closed-chain residual `[Δp; Δθ]` (m, rad) in hand 0's frame.
     pub residual: &'a Vector6<f64>,
+    /// What each arm's last control step did.
     pub info: &'a [StepInfo; 2],
+    /// The physics engine's readings (None for the kinematic engine).
     pub sensing: Option<&'a Sensing>,
+    /// Internal wrench of the hands on the payload (physics engines only).
     pub internal: Option<&'a InternalWrench>,
 }
 
@@ -117,7 +140,10 @@ pub enum RecordMode {
     /// Every sample (t = 0 and after every control period).
     Full,
     /// About `rate_hz` samples per second (every k-th control period), plus the last one.
-    Decimated { rate_hz: f64 },
+    Decimated {
+        /// Samples to keep per second of simulated time (Hz), at most the control rate.
+        rate_hz: f64,
+    },
     /// No samples: only the summary.
     Summary,
 }
@@ -254,14 +280,18 @@ impl Record {
         }
     }
 
+    /// Samples held.
     pub fn len(&self) -> usize {
         self.time_s.len()
     }
 
+    /// Whether no sample is held.
     pub fn is_empty(&self) -> bool {
         self.time_s.is_empty()
     }
 
+    /// Appends sample `s`; within the room [`Record::try_with_capacity`] reserved it does not
+    /// allocate.
     pub fn push(&mut self, s: &Sample<'_>) {
         self.time_s.push(s.t);
         for i in 0..2 {

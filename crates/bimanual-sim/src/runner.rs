@@ -38,6 +38,7 @@ pub struct Runner {
 }
 
 impl Runner {
+    /// A run of `setup` on `engine` without a log; sample 0 (t = 0) is recorded.
     pub fn new(setup: Setup, engine: Box<dyn Engine>) -> Result<Runner, SimError> {
         Runner::with_log(setup, engine, None)
     }
@@ -79,26 +80,32 @@ impl Runner {
         Ok(runner)
     }
 
+    /// The run's setup.
     pub fn setup(&self) -> &Setup {
         self.controller.setup()
     }
 
+    /// The engine being driven.
     pub fn engine(&self) -> &dyn Engine {
         &*self.engine
     }
 
+    /// Control periods run so far.
     pub fn steps_done(&self) -> usize {
         self.step
     }
 
+    /// Control periods of the whole run.
     pub fn steps_total(&self) -> usize {
         self.controller.setup().n_steps
     }
 
+    /// Whether every control period has run.
     pub fn is_done(&self) -> bool {
         self.step >= self.controller.setup().n_steps
     }
 
+    /// The samples kept so far.
     pub fn record(&self) -> &Record {
         &self.record
     }
@@ -108,6 +115,7 @@ impl Runner {
         std::mem::take(&mut self.record)
     }
 
+    /// The record (what was kept so far), consuming the runner.
     pub fn into_record(mut self) -> Record {
         self.take_record()
     }

@@ -14,6 +14,7 @@ use crate::scenario::{Initial, Scenario};
 /// Choices a user makes per run, on top of the scenario.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunOptions {
+    /// The level the payload motion is resolved at (RMPC, RMRC or RMAC).
     pub level: Level,
     /// Overrides the scenario's control rate (Hz).
     pub control_rate_hz: Option<f64>,
@@ -23,6 +24,7 @@ pub struct RunOptions {
     pub feedback: Option<Feedback>,
     /// Run-health thresholds, and whether a violation stops the run.
     pub health: HealthLimits,
+    /// Stop at the first health violation (otherwise record it and keep going).
     pub strict: bool,
     /// What the run keeps of its samples.
     pub record: RecordMode,
@@ -32,6 +34,8 @@ pub struct RunOptions {
 }
 
 impl RunOptions {
+    /// Options at `level` that keep the scenario's choices (rate, feedback, open loop, arms), with
+    /// the default health limits, strict, and every sample recorded.
     pub fn new(level: Level) -> Self {
         RunOptions {
             level,
@@ -81,18 +85,30 @@ pub fn step_count(duration_s: f64, rate_hz: f64) -> Result<usize, String> {
 /// A run's starting point.
 #[derive(Debug, Clone)]
 pub struct Setup {
+    /// Names of the left-side (0) and right-side (1) arm.
     pub arm_names: [String; 2],
+    /// The two arms' kinematic chains, in the same order.
     pub chains: [Chain; 2],
+    /// The scenario the run follows.
     pub scenario: Scenario,
+    /// The controllers' settings: level, gains, feedback, null space, discretisation.
     pub settings: ControlSettings,
     /// Initial joint angles (rad), one entry per joint of each arm.
     pub q0: [Vec<f64>; 2],
+    /// Each hand's `payload_from_hand`, taken from the arms' FK at `q0` and `payload_start`, so
+    /// the chain closes exactly.
     pub grasp: Grasp,
+    /// The payload's pose at t = 0, root frame (the trajectory's start).
     pub payload_start: Pose,
+    /// The control period (s).
     pub control_period_s: f64,
+    /// Control periods in the run.
     pub n_steps: usize,
+    /// The run-health thresholds.
     pub health: HealthLimits,
+    /// Stop at the first health violation (otherwise record it and keep going).
     pub strict: bool,
+    /// What the run keeps of its samples.
     pub record: RecordMode,
 }
 
@@ -199,6 +215,8 @@ fn solve_posture(chain: &Chain, hand: &Pose) -> Result<Vec<f64>, bimanual_kinema
 }
 
 impl Setup {
+    /// Picks the arms, checks the scenario and the options against the robot, solves (or checks)
+    /// the initial posture and fixes the grasp.
     pub fn new(robot: &Robot, scenario: &Scenario, options: &RunOptions) -> Result<Setup, SimError> {
         let [(n0, c0), (n1, c1)] = pick_arms(robot, options.arms.as_ref().or(scenario.arms.as_ref()))?;
         let rate = options.control_rate_hz.unwrap_or(scenario.control_rate_hz);

@@ -25,12 +25,15 @@ pub struct Summary {
     pub max_attitude_error_deg: f64,
     /// max closed-chain residual: relative hand position (mm) and angle (deg).
     pub max_residual_mm: f64,
+    /// max closed-chain residual angle (deg).
     pub max_residual_deg: f64,
     /// Control steps in which a speed or a position limit was active, per arm.
     pub velocity_saturated_steps: [usize; 2],
+    /// Control steps in which a joint position limit clipped the command, per arm.
     pub position_saturated_steps: [usize; 2],
     /// Smallest σ_min(J) seen, per arm.
     pub min_sigma: [f64; 2],
+    /// Samples summarised (t = 0 and every control period).
     pub samples: usize,
     /// Physics engines only (None otherwise): peak and RMS of |squeeze| (N), of the internal
     /// force and moment norms (N, N·m), the largest weld opening (m, rad), and control periods
@@ -43,16 +46,27 @@ pub struct Summary {
     pub violations: Vec<Violation>,
 }
 
+/// The physics-only part of a [`Summary`]: internal wrench of the hands on the payload, weld
+/// openings and torque saturation.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct InternalSummary {
+    /// Largest |squeeze| along the line between the grasp points (N).
     pub peak_squeeze_n: f64,
+    /// RMS squeeze (N).
     pub rms_squeeze_n: f64,
+    /// Largest internal force norm (N).
     pub peak_internal_force_n: f64,
+    /// RMS internal force norm (N).
     pub rms_internal_force_n: f64,
+    /// Largest internal moment norm (N·m).
     pub peak_internal_moment_nm: f64,
+    /// RMS internal moment norm (N·m).
     pub rms_internal_moment_nm: f64,
+    /// Largest weld opening of either hand, position (m).
     pub max_weld_error_m: f64,
+    /// Largest weld opening of either hand, angle (rad).
     pub max_weld_error_rad: f64,
+    /// Samples with at least one joint at its torque limit, per arm.
     pub torque_saturated_steps: [usize; 2],
 }
 
@@ -79,18 +93,25 @@ pub fn euler_errors_deg(
 pub struct SummaryRow {
     /// Pose error desired − actual `[Δp; Δθ]` (m, rad).
     pub error: Vector6<f64>,
+    /// Desired payload pose, root frame.
     pub desired: Pose,
+    /// Actual payload pose, root frame.
     pub actual: Pose,
     /// Closed-chain residual `[Δp; Δθ]` (m, rad).
     pub residual: Vector6<f64>,
+    /// A joint speed limit scaled the arm's command down, per arm.
     pub velocity_saturated: [bool; 2],
+    /// A joint position limit clipped the arm's command, per arm.
     pub position_saturated: [bool; 2],
     /// σ_min of each arm's J (sample 0: at the start posture).
     pub sigma_min: [f64; 2],
     /// Physics engines: squeeze, |internal force|, |internal moment|; weld openings
     /// (m, rad per arm); joints at their torque limit per arm.
     pub internal: Option<[f64; 3]>,
+    /// Weld openings: position (m) and angle (rad) of arm 0, then of arm 1 (zeros without
+    /// physics).
     pub weld_error: [f64; 4],
+    /// Joints at their torque limit, per arm (zeros without physics).
     pub torque_saturated: [f64; 2],
 }
 
@@ -105,6 +126,7 @@ pub struct SummaryBuilder {
 }
 
 impl SummaryBuilder {
+    /// An empty builder.
     pub fn new() -> Self {
         SummaryBuilder {
             s: Summary {
@@ -115,6 +137,7 @@ impl SummaryBuilder {
         }
     }
 
+    /// Adds one sample.
     pub fn add(&mut self, row: &SummaryRow) {
         let s = &mut self.s;
         let e = &row.error;

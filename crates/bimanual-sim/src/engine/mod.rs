@@ -32,7 +32,9 @@ pub struct WristWrench {
 /// What a physics engine measures beyond the joints.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Sensing {
+    /// The payload body's pose in the torso frame (`torso_from_payload`, origin at its centre).
     pub payload_pose: Pose,
+    /// Wrist force/torque readings of the left-side (0) and right-side (1) arm.
     pub wrist_wrench: [WristWrench; 2],
     /// Wrench each hand applies to the payload about its grasp point, torso axes, `[f; τ]`.
     pub on_payload: [Vector6<f64>; 2],

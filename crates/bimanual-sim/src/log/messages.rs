@@ -17,18 +17,26 @@ use prost_types::{DescriptorProto, FieldDescriptorProto, FileDescriptorProto, Fi
 /// the sensor frame `frame_id` and in the torso frame `torso_frame_id`.
 #[derive(Clone, PartialEq, Message)]
 pub struct WrenchStamped {
+    /// Log time of the reading ([`crate::log::LOG_EPOCH_NS`] + simulation time).
     #[prost(message, optional, tag = "1")]
     pub timestamp: Option<Timestamp>,
+    /// Name of the frame whose axes `force` and `torque` are in (the writer sets
+    /// `<arm>_ft_sensor`).
     #[prost(string, tag = "2")]
     pub frame_id: String,
+    /// Force (N), sensor axes.
     #[prost(message, optional, tag = "3")]
     pub force: Option<Vector3>,
+    /// Torque (N·m) about the sensor origin, sensor axes.
     #[prost(message, optional, tag = "4")]
     pub torque: Option<Vector3>,
+    /// Name of the torso (root) frame whose axes `force_in_torso` and `torque_in_torso` are in.
     #[prost(string, tag = "5")]
     pub torso_frame_id: String,
+    /// The same force (N) in torso axes.
     #[prost(message, optional, tag = "6")]
     pub force_in_torso: Option<Vector3>,
+    /// The same torque (N·m) about the sensor origin, in torso axes.
     #[prost(message, optional, tag = "7")]
     pub torque_in_torso: Option<Vector3>,
 }
@@ -37,16 +45,22 @@ pub struct WrenchStamped {
 /// differences (deg), and the norms.
 #[derive(Clone, PartialEq, Message)]
 pub struct TrackingError {
+    /// Log time of the sample ([`crate::log::LOG_EPOCH_NS`] + simulation time).
     #[prost(message, optional, tag = "1")]
     pub timestamp: Option<Timestamp>,
+    /// Position error desired − actual per torso axis (mm).
     #[prost(message, optional, tag = "2")]
     pub position_mm: Option<Vector3>,
+    /// Difference desired − actual of the x-y-z Euler angles (deg, each wrapped into [−180, 180)).
     #[prost(message, optional, tag = "3")]
     pub euler_xyz_deg: Option<Vector3>,
+    /// Difference desired − actual of the z-y-x Euler angles (deg, each wrapped into [−180, 180)).
     #[prost(message, optional, tag = "4")]
     pub euler_zyx_deg: Option<Vector3>,
+    /// Norm of the position error (mm).
     #[prost(double, tag = "5")]
     pub position_norm_mm: f64,
+    /// Rotation angle between the desired and the actual attitude (deg).
     #[prost(double, tag = "6")]
     pub attitude_deg: f64,
 }
@@ -55,12 +69,16 @@ pub struct TrackingError {
 /// pressing together) and the norms of the internal force (N) and moment (N·m).
 #[derive(Clone, PartialEq, Message)]
 pub struct InternalForce {
+    /// Log time of the sample ([`crate::log::LOG_EPOCH_NS`] + simulation time).
     #[prost(message, optional, tag = "1")]
     pub timestamp: Option<Timestamp>,
+    /// Squeeze along the line between the grasp points (N, positive pressing together).
     #[prost(double, tag = "2")]
     pub squeeze_n: f64,
+    /// Norm of the internal force of the left-side hand's share (N).
     #[prost(double, tag = "3")]
     pub internal_force_n: f64,
+    /// Norm of the internal moment of the left-side hand's share, about its grasp point (N·m).
     #[prost(double, tag = "4")]
     pub internal_moment_nm: f64,
 }

@@ -106,13 +106,21 @@ impl LogOptions {
 /// What the log needs to know about the run, once.
 #[derive(Debug, Clone)]
 pub struct LogContext {
+    /// The robot's URDF text (for `/robot_description` and `/tf`).
     pub urdf: String,
+    /// Name of the robot's root link: the frame of the payload poses and of the torso-axes
+    /// wrenches.
     pub root_frame: String,
+    /// Names of the left-side (0) and right-side (1) arm, as the `/wrench/<arm>` topics use them.
     pub arm_names: [String; 2],
     /// Joint names of each arm, in chain order.
     pub joint_names: [Vec<String>; 2],
+    /// The payload box's edge lengths along its x, y, z axes (m).
     pub payload_size_m: Vector3<f64>,
+    /// The run's control rate (Hz): the log takes one sample per control period.
     pub control_rate_hz: f64,
+    /// Whether the engine simulates physics (then joint efforts, wrenches and the internal force
+    /// are logged).
     pub physics: bool,
     /// Written as the first metadata record, `bimanual.run`.
     pub metadata: BTreeMap<String, String>,

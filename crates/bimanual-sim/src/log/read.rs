@@ -14,10 +14,15 @@ use crate::error::SimError;
 /// One channel of the file, as its summary lists it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TopicInfo {
+    /// The channel's topic (`/joint_states`, ...).
     pub topic: String,
+    /// Its schema's name (empty if it has none).
     pub schema: String,
+    /// Its schema's encoding (`protobuf`; empty if it has none).
     pub schema_encoding: String,
+    /// Its message encoding (`protobuf`, or `json` for logs before 0.2).
     pub message_encoding: String,
+    /// Messages on the channel, from the file's statistics (0 if it has none).
     pub count: u64,
 }
 
@@ -25,8 +30,11 @@ pub struct TopicInfo {
 /// row after row.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Series {
+    /// Time of each sample (s of simulation time).
     pub time_s: Vec<f64>,
+    /// Numbers per sample.
     pub width: usize,
+    /// The samples' numbers, `width` per sample, one sample after the other.
     pub values: Vec<f64>,
 }
 
@@ -38,10 +46,12 @@ impl Series {
         }
     }
 
+    /// Samples in the series.
     pub fn len(&self) -> usize {
         self.time_s.len()
     }
 
+    /// Whether the series has no samples.
     pub fn is_empty(&self) -> bool {
         self.time_s.is_empty()
     }
@@ -64,18 +74,23 @@ pub fn seconds(t_ns: u64) -> f64 {
 pub struct LogColumns {
     /// `bimanual.run` and `bimanual.result` metadata (and any other record, by name).
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// Every channel of the file, in channel id order.
     pub topics: Vec<TopicInfo>,
+    /// The robot's URDF from `/robot_description` (empty if the file has none).
     pub urdf: String,
     /// Names of the joints in `/joint_states`, in message order.
     pub joint_names: Vec<String>,
     /// `/joint_states`: per joint, position (rad), velocity (rad/s), effort (N·m; NaN without
     /// physics), as three series of one value per joint.
     pub position: Series,
+    /// `/joint_states` velocities (rad/s), one value per joint.
     pub velocity: Series,
+    /// `/joint_states` efforts (N·m; NaN without physics), one value per joint.
     pub effort: Series,
     /// `/payload/desired` and `/payload/actual`: torso_from_payload as position (m) then
     /// quaternion (x, y, z, w).
     pub payload_desired: Series,
+    /// `/payload/actual`: torso_from_payload as position (m) then quaternion (x, y, z, w).
     pub payload_actual: Series,
     /// `/tracking_error`: position error (mm, 3) then x-y-z Euler error (deg, 3).
     pub tracking_error: Series,

@@ -20,11 +20,13 @@ use crate::error::SimError;
 pub struct RecoverReport {
     /// The complete log written.
     pub output: PathBuf,
+    /// Messages copied into the new log.
     pub messages: u64,
     /// Complete chunks read (each holds the messages of a fraction of a second).
     pub chunks: u64,
     /// Log time (ns) of the first and last message recovered.
     pub first_ns: u64,
+    /// Log time (ns) of the last message recovered.
     pub last_ns: u64,
     /// Bytes at the end that did not form a complete record: the chunk the run was writing.
     pub dropped_bytes: u64,

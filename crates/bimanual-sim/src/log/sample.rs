@@ -22,14 +22,17 @@ impl JointValues {
         JointValues { len, values }
     }
 
+    /// The values, one per joint.
     pub fn as_slice(&self) -> &[f64] {
         &self.values[..self.len]
     }
 
+    /// Number of joints.
     pub fn len(&self) -> usize {
         self.len
     }
 
+    /// Whether there are no joints.
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
@@ -51,14 +54,22 @@ impl std::ops::IndexMut<usize> for JointValues {
 /// One sample of the run, copied to the writer thread.
 #[derive(Debug, Clone, Copy)]
 pub struct LogSample {
+    /// Simulation time (s).
     pub t: f64,
+    /// Measured joint angles (rad) of the left-side and right-side arm.
     pub q: [JointValues; 2],
+    /// Measured joint velocities (rad/s) of each arm.
     pub qd: [JointValues; 2],
+    /// Actuator joint torques (N·m) of each arm (physics engines only).
     pub joint_torque_nm: Option<[JointValues; 2]>,
+    /// Desired payload pose in the root frame (`root_from_payload`).
     pub desired: Pose,
+    /// Actual payload pose in the root frame: the engine's payload body, or the midpoint of the
+    /// two arms' estimates from FK.
     pub actual: Pose,
     /// `[f; τ]` the arm exerts on the hand at the sensor origin, sensor and torso axes.
     pub wrench_sensor: Option<[[f64; 6]; 2]>,
+    /// The same wrenches in torso axes (same point), per arm (physics engines only).
     pub wrench_torso: Option<[[f64; 6]; 2]>,
     /// squeeze (N), |internal force| (N), |internal moment| (N·m)
     pub internal: Option<[f64; 3]>,

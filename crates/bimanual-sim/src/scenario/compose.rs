@@ -13,19 +13,26 @@ use crate::error::SimError;
 /// Everything [`from_hands`] needs besides the robot.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FromHands {
+    /// The scenario's `name`.
     pub name: String,
     /// The arms holding the payload's left (+y) and right (−y) side, and their joint angles
     /// (rad) at the start.
     pub arms: [String; 2],
+    /// Joint angles (rad) of the left-side and right-side arm at the start.
     pub q: [Vec<f64>; 2],
     /// The payload: box size (m), mass (kg), principal moments about its centre (kg·m²).
     pub size_m: [f64; 3],
+    /// Payload mass (kg).
     pub mass_kg: f64,
+    /// Payload principal moments of inertia about its centre (kg·m²).
     pub inertia_kg_m2: [f64; 3],
     /// The payload's motion: `root_from_payload` at `times_s` (the first at 0: the start pose).
     pub times_s: Vec<f64>,
+    /// `root_from_payload` at each of `times_s`.
     pub poses: Vec<Pose>,
+    /// Time held at the last pose after the motion (s).
     pub hold_s: f64,
+    /// Control rate (Hz).
     pub control_rate_hz: f64,
     /// The URDF file to name in `[robot]` (None: no `[robot]` table; pass the robot to runs).
     pub urdf: Option<String>,

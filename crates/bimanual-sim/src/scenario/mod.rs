@@ -45,7 +45,9 @@ pub use toml::{Table as TomlTable, Value as TomlValue};
 /// The payload: a box with its mass properties about its centre, in its own frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Payload {
+    /// Edge lengths of the box along the payload's x, y, z axes (m).
     pub size_m: Vector3<f64>,
+    /// Mass (kg).
     pub mass_kg: f64,
     /// About the centre, payload axes (kg·m²).
     pub inertia_kg_m2: Matrix3<f64>,
@@ -71,31 +73,47 @@ pub enum Initial {
     Natural,
     /// Given in the file (rad), one entry per joint of the arm holding the payload's left
     /// (+y) and right (−y) side.
-    Given { left: Vec<f64>, right: Vec<f64> },
+    Given {
+        /// Joint angles of the left-side arm (rad).
+        left: Vec<f64>,
+        /// Joint angles of the right-side arm (rad).
+        right: Vec<f64>,
+    },
 }
 
 /// A validated scenario, in SI units.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
+    /// The file's `name`.
     pub name: String,
+    /// The file's `description` (empty if absent).
     pub description: String,
     /// Source text (for logs and reproducibility).
     pub source_text: String,
     /// What errors call the scenario: its file path or built-in name (relative `[robot] urdf`
     /// paths were resolved against its folder).
     pub source_name: String,
+    /// The file's `level`, the default of `bimanual run` (None: not given).
     pub default_level: Option<Level>,
+    /// The payload's size and mass properties.
     pub payload: Payload,
+    /// The payload's desired motion, `root_from_payload` over time.
     pub trajectory: PayloadTrajectory,
     /// Extra time at the end pose after the motion (s).
     pub hold_s: f64,
+    /// How the hands hold the payload.
     pub grasp: GraspKind,
+    /// Where the arms start.
     pub initial: Initial,
+    /// `[control] control_rate_hz` (Hz; 1000 if absent).
     pub control_rate_hz: f64,
+    /// The secondary objective in the null space (`[control] null_space`).
     pub null_space: NullSpace,
     /// `[control] null_ramp_s` (s) and `saturate_in_null_space`; controller defaults if absent.
     pub null_ramp_s: Option<f64>,
+    /// `[control] saturate_in_null_space`: take joints at a limit out of the solve.
     pub saturate_in_null_space: Option<bool>,
+    /// The feedback and null-space gains (`[control]`).
     pub gains: Gains,
     /// Joint state RMRC and RMAC close their feedback on.
     pub feedback: Feedback,
@@ -103,10 +121,15 @@ pub struct Scenario {
     pub open_loop: bool,
     /// Physics settings the file asks for (`[simulation]`); engine defaults where absent.
     pub physics_rate_hz: Option<f64>,
+    /// `[simulation] substeps`: Rapier substeps per physics step.
     pub substeps: Option<usize>,
+    /// `[simulation] pgs_iterations`: PGS iterations per substep.
     pub pgs_iterations: Option<usize>,
+    /// `[simulation] feedforward`: gravity compensation and load sharing on or off.
     pub feedforward: Option<bool>,
+    /// `[simulation] joint_stiffness_nm_per_rad`: joint PD stiffness (N·m/rad), one per joint.
     pub joint_stiffness_nm_per_rad: Option<Vec<f64>>,
+    /// `[simulation] joint_damping_nms_per_rad`: joint PD damping (N·m·s/rad), one per joint.
     pub joint_damping_nms_per_rad: Option<Vec<f64>>,
     /// Gravitational acceleration in the root frame (m/s²); None: 9.81 along −z.
     pub gravity_m_s2: Option<[f64; 3]>,
@@ -138,9 +161,14 @@ pub enum RobotSource {
 /// One arm of a scenario's robot: its chain in the URDF and its wrist sensor frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmSpec {
+    /// The arm's name, as runs refer to it.
     pub name: String,
+    /// The URDF link the chain starts from.
     pub base_link: String,
+    /// The URDF link the chain ends at.
     pub tip_link: String,
+    /// The wrist force/torque sensor frame (None: `<arm>_ft_sensor` if the chain has it, else the
+    /// tip link).
     pub sensor_frame: Option<String>,
     /// The tool frame on the tip link (None: the tip link).
     pub tip_from_tool: Option<Pose>,
@@ -149,6 +177,7 @@ pub struct ArmSpec {
 /// The `[robot]` table, validated.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotSpec {
+    /// Where the robot comes from.
     pub source: RobotSource,
     /// Empty for a built-in robot (its arms are its own).
     pub arms: Vec<ArmSpec>,

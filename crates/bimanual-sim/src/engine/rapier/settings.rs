@@ -8,10 +8,14 @@ use bimanual_kinematics::Chain;
 
 use crate::error::SimError;
 
-/// Upper bounds of the physics settings (see [`RapierEngine::new`]).
+/// Most substeps per physics step; this and the three bounds below are the upper bounds of the
+/// physics settings (see [`RapierEngine::new`](super::RapierEngine::new)).
 pub const MAX_SUBSTEPS: usize = 100;
+/// Most PGS iterations per substep.
 pub const MAX_PGS_ITERATIONS: usize = 1000;
+/// Most physics steps per control period (physics rate / control rate).
 pub const MAX_PHYSICS_STEPS_PER_CONTROL: usize = 100;
+/// Most solver passes per control period: physics steps × substeps × PGS iterations.
 pub const MAX_SOLVER_PASSES_PER_CONTROL: usize = 10_000;
 
 /// Physics settings; the defaults are chosen by measurement (`docs/physics.md`).
@@ -26,6 +30,8 @@ pub struct PhysicsSettings {
     /// Joint PD stiffness (N·m/rad) and damping (N·m·s/rad), one entry per joint, the same for
     /// both arms; None: [`default_joint_gains`] for each arm.
     pub joint_stiffness_nm_per_rad: Option<Vec<f64>>,
+    /// Joint PD damping (N·m·s/rad), one entry per joint, the same for both arms; None:
+    /// [`default_joint_gains`] for each arm.
     pub joint_damping_nms_per_rad: Option<Vec<f64>>,
     /// The wrist sensor frame of the left-side and right-side arm (a link fixed to the arm's
     /// last moving link); None: `<arm>_ft_sensor` where the chain has it, else the tip link.
@@ -130,6 +136,7 @@ pub type JointGains = (Vec<f64>, Vec<f64>);
 /// The built-in humanoid's joint PD gains, tuned by measurement (`docs/physics.md`): stiffness
 /// (N·m/rad) and damping (N·m·s/rad) of joints 1..7.
 pub const HUMANOID_JOINT_STIFFNESS_NM_PER_RAD: [f64; 7] = [20000.0, 20000.0, 20000.0, 10000.0, 3000.0, 3000.0, 3000.0];
+/// The built-in humanoid's tuned joint PD damping (N·m·s/rad) of joints 1..7.
 pub const HUMANOID_JOINT_DAMPING_NMS_PER_RAD: [f64; 7] = [400.0, 400.0, 400.0, 200.0, 40.0, 40.0, 40.0];
 
 /// Stiffness per unit of effort limit (1/rad) and damping time (s) of the derived gains: a

@@ -457,3 +457,32 @@ def test_a_damaged_chunk_is_a_log_error_never_wrong_numbers_and_bad_topics_are_r
         read_log(path, topics="/tf")
     with pytest.raises(bimanual.ArgumentError, match="'/nonexistent' is not a topic"):
         read_log(path, topics=["/tf", "/nonexistent"])
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+def test_each_compression_reads_back_bit_for_bit_by_both_readers(tmp_path, compression):
+    path = tmp_path / f"{compression}.mcap"
+    r = bimanual.run("paper-rmac", level="acceleration", engine="rapier", log=path, log_compression=compression,
+                     progress=False)
+    with open(path, "rb") as f:
+        chunks = mcap_reader.make_reader(f).get_summary().chunk_indexes
+    assert chunks and {c.compression for c in chunks} == {"" if compression == "none" else compression}
+    log = read_log(path)
+    np.testing.assert_array_equal(log.q, r.q)
+    np.testing.assert_array_equal(log.wrench_sensor, r.wrench_sensor)
+    # The independent reader decodes every message of the file, /joint_states equal to the run's.
+    _, messages, _ = read_all(path)
+    joints = [decode(s, m) for t, s, m in messages if t == "/joint_states"]
+    assert len(joints) == len(r.time_s)
+    np.testing.assert_array_equal([j.position for j in joints[-1].joints], np.concatenate([r.q[-1, 0], r.q[-1, 1]]))
+
+
+def test_a_bad_compression_is_an_argument_error_before_anything_is_written(tmp_path):
+    with pytest.raises(bimanual.ArgumentError, match=r'log_compression: expected "zstd", "lz4" or "none", got "gzip"'):
+        bimanual.run("paper-rmpc", log=tmp_path / "x.mcap", log_compression="gzip", progress=False)
+    with pytest.raises(bimanual.ArgumentTypeError, match="log_compression"):
+        bimanual.run("paper-rmpc", log=tmp_path / "x.mcap", log_compression=3, progress=False)
+    assert not (tmp_path / "x.mcap").exists()
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    with pytest.raises(bimanual.ArgumentError, match=r'^compression: expected'):
+        c.open_log(tmp_path / "y.mcap", compression="LZ4")

@@ -188,8 +188,10 @@ def test_rapier_on_other_robots_tracks_and_the_wrist_sensors_carry_the_payload(t
         urdf, arms, carry = {"talos": (talos_urdf(), ARMS_TALOS, CARRY_TALOS),
                              "baxter": (baxter_urdf(), ARMS_BAXTER, CARRY_BAXTER)}[robot]
     mass_kg = 2.0
+    log = tmp_path / "run.mcap"
     r = bimanual.run(str(write_scenario(tmp_path, urdf, arms, carry, mass_kg=mass_kg)), level="velocity",
-                     engine="rapier", progress=False)
+                     engine="rapier", log=log, log_rate_hz={"joints": 10, "wrenches": 10, "payload": 10, "tf": 10},
+                     progress=False)
     s = r.summary()
     # Measured: UR5 4.6e-5 mm, TALOS 1.4e-4 mm, Baxter 1.1e-3 mm (its s1 joints near their limit).
     assert max(s.max_position_error_mm) < 0.01, s
@@ -200,6 +202,27 @@ def test_rapier_on_other_robots_tracks_and_the_wrist_sensors_carry_the_payload(t
     # Gains the robot's own effort limits gave (k = 60/rad · effort), reported per arm.
     efforts = bimanual.Robot.from_urdf(urdf, arms=arms).arm("left").effort_limits
     np.testing.assert_allclose(r.physics["joint_stiffness_nm_per_rad"]["left"], 60.0 * np.asarray(efforts))
+    # The log names each wrench's frame as the sensor frame the engine used (here the tip link),
+    # a frame /tf carries, so Foxglove can place the arrows.
+    frames = logged_wrench_and_tf_frames(log)
+    for name, (_, tip) in arms.items():
+        assert frames["wrench"][name] == {tip}, frames["wrench"]
+        assert tip in frames["tf"]
+
+
+def logged_wrench_and_tf_frames(path):
+    """The frame_ids of /wrench/<arm> and the child frames of /tf, decoded independently."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    wrench, tf = {}, set()
+    with open(path, "rb") as f:
+        for _, channel, _, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            if channel.topic.startswith("/wrench/"):
+                wrench.setdefault(channel.topic.removeprefix("/wrench/"), set()).add(decoded.frame_id)
+            elif channel.topic == "/tf":
+                tf.update(t.child_frame_id for t in decoded.transforms)
+    return {"wrench": wrench, "tf": tf}
 
 
 def test_talos_default_null_space_tracks_as_well_as_none_where_limits_bind(tmp_path):

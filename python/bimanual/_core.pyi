@@ -289,9 +289,11 @@ class Controller:
         live: bool = False,
         live_host: str | None = None,
         live_port: int | None = None,
+        compression: str = "zstd",
     ) -> ControllerLog:
         """An MCAP log of this loop (the file ``run(log=...)`` writes) and/or a live view of it
-        (``live=True``); open it after :meth:`reset`."""
+        (``live=True``); open it after :meth:`reset`. ``compression``: the file's chunk
+        compression, ``"zstd"``, ``"lz4"`` or ``"none"``."""
     def step_into(
         self,
         t_s: float,
@@ -445,6 +447,7 @@ class Simulation:
         overwrite: bool = False,
         log_tf_rate_hz: float | None = None,
         log_rate_hz: Mapping[str, float | None] | None = None,
+        log_compression: str = "zstd",
         live: bool = False,
         live_host: str | None = None,
         live_port: int | None = None,

@@ -297,6 +297,7 @@ def run(
     overwrite: bool = False,
     log_tf_rate_hz: float | None = None,
     log_rate_hz: Mapping[str, float | None] | None = None,
+    log_compression: str = "zstd",
     live: bool = False,
     live_host: str | None = None,
     live_port: int | None = None,
@@ -359,6 +360,9 @@ def run(
             (``/tf``, ``/scene``, 50 Hz by default). A group is logged every
             round(control rate / rate)-th step.
         log_tf_rate_hz: the same as ``log_rate_hz={"tf": ...}`` (kept from 0.1).
+        log_compression: how the log file's chunks are compressed: ``"zstd"`` (the smallest
+            files), ``"lz4"`` (about half the writer's CPU time, larger files) or ``"none"``;
+            all three open in Foxglove (see ``docs/logging.md``).
         live: serve the run's topics live over Foxglove's WebSocket protocol while it runs
             (in the Foxglove app: Open connection → Foxglove WebSocket →
             ``ws://127.0.0.1:8765``), with or without ``log``. A client that connects late
@@ -406,7 +410,8 @@ def run(
                      control_rate_hz=control_rate_hz, open_loop=open_loop, feedback=feedback,
                      feedforward=feedforward, physics_rate_hz=physics_rate_hz, substeps=substeps,
                      pgs_iterations=pgs_iterations, log=log, overwrite=overwrite,
-                     log_tf_rate_hz=log_tf_rate_hz, log_rate_hz=log_rate_hz, live=live, live_host=live_host,
+                     log_tf_rate_hz=log_tf_rate_hz, log_rate_hz=log_rate_hz, log_compression=log_compression,
+                     live=live, live_host=live_host,
                      live_port=live_port, realtime=realtime, strict=strict, health=health,
                      record=record, record_rate_hz=record_rate_hz, arms=arms, gravity_m_s2=gravity_m_s2,
                      effort_scale=effort_scale, joint_stiffness_nm_per_rad=joint_stiffness_nm_per_rad,

@@ -88,6 +88,7 @@ def _run(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
         log_tf_rate_hz=args.tf_rate,
         log_rate_hz=dict(args.log_rate) if args.log_rate else None,
+        log_compression=args.log_compression,
         live=args.live,
         live_host=args.live_host,
         live_port=args.live_port,
@@ -282,6 +283,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-rate", type=_rate_item, action="append", metavar="GROUP=HZ",
                    help="rate of a topic group in the log and the live view: joints, wrenches, payload (default: every "
                         "control step, also GROUP=full) or tf (default 50); repeatable")
+    p.add_argument("--log-compression", choices=["zstd", "lz4", "none"], default="zstd",
+                   help="the log's chunk compression: zstd (smallest, default), lz4 (less CPU) or none")
     p.add_argument("--live", action="store_true",
                    help="serve the run live to the Foxglove app (ws://127.0.0.1:8765; Open connection → Foxglove WebSocket)")
     p.add_argument("--live-host", metavar="HOST", help="interface the live view binds (default 127.0.0.1, this machine only)")

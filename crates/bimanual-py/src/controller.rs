@@ -643,11 +643,12 @@ impl PyController {
     /// ``path=None`` with ``live=True`` serves the loop live only. ``log_rate_hz`` sets the rate
     /// of each topic group (``{"joints": 100, "tf": 30}``; None = every period); ``live=True``
     /// serves the same topics to the Foxglove app on ``ws://live_host:live_port`` while the loop
-    /// runs (see :func:`bimanual.run`).
+    /// runs (see :func:`bimanual.run`). ``compression`` is the file's chunk compression:
+    /// ``"zstd"``, ``"lz4"`` or ``"none"``.
     #[pyo3(signature = (path = None, *, overwrite = None, tf_rate_hz = None, log_rate_hz = None, live = None,
-        live_host = None, live_port = None),
+        live_host = None, live_port = None, compression = None),
         text_signature = "(self, path=None, *, overwrite=False, tf_rate_hz=None, log_rate_hz=None, live=False, \
-            live_host=None, live_port=None)")]
+            live_host=None, live_port=None, compression='zstd')")]
     #[allow(clippy::too_many_arguments)]
     fn open_log(
         &self,
@@ -658,6 +659,7 @@ impl PyController {
         live: Option<&Bound<'_, PyAny>>,
         live_host: Option<&Bound<'_, PyAny>>,
         live_port: Option<&Bound<'_, PyAny>>,
+        compression: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<crate::loop_log::PyControllerLog> {
         // The same converters as run(): one message per mistake, naming the argument.
         let flag = |v: Option<&Bound<'_, PyAny>>, name: &str| convert::opt(v, |v| convert::flag(v, name));
@@ -671,6 +673,7 @@ impl PyController {
             convert::opt(live_host, |v| convert::text(v, "live_host"))?,
             convert::opt(live_port, |v| convert::count(v, "live_port", 0, u16::MAX as usize))?.map(|p| p as u16),
             false,
+            crate::logs::compression(compression, "compression")?,
         )?
         .ok_or_else(|| error(Kind::Argument, "open_log: give a path, live=True, or both"))?;
         self.with(|c| {

@@ -1,7 +1,7 @@
 //! Log recovery for Python: `bimanual.logs.recover` and `bimanual recover` call this, so they
 //! work without the optional `mcap` Python package.
 
-use bimanual_sim::log::{LiveOptions, LogOptions, LogRates, RATE_GROUPS, recover};
+use bimanual_sim::log::{LiveOptions, LogCompression, LogOptions, LogRates, RATE_GROUPS, recover};
 use numpy::PyArrayMethods;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -49,6 +49,7 @@ pub fn log_options(
     live_host: Option<String>,
     live_port: Option<u16>,
     realtime: bool,
+    compression: LogCompression,
 ) -> PyResult<Option<LogOptions>> {
     let mut r = LogRates::default();
     if let Some(tf) = tf_rate_hz {
@@ -97,8 +98,17 @@ pub fn log_options(
         path,
         overwrite,
         rates: r,
+        compression,
         live,
     }))
+}
+
+/// The log file's chunk compression from argument `name` (None: the default, zstd).
+pub fn compression(v: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<LogCompression> {
+    match convert::opt(v, |v| convert::text(v, name))? {
+        None => Ok(LogCompression::default()),
+        Some(c) => c.parse().map_err(|why| error(Kind::Argument, format!("{name}: {why}"))),
+    }
 }
 
 /// Reads a bimanual log into a dict of NumPy arrays (see `bimanual.logs.read_log`); `topics`

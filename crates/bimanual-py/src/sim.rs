@@ -526,13 +526,14 @@ impl PySimulation {
     #[new]
     #[pyo3(signature = (robot, scenario, *, level, engine = None, control_rate_hz = None, open_loop = None,
         feedback = None, feedforward = None, physics_rate_hz = None, substeps = None, pgs_iterations = None,
-        log = None, overwrite = None, log_tf_rate_hz = None, log_rate_hz = None, live = None, live_host = None,
+        log = None, overwrite = None, log_tf_rate_hz = None, log_rate_hz = None, log_compression = None,
+        live = None, live_host = None,
         live_port = None, realtime = None, strict = None, health = None, record = None,
         record_rate_hz = None, arms = None, gravity_m_s2 = None, effort_scale = None,
         joint_stiffness_nm_per_rad = None, joint_damping_nms_per_rad = None),
         text_signature = "(robot, scenario, *, level, engine='kinematic', control_rate_hz=None, open_loop=False, \
             feedback=None, feedforward=None, physics_rate_hz=None, substeps=None, pgs_iterations=None, log=None, \
-            overwrite=False, log_tf_rate_hz=None, log_rate_hz=None, live=False, live_host=None, \
+            overwrite=False, log_tf_rate_hz=None, log_rate_hz=None, log_compression='zstd', live=False, live_host=None, \
             live_port=None, realtime=False, strict=True, health=None, record='full', record_rate_hz=None, \
             arms=None, gravity_m_s2=None, effort_scale=None, joint_stiffness_nm_per_rad=None, \
             joint_damping_nms_per_rad=None)")]
@@ -554,6 +555,7 @@ impl PySimulation {
         overwrite: Option<&Bound<'_, PyAny>>,
         log_tf_rate_hz: Option<&Bound<'_, PyAny>>,
         log_rate_hz: Option<&Bound<'_, PyAny>>,
+        log_compression: Option<&Bound<'_, PyAny>>,
         live: Option<&Bound<'_, PyAny>>,
         live_host: Option<&Bound<'_, PyAny>>,
         live_port: Option<&Bound<'_, PyAny>>,
@@ -632,6 +634,7 @@ impl PySimulation {
             opt_text(live_host, "live_host")?,
             convert::opt(live_port, |v| convert::count(v, "live_port", 0, u16::MAX as usize))?.map(|p| p as u16),
             opt_flag(realtime, "realtime")?.unwrap_or(false),
+            crate::logs::compression(log_compression, "log_compression")?,
         )?;
         let config = RunConfig {
             options,

@@ -1,7 +1,9 @@
-//! Runs one scenario repeatedly, for profiling (perf, callgrind) either engine:
-//! `cargo run --release -p bimanual-sim --example profile_run -- [LEVEL] [kinematic|rapier] [RUNS]`
+//! Runs one scenario repeatedly, for profiling (perf, callgrind) either engine, optionally with
+//! a full-rate log compressed as given (the file goes to the temp directory):
+//! `cargo run --release -p bimanual-sim --example profile_run -- [LEVEL] [kinematic|rapier] [RUNS] [zstd|lz4|none]`
 
 use bimanual_kinematics::control::Level;
+use bimanual_sim::log::LogOptions;
 use bimanual_sim::{EngineKind, RunConfig, RunOptions, Scenario, build};
 
 fn main() {
@@ -14,12 +16,25 @@ fn main() {
     let runs: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(20);
     let robot = bimanual_humanoid::robot().unwrap();
     let scenario = Scenario::load("paper-rmrc").unwrap();
-    let config = RunConfig::new(RunOptions::new(level), engine);
+    let mut config = RunConfig::new(RunOptions::new(level), engine);
+    let log = args.next().map(|c| {
+        let path = std::env::temp_dir().join(format!("bimanual-profile-run-{}.mcap", std::process::id()));
+        let mut options = LogOptions::new(&path);
+        options.overwrite = true;
+        options.compression = c.parse().unwrap();
+        config.log = Some(options);
+        path
+    });
     let t = std::time::Instant::now();
     for _ in 0..runs {
         let mut built = build(&robot, &scenario, &config).unwrap();
         built.runner.advance(usize::MAX).unwrap();
         std::hint::black_box(built.runner.summary().samples);
+        built.runner.finish_log("complete").unwrap();
+    }
+    if let Some(path) = log {
+        println!("log: {} kB", std::fs::metadata(&path).unwrap().len() / 1024);
+        std::fs::remove_file(path).unwrap();
     }
     println!(
         "paper-rmrc {level:?} on {engine}: {:.2} ms per run",

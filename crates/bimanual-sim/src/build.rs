@@ -9,7 +9,7 @@ use bimanual_kinematics::Robot;
 
 use crate::engine::{Engine, KinematicEngine};
 use crate::error::SimError;
-use crate::log::{LogContext, LogOptions, RunLog};
+use crate::log::{LogContext, LogOptions, PhysicsLog, RunLog};
 use crate::physics::{PhysicsSettings, RapierEngine};
 use crate::runner::Runner;
 use crate::scenario::Scenario;
@@ -235,6 +235,7 @@ pub fn scenario_robot(scenario: &Scenario) -> Result<Robot, SimError> {
 pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<Built, SimError> {
     let setup = Setup::new(robot, scenario, &config.options)?;
     let mut joint_gains = None;
+    let mut sensor_frames = None;
     let mut warnings = Vec::new();
     let (engine, physics): (Box<dyn Engine>, Option<PhysicsSettings>) = match config.engine {
         EngineKind::Kinematic => {
@@ -286,6 +287,7 @@ pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<B
             warnings = check_static_efforts(&setup, &p)?;
             let engine = RapierEngine::from_robot(&setup, robot, p.clone())?;
             joint_gains = Some([engine.joint_gains(0), engine.joint_gains(1)]);
+            sensor_frames = Some(engine.sensor_frames());
             (Box::new(engine), Some(p))
         }
     };
@@ -295,7 +297,15 @@ pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<B
                 &setup,
                 robot,
                 config.engine.name(),
-                physics.as_ref().zip(joint_gains.as_ref()),
+                physics
+                    .as_ref()
+                    .zip(joint_gains.as_ref())
+                    .zip(sensor_frames.as_ref())
+                    .map(|((p, g), f)| PhysicsLog {
+                        settings: p,
+                        joint_gains: g,
+                        sensor_frames: f,
+                    }),
                 &options.rates,
             )?;
             Some(RunLog::create(options, context)?)

@@ -73,7 +73,7 @@ impl SampleMessages {
                 joints,
             },
             wrench: std::array::from_fn(|a| WrenchStamped {
-                frame_id: format!("{}_ft_sensor", c.arm_names[a]),
+                frame_id: c.sensor_frames[a].clone(),
                 torso_frame_id: c.root_frame.clone(),
                 ..Default::default()
             }),

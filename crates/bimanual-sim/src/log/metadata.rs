@@ -6,14 +6,25 @@ use std::collections::BTreeMap;
 use super::{LOG_EPOCH_NS, LogContext};
 use crate::error::SimError;
 
+/// What a physics engine adds to the log's context.
+#[derive(Debug, Clone, Copy)]
+pub struct PhysicsLog<'a> {
+    /// The engine's settings.
+    pub settings: &'a crate::PhysicsSettings,
+    /// Each arm's joint PD gains.
+    pub joint_gains: &'a [crate::physics::JointGains; 2],
+    /// Each arm's wrist sensor frame (a URDF link): the `frame_id` of its sensor-axes wrench.
+    pub sensor_frames: &'a [String; 2],
+}
+
 impl LogContext {
-    /// The context of a run of `setup` on `engine` (with its physics settings and each arm's
-    /// joint PD gains, if any).
+    /// The context of a run of `setup` on `engine` (with its physics settings, each arm's
+    /// joint PD gains and wrist sensor frames, if any).
     pub fn for_run(
         setup: &crate::Setup,
         robot: &bimanual_kinematics::Robot,
         engine: &str,
-        physics: Option<(&crate::PhysicsSettings, &[crate::physics::JointGains; 2])>,
+        physics: Option<PhysicsLog<'_>>,
         rates: &super::LogRates,
     ) -> Result<LogContext, SimError> {
         let urdf = robot
@@ -54,7 +65,12 @@ impl LogContext {
                 g.null_damping_per_s
             ),
         );
-        if let Some((p, gains)) = physics {
+        if let Some(PhysicsLog {
+            settings: p,
+            joint_gains: gains,
+            ..
+        }) = physics
+        {
             // {"<arm>": [per joint], ...}; Debug of f64 is a valid JSON number (finite gains).
             let per_arm = |pick: fn(&crate::physics::JointGains) -> &Vec<f64>| {
                 let arms: Vec<String> = setup
@@ -118,6 +134,11 @@ impl LogContext {
             urdf,
             root_frame: robot.root_link().to_string(),
             arm_names: setup.arm_names.clone(),
+            // Without physics no wrench is logged; the tool frames stand in.
+            sensor_frames: match physics {
+                Some(p) => p.sensor_frames.clone(),
+                None => std::array::from_fn(|a| setup.chains[a].tool_frame().to_string()),
+            },
             joint_names,
             payload_size_m: setup.scenario.payload.size_m,
             control_rate_hz: 1.0 / setup.control_period_s,

@@ -21,6 +21,7 @@ mod file;
 mod live;
 pub mod messages;
 mod metadata;
+pub use metadata::PhysicsLog;
 pub mod read;
 mod recover;
 mod salvage;
@@ -68,6 +69,59 @@ pub fn log_time_ns(t: f64) -> u64 {
     LOG_EPOCH_NS + (t * 1e9).round() as u64
 }
 
+/// How the file's chunks are compressed. All three are MCAP's own and read by Foxglove, the
+/// `mcap` tools and `read_log`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum LogCompression {
+    /// zstd: the smallest files, the most CPU to write.
+    #[default]
+    Zstd,
+    /// LZ4: faster to write and to read, larger files.
+    Lz4,
+    /// No compression: the least CPU, the largest files.
+    None,
+}
+
+impl LogCompression {
+    /// The names `FromStr` takes, in order.
+    pub const NAMES: [&'static str; 3] = ["zstd", "lz4", "none"];
+
+    /// The name `FromStr` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            LogCompression::Zstd => "zstd",
+            LogCompression::Lz4 => "lz4",
+            LogCompression::None => "none",
+        }
+    }
+
+    pub(crate) fn mcap(self) -> Option<mcap::Compression> {
+        match self {
+            LogCompression::Zstd => Some(mcap::Compression::Zstd),
+            LogCompression::Lz4 => Some(mcap::Compression::Lz4),
+            LogCompression::None => None,
+        }
+    }
+}
+
+impl std::fmt::Display for LogCompression {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for LogCompression {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "zstd" => Ok(LogCompression::Zstd),
+            "lz4" => Ok(LogCompression::Lz4),
+            "none" => Ok(LogCompression::None),
+            other => Err(format!("expected \"zstd\", \"lz4\" or \"none\", got {other:?}")),
+        }
+    }
+}
+
 /// Where and how to log: an MCAP file, a live view, or both.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LogOptions {
@@ -77,6 +131,8 @@ pub struct LogOptions {
     pub overwrite: bool,
     /// How often each group of topics is logged.
     pub rates: LogRates,
+    /// How the file's chunks are compressed.
+    pub compression: LogCompression,
     /// Serve the topics live over Foxglove's WebSocket protocol as well.
     pub live: Option<LiveOptions>,
 }
@@ -88,6 +144,7 @@ impl LogOptions {
             path: Some(path.into()),
             overwrite: false,
             rates: LogRates::default(),
+            compression: LogCompression::default(),
             live: None,
         }
     }
@@ -98,6 +155,7 @@ impl LogOptions {
             path: None,
             overwrite: false,
             rates: LogRates::default(),
+            compression: LogCompression::default(),
             live: Some(live),
         }
     }
@@ -113,6 +171,8 @@ pub struct LogContext {
     pub root_frame: String,
     /// Names of the left-side (0) and right-side (1) arm, as the `/wrench/<arm>` topics use them.
     pub arm_names: [String; 2],
+    /// Each arm's wrist sensor frame (a URDF link): the `frame_id` of `/wrench/<arm>`.
+    pub sensor_frames: [String; 2],
     /// Joint names of each arm, in chain order.
     pub joint_names: [Vec<String>; 2],
     /// The payload box's edge lengths along its x, y, z axes (m).
@@ -205,7 +265,10 @@ impl RunLog {
         let every = options.rates.every(context.control_rate_hz);
         let live_port = live.as_ref().map(Live::port);
         let (file, paths) = match file {
-            Some((f, temp, target)) => (Some(BufWriter::with_capacity(1 << 20, f)), Some((temp, target))),
+            Some((f, temp, target)) => (
+                Some((BufWriter::with_capacity(1 << 20, f), options.compression)),
+                Some((temp, target)),
+            ),
             None => (None, None),
         };
         let (tx, rx) = sync_channel::<Msg>(BATCHES_IN_FLIGHT);
@@ -418,6 +481,38 @@ impl Drop for RunLog {
 mod tests {
     use super::*;
     use crate::log::test_util::{context, messages, metadata, sample, scratch};
+
+    #[test]
+    fn every_compression_writes_chunks_of_its_kind_that_read_back_whole() {
+        let dir = scratch("compression");
+        for name in LogCompression::NAMES {
+            let compression: LogCompression = name.parse().unwrap();
+            assert_eq!(compression.to_string(), name);
+            let path = dir.join(format!("{name}.mcap"));
+            let mut log = RunLog::create(
+                &LogOptions {
+                    compression,
+                    ..LogOptions::new(&path)
+                },
+                context(),
+            )
+            .unwrap();
+            for k in 0..2000 {
+                log.push(sample(k)).unwrap();
+            }
+            log.finish(BTreeMap::new()).unwrap();
+            let bytes = std::fs::read(&path).unwrap();
+            let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+            let kinds: std::collections::BTreeSet<&str> =
+                summary.chunk_indexes.iter().map(|c| c.compression.as_str()).collect();
+            let expected = if name == "none" { "" } else { name };
+            assert_eq!(kinds, [expected].into(), "{name}");
+            let joints = messages(&bytes).iter().filter(|(t, _)| t == "/joint_states").count();
+            assert_eq!(joints, 2000, "{name}");
+        }
+        assert!("gzip".parse::<LogCompression>().unwrap_err().contains("\"gzip\""));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn a_full_disk_stops_the_log_not_the_run_and_finish_says_why_and_where() {

@@ -10,9 +10,9 @@ use mcap::McapError;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
 use super::file::{check_target, create_temp, move_into_place};
-use super::log_error;
 use super::salvage::{Flow, Salvage};
 use super::writer::{CHUNK_BYTES, describe, write_options};
+use super::{LogCompression, log_error};
 use crate::error::SimError;
 
 /// What [`recover`] found in the unfinished file and wrote.
@@ -76,7 +76,9 @@ pub fn recover(partial: &Path, out: &Path, overwrite: bool) -> Result<RecoverRep
 fn salvage(src: &mut File, len: u64, name: &Path, dst: BufWriter<File>) -> Result<RecoverReport, SimError> {
     let shown = name.display().to_string();
     let write_err = |e: McapError| log_error(format!("writing the recovered log failed: {}", describe(&e)));
-    let w = write_options(Some(CHUNK_BYTES as u64)).create(dst).map_err(write_err)?;
+    let w = write_options(Some(CHUNK_BYTES as u64), LogCompression::default())
+        .create(dst)
+        .map_err(write_err)?;
     let mut s = Salvage {
         w,
         schemas: BTreeMap::new(),

@@ -23,6 +23,7 @@ pub(super) fn context() -> LogContext {
         urdf: bimanual_humanoid::URDF.to_string(),
         root_frame: "torso".into(),
         arm_names: ["left".into(), "right".into()],
+        sensor_frames: ["left_ft_sensor".into(), "right_ft_sensor".into()],
         joint_names: [names("left"), names("right")],
         payload_size_m: Vector3::new(0.3, 0.2, 0.1),
         control_rate_hz: 1000.0,

@@ -10,7 +10,7 @@ use std::sync::mpsc::{Receiver, SyncSender};
 use foxglove::Encode;
 use foxglove::messages::{FrameTransforms, JointStates, PoseInFrame, SceneUpdate};
 use mcap::records::{MessageHeader, Metadata};
-use mcap::{Compression, McapError, WriteOptions, Writer};
+use mcap::{McapError, WriteOptions, Writer};
 
 use super::encode::SampleMessages;
 use super::live::Live;
@@ -18,7 +18,7 @@ use super::messages::{InternalForce, TrackingError, WrenchStamped};
 use super::scene::Scene;
 use super::tf::TfTree;
 use super::topics::{self, Every, TOPIC_COUNT, Topic};
-use super::{LOG_EPOCH_NS, LogContext, LogSample};
+use super::{LOG_EPOCH_NS, LogCompression, LogContext, LogSample};
 
 pub(super) enum Msg {
     /// Samples in time order. The writer hands the emptied vector back on the free channel, so
@@ -175,12 +175,13 @@ impl Sinks {
     }
 }
 
-/// The options of every file bimanual writes: zstd chunks (the default level: level 1 wrote 8 %
-/// more bytes for no measurable writer time, `writer_throughput` 137 against 133 ms), all
-/// indexes, a library string naming bimanual. One compression thread (0 = on the writer thread): the other core runs the sim.
-pub(super) fn write_options(chunk_size: Option<u64>) -> WriteOptions {
+/// The options of every file bimanual writes: chunks compressed as asked (zstd at its default
+/// level: level 1 wrote 8 % more bytes for no measurable writer time, `writer_throughput` 137
+/// against 133 ms), all indexes, a library string naming bimanual. One compression thread
+/// (0 = on the writer thread): the other core runs the sim.
+pub(super) fn write_options(chunk_size: Option<u64>, compression: LogCompression) -> WriteOptions {
     WriteOptions::new()
-        .compression(Some(Compression::Zstd))
+        .compression(compression.mcap())
         .compression_threads(0)
         .chunk_size(chunk_size)
         .library(format!(
@@ -192,10 +193,10 @@ pub(super) fn write_options(chunk_size: Option<u64>) -> WriteOptions {
 
 /// Opens the MCAP file: the `bimanual.run` metadata, every schema and channel, and the robot
 /// description at the first instant.
-fn open_file(file: BufWriter<File>, c: &LogContext) -> Result<Out, String> {
+fn open_file(file: BufWriter<File>, compression: LogCompression, c: &LogContext) -> Result<Out, String> {
     let err = |e: McapError| format!("writing the log failed: {}", describe(&e));
     // Chunks are cut by `Out::send` (see CHUNK_BYTES), not by the mcap writer.
-    let mut w = write_options(None).create(file).map_err(err)?;
+    let mut w = write_options(None, compression).create(file).map_err(err)?;
     // Metadata first: writing it later would cut an empty chunk.
     w.write_metadata(&Metadata {
         name: "bimanual.run".into(),
@@ -247,7 +248,7 @@ fn close_file(mut out: Out, result: BTreeMap<String, String>) -> Result<(), Stri
 
 /// The writer thread's loop: every sample's topics, each group at its rate, until Finish.
 pub(super) fn write_log(
-    file: Option<BufWriter<File>>,
+    file: Option<(BufWriter<File>, LogCompression)>,
     live: Option<Live>,
     c: LogContext,
     mut tree: TfTree,
@@ -256,7 +257,7 @@ pub(super) fn write_log(
     free: SyncSender<Vec<LogSample>>,
 ) -> Result<(), String> {
     let mut sinks = Sinks {
-        file: file.map(|f| open_file(f, &c)).transpose()?,
+        file: file.map(|(f, compression)| open_file(f, compression, &c)).transpose()?,
         live,
     };
     let mut messages = SampleMessages::new(&c);

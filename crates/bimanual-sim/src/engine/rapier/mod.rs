@@ -102,6 +102,8 @@ struct Arm {
     weld_impulse: [Vector3<f64>; 2],
     last_link_from_tool: Pose,
     last_link_from_sensor: Pose,
+    /// Name of the wrist sensor's frame (a URDF link), the frame of the sensor-axes wrench.
+    sensor_frame: String,
     /// Hand beyond the sensor, in the sensor frame.
     hand: Inertial,
     effort: Vec<f64>,
@@ -192,6 +194,12 @@ impl RapierEngine {
     /// The joint PD stiffness (N·m/rad) and damping (N·m·s/rad) of arm `arm`.
     pub fn joint_gains(&self, arm: usize) -> crate::physics::JointGains {
         (self.arms[arm].stiffness.clone(), self.arms[arm].damping.clone())
+    }
+
+    /// The wrist sensor frames of the two arms: the URDF links whose axes and origin the
+    /// sensor-frame wrenches use.
+    pub fn sensor_frames(&self) -> [String; 2] {
+        std::array::from_fn(|a| self.arms[a].sensor_frame.clone())
     }
 
     /// Poses of the arm's link bodies in the root frame, as Rapier holds them.

@@ -73,7 +73,7 @@ impl RapierEngine {
                 parents.push(parent);
                 parent = body;
             }
-            let (last_link_from_sensor, hand) =
+            let (sensor_frame, last_link_from_sensor, hand) =
                 sensor_and_hand(urdf, &chain, name, settings.sensor_frames[i].as_deref())?;
             let effort = chain
                 .joints()
@@ -85,6 +85,7 @@ impl RapierEngine {
                 name: name.clone(),
                 last_link_from_tool: chain.last_link_from_tool(),
                 last_link_from_sensor,
+                sensor_frame,
                 bodies: handles,
                 parents,
                 first_joint: first_joint.ok_or_else(|| SimError::Setup(format!("arm {name:?} has no joints")))?,
@@ -253,15 +254,15 @@ pub(super) fn read_joints(set: &rp::MultibodyJointSet, arm: &mut Arm) {
     }
 }
 
-/// The wrist sensor's pose on the last link and the hand's mass properties beyond it (sensor
-/// frame). The sensor is the frame named `sensor_frame` if given, else `<arm>_ft_sensor` if the
+/// The wrist sensor's frame name, its pose on the last link and the hand's mass properties
+/// beyond it (sensor frame). The sensor is the frame named `sensor_frame` if given, else `<arm>_ft_sensor` if the
 /// chain has it, else the tip link itself; the hand is everything rigidly attached beyond it.
 fn sensor_and_hand(
     urdf: &urdf_rs::Robot,
     chain: &bimanual_kinematics::Chain,
     arm: &str,
     sensor_frame: Option<&str>,
-) -> Result<(Pose, bimanual_kinematics::chain::Inertial), SimError> {
+) -> Result<(String, Pose, bimanual_kinematics::chain::Inertial), SimError> {
     let conventional = format!("{arm}_ft_sensor");
     let name = match sensor_frame {
         Some(n) => n.to_string(),
@@ -299,5 +300,5 @@ fn sensor_and_hand(
         frame.link_from_frame
     };
     let hand = bimanual_kinematics::urdf::fixed_subtree_inertial(urdf, &name).map_err(SimError::from)?;
-    Ok((link_from_sensor, hand))
+    Ok((name, link_from_sensor, hand))
 }

@@ -57,6 +57,10 @@ def main() -> None:
         modes.append(("file, full rate", {"log": tmp / "full.mcap"}))
         if new:
             modes.append(("file, 100 Hz / tf 10", {"log": tmp / "low.mcap", "log_rate_hz": LOW_RATES}))
+        if "log_compression" in params:
+            modes.append(("file, full rate, lz4", {"log": tmp / "lz4.mcap", "log_compression": "lz4"}))
+            modes.append(("file, full rate, none", {"log": tmp / "none.mcap", "log_compression": "none"}))
+        if new:
             modes.append(("live, nobody watching", {"live": True, "live_port": 0}))
             modes.append(("file + live", {"log": tmp / "both.mcap", "live": True, "live_port": 0}))
         ref = None

@@ -5,7 +5,7 @@ mod common;
 
 use bimanual_kinematics::closed_chain::HandTarget;
 use bimanual_kinematics::control::{
-    ArmController, ControlSettings, HandTargets, Level, NullSpace, log_manipulability_gradient,
+    ArmController, ControlSettings, Discretization, Gains, HandTargets, Level, NullSpace, log_manipulability_gradient,
 };
 use bimanual_kinematics::rng::SplitMix64;
 use bimanual_kinematics::trajectory::{OrientationPath, QuinticPose};
@@ -520,44 +520,61 @@ fn rmpc_warm_starts_along_the_last_velocity_so_one_step_lands() {
     );
 }
 
-#[test]
-fn rmrc_reports_the_joint_acceleration_of_its_rate_change_and_its_midpoint_is_second_order() {
-    // RMRC's q̈ (the motor feed-forward's inertial term) is (q̇_new − q̇_old)/Δt of its own
-    // commands, and its position error falls 4x when Δt halves (midpoint rule, open loop).
+/// Open-loop tracking of a 0.5 s reach at `level` with `steps` periods on an ideal plant: the
+/// worst hand position error (m). With `check_qdd`, every command's q̈ must be its rate change
+/// over the period.
+fn open_loop_error(level: Level, rule: Discretization, steps: usize, check_qdd: bool) -> f64 {
     let arm = humanoid_arm("left");
     let q0 = [0.2, 0.1, -0.3, 1.2, 0.2, 0.3, 0.5];
     let start = arm.fk(&q0).unwrap();
     let mut end = start;
     end.translation.vector += nalgebra::Vector3::new(0.1, 0.08, -0.06);
-    let traj = QuinticPose::new(start, end, 1.0, OrientationPath::Geodesic, None).unwrap();
-    let mut s = ControlSettings::new(Level::Velocity);
-    s.gains = bimanual_kinematics::control::Gains::open_loop();
-    let error_at = |steps: usize, check_qdd: bool| {
-        let mut c = ArmController::<7>::new(&arm, &SVector::from(q0)).unwrap();
-        let dt = 0.5 / steps as f64;
-        let mut worst = 0.0f64;
-        for k in 0..steps {
-            let t = k as f64 * dt;
-            let targets = HandTargets {
-                start: hand_target(traj.sample(t)),
-                mid: hand_target(traj.sample(t + dt / 2.0)),
-                end: hand_target(traj.sample(t + dt)),
-            };
-            let (q, qd) = (c.command().q, c.command().qd);
-            c.step(&s, &targets, &q, &qd, dt).unwrap();
-            let cmd = c.command();
-            if check_qdd {
-                assert!(((cmd.qd - qd) / dt - cmd.qdd).amax() < 1e-9, "step {k}");
-            }
-            let reached = arm.fk(cmd.q.as_slice()).unwrap();
-            worst = worst.max((reached.translation.vector - traj.sample(t + dt).pose.translation.vector).norm());
+    let traj = QuinticPose::new(start, end, 0.5, OrientationPath::Geodesic, None).unwrap();
+    let mut s = ControlSettings::new(level);
+    s.gains = Gains::open_loop();
+    s.discretization = rule;
+    let mut c = ArmController::<7>::new(&arm, &SVector::from(q0)).unwrap();
+    let dt = 0.5 / steps as f64;
+    let mut worst = 0.0f64;
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let targets = HandTargets {
+            start: hand_target(traj.sample(t)),
+            mid: hand_target(traj.sample(t + dt / 2.0)),
+            end: hand_target(traj.sample(t + dt)),
+        };
+        let (q, qd) = (c.command().q, c.command().qd);
+        c.step(&s, &targets, &q, &qd, dt).unwrap();
+        let cmd = c.command();
+        if check_qdd {
+            assert!(((cmd.qd - qd) / dt - cmd.qdd).amax() < 1e-9, "step {k}");
         }
-        worst
-    };
-    let coarse = error_at(100, true);
-    let fine = error_at(200, false);
-    // Measured: 1.11e-6 m and 2.76e-7 m (ratio 4.02); the Euler rule gives 6.7e-4 m and
-    // 3.3e-4 m (ratio 2.00).
+        let reached = arm.fk(cmd.q.as_slice()).unwrap();
+        worst = worst.max((reached.translation.vector - traj.sample(t + dt).pose.translation.vector).norm());
+    }
+    worst
+}
+
+#[test]
+fn rmrc_reports_the_joint_acceleration_of_its_rate_change_and_its_midpoint_is_second_order() {
+    // RMRC's q̈ (the motor feed-forward's inertial term) is (q̇_new − q̇_old)/Δt of its own
+    // commands, and its position error falls 4x when Δt halves (midpoint rule, open loop).
+    let coarse = open_loop_error(Level::Velocity, Discretization::Midpoint, 100, true);
+    let fine = open_loop_error(Level::Velocity, Discretization::Midpoint, 200, false);
+    // Measured: 4.57e-6 m and 1.13e-6 m (ratio 4.06); the Euler rule gives ratio 2.00.
+    assert!(
+        coarse > 1e-8 && (3.5..4.5).contains(&(coarse / fine)),
+        "{coarse:e} {fine:e}"
+    );
+}
+
+#[test]
+fn rmac_s_midpoint_is_second_order() {
+    // The midpoint rule predicts q and q̇ half a period ahead from the last q̈; its open-loop
+    // error falls 4x when Δt halves.
+    let coarse = open_loop_error(Level::Acceleration, Discretization::Midpoint, 100, false);
+    let fine = open_loop_error(Level::Acceleration, Discretization::Midpoint, 200, false);
+    // Measured: 5.29e-5 m and 1.33e-5 m (ratio 3.99); the Euler rule gives ratio 2.03.
     assert!(
         coarse > 1e-8 && (3.5..4.5).contains(&(coarse / fine)),
         "{coarse:e} {fine:e}"

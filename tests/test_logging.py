@@ -467,6 +467,9 @@ def test_each_compression_reads_back_bit_for_bit_by_both_readers(tmp_path, compr
     with open(path, "rb") as f:
         chunks = mcap_reader.make_reader(f).get_summary().chunk_indexes
     assert chunks and {c.compression for c in chunks} == {"" if compression == "none" else compression}
+    _, _, meta = read_all(path)
+    assert meta["bimanual.run"]["log_compression"] == compression
+    assert f"chunks ({compression})" in info(path)
     log = read_log(path)
     np.testing.assert_array_equal(log.q, r.q)
     np.testing.assert_array_equal(log.wrench_sensor, r.wrench_sensor)
@@ -486,3 +489,17 @@ def test_a_bad_compression_is_an_argument_error_before_anything_is_written(tmp_p
     c = bimanual.Controller("paper-rmrc", level="velocity")
     with pytest.raises(bimanual.ArgumentError, match=r'^compression: expected'):
         c.open_log(tmp_path / "y.mcap", compression="LZ4")
+
+
+def test_recovering_a_log_whose_first_chunk_is_damaged_says_so(tmp_path, rapier_log):
+    path, _ = rapier_log
+    with open(path, "rb") as f:
+        first = mcap_reader.make_reader(f).get_summary().chunk_indexes[0]
+    bad = bytearray(path.read_bytes())
+    for k in range(10):
+        bad[first.chunk_start_offset + 5000 + k] ^= 0x5A
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(bad))
+    with pytest.raises(bimanual.LogError, match=r"damaged chunk\(s\), the first among them"):
+        bimanual.logs.recover(damaged, tmp_path / "out.mcap")
+    assert not (tmp_path / "out.mcap").exists()

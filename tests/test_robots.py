@@ -217,7 +217,8 @@ def logged_wrench_and_tf_frames(path):
 
     wrench, tf = {}, set()
     with open(path, "rb") as f:
-        for _, channel, _, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, channel, _, decoded in reader.iter_decoded_messages(topics=["/wrench/left", "/wrench/right", "/tf"]):
             if channel.topic.startswith("/wrench/"):
                 wrench.setdefault(channel.topic.removeprefix("/wrench/"), set()).add(decoded.frame_id)
             elif channel.topic == "/tf":

@@ -312,7 +312,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", help="an MCAP file written by bimanual")
     p.add_argument("-o", "--output", default="figs", help="directory for the PNG files (default figs/)")
     p.set_defaults(func=_cmd_plot)
-    p = sub.add_parser("recover", help="turn the .partial file of a killed run into a complete log")
+    p = sub.add_parser("recover", help="turn the .partial file of a killed run into a complete log (zstd chunks)")
     p.add_argument("partial", help="the unfinished log (.<name>.<pid>-<time>.partial next to the --log target)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.mcap", help="the complete log to write")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output file")

@@ -309,7 +309,9 @@ def info(path: str | os.PathLike[str]) -> str:
              f"{run.get('control_rate_hz', '?')} Hz, status: {result.get('status', 'unknown')}"]
     if st:
         dur = (st.message_end_time - st.message_start_time) * 1e-9
-        lines.append(f"{st.message_count} messages over {dur:.3f} s, {st.chunk_count} chunks, {path.stat().st_size / 1e6:.2f} MB")
+        kinds = sorted({c.compression or "none" for c in summary.chunk_indexes}) or ["none"]
+        lines.append(f"{st.message_count} messages over {dur:.3f} s, {st.chunk_count} chunks "
+                     f"({', '.join(kinds)}), {path.stat().st_size / 1e6:.2f} MB")
     if "bimanual.recovery" in meta:
         rec = meta["bimanual.recovery"]
         lines.append(f"recovered from {rec.get('source', '?')}: {rec.get('chunks', '?')} complete chunk(s), "
@@ -432,7 +434,8 @@ class Recovered:
 def recover(path: str | os.PathLike[str], output: str | os.PathLike[str], *, overwrite: bool = False) -> Recovered:
     """Turns an unfinished log (the ``.<name>.<pid>-<time>.partial`` file a killed run leaves next
     to its target) into a complete, indexed MCAP at ``output``: the header, schemas, channels,
-    metadata and every complete chunk are kept, the torn tail is dropped, and a
+    metadata and every complete chunk's messages are kept (rewritten in zstd chunks, whatever the
+    source's compression), the torn tail is dropped, and a
     ``bimanual.recovery`` record (plus a ``bimanual.result`` whose status starts with "recovered
     from a partial log") says so. ``output`` is never replaced unless ``overwrite``.
     Needs no optional package; raises :class:`~bimanual.LogError` (``LogExistsError`` for an

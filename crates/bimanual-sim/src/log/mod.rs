@@ -225,7 +225,7 @@ impl RunLog {
     /// Checks the target ([`check_target`]) and the rates, binds the live view's port, creates
     /// the temporary file and starts the writer. Fails before anything is written if the target
     /// cannot be written or the port cannot be bound.
-    pub fn create(options: &LogOptions, context: LogContext) -> Result<RunLog, SimError> {
+    pub fn create(options: &LogOptions, mut context: LogContext) -> Result<RunLog, SimError> {
         options.rates.validate().map_err(SimError::Setup)?;
         if options.path.is_none() && options.live.is_none() {
             return Err(SimError::Setup("a log needs a file, a live view, or both".into()));
@@ -244,6 +244,11 @@ impl RunLog {
             )?),
             None => None,
         };
+        if target.is_some() {
+            context
+                .metadata
+                .insert("log_compression".into(), options.compression.to_string());
+        }
         let file = match target {
             Some((dir, path)) => {
                 let (file, temp) = create_temp(&dir, path)?;

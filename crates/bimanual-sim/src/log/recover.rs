@@ -97,9 +97,18 @@ fn salvage(src: &mut File, len: u64, name: &Path, dst: BufWriter<File>) -> Resul
     };
     let read_to = read_records(src, len, &shown, &mut s)?;
     if s.report.messages == 0 {
+        let why = if s.report.bad_chunks > 0 {
+            // Messages only come from damaged files this way: the first chunk declares the
+            // channels, so without it no later message can be placed.
+            format!(
+                "{} damaged chunk(s), the first among them, and it declares the channels",
+                s.report.bad_chunks
+            )
+        } else {
+            "the run stopped before its first chunk was written".to_string()
+        };
         return Err(log_error(format!(
-            "'{shown}' holds no complete chunk of messages (the run stopped before its first \
-             chunk was written); nothing to recover"
+            "'{shown}' holds no complete chunk of messages ({why}); nothing to recover"
         )));
     }
     s.report.dropped_bytes = if s.report.was_complete {

@@ -163,6 +163,32 @@ fn joint_centring_moves_the_null_space_without_moving_the_hand() {
 }
 
 #[test]
+fn rmac_s_null_space_centres_the_joints_and_raises_manipulability_without_moving_the_hand() {
+    let arm = humanoid_arm("left");
+    let q0 = [1.5, 0.3, -1.2, 1.0, 0.8, -0.5, 1.0];
+    let hold = arm.fk(&q0).unwrap();
+    let traj = QuinticPose::new(hold, hold, 5.0, OrientationPath::Geodesic, None).unwrap();
+    let dist = |q: &SVector<f64, 7>| {
+        q.iter()
+            .zip(arm.limit_centre())
+            .map(|(a, m)| (a - m).powi(2))
+            .sum::<f64>()
+    };
+    let (q, _, _, _) = drive(Level::Acceleration, NullSpace::JointCentring, q0, &traj, 5000);
+    let e = pose_error(&hold, &arm.fk(q.as_slice()).unwrap());
+    let (qm, _, _, _) = drive(Level::Acceleration, NullSpace::Manipulability, q0, &traj, 5000);
+    let em = pose_error(&hold, &arm.fk(qm.as_slice()).unwrap());
+    // Measured: offsets 6.67 → 6.615 rad² (−0.8 %) and manipulability 0.1361 → 0.1535 (+12.8 %) in
+    // 5 s at the default gains; the hand stays within 2e-13.
+    assert!(
+        dist(&q) < 0.995 * dist(&SVector::from(q0)),
+        "centring did not reduce the offsets"
+    );
+    assert!(arm.manipulability(qm.as_slice()).unwrap() > 1.06 * arm.manipulability(&q0).unwrap());
+    assert!(e.amax() < 1e-9 && em.amax() < 1e-9, "hand moved by {e} / {em}");
+}
+
+#[test]
 fn rmpc_reports_unreachable_targets() {
     let arm = humanoid_arm("left");
     let q0 = [0.2, 0.1, -0.3, 1.2, 0.2, 0.3, 0.5];

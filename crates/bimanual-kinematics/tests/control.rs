@@ -391,6 +391,24 @@ fn sigma_min_now_is_the_smallest_singular_value_of_the_jacobian() {
         let svd = j.svd(false, false).singular_values.min();
         let got = c.sigma_min_now().unwrap();
         assert!((got - svd).abs() < 1e-9 * (1.0 + svd), "{got} vs {svd}");
+        // A step from rest reports the σ_min of the Jacobian it solved with, J(q) here.
+        let hold = rest(arm.fk(q.as_slice()).unwrap());
+        let targets = HandTargets {
+            start: hold,
+            mid: hold,
+            end: hold,
+        };
+        for level in [Level::Velocity, Level::Acceleration] {
+            let mut c = ArmController::<7>::new(&arm, &q).unwrap();
+            let info = c
+                .step(&ControlSettings::new(level), &targets, &q, &SVector::zeros(), 1e-3)
+                .unwrap();
+            assert!(
+                (info.sigma_min - svd).abs() < 1e-9 * (1.0 + svd),
+                "{level:?}: {} vs {svd}",
+                info.sigma_min
+            );
+        }
     }
 }
 

@@ -251,10 +251,17 @@ fn settings_enums_parse_their_names_and_aliases_and_say_what_they_expect() {
 
 /// The humanoid's left arm (D-H) with joint 1 limited to ±`half` rad about `centre`.
 fn arm_with_tight_joint_1(centre: f64, half: f64) -> bimanual_kinematics::Chain {
+    arm_with_joint_1(|j| {
+        j.lower_rad = centre - half;
+        j.upper_rad = centre + half;
+    })
+}
+
+/// The humanoid's left arm (D-H) with joint 1's limits changed by `edit`.
+fn arm_with_joint_1(edit: impl FnOnce(&mut bimanual_kinematics::chain::JointSpec)) -> bimanual_kinematics::Chain {
     use bimanual_humanoid::{self as humanoid, Side};
     let mut specs: Vec<_> = humanoid::dh_arm(Side::Left).unwrap().joints().to_vec();
-    specs[0].lower_rad = centre - half;
-    specs[0].upper_rad = centre + half;
+    edit(&mut specs[0]);
     bimanual_kinematics::Chain::from_dh(
         &humanoid::DH_TABLE,
         bimanual_kinematics::DhConvention::Standard,
@@ -273,6 +280,17 @@ fn track(
     q0: [f64; 7],
     traj: &QuinticPose,
 ) -> (f64, usize) {
+    track_with(chain, settings, q0, traj, |_| {})
+}
+
+/// [`track`], calling `each` with the controller after every step.
+fn track_with(
+    chain: &bimanual_kinematics::Chain,
+    settings: &ControlSettings,
+    q0: [f64; 7],
+    traj: &QuinticPose,
+    mut each: impl FnMut(&ArmController<7>),
+) -> (f64, usize) {
     let mut c = ArmController::<7>::new(chain, &SVector::from(q0)).unwrap();
     let steps = 2000;
     let dt = traj.duration_s() / steps as f64;
@@ -289,6 +307,7 @@ fn track(
         let info = c.step(settings, &targets, &q, &qd, dt).unwrap();
         limited += (info.velocity_saturated || info.position_saturated) as usize;
         chain.check_within_limits("q", c.command().q.as_slice(), 1e-12).unwrap();
+        each(&c);
         let e = pose_error(&traj.sample(t + dt).pose, &chain.fk(c.command().q.as_slice()).unwrap());
         worst = worst.max(e.fixed_rows::<3>(0).norm());
     }
@@ -316,6 +335,52 @@ fn a_joint_at_its_limit_leaves_the_task_to_the_others() {
         assert!(sns < 2e-7, "{level:?}: {sns:.3e} m with joint 1 taken out of the solve");
         assert!(clipped > 1e-4, "{level:?}: clipping alone should lag ({clipped:.3e} m)");
     }
+}
+
+#[test]
+fn a_joint_at_its_speed_limit_leaves_the_task_to_the_others() {
+    // Joint 1 may turn at only SPEED rad/s; the 10 cm sideways reach asks more of it, and the
+    // other six joints can do the motion alone, through its acceleration and deceleration.
+    const SPEED: f64 = 0.02;
+    let q0 = [0.2, 0.1, -0.3, 1.2, 0.2, 0.3, 0.5];
+    let chain = arm_with_joint_1(|j| j.velocity_limit_rad_s = SPEED);
+    let start = chain.fk(&q0).unwrap();
+    let mut end = start;
+    end.translation.vector.y += 0.1;
+    let traj = QuinticPose::new(start, end, 2.0, OrientationPath::Geodesic, None).unwrap();
+    for level in [Level::Velocity, Level::Acceleration] {
+        let mut s = ControlSettings::new(level);
+        s.null_space = NullSpace::None;
+        let (sns, limited, fastest, at_end) = track_speed(&chain, &s, q0, &traj);
+        s.saturate_in_null_space = false;
+        let (clipped, _, _, _) = track_speed(&chain, &s, q0, &traj);
+        assert!(limited > 0, "{level:?}: the limit never engaged");
+        assert!(
+            fastest <= SPEED * (1.0 + 1e-12),
+            "{level:?}: joint 1 at {fastest} rad/s"
+        );
+        // Measured: RMRC 5.9e-10 m against 3.1e-2 m clipped, RMAC 4.7e-9 m against 2.7e-2 m.
+        assert!(sns < 5e-8, "{level:?}: {sns:.3e} m with joint 1 taken out of the solve");
+        assert!(clipped > 1e-2, "{level:?}: clipping alone should lag ({clipped:.3e} m)");
+        // The arm comes to rest with the hand: measured 1.9e-7 (RMRC), 9.5e-5 rad/s (RMAC).
+        assert!(at_end < 1e-3, "{level:?}: still moving at {at_end} rad/s");
+    }
+}
+
+/// [`track`], also returning joint 1's fastest commanded speed and the fastest joint's speed
+/// at the end (rad/s).
+fn track_speed(
+    chain: &bimanual_kinematics::Chain,
+    settings: &ControlSettings,
+    q0: [f64; 7],
+    traj: &QuinticPose,
+) -> (f64, usize, f64, f64) {
+    let (mut fastest, mut last) = (0.0f64, 0.0);
+    let (worst, limited) = track_with(chain, settings, q0, traj, |c| {
+        last = c.command().qd.amax();
+        fastest = fastest.max(c.command().qd[0].abs())
+    });
+    (worst, limited, fastest, last)
 }
 
 #[test]

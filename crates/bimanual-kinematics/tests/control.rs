@@ -136,7 +136,7 @@ fn joint_limits_are_respected_and_counted() {
 }
 
 #[test]
-fn joint_centring_moves_the_null_space_without_moving_the_hand() {
+fn the_null_space_centres_the_joints_and_raises_manipulability_without_moving_the_hand() {
     let arm = humanoid_arm("left");
     let q0 = [1.5, 0.3, -1.2, 1.0, 0.8, -0.5, 1.0];
     let hold = arm.fk(&q0).unwrap();
@@ -147,45 +147,21 @@ fn joint_centring_moves_the_null_space_without_moving_the_hand() {
             .map(|(a, m)| (a - m).powi(2))
             .sum::<f64>()
     };
-    let (q, _, _, _) = drive(Level::Velocity, NullSpace::JointCentring, q0, &traj, 5000);
-    // Gradient descent restricted to the one-dimensional self-motion: the offsets shrink.
-    // (Observed: 6.67 → 6.26 rad² in 5 s at the default gain.)
-    assert!(
-        dist(&q) < 0.97 * dist(&SVector::from(q0)),
-        "centring did not reduce the joint offsets"
-    );
-    let e = pose_error(&hold, &arm.fk(q.as_slice()).unwrap());
-    assert!(e.amax() < 1e-9, "hand moved by {e}");
-    let w0 = arm.manipulability(&q0).unwrap();
-    let (q, _, _, _) = drive(Level::Velocity, NullSpace::Manipulability, q0, &traj, 5000);
-    assert!(arm.manipulability(q.as_slice()).unwrap() > 1.05 * w0);
-    assert!(pose_error(&hold, &arm.fk(q.as_slice()).unwrap()).amax() < 1e-9);
-}
-
-#[test]
-fn rmac_s_null_space_centres_the_joints_and_raises_manipulability_without_moving_the_hand() {
-    let arm = humanoid_arm("left");
-    let q0 = [1.5, 0.3, -1.2, 1.0, 0.8, -0.5, 1.0];
-    let hold = arm.fk(&q0).unwrap();
-    let traj = QuinticPose::new(hold, hold, 5.0, OrientationPath::Geodesic, None).unwrap();
-    let dist = |q: &SVector<f64, 7>| {
-        q.iter()
-            .zip(arm.limit_centre())
-            .map(|(a, m)| (a - m).powi(2))
-            .sum::<f64>()
-    };
-    let (q, _, _, _) = drive(Level::Acceleration, NullSpace::JointCentring, q0, &traj, 5000);
-    let e = pose_error(&hold, &arm.fk(q.as_slice()).unwrap());
-    let (qm, _, _, _) = drive(Level::Acceleration, NullSpace::Manipulability, q0, &traj, 5000);
-    let em = pose_error(&hold, &arm.fk(qm.as_slice()).unwrap());
-    // Measured: offsets 6.67 → 6.615 rad² (−0.8 %) and manipulability 0.1361 → 0.1535 (+12.8 %) in
-    // 5 s at the default gains; the hand stays within 2e-13.
-    assert!(
-        dist(&q) < 0.995 * dist(&SVector::from(q0)),
-        "centring did not reduce the offsets"
-    );
-    assert!(arm.manipulability(qm.as_slice()).unwrap() > 1.06 * arm.manipulability(&q0).unwrap());
-    assert!(e.amax() < 1e-9 && em.amax() < 1e-9, "hand moved by {e} / {em}");
+    // Gradient descent restricted to the one-dimensional self-motion, 5 s at the default gains.
+    // Measured offsets 6.67 → 6.26 rad² (RMRC) and → 6.615 rad² (RMAC, −0.8 %); RMAC's
+    // manipulability 0.1361 → 0.1535 (+12.8 %); the hand stays within 2e-13.
+    for (level, shrink, raise) in [(Level::Velocity, 0.97, 1.05), (Level::Acceleration, 0.995, 1.06)] {
+        let (q, _, _, _) = drive(level, NullSpace::JointCentring, q0, &traj, 5000);
+        assert!(
+            dist(&q) < shrink * dist(&SVector::from(q0)),
+            "{level:?}: centring did not reduce the joint offsets"
+        );
+        let e = pose_error(&hold, &arm.fk(q.as_slice()).unwrap());
+        assert!(e.amax() < 1e-9, "{level:?}: hand moved by {e}");
+        let (q, _, _, _) = drive(level, NullSpace::Manipulability, q0, &traj, 5000);
+        assert!(arm.manipulability(q.as_slice()).unwrap() > raise * arm.manipulability(&q0).unwrap());
+        assert!(pose_error(&hold, &arm.fk(q.as_slice()).unwrap()).amax() < 1e-9);
+    }
 }
 
 #[test]
@@ -316,22 +292,26 @@ fn track_with(
 
 #[test]
 fn a_joint_at_its_limit_leaves_the_task_to_the_others() {
-    // Joint 1 may move only ±0.02 rad; a 10 cm sideways hand motion needs more of it, and the
-    // other six joints can do the motion alone.
+    // Joint 1 may move only ±0.02 rad; a 10 cm sideways hand motion, either way, needs more of
+    // it, and the other six joints can do the motion alone.
     let q0 = [0.2, 0.1, -0.3, 1.2, 0.2, 0.3, 0.5];
     let chain = arm_with_tight_joint_1(q0[0], 0.02);
     let start = chain.fk(&q0).unwrap();
-    let mut end = start;
-    end.translation.vector.y += 0.1;
-    let traj = QuinticPose::new(start, end, 2.0, OrientationPath::Geodesic, None).unwrap();
-    for level in [Level::Velocity, Level::Acceleration] {
+    for (level, dy) in [Level::Velocity, Level::Acceleration]
+        .into_iter()
+        .flat_map(|l| [(l, 0.1), (l, -0.1)])
+    {
+        let mut end = start;
+        end.translation.vector.y += dy;
+        let traj = QuinticPose::new(start, end, 2.0, OrientationPath::Geodesic, None).unwrap();
         let mut s = ControlSettings::new(level);
         s.null_space = NullSpace::None;
         let (sns, limited) = track(&chain, &s, q0, &traj);
         s.saturate_in_null_space = false;
         let (clipped, _) = track(&chain, &s, q0, &traj);
         assert!(limited > 0, "{level:?}: the limit never engaged");
-        // Measured: RMRC 1.9e-9 m against 1.1e-3 m clipped, RMAC 2.9e-8 m against 1.4e-3 m.
+        // Measured (+y / −y, towards either limit): RMRC 1.9e-9 / 1.2e-9 m against 1.1e-3 m
+        // clipped, RMAC 2.9e-8 / 1.3e-8 m against 1.4e-3 / 1.2e-3 m.
         assert!(sns < 2e-7, "{level:?}: {sns:.3e} m with joint 1 taken out of the solve");
         assert!(clipped > 1e-4, "{level:?}: clipping alone should lag ({clipped:.3e} m)");
     }

@@ -57,6 +57,17 @@ impl ServerListener for SendDescription {
 }
 
 /// The running server and one channel per topic.
+/// The live view's channels, as the run thread sees them: a log with no file skips a sample
+/// nobody is subscribed to before it is batched, so an unwatched live view costs a check.
+pub(super) struct Watchers(Vec<Arc<RawChannel>>);
+
+impl Watchers {
+    /// Whether any client is subscribed to any topic now.
+    pub(super) fn anyone(&self) -> bool {
+        self.0.iter().any(|c| c.has_sinks())
+    }
+}
+
 pub(super) struct Live {
     channels: [Option<Arc<RawChannel>>; TOPIC_COUNT],
     server: Option<WebSocketServerHandle>,
@@ -126,6 +137,11 @@ impl Live {
     }
 
     /// Publishes one message to whoever subscribes to `topic` (nobody: nothing is done).
+    /// A handle the run thread keeps to ask whether anyone is subscribed (see [`Watchers`]).
+    pub(super) fn watchers(&self) -> Watchers {
+        Watchers(self.channels.iter().flatten().cloned().collect())
+    }
+
     pub(super) fn send(&self, topic: Topic, t_ns: u64, data: &[u8]) {
         if let Some(ch) = &self.channels[topic.index()]
             && ch.has_sinks()

@@ -215,6 +215,8 @@ pub struct RunLog {
     /// Set at the first sample holding a value that cannot be logged (see [`LogSample::unloggable`]):
     /// the log ends at the sample before it, complete.
     stopped: Option<String>,
+    /// A live view with no file: who is watching (samples nobody watches are not sent).
+    watchers: Option<live::Watchers>,
 }
 
 fn log_error(e: impl std::fmt::Display) -> SimError {
@@ -269,6 +271,11 @@ impl RunLog {
     ) -> Result<RunLog, SimError> {
         let every = options.rates.every(context.control_rate_hz);
         let live_port = live.as_ref().map(Live::port);
+        let watchers = if file.is_none() {
+            live.as_ref().map(Live::watchers)
+        } else {
+            None
+        };
         let (file, paths) = match file {
             Some((f, temp, target)) => (
                 Some((BufWriter::with_capacity(1 << 20, f), options.compression)),
@@ -294,6 +301,7 @@ impl RunLog {
             last_ns: None,
             failed: None,
             stopped: None,
+            watchers,
         })
     }
 
@@ -358,6 +366,11 @@ impl RunLog {
                 (last - LOG_EPOCH_NS) as f64 / 1e9
             )));
         }
+        self.last_ns = Some(ns);
+        self.keep_pace(sample.t);
+        if self.watchers.as_ref().is_some_and(|w| !w.anyone()) {
+            return Ok(());
+        }
         if let Some(what) = sample.unloggable() {
             self.stopped = Some(format!(
                 "at t = {} s the {what} cannot be logged (not finite, or beyond ±{MAX_LOGGED_MAGNITUDE:e}); \
@@ -366,8 +379,6 @@ impl RunLog {
             ));
             return Ok(());
         }
-        self.last_ns = Some(ns);
-        self.keep_pace(sample.t);
         self.batch.push(sample);
         let span = sample.t - self.batch[0].t;
         if self.batch.len() >= BATCH_SAMPLES || span >= BATCH_SPAN_S || self.pace.is_some() {
@@ -607,6 +618,9 @@ mod tests {
         for k in 0..50 {
             log.push(sample(k)).unwrap(); // nobody connected: nothing is encoded, nothing waits
         }
+        assert!(log.batch.is_empty(), "samples nobody watches are not even batched");
+        // Times are still checked.
+        assert!(log.push(sample(49)).is_err());
         assert_eq!(log.finish(BTreeMap::new()).unwrap(), None);
         let nothing = LogOptions {
             path: None,

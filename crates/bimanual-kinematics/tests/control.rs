@@ -307,6 +307,9 @@ fn a_joint_at_its_limit_leaves_the_task_to_the_others() {
         let mut s = ControlSettings::new(level);
         s.null_space = NullSpace::None;
         let (sns, limited) = track(&chain, &s, q0, &traj);
+        // The same motion with the arm's own limits engages none and reports none.
+        let (_, free) = track(&humanoid_arm("left"), &s, q0, &traj);
+        assert_eq!(free, 0, "{level:?}: saturation reported with no limit in reach");
         s.saturate_in_null_space = false;
         let (clipped, _) = track(&chain, &s, q0, &traj);
         assert!(limited > 0, "{level:?}: the limit never engaged");

@@ -672,3 +672,59 @@ fn rmac_s_midpoint_is_second_order() {
         "{coarse:e} {fine:e}"
     );
 }
+
+#[test]
+fn near_a_singularity_the_step_is_the_damped_least_squares_solution_with_the_documented_damping() {
+    // Against an SVD of J: λ = λ_max √(1 − (σ_min/ε)²) below ε, and q̇ = Σ σᵢ/(σᵢ² + λ²) vᵢ uᵢᵀ ẋ.
+    let arm = humanoid_arm("left");
+    let d = bimanual_kinematics::control::Damping::default();
+    let twist = Vector6::new(1e-3, -2e-3, 1.5e-3, 2e-3, 1e-3, -1e-3);
+    let mut checked = 0;
+    // Measured σ_min 4.2e-4 (λ = 0.0400), 0.0106 (λ = 0.0386), 0.0317 (λ = 0.0244) and 0.063
+    // (λ = 0), at ε = λ_max = 0.04.
+    for bend in [0.002, 0.01, 0.02, 0.05, 0.1, 0.15, 0.3] {
+        let q = SVector::<f64, 7>::from([0.0, 0.2, 0.0, bend, 0.1, 0.3, 0.0]);
+        let mut j = SMatrix::<f64, 6, 7>::zeros();
+        arm.jacobian_into(q.as_slice(), JacobianFrame::Base, &mut j).unwrap();
+        let svd = j.svd(true, true);
+        let sigma = svd.singular_values.min();
+        let lambda = if sigma < d.sigma_threshold {
+            d.max_damping * (1.0 - (sigma / d.sigma_threshold).powi(2)).sqrt()
+        } else {
+            0.0
+        };
+        let (u, v_t) = (svd.u.unwrap(), svd.v_t.unwrap());
+        let mut expected = SVector::<f64, 7>::zeros();
+        for i in 0..6 {
+            let s = svd.singular_values[i];
+            expected += v_t.row(i).transpose() * (s / (s * s + lambda * lambda) * u.column(i).dot(&twist));
+        }
+        let target = HandTarget {
+            pose: arm.fk(q.as_slice()).unwrap(),
+            twist,
+            acceleration: Vector6::zeros(),
+        };
+        let targets = HandTargets {
+            start: target,
+            mid: target,
+            end: target,
+        };
+        let mut s = ControlSettings::new(Level::Velocity);
+        s.null_space = NullSpace::None;
+        s.gains = Gains::open_loop();
+        let mut c = ArmController::<7>::new(&arm, &q).unwrap();
+        let info = c.step(&s, &targets, &q, &SVector::zeros(), 1e-3).unwrap();
+        if info.velocity_saturated {
+            continue; // a speed limit reshaped the step; not this test's subject
+        }
+        checked += 1;
+        assert!(
+            (info.damping - lambda).abs() < 1e-9,
+            "bend {bend}: λ {} vs {lambda}",
+            info.damping
+        );
+        let err = (c.command().qd - expected).amax();
+        assert!(err < 1e-9 * (1.0 + expected.amax()), "bend {bend}: q̇ off by {err:e}");
+    }
+    assert!(checked >= 6, "only {checked} configurations unsaturated");
+}

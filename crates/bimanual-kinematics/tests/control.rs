@@ -728,3 +728,42 @@ fn near_a_singularity_the_step_is_the_damped_least_squares_solution_with_the_doc
     }
     assert!(checked >= 6, "only {checked} configurations unsaturated");
 }
+
+#[test]
+fn joint_centring_pulls_towards_the_middle_of_asymmetric_limits() {
+    // Joint 1's range is [0.3, 2.7] rad (centre 1.5, not 0): started at 0.5 with the hand held,
+    // the self-motion moves it up towards 1.5, at either level.
+    let q0 = [0.5, 0.1, -0.3, 1.2, 0.2, 0.3, 0.5];
+    let chain = arm_with_joint_1(|j| {
+        j.lower_rad = 0.3;
+        j.upper_rad = 2.7;
+    });
+    let hold = chain.fk(&q0).unwrap();
+    let traj = QuinticPose::new(hold, hold, 2.0, OrientationPath::Geodesic, None).unwrap();
+    for level in [Level::Velocity, Level::Acceleration] {
+        let mut s = ControlSettings::new(level);
+        s.null_space = NullSpace::JointCentring;
+        let mut c = ArmController::<7>::new(&chain, &SVector::from(q0)).unwrap();
+        let dt = 1e-3;
+        for k in 0..2000 {
+            let t = k as f64 * dt;
+            let hand = |t: f64| hand_target(traj.sample(t));
+            let targets = HandTargets {
+                start: hand(t),
+                mid: hand(t + dt / 2.0),
+                end: hand(t + dt),
+            };
+            let (q, qd) = (c.command().q, c.command().qd);
+            c.step(&s, &targets, &q, &qd, dt).unwrap();
+        }
+        // Measured: 0.5 → 0.531 rad (RMRC) and → 0.5035 rad (RMAC); centring about 0 instead
+        // would take it down (0.389 and 0.492).
+        let q1 = c.command().q[0];
+        assert!(
+            q1 > 0.5 + 1e-3,
+            "{level:?}: joint 1 went to {q1} rad, not up towards 1.5"
+        );
+        let e = pose_error(&hold, &chain.fk(c.command().q.as_slice()).unwrap());
+        assert!(e.amax() < 1e-9, "{level:?}: hand moved by {e}");
+    }
+}

@@ -648,29 +648,20 @@ fn open_loop_error(level: Level, rule: Discretization, steps: usize, check_qdd: 
 }
 
 #[test]
-fn rmrc_reports_the_joint_acceleration_of_its_rate_change_and_its_midpoint_is_second_order() {
-    // RMRC's q̈ (the motor feed-forward's inertial term) is (q̇_new − q̇_old)/Δt of its own
-    // commands, and its position error falls 4x when Δt halves (midpoint rule, open loop).
-    let coarse = open_loop_error(Level::Velocity, Discretization::Midpoint, 100, true);
-    let fine = open_loop_error(Level::Velocity, Discretization::Midpoint, 200, false);
-    // Measured: 4.57e-6 m and 1.13e-6 m (ratio 4.06); the Euler rule gives ratio 2.00.
-    assert!(
-        coarse > 1e-8 && (3.5..4.5).contains(&(coarse / fine)),
-        "{coarse:e} {fine:e}"
-    );
-}
-
-#[test]
-fn rmac_s_midpoint_is_second_order() {
-    // The midpoint rule predicts q and q̇ half a period ahead from the last q̈; its open-loop
-    // error falls 4x when Δt halves.
-    let coarse = open_loop_error(Level::Acceleration, Discretization::Midpoint, 100, false);
-    let fine = open_loop_error(Level::Acceleration, Discretization::Midpoint, 200, false);
-    // Measured: 5.29e-5 m and 1.33e-5 m (ratio 3.99); the Euler rule gives ratio 2.03.
-    assert!(
-        coarse > 1e-8 && (3.5..4.5).contains(&(coarse / fine)),
-        "{coarse:e} {fine:e}"
-    );
+fn the_midpoint_rule_is_second_order_at_both_levels_and_rmrc_reports_its_rate_change() {
+    // Open-loop position error falls 4x when Δt halves. RMRC's q̈ (the motor feed-forward's
+    // inertial term) is also checked to be (q̇_new − q̇_old)/Δt of its own commands; RMAC
+    // predicts q and q̇ half a period ahead from the last q̈.
+    // Measured: RMRC 4.57e-6 → 1.13e-6 m (ratio 4.06), RMAC 5.29e-5 → 1.33e-5 m (ratio 3.99);
+    // the Euler rule gives ratios 2.00 and 2.03.
+    for level in [Level::Velocity, Level::Acceleration] {
+        let coarse = open_loop_error(level, Discretization::Midpoint, 100, level == Level::Velocity);
+        let fine = open_loop_error(level, Discretization::Midpoint, 200, false);
+        assert!(
+            coarse > 1e-8 && (3.5..4.5).contains(&(coarse / fine)),
+            "{level:?}: {coarse:e} {fine:e}"
+        );
+    }
 }
 
 #[test]

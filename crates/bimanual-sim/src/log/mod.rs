@@ -83,8 +83,8 @@ pub enum LogCompression {
 }
 
 impl LogCompression {
-    /// The names `FromStr` takes, in order.
-    pub const NAMES: [&'static str; 3] = ["zstd", "lz4", "none"];
+    /// Every choice, in the order the messages list them.
+    pub const ALL: [LogCompression; 3] = [LogCompression::Zstd, LogCompression::Lz4, LogCompression::None];
 
     /// The name `FromStr` takes.
     pub fn name(self) -> &'static str {
@@ -113,12 +113,11 @@ impl std::fmt::Display for LogCompression {
 impl std::str::FromStr for LogCompression {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "zstd" => Ok(LogCompression::Zstd),
-            "lz4" => Ok(LogCompression::Lz4),
-            "none" => Ok(LogCompression::None),
-            other => Err(format!("expected \"zstd\", \"lz4\" or \"none\", got {other:?}")),
-        }
+        // The names come from `name` alone, so parsing and printing cannot drift apart.
+        Self::ALL
+            .into_iter()
+            .find(|c| c.name() == s)
+            .ok_or_else(|| format!("expected \"zstd\", \"lz4\" or \"none\", got {s:?}"))
     }
 }
 
@@ -501,9 +500,9 @@ mod tests {
     #[test]
     fn every_compression_writes_chunks_of_its_kind_that_read_back_whole() {
         let dir = scratch("compression");
-        for name in LogCompression::NAMES {
-            let compression: LogCompression = name.parse().unwrap();
-            assert_eq!(compression.to_string(), name);
+        for compression in LogCompression::ALL {
+            let name = compression.name();
+            assert_eq!(name.parse::<LogCompression>(), Ok(compression));
             let path = dir.join(format!("{name}.mcap"));
             let mut log = RunLog::create(
                 &LogOptions {

@@ -758,3 +758,88 @@ fn joint_centring_pulls_towards_the_middle_of_asymmetric_limits() {
         assert!(e.amax() < 1e-9, "{level:?}: hand moved by {e}");
     }
 }
+
+/// The humanoid's left arm with one more joint in front of its shoulder: an 8-joint chain,
+/// the extra joint turning about the base's x axis 0.1 m before the shoulder, ±π rad.
+fn eight_joint_arm(edit: impl FnOnce(&mut [bimanual_kinematics::chain::JointSpec])) -> bimanual_kinematics::Chain {
+    use bimanual_humanoid::{self as humanoid, Side};
+    use bimanual_kinematics::{DhConvention, DhRow};
+    let extra = DhRow {
+        a: 0.0,
+        alpha: -std::f64::consts::FRAC_PI_2,
+        d: 0.1,
+        theta0: 0.0,
+    };
+    let rows: Vec<DhRow> = std::iter::once(extra).chain(humanoid::DH_TABLE).collect();
+    let mut specs = vec![bimanual_kinematics::chain::JointSpec::new(
+        "torso_roll",
+        -std::f64::consts::PI,
+        std::f64::consts::PI,
+    )];
+    specs[0].velocity_limit_rad_s = 2.0;
+    specs.extend(humanoid::dh_arm(Side::Left).unwrap().joints().iter().cloned());
+    edit(&mut specs);
+    bimanual_kinematics::Chain::from_dh(
+        &rows,
+        DhConvention::Standard,
+        humanoid::torso_from_arm_base(Side::Left),
+        Pose::identity(),
+        Some(specs),
+    )
+    .unwrap()
+}
+
+#[test]
+fn with_eight_joints_a_joint_at_its_speed_limit_leaves_the_self_motion_to_the_others() {
+    // Eight joints hold the hand still while joint centring moves them; joint 1 of the arm may turn at
+    // only 1e-3 rad/s, so the saturation re-solve fixes it and the remaining seven keep a
+    // one-dimensional self-motion, which must still go down the centring objective's gradient.
+    // (With seven joints one fixed joint leaves no self-motion, so this needs eight.)
+    const SPEED: f64 = 1e-3;
+    let chain = eight_joint_arm(|s| s[1].velocity_limit_rad_s = SPEED);
+    let q0 = SVector::<f64, 8>::from([0.4, 1.5, 0.3, -1.2, 1.0, 0.8, -0.5, 1.0]);
+    let hold = chain.fk(q0.as_slice()).unwrap();
+    let (mid, lower, upper) = (chain.limit_centre(), chain.lower(), chain.upper());
+    let cost = |q: &SVector<f64, 8>| -> f64 {
+        (0..8)
+            .map(|i| ((q[i] - mid[i]) / (0.5 * (upper[i] - lower[i]))).powi(2))
+            .sum::<f64>()
+            * 0.5
+    };
+    // Measured decrease of the objective over 2 s: 2.2e-3 (RMRC) and 6.4e-4 (RMAC); the
+    // self-motion's sign flipped in the re-solve raises it (by 1.4e-3 at RMRC).
+    for (level, decrease) in [(Level::Velocity, 7e-4), (Level::Acceleration, 2e-4)] {
+        let mut s = ControlSettings::new(level);
+        s.null_space = NullSpace::JointCentring;
+        let mut c = ArmController::<8>::new(&chain, &q0).unwrap();
+        let dt = 1e-3;
+        let (mut saturated, mut fastest) = (0, 0.0f64);
+        for _ in 0..2000 {
+            let targets = HandTargets {
+                start: rest(hold),
+                mid: rest(hold),
+                end: rest(hold),
+            };
+            let (q, qd) = (c.command().q, c.command().qd);
+            let info = c.step(&s, &targets, &q, &qd, dt).unwrap();
+            saturated += info.velocity_saturated as usize;
+            fastest = fastest.max(c.command().qd[1].abs());
+        }
+        let q = c.command().q;
+        let (before, after) = (cost(&q0), cost(&q));
+        assert!(
+            saturated > 1000,
+            "{level:?}: the speed limit engaged on {saturated} steps only"
+        );
+        assert!(
+            fastest <= SPEED * (1.0 + 1e-12),
+            "{level:?}: arm joint 1 at {fastest} rad/s"
+        );
+        assert!(
+            after < before - decrease,
+            "{level:?}: centring objective {before} -> {after}"
+        );
+        let e = pose_error(&hold, &chain.fk(q.as_slice()).unwrap());
+        assert!(e.amax() < 1e-9, "{level:?}: hand moved by {e}");
+    }
+}

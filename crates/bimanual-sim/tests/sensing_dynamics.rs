@@ -2,7 +2,7 @@
 //! Σ (arm-on-hand force) = m_p (a_p − g) + Σ m_h (a_h − g), with every acceleration taken from
 //! second differences of positions the test computes itself (the payload body's pose; the
 //! hands' centres of mass by forward kinematics of the recorded joint angles), not from the
-//! engine's own sensor model.
+//! engine's own sensor model. And by Euler's law of the same bodies while the hands roll fast.
 
 use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::Level;
@@ -127,4 +127,103 @@ fn wrist_forces_obey_newton_on_the_fast_motion() {
     // The paper's motion over 1.5 s instead of 10 s.
     assert_newton(1, None, 1.5, 0.2);
     assert_newton(4, None, 1.5, 0.2);
+}
+
+/// Largest |Σ M_wrist − Euler| (N·m) about the torso origin over a run of `scenario`: the
+/// wrists' moments (each about its sensor origin, moved to the origin) against the rate of
+/// change of the angular momentum of payload and hands, less their weights' moment. Every
+/// body's momentum comes from its own poses (the payload body's; the hands' sensor frames by
+/// forward kinematics of the recorded joint angles): H = R I Rᵀ ω + c × m v, with
+/// ω = log(R_k R_{k−1}ᵀ)/Δt and v = (c_k − c_{k−1})/Δt, the end-of-period velocities of the
+/// engine's symplectic Euler. Also returns the largest |Σ M_wrist| for scale and the largest
+/// hand angular acceleration (rad/s²).
+fn euler_residual(text: &str) -> (f64, f64, f64) {
+    use bimanual_kinematics::se3::so3_log;
+    use nalgebra::{Matrix3, Rotation3};
+    let robot = humanoid::robot().unwrap();
+    let scenario = Scenario::parse(text, "euler").unwrap();
+    let config = RunConfig::new(RunOptions::new(Level::Acceleration), EngineKind::Rapier);
+    let mut built = build(&robot, &scenario, &config).unwrap();
+    built.runner.advance(usize::MAX).unwrap();
+    let setup = built.runner.setup().clone();
+    let r = built.runner.into_record();
+    let dt = setup.control_period_s;
+    let g = PhysicsSettings::default().gravity;
+    let urdf = bimanual_kinematics::urdf::parse(robot.urdf().unwrap()).unwrap();
+    let names = ["left", "right"];
+    let hands =
+        names.map(|n| bimanual_kinematics::urdf::fixed_subtree_inertial(&urdf, &format!("{n}_ft_sensor")).unwrap());
+    let n = setup.chains[0].dof();
+    let sensor = |k: usize, a: usize| {
+        let q = &r.q[(2 * k + a) * n..(2 * k + a + 1) * n];
+        setup.chains[a]
+            .fixed_frame_pose(&format!("{}_ft_sensor", names[a]), q)
+            .unwrap()
+            .unwrap()
+    };
+    // Body b at sample k: centre of mass, rotation, mass and inertia about the centre (body
+    // axes). Bodies 0 and 1 are the hands, 2 the payload.
+    let payload = &setup.scenario.payload;
+    let body = |k: usize, b: usize| -> (Vector3<f64>, Rotation3<f64>, f64, Matrix3<f64>) {
+        if b < 2 {
+            let s = sensor(k, b);
+            let com = (s * nalgebra::Point3::from(hands[b].com_m)).coords;
+            (com, s.rotation, hands[b].mass_kg, hands[b].inertia_kg_m2)
+        } else {
+            let p = pose_at(&r.payload_actual, k);
+            (p.translation.vector, p.rotation, payload.mass_kg, payload.inertia_kg_m2)
+        }
+    };
+    let omega = |k: usize, b: usize| {
+        let (_, r1, _, _) = body(k, b);
+        let (_, r0, _, _) = body(k - 1, b);
+        so3_log(&(r1 * r0.inverse())) / dt
+    };
+    let momentum = |k: usize, b: usize| -> Vector3<f64> {
+        let (c1, r1, m, inertia) = body(k, b);
+        let (c0, _, _, _) = body(k - 1, b);
+        let v = (c1 - c0) / dt;
+        r1 * inertia * r1.inverse() * omega(k, b) + c1.cross(&(v * m))
+    };
+    let (mut worst, mut scale, mut fastest) = (0.0f64, 0.0f64, 0.0f64);
+    for k in 3..r.len() {
+        let mut measured = Vector3::zeros();
+        for a in 0..2 {
+            let w = &r.wrench_torso[(2 * k + a) * 6..(2 * k + a) * 6 + 6];
+            let (f, tau) = (Vector3::new(w[0], w[1], w[2]), Vector3::new(w[3], w[4], w[5]));
+            measured += tau + sensor(k, a).translation.vector.cross(&f);
+            fastest = fastest.max(((omega(k, a) - omega(k - 1, a)) / dt).norm());
+        }
+        let mut euler = Vector3::zeros();
+        for b in 0..3 {
+            let (c, _, m, _) = body(k, b);
+            euler += (momentum(k, b) - momentum(k - 1, b)) / dt - c.cross(&(g * m));
+        }
+        worst = worst.max((measured - euler).norm());
+        scale = scale.max(measured.norm());
+    }
+    (worst, scale, fastest)
+}
+
+#[test]
+fn wrist_moments_obey_euler_while_the_hands_roll_fast() {
+    // The payload turns 90° about the axis through both grasps in 1 s, so the hands roll about
+    // their own axes at up to ~9 rad/s² and their rotational inertia shows in the wrist torques.
+    let text = Scenario::load("paper-rmac")
+        .unwrap()
+        .source_text
+        .replace("duration_s = 10.0", "duration_s = 1.0")
+        .replace(
+            "end = { position_mm = [800, 200, 0], euler_xyz_deg = [5, 10, 15] }",
+            "end = { position_mm = [600, 0, 0], euler_xyz_deg = [0, 90, 0] }",
+        );
+    let (worst, scale, fastest) = euler_residual(&text);
+    // Measured: 1.45e-3 N·m of up to 71 N·m, hands at up to 9.07 rad/s². Leaving out the
+    // hands' angular acceleration gives 1.9e-2 N·m; their centre velocity's lever arm with the
+    // wrong sign, 13 N·m.
+    assert!(fastest > 5.0, "the hands turn at only {fastest} rad/s²");
+    assert!(
+        worst < 5e-3,
+        "Σ wrist moment misses Euler by {worst:.3e} N·m (up to {scale:.3e} N·m)"
+    );
 }

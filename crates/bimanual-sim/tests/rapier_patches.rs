@@ -77,3 +77,140 @@ fn two_multibodies_reproduce_the_reference() {
 fn one_multibody_reproduces_the_reference() {
     check(true, "rapier_reference_one_multibody.txt");
 }
+
+/// A two-link pendulum on a fixed base, as one Rapier multibody, stepped by a bare pipeline.
+struct Pendulum {
+    pipeline: rapier3d_f64::prelude::PhysicsPipeline,
+    params: rapier3d_f64::prelude::IntegrationParameters,
+    islands: rapier3d_f64::prelude::IslandManager,
+    broad_phase: rapier3d_f64::prelude::DefaultBroadPhase,
+    narrow_phase: rapier3d_f64::prelude::NarrowPhase,
+    bodies: rapier3d_f64::prelude::RigidBodySet,
+    colliders: rapier3d_f64::prelude::ColliderSet,
+    impulse_joints: rapier3d_f64::prelude::ImpulseJointSet,
+    multibody_joints: rapier3d_f64::prelude::MultibodyJointSet,
+    soft_bodies: rapier3d_f64::prelude::SoftBodySet,
+    ccd: rapier3d_f64::prelude::CCDSolver,
+    links: Vec<rapier3d_f64::prelude::RigidBodyHandle>,
+    joint: rapier3d_f64::prelude::MultibodyJointHandle,
+}
+
+impl Pendulum {
+    fn new() -> Pendulum {
+        use rapier3d_f64::prelude::*;
+        let mut bodies = RigidBodySet::new();
+        let mut multibody_joints = MultibodyJointSet::new();
+        let base = bodies.insert(RigidBodyBuilder::fixed().build());
+        let mut parent = base;
+        let mut links = Vec::new();
+        let mut joint = None;
+        for (i, axis) in [Vector::X, Vector::Y].into_iter().enumerate() {
+            let mp = MassProperties::with_inertia_matrix(
+                Vector::new(0.0, 0.1, -0.2),
+                1.0 + i as f64,
+                nalgebra::Matrix3::new(0.02, 0.001, 0.0, 0.001, 0.03, 0.002, 0.0, 0.002, 0.04).into(),
+            );
+            let body = bodies.insert(
+                RigidBodyBuilder::dynamic()
+                    .additional_mass_properties(mp)
+                    .can_sleep(false)
+                    .build(),
+            );
+            let j = RevoluteJointBuilder::new(axis)
+                .local_anchor1(Vector::new(0.0, 0.0, if i == 0 { 0.0 } else { -0.4 }))
+                .build();
+            let h = multibody_joints.insert(parent, body, j, true).unwrap();
+            joint.get_or_insert(h);
+            links.push(body);
+            parent = body;
+        }
+        Pendulum {
+            pipeline: PhysicsPipeline::new(),
+            params: IntegrationParameters::default(),
+            islands: IslandManager::new(),
+            broad_phase: DefaultBroadPhase::new(),
+            narrow_phase: NarrowPhase::new(),
+            bodies,
+            colliders: ColliderSet::new(),
+            impulse_joints: ImpulseJointSet::new(),
+            multibody_joints,
+            soft_bodies: SoftBodySet::new(),
+            ccd: CCDSolver::new(),
+            links,
+            joint: joint.unwrap(),
+        }
+    }
+
+    fn step(&mut self, n: usize) {
+        for _ in 0..n {
+            self.pipeline.step(
+                rapier3d_f64::prelude::Vector::new(0.0, 0.0, -9.81),
+                &self.params,
+                &mut self.islands,
+                &mut self.broad_phase,
+                &mut self.narrow_phase,
+                &mut self.bodies,
+                &mut self.colliders,
+                &mut self.impulse_joints,
+                &mut self.multibody_joints,
+                &mut self.soft_bodies,
+                &mut self.ccd,
+                &(),
+                &(),
+            );
+        }
+    }
+
+    fn multibody(&mut self) -> &mut rapier3d_f64::prelude::Multibody {
+        self.multibody_joints.get_mut(self.joint).unwrap().0
+    }
+
+    /// Every link's pose and velocity, in a fixed order.
+    fn state(&self) -> Vec<f64> {
+        let mut out = Vec::new();
+        for &h in &self.links {
+            let b = &self.bodies[h];
+            let (p, r, v, w) = (b.translation(), b.rotation(), b.linvel(), b.angvel());
+            out.extend([p.x, p.y, p.z, r.x, r.y, r.z, r.w, v.x, v.y, v.z, w.x, w.y, w.z]);
+        }
+        out
+    }
+}
+
+#[test]
+fn user_changes_to_a_multibody_between_steps_take_effect_as_before_the_kinematics_skip() {
+    // Patch 4 skips the start-of-step forward kinematics when nothing it reads has changed. A
+    // change of joint coordinates or of a joint frame between steps must still reach the next
+    // step's dynamics exactly as when forward kinematics ran at the start of every step: here
+    // as when the user runs it right after the change (which the skip then finds unchanged).
+    let edits: [(&str, fn(&mut rapier3d_f64::prelude::Multibody)); 2] = [
+        ("joint coordinates", |mb| {
+            mb.link_mut(2).unwrap().joint.apply_displacement(&[0.5])
+        }),
+        ("a joint frame", |mb| {
+            mb.link_mut(1).unwrap().joint.data.local_frame1.translation.y += 0.1;
+        }),
+    ];
+    for (what, edit) in edits {
+        let [mut changed, mut refreshed, mut untouched] = [Pendulum::new(), Pendulum::new(), Pendulum::new()];
+        for p in [&mut changed, &mut refreshed, &mut untouched] {
+            p.step(20);
+        }
+        edit(changed.multibody());
+        edit(refreshed.multibody());
+        let bodies = &refreshed.bodies;
+        refreshed
+            .multibody_joints
+            .get_mut(refreshed.joint)
+            .unwrap()
+            .0
+            .forward_kinematics(bodies, true);
+        for p in [&mut changed, &mut refreshed, &mut untouched] {
+            p.step(20);
+        }
+        let (a, b, c) = (changed.state(), refreshed.state(), untouched.state());
+        assert_eq!(a, b, "{what}: the change reached the dynamics differently");
+        let moved = a.iter().zip(&c).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        assert!(moved > 1e-3, "{what}: the change had no effect ({moved})");
+    }
+}

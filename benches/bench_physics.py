@@ -4,8 +4,11 @@ payload (the generated MJCF twin), measured in the same run.
     python benches/bench_physics.py
 
 bimanual's figures come from whole runs (paper-rmac, 10 s at 1 kHz) divided by their steps:
-control + physics + sensing + recording, with the GIL released. MuJoCo's is `mj_step` alone on
-the twin holding still, called from a Python loop and from MuJoCo's C rollout.
+control + physics + sensing + recording, with the GIL released. The Rapier engine's own share
+is the whole run less the same run on the ideal kinematic engine (the same control and
+recording, with a plant that follows its commands exactly): actuation, feed-forward, the
+physics step and sensing. MuJoCo's is `mj_step` alone on the twin holding still, called from a
+Python loop and from MuJoCo's C rollout.
 """
 
 from __future__ import annotations
@@ -18,12 +21,12 @@ import bimanual
 from bimanual.mujoco import MujocoTwin
 
 
-def per_step_bimanual(level: str, repeats: int = 5) -> float:
+def per_step_bimanual(level: str, engine: str = "rapier", repeats: int = 5) -> float:
     robot = bimanual.Robot.humanoid()
     sc = bimanual.Scenario.load("paper-rmac")
     best = float("inf")
     for _ in range(repeats):
-        sim = bimanual._core.Simulation(robot, sc, level=level, engine="rapier")
+        sim = bimanual._core.Simulation(robot, sc, level=level, engine=engine)
         t = time.perf_counter()
         sim.advance(sim.steps_total)
         best = min(best, (time.perf_counter() - t) / sim.steps_total)
@@ -66,7 +69,9 @@ def per_step_mujoco(steps: int = 5000, repeats: int = 5) -> tuple[float, float]:
 def main() -> None:
     import mujoco
 
-    ours = {lv: per_step_bimanual(lv) for lv in ("position", "velocity", "acceleration")}
+    levels = ("position", "velocity", "acceleration")
+    ours = {lv: per_step_bimanual(lv) for lv in levels}
+    ideal = {lv: per_step_bimanual(lv, engine="kinematic") for lv in levels}
     mj_py, mj_c = per_step_mujoco()
     print(f"bimanual {bimanual.__version__}, mujoco {mujoco.__version__}")
     print(f"{'per 1 ms step':<58} {'time':>10}")
@@ -76,6 +81,11 @@ def main() -> None:
         acr = {"velocity": "RMRC", "acceleration": "RMAC", "position": "RMPC"}[lv]
         print(f"{'bimanual rapier ' + acr + ' (control + physics + sensing)':<58} {t * 1e6:8.2f} µs   "
               f"bimanual / mj_step(C) {t / mj_c:5.2f}x")
+    for lv, t in ours.items():
+        acr = {"velocity": "RMRC", "acceleration": "RMAC", "position": "RMPC"}[lv]
+        engine = t - ideal[lv]
+        print(f"{'  of which the Rapier engine, ' + acr + ' (run less kinematic run)':<58} {engine * 1e6:8.2f} µs   "
+              f"engine / mj_step(C) {engine / mj_c:5.2f}x")
 
 
 if __name__ == "__main__":

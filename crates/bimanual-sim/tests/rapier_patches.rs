@@ -91,6 +91,7 @@ struct Pendulum {
     multibody_joints: rapier3d_f64::prelude::MultibodyJointSet,
     soft_bodies: rapier3d_f64::prelude::SoftBodySet,
     ccd: rapier3d_f64::prelude::CCDSolver,
+    root: rapier3d_f64::prelude::RigidBodyHandle,
     links: Vec<rapier3d_f64::prelude::RigidBodyHandle>,
     joint: rapier3d_f64::prelude::MultibodyJointHandle,
 }
@@ -136,6 +137,7 @@ impl Pendulum {
             multibody_joints,
             soft_bodies: SoftBodySet::new(),
             ccd: CCDSolver::new(),
+            root: base,
             links,
             joint: joint.unwrap(),
         }
@@ -180,15 +182,22 @@ impl Pendulum {
 #[test]
 fn user_changes_to_a_multibody_between_steps_take_effect_as_before_the_kinematics_skip() {
     // Patch 4 skips the start-of-step forward kinematics when nothing it reads has changed. A
-    // change of joint coordinates or of a joint frame between steps must still reach the next
-    // step's dynamics exactly as when forward kinematics ran at the start of every step: here
-    // as when the user runs it right after the change (which the skip then finds unchanged).
-    let edits: [(&str, fn(&mut rapier3d_f64::prelude::Multibody)); 2] = [
-        ("joint coordinates", |mb| {
-            mb.link_mut(2).unwrap().joint.apply_displacement(&[0.5])
+    // change of joint coordinates, of a joint frame or of the root body's pose between steps
+    // must still reach the next step's dynamics exactly as when forward kinematics ran at the
+    // start of every step: here as when the user runs it right after the change (which the
+    // skip then finds unchanged).
+    let edits: [(&str, fn(&mut Pendulum)); 3] = [
+        ("joint coordinates", |p| {
+            p.multibody().link_mut(2).unwrap().joint.apply_displacement(&[0.5])
         }),
-        ("a joint frame", |mb| {
-            mb.link_mut(1).unwrap().joint.data.local_frame1.translation.y += 0.1;
+        ("a joint frame", |p| {
+            p.multibody().link_mut(1).unwrap().joint.data.local_frame1.translation.y += 0.1;
+        }),
+        ("the root body's pose", |p| {
+            let root = p.root;
+            let mut pose = *p.bodies[root].position();
+            pose.translation.x += 0.2;
+            p.bodies[root].set_position(pose, true);
         }),
     ];
     for (what, edit) in edits {
@@ -196,8 +205,8 @@ fn user_changes_to_a_multibody_between_steps_take_effect_as_before_the_kinematic
         for p in [&mut changed, &mut refreshed, &mut untouched] {
             p.step(20);
         }
-        edit(changed.multibody());
-        edit(refreshed.multibody());
+        edit(&mut changed);
+        edit(&mut refreshed);
         let bodies = &refreshed.bodies;
         refreshed
             .multibody_joints

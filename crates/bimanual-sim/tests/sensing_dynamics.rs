@@ -227,18 +227,3 @@ fn wrist_moments_obey_euler_while_the_hands_roll_fast() {
         "Σ wrist moment misses Euler by {worst:.3e} N·m (up to {scale:.3e} N·m)"
     );
 }
-
-#[test]
-fn scratch_scaling() {
-    for (sub, rate) in [
-        (1, None),
-        (2, None),
-        (4, None),
-        (8, None),
-        (1, Some(2000.0)),
-        (1, Some(4000.0)),
-    ] {
-        let (worst, mg, _) = newton_residual(sub, rate, 1.5);
-        println!("SCALING substeps {sub} physics {rate:?}: {worst:.3e} N of {mg:.1}");
-    }
-}

@@ -179,6 +179,9 @@ impl Pendulum {
     }
 }
 
+/// A named change to a pendulum between steps.
+type Edit = (&'static str, fn(&mut Pendulum));
+
 #[test]
 fn user_changes_to_a_multibody_between_steps_take_effect_as_before_the_kinematics_skip() {
     // Patch 4 skips the start-of-step forward kinematics when nothing it reads has changed. A
@@ -186,7 +189,7 @@ fn user_changes_to_a_multibody_between_steps_take_effect_as_before_the_kinematic
     // must still reach the next step's dynamics exactly as when forward kinematics ran at the
     // start of every step: here as when the user runs it right after the change (which the
     // skip then finds unchanged).
-    let edits: [(&str, fn(&mut Pendulum)); 3] = [
+    let edits: [Edit; 3] = [
         ("joint coordinates", |p| {
             p.multibody().link_mut(2).unwrap().joint.apply_displacement(&[0.5])
         }),

@@ -10,6 +10,50 @@ use bimanual_sim::record::pose_at;
 use bimanual_sim::{EngineKind, PhysicsSettings, RunConfig, RunOptions, Scenario, build};
 use nalgebra::Vector3;
 
+/// A finished Rapier run of a scenario, with what the checks below read from it.
+struct RapierRun {
+    setup: bimanual_sim::Setup,
+    r: bimanual_sim::record::Record,
+    /// Each hand's mass properties (the URDF's fixed subtree beyond its sensor), sensor frame.
+    hands: [bimanual_kinematics::Inertial; 2],
+}
+
+const ARMS: [&str; 2] = ["left", "right"];
+
+impl RapierRun {
+    fn new(text: &str, config: &RunConfig) -> RapierRun {
+        let robot = humanoid::robot().unwrap();
+        let scenario = Scenario::parse(text, "dynamics").unwrap();
+        let mut built = build(&robot, &scenario, config).unwrap();
+        built.runner.advance(usize::MAX).unwrap();
+        let setup = built.runner.setup().clone();
+        let urdf = bimanual_kinematics::urdf::parse(robot.urdf().unwrap()).unwrap();
+        let hands =
+            ARMS.map(|n| bimanual_kinematics::urdf::fixed_subtree_inertial(&urdf, &format!("{n}_ft_sensor")).unwrap());
+        RapierRun {
+            setup,
+            r: built.runner.into_record(),
+            hands,
+        }
+    }
+
+    /// Arm `a`'s sensor frame at sample `k`, by forward kinematics of the recorded angles.
+    fn sensor(&self, k: usize, a: usize) -> bimanual_kinematics::Pose {
+        let n = self.setup.chains[0].dof();
+        let q = &self.r.q[(2 * k + a) * n..(2 * k + a + 1) * n];
+        self.setup.chains[a]
+            .fixed_frame_pose(&format!("{}_ft_sensor", ARMS[a]), q)
+            .unwrap()
+            .unwrap()
+    }
+
+    /// Arm `a`'s wrist wrench at sample `k` (torso axes, moment about the sensor origin).
+    fn wrist(&self, k: usize, a: usize) -> (Vector3<f64>, Vector3<f64>) {
+        let w = &self.r.wrench_torso[(2 * k + a) * 6..(2 * k + a) * 6 + 6];
+        (Vector3::new(w[0], w[1], w[2]), Vector3::new(w[3], w[4], w[5]))
+    }
+}
+
 /// Largest |Σ F_wrist − Newton| (N) over a paper-rmac run with `substeps` Rapier substeps per
 /// physics step, m g for scale, and the static moment balance's residual at t = 0 (N·m).
 ///
@@ -17,34 +61,19 @@ use nalgebra::Vector3;
 /// the momentum gained in it: m (v_k − v_{k−1}) / Δt with v_k = (x_k − x_{k−1}) / Δt, the second
 /// difference centred on k − 1.
 fn newton_residual(substeps: usize, physics_rate_hz: Option<f64>, duration_s: f64) -> (f64, f64, f64) {
-    let robot = humanoid::robot().unwrap();
     let text = Scenario::load("paper-rmac")
         .unwrap()
         .source_text
         .replace("duration_s = 10.0", &format!("duration_s = {duration_s}"));
-    let scenario = Scenario::parse(&text, "newton").unwrap();
     let mut config = RunConfig::new(RunOptions::new(Level::Acceleration), EngineKind::Rapier);
     config.physics.substeps = Some(substeps);
     config.physics.physics_rate_hz = physics_rate_hz;
-    let mut built = build(&robot, &scenario, &config).unwrap();
-    built.runner.advance(usize::MAX).unwrap();
-    let setup = built.runner.setup().clone();
-    let r = built.runner.into_record();
+    let run = RapierRun::new(&text, &config);
+    let (setup, r, hands) = (&run.setup, &run.r, &run.hands);
     let dt = setup.control_period_s;
     let g = PhysicsSettings::default().gravity;
-    let urdf = bimanual_kinematics::urdf::parse(robot.urdf().unwrap()).unwrap();
-    let names = ["left", "right"];
-    let hands =
-        names.map(|n| bimanual_kinematics::urdf::fixed_subtree_inertial(&urdf, &format!("{n}_ft_sensor")).unwrap());
-    let n = setup.chains[0].dof();
-    let hand_com = |k: usize, a: usize| -> Vector3<f64> {
-        let q = &r.q[(2 * k + a) * n..(2 * k + a + 1) * n];
-        let sensor = setup.chains[a]
-            .fixed_frame_pose(&format!("{}_ft_sensor", names[a]), q)
-            .unwrap()
-            .unwrap();
-        (sensor * nalgebra::Point3::from(hands[a].com_m)).coords
-    };
+    let hand_com =
+        |k: usize, a: usize| -> Vector3<f64> { (run.sensor(k, a) * nalgebra::Point3::from(hands[a].com_m)).coords };
     let payload = |k: usize| pose_at(&r.payload_actual, k).translation.vector;
     let second = |f: &dyn Fn(usize) -> Vector3<f64>, k: usize| (f(k + 1) - 2.0 * f(k) + f(k - 1)) / (dt * dt);
     let m = setup.scenario.payload.mass_kg;
@@ -55,14 +84,8 @@ fn newton_residual(substeps: usize, physics_rate_hz: Option<f64>, duration_s: f6
     let mut moment = Vector3::zeros();
     let mut weights = Vector3::zeros();
     for (a, hand) in hands.iter().enumerate() {
-        let q = &r.q[a * n..(a + 1) * n];
-        let s_a = setup.chains[a]
-            .fixed_frame_pose(&format!("{}_ft_sensor", names[a]), q)
-            .unwrap()
-            .unwrap();
-        let w = &r.wrench_torso[a * 6..a * 6 + 6];
-        let (f, tau) = (Vector3::new(w[0], w[1], w[2]), Vector3::new(w[3], w[4], w[5]));
-        moment += tau + (s_a.translation.vector - c).cross(&f);
+        let (f, tau) = run.wrist(0, a);
+        moment += tau + (run.sensor(0, a).translation.vector - c).cross(&f);
         weights += (hand_com(0, a) - c).cross(&(g * -hand.mass_kg));
     }
     let static_moment = (moment - weights).norm();
@@ -72,8 +95,7 @@ fn newton_residual(substeps: usize, physics_rate_hz: Option<f64>, duration_s: f6
         let mut measured = Vector3::zeros();
         for (a, hand) in hands.iter().enumerate() {
             newton += (second(&|k| hand_com(k, a), k - 1) - g) * hand.mass_kg;
-            let w = &r.wrench_torso[(2 * k + a) * 6..(2 * k + a) * 6 + 3];
-            measured += Vector3::new(w[0], w[1], w[2]);
+            measured += run.wrist(k, a).0;
         }
         worst = worst.max((measured - newton).norm());
     }
@@ -140,33 +162,17 @@ fn wrist_forces_obey_newton_on_the_fast_motion() {
 fn euler_residual(text: &str) -> (f64, f64, f64) {
     use bimanual_kinematics::se3::so3_log;
     use nalgebra::{Matrix3, Rotation3};
-    let robot = humanoid::robot().unwrap();
-    let scenario = Scenario::parse(text, "euler").unwrap();
     let config = RunConfig::new(RunOptions::new(Level::Acceleration), EngineKind::Rapier);
-    let mut built = build(&robot, &scenario, &config).unwrap();
-    built.runner.advance(usize::MAX).unwrap();
-    let setup = built.runner.setup().clone();
-    let r = built.runner.into_record();
+    let run = RapierRun::new(text, &config);
+    let (setup, r, hands) = (&run.setup, &run.r, &run.hands);
     let dt = setup.control_period_s;
     let g = PhysicsSettings::default().gravity;
-    let urdf = bimanual_kinematics::urdf::parse(robot.urdf().unwrap()).unwrap();
-    let names = ["left", "right"];
-    let hands =
-        names.map(|n| bimanual_kinematics::urdf::fixed_subtree_inertial(&urdf, &format!("{n}_ft_sensor")).unwrap());
-    let n = setup.chains[0].dof();
-    let sensor = |k: usize, a: usize| {
-        let q = &r.q[(2 * k + a) * n..(2 * k + a + 1) * n];
-        setup.chains[a]
-            .fixed_frame_pose(&format!("{}_ft_sensor", names[a]), q)
-            .unwrap()
-            .unwrap()
-    };
     // Body b at sample k: centre of mass, rotation, mass and inertia about the centre (body
     // axes). Bodies 0 and 1 are the hands, 2 the payload.
     let payload = &setup.scenario.payload;
     let body = |k: usize, b: usize| -> (Vector3<f64>, Rotation3<f64>, f64, Matrix3<f64>) {
         if b < 2 {
-            let s = sensor(k, b);
+            let s = run.sensor(k, b);
             let com = (s * nalgebra::Point3::from(hands[b].com_m)).coords;
             (com, s.rotation, hands[b].mass_kg, hands[b].inertia_kg_m2)
         } else {
@@ -189,9 +195,8 @@ fn euler_residual(text: &str) -> (f64, f64, f64) {
     for k in 3..r.len() {
         let mut measured = Vector3::zeros();
         for a in 0..2 {
-            let w = &r.wrench_torso[(2 * k + a) * 6..(2 * k + a) * 6 + 6];
-            let (f, tau) = (Vector3::new(w[0], w[1], w[2]), Vector3::new(w[3], w[4], w[5]));
-            measured += tau + sensor(k, a).translation.vector.cross(&f);
+            let (f, tau) = run.wrist(k, a);
+            measured += tau + run.sensor(k, a).translation.vector.cross(&f);
             fastest = fastest.max(((omega(k, a) - omega(k - 1, a)) / dt).norm());
         }
         let mut euler = Vector3::zeros();

@@ -68,7 +68,11 @@ fn newton_residual(substeps: usize, physics_rate_hz: Option<f64>, duration_s: f6
     let mut config = RunConfig::new(RunOptions::new(Level::Acceleration), EngineKind::Rapier);
     config.physics.substeps = Some(substeps);
     config.physics.physics_rate_hz = physics_rate_hz;
-    let run = RapierRun::new(&text, &config);
+    force_residual(&RapierRun::new(&text, &config))
+}
+
+/// [`newton_residual`] of a finished run.
+fn force_residual(run: &RapierRun) -> (f64, f64, f64) {
     let (setup, r, hands) = (&run.setup, &run.r, &run.hands);
     let dt = setup.control_period_s;
     let g = PhysicsSettings::default().gravity;
@@ -159,11 +163,9 @@ fn wrist_forces_obey_newton_on_the_fast_motion() {
 /// ω = log(R_k R_{k−1}ᵀ)/Δt and v = (c_k − c_{k−1})/Δt, the end-of-period velocities of the
 /// engine's symplectic Euler. Also returns the largest |Σ M_wrist| for scale and the largest
 /// hand angular acceleration (rad/s²).
-fn euler_residual(text: &str) -> (f64, f64, f64) {
+fn euler_residual(run: &RapierRun) -> (f64, f64, f64) {
     use bimanual_kinematics::se3::so3_log;
     use nalgebra::{Matrix3, Rotation3};
-    let config = RunConfig::new(RunOptions::new(Level::Acceleration), EngineKind::Rapier);
-    let run = RapierRun::new(text, &config);
     let (setup, r, hands) = (&run.setup, &run.r, &run.hands);
     let dt = setup.control_period_s;
     let g = PhysicsSettings::default().gravity;
@@ -210,19 +212,26 @@ fn euler_residual(text: &str) -> (f64, f64, f64) {
     (worst, scale, fastest)
 }
 
-#[test]
-fn wrist_moments_obey_euler_while_the_hands_roll_fast() {
-    // The payload turns 90° about the axis through both grasps in 1 s, so the hands roll about
-    // their own axes at up to ~9 rad/s² and their rotational inertia shows in the wrist torques.
+/// The paper-rmac scenario turned into a 1 s motion to `end` (its TOML inline table).
+fn fast_turn(end: &str) -> RapierRun {
     let text = Scenario::load("paper-rmac")
         .unwrap()
         .source_text
         .replace("duration_s = 10.0", "duration_s = 1.0")
         .replace(
             "end = { position_mm = [800, 200, 0], euler_xyz_deg = [5, 10, 15] }",
-            "end = { position_mm = [600, 0, 0], euler_xyz_deg = [0, 90, 0] }",
+            &format!("end = {end}"),
         );
-    let (worst, scale, fastest) = euler_residual(&text);
+    let config = RunConfig::new(RunOptions::new(Level::Acceleration), EngineKind::Rapier);
+    RapierRun::new(&text, &config)
+}
+
+#[test]
+fn wrist_moments_obey_euler_while_the_hands_roll_fast() {
+    // The payload turns 90° about the axis through both grasps in 1 s, so the hands roll about
+    // their own axes at up to ~9 rad/s² and their rotational inertia shows in the wrist torques.
+    let run = fast_turn("{ position_mm = [600, 0, 0], euler_xyz_deg = [0, 90, 0] }");
+    let (worst, scale, fastest) = euler_residual(&run);
     // Measured: 1.45e-3 N·m of up to 71 N·m, hands at up to 9.07 rad/s². Leaving out the
     // hands' angular acceleration gives 1.9e-2 N·m; their centre velocity's lever arm with the
     // wrong sign, 13 N·m.
@@ -230,5 +239,22 @@ fn wrist_moments_obey_euler_while_the_hands_roll_fast() {
     assert!(
         worst < 5e-3,
         "Σ wrist moment misses Euler by {worst:.3e} N·m (up to {scale:.3e} N·m)"
+    );
+}
+
+#[test]
+fn wrist_wrenches_obey_newton_and_euler_while_the_hands_swing_fast() {
+    // The payload turns 30° about its forward axis in 1 s, like a steering wheel: the hands
+    // swing about an axis across their own, so the offset of each hand's centre of mass from
+    // its link's shows in its velocity and acceleration.
+    let run = fast_turn("{ position_mm = [600, 0, 0], euler_xyz_deg = [30, 0, 0] }");
+    let (force, mg, _) = force_residual(&run);
+    let (moment, scale, fastest) = euler_residual(&run);
+    println!("SWING force {force:.3e} N of {mg:.1}, moment {moment:.3e} of {scale:.3e} N·m, {fastest:.2} rad/s²");
+    assert!(fastest > 2.0, "the hands turn at only {fastest} rad/s²");
+    assert!(force < 1.0, "Σ wrist force misses Newton by {force:.3e} N");
+    assert!(
+        moment < 1.0,
+        "Σ wrist moment misses Euler by {moment:.3e} N·m (up to {scale:.3e} N·m)"
     );
 }

@@ -250,11 +250,16 @@ fn wrist_wrenches_obey_newton_and_euler_while_the_hands_swing_fast() {
     let run = fast_turn("{ position_mm = [600, 0, 0], euler_xyz_deg = [30, 0, 0] }");
     let (force, mg, _) = force_residual(&run);
     let (moment, scale, fastest) = euler_residual(&run);
-    println!("SWING force {force:.3e} N of {mg:.1}, moment {moment:.3e} of {scale:.3e} N·m, {fastest:.2} rad/s²");
+    // Measured: 2.97e-3 N of m g = 98 N, 4.6e-3 N·m of up to 71 N·m, hands at up to
+    // 3.0 rad/s². The lever arm's sign flipped in the hand's centre velocity gives 7.7e-2 N·m
+    // (its force errors cancel between the two hands, which swing oppositely).
     assert!(fastest > 2.0, "the hands turn at only {fastest} rad/s²");
-    assert!(force < 1.0, "Σ wrist force misses Newton by {force:.3e} N");
     assert!(
-        moment < 1.0,
+        force < 1e-2,
+        "Σ wrist force misses Newton by {force:.3e} N (m g = {mg:.1} N)"
+    );
+    assert!(
+        moment < 1.5e-2,
         "Σ wrist moment misses Euler by {moment:.3e} N·m (up to {scale:.3e} N·m)"
     );
 }

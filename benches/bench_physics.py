@@ -20,6 +20,8 @@ import numpy as np
 import bimanual
 from bimanual.mujoco import MujocoTwin
 
+ACRONYM = {"position": "RMPC", "velocity": "RMRC", "acceleration": "RMAC"}
+
 
 def per_step_bimanual(level: str, engine: str = "rapier", repeats: int = 5) -> float:
     robot = bimanual.Robot.humanoid()
@@ -78,11 +80,11 @@ def main() -> None:
     print(f"{'MuJoCo mj_step (Python loop)':<58} {mj_py * 1e6:8.2f} µs")
     print(f"{'MuJoCo mj_step (C rollout)':<58} {mj_c * 1e6:8.2f} µs")
     for lv, t in ours.items():
-        acr = {"velocity": "RMRC", "acceleration": "RMAC", "position": "RMPC"}[lv]
+        acr = ACRONYM[lv]
         print(f"{'bimanual rapier ' + acr + ' (control + physics + sensing)':<58} {t * 1e6:8.2f} µs   "
               f"bimanual / mj_step(C) {t / mj_c:5.2f}x")
     for lv, t in ours.items():
-        acr = {"velocity": "RMRC", "acceleration": "RMAC", "position": "RMPC"}[lv]
+        acr = ACRONYM[lv]
         engine = t - ideal[lv]
         print(f"{'  of which the Rapier engine, ' + acr + ' (run less kinematic run)':<58} {engine * 1e6:8.2f} µs   "
               f"engine / mj_step(C) {engine / mj_c:5.2f}x")

@@ -2,6 +2,8 @@
 //! results: a 1.5 s paper-rmac run on the Rapier engine, recorded before them
 //! (`tests/data/rapier_reference_*.txt`, every 50th sample), is reproduced to 1e-12 (relative to
 //! magnitudes above 1) in every joint angle, rate and torque, payload pose entry and hand wrench.
+//! Patch by patch: user changes between steps still take effect (patch 4), and the reusable LU
+//! solves like nalgebra's (patch 6).
 //!
 //! Regenerate the reference only on purpose, for a change that is meant to alter the physics:
 //! `BIMANUAL_WRITE_RAPIER_REFERENCE=1 cargo test -p bimanual-sim --test rapier_patches`.
@@ -225,4 +227,38 @@ fn user_changes_to_a_multibody_between_steps_take_effect_as_before_the_kinematic
         let moved = a.iter().zip(&c).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
         assert!(moved > 1e-3, "{what}: the change had no effect ({moved})");
     }
+}
+
+#[test]
+fn the_reusable_lu_solves_bit_for_bit_like_nalgebras() {
+    // Patch 6 replaces `nalgebra::LU` for the mass matrices: the same elimination and solve in
+    // reused storage. On random square matrices (with ties between pivot candidates, an all-zero
+    // column and sizes that change between factorisations, as when a multibody's DoF count
+    // does), every solution and the singularity flag must equal nalgebra's bit for bit.
+    use nalgebra::DMatrix;
+    use rapier3d_f64::dynamics::ReusableLu;
+    let mut rng = bimanual_kinematics::rng::SplitMix64::new(6);
+    let mut lu = ReusableLu::default();
+    let mut checked = 0;
+    // (No 0 × 0: nalgebra's triangular solves, which both call, do not take one.)
+    for (case, n) in [1usize, 2, 7, 7, 14, 3, 14, 1, 5, 6].into_iter().enumerate() {
+        let mut m = DMatrix::from_fn(n, n, |_, _| rng.range(-1.0, 1.0));
+        if n >= 2 && case % 2 == 0 {
+            // Two pivot candidates of equal size, and (case 4 on) a column of zeros.
+            m[(1, 0)] = -m[(0, 0)];
+            if case >= 4 {
+                m.column_mut(n - 1).fill(0.0);
+            }
+        }
+        let b = DMatrix::from_fn(n, 3, |_, _| rng.range(-1.0, 1.0));
+        lu.factor(&m);
+        let (mut ours, mut theirs) = (b.clone(), b.clone());
+        let ok_ours = lu.solve_mut(&mut ours);
+        let ok_theirs = nalgebra::LU::new(m.clone()).solve_mut(&mut theirs);
+        assert_eq!(ok_ours, ok_theirs, "case {case} (n = {n}): singularity flag");
+        let same = ours.iter().zip(theirs.iter()).all(|(a, b)| a.to_bits() == b.to_bits());
+        assert!(same, "case {case} (n = {n}): {ours} against {theirs}");
+        checked += 1;
+    }
+    assert_eq!(checked, 10);
 }

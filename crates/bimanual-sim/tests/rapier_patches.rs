@@ -2,8 +2,8 @@
 //! results: a 1.5 s paper-rmac run on the Rapier engine, recorded before them
 //! (`tests/data/rapier_reference_*.txt`, every 50th sample), is reproduced to 1e-12 (relative to
 //! magnitudes above 1) in every joint angle, rate and torque, payload pose entry and hand wrench.
-//! Patch by patch: user changes between steps still take effect (patch 4), and the reusable LU
-//! solves like nalgebra's (patch 6).
+//! Patch by patch: user changes between steps still take effect (patch 4), the mass matrix by
+//! blocks equals the dense form (patch 5), and the reusable LU solves like nalgebra's (patch 6).
 //!
 //! Regenerate the reference only on purpose, for a change that is meant to alter the physics:
 //! `BIMANUAL_WRITE_RAPIER_REFERENCE=1 cargo test -p bimanual-sim --test rapier_patches`.
@@ -261,4 +261,56 @@ fn the_reusable_lu_solves_bit_for_bit_like_nalgebras() {
         checked += 1;
     }
     assert_eq!(checked, 10);
+}
+
+#[test]
+fn the_mass_matrix_by_blocks_is_bit_for_bit_the_dense_quadform() {
+    // Patch 5 forms each body's Jᵀ·M·J from its block-diagonal mass matrix. The mass matrix
+    // assembled here the way Rapier did before it (each link's dense 6 × 6 body mass matrix
+    // through nalgebra's `quadform`, over the columns the link reaches), then factored by
+    // nalgebra, must give bit for bit the inverse diagonal Rapier reports, at several moving
+    // configurations of the pendulum.
+    use nalgebra::{DMatrix, DVector, Matrix3, Matrix6};
+    use rapier3d_f64::utils::AngularInertiaOps;
+    let mut p = Pendulum::new();
+    for _ in 0..5 {
+        p.step(15);
+        let bodies = &p.bodies;
+        let mb = p.multibody_joints.get_mut(p.joint).unwrap().0;
+        let reported = mb.dof_inverse_inertia(bodies);
+        let n = mb.ndofs();
+        let mut m = DMatrix::<f64>::zeros(n, n);
+        for id in 0..mb.num_links() {
+            let link = mb.link(id).unwrap();
+            let k = link.assembly_id() + link.joint().ndofs();
+            if k == 0 {
+                continue;
+            }
+            let props = bodies[link.rigid_body_handle()].mass_properties();
+            let (mass, inertia): (_, Matrix3<f64>) = (
+                props.effective_mass(),
+                props.effective_angular_inertia().into_matrix().into(),
+            );
+            let mut dense = Matrix6::<f64>::zeros();
+            (dense[(0, 0)], dense[(1, 1)], dense[(2, 2)]) = (mass.x, mass.y, mass.z);
+            dense.fixed_view_mut::<3, 3>(3, 3).copy_from(&inertia);
+            let j = mb.body_jacobian(id).columns(0, k);
+            m.view_mut((0, 0), (k, k)).quadform(1.0, &dense, &j, 1.0);
+        }
+        for i in 0..n {
+            m[(i, i)] += mb.armature()[i];
+        }
+        let lu = nalgebra::LU::new(m);
+        let expected = DVector::from_fn(n, |i, _| {
+            let mut e = DVector::zeros(n);
+            e[i] = 1.0;
+            lu.solve_mut(&mut e);
+            e[i]
+        });
+        let same = reported
+            .iter()
+            .zip(expected.iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        assert!(same, "diag(M⁻¹) {reported} against {expected}");
+    }
 }

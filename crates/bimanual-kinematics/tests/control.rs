@@ -760,7 +760,8 @@ fn joint_centring_pulls_towards_the_middle_of_asymmetric_limits() {
 }
 
 /// The humanoid's left arm with one more joint in front of its shoulder: an 8-joint chain,
-/// the extra joint turning about the base's x axis 0.1 m before the shoulder, ±π rad.
+/// the extra joint (±π rad) turning about the arm base's z axis, the shoulder 0.1 m along it
+/// and turned −90° about x.
 fn eight_joint_arm(edit: impl FnOnce(&mut [bimanual_kinematics::chain::JointSpec])) -> bimanual_kinematics::Chain {
     use bimanual_humanoid::{self as humanoid, Side};
     use bimanual_kinematics::{DhConvention, DhRow};

@@ -233,8 +233,8 @@ fn wrist_moments_obey_euler_while_the_hands_roll_fast() {
     let run = fast_turn("{ position_mm = [600, 0, 0], euler_xyz_deg = [0, 90, 0] }");
     let (worst, scale, fastest) = euler_residual(&run);
     // Measured: 1.45e-3 N·m of up to 71 N·m, hands at up to 9.07 rad/s². Leaving out the
-    // hands' angular acceleration gives 1.9e-2 N·m; their centre velocity's lever arm with the
-    // wrong sign, 13 N·m.
+    // hands' angular acceleration gives 1.9e-2 N·m; the lever arm of their centre velocity
+    // taken as hand centre + link centre instead of their difference, 13 N·m.
     assert!(fastest > 5.0, "the hands turn at only {fastest} rad/s²");
     assert!(
         worst < 5e-3,

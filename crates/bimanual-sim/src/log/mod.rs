@@ -54,6 +54,7 @@ pub use live::LiveOptions;
 pub use recover::{RecoverReport, recover};
 pub use sample::{JointValues, LogSample, MAX_LOGGED_MAGNITUDE};
 pub use topics::{LogRates, RATE_GROUPS};
+pub use writer::ZSTD_LEVEL;
 
 /// Log times start here: 2026-01-01T00:00:00Z, in ns since the Unix epoch (Foxglove shows
 /// dates; simulation time 0 maps to this instant).
@@ -73,10 +74,11 @@ pub fn log_time_ns(t: f64) -> u64 {
 /// `mcap` tools and `read_log`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum LogCompression {
-    /// zstd: the smallest files, the most CPU to write.
+    /// zstd at its fast level −3 ([`ZSTD_LEVEL`]): the smallest files of the three, and less
+    /// CPU to write than LZ4 here (measured in docs/benchmarks.md).
     #[default]
     Zstd,
-    /// LZ4: faster to write and to read, larger files.
+    /// LZ4: faster to read, larger files.
     Lz4,
     /// No compression: the least CPU, the largest files.
     None,

@@ -175,13 +175,19 @@ impl Sinks {
     }
 }
 
-/// The options of every file bimanual writes: chunks compressed as asked (zstd at its default
-/// level: level 1 wrote 8 % more bytes for no measurable writer time, `writer_throughput` 137
-/// against 133 ms), all indexes, a library string naming bimanual. One compression thread
+/// zstd's level for log chunks: its fast level 3 (`zstd --fast=3`). Measured on a full-rate
+/// 10 s Rapier log (callgrind, docs/benchmarks.md): the log costs +17.7 % of the run's
+/// instructions at −3, +21.4 % at −1 and +29.8 % at zstd's default 3, for 12 % more bytes than
+/// level 3. `mcap compress` recompresses a log smaller after the run.
+pub const ZSTD_LEVEL: i32 = -3;
+
+/// The options of every file bimanual writes: chunks compressed as asked (zstd at
+/// [`ZSTD_LEVEL`]), all indexes, a library string naming bimanual. One compression thread
 /// (0 = on the writer thread): the other core runs the sim.
 pub(super) fn write_options(chunk_size: Option<u64>, compression: LogCompression) -> WriteOptions {
     WriteOptions::new()
         .compression(compression.mcap())
+        .zstd_level(ZSTD_LEVEL)
         .compression_threads(0)
         .chunk_size(chunk_size)
         .library(format!(

@@ -24,7 +24,8 @@ python3 -m venv "$work/tools"
 sdist=$(ls "$work"/sdist/*.tar.gz)
 tar tzf "$sdist" > "$work/sdist.txt"
 for needed in Cargo.lock pyproject.toml assets/robots/humanoid.urdf assets/scenarios/paper-rmac.toml \
-  python/bimanual/_core.pyi python/bimanual/py.typed third_party/rapier3d-f64/Cargo.toml; do
+  python/bimanual/_core.pyi python/bimanual/py.typed third_party/rapier3d-f64/Cargo.toml \
+  third_party/mcap/Cargo.toml; do
   grep -q "/$needed\$" "$work/sdist.txt" || { echo "test.sh: $needed is not in the sdist" >&2; exit 1; }
 done
 echo "sdist: $(basename "$sdist"), $(du -k "$sdist" | cut -f1) kB"

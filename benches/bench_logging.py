@@ -29,29 +29,35 @@ def scenario(seconds: float) -> bimanual.Scenario:
     return bimanual.Scenario.from_string(text)
 
 
-def timed(fn, repeat: int) -> tuple[float, float]:
-    """Best (CPU s, wall s) of ``repeat`` calls; CPU is the whole process, every thread."""
-    best_cpu = best_wall = float("inf")
+def timed(fn, repeat: int) -> tuple[float, float, float]:
+    """Best (CPU s, user CPU s, wall s) of ``repeat`` calls. CPU is the whole process, every
+    thread, user and system (the kernel's share of writing the file is system time); user CPU
+    is the user-space part alone."""
+    best_cpu = best_user = best_wall = float("inf")
     for _ in range(repeat):
-        c0, w0 = time.process_time(), time.perf_counter()
+        u0, c0, w0 = os.times().user, time.process_time(), time.perf_counter()
         fn()
         best_cpu = min(best_cpu, time.process_time() - c0)
+        best_user = min(best_user, os.times().user - u0)
         best_wall = min(best_wall, time.perf_counter() - w0)
-    return best_cpu, best_wall
+    return best_cpu, best_user, best_wall
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per run (default 60)")
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--engine", choices=("kinematic", "rapier"), action="append",
+                    help="only this engine (repeatable; default both)")
     args = ap.parse_args()
     params = inspect.signature(bimanual.run).parameters
     new = "log_rate_hz" in params and "live" in params
     sc = scenario(args.seconds)
     tmp = Path(tempfile.mkdtemp(prefix="bimanual-bench-log-"))
     print(f"bimanual {bimanual.__version__}, {args.seconds:g} s simulated (paper-rmac motion), best of {args.repeat}")
-    print(f"{'engine':<10} {'logging':<22} {'CPU s':>7} {'wall s':>7} {'CPU +%':>7} {'wall +%':>7} {'kB/sim-s':>9}")
-    for engine in ("kinematic", "rapier"):
+    print(f"{'engine':<10} {'logging':<22} {'CPU s':>7} {'wall s':>7} {'CPU +%':>7} {'user +%':>7} "
+          f"{'wall +%':>7} {'kB/sim-s':>9}")
+    for engine in args.engine or ("kinematic", "rapier"):
         base = dict(level="acceleration", engine=engine, record="summary", progress=False)
         modes = [("none", {})]
         modes.append(("file, full rate", {"log": tmp / "full.mcap"}))
@@ -67,18 +73,18 @@ def main() -> None:
         for name, extra in modes:
             def go(extra=extra):
                 bimanual.run(sc, overwrite=True, **base, **extra) if "log" in extra else bimanual.run(sc, **base, **extra)
-            cpu, wall = timed(go, args.repeat)
-            ref = ref or (cpu, wall)
+            cpu, user, wall = timed(go, args.repeat)
+            ref = ref or (cpu, user, wall)
             size = os.path.getsize(extra["log"]) / 1e3 / args.seconds if "log" in extra else float("nan")
             print(f"{engine:<10} {name:<22} {cpu:>7.2f} {wall:>7.2f} {100 * (cpu / ref[0] - 1):>7.1f} "
-                  f"{100 * (wall / ref[1] - 1):>7.1f} {size:>9.1f}")
+                  f"{100 * (user / ref[1] - 1):>7.1f} {100 * (wall / ref[2] - 1):>7.1f} {size:>9.1f}")
     print()
     print(f"{'read_log':<28} {'MB':>6} {'s':>7}")
     for seconds in (10.0, 120.0):
         path = tmp / f"read{seconds:g}.mcap"
         bimanual.run(scenario(seconds), level="acceleration", engine="rapier", record="summary", progress=False,
                      log=path, overwrite=True)
-        _, wall = timed(lambda path=path: read_log(path), args.repeat)
+        _, _, wall = timed(lambda path=path: read_log(path), args.repeat)
         print(f"{f'rapier, {seconds:g} s simulated':<28} {os.path.getsize(path) / 1e6:>6.2f} {wall:>7.2f}")
 
 

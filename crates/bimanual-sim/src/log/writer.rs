@@ -176,9 +176,10 @@ impl Sinks {
 }
 
 /// zstd's level for log chunks: its fast level 3 (`zstd --fast=3`). Measured on a full-rate
-/// 10 s Rapier log (callgrind, docs/benchmarks.md): the log costs +17.7 % of the run's
-/// instructions at −3, +21.4 % at −1 and +29.8 % at zstd's default 3, for 12 % more bytes than
-/// level 3. `mcap compress` recompresses a log smaller after the run.
+/// 10 s Rapier log (callgrind, after mcap patches 1 and 2; docs/benchmarks.md): the log costs
+/// +17.7 % of the run's instructions at −3, +21.4 % at −1 and +29.8 % at zstd's default 3, for
+/// 12 % more bytes than at 3. The mcap CLI's `mcap compress` rewrites a log with its own
+/// settings after the run.
 pub const ZSTD_LEVEL: i32 = -3;
 
 /// The options of every file bimanual writes: chunks compressed as asked (zstd at

@@ -74,8 +74,8 @@ pub fn log_time_ns(t: f64) -> u64 {
 /// `mcap` tools and `read_log`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum LogCompression {
-    /// zstd at its fast level −3 ([`ZSTD_LEVEL`]): the smallest files of the three, and less
-    /// CPU to write than LZ4 here (measured in docs/benchmarks.md).
+    /// zstd at its fast level −3 ([`ZSTD_LEVEL`]): the smallest files of the three, and fewer
+    /// instructions to write than LZ4 (measured in docs/benchmarks.md).
     #[default]
     Zstd,
     /// LZ4: faster to read, larger files.

@@ -239,7 +239,6 @@ fn the_reusable_lu_solves_bit_for_bit_like_nalgebras() {
     use rapier3d_f64::dynamics::ReusableLu;
     let mut rng = bimanual_kinematics::rng::SplitMix64::new(6);
     let mut lu = ReusableLu::default();
-    let mut checked = 0;
     // (No 0 × 0: nalgebra's triangular solves, which both call, do not take one.)
     for (case, n) in [1usize, 2, 7, 7, 14, 3, 14, 1, 5, 6].into_iter().enumerate() {
         let mut m = DMatrix::from_fn(n, n, |_, _| rng.range(-1.0, 1.0));
@@ -258,9 +257,7 @@ fn the_reusable_lu_solves_bit_for_bit_like_nalgebras() {
         assert_eq!(ok_ours, ok_theirs, "case {case} (n = {n}): singularity flag");
         let same = ours.iter().zip(theirs.iter()).all(|(a, b)| a.to_bits() == b.to_bits());
         assert!(same, "case {case} (n = {n}): {ours} against {theirs}");
-        checked += 1;
     }
-    assert_eq!(checked, 10);
 }
 
 #[test]

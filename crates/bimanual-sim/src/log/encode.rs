@@ -3,11 +3,10 @@
 //! first sample.
 
 use bimanual_kinematics::se3::Pose;
-use foxglove::messages::{JointStates, Pose as FgPose, PoseInFrame, Quaternion, Timestamp, Vector3};
+use foxglove::messages::{Quaternion, Timestamp, Vector3};
 use nalgebra::UnitQuaternion;
 use prost::Message;
 
-use super::messages::{InternalForce, TrackingError, WrenchStamped};
 use super::{LogContext, LogSample};
 
 /// A time as Foxglove stores it: (seconds, nanoseconds) since the Unix epoch.
@@ -33,13 +32,6 @@ pub(super) fn quat(q: &UnitQuaternion<f64>) -> Option<Quaternion> {
     })
 }
 
-pub(super) fn pose(p: &Pose) -> Option<FgPose> {
-    Some(FgPose {
-        position: vec3(p.translation.vector.as_slice()),
-        orientation: quat(&UnitQuaternion::from_rotation_matrix(&p.rotation)),
-    })
-}
-
 /// Encodes `m` into the reused buffer `buf` and returns the bytes.
 pub(super) fn encode<'b>(m: &impl Message, buf: &'b mut Vec<u8>) -> &'b [u8] {
     buf.clear();
@@ -48,61 +40,134 @@ pub(super) fn encode<'b>(m: &impl Message, buf: &'b mut Vec<u8>) -> &'b [u8] {
     buf
 }
 
-/// `/joint_states` as prost encodes a `foxglove.JointStates`, from a template: the `joints`
-/// field (names, and a position, velocity and, with physics, effort per joint) is the same
-/// bytes every sample but for the numbers, so it is built once and only the numbers' eight
-/// bytes each are rewritten. prost would walk 14 nested messages twice (lengths, then bytes)
-/// per sample; `the_joint_states_template_encodes_as_prost_does` checks the bytes are its.
-struct JointStatesBytes {
-    names: Vec<String>,
-    /// Whether the template holds efforts (the samples of one run all do, or none do).
-    with_effort: bool,
-    /// The `joints` field's bytes, every number zero.
-    template: Vec<u8>,
-    /// Where each joint's position, velocity and effort bytes start in `template` (effort:
-    /// only when `with_effort`).
-    at: Vec<[usize; 3]>,
+/// Appends field 1 (`timestamp`) at log time `t` as prost writes a `foxglove.Timestamp`: `uint32`
+/// seconds (tag 1) and nanoseconds (tag 2), each left out when zero. By hand because prost's
+/// generic path (lengths, then bytes) costs more than the rest of a small message.
+fn stamp_field(t: u64, buf: &mut Vec<u8>) {
+    fn varint(mut v: u32, buf: &mut Vec<u8>) {
+        while v >= 0x80 {
+            buf.push((v as u8) | 0x80);
+            v >>= 7;
+        }
+        buf.push(v as u8);
+    }
+    let Some(stamp) = stamp(t) else { return };
+    buf.push((1 << 3) | LEN);
+    let len_at = buf.len();
+    buf.push(0);
+    if stamp.sec() != 0 {
+        buf.push(1 << 3);
+        varint(stamp.sec(), buf);
+    }
+    if stamp.nsec() != 0 {
+        buf.push(2 << 3);
+        varint(stamp.nsec(), buf);
+    }
+    // At most 2 × (1 + 5) bytes: the length fits one byte.
+    buf[len_at] = (buf.len() - len_at - 1) as u8;
 }
 
-impl JointStatesBytes {
+/// A protobuf message laid out once, every field present, with an 8-byte slot for each of its
+/// 64-bit numbers; per sample only the timestamp (field 1, first in tag order) is encoded and
+/// the numbers are written into their slots. prost writes fields in tag order, as this does, but
+/// leaves out implicit-presence numbers that are zero; the layout writes them, so its bytes are
+/// prost's whenever no such number is zero and otherwise decode to the same message. The
+/// `*_encode_as_prost_does` tests check both.
+#[derive(Debug, Default)]
+struct Layout {
+    bytes: Vec<u8>,
+    /// Where each number's eight bytes start in `bytes`, in the order they are given.
+    slots: Vec<usize>,
+}
+
+/// Wire types.
+const I64: u8 = 1;
+const LEN: u8 = 2;
+
+impl Layout {
+    fn key(&mut self, tag: u8, wire: u8) {
+        // Every tag here is below 16, so the key is one byte.
+        debug_assert!(tag < 16);
+        self.bytes.push((tag << 3) | wire);
+    }
+
+    /// A `double` (or `optional double`) field.
+    fn double(mut self, tag: u8) -> Self {
+        self.key(tag, I64);
+        self.slots.push(self.bytes.len());
+        self.bytes.extend_from_slice(&[0; 8]);
+        self
+    }
+
+    /// A `string` field; left out when empty, as prost does.
+    fn text(mut self, tag: u8, s: &str) -> Self {
+        if !s.is_empty() {
+            self.key(tag, LEN);
+            prost::encoding::encode_varint(s.len() as u64, &mut self.bytes);
+            self.bytes.extend_from_slice(s.as_bytes());
+        }
+        self
+    }
+
+    /// A message field (or one element of a repeated one) holding `inner`.
+    fn message(mut self, tag: u8, inner: Layout) -> Self {
+        self.key(tag, LEN);
+        prost::encoding::encode_varint(inner.bytes.len() as u64, &mut self.bytes);
+        let base = self.bytes.len();
+        self.slots.extend(inner.slots.iter().map(|s| base + s));
+        self.bytes.extend_from_slice(&inner.bytes);
+        self
+    }
+
+    /// A `foxglove.Vector3` field (x, y, z).
+    fn vector3(self, tag: u8) -> Self {
+        self.message(tag, Layout::default().double(1).double(2).double(3))
+    }
+
+    /// The message at log time `t` with `values` in slot order, in `buf`.
+    fn encode<'b>(&self, t: u64, values: &[f64], buf: &'b mut Vec<u8>) -> &'b [u8] {
+        debug_assert_eq!(values.len(), self.slots.len(), "one value per slot");
+        buf.clear();
+        stamp_field(t, buf);
+        let base = buf.len();
+        buf.extend_from_slice(&self.bytes);
+        for (&at, v) in self.slots.iter().zip(values) {
+            buf[base + at..base + at + 8].copy_from_slice(&v.to_le_bytes());
+        }
+        buf
+    }
+}
+
+/// `foxglove.JointStates`: per joint, field 2 (`joints`) holding its name and, as explicit-
+/// presence doubles (always written), position, velocity and, with physics, effort.
+struct JointStatesLayout {
+    names: Vec<String>,
+    /// Whether the layout holds efforts (the samples of one run all do, or none do).
+    with_effort: bool,
+    layout: Layout,
+    /// The numbers in slot order, reused between samples.
+    values: Vec<f64>,
+}
+
+impl JointStatesLayout {
     fn new(names: Vec<String>) -> Self {
-        let mut b = JointStatesBytes {
+        let mut b = JointStatesLayout {
             names,
             with_effort: false,
-            template: Vec::new(),
-            at: Vec::new(),
+            layout: Layout::default(),
+            values: Vec::new(),
         };
         b.build(false);
         b
     }
 
-    /// The template for efforts present or not: per joint, field 2 (`joints`, a message) holding
-    /// field 1 (`name`), then 2, 3 and 5 (`position`, `velocity`, `effort`: 64-bit) in tag order,
-    /// as prost writes them.
     fn build(&mut self, with_effort: bool) {
-        use prost::encoding::{encode_varint, encoded_len_varint};
-        const LEN: u8 = 2; // wire type: length-delimited
-        const I64: u8 = 1; // wire type: 64-bit
         self.with_effort = with_effort;
-        self.template.clear();
-        self.at.clear();
-        let numbers = if with_effort { 3 } else { 2 };
-        for name in &self.names {
-            let name_len = name.len() as u64;
-            let inner = 1 + encoded_len_varint(name_len) + name.len() + numbers * 9;
-            self.template.push((2 << 3) | LEN);
-            encode_varint(inner as u64, &mut self.template);
-            self.template.push((1 << 3) | LEN);
-            encode_varint(name_len, &mut self.template);
-            self.template.extend_from_slice(name.as_bytes());
-            let mut at = [0; 3];
-            for (slot, tag) in [2u8, 3, 5].into_iter().take(numbers).enumerate() {
-                self.template.push((tag << 3) | I64);
-                at[slot] = self.template.len();
-                self.template.extend_from_slice(&[0; 8]);
-            }
-            self.at.push(at);
-        }
+        self.layout = self.names.iter().fold(Layout::default(), |layout, name| {
+            let joint = Layout::default().text(1, name).double(2).double(3);
+            layout.message(2, if with_effort { joint.double(5) } else { joint })
+        });
+        self.values = vec![0.0; self.layout.slots.len()];
     }
 
     /// Both arms' joints in chain order (effort only with physics) at `t`.
@@ -111,59 +176,54 @@ impl JointStatesBytes {
         if effort.is_some() != self.with_effort {
             self.build(effort.is_some());
         }
-        // Field 1 (`timestamp`) comes first in tag order; an empty `joints` adds nothing.
-        encode(
-            &JointStates {
-                timestamp: stamp(t),
-                joints: Vec::new(),
-            },
-            buf,
-        );
-        let base = buf.len();
-        buf.extend_from_slice(&self.template);
-        let mut at = self.at.iter();
-        let mut put = |offset: usize, v: f64| buf[base + offset..base + offset + 8].copy_from_slice(&v.to_le_bytes());
+        let per_joint = if self.with_effort { 3 } else { 2 };
+        let mut joint = self.values.chunks_exact_mut(per_joint);
         for a in 0..2 {
             for i in 0..s.q[a].len() {
-                let Some(&[p, v, e]) = at.next() else { break };
-                put(p, s.q[a][i]);
-                put(v, s.qd[a][i]);
+                let Some(v) = joint.next() else { break };
+                v[0] = s.q[a][i];
+                v[1] = s.qd[a][i];
                 if let Some(effort) = effort {
-                    put(e, effort[a][i]);
+                    v[2] = effort[a][i];
                 }
             }
         }
-        buf
+        self.layout.encode(t, &self.values, buf)
     }
 }
 
 /// The control-rate messages (`/joint_states`, `/wrench/<arm>`, `/payload/*`, `/tracking_error`,
-/// `/internal_force`), kept between samples.
+/// `/internal_force`), laid out once per run.
 pub(super) struct SampleMessages {
-    joints: JointStatesBytes,
-    wrench: [WrenchStamped; 2],
-    pose: PoseInFrame,
-    error: TrackingError,
-    internal: InternalForce,
+    joints: JointStatesLayout,
+    /// `bimanual.WrenchStamped` per arm: force, torque (sensor axes), then both in torso axes.
+    wrench: [Layout; 2],
+    /// `foxglove.PoseInFrame` in the root frame: position, then orientation x, y, z, w.
+    pose: Layout,
+    /// `bimanual.TrackingError`: position (mm), x-y-z and z-y-x Euler angles (deg), the norms.
+    error: Layout,
+    /// `bimanual.InternalForce`: squeeze, |force|, |moment|.
+    internal: Layout,
 }
 
 impl SampleMessages {
     pub(super) fn new(c: &LogContext) -> Self {
         let names = (0..2).flat_map(|a| c.joint_names[a].iter().cloned()).collect();
+        let vectors = |l: Layout, tags: std::ops::RangeInclusive<u8>| tags.fold(l, Layout::vector3);
         SampleMessages {
-            joints: JointStatesBytes::new(names),
-            wrench: std::array::from_fn(|a| WrenchStamped {
-                frame_id: c.sensor_frames[a].clone(),
-                torso_frame_id: c.root_frame.clone(),
-                ..Default::default()
+            joints: JointStatesLayout::new(names),
+            wrench: std::array::from_fn(|a| {
+                let sensor = Layout::default().text(2, &c.sensor_frames[a]).vector3(3).vector3(4);
+                sensor.text(5, &c.root_frame).vector3(6).vector3(7)
             }),
-            pose: PoseInFrame {
-                timestamp: None,
-                frame_id: c.root_frame.clone(),
-                pose: None,
-            },
-            error: TrackingError::default(),
-            internal: InternalForce::default(),
+            pose: Layout::default().text(2, &c.root_frame).message(
+                3,
+                Layout::default()
+                    .vector3(1)
+                    .message(2, Layout::default().double(1).double(2).double(3).double(4)),
+            ),
+            error: vectors(Layout::default(), 2..=4).double(5).double(6),
+            internal: Layout::default().double(2).double(3).double(4),
         }
     }
 
@@ -173,52 +233,35 @@ impl SampleMessages {
     }
 
     /// `/wrench/<arm>` of arm `a`, if the sample has wrenches.
-    pub(super) fn wrench<'b>(&mut self, a: usize, s: &LogSample, t: u64, buf: &'b mut Vec<u8>) -> Option<&'b [u8]> {
+    pub(super) fn wrench<'b>(&self, a: usize, s: &LogSample, t: u64, buf: &'b mut Vec<u8>) -> Option<&'b [u8]> {
         let (ws, wt) = (s.wrench_sensor.as_ref()?, s.wrench_torso.as_ref()?);
-        let m = &mut self.wrench[a];
-        m.timestamp = stamp(t);
-        m.force = vec3(&ws[a][0..3]);
-        m.torque = vec3(&ws[a][3..6]);
-        m.force_in_torso = vec3(&wt[a][0..3]);
-        m.torque_in_torso = vec3(&wt[a][3..6]);
-        Some(encode(m, buf))
+        let mut v = [0.0; 12];
+        v[..6].copy_from_slice(&ws[a]);
+        v[6..].copy_from_slice(&wt[a]);
+        Some(self.wrench[a].encode(t, &v, buf))
     }
 
     /// `/payload/desired` or `/payload/actual`: a torso_from_payload pose.
-    pub(super) fn payload<'b>(&mut self, p: &Pose, t: u64, buf: &'b mut Vec<u8>) -> &'b [u8] {
-        self.pose.timestamp = stamp(t);
-        self.pose.pose = pose(p);
-        encode(&self.pose, buf)
+    pub(super) fn payload<'b>(&self, p: &Pose, t: u64, buf: &'b mut Vec<u8>) -> &'b [u8] {
+        let x = p.translation.vector;
+        let q = UnitQuaternion::from_rotation_matrix(&p.rotation).coords; // (x, y, z, w)
+        self.pose.encode(t, &[x.x, x.y, x.z, q.x, q.y, q.z, q.w], buf)
     }
 
     /// `/tracking_error`: desired − actual.
-    pub(super) fn error<'b>(&mut self, s: &LogSample, t: u64, buf: &'b mut Vec<u8>) -> &'b [u8] {
+    pub(super) fn error<'b>(&self, s: &LogSample, t: u64, buf: &'b mut Vec<u8>) -> &'b [u8] {
         let dp = (s.desired.translation.vector - s.actual.translation.vector) * 1e3;
         let (ex, ez) = crate::summary::euler_errors_deg(&s.desired, &s.actual);
         let angle = bimanual_kinematics::se3::so3_log(&(s.desired.rotation * s.actual.rotation.inverse()))
             .norm()
             .to_degrees();
-        self.error = TrackingError {
-            timestamp: stamp(t),
-            position_mm: vec3(dp.as_slice()),
-            euler_xyz_deg: vec3(ex.as_slice()),
-            euler_zyx_deg: vec3(ez.as_slice()),
-            position_norm_mm: dp.norm(),
-            attitude_deg: angle,
-        };
-        encode(&self.error, buf)
+        let v = [dp.x, dp.y, dp.z, ex.x, ex.y, ex.z, ez.x, ez.y, ez.z, dp.norm(), angle];
+        self.error.encode(t, &v, buf)
     }
 
     /// `/internal_force`, if the sample has it.
-    pub(super) fn internal<'b>(&mut self, s: &LogSample, t: u64, buf: &'b mut Vec<u8>) -> Option<&'b [u8]> {
-        let i = s.internal.as_ref()?;
-        self.internal = InternalForce {
-            timestamp: stamp(t),
-            squeeze_n: i[0],
-            internal_force_n: i[1],
-            internal_moment_nm: i[2],
-        };
-        Some(encode(&self.internal, buf))
+    pub(super) fn internal<'b>(&self, s: &LogSample, t: u64, buf: &'b mut Vec<u8>) -> Option<&'b [u8]> {
+        Some(self.internal.encode(t, s.internal.as_ref()?, buf))
     }
 }
 
@@ -226,10 +269,13 @@ impl SampleMessages {
 mod tests {
     use super::*;
     use crate::log::JointValues;
-    use crate::log::test_util::sample;
-    use foxglove::messages::JointState;
+    use crate::log::messages::{InternalForce, TrackingError, WrenchStamped};
+    use crate::log::test_util::{context, sample};
+    use bimanual_kinematics::rng::SplitMix64;
+    use foxglove::messages::{JointState, JointStates, PoseInFrame};
+    use nalgebra::{Rotation3, Translation3};
 
-    /// What prost writes for the sample's joint states (the encoding the template replaces).
+    /// What prost writes for the sample's joint states (the encoding the layout replaces).
     fn prost_bytes(names: &[String], s: &LogSample, t: u64) -> Vec<u8> {
         let mut joints = Vec::new();
         let mut name = names.iter();
@@ -252,8 +298,8 @@ mod tests {
     }
 
     #[test]
-    fn the_joint_states_template_encodes_as_prost_does() {
-        let mut rng = bimanual_kinematics::rng::SplitMix64::new(13);
+    fn the_joint_states_layout_encodes_as_prost_does() {
+        let mut rng = SplitMix64::new(13);
         // Short, 127- and 128-byte (a two-byte length) and non-ASCII names; arms of 1 to 7 joints.
         let long = |n: usize| "j".repeat(n);
         for (left, right) in [(7usize, 7usize), (1, 6), (3, 2)] {
@@ -265,7 +311,7 @@ mod tests {
                     _ => format!("gelenk_ä_{k}"),
                 })
                 .collect();
-            let mut bytes = JointStatesBytes::new(names.clone());
+            let mut bytes = JointStatesLayout::new(names.clone());
             let mut buf = Vec::new();
             for k in 0..40 {
                 let mut s = sample(k);
@@ -287,5 +333,151 @@ mod tests {
                 assert_eq!(JointStates::decode(ours.as_slice()).unwrap().joints.len(), left + right);
             }
         }
+    }
+
+    /// The other control-rate messages as prost writes them from their structs (the encoding
+    /// the layouts replace): wrench of arm 0 and 1, desired and actual pose, error, internal.
+    fn prost_messages(c: &LogContext, s: &LogSample, t: u64) -> Vec<Vec<u8>> {
+        let wrench = |a: usize| {
+            let (ws, wt) = (s.wrench_sensor.unwrap()[a], s.wrench_torso.unwrap()[a]);
+            WrenchStamped {
+                timestamp: stamp(t),
+                frame_id: c.sensor_frames[a].clone(),
+                force: vec3(&ws[0..3]),
+                torque: vec3(&ws[3..6]),
+                torso_frame_id: c.root_frame.clone(),
+                force_in_torso: vec3(&wt[0..3]),
+                torque_in_torso: vec3(&wt[3..6]),
+            }
+            .encode_to_vec()
+        };
+        let payload = |p: &Pose| {
+            PoseInFrame {
+                timestamp: stamp(t),
+                frame_id: c.root_frame.clone(),
+                pose: pose(p),
+            }
+            .encode_to_vec()
+        };
+        let dp = (s.desired.translation.vector - s.actual.translation.vector) * 1e3;
+        let (ex, ez) = crate::summary::euler_errors_deg(&s.desired, &s.actual);
+        let angle = bimanual_kinematics::se3::so3_log(&(s.desired.rotation * s.actual.rotation.inverse()))
+            .norm()
+            .to_degrees();
+        let error = TrackingError {
+            timestamp: stamp(t),
+            position_mm: vec3(dp.as_slice()),
+            euler_xyz_deg: vec3(ex.as_slice()),
+            euler_zyx_deg: vec3(ez.as_slice()),
+            position_norm_mm: dp.norm(),
+            attitude_deg: angle,
+        };
+        let i = s.internal.unwrap();
+        let internal = InternalForce {
+            timestamp: stamp(t),
+            squeeze_n: i[0],
+            internal_force_n: i[1],
+            internal_moment_nm: i[2],
+        };
+        vec![
+            wrench(0),
+            wrench(1),
+            payload(&s.desired),
+            payload(&s.actual),
+            error.encode_to_vec(),
+            internal.encode_to_vec(),
+        ]
+    }
+
+    fn layout_messages(m: &SampleMessages, s: &LogSample, t: u64) -> Vec<Vec<u8>> {
+        let mut buf = Vec::new();
+        vec![
+            m.wrench(0, s, t, &mut buf).unwrap().to_vec(),
+            m.wrench(1, s, t, &mut buf).unwrap().to_vec(),
+            m.payload(&s.desired, t, &mut buf).to_vec(),
+            m.payload(&s.actual, t, &mut buf).to_vec(),
+            m.error(s, t, &mut buf).to_vec(),
+            m.internal(s, t, &mut buf).unwrap().to_vec(),
+        ]
+    }
+
+    /// A pose as the messages the layouts replace held it.
+    fn pose(p: &Pose) -> Option<foxglove::messages::Pose> {
+        Some(foxglove::messages::Pose {
+            position: vec3(p.translation.vector.as_slice()),
+            orientation: quat(&UnitQuaternion::from_rotation_matrix(&p.rotation)),
+        })
+    }
+
+    fn random_pose(rng: &mut SplitMix64) -> Pose {
+        let mut r = || rng.range(-2.0, 2.0);
+        Pose::from_parts(
+            Translation3::new(r(), r(), r()),
+            Rotation3::from_euler_angles(r(), r(), r()),
+        )
+    }
+
+    /// With no number zero, every layout's bytes are prost's, at timestamps of every varint
+    /// length.
+    #[test]
+    fn the_sample_layouts_encode_as_prost_does() {
+        let c = context();
+        let m = SampleMessages::new(&c);
+        let mut rng = SplitMix64::new(29);
+        for k in 0..50 {
+            let mut s = sample(k);
+            s.desired = random_pose(&mut rng);
+            s.actual = random_pose(&mut rng);
+            let mut six = || std::array::from_fn(|_| rng.range(-1e3, 1e3));
+            s.wrench_sensor = Some([six(), six()]);
+            s.wrench_torso = Some([six(), six()]);
+            s.internal = Some([rng.range(-9.0, 9.0), rng.range(0.1, 9.0), rng.range(0.1, 9.0)]);
+            let t = [0u64, 1, 999_999_999, 1_700_000_000_123_456_789, u64::MAX / 3][k % 5];
+            assert_eq!(layout_messages(&m, &s, t), prost_messages(&c, &s, t), "sample {k}");
+        }
+    }
+
+    /// Zeros, which prost leaves out and the layouts write, decode to the same messages; so
+    /// does −0.0, which the layouts keep and prost writes as nothing (+0.0).
+    #[test]
+    fn the_sample_layouts_decode_as_prost_with_zeros() {
+        let c = context();
+        let m = SampleMessages::new(&c);
+        let mut s = sample(3);
+        s.desired = Pose::identity();
+        s.actual = Pose::identity();
+        s.wrench_sensor = Some([[0.0, -0.0, 1.5, 0.0, 0.0, -2.0], [0.0; 6]]);
+        s.wrench_torso = Some([[-0.0; 6], [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]]);
+        s.internal = Some([0.0, -0.0, 4.0]);
+        let t = 5;
+        let ours = layout_messages(&m, &s, t);
+        let theirs = prost_messages(&c, &s, t);
+        assert_ne!(ours, theirs, "zeros take bytes in the layouts");
+        for a in 0..2 {
+            assert_eq!(
+                WrenchStamped::decode(ours[a].as_slice()).unwrap(),
+                WrenchStamped::decode(theirs[a].as_slice()).unwrap()
+            );
+        }
+        for p in 2..4 {
+            assert_eq!(
+                PoseInFrame::decode(ours[p].as_slice()).unwrap(),
+                PoseInFrame::decode(theirs[p].as_slice()).unwrap()
+            );
+        }
+        assert_eq!(
+            TrackingError::decode(ours[4].as_slice()).unwrap(),
+            TrackingError::decode(theirs[4].as_slice()).unwrap()
+        );
+        let internal = InternalForce::decode(ours[5].as_slice()).unwrap();
+        assert_eq!(internal, InternalForce::decode(theirs[5].as_slice()).unwrap());
+        assert!(internal.internal_force_n.is_sign_negative(), "−0.0 is kept");
+        // Frame names are in the wrench's bytes, and a field's value is where its slot says.
+        let w = WrenchStamped::decode(ours[0].as_slice()).unwrap();
+        assert_eq!(
+            (w.frame_id.as_str(), w.torso_frame_id.as_str()),
+            ("left_ft_sensor", "torso")
+        );
+        assert_eq!(w.torque.unwrap().z, -2.0);
     }
 }

@@ -640,9 +640,9 @@ impl<const N: usize> ArmController<N> {
             }
             Discretization::Euler => (&target.start, *q, *qd),
         };
-        self.chain
-            .jacobian_into(q_lin.as_slice(), JacobianFrame::Base, &mut self.j)?;
-        let (bias, _) = self.chain.bias_acceleration(q_lin.as_slice(), qd_lin.as_slice())?;
+        let (bias, _) =
+            self.chain
+                .jacobian_and_bias_into(q_lin.as_slice(), qd_lin.as_slice(), JacobianFrame::Base, &mut self.j)?;
         let f = self.factor(&s.damping);
         let x =
             feed_forward.acceleration - bias + ed * s.gains.acceleration_kd_per_s + e * s.gains.acceleration_kp_per_s2;

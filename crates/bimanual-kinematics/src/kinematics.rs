@@ -169,20 +169,32 @@ impl Chain {
         self.check_q("q", q)?;
         self.check_cols("Jacobian output columns", j.ncols())?;
         // Angular rows take the axes; linear rows hold the axis origins until the tool is known.
-        let tool = self.forward(q, |i, r, p| {
-            j.fixed_view_mut::<3, 1>(0, i).copy_from(p);
-            j.fixed_view_mut::<3, 1>(3, i).copy_from(&r.column(2));
-        });
-        let pe = tool.translation.vector;
-        for i in 0..self.dof() {
-            let z: Vector3<f64> = j.fixed_view::<3, 1>(3, i).into_owned();
-            let lever = pe - j.fixed_view::<3, 1>(0, i);
-            j.fixed_view_mut::<3, 1>(0, i).copy_from(&z.cross(&lever));
-        }
-        if frame == JacobianFrame::Body {
-            rotate_columns(j, &tool.rotation.matrix().transpose());
-        }
+        let tool = self.forward(q, |i, r, p| axis_into(j, i, r, p));
+        finish_jacobian(j, &tool, frame);
         Ok(tool)
+    }
+
+    /// The Jacobian at `q` written into `j`, as [`Chain::jacobian_into`], and the bias
+    /// acceleration `J̇ q̇` at (`q`, `qd`), as [`Chain::bias_acceleration`], from one forward
+    /// pass: bit for bit what the two calls give, for half the trigonometry. Returns the bias
+    /// (base frame, tool origin) and the tool pose.
+    pub fn jacobian_and_bias_into<C: Dim, S: StorageMut<f64, U6, C>>(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+        frame: JacobianFrame,
+        j: &mut Matrix<f64, U6, C, S>,
+    ) -> Result<(Vector6<f64>, Pose), KinematicsError> {
+        self.check_q("q", q)?;
+        check_finite_slice("qd", qd, self.dof())?;
+        self.check_cols("Jacobian output columns", j.ncols())?;
+        let mut bias = BiasSweep::default();
+        let tool = self.forward(q, |i, r, p| {
+            axis_into(j, i, r, p);
+            bias.add(&r.column(2).into_owned(), p, qd[i]);
+        });
+        finish_jacobian(j, &tool, frame);
+        Ok((bias.finish(&tool.translation.vector), tool))
     }
 
     /// The Jacobian and its exact time derivative along `qd`, written into `j` and `jd`;
@@ -244,38 +256,14 @@ impl Chain {
     }
 
     /// The bias acceleration `J̇ q̇` (base frame, tool origin): the tool's classical linear
-    /// acceleration over its angular acceleration when q̈ = 0. One pass, no storage.
+    /// acceleration over its angular acceleration when q̈ = 0. One pass, no storage (the sums
+    /// are `BiasSweep`'s).
     pub fn bias_acceleration(&self, q: &[f64], qd: &[f64]) -> Result<(Vector6<f64>, Pose), KinematicsError> {
         self.check_q("q", q)?;
         check_finite_slice("qd", qd, self.dof())?;
-        // With W = Σ q̇ᵢ zᵢ, S = Σ q̇ᵢ zᵢ × pᵢ, A = Σ q̇ᵢ żᵢ, B = Σ q̇ᵢ żᵢ × pᵢ and
-        // D = Σ q̇ᵢ zᵢ × ṗᵢ:  J̇q̇ = [A × pₑ − B + W × vₑ − D ; A],  vₑ = W × pₑ − S.
-        let (mut w, mut s, mut a, mut b, mut d) = (
-            Vector3::zeros(),
-            Vector3::zeros(),
-            Vector3::zeros(),
-            Vector3::zeros(),
-            Vector3::zeros(),
-        );
-        let mut p_prev = Vector3::zeros();
-        let mut pdot = Vector3::zeros();
-        let tool = self.forward(q, |i, r, p| {
-            let z: Vector3<f64> = r.column(2).into_owned();
-            pdot += w.cross(&(p - p_prev));
-            let zdot = w.cross(&z);
-            let zq = z * qd[i];
-            let zdq = zdot * qd[i];
-            a += zdq;
-            b += zdq.cross(p);
-            d += zq.cross(&pdot);
-            s += zq.cross(p);
-            w += zq;
-            p_prev = *p;
-        });
-        let pe = tool.translation.vector;
-        let ve = w.cross(&pe) - s;
-        let lin = a.cross(&pe) - b + w.cross(&ve) - d;
-        Ok((Vector6::new(lin.x, lin.y, lin.z, a.x, a.y, a.z), tool))
+        let mut bias = BiasSweep::default();
+        let tool = self.forward(q, |i, r, p| bias.add(&r.column(2).into_owned(), p, qd[i]));
+        Ok((bias.finish(&tool.translation.vector), tool))
     }
 
     /// The twist `J q̇` of the tool (base frame, tool origin) and the tool pose.
@@ -316,6 +304,77 @@ impl Chain {
     pub fn manipulability(&self, q: &[f64]) -> Result<f64, KinematicsError> {
         let j = self.jacobian(q, JacobianFrame::Base)?;
         Ok((j.clone() * j.transpose()).determinant().max(0.0).sqrt())
+    }
+}
+
+/// Column `i` of a Jacobian in the making: the axis origin `p` in the linear rows (until the
+/// tool is known), the axis direction in the angular rows.
+#[inline(always)]
+fn axis_into<C: Dim, S: StorageMut<f64, U6, C>>(
+    j: &mut Matrix<f64, U6, C, S>,
+    i: usize,
+    r: &Matrix3<f64>,
+    p: &Vector3<f64>,
+) {
+    j.fixed_view_mut::<3, 1>(0, i).copy_from(p);
+    j.fixed_view_mut::<3, 1>(3, i).copy_from(&r.column(2));
+}
+
+/// Turns the axis origins in the linear rows into `z × (pₑ − p)`, then rotates into `frame`.
+#[inline(always)]
+fn finish_jacobian<C: Dim, S: StorageMut<f64, U6, C>>(
+    j: &mut Matrix<f64, U6, C, S>,
+    tool: &Pose,
+    frame: JacobianFrame,
+) {
+    let pe = tool.translation.vector;
+    for i in 0..j.ncols() {
+        let z: Vector3<f64> = j.fixed_view::<3, 1>(3, i).into_owned();
+        let lever = pe - j.fixed_view::<3, 1>(0, i);
+        j.fixed_view_mut::<3, 1>(0, i).copy_from(&z.cross(&lever));
+    }
+    if frame == JacobianFrame::Body {
+        rotate_columns(j, &tool.rotation.matrix().transpose());
+    }
+}
+
+/// The bias acceleration's sums, one joint at a time outwards. With W = Σ q̇ᵢ zᵢ,
+/// S = Σ q̇ᵢ zᵢ × pᵢ, A = Σ q̇ᵢ żᵢ, B = Σ q̇ᵢ żᵢ × pᵢ and D = Σ q̇ᵢ zᵢ × ṗᵢ:
+/// J̇q̇ = [A × pₑ − B + W × vₑ − D ; A],  vₑ = W × pₑ − S.
+#[derive(Default)]
+struct BiasSweep {
+    w: Vector3<f64>,
+    s: Vector3<f64>,
+    a: Vector3<f64>,
+    b: Vector3<f64>,
+    d: Vector3<f64>,
+    p_prev: Vector3<f64>,
+    pdot: Vector3<f64>,
+}
+
+impl BiasSweep {
+    /// The next joint: axis `z` through `p` (base frame), turning at `rate`.
+    #[inline(always)]
+    fn add(&mut self, z: &Vector3<f64>, p: &Vector3<f64>, rate: f64) {
+        self.pdot += self.w.cross(&(p - self.p_prev));
+        let zdot = self.w.cross(z);
+        let zq = z * rate;
+        let zdq = zdot * rate;
+        self.a += zdq;
+        self.b += zdq.cross(p);
+        self.d += zq.cross(&self.pdot);
+        self.s += zq.cross(p);
+        self.w += zq;
+        self.p_prev = *p;
+    }
+
+    /// `J̇ q̇` with the tool origin at `pe`.
+    #[inline(always)]
+    fn finish(&self, pe: &Vector3<f64>) -> Vector6<f64> {
+        let ve = self.w.cross(pe) - self.s;
+        let lin = self.a.cross(pe) - self.b + self.w.cross(&ve) - self.d;
+        let a = self.a;
+        Vector6::new(lin.x, lin.y, lin.z, a.x, a.y, a.z)
     }
 }
 

@@ -51,8 +51,7 @@ pub fn payload_motion(
         // On the stack whatever the arm's joint count.
         let mut buffer = SMatrix::<f64, 6, MAX_ARM_JOINTS>::zeros();
         let mut j = buffer.columns_mut(0, n);
-        let tool = chains[i].jacobian_into(c.q, JacobianFrame::Base, &mut j)?;
-        let (bias, _) = chains[i].bias_acceleration(c.q, c.qd)?;
+        let (bias, tool) = chains[i].jacobian_and_bias_into(c.q, c.qd, JacobianFrame::Base, &mut j)?;
         let twist: Vector6<f64> = &j * DVectorView::from_slice(c.qd, n);
         let acc: Vector6<f64> = &j * DVectorView::from_slice(c.qdd, n) + bias;
         let p = tool * payload_from_hand[i].inverse();

@@ -285,3 +285,60 @@ fn standard_dh_frames_are_the_dh_products() {
     }
     assert!((tool.to_homogeneous() - t.to_homogeneous()).amax() < 1e-15);
 }
+
+/// The fused pass gives, bit for bit, what `jacobian_into` and `bias_acceleration` give, in
+/// both frames, on both humanoid arms.
+#[test]
+fn jacobian_and_bias_in_one_pass_equal_the_two_calls() {
+    let mut rng = SplitMix64::new(17);
+    for side in ["left", "right"] {
+        let chain = humanoid_arm(side);
+        for _ in 0..100 {
+            let q = random_q(&chain, &mut rng);
+            let qd = random_vec(7, 3.0, &mut rng);
+            for frame in [JacobianFrame::Base, JacobianFrame::Body] {
+                let mut j = SMatrix::<f64, 6, 7>::zeros();
+                let tool = chain.jacobian_into(&q, frame, &mut j).unwrap();
+                let (bias, tool_b) = chain.bias_acceleration(&q, &qd).unwrap();
+                let mut j2 = SMatrix::<f64, 6, 7>::repeat(f64::NAN);
+                let (bias2, tool2) = chain.jacobian_and_bias_into(&q, &qd, frame, &mut j2).unwrap();
+                let bits = |m: &[f64]| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(j2.as_slice()), bits(j.as_slice()), "{side} {frame:?}");
+                assert_eq!(bits(bias2.as_slice()), bits(bias.as_slice()), "{side}");
+                for t in [&tool, &tool_b] {
+                    assert_eq!(
+                        bits(tool2.to_homogeneous().as_slice()),
+                        bits(t.to_homogeneous().as_slice())
+                    );
+                }
+            }
+        }
+    }
+    // Wrong sizes and non-finite rates are errors, as in the two calls.
+    let chain = humanoid_arm("left");
+    let q = [0.1; 7];
+    let mut j = SMatrix::<f64, 6, 7>::zeros();
+    assert!(
+        chain
+            .jacobian_and_bias_into(&q, &[0.0; 6], JacobianFrame::Base, &mut j)
+            .is_err()
+    );
+    assert!(
+        chain
+            .jacobian_and_bias_into(&q[..6], &[0.0; 7], JacobianFrame::Base, &mut j)
+            .is_err()
+    );
+    let mut qd = [0.0; 7];
+    qd[3] = f64::NAN;
+    assert!(
+        chain
+            .jacobian_and_bias_into(&q, &qd, JacobianFrame::Base, &mut j)
+            .is_err()
+    );
+    let mut narrow = SMatrix::<f64, 6, 6>::zeros();
+    assert!(
+        chain
+            .jacobian_and_bias_into(&q, &[0.0; 7], JacobianFrame::Base, &mut narrow)
+            .is_err()
+    );
+}

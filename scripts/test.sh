@@ -67,6 +67,8 @@ cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked --quiet
 cargo test --locked
+# The per-step allocation check, on the release build users get (it is ignored in debug).
+cargo test --release --locked -p bimanual-sim --test no_allocation
 (cd "$root" && python3 -m pytest -q)
 # The documentation site: warnings (a broken link, a docstring that does not match its
 # signature) fail. NO_MKDOCS_2_WARNING silences Material's notice about MkDocs 2.

@@ -285,7 +285,13 @@ impl RunLog {
             None => (None, None),
         };
         let (tx, rx) = sync_channel::<Msg>(BATCHES_IN_FLIGHT);
-        let (free_tx, free) = sync_channel::<Vec<LogSample>>(BATCHES_IN_FLIGHT + 1);
+        // Every batch the run can need is made now, so no step allocates one: the one being
+        // filled, those in flight, the one the writer is on, and a spare the writer hands back
+        // while the run waits on a full channel.
+        let (free_tx, free) = sync_channel::<Vec<LogSample>>(BATCHES_IN_FLIGHT + 2);
+        for _ in 0..BATCHES_IN_FLIGHT + 2 {
+            let _ = free_tx.try_send(Vec::with_capacity(BATCH_SAMPLES));
+        }
         let thread = std::thread::Builder::new()
             .name("bimanual-log".into())
             .spawn(move || write_log(file, live, context, tree, every, rx, free_tx))
@@ -396,8 +402,8 @@ impl RunLog {
         }
     }
 
-    /// Hands the samples so far to the writer (in an emptied batch it gave back, when there is
-    /// one: no allocation once the pool is full).
+    /// Hands the samples so far to the writer, going on in an emptied batch from the pool made
+    /// at the start (a new one only if the pool were ever empty).
     fn send_batch(&mut self) {
         if self.batch.is_empty() {
             return;

@@ -1,0 +1,144 @@
+//! The per-step path allocates nothing: a counting global allocator around the steps of whole
+//! runs after the first few (warm-up), on both engines, at all three levels, with and without a
+//! log. Only the run's own thread is counted (the log writer's thread is not in the per-step
+//! path).
+//!
+//! The whole-run check runs on release builds, the code users get: with debug assertions on,
+//! Rapier validates its contact graph every step in a copy (`debug_validate_body_qualify_info`).
+//! The README's test command runs it with `cargo test --release -p bimanual-sim --test
+//! no_allocation`. The step-API check (`Controller::step` in a user's loop) runs in both.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use bimanual_kinematics::control::Level;
+use bimanual_sim::log::LogOptions;
+use bimanual_sim::{EngineKind, RunConfig, RunOptions, Scenario, build};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    static COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
+fn note() {
+    if COUNTED.with(|c| c.get()) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations on this thread while `f` runs.
+fn allocations_in(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    COUNTED.with(|c| c.set(true));
+    f();
+    COUNTED.with(|c| c.set(false));
+    ALLOCATIONS.load(Ordering::Relaxed) - before
+}
+
+/// Allocations in the steps of a paper-rmrc run after the first 100, with a full-rate log when
+/// `log`.
+fn steps_allocations(level: Level, engine: EngineKind, log: bool) -> usize {
+    let robot = bimanual_humanoid::robot().unwrap();
+    let scenario = Scenario::load("paper-rmrc").unwrap();
+    let mut config = RunConfig::new(RunOptions::new(level), engine);
+    let dir = std::env::temp_dir().join(format!("bimanual-no-alloc-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(format!("{level:?}-{engine}.mcap"));
+    if log {
+        let mut options = LogOptions::new(&path);
+        options.overwrite = true;
+        config.log = Some(options);
+    }
+    let mut built = build(&robot, &scenario, &config).unwrap();
+    built.runner.advance(100).unwrap();
+    let n = allocations_in(|| {
+        built.runner.advance(usize::MAX).unwrap();
+    });
+    built.runner.finish_log("complete").unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    n
+}
+
+#[test]
+#[cfg_attr(debug_assertions, ignore = "Rapier's debug checks allocate; run with --release")]
+fn steps_allocate_nothing() {
+    let mut found = Vec::new();
+    for engine in [EngineKind::Kinematic, EngineKind::Rapier] {
+        for level in [Level::Position, Level::Velocity, Level::Acceleration] {
+            for log in [false, true] {
+                let n = steps_allocations(level, engine, log);
+                if n != 0 {
+                    found.push(format!("{engine} {level:?} log={log}: {n} allocations"));
+                }
+            }
+        }
+    }
+    assert!(found.is_empty(), "per-step allocations:\n{}", found.join("\n"));
+}
+
+/// The step API in a user's loop: `Controller::step` with measured joints, after a few periods.
+#[test]
+fn controller_steps_allocate_nothing() {
+    use bimanual_kinematics::control::Feedback;
+    use bimanual_kinematics::coordination::JointState;
+    use bimanual_sim::{Controller, Setup};
+    let robot = bimanual_humanoid::robot().unwrap();
+    let scenario = Scenario::load("paper-rmrc").unwrap();
+    for level in [Level::Position, Level::Velocity, Level::Acceleration] {
+        let mut options = RunOptions::new(level);
+        options.feedback = Some(Feedback::Measured);
+        let setup = Setup::new(&robot, &scenario, &options).unwrap();
+        let mut controller = Controller::new(setup).unwrap();
+        let q0 = controller.setup().q0.clone();
+        let mut measured = [JointState::at_rest(&q0[0]), JointState::at_rest(&q0[1])];
+        let rest = q0.each_ref().map(|q| vec![0.0; q.len()]);
+        controller
+            .reset([&q0[0], &q0[1]], [&rest[0], &rest[1]], 0.0, false, None)
+            .unwrap();
+        let dt = controller.period_s();
+        let step = |k: usize, controller: &mut Controller, measured: &mut [JointState; 2]| {
+            controller
+                .step(k as f64 * dt, Some([&measured[0], &measured[1]]))
+                .unwrap();
+            for (i, state) in measured.iter_mut().enumerate() {
+                let command = controller.command(i);
+                state.q.as_mut_slice().copy_from_slice(command.q);
+                state.qd.as_mut_slice().copy_from_slice(command.qd);
+            }
+        };
+        for k in 0..10 {
+            step(k, &mut controller, &mut measured);
+        }
+        let n = allocations_in(|| {
+            for k in 10..2000 {
+                step(k, &mut controller, &mut measured);
+            }
+        });
+        assert_eq!(n, 0, "{level:?}: {n} allocations in 1990 control periods");
+    }
+}

@@ -37,7 +37,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -195,6 +195,22 @@ const BATCH_SAMPLES: usize = 64;
 const BATCH_SPAN_S: f64 = 0.05;
 /// Batches in flight: about 512 samples, so a slow disk stalls the run briefly, never loses data.
 const BATCHES_IN_FLIGHT: usize = 8;
+
+/// Sends `msg`, waiting while the channel is full (the writer is behind: a slow disk) by polling
+/// every 100 µs rather than in `send`, whose first wait allocates its waiter list on this
+/// thread; false if the writer has gone.
+fn send_polling(tx: &SyncSender<Msg>, mut msg: Msg) -> bool {
+    loop {
+        match tx.try_send(msg) {
+            Ok(()) => return true,
+            Err(TrySendError::Full(m)) => {
+                msg = m;
+                std::thread::sleep(Duration::from_micros(100));
+            }
+            Err(TrySendError::Disconnected(_)) => return false,
+        }
+    }
+}
 
 /// A log being written (to a file, a live view, or both).
 pub struct RunLog {
@@ -413,7 +429,7 @@ impl RunLog {
             .try_recv()
             .unwrap_or_else(|_| Vec::with_capacity(BATCH_SAMPLES));
         let batch = std::mem::replace(&mut self.batch, next);
-        let sent = self.tx.as_ref().is_some_and(|tx| tx.send(Msg::Batch(batch)).is_ok());
+        let sent = self.tx.as_ref().is_some_and(|tx| send_polling(tx, Msg::Batch(batch)));
         if !sent {
             self.failed = Some(self.writer_error());
         }

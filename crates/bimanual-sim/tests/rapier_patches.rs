@@ -5,6 +5,10 @@
 //! Patch by patch: user changes between steps still take effect (patch 4), the mass matrix by
 //! blocks equals the dense form (patch 5), and the reusable LU solves like nalgebra's (patch 6).
 //!
+//! The run takes Rapier's semi-implicit Coriolis terms (`implicit_coriolis: true`), as when it
+//! was recorded: patch 9's explicit form, the engine's default, changes the integrator and is
+//! checked against the oracles instead.
+//!
 //! Regenerate the reference only on purpose, for a change that is meant to alter the physics:
 //! `BIMANUAL_WRITE_RAPIER_REFERENCE=1 cargo test -p bimanual-sim --test rapier_patches`.
 
@@ -23,6 +27,9 @@ fn run(single_multibody: bool) -> Vec<f64> {
     let setup = Setup::new(&robot, &scenario, &RunOptions::new(Level::Acceleration)).unwrap();
     let settings = PhysicsSettings {
         single_multibody,
+        // The reference was recorded with Rapier's semi-implicit Coriolis terms (patch 9's
+        // explicit-only form changes the integrator, so it is checked against the oracles).
+        implicit_coriolis: true,
         ..PhysicsSettings::for_scenario(&scenario)
     };
     let engine = RapierEngine::from_robot(&setup, &robot, settings).unwrap();

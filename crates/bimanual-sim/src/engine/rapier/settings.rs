@@ -50,6 +50,12 @@ pub struct PhysicsSettings {
     pub settle_s: f64,
     /// Multiplies the URDF effort limits (what-if studies of weaker actuators).
     pub effort_scale: f64,
+    /// Take the arms' Coriolis and centrifugal terms semi-implicitly as well as explicitly
+    /// (Rapier's own default), instead of explicitly only as MuJoCo's `implicitfast` does (the
+    /// default here: as accurate against the oracles, and about 16 % cheaper per run; see
+    /// `docs/physics.md`). Joint springs, damping and the links' gyroscopic terms are implicit
+    /// either way.
+    pub implicit_coriolis: bool,
 }
 
 impl PhysicsSettings {
@@ -85,6 +91,7 @@ impl Default for PhysicsSettings {
             max_weld_error: (0.01, 0.05),
             settle_s: 0.2,
             effort_scale: 1.0,
+            implicit_coriolis: false,
         }
     }
 }
@@ -125,6 +132,7 @@ pub(super) fn integration(settings: &PhysicsSettings, dt: f64) -> Result<(rp::In
         dt: 1.0 / physics_rate,
         num_solver_iterations: settings.substeps,
         num_internal_pgs_iterations: settings.pgs_iterations,
+        implicit_multibody_coriolis: settings.implicit_coriolis,
         ..Default::default()
     };
     Ok((params, steps_per_control))

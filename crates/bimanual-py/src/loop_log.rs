@@ -139,14 +139,16 @@ impl PyControllerLog {
                 format!("t_s: log samples must go forward in time, got {t} s after {last} s"),
             ));
         }
+        let desired = self.trajectory.sample(t).pose;
         open.log
             .push(LogSample {
                 t,
                 q: [JointValues::new(&q[0]), JointValues::new(&q[1])],
                 qd: [JointValues::new(&qd[0]), JointValues::new(&qd[1])],
                 joint_torque_nm: None,
-                desired: self.trajectory.sample(t).pose,
+                desired,
                 actual,
+                euler_error_deg: bimanual_sim::summary::euler_error_arrays_deg(&desired, &actual),
                 wrench_sensor: None,
                 wrench_torso: None,
                 internal: None,

@@ -271,7 +271,8 @@ impl Runner {
             sensing,
             internal: internal.as_ref(),
         };
-        self.summary.add(&sample.summary_row());
+        let row = sample.summary_row();
+        self.summary.add(&row);
         if self.keeps(self.step) {
             self.record.push(&sample);
         }
@@ -285,6 +286,7 @@ impl Runner {
                 joint_torque_nm: sensing.map(|s| arr([&s.joint_torque_nm[0], &s.joint_torque_nm[1]])),
                 desired: *desired,
                 actual,
+                euler_error_deg: row.euler_error_deg,
                 wrench_sensor: sensing.map(|s| w6([s.wrist_wrench[0].in_sensor, s.wrist_wrench[1].in_sensor])),
                 wrench_torso: sensing.map(|s| w6([s.wrist_wrench[0].in_torso, s.wrist_wrench[1].in_torso])),
                 internal: internal.map(|i| [i.squeeze_n, i.force_norm_n, i.moment_norm_nm]),

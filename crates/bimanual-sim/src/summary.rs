@@ -75,6 +75,16 @@ pub fn wrap_deg(a: f64) -> f64 {
     (a + 180.0).rem_euclid(360.0) - 180.0
 }
 
+/// Desired − actual x-y-z and z-y-x Euler angles of two poses (deg, each wrapped), as
+/// `[xyz, zyx]` arrays: what a [`SummaryRow`] and a logged sample carry.
+pub fn euler_error_arrays_deg(
+    desired: &bimanual_kinematics::Pose,
+    actual: &bimanual_kinematics::Pose,
+) -> [[f64; 3]; 2] {
+    let (dx, dz) = euler_errors_deg(desired, actual);
+    [dx.into(), dz.into()]
+}
+
 /// Desired − actual x-y-z and z-y-x Euler angles of two poses (deg, each wrapped).
 pub fn euler_errors_deg(
     desired: &bimanual_kinematics::Pose,
@@ -97,6 +107,9 @@ pub struct SummaryRow {
     pub desired: Pose,
     /// Actual payload pose, root frame.
     pub actual: Pose,
+    /// Desired − actual x-y-z then z-y-x Euler angles (deg, wrapped): [`euler_error_arrays_deg`]
+    /// of `desired` and `actual`, computed once for the summary and the log.
+    pub euler_error_deg: [[f64; 3]; 2],
     /// Closed-chain residual `[Δp; Δθ]` (m, rad).
     pub residual: Vector6<f64>,
     /// A joint speed limit scaled the arm's command down, per arm.
@@ -146,7 +159,7 @@ impl SummaryBuilder {
         }
         self.sum_position_mm += e.fixed_rows::<3>(0).norm() * 1e3;
         s.max_attitude_error_deg = s.max_attitude_error_deg.max(e.fixed_rows::<3>(3).norm().to_degrees());
-        let (dx, dz) = euler_errors_deg(&row.desired, &row.actual);
+        let [dx, dz] = row.euler_error_deg;
         for i in 0..3 {
             s.max_euler_xyz_error_deg[i] = s.max_euler_xyz_error_deg[i].max(dx[i].abs());
             s.max_euler_zyx_error_deg[i] = s.max_euler_zyx_error_deg[i].max(dz[i].abs());

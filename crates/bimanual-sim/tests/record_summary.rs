@@ -193,6 +193,7 @@ fn rows() -> [SummaryRow; 3] {
         error: Vector6::from_row_slice(&error),
         desired: Pose::identity(),
         actual: Pose::identity(),
+        euler_error_deg: [[0.0; 3]; 2],
         residual: Vector6::from_row_slice(&residual),
         velocity_saturated: [false; 2],
         position_saturated: [false; 2],
@@ -211,6 +212,7 @@ fn rows() -> [SummaryRow; 3] {
         row([0.0; 6], [0.0, 3e-4, 4e-4, 0.0, 0.0, 0.0], [0.0; 3]),
     ];
     r[1].actual = pose(Rotation3::from_euler_angles(0.0, 0.0, -0.01), Vector3::zeros());
+    r[1].euler_error_deg = bimanual_sim::summary::euler_error_arrays_deg(&r[1].desired, &r[1].actual);
     r[1].sigma_min = [0.5, 0.3];
     r[2].sigma_min = [0.2, 0.4];
     r[1].velocity_saturated = [true, false];

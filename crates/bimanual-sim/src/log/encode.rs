@@ -251,11 +251,23 @@ impl SampleMessages {
     /// `/tracking_error`: desired − actual.
     pub(super) fn error<'b>(&self, s: &LogSample, t: u64, buf: &'b mut Vec<u8>) -> &'b [u8] {
         let dp = (s.desired.translation.vector - s.actual.translation.vector) * 1e3;
-        let (ex, ez) = crate::summary::euler_errors_deg(&s.desired, &s.actual);
+        let [ex, ez] = s.euler_error_deg;
         let angle = bimanual_kinematics::se3::so3_log(&(s.desired.rotation * s.actual.rotation.inverse()))
             .norm()
             .to_degrees();
-        let v = [dp.x, dp.y, dp.z, ex.x, ex.y, ex.z, ez.x, ez.y, ez.z, dp.norm(), angle];
+        let v = [
+            dp.x,
+            dp.y,
+            dp.z,
+            ex[0],
+            ex[1],
+            ex[2],
+            ez[0],
+            ez[1],
+            ez[2],
+            dp.norm(),
+            angle,
+        ];
         self.error.encode(t, &v, buf)
     }
 
@@ -428,6 +440,7 @@ mod tests {
             let mut s = sample(k);
             s.desired = random_pose(&mut rng);
             s.actual = random_pose(&mut rng);
+            s.euler_error_deg = crate::summary::euler_error_arrays_deg(&s.desired, &s.actual);
             let mut six = || std::array::from_fn(|_| rng.range(-1e3, 1e3));
             s.wrench_sensor = Some([six(), six()]);
             s.wrench_torso = Some([six(), six()]);

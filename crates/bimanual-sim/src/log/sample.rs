@@ -67,6 +67,10 @@ pub struct LogSample {
     /// Actual payload pose in the root frame: the engine's payload body, or the midpoint of the
     /// two arms' estimates from FK.
     pub actual: Pose,
+    /// Desired − actual x-y-z then z-y-x Euler angles (deg, wrapped), as
+    /// [`crate::summary::euler_error_arrays_deg`] gives them for `desired` and `actual` (the run
+    /// has them from its summary; `/tracking_error` logs them).
+    pub euler_error_deg: [[f64; 3]; 2],
     /// `[f; τ]` the arm exerts on the hand at the sensor origin, sensor and torso axes.
     pub wrench_sensor: Option<[[f64; 6]; 2]>,
     /// The same wrenches in torso axes (same point), per arm (physics engines only).
@@ -81,27 +85,23 @@ pub struct LogSample {
 pub const MAX_LOGGED_MAGNITUDE: f64 = 1e150;
 
 impl LogSample {
-    /// Every number of the sample.
-    fn values(&self) -> impl Iterator<Item = f64> + '_ {
-        let joints = self
-            .q
-            .iter()
-            .chain(&self.qd)
-            .chain(self.joint_torque_nm.iter().flatten());
-        let poses = [&self.desired, &self.actual]
-            .into_iter()
-            .flat_map(|p| p.translation.vector.iter().chain(p.rotation.matrix().iter()).copied());
-        let wrenches = self
-            .wrench_sensor
-            .iter()
-            .chain(&self.wrench_torso)
-            .flatten()
-            .flat_map(|w| w.iter().copied());
-        std::iter::once(self.t)
-            .chain(joints.flat_map(|j| j.as_slice().iter().copied()))
-            .chain(poses)
-            .chain(wrenches)
-            .chain(self.internal.iter().flatten().copied())
+    /// Whether every number of the sample can be logged: one pass over each group's slice
+    /// (this runs every step; an iterator chain over them cost five times as much).
+    fn all_loggable(&self) -> bool {
+        // False for NaN too; the bound also excludes the infinities.
+        let fine = |values: &[f64]| values.iter().all(|v| v.abs() <= MAX_LOGGED_MAGNITUDE);
+        let joints = |v: &[JointValues; 2]| fine(v[0].as_slice()) && fine(v[1].as_slice());
+        let pose = |p: &Pose| fine(p.translation.vector.as_slice()) && fine(p.rotation.matrix().as_slice());
+        let wrenches = |w: &Option<[[f64; 6]; 2]>| w.as_ref().is_none_or(|w| fine(&w[0]) && fine(&w[1]));
+        fine(&[self.t])
+            && joints(&self.q)
+            && joints(&self.qd)
+            && self.joint_torque_nm.as_ref().is_none_or(joints)
+            && pose(&self.desired)
+            && pose(&self.actual)
+            && wrenches(&self.wrench_sensor)
+            && wrenches(&self.wrench_torso)
+            && self.internal.as_ref().is_none_or(|i| fine(i))
     }
 
     /// The first value that cannot be logged faithfully — not finite, or beyond
@@ -109,7 +109,7 @@ impl LogSample {
     pub fn unloggable(&self) -> Option<String> {
         let bad = |v: f64| !(v.is_finite() && v.abs() <= MAX_LOGGED_MAGNITUDE);
         // The common case, checked without building any text: every value is fine.
-        if !self.values().any(bad) {
+        if self.all_loggable() {
             return None;
         }
         let first = |what: &str, values: &[f64]| {

@@ -41,6 +41,7 @@ pub(super) fn sample(k: usize) -> LogSample {
         joint_torque_nm: Some([JointValues::new(&[2.0; 7]); 2]),
         desired: Pose::identity(),
         actual: Pose::translation(x, 0.0, 0.0),
+        euler_error_deg: [[0.0; 3]; 2],
         wrench_sensor: Some([[x; 6]; 2]),
         wrench_torso: Some([[x; 6]; 2]),
         internal: Some([1.0, 2.0, 3.0]),

@@ -10,7 +10,6 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use bimanual_kinematics::control::Level;
 use bimanual_sim::log::LogOptions;
@@ -18,15 +17,16 @@ use bimanual_sim::{EngineKind, RunConfig, RunOptions, Scenario, build};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
 thread_local! {
+    /// Whether this thread's allocations are being counted, and how many there were (per
+    /// thread, so tests running at once never count each other's).
     static COUNTED: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
 }
 
 fn note() {
     if COUNTED.with(|c| c.get()) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        ALLOCATIONS.with(|n| n.set(n.get() + 1));
     }
 }
 
@@ -53,11 +53,11 @@ static GLOBAL: Counting = Counting;
 
 /// Allocations on this thread while `f` runs.
 fn allocations_in(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = ALLOCATIONS.with(|n| n.get());
     COUNTED.with(|c| c.set(true));
     f();
     COUNTED.with(|c| c.set(false));
-    ALLOCATIONS.load(Ordering::Relaxed) - before
+    ALLOCATIONS.with(|n| n.get()) - before
 }
 
 /// Allocations in the steps of a paper-rmrc run after the first 100, with a full-rate log when

@@ -429,8 +429,8 @@ mod tests {
         )
     }
 
-    /// With no number zero, every layout's bytes are prost's, at timestamps of every varint
-    /// length.
+    /// With no number zero, every layout's bytes are prost's, at log times from 0 to beyond
+    /// 2³² s (seconds of 0 and 5 varint bytes, nanoseconds of 1, 4 and 5).
     #[test]
     fn the_sample_layouts_encode_as_prost_does() {
         let c = context();

@@ -148,7 +148,7 @@ impl PyControllerLog {
                 joint_torque_nm: None,
                 desired,
                 actual,
-                euler_error_deg: bimanual_sim::summary::euler_error_arrays_deg(&desired, &actual),
+                euler_error_deg: bimanual_sim::summary::euler_errors_deg(&desired, &actual),
                 wrench_sensor: None,
                 wrench_torso: None,
                 internal: None,

@@ -174,9 +174,7 @@ impl Sample<'_> {
         let sensing = self.sensing;
         SummaryRow {
             error: bimanual_kinematics::pose_error(self.desired, self.actual),
-            desired: *self.desired,
-            actual: *self.actual,
-            euler_error_deg: crate::summary::euler_error_arrays_deg(self.desired, self.actual),
+            euler_error_deg: crate::summary::euler_errors_deg(self.desired, self.actual),
             residual: *self.residual,
             velocity_saturated: [self.info[0].velocity_saturated, self.info[1].velocity_saturated],
             position_saturated: [self.info[0].position_saturated, self.info[1].position_saturated],
@@ -254,12 +252,12 @@ impl Record {
         let six = |v: &[f64]| Vector6::from_column_slice(&v[6 * k..6 * k + 6]);
         let two = |v: &[f64]| [v[2 * k] != 0.0, v[2 * k + 1] != 0.0];
         let sensing = self.internal.len() >= 3 * (k + 1);
-        let (desired, actual) = (pose_at(&self.payload_desired, k), pose_at(&self.payload_actual, k));
         SummaryRow {
             error: six(&self.error),
-            desired,
-            actual,
-            euler_error_deg: crate::summary::euler_error_arrays_deg(&desired, &actual),
+            euler_error_deg: crate::summary::euler_errors_deg(
+                &pose_at(&self.payload_desired, k),
+                &pose_at(&self.payload_actual, k),
+            ),
             residual: six(&self.residual),
             velocity_saturated: two(&self.velocity_saturated),
             position_saturated: two(&self.position_saturated),

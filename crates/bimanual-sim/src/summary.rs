@@ -2,9 +2,7 @@
 //! closed-chain residual, saturation counts.
 
 use bimanual_kinematics::se3::{to_euler_xyz, to_euler_zyx};
-use nalgebra::Vector3;
 
-use bimanual_kinematics::Pose;
 use nalgebra::Vector6;
 
 use crate::health::Violation;
@@ -76,26 +74,11 @@ pub fn wrap_deg(a: f64) -> f64 {
 }
 
 /// Desired − actual x-y-z and z-y-x Euler angles of two poses (deg, each wrapped), as
-/// `[xyz, zyx]` arrays: what a [`SummaryRow`] and a logged sample carry.
-pub fn euler_error_arrays_deg(
-    desired: &bimanual_kinematics::Pose,
-    actual: &bimanual_kinematics::Pose,
-) -> [[f64; 3]; 2] {
-    let (dx, dz) = euler_errors_deg(desired, actual);
-    [dx.into(), dz.into()]
-}
-
-/// Desired − actual x-y-z and z-y-x Euler angles of two poses (deg, each wrapped).
-pub fn euler_errors_deg(
-    desired: &bimanual_kinematics::Pose,
-    actual: &bimanual_kinematics::Pose,
-) -> (Vector3<f64>, Vector3<f64>) {
+/// `[xyz, zyx]`: what a [`SummaryRow`] and a logged sample carry.
+pub fn euler_errors_deg(desired: &bimanual_kinematics::Pose, actual: &bimanual_kinematics::Pose) -> [[f64; 3]; 2] {
     let dx = to_euler_xyz(&desired.rotation) - to_euler_xyz(&actual.rotation);
     let dz = to_euler_zyx(&desired.rotation) - to_euler_zyx(&actual.rotation);
-    (
-        dx.map(|v| wrap_deg(v.to_degrees())),
-        dz.map(|v| wrap_deg(v.to_degrees())),
-    )
+    [dx, dz].map(|d| d.map(|v| wrap_deg(v.to_degrees())).into())
 }
 
 /// One sample's worth of what the summary needs.
@@ -103,12 +86,8 @@ pub fn euler_errors_deg(
 pub struct SummaryRow {
     /// Pose error desired − actual `[Δp; Δθ]` (m, rad).
     pub error: Vector6<f64>,
-    /// Desired payload pose, root frame.
-    pub desired: Pose,
-    /// Actual payload pose, root frame.
-    pub actual: Pose,
-    /// Desired − actual x-y-z then z-y-x Euler angles (deg, wrapped): [`euler_error_arrays_deg`]
-    /// of `desired` and `actual`, computed once for the summary and the log.
+    /// Desired − actual x-y-z then z-y-x Euler angles of the payload (deg, wrapped):
+    /// [`euler_errors_deg`] of the two poses, computed once for the summary and the log.
     pub euler_error_deg: [[f64; 3]; 2],
     /// Closed-chain residual `[Δp; Δθ]` (m, rad).
     pub residual: Vector6<f64>,

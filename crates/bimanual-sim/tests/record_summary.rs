@@ -169,8 +169,7 @@ fn summary_row_reads_back_what_push_stored() {
     for (k, e) in expected.iter().enumerate() {
         let got = record.summary_row(k);
         assert_eq!(got.error, e.error, "row {k}");
-        assert_eq!(got.desired, e.desired, "row {k}");
-        assert_eq!(got.actual, e.actual, "row {k}");
+        assert_eq!(got.euler_error_deg, e.euler_error_deg, "row {k}");
         assert_eq!(got.residual, e.residual, "row {k}");
         assert_eq!(got.velocity_saturated, e.velocity_saturated, "row {k}");
         assert_eq!(got.position_saturated, e.position_saturated, "row {k}");
@@ -191,8 +190,6 @@ fn summary_row_reads_back_what_push_stored() {
 fn rows() -> [SummaryRow; 3] {
     let row = |error: [f64; 6], residual: [f64; 6], internal: [f64; 3]| SummaryRow {
         error: Vector6::from_row_slice(&error),
-        desired: Pose::identity(),
-        actual: Pose::identity(),
         euler_error_deg: [[0.0; 3]; 2],
         residual: Vector6::from_row_slice(&residual),
         velocity_saturated: [false; 2],
@@ -211,8 +208,8 @@ fn rows() -> [SummaryRow; 3] {
         row([-3e-3, 1e-3, 0.0, 0.0, 0.0, 0.01], [0.0; 6], [-4.0, 3.0, 2.0]),
         row([0.0; 6], [0.0, 3e-4, 4e-4, 0.0, 0.0, 0.0], [0.0; 3]),
     ];
-    r[1].actual = pose(Rotation3::from_euler_angles(0.0, 0.0, -0.01), Vector3::zeros());
-    r[1].euler_error_deg = bimanual_sim::summary::euler_error_arrays_deg(&r[1].desired, &r[1].actual);
+    let turned = pose(Rotation3::from_euler_angles(0.0, 0.0, -0.01), Vector3::zeros());
+    r[1].euler_error_deg = bimanual_sim::summary::euler_errors_deg(&Pose::identity(), &turned);
     r[1].sigma_min = [0.5, 0.3];
     r[2].sigma_min = [0.2, 0.4];
     r[1].velocity_saturated = [true, false];

@@ -209,7 +209,6 @@ pub(super) struct SampleMessages {
 impl SampleMessages {
     pub(super) fn new(c: &LogContext) -> Self {
         let names = (0..2).flat_map(|a| c.joint_names[a].iter().cloned()).collect();
-        let vectors = |l: Layout, tags: std::ops::RangeInclusive<u8>| tags.fold(l, Layout::vector3);
         SampleMessages {
             joints: JointStatesLayout::new(names),
             wrench: std::array::from_fn(|a| {
@@ -222,7 +221,7 @@ impl SampleMessages {
                     .vector3(1)
                     .message(2, Layout::default().double(1).double(2).double(3).double(4)),
             ),
-            error: vectors(Layout::default(), 2..=4).double(5).double(6),
+            error: Layout::default().vector3(2).vector3(3).vector3(4).double(5).double(6),
             internal: Layout::default().double(2).double(3).double(4),
         }
     }
@@ -333,12 +332,12 @@ mod tests {
                 };
                 s.q = [values(left), values(right)];
                 s.qd = [values(left), values(right)];
-                // Efforts come and go (a run keeps one or the other; the template follows).
+                // Efforts come and go (a run keeps one or the other; the layout follows).
                 s.joint_torque_nm = (k % 3 != 0).then(|| [values(left), values(right)]);
                 if k == 5 {
                     s.q[0][0] = -0.0;
                 }
-                // Log times from 0 to beyond 2^32 s in ns (timestamps of every varint length).
+                // Log times from 0 to beyond 2^32 s in ns.
                 let t = [0u64, 1, 999_999_999, 1_700_000_000_123_456_789, u64::MAX / 3][k % 5];
                 let ours = bytes.encode(&s, t, &mut buf).to_vec();
                 assert_eq!(ours, prost_bytes(&names, &s, t), "arms {left}+{right}, sample {k}");
@@ -372,7 +371,7 @@ mod tests {
             .encode_to_vec()
         };
         let dp = (s.desired.translation.vector - s.actual.translation.vector) * 1e3;
-        let (ex, ez) = crate::summary::euler_errors_deg(&s.desired, &s.actual);
+        let [ex, ez] = crate::summary::euler_errors_deg(&s.desired, &s.actual);
         let angle = bimanual_kinematics::se3::so3_log(&(s.desired.rotation * s.actual.rotation.inverse()))
             .norm()
             .to_degrees();
@@ -440,7 +439,7 @@ mod tests {
             let mut s = sample(k);
             s.desired = random_pose(&mut rng);
             s.actual = random_pose(&mut rng);
-            s.euler_error_deg = crate::summary::euler_error_arrays_deg(&s.desired, &s.actual);
+            s.euler_error_deg = crate::summary::euler_errors_deg(&s.desired, &s.actual);
             let mut six = || std::array::from_fn(|_| rng.range(-1e3, 1e3));
             s.wrench_sensor = Some([six(), six()]);
             s.wrench_torso = Some([six(), six()]);

@@ -68,7 +68,7 @@ pub struct LogSample {
     /// two arms' estimates from FK.
     pub actual: Pose,
     /// Desired − actual x-y-z then z-y-x Euler angles (deg, wrapped), as
-    /// [`crate::summary::euler_error_arrays_deg`] gives them for `desired` and `actual` (the run
+    /// [`crate::summary::euler_errors_deg`] gives them for `desired` and `actual` (the run
     /// has them from its summary; `/tracking_error` logs them).
     pub euler_error_deg: [[f64; 3]; 2],
     /// `[f; τ]` the arm exerts on the hand at the sensor origin, sensor and torso axes.
@@ -84,12 +84,17 @@ pub struct LogSample {
 /// 1e300, under `f64::MAX` ≈ 1.8e308), so no message ever holds `null`.
 pub const MAX_LOGGED_MAGNITUDE: f64 = 1e150;
 
+/// Whether `v` can be logged faithfully: false for NaN too, and the bound also excludes the
+/// infinities.
+fn loggable(v: f64) -> bool {
+    v.abs() <= MAX_LOGGED_MAGNITUDE
+}
+
 impl LogSample {
     /// Whether every number of the sample can be logged: one pass over each group's slice
     /// (this runs every step; an iterator chain over them cost five times as much).
     fn all_loggable(&self) -> bool {
-        // False for NaN too; the bound also excludes the infinities.
-        let fine = |values: &[f64]| values.iter().all(|v| v.abs() <= MAX_LOGGED_MAGNITUDE);
+        let fine = |values: &[f64]| values.iter().all(|v| loggable(*v));
         let joints = |v: &[JointValues; 2]| fine(v[0].as_slice()) && fine(v[1].as_slice());
         let pose = |p: &Pose| fine(p.translation.vector.as_slice()) && fine(p.rotation.matrix().as_slice());
         let wrenches = |w: &Option<[[f64; 6]; 2]>| w.as_ref().is_none_or(|w| fine(&w[0]) && fine(&w[1]));
@@ -107,13 +112,12 @@ impl LogSample {
     /// The first value that cannot be logged faithfully — not finite, or beyond
     /// ±[`MAX_LOGGED_MAGNITUDE`] — as "what (= value)"; None when the whole sample can be.
     pub fn unloggable(&self) -> Option<String> {
-        let bad = |v: f64| !(v.is_finite() && v.abs() <= MAX_LOGGED_MAGNITUDE);
         // The common case, checked without building any text: every value is fine.
         if self.all_loggable() {
             return None;
         }
         let first = |what: &str, values: &[f64]| {
-            values.iter().position(|v| bad(*v)).map(|i| match values.len() {
+            values.iter().position(|v| !loggable(*v)).map(|i| match values.len() {
                 1 => format!("{what} (= {})", values[i]),
                 _ => format!("{what} [{i}] (= {})", values[i]),
             })

@@ -133,6 +133,10 @@ pub(super) fn integration(settings: &PhysicsSettings, dt: f64) -> Result<(rp::In
         num_solver_iterations: settings.substeps,
         num_internal_pgs_iterations: settings.pgs_iterations,
         implicit_multibody_coriolis: settings.implicit_coriolis,
+        // The world has no colliders (the payload is a link, the grasp a joint), so continuous
+        // collision detection has nothing to sweep; off, it no longer walks every body after
+        // each solve to flag the fast ones (3 % of a run's instructions).
+        max_ccd_substeps: 0,
         ..Default::default()
     };
     Ok((params, steps_per_control))

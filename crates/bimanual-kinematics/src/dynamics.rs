@@ -6,6 +6,8 @@ use nalgebra::{Matrix3, Vector3, Vector6};
 
 use crate::chain::Chain;
 use crate::error::{KinematicsError, check_finite_slice};
+use crate::mechanics::BodyMotion;
+use crate::se3::Pose;
 
 /// Reusable buffers of [`Chain::inverse_dynamics`], so the control loop does not allocate.
 #[derive(Debug, Clone)]
@@ -50,15 +52,31 @@ impl Chain {
         work: &mut DynamicsWork,
         tau: &mut [f64],
     ) -> Result<(), KinematicsError> {
+        let (tool, _) = self.outward_pass(q, qd, qdd, gravity, work)?;
+        self.inward_pass(&tool, tool_wrench, work, tau)
+    }
+
+    /// The outward half of [`Self::inverse_dynamics`]: each link's inertial force and moment
+    /// into `work`, and the tool's pose and motion (the acceleration of its origin, its angular
+    /// velocity and acceleration; base frame), which the feed-forward needs before it can say
+    /// what wrench the tool carries.
+    pub(crate) fn outward_pass(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+        qdd: &[f64],
+        gravity: &Vector3<f64>,
+        work: &mut DynamicsWork,
+    ) -> Result<(Pose, BodyMotion), KinematicsError> {
         let n = self.dof();
         self.check_q("q", q)?;
         check_finite_slice("qd", qd, n)?;
         check_finite_slice("qdd", qdd, n)?;
-        if tau.len() != n || work.p.len() != n {
+        if work.p.len() != n {
             return Err(KinematicsError::WrongLength {
                 what: "inverse dynamics buffers",
                 expected: n,
-                got: tau.len().min(work.p.len()),
+                got: work.p.len(),
             });
         }
         // Outward: angular velocity w and acceleration al of the link being visited, and the
@@ -92,7 +110,36 @@ impl Chain {
             work.moment[i] = inertia * al + w.cross(&(inertia * w));
             p_prev = *p;
         });
-        // Inward: accumulate the force and the moment about each axis origin.
+        // The tool lies on the last link; adding g back undoes the base's fictitious −g.
+        let d = tool.translation.vector - p_prev;
+        let a_tool = a_p + al.cross(&d) + w.cross(&w.cross(&d)) + gravity;
+        Ok((
+            tool,
+            BodyMotion {
+                a: a_tool,
+                w,
+                alpha: al,
+            },
+        ))
+    }
+
+    /// The inward half of [`Self::inverse_dynamics`], after [`Self::outward_pass`] filled
+    /// `work` and returned `tool`: the force and moment accumulated about each axis origin.
+    pub(crate) fn inward_pass(
+        &self,
+        tool: &Pose,
+        tool_wrench: Option<&Vector6<f64>>,
+        work: &DynamicsWork,
+        tau: &mut [f64],
+    ) -> Result<(), KinematicsError> {
+        let n = self.dof();
+        if tau.len() != n || work.p.len() != n {
+            return Err(KinematicsError::WrongLength {
+                what: "inverse dynamics buffers",
+                expected: n,
+                got: tau.len().min(work.p.len()),
+            });
+        }
         let (mut f, mut m) = match tool_wrench {
             Some(wr) => {
                 let f = Vector3::new(wr[0], wr[1], wr[2]);

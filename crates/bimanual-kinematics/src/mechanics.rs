@@ -34,9 +34,8 @@ pub fn payload_motion(
     payload_from_hand: &[Pose; 2],
     commands: [CommandView<'_>; 2],
 ) -> Result<(Pose, BodyMotion), KinematicsError> {
-    let (mut a_sum, mut w_sum, mut al_sum, mut payload_pose) =
-        (Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), Pose::identity());
-    for i in 0..2 {
+    let mut tools = [(Pose::identity(), BodyMotion::default()); 2];
+    for (i, tool) in tools.iter_mut().enumerate() {
         let c = commands[i];
         let n = chains[i].dof();
         if n > MAX_ARM_JOINTS {
@@ -51,34 +50,51 @@ pub fn payload_motion(
         // On the stack whatever the arm's joint count.
         let mut buffer = SMatrix::<f64, 6, MAX_ARM_JOINTS>::zeros();
         let mut j = buffer.columns_mut(0, n);
-        let (bias, tool) = chains[i].jacobian_and_bias_into(c.q, c.qd, JacobianFrame::Base, &mut j)?;
+        let (bias, pose) = chains[i].jacobian_and_bias_into(c.q, c.qd, JacobianFrame::Base, &mut j)?;
         let twist: Vector6<f64> = &j * DVectorView::from_slice(c.qd, n);
         let acc: Vector6<f64> = &j * DVectorView::from_slice(c.qdd, n) + bias;
+        let motion = BodyMotion {
+            a: Vector3::new(acc[0], acc[1], acc[2]),
+            w: Vector3::new(twist[3], twist[4], twist[5]),
+            alpha: Vector3::new(acc[3], acc[4], acc[5]),
+        };
+        *tool = (pose, motion);
+    }
+    Ok(payload_motion_from_tools(&tools, payload_from_hand))
+}
+
+/// The payload's pose and motion about its centre from each hand's pose and motion (of the
+/// tool origin): the pose through arm 0's grasp, the motion averaged over the two arms.
+fn payload_motion_from_tools(tools: &[(Pose, BodyMotion); 2], payload_from_hand: &[Pose; 2]) -> (Pose, BodyMotion) {
+    let (mut a_sum, mut w_sum, mut al_sum) = (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
+    let mut payload_pose = Pose::identity();
+    for (i, (tool, m)) in tools.iter().enumerate() {
         let p = tool * payload_from_hand[i].inverse();
         let r = p.translation.vector - tool.translation.vector;
-        let w = Vector3::new(twist[3], twist[4], twist[5]);
-        let al = Vector3::new(acc[3], acc[4], acc[5]);
-        let a = Vector3::new(acc[0], acc[1], acc[2]) + al.cross(&r) + w.cross(&w.cross(&r));
+        let a = m.a + m.alpha.cross(&r) + m.w.cross(&m.w.cross(&r));
         a_sum += a * 0.5;
-        w_sum += w * 0.5;
-        al_sum += al * 0.5;
+        w_sum += m.w * 0.5;
+        al_sum += m.alpha * 0.5;
         if i == 0 {
             payload_pose = p;
         }
     }
-    Ok((
+    (
         payload_pose,
         BodyMotion {
             a: a_sum,
             w: w_sum,
             alpha: al_sum,
         },
-    ))
+    )
 }
 
 /// Feed-forward joint torques of both arms: each arm's inverse dynamics (gravity, its own
 /// motion) with, at its tool, its share of the wrench the payload needs to follow the commanded
 /// hands. The payload has `mass` (kg) and `inertia` (kg·m², about its centre, payload axes).
+///
+/// One forward pass per arm serves both: the outward half of the inverse dynamics also gives
+/// the hand motion that [`payload_motion`] would compute from J and J̇q̇.
 #[allow(clippy::too_many_arguments)]
 pub fn feedforward_torques(
     arms: [(&Chain, &mut DynamicsWork); 2],
@@ -90,16 +106,19 @@ pub fn feedforward_torques(
     gravity: &Vector3<f64>,
     out: [&mut [f64]; 2],
 ) -> Result<(), KinematicsError> {
-    let (payload_pose, m) = payload_motion([arms[0].0, arms[1].0], payload_from_hand, commands)?;
+    let mut tools = [(Pose::identity(), BodyMotion::default()); 2];
+    let [(chain0, work0), (chain1, work1)] = arms;
+    let (c0, c1) = (commands[0], commands[1]);
+    tools[0] = chain0.outward_pass(c0.q, c0.qd, c0.qdd, gravity, work0)?;
+    tools[1] = chain1.outward_pass(c1.q, c1.qd, c1.qdd, gravity, work1)?;
+    let (payload_pose, m) = payload_motion_from_tools(&tools, payload_from_hand);
     let rot = payload_pose.rotation.matrix();
     let inertia: Matrix3<f64> = rot * inertia * rot.transpose();
     let required = required_payload_wrench(mass, &inertia, &m.a, &m.w, &m.alpha, gravity);
     let shares = geometry.share(&payload_pose, &required);
-    for (i, ((chain, work), out)) in arms.into_iter().zip(out).enumerate() {
-        let c = commands[i];
-        chain.inverse_dynamics(c.q, c.qd, c.qdd, gravity, Some(&shares[i]), work, out)?;
-    }
-    Ok(())
+    let [out0, out1] = out;
+    chain0.inward_pass(&tools[0].0, Some(&shares[0]), work0, out0)?;
+    chain1.inward_pass(&tools[1].0, Some(&shares[1]), work1, out1)
 }
 
 /// Rate of change of a rigid body's momentum about its centre of mass, `[m a; I α + ω × I ω]`,

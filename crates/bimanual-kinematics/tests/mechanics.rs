@@ -329,3 +329,68 @@ fn hands_wrench_about(
     }
     total
 }
+
+#[test]
+fn the_feedforward_equals_inverse_dynamics_with_the_shares_of_payload_motion() {
+    // The feed-forward takes the hands' motion from its own inverse-dynamics pass; composed the
+    // long way (payload_motion through J and J̇q̇, the shares, then inverse dynamics per arm) it
+    // must give the same torques to rounding.
+    use bimanual_kinematics::control::ArmCommand;
+    use bimanual_kinematics::dynamics::DynamicsWork;
+    use bimanual_kinematics::mechanics::{feedforward_torques, payload_motion};
+    use bimanual_kinematics::wrench::{GraspGeometry, required_payload_wrench};
+
+    let arms = [humanoid_arm("left"), humanoid_arm("right")];
+    let (mass, inertia) = (3.0, Matrix3::from_diagonal(&Vector3::new(0.05, 0.2, 0.4)));
+    let mut worst = 0.0f64;
+    for t in [0.0, 0.37, 1.3, 2.9] {
+        let commands = [0, 1].map(|i| {
+            let [q, qd, qdd] = wave(&arms[i], t);
+            ArmCommand { q, qd, qdd }
+        });
+        let hands = [0, 1].map(|i| arms[i].fk(commands[i].q.as_slice()).unwrap());
+        let centre = 0.5 * (hands[0].translation.vector + hands[1].translation.vector);
+        let payload = bimanual_kinematics::se3::pose(bimanual_kinematics::se3::from_euler_xyz(0.7, -0.4, 1.1), centre);
+        let payload_from_hand = hands.map(|h| payload.inverse() * h);
+        let geometry = GraspGeometry::new(&payload_from_hand);
+        let views = [commands[0].view(), commands[1].view()];
+        let [mut w0, mut w1] = [DynamicsWork::new(7), DynamicsWork::new(7)];
+        let mut tau = [SVector::<f64, 7>::zeros(); 2];
+        {
+            let [a, b] = &mut tau;
+            feedforward_torques(
+                [(&arms[0], &mut w0), (&arms[1], &mut w1)],
+                &payload_from_hand,
+                &geometry,
+                mass,
+                &inertia,
+                views,
+                &G,
+                [a.as_mut_slice(), b.as_mut_slice()],
+            )
+            .unwrap();
+        }
+        let (pose, m) = payload_motion([&arms[0], &arms[1]], &payload_from_hand, views).unwrap();
+        let r = pose.rotation.matrix();
+        let required = required_payload_wrench(mass, &(r * inertia * r.transpose()), &m.a, &m.w, &m.alpha, &G);
+        let shares = geometry.share(&pose, &required);
+        for i in 0..2 {
+            let mut want = SVector::<f64, 7>::zeros();
+            let c = &commands[i];
+            arms[i]
+                .inverse_dynamics(
+                    c.q.as_slice(),
+                    c.qd.as_slice(),
+                    c.qdd.as_slice(),
+                    &G,
+                    Some(&shares[i]),
+                    &mut w0,
+                    want.as_mut_slice(),
+                )
+                .unwrap();
+            worst = worst.max((tau[i] - want).amax() / want.amax());
+        }
+    }
+    // Measured: 1.5e-16 (rounding). With the sign of g in the hand's acceleration flipped: 0.52.
+    assert!(worst < 1e-13, "relative difference {worst:e}");
+}

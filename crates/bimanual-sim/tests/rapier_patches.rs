@@ -1,5 +1,5 @@
 //! The changes to Rapier that only make it faster (third_party/PATCHES.md) must not change its
-//! results: a 1.5 s paper-rmac run on the Rapier engine, recorded before them
+//! results: a 1.5 s paper-rmac run on the Rapier engine, first recorded before them
 //! (`tests/data/rapier_reference_*.txt`, every 50th sample), is reproduced to 1e-12 (relative to
 //! magnitudes above 1) in every joint angle, rate and torque, payload pose entry and hand wrench.
 //! Patch by patch: user changes between steps still take effect (patch 4), the mass matrix by
@@ -9,8 +9,15 @@
 //! was recorded: patch 9's explicit form, the engine's default, changes the integrator and is
 //! checked against the oracles instead.
 //!
-//! Regenerate the reference only on purpose, for a change that is meant to alter the physics:
-//! `BIMANUAL_WRITE_RAPIER_REFERENCE=1 cargo test -p bimanual-sim --test rapier_patches`.
+//! The run includes bimanual's own control and feed-forward, so a change of their rounding
+//! moves it too: the feed-forward's one-pass form (torques within 1.5e-16, relative, of the
+//! two-pass form) moved it by up to 6e-9 after 1.5 s, which the stiff joint PD and the
+//! unconverged welds amplify. The reference was therefore re-recorded with that change, right
+//! after the patched engine (patches 1–9) had reproduced the previous recording bit for bit.
+//!
+//! Regenerate the reference only on purpose, for a change that is meant to alter the physics
+//! or the rounding of bimanual's own loop, and only after checking the unchanged engine against
+//! the old one: `BIMANUAL_WRITE_RAPIER_REFERENCE=1 cargo test -p bimanual-sim --test rapier_patches`.
 
 use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::Level;
@@ -318,3 +325,4 @@ fn the_mass_matrix_by_blocks_is_bit_for_bit_the_dense_quadform() {
         assert!(same, "diag(M⁻¹) {reported} against {expected}");
     }
 }
+

@@ -326,3 +326,35 @@ fn the_mass_matrix_by_blocks_is_bit_for_bit_the_dense_quadform() {
     }
 }
 
+#[test]
+fn without_implicit_velocity_terms_one_matrix_serves_the_free_motion_and_the_constraints() {
+    // Patch 10: with neither the Coriolis nor the gyroscopic term implicit, the free-motion
+    // matrix is the constraints' one, so it is built and factored once. From rest every
+    // velocity-product term is exactly zero, so the first step must be bit for bit the step of
+    // the two-matrix path (with its joint springs and damping, which both matrices carry);
+    // once the links move, the semi-implicit terms make the two forms differ, slightly.
+    let make = |implicit: bool| {
+        let mut p = Pendulum::new();
+        p.params.implicit_multibody_coriolis = implicit;
+        p.params.implicit_multibody_gyroscopic = implicit;
+        // One substep, so that the whole first step starts from rest.
+        p.params.num_solver_iterations = 1;
+        let mb = p.multibody();
+        for (link, k) in [(1usize, 40.0), (2, 25.0)] {
+            mb.link_mut(link).unwrap().joint.set_spring(3, k, 0.3);
+        }
+        mb.damping_mut()[0] = 0.5;
+        mb.damping_mut()[1] = 0.2;
+        p
+    };
+    let [mut explicit, mut implicit] = [make(false), make(true)];
+    explicit.step(1);
+    implicit.step(1);
+    assert_eq!(explicit.state(), implicit.state(), "the first step from rest differs");
+    explicit.step(300);
+    implicit.step(300);
+    let (a, b) = (explicit.state(), implicit.state());
+    let apart = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    // Measured: 9.4e-4 (m, rad/s, quaternion entries) after 5 s at Rapier's default 60 Hz.
+    assert!(apart > 0.0 && apart < 1e-2, "the forms are {apart} apart");
+}

@@ -1,7 +1,7 @@
-//! Rapier's semi-implicit Coriolis terms against the explicit-only form (the default), on the
-//! three paper scenarios at all three levels, over 10 s and over 1.5 s: tracking error, peak
-//! squeeze, internal force and moment, weld opening, and the largest difference between the two
-//! in any joint torque (N·m) or hand wrench (N, N·m). `third_party/PATCHES.md`, patch 9:
+//! Rapier's semi-implicit velocity-product terms (Coriolis, centrifugal, gyroscopic) against
+//! the explicit-only form (the default), on the three paper scenarios at all three levels, over
+//! 10 s and over 1.5 s: tracking error, peak squeeze, internal force and moment, weld opening,
+//! and the largest difference between the two in any joint torque (N·m) or hand wrench (N, N·m). `third_party/PATCHES.md`, patches 9, 10:
 //! `cargo run --release -p bimanual-sim --example coriolis_compare`
 
 use bimanual_kinematics::control::Level;
@@ -22,7 +22,7 @@ fn main() {
                 for implicit in [true, false] {
                     let setup = Setup::new(&robot, &scenario, &RunOptions::new(level)).unwrap();
                     let settings = PhysicsSettings {
-                        implicit_coriolis: implicit,
+                        implicit_velocity_terms: implicit,
                         ..PhysicsSettings::for_scenario(&scenario)
                     };
                     let engine = RapierEngine::from_robot(&setup, &robot, settings).unwrap();

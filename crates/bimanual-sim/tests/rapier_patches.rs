@@ -5,9 +5,9 @@
 //! Patch by patch: user changes between steps still take effect (patch 4), the mass matrix by
 //! blocks equals the dense form (patch 5), and the reusable LU solves like nalgebra's (patch 6).
 //!
-//! The run takes Rapier's semi-implicit Coriolis terms (`implicit_coriolis: true`), as when it
-//! was recorded: patch 9's explicit form, the engine's default, changes the integrator and is
-//! checked against the oracles instead.
+//! The run takes Rapier's semi-implicit velocity-product terms (`implicit_velocity_terms:
+//! true`), as when it was recorded: the explicit form of patches 9 and 10, the engine's default,
+//! changes the integrator and is checked against the oracles instead.
 //!
 //! The run includes bimanual's own control and feed-forward, so a change of their rounding
 //! moves it too: the feed-forward's one-pass form (torques within 1.5e-16, relative, of the
@@ -34,9 +34,10 @@ fn run(single_multibody: bool) -> Vec<f64> {
     let setup = Setup::new(&robot, &scenario, &RunOptions::new(Level::Acceleration)).unwrap();
     let settings = PhysicsSettings {
         single_multibody,
-        // The reference was recorded with Rapier's semi-implicit Coriolis terms (patch 9's
-        // explicit-only form changes the integrator, so it is checked against the oracles).
-        implicit_coriolis: true,
+        // The reference was recorded with Rapier's semi-implicit velocity-product terms (the
+        // explicit-only form of patches 9 and 10 changes the integrator, so it is checked
+        // against the oracles).
+        implicit_velocity_terms: true,
         ..PhysicsSettings::for_scenario(&scenario)
     };
     let engine = RapierEngine::from_robot(&setup, &robot, settings).unwrap();

@@ -50,12 +50,12 @@ pub struct PhysicsSettings {
     pub settle_s: f64,
     /// Multiplies the URDF effort limits (what-if studies of weaker actuators).
     pub effort_scale: f64,
-    /// Take the arms' Coriolis and centrifugal terms semi-implicitly as well as explicitly
-    /// (Rapier's own default), instead of explicitly only as MuJoCo's `implicitfast` does (the
-    /// default here: as accurate against the oracles, and about 16 % cheaper per run; see
-    /// `docs/physics.md`). Joint springs, damping and the links' gyroscopic terms are implicit
-    /// either way.
-    pub implicit_coriolis: bool,
+    /// Take the arms' velocity-product terms (Coriolis, centrifugal and the links' gyroscopic
+    /// terms) semi-implicitly as well as explicitly (Rapier's own default), instead of
+    /// explicitly only as MuJoCo's `implicitfast` does (the default here: as accurate against
+    /// the oracles, and 22 % cheaper per run; see `docs/physics.md`). Joint springs and
+    /// damping are implicit either way.
+    pub implicit_velocity_terms: bool,
 }
 
 impl PhysicsSettings {
@@ -91,7 +91,7 @@ impl Default for PhysicsSettings {
             max_weld_error: (0.01, 0.05),
             settle_s: 0.2,
             effort_scale: 1.0,
-            implicit_coriolis: false,
+            implicit_velocity_terms: false,
         }
     }
 }
@@ -132,7 +132,8 @@ pub(super) fn integration(settings: &PhysicsSettings, dt: f64) -> Result<(rp::In
         dt: 1.0 / physics_rate,
         num_solver_iterations: settings.substeps,
         num_internal_pgs_iterations: settings.pgs_iterations,
-        implicit_multibody_coriolis: settings.implicit_coriolis,
+        implicit_multibody_coriolis: settings.implicit_velocity_terms,
+        implicit_multibody_gyroscopic: settings.implicit_velocity_terms,
         // The world has no colliders (the payload is a link, the grasp a joint), so continuous
         // collision detection has nothing to sweep; off, it no longer walks every body after
         // each solve to flag the fast ones (3 % of a run's instructions).

@@ -60,15 +60,23 @@ fn allocations_in(f: impl FnOnce()) -> usize {
     ALLOCATIONS.with(|n| n.get()) - before
 }
 
-/// Allocations in the steps of a paper-rmrc run after the first 100, with a full-rate log when
-/// `log`.
-fn steps_allocations(level: Level, engine: EngineKind, log: bool) -> usize {
+/// Allocations in the steps of a paper-rmrc run of `duration_s` after the first 100, with a
+/// full-rate log when `log`.
+fn steps_allocations(level: Level, engine: EngineKind, log: bool, duration_s: f64) -> usize {
     let robot = bimanual_humanoid::robot().unwrap();
-    let scenario = Scenario::load("paper-rmrc").unwrap();
+    let text = Scenario::load("paper-rmrc")
+        .unwrap()
+        .source_text
+        .replace("duration_s = 10.0", &format!("duration_s = {duration_s:?}"));
+    let scenario = Scenario::parse(&text, "paper-rmrc").unwrap();
     let mut config = RunConfig::new(RunOptions::new(level), engine);
-    let dir = std::env::temp_dir().join(format!("bimanual-no-alloc-{}", std::process::id()));
+    // One directory per run: tests running at once each remove only their own.
+    let dir = std::env::temp_dir().join(format!(
+        "bimanual-no-alloc-{}-{level:?}-{engine}-{duration_s}",
+        std::process::id()
+    ));
     std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join(format!("{level:?}-{engine}.mcap"));
+    let path = dir.join("run.mcap");
     if log {
         let mut options = LogOptions::new(&path);
         options.overwrite = true;
@@ -91,11 +99,28 @@ fn steps_allocate_nothing() {
     for engine in [EngineKind::Kinematic, EngineKind::Rapier] {
         for level in [Level::Position, Level::Velocity, Level::Acceleration] {
             for log in [false, true] {
-                let n = steps_allocations(level, engine, log);
+                let n = steps_allocations(level, engine, log, 10.0);
                 if n != 0 {
                     found.push(format!("{engine} {level:?} log={log}: {n} allocations"));
                 }
             }
+        }
+    }
+    assert!(found.is_empty(), "per-step allocations:\n{}", found.join("\n"));
+}
+
+/// The paper's motion in 0.6 s, where joints pass 1 rad/s: Rapier's energy check after an
+/// implicit free-motion solve allocates above `dt·max|q̇| = 1e-3`, and must not run (with
+/// `implicit_velocity_terms: true` it does: 6039 allocations per run; over 1.5 s the joints stay
+/// below 1 rad/s).
+#[test]
+#[cfg_attr(debug_assertions, ignore = "Rapier's debug checks allocate; run with --release")]
+fn fast_steps_allocate_nothing() {
+    let mut found = Vec::new();
+    for level in [Level::Position, Level::Velocity, Level::Acceleration] {
+        let n = steps_allocations(level, EngineKind::Rapier, true, 0.6);
+        if n != 0 {
+            found.push(format!("{level:?}: {n} allocations"));
         }
     }
     assert!(found.is_empty(), "per-step allocations:\n{}", found.join("\n"));

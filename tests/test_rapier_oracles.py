@@ -50,8 +50,9 @@ def worst_torque_residual(r: bimanual.RunResult, robot, model, data, every: int 
 
 
 @pytest.mark.parametrize("duration_s, bound_nm", [
-    # Measured 5.4e-3 N·m (joint torques reach 98 N·m); 0.041 N·m on the 1.5 s motion, where the
-    # period's Coriolis terms (Rapier integrates them semi-implicitly) change most within a step.
+    # Measured 5.6e-3 N·m (joint torques reach 98 N·m); 0.045 N·m on the 1.5 s motion, where the
+    # velocity-product terms (explicit in the engine, taken at the start of the step) change most
+    # within a step, against a reference at the sampled q̇ with a finite-difference q̈.
     (10.0, 0.015),
     (1.5, 0.1),
 ])

@@ -328,7 +328,7 @@ fn the_mass_matrix_by_blocks_is_bit_for_bit_the_dense_quadform() {
 }
 
 #[test]
-fn without_implicit_velocity_terms_one_matrix_serves_the_free_motion_and_the_constraints() {
+fn without_implicit_velocity_terms_the_constraints_matrix_serves_the_free_motion() {
     // Patch 10: with neither the Coriolis nor the gyroscopic term implicit, the free-motion
     // matrix is the constraints' one, so it is built and factored once. From rest every
     // velocity-product term is exactly zero, so the first step must be bit for bit the step of

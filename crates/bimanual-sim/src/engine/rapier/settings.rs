@@ -136,7 +136,7 @@ pub(super) fn integration(settings: &PhysicsSettings, dt: f64) -> Result<(rp::In
         implicit_multibody_gyroscopic: settings.implicit_velocity_terms,
         // The world has no colliders (the payload is a link, the grasp a joint), so continuous
         // collision detection has nothing to sweep; off, it no longer walks every body after
-        // each solve to flag the fast ones (3 % of a run's instructions).
+        // each solve to flag the fast ones (1.7 % of a run's instructions).
         max_ccd_substeps: 0,
         ..Default::default()
     };

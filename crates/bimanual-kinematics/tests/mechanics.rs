@@ -233,53 +233,77 @@ fn momentum_rate_and_the_static_wrist_wrench_in_closed_form() {
     assert!((w - want).norm() < 1e-12, "{w} vs {want}");
 }
 
+/// Both arms waving at time `t`, holding a payload at the hands' midpoint turned well away from
+/// the torso axes (a wrong rotation of its inertia into torso axes changes the moment it needs).
+struct TurnedGrasp {
+    commands: [bimanual_kinematics::control::ArmCommand<7>; 2],
+    hands: [Pose; 2],
+    centre: Vector3<f64>,
+    payload: Pose,
+    payload_from_hand: [Pose; 2],
+    geometry: bimanual_kinematics::wrench::GraspGeometry,
+}
+
+impl TurnedGrasp {
+    fn at(arms: &[Chain; 2], t: f64) -> TurnedGrasp {
+        let commands = [0, 1].map(|i| {
+            let [q, qd, qdd] = wave(&arms[i], t);
+            bimanual_kinematics::control::ArmCommand { q, qd, qdd }
+        });
+        let hands = [0, 1].map(|i| arms[i].fk(commands[i].q.as_slice()).unwrap());
+        let centre = 0.5 * (hands[0].translation.vector + hands[1].translation.vector);
+        let payload = bimanual_kinematics::se3::pose(bimanual_kinematics::se3::from_euler_xyz(0.7, -0.4, 1.1), centre);
+        let payload_from_hand = hands.map(|h| payload.inverse() * h);
+        let geometry = bimanual_kinematics::wrench::GraspGeometry::new(&payload_from_hand);
+        TurnedGrasp {
+            commands,
+            hands,
+            centre,
+            payload,
+            payload_from_hand,
+            geometry,
+        }
+    }
+
+    fn views(&self) -> [bimanual_kinematics::arm_control::CommandView<'_>; 2] {
+        [self.commands[0].view(), self.commands[1].view()]
+    }
+
+    /// `feedforward_torques` for a payload of `mass` (kg) and `inertia` (payload axes).
+    fn feedforward(&self, arms: &[Chain; 2], mass: f64, inertia: &Matrix3<f64>) -> [SVector<f64, 7>; 2] {
+        use bimanual_kinematics::dynamics::DynamicsWork;
+        let [mut w0, mut w1] = [DynamicsWork::new(7), DynamicsWork::new(7)];
+        let mut tau = [SVector::<f64, 7>::zeros(); 2];
+        let [a, b] = &mut tau;
+        bimanual_kinematics::mechanics::feedforward_torques(
+            [(&arms[0], &mut w0), (&arms[1], &mut w1)],
+            &self.payload_from_hand,
+            &self.geometry,
+            mass,
+            inertia,
+            self.views(),
+            &G,
+            [a.as_mut_slice(), b.as_mut_slice()],
+        )
+        .unwrap();
+        tau
+    }
+}
+
 #[test]
 fn moving_the_feedforward_gives_a_turned_anisotropic_payload_its_newton_euler_wrench() {
-    use bimanual_kinematics::control::ArmCommand;
-    use bimanual_kinematics::dynamics::DynamicsWork;
-    use bimanual_kinematics::mechanics::{feedforward_torques, payload_motion};
-    use bimanual_kinematics::wrench::GraspGeometry;
+    use bimanual_kinematics::mechanics::payload_motion;
 
     let arms = [humanoid_arm("left"), humanoid_arm("right")];
-    let t = 0.37;
-    let commands = [0, 1].map(|i| {
-        let [q, qd, qdd] = wave(&arms[i], t);
-        ArmCommand { q, qd, qdd }
-    });
-    let hands = [0, 1].map(|i| arms[i].fk(commands[i].q.as_slice()).unwrap());
-    let centre = 0.5 * (hands[0].translation.vector + hands[1].translation.vector);
-    // A payload turned well away from the torso axes, with three different moments of inertia:
-    // a wrong rotation of its inertia into torso axes changes the moment it needs.
-    let payload = bimanual_kinematics::se3::pose(bimanual_kinematics::se3::from_euler_xyz(0.7, -0.4, 1.1), centre);
-    let payload_from_hand = hands.map(|h| payload.inverse() * h);
-    let geometry = GraspGeometry::new(&payload_from_hand);
+    let g = TurnedGrasp::at(&arms, 0.37);
+    // Three different moments of inertia.
     let (mass, inertia) = (3.0, Matrix3::from_diagonal(&Vector3::new(0.05, 0.2, 0.4)));
-    let [mut w0, mut w1] = [DynamicsWork::new(7), DynamicsWork::new(7)];
-    let mut tau = [SVector::<f64, 7>::zeros(); 2];
-    feedforward_torques(
-        [(&arms[0], &mut w0), (&arms[1], &mut w1)],
-        &payload_from_hand,
-        &geometry,
-        mass,
-        &inertia,
-        [commands[0].view(), commands[1].view()],
-        &G,
-        {
-            let [a, b] = &mut tau;
-            [a.as_mut_slice(), b.as_mut_slice()]
-        },
-    )
-    .unwrap();
+    let tau = g.feedforward(&arms, mass, &inertia);
     // Independently: each arm's torques beyond its own inverse dynamics are Jᵀ s_i for the
     // wrench s_i its hand applies; together they must be the payload's Newton–Euler wrench.
-    let total = hands_wrench_about(&arms, &commands, &tau, &hands, &centre);
-    let (_, m) = payload_motion(
-        [&arms[0], &arms[1]],
-        &payload_from_hand,
-        [commands[0].view(), commands[1].view()],
-    )
-    .unwrap();
-    let r = payload.rotation.matrix();
+    let total = hands_wrench_about(&arms, &g.commands, &tau, &g.hands, &g.centre);
+    let (_, m) = payload_motion([&arms[0], &arms[1]], &g.payload_from_hand, g.views()).unwrap();
+    let r = g.payload.rotation.matrix();
     let world_inertia = r * inertia * r.transpose();
     let f = mass * (m.a - G);
     let moment = world_inertia * m.alpha + m.w.cross(&(world_inertia * m.w));
@@ -335,48 +359,24 @@ fn the_feedforward_equals_inverse_dynamics_with_the_shares_of_payload_motion() {
     // The feed-forward takes the hands' motion from its own inverse-dynamics pass; composed the
     // long way (payload_motion through J and J̇q̇, the shares, then inverse dynamics per arm) it
     // must give the same torques to rounding.
-    use bimanual_kinematics::control::ArmCommand;
     use bimanual_kinematics::dynamics::DynamicsWork;
-    use bimanual_kinematics::mechanics::{feedforward_torques, payload_motion};
-    use bimanual_kinematics::wrench::{GraspGeometry, required_payload_wrench};
+    use bimanual_kinematics::mechanics::payload_motion;
+    use bimanual_kinematics::wrench::required_payload_wrench;
 
     let arms = [humanoid_arm("left"), humanoid_arm("right")];
     let (mass, inertia) = (3.0, Matrix3::from_diagonal(&Vector3::new(0.05, 0.2, 0.4)));
+    let mut work = DynamicsWork::new(7);
     let mut worst = 0.0f64;
     for t in [0.0, 0.37, 1.3, 2.9] {
-        let commands = [0, 1].map(|i| {
-            let [q, qd, qdd] = wave(&arms[i], t);
-            ArmCommand { q, qd, qdd }
-        });
-        let hands = [0, 1].map(|i| arms[i].fk(commands[i].q.as_slice()).unwrap());
-        let centre = 0.5 * (hands[0].translation.vector + hands[1].translation.vector);
-        let payload = bimanual_kinematics::se3::pose(bimanual_kinematics::se3::from_euler_xyz(0.7, -0.4, 1.1), centre);
-        let payload_from_hand = hands.map(|h| payload.inverse() * h);
-        let geometry = GraspGeometry::new(&payload_from_hand);
-        let views = [commands[0].view(), commands[1].view()];
-        let [mut w0, mut w1] = [DynamicsWork::new(7), DynamicsWork::new(7)];
-        let mut tau = [SVector::<f64, 7>::zeros(); 2];
-        {
-            let [a, b] = &mut tau;
-            feedforward_torques(
-                [(&arms[0], &mut w0), (&arms[1], &mut w1)],
-                &payload_from_hand,
-                &geometry,
-                mass,
-                &inertia,
-                views,
-                &G,
-                [a.as_mut_slice(), b.as_mut_slice()],
-            )
-            .unwrap();
-        }
-        let (pose, m) = payload_motion([&arms[0], &arms[1]], &payload_from_hand, views).unwrap();
+        let g = TurnedGrasp::at(&arms, t);
+        let tau = g.feedforward(&arms, mass, &inertia);
+        let (pose, m) = payload_motion([&arms[0], &arms[1]], &g.payload_from_hand, g.views()).unwrap();
         let r = pose.rotation.matrix();
         let required = required_payload_wrench(mass, &(r * inertia * r.transpose()), &m.a, &m.w, &m.alpha, &G);
-        let shares = geometry.share(&pose, &required);
+        let shares = g.geometry.share(&pose, &required);
         for i in 0..2 {
             let mut want = SVector::<f64, 7>::zeros();
-            let c = &commands[i];
+            let c = &g.commands[i];
             arms[i]
                 .inverse_dynamics(
                     c.q.as_slice(),
@@ -384,7 +384,7 @@ fn the_feedforward_equals_inverse_dynamics_with_the_shares_of_payload_motion() {
                     c.qdd.as_slice(),
                     &G,
                     Some(&shares[i]),
-                    &mut w0,
+                    &mut work,
                     want.as_mut_slice(),
                 )
                 .unwrap();

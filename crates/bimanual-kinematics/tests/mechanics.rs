@@ -312,6 +312,27 @@ fn moving_the_feedforward_gives_a_turned_anisotropic_payload_its_newton_euler_wr
     assert!((total - want).amax() < 1e-8, "{total} vs {want}");
 }
 
+/// The arm's inverse dynamics at `command` (N·m), with `tool_wrench` at the tool if given.
+fn inverse_dynamics_of(
+    arm: &Chain,
+    command: &bimanual_kinematics::control::ArmCommand<7>,
+    tool_wrench: Option<&Vector6<f64>>,
+) -> SVector<f64, 7> {
+    let mut tau = SVector::<f64, 7>::zeros();
+    let c = command;
+    arm.inverse_dynamics(
+        c.q.as_slice(),
+        c.qd.as_slice(),
+        c.qdd.as_slice(),
+        &G,
+        tool_wrench,
+        &mut bimanual_kinematics::dynamics::DynamicsWork::new(7),
+        tau.as_mut_slice(),
+    )
+    .unwrap();
+    tau
+}
+
 /// The wrench both hands apply, about `centre`, recovered from the arms' torques `tau`: what is
 /// left after each arm's own inverse dynamics (no tool wrench) is Jᵀ s_i, solved for s_i.
 fn hands_wrench_about(
@@ -324,19 +345,7 @@ fn hands_wrench_about(
     let mut total = Vector6::zeros();
     for i in 0..2 {
         let c = &commands[i];
-        let mut own = [0.0; 7];
-        arms[i]
-            .inverse_dynamics(
-                c.q.as_slice(),
-                c.qd.as_slice(),
-                c.qdd.as_slice(),
-                &G,
-                None,
-                &mut bimanual_kinematics::dynamics::DynamicsWork::new(7),
-                &mut own,
-            )
-            .unwrap();
-        let extra = tau[i] - SVector::<f64, 7>::from_column_slice(&own);
+        let extra = tau[i] - inverse_dynamics_of(&arms[i], c, None);
         let jt = arms[i]
             .jacobian(c.q.as_slice(), JacobianFrame::Base)
             .unwrap()
@@ -359,13 +368,11 @@ fn the_feedforward_equals_inverse_dynamics_with_the_shares_of_payload_motion() {
     // The feed-forward takes the hands' motion from its own inverse-dynamics pass; composed the
     // long way (payload_motion through J and J̇q̇, the shares, then inverse dynamics per arm) it
     // must give the same torques to rounding.
-    use bimanual_kinematics::dynamics::DynamicsWork;
     use bimanual_kinematics::mechanics::payload_motion;
     use bimanual_kinematics::wrench::required_payload_wrench;
 
     let arms = [humanoid_arm("left"), humanoid_arm("right")];
     let (mass, inertia) = (3.0, Matrix3::from_diagonal(&Vector3::new(0.05, 0.2, 0.4)));
-    let mut work = DynamicsWork::new(7);
     let mut worst = 0.0f64;
     for t in [0.0, 0.37, 1.3, 2.9] {
         let g = TurnedGrasp::at(&arms, t);
@@ -375,19 +382,7 @@ fn the_feedforward_equals_inverse_dynamics_with_the_shares_of_payload_motion() {
         let required = required_payload_wrench(mass, &(r * inertia * r.transpose()), &m.a, &m.w, &m.alpha, &G);
         let shares = g.geometry.share(&pose, &required);
         for i in 0..2 {
-            let mut want = SVector::<f64, 7>::zeros();
-            let c = &g.commands[i];
-            arms[i]
-                .inverse_dynamics(
-                    c.q.as_slice(),
-                    c.qd.as_slice(),
-                    c.qdd.as_slice(),
-                    &G,
-                    Some(&shares[i]),
-                    &mut work,
-                    want.as_mut_slice(),
-                )
-                .unwrap();
+            let want = inverse_dynamics_of(&arms[i], &g.commands[i], Some(&shares[i]));
             worst = worst.max((tau[i] - want).amax() / want.amax());
         }
     }

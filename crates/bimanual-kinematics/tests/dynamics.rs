@@ -1,5 +1,6 @@
 //! Inverse dynamics against physics computed independently: potential and kinetic energy by
-//! finite differences of link poses, and the virtual-work form of a tool wrench.
+//! finite differences of link poses, the Euler–Lagrange form of the velocity terms, and the
+//! virtual-work form of a tool wrench.
 
 mod common;
 
@@ -150,4 +151,40 @@ fn coriolis_terms_conserve_energy() {
         let rhs: f64 = qd.iter().zip(&c).map(|(a, b)| a * b).sum();
         assert!((lhs - rhs).abs() < 1e-6 * (1.0 + rhs.abs()), "{lhs} vs {rhs}");
     }
+}
+
+#[test]
+fn coriolis_terms_are_the_euler_lagrange_terms_of_the_kinetic_energy() {
+    // Without gravity and at q̈ = 0 the torques are C(q, q̇) q̇ = Ṁ q̇ − ∂T/∂q with
+    // T = ½ q̇ᵀ M(q) q̇ (Euler–Lagrange). M at zero velocity involves no velocity term and is
+    // checked against the links' kinetic energy above; Ṁ q̇ and ∂T/∂q come from differences of
+    // it. Unlike energy conservation this sees every velocity-product term, the links'
+    // gyroscopic ω × Iω included (it does no work, so energy alone cannot tell its sign).
+    let arm = humanoid_arm("left");
+    let mut work = DynamicsWork::new(7);
+    let mut rng = SplitMix64::new(55);
+    let mut worst = 0.0f64;
+    for _ in 0..30 {
+        let q = random_q(&arm, &mut rng);
+        let qd = random_vec(7, 1.5, &mut rng);
+        let mut c = [0.0; 7];
+        arm.inverse_dynamics(&q, &qd, &[0.0; 7], &Vector3::zeros(), None, &mut work, &mut c)
+            .unwrap();
+        let v = nalgebra::DVector::from_vec(qd.clone());
+        let h = 1e-6;
+        let along = |s: f64| q.iter().zip(&qd).map(|(a, b)| a + s * b).collect::<Vec<_>>();
+        let mdot_qd = (mass_matrix(&arm, &along(h)) - mass_matrix(&arm, &along(-h))) / (2.0 * h) * &v;
+        for j in 0..7 {
+            let kinetic = |s: f64| {
+                let mut qs = q.clone();
+                qs[j] += s;
+                0.5 * (v.transpose() * mass_matrix(&arm, &qs) * &v)[0]
+            };
+            let dt_dq = (kinetic(h) - kinetic(-h)) / (2.0 * h);
+            worst = worst.max((c[j] - (mdot_qd[j] - dt_dq)).abs());
+        }
+    }
+    // Measured: 2.6e-9 N·m (finite differences). With the sign of the links' ω × Iω flipped:
+    // 0.23 N·m.
+    assert!(worst < 1e-6, "C q̇ off by {worst} N·m");
 }

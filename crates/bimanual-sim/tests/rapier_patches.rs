@@ -5,9 +5,11 @@
 //! Patch by patch: user changes between steps still take effect (patch 4), the mass matrix by
 //! blocks equals the dense form (patch 5), and the reusable LU solves like nalgebra's (patch 6).
 //!
-//! The run takes Rapier's semi-implicit velocity-product terms (`implicit_velocity_terms:
-//! true`), as when it was recorded: the explicit form of patches 9 and 10, the engine's default,
-//! changes the integrator and is checked against the oracles instead.
+//! These runs take Rapier's semi-implicit velocity-product terms (`implicit_velocity_terms:
+//! true`), as when they were recorded: the explicit form of patches 9 and 10, the engine's
+//! default, changes the integrator and is checked against the oracles instead. A third
+//! reference, recorded right after patch 10 with the engine's defaults
+//! (`rapier_reference_default.txt`), holds the default path to the same 1e-12 from then on.
 //!
 //! The run includes bimanual's own control and feed-forward, so a change of their rounding
 //! moves it too: the feed-forward's one-pass form (torques within 1.5e-16, relative, of the
@@ -23,8 +25,9 @@ use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::Level;
 use bimanual_sim::{PhysicsSettings, RapierEngine, RunOptions, Runner, Scenario, Setup};
 
-/// Every recorded number of the run, in a fixed order.
-fn run(single_multibody: bool) -> Vec<f64> {
+/// Every recorded number of the run, in a fixed order; `implicit` takes Rapier's semi-implicit
+/// velocity-product terms, as when the first references were recorded.
+fn run(single_multibody: bool, implicit: bool) -> Vec<f64> {
     let robot = humanoid::robot().unwrap();
     let text = Scenario::load("paper-rmac")
         .unwrap()
@@ -34,10 +37,7 @@ fn run(single_multibody: bool) -> Vec<f64> {
     let setup = Setup::new(&robot, &scenario, &RunOptions::new(Level::Acceleration)).unwrap();
     let settings = PhysicsSettings {
         single_multibody,
-        // The reference was recorded with Rapier's semi-implicit velocity-product terms (the
-        // explicit-only form of patches 9 and 10 changes the integrator, so it is checked
-        // against the oracles).
-        implicit_velocity_terms: true,
+        implicit_velocity_terms: implicit,
         ..PhysicsSettings::for_scenario(&scenario)
     };
     let engine = RapierEngine::from_robot(&setup, &robot, settings).unwrap();
@@ -63,9 +63,9 @@ fn run(single_multibody: bool) -> Vec<f64> {
     out
 }
 
-fn check(single_multibody: bool, file: &str) {
+fn check(single_multibody: bool, implicit: bool, file: &str) {
     let path = format!("{}/tests/data/{file}", env!("CARGO_MANIFEST_DIR"));
-    let ours = run(single_multibody);
+    let ours = run(single_multibody, implicit);
     if std::env::var_os("BIMANUAL_WRITE_RAPIER_REFERENCE").is_some() {
         let text: Vec<String> = ours.iter().map(|x| format!("{x:e}")).collect();
         std::fs::write(&path, text.join(" ") + "\n").unwrap();
@@ -87,12 +87,19 @@ fn check(single_multibody: bool, file: &str) {
 
 #[test]
 fn two_multibodies_reproduce_the_reference() {
-    check(false, "rapier_reference_two_multibodies.txt");
+    check(false, true, "rapier_reference_two_multibodies.txt");
 }
 
 #[test]
 fn one_multibody_reproduces_the_reference() {
-    check(true, "rapier_reference_one_multibody.txt");
+    check(true, true, "rapier_reference_one_multibody.txt");
+}
+
+/// The engine's default: velocity-product terms explicit (patches 9 and 10), two multibodies.
+/// Recorded after patch 10, so it guards later changes on the path runs take by default.
+#[test]
+fn the_default_engine_reproduces_its_reference() {
+    check(false, false, "rapier_reference_default.txt");
 }
 
 /// A two-link pendulum on a fixed base, as one Rapier multibody, stepped by a bare pipeline.

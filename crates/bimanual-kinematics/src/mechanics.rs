@@ -106,11 +106,12 @@ pub fn feedforward_torques(
     gravity: &Vector3<f64>,
     out: [&mut [f64]; 2],
 ) -> Result<(), KinematicsError> {
-    let mut tools = [(Pose::identity(), BodyMotion::default()); 2];
     let [(chain0, work0), (chain1, work1)] = arms;
-    let (c0, c1) = (commands[0], commands[1]);
-    tools[0] = chain0.outward_pass(c0.q, c0.qd, c0.qdd, gravity, work0)?;
-    tools[1] = chain1.outward_pass(c1.q, c1.qd, c1.qdd, gravity, work1)?;
+    let [c0, c1] = commands;
+    let tools = [
+        chain0.outward_pass(c0.q, c0.qd, c0.qdd, gravity, work0)?,
+        chain1.outward_pass(c1.q, c1.qd, c1.qdd, gravity, work1)?,
+    ];
     let (payload_pose, m) = payload_motion_from_tools(&tools, payload_from_hand);
     let rot = payload_pose.rotation.matrix();
     let inertia: Matrix3<f64> = rot * inertia * rot.transpose();

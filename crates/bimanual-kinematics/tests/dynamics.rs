@@ -128,24 +128,41 @@ fn tool_wrench_maps_through_the_jacobian_transpose() {
     }
 }
 
+/// C(q, q̇) q̇ (N·m): the inverse dynamics without gravity at q̈ = 0.
+fn velocity_torques(arm: &Chain, q: &[f64], qd: &[f64]) -> [f64; 7] {
+    let mut c = [0.0; 7];
+    arm.inverse_dynamics(
+        q,
+        qd,
+        &[0.0; 7],
+        &Vector3::zeros(),
+        None,
+        &mut DynamicsWork::new(7),
+        &mut c,
+    )
+    .unwrap();
+    c
+}
+
+/// Ṁ along q̇, by a central difference of M.
+fn mass_matrix_rate(arm: &Chain, q: &[f64], qd: &[f64]) -> DMatrix<f64> {
+    let h = 1e-6;
+    let along = |s: f64| q.iter().zip(qd).map(|(a, b)| a + s * b).collect::<Vec<_>>();
+    (mass_matrix(arm, &along(h)) - mass_matrix(arm, &along(-h))) / (2.0 * h)
+}
+
 #[test]
 fn coriolis_terms_conserve_energy() {
     // With no gravity and no torque the arm coasts: d/dt (½ q̇ᵀ M q̇) = q̇ᵀ τ = 0 when
     // τ = ID(q, q̇, q̈) is zero, i.e. q̈ = −M⁻¹ C q̇. Check q̇ᵀ (Ṁ/2 q̇ − C q̇) = 0 by computing
     // C q̇ = ID(q, q̇, 0) and Ṁ by differences.
     let arm = humanoid_arm("right");
-    let mut work = DynamicsWork::new(7);
     let mut rng = SplitMix64::new(54);
     for _ in 0..50 {
         let q = random_q(&arm, &mut rng);
         let qd = random_vec(7, 1.5, &mut rng);
-        let mut c = [0.0; 7];
-        arm.inverse_dynamics(&q, &qd, &[0.0; 7], &Vector3::zeros(), None, &mut work, &mut c)
-            .unwrap();
-        let h = 1e-6;
-        let mp = mass_matrix(&arm, &q.iter().zip(&qd).map(|(a, b)| a + h * b).collect::<Vec<_>>());
-        let mm = mass_matrix(&arm, &q.iter().zip(&qd).map(|(a, b)| a - h * b).collect::<Vec<_>>());
-        let mdot = (mp - mm) / (2.0 * h);
+        let c = velocity_torques(&arm, &q, &qd);
+        let mdot = mass_matrix_rate(&arm, &q, &qd);
         let v = nalgebra::DVector::from_vec(qd.clone());
         let lhs = 0.5 * (v.transpose() * &mdot * &v)[0];
         let rhs: f64 = qd.iter().zip(&c).map(|(a, b)| a * b).sum();
@@ -161,19 +178,15 @@ fn coriolis_terms_are_the_euler_lagrange_terms_of_the_kinetic_energy() {
     // it. Unlike energy conservation this sees every velocity-product term, the links'
     // gyroscopic ω × Iω included (it does no work, so energy alone cannot tell its sign).
     let arm = humanoid_arm("left");
-    let mut work = DynamicsWork::new(7);
     let mut rng = SplitMix64::new(55);
     let mut worst = 0.0f64;
     for _ in 0..30 {
         let q = random_q(&arm, &mut rng);
         let qd = random_vec(7, 1.5, &mut rng);
-        let mut c = [0.0; 7];
-        arm.inverse_dynamics(&q, &qd, &[0.0; 7], &Vector3::zeros(), None, &mut work, &mut c)
-            .unwrap();
+        let c = velocity_torques(&arm, &q, &qd);
         let v = nalgebra::DVector::from_vec(qd.clone());
         let h = 1e-6;
-        let along = |s: f64| q.iter().zip(&qd).map(|(a, b)| a + s * b).collect::<Vec<_>>();
-        let mdot_qd = (mass_matrix(&arm, &along(h)) - mass_matrix(&arm, &along(-h))) / (2.0 * h) * &v;
+        let mdot_qd = mass_matrix_rate(&arm, &q, &qd) * &v;
         for j in 0..7 {
             let kinetic = |s: f64| {
                 let mut qs = q.clone();
@@ -186,5 +199,5 @@ fn coriolis_terms_are_the_euler_lagrange_terms_of_the_kinetic_energy() {
     }
     // Measured: 2.6e-9 N·m (finite differences). With the sign of the links' ω × Iω flipped:
     // 0.23 N·m.
-    assert!(worst < 1e-6, "C q̇ off by {worst} N·m");
+    assert!(worst < 1e-7, "C q̇ off by {worst} N·m");
 }

@@ -1,7 +1,8 @@
 //! Rapier's semi-implicit velocity-product terms (Coriolis, centrifugal, gyroscopic) against
 //! the explicit-only form (the default), on the three paper scenarios at all three levels, over
 //! 10 s and over 1.5 s: tracking error, peak squeeze, internal force and moment, weld opening,
-//! and the largest difference between the two in any joint torque (N·m) or hand wrench (N, N·m). `third_party/PATCHES.md`, patches 9, 10:
+//! and the largest difference between the two in any joint torque (N·m) or hand wrench (N, N·m).
+//! `third_party/PATCHES.md`, patches 9 and 10:
 //! `cargo run --release -p bimanual-sim --example coriolis_compare`
 
 use bimanual_kinematics::control::Level;
@@ -41,12 +42,11 @@ fn main() {
                         i.peak_internal_moment_nm,
                         i.max_weld_error_m
                     );
-                    let tq: Vec<f64> = r.joint_torque.clone();
-                    let wr: Vec<f64> = r.wrench_torso.clone();
+                    let values = [r.joint_torque.as_slice(), r.wrench_torso.as_slice()].concat();
                     if implicit {
-                        implicit_values = [tq, wr].concat();
+                        implicit_values = values;
                     } else {
-                        let other = [tq, wr].concat();
+                        let other = values;
                         let mut worst: f64 = 0.0;
                         let mut scale: f64 = 0.0;
                         for (a, b) in implicit_values.iter().zip(&other) {

@@ -364,5 +364,5 @@ fn without_implicit_velocity_terms_the_constraints_matrix_serves_the_free_motion
     let (a, b) = (explicit.state(), implicit.state());
     let apart = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
     // Measured: 9.4e-4 (m, rad/s, quaternion entries) after 5 s at Rapier's default 60 Hz.
-    assert!(apart > 0.0 && apart < 1e-2, "the forms are {apart} apart");
+    assert!(apart > 0.0 && apart < 2e-3, "the forms are {apart} apart");
 }

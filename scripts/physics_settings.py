@@ -2,9 +2,12 @@
 
     python scripts/physics_settings.py
 
-For each (substeps, PGS iterations) it runs the three paper scenarios at the three levels with
-feed-forward and reports the worst payload errors, squeeze and weld opening, and the wall time
-per 1 ms control step (best of the nine runs, whole run including control and recording).
+For each (substeps, solver passes per substep) it runs the three paper scenarios at the three
+levels with feed-forward and reports the worst payload errors, squeeze and weld opening, and the
+wall time per 1 ms control step (best of the nine runs, whole run including control and
+recording). The weld is solved directly, so one pass per substep closes it; Gauss–Seidel at
+other iteration counts is compared in Rust:
+`cargo run --release -p bimanual-sim --example weld_solve_compare`.
 """
 
 from __future__ import annotations
@@ -13,11 +16,11 @@ import time
 
 import bimanual
 
-CONFIGS = [(1, 2), (1, 4), (1, 8), (1, 12), (1, 16), (2, 4), (2, 8), (4, 4)]
+CONFIGS = [(1, 1), (1, 2), (2, 1), (4, 1)]
 
 
 def main() -> None:
-    print("| substeps | PGS | max \\|e\\| (mm) | max Euler error (deg) | peak squeeze (N) | max weld opening (µm) | µs per step |")
+    print("| substeps | passes | max \\|e\\| (mm) | max Euler error (deg) | peak squeeze (N) | max weld opening (µm) | µs per step |")
     print("|---|---|---|---|---|---|---|")
     for sub, pgs in CONFIGS:
         worst = [0.0, 0.0, 0.0, 0.0]
@@ -32,7 +35,7 @@ def main() -> None:
                          max(worst[1], max(m.max_euler_xyz_error_deg), max(m.max_euler_zyx_error_deg)),
                          max(worst[2], m.internal["peak_squeeze_n"]),
                          max(worst[3], m.internal["max_weld_error_m"] * 1e6)]
-        print(f"| {sub} | {pgs} | {worst[0]:.4f} | {worst[1]:.4f} | {worst[2]:.2f} | {worst[3]:.2f} | {best_t * 1e6:.1f} |")
+        print(f"| {sub} | {pgs} | {worst[0]:.4f} | {worst[1]:.4f} | {worst[2]:.4f} | {worst[3]:.4f} | {best_t * 1e6:.1f} |")
 
 
 if __name__ == "__main__":

@@ -91,7 +91,7 @@ def test_every_topic_with_its_schema_encoding_and_count(rapier_log):
             assert any(f.package == package and name in [m.name for m in f.message_type] for f in fds.file), sch.name
     run = meta["bimanual.run"]
     assert (run["scenario"], run["level"], run["engine"]) == ("paper-rmac", "acceleration", "rapier")
-    assert json.loads(run["gains"])["acceleration_kp_per_s2"] == 400.0 and json.loads(run["physics"])["pgs_iterations"] == 8
+    assert json.loads(run["gains"])["acceleration_kp_per_s2"] == 400.0 and json.loads(run["physics"])["pgs_iterations"] == 1
     assert run["package"].startswith("bimanual ")
     assert meta["bimanual.result"]["status"] == "complete"
 

@@ -50,21 +50,23 @@ def test_a_scenario_replayed_in_mujoco_follows_the_same_payload_path_and_loads()
     mj = replay(r, "paper-rmac")
     ours, theirs = r.payload_actual[1:], mj["payload_pose"]
     # Both engines track the same joint targets with the same gains; what differs is the weld
-    # model (Rapier's rigid weld leaves a solver residual of ~3.5 µm, MuJoCo's soft weld deflects
-    # under the ~10 N·m each hand carries). Measured: 0.038 mm and 0.0043°.
+    # model (Rapier's rigid weld, solved directly, stays closed to 4 nm; MuJoCo's soft weld
+    # deflects under the ~10 N·m each hand carries). Measured: 0.037 mm and 0.0035° (0.038 mm and
+    # 0.0043° with Rapier's weld by 8 Gauss–Seidel iterations).
     assert np.abs(ours[:, :3, 3] - theirs[:, :3, 3]).max() <= 0.1e-3
     rel = ours[:, :3, :3] @ np.transpose(theirs[:, :3, :3], (0, 2, 1))
     angle = np.degrees(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)))
     assert angle.max() <= 0.01
     # Wrist wrenches agree once both have taken up the load (the first 0.1 s, in which the
     # welds start from zero force, differ by up to 8 N). Measured, as a fraction of each hand's
-    # wrench along the whole motion: force 0.028 %, torque 0.15 % (0.3 % and 6.5 % when the
-    # payload hung from two welds that 8 PGS iterations did not close).
+    # wrench along the whole motion: force 0.023 %, torque 0.058 % (0.028 % and 0.15 % with the
+    # weld by 8 Gauss–Seidel iterations, 0.3 % and 6.5 % when the payload hung from two welds that
+    # 8 iterations did not close).
     settled = r.time_s[1:] >= 0.1
     theirs = mj["wrench_torso"][settled]
     d = theirs - r.wrench_torso[1:][settled]
     force = np.linalg.norm(d[..., :3], axis=-1) / np.linalg.norm(theirs[..., :3], axis=-1)
     torque = np.linalg.norm(d[..., 3:], axis=-1) / np.linalg.norm(theirs[..., 3:], axis=-1)
-    assert force.max() <= 1e-3 and torque.max() <= 5e-3, (force.max(), torque.max())
+    assert force.max() <= 1e-3 and torque.max() <= 2e-3, (force.max(), torque.max())
     # And the joints follow the same path.
     assert np.abs(mj["q"] - r.q[1:]).max() <= 1e-3

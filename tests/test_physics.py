@@ -91,12 +91,17 @@ def test_with_feedforward_the_hands_do_not_squeeze_the_payload(scenario, level):
     assert s.internal["peak_internal_moment_nm"] <= 0.01
 
 
-def test_measured_feedback_makes_the_arms_fight():
-    """Closing each arm's loop on its own measured pose integrates the part of the error the
-    rigid grasp will not let it fix: internal force grows (the paper's velocity-level remark)."""
-    meas = bimanual.run("paper-rmrc", level="velocity", engine="rapier", feedback="measured", progress=False).summary()
-    cmd = bimanual.run("paper-rmrc", level="velocity", engine="rapier", progress=False).summary()
-    assert meas.internal["rms_internal_force_n"] > 5 * cmd.internal["rms_internal_force_n"]
+def test_measured_feedback_makes_rmacs_arms_fight_but_not_rmrcs():
+    """Closing RMAC's loop on each arm's measured pose and velocity squeezes the payload; RMRC's
+    on measured poses does not, because with the weld solved exactly both hands measure poses of
+    one rigid payload (with Gauss–Seidel at 8 iterations it did: 1.2–1.4 N RMS, a solver
+    artefact). Measured: RMAC 15–31 N RMS against 0.002 N commanded; RMRC 0.0045 N."""
+    meas = bimanual.run("paper-rmrc", level="acceleration", engine="rapier", feedback="measured", progress=False).summary()
+    cmd = bimanual.run("paper-rmrc", level="acceleration", engine="rapier", progress=False).summary()
+    assert meas.internal["rms_internal_force_n"] > 1000 * cmd.internal["rms_internal_force_n"]
+    rmrc = bimanual.run("paper-rmrc", level="velocity", engine="rapier", feedback="measured", progress=False).summary()
+    assert rmrc.internal["rms_internal_force_n"] < 0.02
+    assert max(rmrc.max_position_error_mm) < 1e-5
 
 
 def test_rapier_runs_are_deterministic():

@@ -328,7 +328,8 @@ def run(
         physics_rate_hz: (rapier) the physics rate (Hz); default: the control rate (see
             ``docs/physics.md``).
         substeps: (rapier) physics substeps per physics step.
-        pgs_iterations: (rapier) solver iterations per substep.
+        pgs_iterations: (rapier) solver passes per substep; default 1 (the weld that closes the
+            loop is solved exactly in each pass, so more only repeat it).
         feedback: ``"commanded"`` (default) or ``"measured"``: which joint state RMRC/RMAC close
             their Cartesian feedback on (see ``docs/physics.md``).
         open_loop: all feedback gains zero and Euler integration: the paper's pure resolution,

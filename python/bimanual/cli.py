@@ -102,7 +102,8 @@ def _run(args: argparse.Namespace) -> int:
     extra = ", open loop" if result.open_loop else ""
     if result.physics is not None:
         p = result.physics
-        extra += (f", physics {p['physics_rate_hz']:g} Hz × {p['substeps']} substep(s), {p['pgs_iterations']} PGS, "
+        weld = "weld solved directly" if p.get("direct_weld_solve") else f"{p['pgs_iterations']} PGS"
+        extra += (f", physics {p['physics_rate_hz']:g} Hz × {p['substeps']} substep(s), {weld}, "
                   f"feed-forward {'on' if p['feedforward'] else 'off'}, {result.feedback} feedback")
     print(f"{result.scenario}: {result.level} level, {result.engine} engine, {result.control_rate_hz:g} Hz, "
           f"{(result.summary().samples - 1) / result.control_rate_hz:g} s{extra}")

@@ -790,6 +790,9 @@ impl PySimulation {
                     pd.set_item("physics_rate_hz", p.physics_rate_hz.unwrap_or(self.control_rate_hz))?;
                     pd.set_item("substeps", p.substeps)?;
                     pd.set_item("pgs_iterations", p.pgs_iterations)?;
+                    pd.set_item("stabilization_iterations", p.stabilization_iterations)?;
+                    pd.set_item("direct_weld_solve", p.direct_weld_solve)?;
+                    pd.set_item("implicit_velocity_terms", p.implicit_velocity_terms)?;
                     pd.set_item("feedforward", p.feedforward)?;
                     pd.set_item("gravity_m_s2", p.gravity.as_slice().to_vec())?;
                     pd.set_item("effort_scale", p.effort_scale)?;

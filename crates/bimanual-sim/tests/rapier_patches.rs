@@ -8,8 +8,11 @@
 //! These runs take Rapier's semi-implicit velocity-product terms (`implicit_velocity_terms:
 //! true`), as when they were recorded: the explicit form of patches 9 and 10, the engine's
 //! default, changes the integrator and is checked against the oracles instead. A third
-//! reference, recorded right after patch 10 with the engine's defaults
-//! (`rapier_reference_default.txt`), holds the default path to the same 1e-12 from then on.
+//! reference, recorded right after patch 10 with the engine's defaults then
+//! (`rapier_reference_default.txt`: explicit terms, the weld by Gauss–Seidel at 8 iterations),
+//! holds that path to the same 1e-12; a fourth, recorded with patch 11 and today's defaults
+//! (`rapier_reference_direct.txt`: the weld solved directly), holds the default path from then
+//! on. The direct solve itself is checked against converged Gauss–Seidel.
 //!
 //! The run includes bimanual's own control and feed-forward, so a change of their rounding
 //! moves it too: the feed-forward's one-pass form (torques within 1.5e-16, relative, of the
@@ -25,9 +28,9 @@ use bimanual_humanoid as humanoid;
 use bimanual_kinematics::control::Level;
 use bimanual_sim::{PhysicsSettings, RapierEngine, RunOptions, Runner, Scenario, Setup};
 
-/// Every recorded number of the run, in a fixed order; `implicit` takes Rapier's semi-implicit
-/// velocity-product terms, as when the first references were recorded.
-fn run(single_multibody: bool, implicit: bool) -> Vec<f64> {
+/// Every recorded number of the first `steps` control periods of a 1.5 s paper-rmac run, in a
+/// fixed order, with the scenario's physics settings as `adjust` leaves them.
+fn run_with(steps: usize, adjust: impl Fn(&mut PhysicsSettings)) -> Vec<f64> {
     let robot = humanoid::robot().unwrap();
     let text = Scenario::load("paper-rmac")
         .unwrap()
@@ -35,14 +38,11 @@ fn run(single_multibody: bool, implicit: bool) -> Vec<f64> {
         .replace("duration_s = 10.0", "duration_s = 1.5");
     let scenario = Scenario::parse(&text, "short").unwrap();
     let setup = Setup::new(&robot, &scenario, &RunOptions::new(Level::Acceleration)).unwrap();
-    let settings = PhysicsSettings {
-        single_multibody,
-        implicit_velocity_terms: implicit,
-        ..PhysicsSettings::for_scenario(&scenario)
-    };
+    let mut settings = PhysicsSettings::for_scenario(&scenario);
+    adjust(&mut settings);
     let engine = RapierEngine::from_robot(&setup, &robot, settings).unwrap();
     let mut runner = Runner::new(setup, Box::new(engine)).unwrap();
-    runner.advance(usize::MAX).unwrap();
+    runner.advance(steps).unwrap();
     let r = runner.into_record();
     // Every 50th sample (and the last) of each recorded quantity.
     let n = r.len();
@@ -63,9 +63,30 @@ fn run(single_multibody: bool, implicit: bool) -> Vec<f64> {
     out
 }
 
-fn check(single_multibody: bool, implicit: bool, file: &str) {
+/// The weld's solve of a reference run: Gauss–Seidel at 8 iterations, the engine's default
+/// when the first three references were recorded, or direct (patch 11, the default since).
+#[derive(Clone, Copy)]
+enum Weld {
+    GaussSeidel8,
+    Direct,
+}
+
+/// The 1.5 s run of the references; `implicit` takes Rapier's semi-implicit velocity-product
+/// terms, as when the first references were recorded.
+fn run(single_multibody: bool, implicit: bool, weld: Weld) -> Vec<f64> {
+    run_with(usize::MAX, |s| {
+        s.single_multibody = single_multibody;
+        s.implicit_velocity_terms = implicit;
+        (s.direct_weld_solve, s.pgs_iterations) = match weld {
+            Weld::GaussSeidel8 => (false, 8),
+            Weld::Direct => (true, 1),
+        };
+    })
+}
+
+fn check(single_multibody: bool, implicit: bool, weld: Weld, file: &str) {
     let path = format!("{}/tests/data/{file}", env!("CARGO_MANIFEST_DIR"));
-    let ours = run(single_multibody, implicit);
+    let ours = run(single_multibody, implicit, weld);
     if std::env::var_os("BIMANUAL_WRITE_RAPIER_REFERENCE").is_some() {
         let text: Vec<String> = ours.iter().map(|x| format!("{x:e}")).collect();
         std::fs::write(&path, text.join(" ") + "\n").unwrap();
@@ -87,19 +108,59 @@ fn check(single_multibody: bool, implicit: bool, file: &str) {
 
 #[test]
 fn two_multibodies_reproduce_the_reference() {
-    check(false, true, "rapier_reference_two_multibodies.txt");
+    check(false, true, Weld::GaussSeidel8, "rapier_reference_two_multibodies.txt");
 }
 
 #[test]
 fn one_multibody_reproduces_the_reference() {
-    check(true, true, "rapier_reference_one_multibody.txt");
+    check(true, true, Weld::GaussSeidel8, "rapier_reference_one_multibody.txt");
 }
 
-/// The engine's default: velocity-product terms explicit (patches 9 and 10), two multibodies.
-/// Recorded after patch 10, so it guards later changes on the path runs take by default.
+/// The engine's default after patch 10: velocity-product terms explicit (patches 9 and 10),
+/// two multibodies, the weld by Gauss–Seidel. Recorded after patch 10.
+#[test]
+fn the_explicit_engine_reproduces_its_reference() {
+    check(false, false, Weld::GaussSeidel8, "rapier_reference_default.txt");
+}
+
+/// The engine's default since patch 11: as above with the weld solved directly. Recorded
+/// with patch 11, so it guards later changes on the path runs take by default.
 #[test]
 fn the_default_engine_reproduces_its_reference() {
-    check(false, false, "rapier_reference_default.txt");
+    check(false, false, Weld::Direct, "rapier_reference_direct.txt");
+}
+
+/// Patch 11: the direct solve is the point Gauss–Seidel converges to. With enough iterations
+/// of both kinds (the biased pass and the stabilization pass after the position update) the
+/// Gauss–Seidel run reproduces the direct one; at the old default of 8 and 1 it stays apart by
+/// up to 1.8e-2 N·m over the 1.5 s run (the one stabilization sweep leaves part of the
+/// position correction's velocity).
+#[test]
+fn the_direct_weld_solve_is_converged_gauss_seidel() {
+    // On two multibodies (the weld's rows act on both arms' joints) and on one (the rows are
+    // relative Jacobians of one arm-pair multibody). 1.5e-11 measured.
+    for single in [false, true] {
+        let direct = run_with(300, |s| {
+            s.single_multibody = single;
+            (s.direct_weld_solve, s.pgs_iterations) = (true, 1);
+        });
+        let converged = run_with(300, |s| {
+            s.single_multibody = single;
+            (s.direct_weld_solve, s.pgs_iterations, s.stabilization_iterations) = (false, 400, 400);
+        });
+        let worst = direct
+            .iter()
+            .zip(&converged)
+            .map(|(a, b)| (a - b).abs() / b.abs().max(1.0))
+            .fold(0.0f64, f64::max);
+        assert!(
+            worst <= 1e-10,
+            "single multibody {single}: direct and converged Gauss–Seidel differ by {worst:.3e}"
+        );
+    }
+    let direct_defaults = run_with(300, |_| {});
+    let direct = run_with(300, |s| (s.direct_weld_solve, s.pgs_iterations) = (true, 1));
+    assert_eq!(direct, direct_defaults, "the direct solve with one pass is the default");
 }
 
 /// A two-link pendulum on a fixed base, as one Rapier multibody, stepped by a bare pipeline.

@@ -84,10 +84,13 @@ impl LogContext {
             put(
                 "physics",
                 format!(
-                    r#"{{"physics_rate_hz":{},"substeps":{},"pgs_iterations":{},"feedforward":{},"gravity_m_s2":{:?},"effort_scale":{:?},"joint_stiffness_nm_per_rad":{},"joint_damping_nms_per_rad":{}}}"#,
+                    r#"{{"physics_rate_hz":{},"substeps":{},"pgs_iterations":{},"stabilization_iterations":{},"direct_weld_solve":{},"implicit_velocity_terms":{},"feedforward":{},"gravity_m_s2":{:?},"effort_scale":{:?},"joint_stiffness_nm_per_rad":{},"joint_damping_nms_per_rad":{}}}"#,
                     p.physics_rate_hz.unwrap_or(1.0 / setup.control_period_s),
                     p.substeps,
                     p.pgs_iterations,
+                    p.stabilization_iterations,
+                    p.direct_weld_solve,
+                    p.implicit_velocity_terms,
                     p.feedforward,
                     p.gravity.as_slice(),
                     p.effort_scale,

@@ -11,11 +11,12 @@ use crate::error::SimError;
 /// Most substeps per physics step; this and the three bounds below are the upper bounds of the
 /// physics settings (see [`RapierEngine::new`](super::RapierEngine::new)).
 pub const MAX_SUBSTEPS: usize = 100;
-/// Most PGS iterations per substep.
+/// Most PGS iterations per substep, and most stabilization iterations.
 pub const MAX_PGS_ITERATIONS: usize = 1000;
 /// Most physics steps per control period (physics rate / control rate).
 pub const MAX_PHYSICS_STEPS_PER_CONTROL: usize = 100;
-/// Most solver passes per control period: physics steps × substeps × PGS iterations.
+/// Most solver passes per control period: physics steps × substeps × (PGS + stabilization
+/// iterations).
 pub const MAX_SOLVER_PASSES_PER_CONTROL: usize = 10_000;
 
 /// Physics settings; the defaults are chosen by measurement (`docs/physics.md`).
@@ -25,8 +26,13 @@ pub struct PhysicsSettings {
     pub physics_rate_hz: Option<f64>,
     /// Rapier substeps per physics step (`num_solver_iterations`).
     pub substeps: usize,
-    /// PGS iterations per substep (`num_internal_pgs_iterations`).
+    /// Solver passes per substep with the position-correcting bias
+    /// (`num_internal_pgs_iterations`).
     pub pgs_iterations: usize,
+    /// Solver passes per substep without the bias, after the positions are integrated
+    /// (`num_internal_stabilization_iterations`): they leave the velocities satisfying the
+    /// constraints without the correction's velocity.
+    pub stabilization_iterations: usize,
     /// Joint PD stiffness (N·m/rad) and damping (N·m·s/rad), one entry per joint, the same for
     /// both arms; None: [`default_joint_gains`] for each arm.
     pub joint_stiffness_nm_per_rad: Option<Vec<f64>>,
@@ -56,6 +62,11 @@ pub struct PhysicsSettings {
     /// the oracles, and 22 % cheaper per run; see `docs/physics.md`). Joint springs and
     /// damping are implicit either way.
     pub implicit_velocity_terms: bool,
+    /// Solve the loop-closing weld's six rows together, exactly, in every solver pass (one 6×6
+    /// factorisation per substep), instead of row by row by projected Gauss–Seidel: the weld
+    /// then closes to rounding with one pass per substep, where Gauss–Seidel needs many. With
+    /// it (the default) `pgs_iterations` beyond 1 only repeat the exact solve.
+    pub direct_weld_solve: bool,
 }
 
 impl PhysicsSettings {
@@ -81,7 +92,8 @@ impl Default for PhysicsSettings {
         PhysicsSettings {
             physics_rate_hz: None,
             substeps: 1,
-            pgs_iterations: 8,
+            pgs_iterations: 1,
+            stabilization_iterations: 1,
             joint_stiffness_nm_per_rad: None,
             joint_damping_nms_per_rad: None,
             sensor_frames: [None, None],
@@ -92,6 +104,7 @@ impl Default for PhysicsSettings {
             settle_s: 0.2,
             effort_scale: 1.0,
             implicit_velocity_terms: false,
+            direct_weld_solve: true,
         }
     }
 }
@@ -113,19 +126,24 @@ pub(super) fn integration(settings: &PhysicsSettings, dt: f64) -> Result<(rp::In
     }
     // Bounded so that no setting makes one control period (or the settle before t = 0,
     // which runs before Ctrl-C can be checked) take minutes.
+    let passes_per_substep = settings
+        .pgs_iterations
+        .saturating_add(settings.stabilization_iterations);
     let solver_passes = steps_per_control
         .saturating_mul(settings.substeps)
-        .saturating_mul(settings.pgs_iterations);
+        .saturating_mul(passes_per_substep);
     if settings.substeps > MAX_SUBSTEPS
         || settings.pgs_iterations > MAX_PGS_ITERATIONS
+        || settings.stabilization_iterations > MAX_PGS_ITERATIONS
         || steps_per_control > MAX_PHYSICS_STEPS_PER_CONTROL
         || solver_passes > MAX_SOLVER_PASSES_PER_CONTROL
     {
         return Err(SimError::Setup(format!(
-            "physics settings too costly: {steps_per_control} physics step(s) per control period × {} substep(s) × {} PGS \
-             iteration(s) = {solver_passes} solver passes; the limits are {MAX_PHYSICS_STEPS_PER_CONTROL} steps, \
-             {MAX_SUBSTEPS} substeps, {MAX_PGS_ITERATIONS} iterations and {MAX_SOLVER_PASSES_PER_CONTROL} passes",
-            settings.substeps, settings.pgs_iterations
+            "physics settings too costly: {steps_per_control} physics step(s) per control period × {} substep(s) × ({} PGS \
+             + {} stabilization iteration(s)) = {solver_passes} solver passes; the limits are \
+             {MAX_PHYSICS_STEPS_PER_CONTROL} steps, {MAX_SUBSTEPS} substeps, {MAX_PGS_ITERATIONS} iterations of each \
+             kind and {MAX_SOLVER_PASSES_PER_CONTROL} passes",
+            settings.substeps, settings.pgs_iterations, settings.stabilization_iterations
         )));
     }
     let params = rp::IntegrationParameters {
@@ -134,10 +152,12 @@ pub(super) fn integration(settings: &PhysicsSettings, dt: f64) -> Result<(rp::In
         num_internal_pgs_iterations: settings.pgs_iterations,
         implicit_multibody_coriolis: settings.implicit_velocity_terms,
         implicit_multibody_gyroscopic: settings.implicit_velocity_terms,
+        direct_multibody_joint_solve: settings.direct_weld_solve,
         // The world has no colliders (the payload is a link, the grasp a joint), so continuous
         // collision detection has nothing to sweep; off, it no longer walks every body after
         // each solve to flag the fast ones (1.7 % of a run's instructions).
         max_ccd_substeps: 0,
+        num_internal_stabilization_iterations: settings.stabilization_iterations,
         ..Default::default()
     };
     Ok((params, steps_per_control))

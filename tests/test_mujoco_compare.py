@@ -33,16 +33,18 @@ def replay(run: bimanual.RunResult, scenario) -> dict:
     return twin.simulate(run.q_cmd[1:], run.qd_cmd[1:], run.joint_feedforward[1:])
 
 
-def test_static_wrist_wrenches_agree_within_2_percent():
+def test_static_wrist_wrenches_agree():
     sc = hold_scenario(2.0)
     r = bimanual.run(sc, level="position", engine="rapier", progress=False)
     mj = replay(r, sc)
     for i in range(2):
         ours, theirs = r.wrench_torso[-1, i], mj["wrench_torso"][-1, i]
-        # Measured: 0.35 % (left) and 0.43 % (right) of the wrench's magnitude.
-        assert np.linalg.norm(ours - theirs) <= 0.02 * np.linalg.norm(theirs), (ours, theirs)
+        # Measured: 7.9e-10 (left) and 7.6e-10 (right) of the wrench's magnitude (0.015 % and
+        # 0.020 % with Rapier's weld by 8 Gauss–Seidel iterations, 0.35 % and 0.43 % with the
+        # payload on two welds; the bound was 2 %).
+        assert np.linalg.norm(ours - theirs) <= 4e-9 * np.linalg.norm(theirs), (ours, theirs)
         ours_s, theirs_s = r.wrench_sensor[-1, i], mj["wrench_sensor"][-1, i]
-        assert np.linalg.norm(ours_s - theirs_s) <= 0.02 * np.linalg.norm(theirs_s)
+        assert np.linalg.norm(ours_s - theirs_s) <= 4e-9 * np.linalg.norm(theirs_s)
 
 
 def test_a_scenario_replayed_in_mujoco_follows_the_same_payload_path_and_loads():

@@ -33,32 +33,37 @@ ROBOTS = {
 }
 
 WELD_SOLREF = {"baxter": (0.004, 1.0)}
-"""Baxter's welds get twice the default time constant (0.002 s = 2 steps): with the default, the
-twin's replay of the carry goes unstable at t = 3.2 s (the w2 joints oscillate, 0.43 rad and
-2 kN off Rapier by the end); with 0.004 s it stays within 1.7e-4 rad of Rapier throughout, and
-the static wrenches move by only 3e-4 N (1.30e-3 -> 1.62e-3 N)."""
+"""Baxter's welds get twice the default time constant (0.002 s = 2 steps): when this was set
+(aa87447), the twin's replay of the carry with the default went unstable at t = 3.2 s (the w2
+joints oscillated, 0.43 rad and 2 kN off Rapier by the end), and with 0.004 s it stayed within
+1.7e-4 rad of Rapier throughout. The replay of today's commands (which do not depend on the
+engine) stays within 1.7e-4 rad of Rapier with either, at every level; 0.004 s moves the
+static wrenches from 1.6e-5 N off Rapier to 1.1e-4 N."""
 
 # Tolerances, a few times above what was measured (velocity level, 1 kHz, 2 kg payload):
 #
 #                        dual_ur5   talos     baxter
-# static force (N)       1.62e-3    1.09e-4   1.62e-3   (sensor axes the same to 2e-5)
-# static torque (N·m)    6.91e-4    1.86e-5   1.21e-3
-# settled q (rad)        2.7e-7     4.0e-8    1.2e-6
-# run: max |Δq| (rad)    1.13e-4    1.36e-4   1.69e-4
+# static force (N)       9.2e-6     5.5e-5    1.11e-4   (sensor axes the same to 1e-6)
+# static torque (N·m)    3.8e-6     4.7e-6    1.73e-5
+# settled q (rad)        3.5e-9     2.4e-8    2.8e-7
+# run: max |Δq| (rad)    1.12e-4    1.36e-4   1.69e-4
 # run: max |Δq̇| (rad/s)  8.7e-5     1.31e-4   1.37e-4
-# run: payload (mm)      0.020      0.020     0.033
-# run: wrench force (N)  3.0e-3     6.6e-3    2.0e-3
-# run: wrench torque     7.8e-4     1.1e-3    4.4e-3
+# run: payload (mm)      0.020      0.020     0.020
+# run: wrench force (N)  3.4e-3     6.0e-3    1.3e-3
+# run: wrench torque     4.9e-4     1.1e-3    3.7e-4
 #
-# (The position and acceleration levels gave the same numbers to within 10 %.)
-STATIC_FORCE_N = {"dual_ur5": 5e-3, "talos": 5e-4, "baxter": 5e-3}
-STATIC_TORQUE_NM = {"dual_ur5": 2e-3, "talos": 1e-4, "baxter": 4e-3}
-SETTLED_Q_RAD = {"dual_ur5": 1e-6, "talos": 2e-7, "baxter": 5e-6}
+# (The position and acceleration levels gave the same numbers to within 10 %, Baxter's run
+# torque to within 25 %.) When this table was first written (aa87447, the payload then on two
+# welds by Gauss–Seidel) the static rows read 1.62e-3, 1.09e-4, 1.62e-3 N, 6.91e-4, 1.86e-5,
+# 1.21e-3 N·m and 2.7e-7, 4.0e-8, 1.2e-6 rad.
+STATIC_FORCE_N = {"dual_ur5": 4e-5, "talos": 2e-4, "baxter": 5e-4}
+STATIC_TORQUE_NM = {"dual_ur5": 1.5e-5, "talos": 2e-5, "baxter": 8e-5}
+SETTLED_Q_RAD = {"dual_ur5": 1.5e-8, "talos": 1e-7, "baxter": 1e-6}
 RUN_Q_RAD = 5e-4
 RUN_QD_RAD_S = 5e-4
 RUN_PAYLOAD_M = 0.1e-3
 RUN_FORCE_N = 0.02
-RUN_TORQUE_NM = 0.015
+RUN_TORQUE_NM = 5e-3
 
 
 @dataclass

@@ -92,11 +92,13 @@ def replay(run: bimanual.RunResult, scenario: bimanual.Scenario, urdf_path, robo
 
 
 @pytest.mark.parametrize("scenario, level, duration_s, force_bound, torque_bound", [
-    # Measured over the whole motion, as a fraction of each hand's wrench: 10 s, force 0.066,
-    # 0.072, 0.083 % and torque 0.14, 0.17, 0.16 % (RMPC, RMRC, RMAC cases); the bounds are the
-    # accuracy issue 12 asks for. Over 1.5 s: force 0.51, 0.46, 1.07 %, torque 0.79, 1.00,
-    # 1.79 % — which engine that difference belongs to has not been established (MuJoCo's weld
-    # is soft, solref 2 ms).
+    # Measured over the whole motion, as a fraction of each hand's wrench: 10 s, force 0.061,
+    # 0.059, 0.082 % and torque 0.042, 0.080, 0.061 % (RMPC, RMRC, RMAC cases; 0.066, 0.072,
+    # 0.083 % and 0.14, 0.17, 0.16 % with Rapier's weld by 8 Gauss–Seidel iterations); the
+    # bounds are the accuracy issue 12 asks for. Over 1.5 s: force 0.50, 0.46, 1.07 %, torque
+    # 0.81, 1.02, 1.80 % (0.51, 0.46, 1.07 % and 0.79, 1.00, 1.79 % with Gauss–Seidel: solving
+    # Rapier's weld exactly left it as it was) — which engine that difference belongs to has not
+    # been established (MuJoCo's weld is soft, solref 2 ms).
     ("paper-rmpc", "position", 10.0, 1e-3, 5e-3),
     ("paper-rmrc", "velocity", 10.0, 1e-3, 5e-3),
     ("paper-rmac", "acceleration", 10.0, 1e-3, 5e-3),
@@ -115,6 +117,6 @@ def test_wrist_wrenches_agree_with_mujocos_own_model_of_the_urdf(robot, humanoid
     force = np.linalg.norm(d[..., :3], axis=-1) / np.linalg.norm(theirs[..., :3], axis=-1)
     torque = np.linalg.norm(d[..., 3:], axis=-1) / np.linalg.norm(theirs[..., 3:], axis=-1)
     assert force.max() <= force_bound and torque.max() <= torque_bound, (force.max(), torque.max())
-    # The same joint and payload paths (measured ≤ 1.4e-3 rad and 0.08 mm).
+    # The same joint and payload paths (measured ≤ 1.4e-3 rad and 0.072 mm).
     assert np.abs(mj["q"] - r.q[1:]).max() <= 5e-3
     assert np.abs(mj["payload_position"] - r.payload_actual[1:, :3, 3]).max() <= 0.3e-3

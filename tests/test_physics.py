@@ -64,9 +64,10 @@ def test_wrist_sensors_and_hand_wrenches_balance_the_payload(runs):
     net = r.on_payload[:, :, :3].sum(axis=1)
     mid = slice(1000, 9000)
     # m·a itself is at most 0.12 N here, so the tolerance must be well below that: measured
-    # residual 0.003 N (finite-difference accelerations of the logged path).
+    # residual 1.2e-4 N (finite-difference accelerations of the logged path; 0.003 N when first
+    # measured, with the payload on two welds).
     assert np.abs(m * acc[mid]).max() > 0.05
-    np.testing.assert_allclose(net[mid], m * (acc[mid] - [0, 0, -G]), atol=0.02)
+    np.testing.assert_allclose(net[mid], m * (acc[mid] - [0, 0, -G]), atol=5e-4)
 
 
 def test_internal_force_is_reported(runs):
@@ -84,10 +85,11 @@ def test_internal_force_is_reported(runs):
 def test_with_feedforward_the_hands_do_not_squeeze_the_payload(scenario, level):
     """The feed-forward splits the payload's wrench with no internal part, and the loop closes
     exactly (one weld against the multibody dynamics), so what internal force remains is the
-    servos' tracking error. Measured peak: 0.0086, 0.0125, 0.0104 N (0.30-0.45 N with two
-    welds)."""
+    servos' tracking error. Measured peak: 0.0026, 0.0023, 0.0036 N and 0.0014, 0.0019,
+    0.0029 N·m (0.0086, 0.0125, 0.0104 N with the weld by 8 Gauss–Seidel iterations, 0.30-0.45 N
+    with two welds)."""
     s = bimanual.run(scenario, level=level, engine="rapier", progress=False).summary()
-    assert s.internal["peak_internal_force_n"] <= 0.02
+    assert s.internal["peak_internal_force_n"] <= 0.015
     assert s.internal["peak_internal_moment_nm"] <= 0.01
 
 

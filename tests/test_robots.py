@@ -193,8 +193,9 @@ def test_rapier_on_other_robots_tracks_and_the_wrist_sensors_carry_the_payload(t
                      engine="rapier", log=log, log_rate_hz={"joints": 10, "wrenches": 10, "payload": 10, "tf": 10},
                      progress=False)
     s = r.summary()
-    # Measured: UR5 4.6e-5 mm, TALOS 1.4e-4 mm, Baxter 1.1e-3 mm (its s1 joints near their limit).
-    assert max(s.max_position_error_mm) < 0.01, s
+    # Measured: UR5 1.5e-5 mm, TALOS 7.1e-5 mm, Baxter 1.1e-4 mm (4.6e-5, 1.4e-4 and 1.1e-3 mm
+    # when first measured, with the payload on two welds).
+    assert max(s.max_position_error_mm) < 5e-4, s
     # Held still at t = 0, the two wrist sensors carry the payload and their hands: Σ f_z = m g.
     hands = sum(fixed_subtree_mass(urdf, tip) for _, tip in arms.values())
     fz = r.wrench_torso[0, :, 2].sum()

@@ -235,7 +235,8 @@ def test_grasp_offset_squeezes_the_payload_in_proportion():
     assert not r.failed, r.failed
     assert r.column("simulation.grasp_offset_right_mm[1]").tolist() == offsets
     peak, rms = r.column("peak_squeeze_n"), r.column("rms_squeeze_n")
-    # Zero offset: the feed-forward leaves next to no squeeze (measured 0.035 N).
+    # Zero offset: the feed-forward leaves next to no squeeze (measured 0.042 N; 0.034 N with the
+    # weld by 8 Gauss–Seidel iterations).
     assert peak[2] < 0.1
     # 1 mm: about 33 N here (the arms' joint stiffness through the chain, measured 32.7 N).
     assert 20 < peak[4] < 50

@@ -526,9 +526,10 @@ def build_mjcf(
             default d = 0.9 leaves the welds' rotation compliant (about 1.6e-3 rad under the
             ~10 N·m each hand carries in the humanoid's paper hold). d near 1 is stiffer but, at
             dt = 1 ms with the light wrist links, unstable (seen with (0.99, 0.999, 0.001)).
-            Baxter's light wrists (w2 links of 0.35 kg, grippers of 0.3 kg) need a softer weld:
-            with the default a 4 s carry's replay oscillates from t = 3.2 s, with
-            (0.004, 1.0) it stays within 1.7e-4 rad of Rapier (``tests/test_mujoco_robots.py``).
+            Baxter's light wrists (w2 links of 0.35 kg, grippers of 0.3 kg) were given a softer
+            weld, (0.004, 1.0), when a 4 s carry's replay with the default oscillated from
+            t = 3.2 s; the carry's present commands replay within 1.7e-4 rad of Rapier with
+            either (``tests/test_mujoco_robots.py``).
         effort_limit: optional per-joint bound (N·m) on the feed-forward motor (``forcerange``
             of ``<joint>_ff``), scalar or per arm, inf = none; default unlimited. The PD
             actuators are never clamped.

@@ -11,9 +11,9 @@ use nalgebra::{Vector3, Vector6};
 const G: f64 = 9.81;
 const HAND_KG: f64 = 1.0;
 /// How far each hand's wrench may be from its share of a static load (N, N·m); measured
-/// 0.009 N and 0.007 N·m.
-const SPLIT_N: f64 = 0.03;
-const SPLIT_NM: f64 = 0.03;
+/// 7.5e-11 N and 3.9e-10 N·m (0.009 N and 0.007 N·m with the weld by 8 Gauss–Seidel iterations).
+const SPLIT_N: f64 = 3e-10;
+const SPLIT_NM: f64 = 1.5e-9;
 
 /// The paper-rmpc payload held still at its start pose for `seconds`.
 fn hold(seconds: f64) -> Scenario {
@@ -104,7 +104,7 @@ fn static_hold_balances_the_payload_weight() {
         // The hands hold the payload up: their forces sum to m·g, their moments about the
         // centre cancel (the payload is at rest).
         let (f, mo) = net_on_payload(&rec, &st, k);
-        // (The issue asks for 0.5 %; the weld readout does 1e-10 N, so promise 1e-6 relative.)
+        // (The issue asks for 0.5 %; the weld readout does 1.3e-11 N, so promise 1e-6 relative.)
         assert!(
             (f - Vector3::new(0.0, 0.0, m * G)).norm() <= 1e-6 * m * G,
             "net force {f}"

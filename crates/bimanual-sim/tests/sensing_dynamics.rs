@@ -107,7 +107,7 @@ fn force_residual(run: &RapierRun) -> (f64, f64, f64) {
 }
 
 /// Asserts the balance for one physics setting. Measured on paper-rmac over 10 s (1 kHz
-/// control), against m g = 98 N: 2.0e-4 N at 1 substep, 2.1e-4 N at 2, 3.4e-5 N at 4, 4.7e-5 N
+/// control), against m g = 98 N: 2.0e-4 N at 1 substep, 2.1e-4 N at 2, 3.5e-5 N at 4, 4.7e-5 N
 /// with two physics steps of two substeps per control period; before the sensing summed the
 /// substeps' impulses and expressed them where the weld frame was, 3.6e-3 N, 0.32 N and 1.5 N.
 /// Over 1.5 s: 0.060 N at 1 substep (6e-4 of m g) and 7.9e-3 N at 4. It falls with the substep
@@ -120,9 +120,9 @@ fn assert_newton(substeps: usize, physics_rate_hz: Option<f64>, duration_s: f64,
         "{duration_s} s, {substeps} substep(s), physics at {physics_rate_hz:?} Hz: Σ wrist force misses Newton by {worst:.3e} N \
          (m g = {mg:.1} N)"
     );
-    // Measured ≤ 1.7e-8 N·m.
+    // Measured ≤ 1.9e-10 N·m (1.7e-8 N·m with the weld by 8 Gauss–Seidel iterations).
     assert!(
-        static_moment < 1e-7,
+        static_moment < 1e-9,
         "wrist moments miss the static balance by {static_moment:.3e} N·m"
     );
 }
@@ -250,9 +250,10 @@ fn wrist_wrenches_obey_newton_and_euler_while_the_hands_swing_fast() {
     let run = fast_turn("{ position_mm = [600, 0, 0], euler_xyz_deg = [30, 0, 0] }");
     let (force, mg, _) = force_residual(&run);
     let (moment, scale, fastest) = euler_residual(&run);
-    // Measured: 2.97e-3 N of m g = 98 N, 4.6e-3 N·m of up to 71 N·m, hands at up to
-    // 3.0 rad/s². The lever arm's sign flipped in the hand's centre velocity gives 7.7e-2 N·m
-    // (its force errors cancel between the two hands, which swing oppositely).
+    // Measured: 2.0e-3 N of m g = 98 N (2.97e-3 N with the weld by 8 Gauss–Seidel iterations),
+    // 4.6e-3 N·m of up to 71 N·m, hands at up to 3.0 rad/s². The lever arm's sign flipped in the
+    // hand's centre velocity gives 7.7e-2 N·m (its force errors cancel between the two hands,
+    // which swing oppositely).
     assert!(fastest > 2.0, "the hands turn at only {fastest} rad/s²");
     assert!(
         force < 1e-2,

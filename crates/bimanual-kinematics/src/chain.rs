@@ -159,6 +159,9 @@ pub struct Chain {
     pub(crate) fused: Vec<Pose>,
     pub(crate) axis_from_link: Vec<Pose>,
     pub(crate) inertials: Vec<Inertial>,
+    /// The same mass properties in each joint's axis frame (the inverse dynamics works in axis
+    /// frames, so it need not rotate the link frames each pass).
+    pub(crate) axis_inertials: Vec<Inertial>,
     pub(crate) fixed_frames: Vec<FixedFrame>,
     pub(crate) lower: Vec<f64>,
     pub(crate) upper: Vec<f64>,
@@ -240,6 +243,7 @@ impl Chain {
             upper: joints.iter().map(|j| j.spec.upper_rad).collect(),
             axis_from_link: joints.iter().map(|j| j.axis_from_link).collect(),
             inertials: joints.iter().map(|j| j.inertial).collect(),
+            axis_inertials: joints.iter().map(|j| in_axis_frame(&j.axis_from_link, &j.inertial)).collect(),
             joints: joints.into_iter().map(|j| j.spec).collect(),
             fused,
             fixed_frames,
@@ -425,7 +429,23 @@ impl Chain {
                 format!("{} given for {} links", inertials.len(), self.dof()),
             ));
         }
+        self.axis_inertials = self
+            .axis_from_link
+            .iter()
+            .zip(&inertials)
+            .map(|(a, i)| in_axis_frame(a, i))
+            .collect();
         self.inertials = inertials;
         Ok(())
+    }
+}
+
+/// `inertial` (in a link's frame) in its joint's axis frame, `axis_from_link` away.
+fn in_axis_frame(axis_from_link: &Pose, inertial: &Inertial) -> Inertial {
+    let r = axis_from_link.rotation.matrix();
+    Inertial {
+        mass_kg: inertial.mass_kg,
+        com_m: r * inertial.com_m + axis_from_link.translation.vector,
+        inertia_kg_m2: r * inertial.inertia_kg_m2 * r.transpose(),
     }
 }

@@ -2,7 +2,7 @@
 //! the joint torques that produce q̈ at (q, q̇) under gravity, with an optional wrench the tool
 //! exerts on its environment. Used for the feed-forward of the physics co-simulation.
 
-use nalgebra::{Matrix3, Vector3, Vector6};
+use nalgebra::{Vector3, Vector6};
 
 use crate::chain::Chain;
 use crate::error::{KinematicsError, check_finite_slice};
@@ -95,19 +95,19 @@ impl Chain {
             let w_prev = w;
             w += z * qd[i];
             al += z * qdd[i] + w_prev.cross(&(z * qd[i]));
-            // Link i's frame and mass properties in the base frame.
-            let link_r: Matrix3<f64> = r * self.axis_from_link[i].rotation.matrix();
-            let link_p = p + r * self.axis_from_link[i].translation.vector;
-            let inertial = &self.inertials[i];
-            let c = link_p + link_r * inertial.com_m;
-            let d = c - p;
+            // Link i's centre of mass in the base frame, and its moment I·α + ω × I·ω taken in
+            // the axis frame (where I is constant) and rotated back.
+            let inertial = &self.axis_inertials[i];
+            let d = r * inertial.com_m;
+            let c = p + d;
             let a_c = a_p + al.cross(&d) + w.cross(&w.cross(&d));
-            let inertia = link_r * inertial.inertia_kg_m2 * link_r.transpose();
+            let (w_axis, al_axis) = (r.tr_mul(&w), r.tr_mul(&al));
+            let inertia = &inertial.inertia_kg_m2;
             work.p[i] = *p;
             work.z[i] = z;
             work.c[i] = c;
             work.force[i] = a_c * inertial.mass_kg;
-            work.moment[i] = inertia * al + w.cross(&(inertia * w));
+            work.moment[i] = r * (inertia * al_axis + w_axis.cross(&(inertia * w_axis)));
             p_prev = *p;
         });
         // The tool lies on the last link; adding g back undoes the base's fictitious −g.

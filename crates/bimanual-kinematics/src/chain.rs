@@ -243,7 +243,10 @@ impl Chain {
             upper: joints.iter().map(|j| j.spec.upper_rad).collect(),
             axis_from_link: joints.iter().map(|j| j.axis_from_link).collect(),
             inertials: joints.iter().map(|j| j.inertial).collect(),
-            axis_inertials: joints.iter().map(|j| in_axis_frame(&j.axis_from_link, &j.inertial)).collect(),
+            axis_inertials: joints
+                .iter()
+                .map(|j| in_axis_frame(&j.axis_from_link, &j.inertial))
+                .collect(),
             joints: joints.into_iter().map(|j| j.spec).collect(),
             fused,
             fixed_frames,

@@ -3,7 +3,9 @@
 //! (`tests/data/rapier_reference_*.txt`, every 50th sample), is reproduced to 1e-12 (relative to
 //! magnitudes above 1) in every joint angle, rate and torque, payload pose entry and hand wrench.
 //! Patch by patch: user changes between steps still take effect (patch 4), the mass matrix by
-//! blocks equals the dense form (patch 5), and the reusable LU solves like nalgebra's (patch 6).
+//! blocks equals the dense form (patch 5), the reusable LU solves like nalgebra's (patch 6), and
+//! on bare Rapier worlds the direct solve of a multibody joint's rows (patch 11) is converged
+//! Gauss–Seidel, and Gauss–Seidel itself, bit for bit, where a weld's rows are redundant.
 //!
 //! These runs take Rapier's semi-implicit velocity-product terms (`implicit_velocity_terms:
 //! true`), as when they were recorded: the explicit form of patches 9 and 10, the engine's
@@ -163,7 +165,9 @@ fn the_direct_weld_solve_is_converged_gauss_seidel() {
     assert_eq!(direct, direct_defaults, "the direct solve with one pass is the default");
 }
 
-/// A two-link pendulum on a fixed base, as one Rapier multibody, stepped by a bare pipeline.
+/// A two-link pendulum on a fixed base, as one Rapier multibody, stepped by a bare pipeline
+/// (or, from [`Pendulum::chain`], a longer chain of revolute links; more bodies, chains and
+/// impulse joints can be added).
 struct Pendulum {
     pipeline: rapier3d_f64::prelude::PhysicsPipeline,
     params: rapier3d_f64::prelude::IntegrationParameters,
@@ -181,35 +185,23 @@ struct Pendulum {
     joint: rapier3d_f64::prelude::MultibodyJointHandle,
 }
 
+/// A chain link: its revolute joint's axis and the joint's anchor on the parent link.
+type ChainLink = (rapier3d_f64::prelude::Vector, rapier3d_f64::prelude::Vector);
+
 impl Pendulum {
     fn new() -> Pendulum {
+        use rapier3d_f64::prelude::Vector;
+        Pendulum::chain(&[(Vector::X, Vector::ZERO), (Vector::Y, Vector::new(0.0, 0.0, -0.4))])
+    }
+
+    /// A chain of revolute links on a fixed base, as one multibody.
+    fn chain(chain: &[ChainLink]) -> Pendulum {
         use rapier3d_f64::prelude::*;
         let mut bodies = RigidBodySet::new();
         let mut multibody_joints = MultibodyJointSet::new();
         let base = bodies.insert(RigidBodyBuilder::fixed().build());
-        let mut parent = base;
         let mut links = Vec::new();
-        let mut joint = None;
-        for (i, axis) in [Vector::X, Vector::Y].into_iter().enumerate() {
-            let mp = MassProperties::with_inertia_matrix(
-                Vector::new(0.0, 0.1, -0.2),
-                1.0 + i as f64,
-                nalgebra::Matrix3::new(0.02, 0.001, 0.0, 0.001, 0.03, 0.002, 0.0, 0.002, 0.04).into(),
-            );
-            let body = bodies.insert(
-                RigidBodyBuilder::dynamic()
-                    .additional_mass_properties(mp)
-                    .can_sleep(false)
-                    .build(),
-            );
-            let j = RevoluteJointBuilder::new(axis)
-                .local_anchor1(Vector::new(0.0, 0.0, if i == 0 { 0.0 } else { -0.4 }))
-                .build();
-            let h = multibody_joints.insert(parent, body, j, true).unwrap();
-            joint.get_or_insert(h);
-            links.push(body);
-            parent = body;
-        }
+        let joint = add_chain(&mut bodies, &mut multibody_joints, base, chain, &mut links);
         Pendulum {
             pipeline: PhysicsPipeline::new(),
             params: IntegrationParameters::default(),
@@ -224,8 +216,54 @@ impl Pendulum {
             ccd: CCDSolver::new(),
             root: base,
             links,
-            joint: joint.unwrap(),
+            joint,
         }
+    }
+
+    /// A chain appended to `parent` (of this multibody, or a new fixed base for a second one);
+    /// its links are appended to `links`.
+    fn add_chain(&mut self, parent: rapier3d_f64::prelude::RigidBodyHandle, chain: &[ChainLink]) {
+        add_chain(
+            &mut self.bodies,
+            &mut self.multibody_joints,
+            parent,
+            chain,
+            &mut self.links,
+        );
+    }
+
+    /// A body's pose as the next step starts from it (a link's from the forward kinematics).
+    fn pose(&mut self, body: rapier3d_f64::prelude::RigidBodyHandle) -> rapier3d_f64::prelude::Pose {
+        let Some(link) = self.multibody_joints.rigid_body_link(body).copied() else {
+            return *self.bodies[body].position();
+        };
+        let mb = self.multibody_joints.get_multibody_mut(link.multibody).unwrap();
+        mb.forward_kinematics(&self.bodies, true);
+        *mb.link(link.id).unwrap().local_to_world()
+    }
+
+    /// Joins `body2` to `body1` by an impulse joint whose frames coincide where the bodies are
+    /// now (a fixed joint: a weld, six rows).
+    fn join(
+        &mut self,
+        body1: rapier3d_f64::prelude::RigidBodyHandle,
+        body2: rapier3d_f64::prelude::RigidBodyHandle,
+        joint: impl Into<rapier3d_f64::prelude::GenericJoint>,
+    ) -> rapier3d_f64::prelude::ImpulseJointHandle {
+        use rapier3d_f64::prelude::*;
+        let mut joint = joint.into();
+        let frame1 = Pose::new(Vector::new(0.03, -0.02, -0.1), Vector::new(0.1, 0.2, -0.3));
+        let frame2 = self.pose(body2).inverse() * self.pose(body1) * frame1;
+        joint.set_local_frame1(frame1).set_local_frame2(frame2);
+        self.impulse_joints.insert(body1, body2, joint, true)
+    }
+
+    fn weld(
+        &mut self,
+        body1: rapier3d_f64::prelude::RigidBodyHandle,
+        body2: rapier3d_f64::prelude::RigidBodyHandle,
+    ) -> rapier3d_f64::prelude::ImpulseJointHandle {
+        self.join(body1, body2, rapier3d_f64::prelude::FixedJointBuilder::new())
     }
 
     fn step(&mut self, n: usize) {
@@ -262,6 +300,38 @@ impl Pendulum {
         }
         out
     }
+}
+
+/// Appends a chain of revolute links to `parent` (masses 1, 2, 3… kg, the same offset centre
+/// of mass and inertia); returns the first joint.
+fn add_chain(
+    bodies: &mut rapier3d_f64::prelude::RigidBodySet,
+    multibody_joints: &mut rapier3d_f64::prelude::MultibodyJointSet,
+    mut parent: rapier3d_f64::prelude::RigidBodyHandle,
+    chain: &[ChainLink],
+    links: &mut Vec<rapier3d_f64::prelude::RigidBodyHandle>,
+) -> rapier3d_f64::prelude::MultibodyJointHandle {
+    use rapier3d_f64::prelude::*;
+    let mut joint = None;
+    for (i, &(axis, anchor)) in chain.iter().enumerate() {
+        let mp = MassProperties::with_inertia_matrix(
+            Vector::new(0.0, 0.1, -0.2),
+            1.0 + i as f64,
+            nalgebra::Matrix3::new(0.02, 0.001, 0.0, 0.001, 0.03, 0.002, 0.0, 0.002, 0.04).into(),
+        );
+        let body = bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .additional_mass_properties(mp)
+                .can_sleep(false)
+                .build(),
+        );
+        let j = RevoluteJointBuilder::new(axis).local_anchor1(anchor).build();
+        let h = multibody_joints.insert(parent, body, j, true).unwrap();
+        joint.get_or_insert(h);
+        links.push(body);
+        parent = body;
+    }
+    joint.unwrap()
 }
 
 /// A named change to a pendulum between steps.
@@ -426,4 +496,241 @@ fn without_implicit_velocity_terms_the_constraints_matrix_serves_the_free_motion
     let apart = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
     // Measured: 9.4e-4 (m, rad/s, quaternion entries) after 5 s at Rapier's default 60 Hz.
     assert!(apart > 0.0 && apart < 2e-3, "the forms are {apart} apart");
+}
+
+/// A revolute chain hanging from its parent: axes X, Y, Z in turn from `first_axis`, each
+/// joint 0.25 m below its parent's and a little aside, towards `side` (so that six of them are
+/// not degenerate for a weld); with `side` 0, the first joint at the parent's origin.
+fn arm(n: usize, first_axis: usize, side: f64) -> Vec<ChainLink> {
+    use rapier3d_f64::prelude::Vector;
+    (0..n)
+        .map(|i| {
+            let axis = [Vector::X, Vector::Y, Vector::Z][(first_axis + i) % 3];
+            let anchor = Vector::new(0.04, side * (0.05 + 0.02 * i as f64), -0.25);
+            (axis, if i == 0 && side == 0.0 { Vector::ZERO } else { anchor })
+        })
+        .collect()
+}
+
+/// A bare Rapier world with impulse joints (welds) on multibodies, and those joints.
+type Joined = (Pendulum, Vec<rapier3d_f64::prelude::ImpulseJointHandle>);
+
+/// A world's description and its builder.
+type NamedWorld = (&'static str, fn() -> Joined);
+
+/// The pendulum's last link welded to the fixed ground: six rows on two DoF.
+fn pendulum_welded_to_the_ground() -> Joined {
+    let mut p = Pendulum::new();
+    let weld = p.weld(p.root, p.links[1]);
+    (p, vec![weld])
+}
+
+/// The pendulum's last link welded to its first: six rows, relative Jacobians within one
+/// multibody, on one DoF.
+fn pendulum_welded_to_itself() -> Joined {
+    let mut p = Pendulum::new();
+    let weld = p.weld(p.links[0], p.links[1]);
+    (p, vec![weld])
+}
+
+/// A free rigid body (not a multibody link) near the pendulum's last link, which `joint` joins
+/// to it.
+fn pendulum_holding_a_free_body(joint: rapier3d_f64::prelude::GenericJoint) -> Joined {
+    use rapier3d_f64::prelude::*;
+    let mut p = Pendulum::new();
+    let at = p.pose(p.links[1]) * Pose::from_translation(Vector::new(0.1, 0.05, -0.3));
+    let mp = MassProperties::with_inertia_matrix(
+        Vector::new(0.02, -0.01, 0.03),
+        1.5,
+        nalgebra::Matrix3::new(0.03, 0.002, 0.001, 0.002, 0.02, 0.0, 0.001, 0.0, 0.025).into(),
+    );
+    let body = p.bodies.insert(
+        RigidBodyBuilder::dynamic()
+            .pose(at)
+            .additional_mass_properties(mp)
+            .can_sleep(false)
+            .build(),
+    );
+    let joint = p.join(p.links[1], body, joint);
+    (p, vec![joint])
+}
+
+/// The pendulum's last link welded to a free body: the body's side of the rows is a rigid
+/// body's six velocities.
+fn pendulum_welded_to_a_free_body() -> Joined {
+    pendulum_holding_a_free_body(rapier3d_f64::prelude::FixedJointBuilder::new().build().into())
+}
+
+/// The free body on a hinge with a motor and a limit that gravity reaches: the five locked
+/// rows form a block between the motor's row and the limit's, which (bounded) stay row by row.
+fn pendulum_hinged_to_a_free_body() -> Joined {
+    use rapier3d_f64::prelude::*;
+    let hinge = RevoluteJointBuilder::new(Vector::new(0.6, 0.0, 0.8))
+        .limits([-0.02, 0.02])
+        .motor_velocity(0.3, 0.5)
+        .motor_max_force(0.002)
+        .build();
+    pendulum_holding_a_free_body(hinge.into())
+}
+
+/// Two 4-DoF arms, two multibodies, welded hand to hand (as bimanual's arms by the payload).
+fn two_arms_welded_together() -> Joined {
+    use rapier3d_f64::prelude::*;
+    let mut p = Pendulum::chain(&arm(4, 0, 1.0));
+    let at = Vector::new(0.3, 0.6, 0.1);
+    let base = p.bodies.insert(RigidBodyBuilder::fixed().translation(at).build());
+    p.add_chain(base, &arm(4, 0, 1.0));
+    let weld = p.weld(p.links[3], p.links[7]);
+    (p, vec![weld])
+}
+
+/// One multibody: a link swinging from the base with two 4-DoF branches, their tips welded
+/// together (a loop within the multibody: the rows are relative Jacobians over the eight
+/// branch joints, as in bimanual's single-multibody form).
+fn branches_welded_together() -> Joined {
+    let mut p = Pendulum::chain(&arm(1, 0, 0.0));
+    let trunk = p.links[0];
+    p.add_chain(trunk, &arm(4, 1, 1.0));
+    p.add_chain(trunk, &arm(4, 2, -1.0));
+    let weld = p.weld(p.links[4], p.links[8]);
+    (p, vec![weld])
+}
+
+/// A 7-DoF arm's last link welded to the fixed ground: one self-motion left, and a weld matrix
+/// ill-conditioned enough that Gauss–Seidel needs thousands of iterations.
+fn arm_welded_to_the_ground() -> Joined {
+    let mut p = Pendulum::chain(&arm(7, 0, 1.0));
+    let weld = p.weld(p.root, p.links[6]);
+    (p, vec![weld])
+}
+
+/// Every link's pose and velocity and every joint's reported impulses (locked axes, motors,
+/// limits: the step's, summed over its substeps by patch 1), after each of `steps` steps of the
+/// world `build` makes, with the multibody joints solved `direct`ly (patch 11) or not, and
+/// `passes` biased and as many unbiased solver passes per substep.
+fn joined_run(build: fn() -> Joined, direct: bool, passes: usize, steps: usize) -> Vec<f64> {
+    let (mut p, joints) = build();
+    p.params.direct_multibody_joint_solve = direct;
+    p.params.num_internal_pgs_iterations = passes;
+    p.params.num_internal_stabilization_iterations = passes;
+    let mut out = Vec::new();
+    for _ in 0..steps {
+        p.step(1);
+        out.extend(p.state());
+        for &j in &joints {
+            let joint = p.impulse_joints.get(j).unwrap();
+            out.extend(joint.impulses.iter());
+            out.extend(joint.data.motors.iter().map(|m| m.impulse));
+            out.extend(joint.data.limits.iter().map(|l| l.impulse));
+        }
+    }
+    out
+}
+
+/// The largest difference of two runs, relative to magnitudes above 1.
+fn apart(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs() / y.abs().max(1.0))
+        .fold(0.0f64, f64::max)
+}
+
+#[test]
+fn a_singular_weld_is_solved_row_by_row_as_without_the_direct_solve() {
+    // Patch 11: a weld's six rows on fewer than six DoF make a singular matrix, which the
+    // block solve leaves to Gauss–Seidel: the run with `direct_multibody_joint_solve` must
+    // then be the run without it, bit for bit (and finite), the weld loaded by gravity.
+    let worlds: [NamedWorld; 2] = [
+        ("to the ground, two DoF", pendulum_welded_to_the_ground),
+        ("to itself, one DoF", pendulum_welded_to_itself),
+    ];
+    for (what, build) in worlds {
+        for passes in [1, 3] {
+            let direct = joined_run(build, true, passes, 60);
+            let rows = joined_run(build, false, passes, 60);
+            assert!(direct.iter().all(|x| x.is_finite()), "{what}: not finite");
+            let same = direct.iter().zip(&rows).all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(
+                same,
+                "{what}, {passes} passes: the direct run differs by {:.3e}",
+                apart(&direct, &rows)
+            );
+            let impulse = direct[direct.len() - 18..].iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            assert!(impulse > 1e-5, "{what}: the weld carries nothing ({impulse})");
+        }
+    }
+}
+
+#[test]
+fn the_direct_joint_solve_is_converged_gauss_seidel_on_a_bare_world() {
+    // Patch 11 on a bare Rapier world: one biased and one stabilization pass of the direct
+    // solve must give the run Gauss–Seidel converges to (500 passes of each kind), where one
+    // pass of each by Gauss–Seidel stays apart (so the blocks were used): on a weld to a free
+    // rigid body, a weld between two multibodies and one closing a loop within a multibody.
+    // Measured: 5.4e-14, 5.2e-13 and 2.0e-12 from converged Gauss–Seidel; one Gauss–Seidel
+    // pass 2.1e-2, 2.4e-2 and 7.0e-2 from it.
+    let worlds: [NamedWorld; 3] = [
+        ("a weld to a free body", pendulum_welded_to_a_free_body),
+        ("two arms welded together", two_arms_welded_together),
+        ("a loop within one multibody", branches_welded_together),
+    ];
+    for (what, build) in worlds {
+        let direct = joined_run(build, true, 1, 60);
+        let converged = joined_run(build, false, 500, 60);
+        let one_pass = joined_run(build, false, 1, 60);
+        let (worst, unconverged) = (apart(&direct, &converged), apart(&one_pass, &converged));
+        assert!(
+            worst <= 1e-10,
+            "{what}: direct and converged Gauss–Seidel differ by {worst:.3e}"
+        );
+        assert!(
+            unconverged >= 1e-3,
+            "{what}: one Gauss–Seidel pass is already {unconverged:.3e} away"
+        );
+    }
+    // An ill-conditioned weld (a 7-DoF arm's hand to the ground), where Gauss–Seidel needs
+    // 10 000 passes; more passes only repeat the exact solve. Measured: 2.4e-9 and 5.3e-13.
+    let direct = joined_run(arm_welded_to_the_ground, true, 1, 3);
+    let converged = joined_run(arm_welded_to_the_ground, false, 10_000, 3);
+    let repeated = joined_run(arm_welded_to_the_ground, true, 5, 3);
+    let (worst, again) = (apart(&direct, &converged), apart(&direct, &repeated));
+    assert!(
+        worst <= 1e-8,
+        "the 7-DoF arm: direct and converged Gauss–Seidel differ by {worst:.3e}"
+    );
+    assert!(
+        again <= 1e-11,
+        "the 7-DoF arm: five direct passes differ from one by {again:.3e}"
+    );
+}
+
+#[test]
+fn bounded_rows_beside_a_direct_block_converge_to_gauss_seidels_solution() {
+    // Patch 11 groups only a joint's unbounded rows: a hinge between the pendulum and a free
+    // body has its motor's row (force-limited, saturated here), five locked rows (one block)
+    // and its limit's row (reached under gravity), in that order. Were the motor's row solved
+    // in the block, unprojected, its impulse would pass its bound and the converged runs part.
+    // The bounded rows still need Gauss–Seidel's passes, so one direct pass is not converged
+    // here (unlike a weld alone).
+    // Measured: 7.0e-14 between 500 passes of each; one direct pass 7.2e-2 away.
+    let build = pendulum_hinged_to_a_free_body;
+    let direct = joined_run(build, true, 500, 60);
+    let converged = joined_run(build, false, 500, 60);
+    let one_pass = joined_run(build, true, 1, 60);
+    let (worst, unconverged) = (apart(&direct, &converged), apart(&one_pass, &converged));
+    assert!(
+        worst <= 1e-10,
+        "direct and Gauss–Seidel at 500 passes differ by {worst:.3e}"
+    );
+    assert!(unconverged >= 1e-3, "one direct pass is already {unconverged:.3e} away");
+    // The last step's motor and limit impulses about the hinge's axis (AngX): the motor at its
+    // bound (0.002 N·m over the step), the limit pushing.
+    let n = direct.len();
+    let (motor, limit) = (direct[n - 12 + 3], direct[n - 6 + 3]);
+    assert!(
+        (motor + 0.002 / 60.0).abs() < 1e-15,
+        "the motor is not saturated ({motor:e})"
+    );
+    assert!(limit.abs() > 1e-3, "the limit is not reached ({limit:e})");
 }

@@ -21,6 +21,9 @@
 //! two-pass form) moved it by up to 6e-9 after 1.5 s, which the stiff joint PD and the
 //! unconverged welds amplify. The reference was therefore re-recorded with that change, right
 //! after the patched engine (patches 1–9) had reproduced the previous recording bit for bit.
+//! All four were re-recorded once more for the same reason when the inverse dynamics came to
+//! take the links' moments in axis frames (up to 5.7e-9 after 1.5 s), right after the engine
+//! with patch 11 had reproduced them.
 //!
 //! Regenerate the reference only on purpose, for a change that is meant to alter the physics
 //! or the rounding of bimanual's own loop, and only after checking the unchanged engine against

@@ -64,7 +64,7 @@ pub struct PhysicsOverrides {
     pub physics_rate_hz: Option<f64>,
     /// Rapier substeps per physics step.
     pub substeps: Option<usize>,
-    /// PGS iterations per substep.
+    /// Solver passes per substep (`PhysicsSettings::pgs_iterations`).
     pub pgs_iterations: Option<usize>,
     /// Gravitational acceleration in the root frame (m/s²).
     pub gravity_m_s2: Option<[f64; 3]>,

@@ -123,7 +123,8 @@ pub struct Scenario {
     pub physics_rate_hz: Option<f64>,
     /// `[simulation] substeps`: Rapier substeps per physics step.
     pub substeps: Option<usize>,
-    /// `[simulation] pgs_iterations`: PGS iterations per substep.
+    /// `[simulation] pgs_iterations`: solver passes per substep (default 1: each solves the weld
+    /// exactly).
     pub pgs_iterations: Option<usize>,
     /// `[simulation] feedforward`: gravity compensation and load sharing on or off.
     pub feedforward: Option<bool>,

@@ -52,6 +52,49 @@ fn gravity_torques_are_the_gradient_of_potential_energy() {
     }
 }
 
+/// `Chain::set_inertials` replaces what the dynamics uses, not only what `inertials()` returns:
+/// the gravity torques of an arm given other masses, centres of mass and inertias are the
+/// gradient of the potential energy those link-frame properties give.
+#[test]
+fn replaced_inertials_are_the_ones_the_dynamics_uses() {
+    let mut arm = humanoid_arm("left");
+    let heavier: Vec<_> = arm
+        .inertials()
+        .iter()
+        .enumerate()
+        .map(|(i, inertial)| bimanual_kinematics::Inertial {
+            mass_kg: 2.0 * inertial.mass_kg + 0.1 * i as f64,
+            com_m: inertial.com_m + Vector3::new(0.01, -0.02, 0.03 * i as f64),
+            inertia_kg_m2: inertial.inertia_kg_m2 * 1.5,
+        })
+        .collect();
+    arm.set_inertials(heavier).unwrap();
+    let mut work = DynamicsWork::new(7);
+    let mut rng = SplitMix64::new(52);
+    for _ in 0..20 {
+        let q = random_q(&arm, &mut rng);
+        let mut tau = [0.0; 7];
+        arm.gravity_torques(&q, &G, &mut work, &mut tau).unwrap();
+        for i in 0..7 {
+            let h = 1e-6;
+            let (mut qp, mut qm) = (q.clone(), q.clone());
+            qp[i] += h;
+            qm[i] -= h;
+            let dv = (potential(&arm, &qp) - potential(&arm, &qm)) / (2.0 * h);
+            assert!((tau[i] - dv).abs() < 1e-6, "joint {i}: {} vs {dv}", tau[i]);
+        }
+    }
+    // The mass matrix too: the links' kinetic energy with the new inertias.
+    for _ in 0..10 {
+        let q = random_q(&arm, &mut rng);
+        let qd = random_vec(7, 1.0, &mut rng);
+        let qdv = nalgebra::DVector::from_vec(qd.clone());
+        let t_model = 0.5 * (qdv.transpose() * mass_matrix(&arm, &q) * &qdv)[0];
+        let t_fd = kinetic_energy_by_differences(&arm, &q, &qd);
+        assert!((t_model - t_fd).abs() < 1e-7 * (1.0 + t_fd), "{t_model} vs {t_fd}");
+    }
+}
+
 /// Mass matrix column by column from inverse dynamics without gravity.
 fn mass_matrix(arm: &Chain, q: &[f64]) -> DMatrix<f64> {
     let n = arm.dof();
@@ -68,6 +111,31 @@ fn mass_matrix(arm: &Chain, q: &[f64]) -> DMatrix<f64> {
     m
 }
 
+/// ½ m v_c² + ½ ωᵀ I ω of the links, with velocities from differences of link poses
+/// (independent of the dynamics code).
+fn kinetic_energy_by_differences(arm: &Chain, q: &[f64], qd: &[f64]) -> f64 {
+    let n = arm.dof();
+    let h = 1e-6;
+    let shifted = |s: f64| -> Vec<f64> { q.iter().zip(qd).map(|(a, b)| a + s * b).collect() };
+    let (cp, cm) = (coms(arm, &shifted(h)), coms(arm, &shifted(-h)));
+    let mut fp = vec![Pose::identity(); n];
+    let mut fm = vec![Pose::identity(); n];
+    let mut f0 = vec![Pose::identity(); n];
+    arm.frames_into(&shifted(h), &mut fp).unwrap();
+    arm.frames_into(&shifted(-h), &mut fm).unwrap();
+    arm.frames_into(q, &mut f0).unwrap();
+    let mut t = 0.0;
+    for i in 0..n {
+        let inertial = arm.inertials()[i];
+        let v = (cp[i] - cm[i]) / (2.0 * h);
+        let w = so3_log(&(fp[i].rotation * fm[i].rotation.inverse())) / (2.0 * h);
+        let r = f0[i].rotation.matrix();
+        let inertia = r * inertial.inertia_kg_m2 * r.transpose();
+        t += 0.5 * inertial.mass_kg * v.norm_squared() + 0.5 * w.dot(&(inertia * w));
+    }
+    t
+}
+
 #[test]
 fn mass_matrix_gives_the_kinetic_energy_of_the_links() {
     let arm = humanoid_arm("right");
@@ -79,25 +147,7 @@ fn mass_matrix_gives_the_kinetic_energy_of_the_links() {
         assert!((&m - m.transpose()).amax() < 1e-12, "M symmetric");
         let qdv = nalgebra::DVector::from_vec(qd.clone());
         let t_model = 0.5 * (qdv.transpose() * &m * &qdv)[0];
-        // Independent: ½ m v_c² + ½ ωᵀ I ω with velocities from differences of link poses.
-        let h = 1e-6;
-        let shifted = |s: f64| -> Vec<f64> { q.iter().zip(&qd).map(|(a, b)| a + s * b).collect() };
-        let (cp, cm) = (coms(&arm, &shifted(h)), coms(&arm, &shifted(-h)));
-        let mut fp = vec![Pose::identity(); 7];
-        let mut fm = vec![Pose::identity(); 7];
-        let mut f0 = vec![Pose::identity(); 7];
-        arm.frames_into(&shifted(h), &mut fp).unwrap();
-        arm.frames_into(&shifted(-h), &mut fm).unwrap();
-        arm.frames_into(&q, &mut f0).unwrap();
-        let mut t_fd = 0.0;
-        for i in 0..7 {
-            let inertial = arm.inertials()[i];
-            let v = (cp[i] - cm[i]) / (2.0 * h);
-            let w = so3_log(&(fp[i].rotation * fm[i].rotation.inverse())) / (2.0 * h);
-            let r = f0[i].rotation.matrix();
-            let inertia = r * inertial.inertia_kg_m2 * r.transpose();
-            t_fd += 0.5 * inertial.mass_kg * v.norm_squared() + 0.5 * w.dot(&(inertia * w));
-        }
+        let t_fd = kinetic_energy_by_differences(&arm, &q, &qd);
         assert!((t_model - t_fd).abs() < 1e-7 * (1.0 + t_fd), "{t_model} vs {t_fd}");
     }
 }

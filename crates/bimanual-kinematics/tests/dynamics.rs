@@ -32,13 +32,12 @@ fn potential(arm: &Chain, q: &[f64]) -> f64 {
         .sum()
 }
 
-#[test]
-fn gravity_torques_are_the_gradient_of_potential_energy() {
-    let arm = humanoid_arm("left");
+/// Asserts at `samples` random postures that the gravity torques are the gradient of the
+/// potential energy of the links (central differences of `potential`).
+fn assert_gravity_is_the_potential_gradient(arm: &Chain, rng: &mut SplitMix64, samples: usize) {
     let mut work = DynamicsWork::new(7);
-    let mut rng = SplitMix64::new(51);
-    for _ in 0..100 {
-        let q = random_q(&arm, &mut rng);
+    for _ in 0..samples {
+        let q = random_q(arm, rng);
         let mut tau = [0.0; 7];
         arm.gravity_torques(&q, &G, &mut work, &mut tau).unwrap();
         for i in 0..7 {
@@ -46,10 +45,15 @@ fn gravity_torques_are_the_gradient_of_potential_energy() {
             let (mut qp, mut qm) = (q.clone(), q.clone());
             qp[i] += h;
             qm[i] -= h;
-            let dv = (potential(&arm, &qp) - potential(&arm, &qm)) / (2.0 * h);
+            let dv = (potential(arm, &qp) - potential(arm, &qm)) / (2.0 * h);
             assert!((tau[i] - dv).abs() < 1e-6, "joint {i}: {} vs {dv}", tau[i]);
         }
     }
+}
+
+#[test]
+fn gravity_torques_are_the_gradient_of_potential_energy() {
+    assert_gravity_is_the_potential_gradient(&humanoid_arm("left"), &mut SplitMix64::new(51), 100);
 }
 
 /// `Chain::set_inertials` replaces what the dynamics uses, not only what `inertials()` returns:
@@ -69,21 +73,8 @@ fn replaced_inertials_are_the_ones_the_dynamics_uses() {
         })
         .collect();
     arm.set_inertials(heavier).unwrap();
-    let mut work = DynamicsWork::new(7);
     let mut rng = SplitMix64::new(52);
-    for _ in 0..20 {
-        let q = random_q(&arm, &mut rng);
-        let mut tau = [0.0; 7];
-        arm.gravity_torques(&q, &G, &mut work, &mut tau).unwrap();
-        for i in 0..7 {
-            let h = 1e-6;
-            let (mut qp, mut qm) = (q.clone(), q.clone());
-            qp[i] += h;
-            qm[i] -= h;
-            let dv = (potential(&arm, &qp) - potential(&arm, &qm)) / (2.0 * h);
-            assert!((tau[i] - dv).abs() < 1e-6, "joint {i}: {} vs {dv}", tau[i]);
-        }
-    }
+    assert_gravity_is_the_potential_gradient(&arm, &mut rng, 20);
     // The mass matrix too: the links' kinetic energy with the new inertias.
     for _ in 0..10 {
         let q = random_q(&arm, &mut rng);

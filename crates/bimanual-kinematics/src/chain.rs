@@ -445,10 +445,10 @@ impl Chain {
 
 /// `inertial` (in a link's frame) in its joint's axis frame, `axis_from_link` away.
 fn in_axis_frame(axis_from_link: &Pose, inertial: &Inertial) -> Inertial {
-    let r = axis_from_link.rotation.matrix();
+    let (com_m, inertia_kg_m2) = crate::mechanics::inertial_in(inertial, axis_from_link);
     Inertial {
         mass_kg: inertial.mass_kg,
-        com_m: r * inertial.com_m + axis_from_link.translation.vector,
-        inertia_kg_m2: r * inertial.inertia_kg_m2 * r.transpose(),
+        com_m,
+        inertia_kg_m2,
     }
 }

@@ -102,12 +102,7 @@ fn check(single_multibody: bool, implicit: bool, weld: Weld, file: &str) {
         .split_whitespace()
         .map(|x| x.parse().unwrap())
         .collect();
-    assert_eq!(ours.len(), reference.len());
-    let worst = ours
-        .iter()
-        .zip(&reference)
-        .map(|(a, b)| (a - b).abs() / b.abs().max(1.0))
-        .fold(0.0f64, f64::max);
+    let worst = apart(&ours, &reference);
     assert!(worst <= 1e-12, "the run moved from its reference by {worst:.3e}");
 }
 
@@ -153,11 +148,7 @@ fn the_direct_weld_solve_is_converged_gauss_seidel() {
             s.single_multibody = single;
             (s.direct_weld_solve, s.pgs_iterations, s.stabilization_iterations) = (false, 400, 400);
         });
-        let worst = direct
-            .iter()
-            .zip(&converged)
-            .map(|(a, b)| (a - b).abs() / b.abs().max(1.0))
-            .fold(0.0f64, f64::max);
+        let worst = apart(&direct, &converged);
         assert!(
             worst <= 1e-10,
             "single multibody {single}: direct and converged Gauss–Seidel differ by {worst:.3e}"

@@ -21,7 +21,9 @@ mod file;
 mod live;
 pub mod messages;
 mod metadata;
+mod positioned;
 pub use metadata::PhysicsLog;
+use positioned::{FILE_BUFFER_BYTES, PositionedFile};
 pub mod read;
 mod recover;
 mod salvage;
@@ -35,7 +37,6 @@ mod writer;
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::thread::JoinHandle;
@@ -295,7 +296,11 @@ impl RunLog {
         };
         let (file, paths) = match file {
             Some((f, temp, target)) => (
-                Some((BufWriter::with_capacity(1 << 20, f), options.compression)),
+                Some((
+                    PositionedFile::new(f, FILE_BUFFER_BYTES)
+                        .map_err(|e| log_error(format!("cannot write the log file: {e}")))?,
+                    options.compression,
+                )),
                 Some((temp, target)),
             ),
             None => (None, None),

@@ -3,13 +3,14 @@
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufWriter, Read};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use mcap::McapError;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
 use super::file::{check_target, create_temp, move_into_place};
+use super::positioned::{FILE_BUFFER_BYTES, PositionedFile};
 use super::salvage::{Flow, Salvage};
 use super::writer::{CHUNK_BYTES, describe, write_options};
 use super::{LogCompression, log_error};
@@ -52,7 +53,9 @@ pub fn recover(partial: &Path, out: &Path, overwrite: bool) -> Result<RecoverRep
         .len();
     let dir = check_target(out, overwrite)?;
     let (temp_file, temp) = create_temp(&dir, out)?;
-    let outcome = salvage(&mut file, len, partial, BufWriter::with_capacity(1 << 20, temp_file));
+    let outcome = PositionedFile::new(temp_file, FILE_BUFFER_BYTES)
+        .map_err(|e| log_error(format!("cannot write '{}': {e}", temp.display())))
+        .and_then(|dst| salvage(&mut file, len, partial, dst));
     match outcome {
         Ok(mut report) => match move_into_place(&temp, out, overwrite) {
             Ok(()) => {
@@ -73,7 +76,7 @@ pub fn recover(partial: &Path, out: &Path, overwrite: bool) -> Result<RecoverRep
 
 /// Copies every complete record of `src` into a new MCAP written to `dst`, then finishes and
 /// syncs it.
-fn salvage(src: &mut File, len: u64, name: &Path, dst: BufWriter<File>) -> Result<RecoverReport, SimError> {
+fn salvage(src: &mut File, len: u64, name: &Path, dst: PositionedFile) -> Result<RecoverReport, SimError> {
     let shown = name.display().to_string();
     let write_err = |e: McapError| log_error(format!("writing the recovered log failed: {}", describe(&e)));
     let w = write_options(Some(CHUNK_BYTES as u64), LogCompression::default())
@@ -120,8 +123,8 @@ fn salvage(src: &mut File, len: u64, name: &Path, dst: BufWriter<File>) -> Resul
     s.w.finish().map_err(write_err)?;
     let file =
         s.w.into_inner()
-            .into_inner()
-            .map_err(|e| log_error(format!("writing the recovered log failed: {}", e.error())))?;
+            .into_file()
+            .map_err(|e| log_error(format!("writing the recovered log failed: {e}")))?;
     file.sync_all()
         .map_err(|e| log_error(format!("syncing the recovered log failed: {e}")))?;
     Ok(s.report)

@@ -3,13 +3,12 @@
 //! written to the recovered file under its own ids.
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::BufWriter;
 
 use mcap::records::{MessageHeader, Metadata, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::{McapError, Writer};
 
+use super::positioned::PositionedFile;
 use super::recover::RecoverReport;
 use super::writer::describe;
 use super::{LOG_EPOCH_NS, log_error};
@@ -66,7 +65,7 @@ pub(super) enum Flow {
 
 /// The recovered file being written, and the source's schema and channel ids mapped to its own.
 pub(super) struct Salvage {
-    pub(super) w: Writer<BufWriter<File>>,
+    pub(super) w: Writer<PositionedFile>,
     pub(super) schemas: BTreeMap<u16, u16>,
     pub(super) channels: BTreeMap<u16, u16>,
     pub(super) report: RecoverReport,

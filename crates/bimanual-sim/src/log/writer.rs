@@ -3,8 +3,6 @@
 //! each is complete) and to the live view.
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::BufWriter;
 use std::sync::mpsc::{Receiver, SyncSender};
 
 use foxglove::Encode;
@@ -15,6 +13,7 @@ use mcap::{McapError, WriteOptions, Writer};
 use super::encode::SampleMessages;
 use super::live::Live;
 use super::messages::{InternalForce, TrackingError, WrenchStamped};
+use super::positioned::PositionedFile;
 use super::scene::Scene;
 use super::tf::TfTree;
 use super::topics::{self, Every, TOPIC_COUNT, Topic};
@@ -102,7 +101,7 @@ pub(super) const CHUNK_BYTES: usize = 256 << 10;
 
 /// The MCAP file being written.
 pub(super) struct Out {
-    w: Writer<BufWriter<File>>,
+    w: Writer<PositionedFile>,
     channel: [Option<u16>; TOPIC_COUNT],
     seq: [u32; TOPIC_COUNT],
     /// Message bytes in the chunk being written.
@@ -200,7 +199,7 @@ pub(super) fn write_options(chunk_size: Option<u64>, compression: LogCompression
 
 /// Opens the MCAP file: the `bimanual.run` metadata, every schema and channel, and the robot
 /// description at the first instant.
-fn open_file(file: BufWriter<File>, compression: LogCompression, c: &LogContext) -> Result<Out, String> {
+fn open_file(file: PositionedFile, compression: LogCompression, c: &LogContext) -> Result<Out, String> {
     let err = |e: McapError| format!("writing the log failed: {}", describe(&e));
     // Chunks are cut by `Out::send` (see CHUNK_BYTES), not by the mcap writer.
     let mut w = write_options(None, compression).create(file).map_err(err)?;
@@ -246,8 +245,8 @@ fn close_file(mut out: Out, result: BTreeMap<String, String>) -> Result<(), Stri
     let file = out
         .w
         .into_inner()
-        .into_inner()
-        .map_err(|e| format!("writing the log failed: {}", e.error()))?;
+        .into_file()
+        .map_err(|e| format!("writing the log failed: {e}"))?;
     // The summary is written: make the whole file durable before it is moved into place.
     file.sync_all().map_err(|e| format!("syncing the log failed: {e}"))?;
     Ok(())
@@ -255,7 +254,7 @@ fn close_file(mut out: Out, result: BTreeMap<String, String>) -> Result<(), Stri
 
 /// The writer thread's loop: every sample's topics, each group at its rate, until Finish.
 pub(super) fn write_log(
-    file: Option<(BufWriter<File>, LogCompression)>,
+    file: Option<(PositionedFile, LogCompression)>,
     live: Option<Live>,
     c: LogContext,
     mut tree: TfTree,

@@ -24,11 +24,13 @@ def runs():
 @pytest.mark.parametrize("scenario", SCENARIOS)
 @pytest.mark.parametrize("level", LEVELS)
 def test_feedforward_tracking_and_squeeze(runs, scenario, level):
+    """Measured over the nine runs (weld solved directly): position within 3.3e-4 mm, angles
+    2.3e-5 deg, peak squeeze 0.0031 N; the bounds are about three times that."""
     r = runs[(scenario, level, True)]
     s = r.summary()
-    assert max(s.max_position_error_mm) <= 0.45, s.max_position_error_mm
-    assert max(s.max_euler_xyz_error_deg) <= 0.005, s.max_euler_xyz_error_deg
-    assert s.internal["peak_squeeze_n"] <= 5.0
+    assert max(s.max_position_error_mm) <= 1e-3, s.max_position_error_mm
+    assert max(s.max_euler_xyz_error_deg) <= 1e-4, s.max_euler_xyz_error_deg
+    assert s.internal["peak_squeeze_n"] <= 0.01, s.internal["peak_squeeze_n"]
     assert s.internal["torque_saturated_steps"] == [0, 0]
     assert r.physics["feedforward"] is True
 
@@ -77,7 +79,8 @@ def test_internal_force_is_reported(runs):
     assert s.internal["peak_squeeze_n"] == pytest.approx(np.abs(r.squeeze_n).max())
     assert s.internal["rms_internal_force_n"] == pytest.approx(np.sqrt(np.mean(r.internal_force_n**2)))
     assert "|squeeze force| (N)" in str(s)
-    assert r.weld_error.shape == (len(r), 2, 2) and r.weld_error.max() < 1e-4
+    # The weld closes to 2.1e-9 (m and rad) on this run.
+    assert r.weld_error.shape == (len(r), 2, 2) and r.weld_error.max() < 1e-8
 
 
 @pytest.mark.parametrize("scenario, level", [("paper-rmpc", "position"), ("paper-rmrc", "velocity"),

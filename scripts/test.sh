@@ -69,6 +69,16 @@ RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked --quiet
 cargo test --locked
 # The per-step allocation check, on the release build users get (it is ignored in debug).
 cargo test --release --locked -p bimanual-sim --test no_allocation
+# The vendored mcap crate's own tests, where its patches' tests are (third_party/PATCHES.md),
+# with its committed lock; release, as zstd's C code unoptimised takes minutes over their
+# multi-MiB chunks. Its attachment, message and metadata tests read files of the mcap
+# repository that the published crate does not ship, so they are not run.
+# (Its build goes under the workspace's target directory: a target/ inside third_party/ would
+# land in the next sdist.)
+cargo test --release --locked --manifest-path third_party/mcap/Cargo.toml \
+  --target-dir "${CARGO_TARGET_DIR:-$root/target}/vendored-mcap" --lib \
+  --test chunks --test common --test compression --test failed_reservation --test flush \
+  --test handles_time0_messages --test round_trip
 (cd "$root" && python3 -m pytest -q)
 # The documentation site: warnings (a broken link, a docstring that does not match its
 # signature) fail. NO_MKDOCS_2_WARNING silences Material's notice about MkDocs 2.

@@ -186,3 +186,7 @@ mod tests {
         assert!(w.into_file().is_err());
     }
 }
+
+#[cfg(all(test, target_os = "linux"))]
+#[path = "positioned_process_tests.rs"]
+mod process_tests;

@@ -131,8 +131,10 @@ impl Layout {
         stamp_field(t, buf);
         let base = buf.len();
         buf.extend_from_slice(&self.bytes);
+        // The message's own bytes, so that each slot costs one bounds check.
+        let message = &mut buf[base..];
         for (&at, v) in self.slots.iter().zip(values) {
-            buf[base + at..base + at + 8].copy_from_slice(&v.to_le_bytes());
+            message[at..at + 8].copy_from_slice(&v.to_le_bytes());
         }
         buf
     }

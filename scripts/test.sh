@@ -77,7 +77,7 @@ cargo test --release --locked -p bimanual-sim --test no_allocation
 # land in the next sdist.)
 cargo test --release --locked --manifest-path third_party/mcap/Cargo.toml \
   --target-dir "${CARGO_TARGET_DIR:-$root/target}/vendored-mcap" --lib \
-  --test chunks --test common --test compression --test failed_reservation --test flush \
+  --test chunks --test common --test compression --test damaged_chunks --test failed_reservation --test flush \
   --test handles_time0_messages --test round_trip
 (cd "$root" && python3 -m pytest -q)
 # The documentation site: warnings (a broken link, a docstring that does not match its

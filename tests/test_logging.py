@@ -459,6 +459,30 @@ def test_a_damaged_chunk_is_a_log_error_never_wrong_numbers_and_bad_topics_are_r
         read_log(path, topics=["/tf", "/nonexistent"])
 
 
+def test_any_damaged_byte_of_an_lz4_log_is_a_log_error_or_its_data(tmp_path):
+    # A hostile review's fuzz: one byte inside an lz4 chunk's compressed data could decode to a
+    # record length near 2^63, and reading the log panicked or aborted the interpreter (mcap
+    # patch 6; about 5 % of single-byte changes did). 400 bytes spread over the first chunk.
+    path = tmp_path / "lz4.mcap"
+    bimanual.run("paper-rmrc", control_rate_hz=100, engine="rapier", log=path, log_compression="lz4", progress=False)
+    good = path.read_bytes()
+    with open(path, "rb") as f:
+        first = mcap_reader.make_reader(f).get_summary().chunk_indexes[0]
+    damaged = tmp_path / "damaged.mcap"
+    errors = 0
+    stride = max(1, first.chunk_length // 400)
+    for at in range(first.chunk_start_offset, first.chunk_start_offset + first.chunk_length, stride):
+        for flip in (0x80, 0xFF):
+            bad = bytearray(good)
+            bad[at] ^= flip
+            damaged.write_bytes(bytes(bad))
+            try:
+                read_log(damaged)
+            except bimanual.LogError:
+                errors += 1
+    assert errors > 0
+
+
 @pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
 def test_each_compression_reads_back_bit_for_bit_by_both_readers(tmp_path, compression):
     path = tmp_path / f"{compression}.mcap"

@@ -167,3 +167,28 @@ def test_a_full_disk_loses_the_log_not_the_run(tmp_path):
         assert report.messages > 0 and 0 < report.end_s < 10
     finally:
         subprocess.run(["umount", str(disk)], capture_output=True, timeout=30)
+
+
+def test_ctrl_c_is_answered_within_a_second_however_long_the_run(tmp_path):
+    # run() hands Rust about 0.1 s of steps at a time; it used to hand 1/200 of the run, 9 s
+    # of a day-long Rapier run, before Ctrl-C could be seen.
+    import _thread
+    import threading
+
+    day = bimanual.Scenario.load("paper-rmrc").with_values({"trajectory.hold_s": 86_390.0})
+    interrupted_at = []
+
+    def interrupt():
+        interrupted_at.append(time.perf_counter())
+        _thread.interrupt_main()
+
+    timer = threading.Timer(1.0, interrupt)
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            bimanual.run(day, level="velocity", engine="rapier", record="summary", progress=False)
+        answered = time.perf_counter()
+    finally:
+        timer.cancel()
+    assert interrupted_at, "the run ended before the interrupt"
+    assert answered - interrupted_at[0] < 1.0, f"Ctrl-C answered after {answered - interrupted_at[0]:.2f} s"

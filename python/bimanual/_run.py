@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -11,6 +12,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from ._core import Robot, Scenario, Simulation
+
+# Wall time (s) of one call into Rust during run(): how long Ctrl-C and the progress bar wait.
+_CHUNK_S = 0.1
 
 __all__ = ["run", "RunResult", "ArmTrace", "Summary", "scenarios"]
 
@@ -423,11 +427,19 @@ def run(
         print(f"bimanual: live view on ws://{host}:{sim.live_port} "
               "(Foxglove: Open connection → Foxglove WebSocket)", file=sys.stderr, flush=True)
     total = sim.steps_total
-    chunk = max(1, total // 200)
+    # Steps per call into Rust, where Ctrl-C and the bar wait: sized to about a tenth of a
+    # second of work whatever the run's length or pacing (a fixed share of a day-long run was
+    # seconds between checks), at most 1/200 of the run.
+    most = max(1, total // 200)
+    chunk = min(most, 100)
     bar = _Progress(total, f"{scenario.name} {level}", progress)
     try:
         while not sim.done:
+            started = time.perf_counter()
             bar.update(sim.advance(chunk))
+            elapsed = time.perf_counter() - started
+            fits = int(chunk * _CHUNK_S / elapsed) if elapsed > 0 else 2 * chunk
+            chunk = max(1, min(most, 2 * chunk, fits))
     except KeyboardInterrupt as exc:
         bar.close()
         path = sim.finish_log(f"interrupted at t = {sim.time_s:.3f} s")

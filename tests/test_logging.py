@@ -282,6 +282,8 @@ def _bad_inputs(tmp, small_log):
     cut = tmp / "cut.mcap"
     cut.write_bytes(small_log.read_bytes()[:2000])
     (tmp / "taken.json").write_text("{}")
+    (tmp / "link.json").symlink_to("taken.json")
+    (tmp / "dangling.json").symlink_to("gone.json")
     (tmp / "figs-file").write_text("")
     return [
         ("info missing", ["info", tmp / "missing.mcap"], "No such file"),
@@ -293,7 +295,11 @@ def _bad_inputs(tmp, small_log):
         ("plot output is a file", ["plot", small_log, "-o", tmp / "figs-file"], "not a directory"),
         ("layout output exists", ["layout", "-o", tmp / "taken.json"], "--overwrite"),
         ("layout output is a directory", ["layout", "-o", tmp, "--overwrite"], "is a directory"),
-        ("layout missing directory", ["layout", "-o", tmp / "no" / "layout.json"], "No such file"),
+        ("layout missing directory", ["layout", "-o", tmp / "no" / "layout.json"], "does not exist"),
+        ("layout output is a symbolic link", ["layout", "-o", tmp / "link.json", "--overwrite"],
+         "link.json is a symbolic link (to taken.json); only regular files are replaced"),
+        ("layout output is a dangling symbolic link", ["layout", "-o", tmp / "dangling.json"],
+         "is a dangling symbolic link (to gone.json)"),
         ("recover missing", ["recover", tmp / "missing.partial", "-o", tmp / "out.mcap"], "cannot open"),
         ("recover output exists", ["recover", small_log, "-o", tmp / "taken.json"], "exists"),
         ("recover not mcap", ["recover", tmp / "notes.txt", "-o", tmp / "out.mcap"], "not an MCAP file"),
@@ -315,6 +321,7 @@ def test_every_bad_input_is_one_line_on_stderr_and_exit_2(tmp_path, small_log, c
         assert len(lines) == 1 and lines[0].startswith("bimanual: ") and says in lines[0], (name, err)
         assert "Traceback" not in err + out, name
     assert (tmp_path / "taken.json").read_text() == "{}", "an existing output is never replaced"
+    assert not (tmp_path / "gone.json").exists(), "nothing is written through a dangling link"
 
 
 def test_the_cli_errors_are_one_line_in_a_subprocess_too(tmp_path):

@@ -387,7 +387,7 @@ def test_cli_checks_its_outputs_before_the_work(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
     (tmp_path / "d.csv").mkdir()
     assert main(["sweep", str(study), "-o", str(tmp_path / "d.csv"), "--executor", "serial"]) == 2
-    assert "is a folder" in capsys.readouterr().err
+    assert "is a directory" in capsys.readouterr().err
     table = tmp_path / "r.csv"
     assert main(["sweep", str(study), "-o", str(table), "--executor", "serial", "--no-progress"]) == 0
     capsys.readouterr()

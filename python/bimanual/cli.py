@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
+import tempfile
 import threading
 
 import numpy as np
@@ -169,15 +171,19 @@ def _cmd_layout(args: argparse.Namespace) -> int:
     from . import assets
 
     out = Path(args.output)
-    if out.is_dir():
-        print(f"bimanual: {out} is a directory; give a file name with -o", file=sys.stderr)
+    if not _writable(out, args.overwrite):
         return 2
-    if out.exists() and not args.overwrite:
-        print(f"bimanual: {out} exists; pass --overwrite to replace it", file=sys.stderr)
-        return 2
+    name = "bimanual-layout.json" if args.engine == "rapier" else "bimanual-layout-kinematic.json"
     try:
-        name = "bimanual-layout.json" if args.engine == "rapier" else "bimanual-layout-kinematic.json"
-        out.write_text(assets.text(f"foxglove/{name}"))
+        # Through a temporary file beside it: a failed write leaves the old file whole.
+        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.write(assets.text(f"foxglove/{name}"))
+            os.replace(tmp, out)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
     except OSError as exc:
         print(f"bimanual: cannot write {out}: {exc.strerror or exc}", file=sys.stderr)
         return 2
@@ -246,9 +252,15 @@ def _cmd_plot_sweep(args: argparse.Namespace) -> int:
 
 def _writable(out, overwrite: bool) -> bool:
     """An output path a command may write: its folder exists, it is not a folder, and it is
-    new unless ``overwrite``. Checked before the work, not after it."""
+    new unless ``overwrite``, and not a symbolic link (writing through one would replace a file
+    elsewhere). Checked before the work, not after it."""
+    if out.is_symlink():
+        kind = "a symbolic link" if out.exists() else "a dangling symbolic link"
+        print(f"bimanual: {out} is {kind} (to {os.readlink(out)}); only regular files are replaced",
+              file=sys.stderr)
+        return False
     if out.is_dir():
-        print(f"bimanual: {out} is a folder; give a file name", file=sys.stderr)
+        print(f"bimanual: {out} is a directory; give a file name", file=sys.stderr)
         return False
     if not out.parent.is_dir():
         print(f"bimanual: {out.parent} does not exist", file=sys.stderr)

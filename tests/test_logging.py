@@ -464,6 +464,16 @@ def test_a_damaged_chunk_is_a_log_error_never_wrong_numbers_and_bad_topics_are_r
         read_log(path, topics="/tf")
     with pytest.raises(bimanual.ArgumentError, match="'/nonexistent' is not a topic"):
         read_log(path, topics=["/tf", "/nonexistent"])
+    with pytest.raises(bimanual.ArgumentTypeError, match="list of topic names"):
+        read_log(path, topics=5)
+    with pytest.raises(bimanual.ArgumentError, match="'/wrench/bogus', '/wrench/': this log's arms are left, right"):
+        read_log(path, topics=["/wrench/bogus", "/wrench/"])
+    # One arm's wrench topic reads both arms' (the arrays hold both); an iterator is read once.
+    full = read_log(path)
+    some = read_log(path, topics=iter(["/wrench/left"]))
+    np.testing.assert_array_equal(some.wrench_sensor, full.wrench_sensor)
+    np.testing.assert_array_equal(some.wrench_torso, full.wrench_torso)
+    assert len(some.payload_time_s) == 0
 
 
 def test_any_damaged_byte_of_an_lz4_log_is_a_log_error_or_its_data(tmp_path):

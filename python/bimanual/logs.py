@@ -168,7 +168,8 @@ def read_log(path: str | os.PathLike[str], *, topics: list[str] | None = None) -
     """Reads a bimanual MCAP log into arrays, in bulk (a 120 s log in about a second).
 
     ``topics`` limits what is decoded (names from :data:`LOG_TOPICS`, wrenches as
-    ``/wrench/left``...); the fields of topics left out are empty. ``/joint_states`` is always
+    ``/wrench/left``..., where any one arm's reads every arm's, as the wrench arrays hold all
+    arms); the fields of topics left out are empty. ``/joint_states`` is always
     read, since its times are ``time_s``."""
     from ._core import read_log as _read
 
@@ -176,7 +177,10 @@ def read_log(path: str | os.PathLike[str], *, topics: list[str] | None = None) -
 
     path = _check_log_file(path)
     if topics is not None:
-        if isinstance(topics, (str, bytes)) or not all(isinstance(t, str) for t in topics):
+        if isinstance(topics, (str, bytes)) or not hasattr(topics, "__iter__"):
+            raise ArgumentTypeError(f"topics: expected a list of topic names, got {topics!r}")
+        topics = list(topics)  # once: an iterator would be used up by the checks
+        if not all(isinstance(t, str) for t in topics):
             raise ArgumentTypeError(f"topics: expected a list of topic names, got {topics!r}")
         bad = [t for t in topics if t not in LOG_TOPICS and not t.startswith("/wrench/")]
         if bad:
@@ -194,6 +198,10 @@ def read_log(path: str | os.PathLike[str], *, topics: list[str] | None = None) -
         raise LogError(f"'{path}' has no /joint_states messages")
     run_meta = meta["bimanual.run"]
     arms = json.loads(run_meta["arm_names"]) if "arm_names" in run_meta else ["left", "right"]
+    unknown = [t for t in topics or () if t.startswith("/wrench/") and t[len("/wrench/"):] not in arms]
+    if unknown:
+        raise ArgumentError(f"topics: {', '.join(map(repr, unknown))}: this log's arms are "
+                            f"{', '.join(arms)} (/wrench/<arm>; any one reads every arm's wrenches)")
     K = len(time_s)
     if q.shape[1] % len(arms):
         raise LogError(f"'{path}': its arms have different joint counts ({q.shape[1]} joints in all); "
@@ -264,6 +272,10 @@ def _arrays(path: Path, meta: dict, topics: list[TopicInfo], urdf: str, data: di
     names = [j["name"] for j in js[0][1]["joints"]]
     run_meta = meta["bimanual.run"]
     arms = json.loads(run_meta["arm_names"]) if "arm_names" in run_meta else ["left", "right"]
+    unknown = [t for t in topics or () if t.startswith("/wrench/") and t[len("/wrench/"):] not in arms]
+    if unknown:
+        raise ArgumentError(f"topics: {', '.join(map(repr, unknown))}: this log's arms are "
+                            f"{', '.join(arms)} (/wrench/<arm>; any one reads every arm's wrenches)")
     K = len(js)
     time_s = np.array([(t - LOG_EPOCH_NS) * 1e-9 for t, _ in js])
     arr = lambda key: np.array([[j.get(key, np.nan) for j in m["joints"]] for _, m in js], dtype=float).reshape(K, len(arms), -1)  # noqa: E731

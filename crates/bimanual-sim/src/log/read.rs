@@ -168,15 +168,22 @@ fn read_bytes(bytes: &[u8], topics: Option<&[&str]>) -> Result<LogColumns, Strin
     if out.legacy_json {
         return Ok(out);
     }
-    let wanted = |t: &str| t == "/robot_description" || topics.is_none_or(|ts| ts.contains(&t));
+    // Any one arm's wrench topic asks for all of them: the arrays hold every arm's together.
+    let any_wrench = topics.is_some_and(|ts| ts.iter().any(|t| t.starts_with("/wrench/")));
+    let wanted = |t: &str| {
+        t == "/robot_description"
+            || topics.is_none_or(|ts| ts.contains(&t))
+            || (any_wrench && t.starts_with("/wrench/"))
+    };
     let mut joints = (Series::new(0), Series::new(0), Series::new(0));
     out.payload_desired = Series::new(7);
     out.payload_actual = Series::new(7);
     out.tracking_error = Series::new(6);
     out.internal = Series::new(3);
     out.tf = Series::new(1);
-    // With the chunk CRCs checked, a damaged chunk is an error before its records are parsed:
-    // never wrong numbers, never a garbage length to allocate.
+    // With the chunk CRCs checked, a damaged chunk is an error once it is read (never wrong
+    // numbers), and a garbage record length in it is an error before anything is allocated for
+    // it (mcap patch 6).
     let checked = enumset::EnumSet::only(mcap::read::Options::ValidateChunkCrcs);
     for m in mcap::MessageStream::new_with_options(bytes, checked).map_err(|e| e.to_string())? {
         let m = m.map_err(|e| e.to_string())?;

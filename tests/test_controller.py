@@ -59,6 +59,8 @@ def test_bad_use_is_a_typed_error_naming_the_argument():
         c.step(0.0)
     q0 = c.initial_q
     c.reset(q0)
+    with pytest.raises(bimanual.ArgumentError, match=r"time went backwards, from 0 s \(the last step or reset\)"):
+        c.step(-1.0)  # before the reset time
     c.step(0.5)
     with pytest.raises(bimanual.ArgumentError, match="time went backwards"):
         c.step(0.4)
@@ -106,6 +108,15 @@ def test_step_into_writes_the_same_command_into_the_callers_arrays_without_new_o
         a.step_into(2.0, np.zeros((2, 6)), qd)
     with pytest.raises(bimanual.ArgumentError, match="C-contiguous"):
         a.step_into(2.0, np.zeros((7, 2)).T, qd)
+    # One array for two outputs would get the rates over the angles: refused before stepping.
+    with pytest.raises(bimanual.ArgumentError, match="q_out and qd_out: share memory"):
+        a.step_into(2.0, q, q)
+    with pytest.raises(bimanual.ArgumentError, match="qd_out and qdd_out: share memory"):
+        a.step_into(2.0, q, qd, qd)
+    both = np.zeros((4, 7))
+    with pytest.raises(bimanual.ArgumentError, match="q_out and qd_out: share memory"):
+        a.step_into(2.0, both[:2], both[1:3])
+    a.step_into(2.0, both[:2], both[2:])  # adjacent halves of one buffer are fine
 
 
 def test_step_into_reads_measured_joints_by_logical_index_whatever_their_strides():

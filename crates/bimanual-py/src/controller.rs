@@ -240,6 +240,32 @@ fn write_into(obj: &Bound<'_, PyAny>, name: &str, shape: &[usize], values: [&[f6
     Ok(())
 }
 
+/// The bytes `obj` covers if it is a float64 array (`write_into` checks the rest).
+fn span(obj: &Bound<'_, PyAny>) -> Option<std::ops::Range<usize>> {
+    let a = obj.cast::<PyArrayDyn<f64>>().ok()?;
+    let start = a.data() as usize;
+    Some(start..start + a.len() * std::mem::size_of::<f64>())
+}
+
+/// An error if two of the named output arrays share memory: the later write would replace
+/// the earlier one's values without a word.
+fn check_disjoint(outs: &[Option<(&str, &Bound<'_, PyAny>)>]) -> PyResult<()> {
+    for (i, (a, x)) in outs.iter().flatten().enumerate() {
+        for (b, y) in outs.iter().flatten().skip(i + 1) {
+            if let (Some(x), Some(y)) = (span(x), span(y))
+                && x.start < y.end
+                && y.start < x.end
+            {
+                return Err(error(
+                    Kind::Argument,
+                    format!("{a} and {b}: share memory; step_into needs a separate array for each"),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The coordinated dual-arm controller, for your own control loop (a real robot, another
 /// simulator, a teleoperation device). Built from a scenario (the payload motion, the grasp, the
 /// control settings) and a robot, at one level; call :meth:`reset` with the measured joints,
@@ -597,6 +623,12 @@ impl PyController {
             ));
         }
         let t = convert::finite(t_s, "t_s", " s")?;
+        let qdd_out = qdd_out.filter(|v| !v.is_none());
+        check_disjoint(&[
+            Some(("q_out", q_out)),
+            Some(("qd_out", qd_out)),
+            qdd_out.map(|o| ("qdd_out", o)),
+        ])?;
         let shape = [2, self.dofs[0]];
         let n = self.dofs[0];
         let mut buffers = self
@@ -627,7 +659,7 @@ impl PyController {
             c.step(t, measured).map_err(sim_error)?;
             write_into(q_out, "q_out", &shape, [c.command(0).q, c.command(1).q])?;
             write_into(qd_out, "qd_out", &shape, [c.command(0).qd, c.command(1).qd])?;
-            if let Some(out) = qdd_out.filter(|v| !v.is_none()) {
+            if let Some(out) = qdd_out {
                 write_into(out, "qdd_out", &shape, [c.command(0).qdd, c.command(1).qdd])?;
             }
             Ok(())

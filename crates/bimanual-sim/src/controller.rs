@@ -153,7 +153,8 @@ impl Controller {
             self.own[i].q.copy_from_slice(q[i]);
             self.own[i].qd.copy_from_slice(qd[i]);
         }
-        self.last_t = None;
+        // The loop starts where it was reset: a first step before that is time going back.
+        self.last_t = Some(t_s);
         Ok(())
     }
 
@@ -165,7 +166,7 @@ impl Controller {
             && t_s < last
         {
             return Err(SimError::Setup(format!(
-                "t_s: time went backwards, from {last} s to {t_s} s"
+                "t_s: time went backwards, from {last} s (the last step or reset) to {t_s} s"
             )));
         }
         self.last_t = Some(t_s);

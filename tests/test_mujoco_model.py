@@ -297,3 +297,33 @@ def test_wrench_torso_is_sensor_wrench_in_torso_axes(start):
         np.testing.assert_allclose(Wt[i, 3:], R[i] @ Ws[i, 3:], atol=1e-12)
     twin.reset()
     assert twin.time_s == 0.0 and np.all(twin.qd == 0.0)
+
+
+def test_bad_twin_arguments_are_typed_errors_naming_them(start):
+    # A hostile review: these built a twin (or stepped it) and gave wrong numbers without a word.
+    q0, grasp = start
+    doubled = grasp * 2
+    with pytest.raises(bimanual.ArgumentError, match=r"grasp\[0\] is not a rigid transform"):
+        make_twin((q0, doubled))
+    with pytest.raises(bimanual.ShapeError, match=r"grasp: expected shape \(2, 4, 4\)"):
+        make_twin((q0, grasp[0]))
+    with pytest.raises(bimanual.ArgumentError, match="kp must be at least 0"):
+        make_twin(start, kp=-KP)
+    with pytest.raises(bimanual.ArgumentError, match="effort_limit must be at least 0"):
+        make_twin(start, effort_limit=-1.0)
+    for solref in [(-0.002, 1.0), (float("nan"), 1.0), (0.0, 1.0)]:
+        with pytest.raises(bimanual.ArgumentError, match="weld_solref"):
+            make_twin(start, weld_solref=solref)
+    with pytest.raises(bimanual.ShapeError, match="gravity_m_s2: expected 3 numbers"):
+        make_twin(start, gravity_m_s2=[0.0, 0.0])
+    off = q0.copy()
+    off[0, 0] += 0.05
+    with pytest.raises(bimanual.ArgumentError, match="q0: the hands are off the grasp"):
+        make_twin((off, grasp))
+    twin = make_twin(start)
+    bad = q0.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(bimanual.NonFiniteError, match="q_cmd must be finite"):
+        twin.step(bad, np.zeros_like(q0), np.zeros_like(q0))
+    with pytest.raises(bimanual.ShapeError, match="q_cmd must be"):
+        twin.step(q0[0], np.zeros_like(q0), np.zeros_like(q0))

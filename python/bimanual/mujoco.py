@@ -89,6 +89,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._core import Robot, Scenario
+from ._errors import ArgumentError, ArgumentTypeError, ModelError, NonFiniteError, ShapeError
 
 if TYPE_CHECKING:  # pragma: no cover
     import mujoco as _mujoco_t
@@ -239,7 +240,7 @@ def _flat_arms(
         try:
             a = np.asarray(value, dtype=float)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"{name}: not a per-arm array for arms of {n0} and {n1} joints") from exc
+            raise ArgumentTypeError(f"{name}: not a per-arm array for arms of {n0} and {n1} joints") from exc
         if not batch:
             if a.ndim == 0 and scalar:
                 out = np.full(total, float(a))
@@ -259,13 +260,37 @@ def _flat_arms(
                 forms = [f"({total},)", "a list of two (n_i,) arrays"] + ([f"(2, {n0})"] if n0 == n1 else [])
             if scalar and not batch:
                 forms.insert(0, "a scalar")
-            raise ValueError(
+            raise ShapeError(
                 f"{name} must be {', '.join(forms)} for arms of {n0} and {n1} joints, got shape {a.shape}"
             )
     ok = {"finite": np.isfinite, "not_nan": lambda x: ~np.isnan(x), "none": lambda x: np.ones_like(x, bool)}[check]
     if not np.all(ok(out)):
-        raise ValueError(f"{name} must be finite" if check == "finite" else f"{name} must not be NaN")
+        raise NonFiniteError(f"{name} must be finite" if check == "finite" else f"{name} must not be NaN")
     return out
+
+
+def _nonnegative(name: str, values: FloatArray, unit: str) -> FloatArray:
+    if np.any(values < 0):
+        raise ArgumentError(f"{name} must be at least 0 {unit}, got {values.min():g}")
+    return values
+
+
+def _grasp_transforms(grasp: ArrayLike) -> FloatArray:
+    """``grasp`` as (2, 4, 4) rigid transforms (hand_from_payload per side), or a typed error."""
+    try:
+        g = np.asarray(grasp, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ArgumentTypeError(f"grasp: expected (2, 4, 4) transforms, got {type(grasp).__name__}") from exc
+    if g.shape != (2, 4, 4):
+        raise ShapeError(f"grasp: expected shape (2, 4, 4), got {g.shape}")
+    if not np.all(np.isfinite(g)):
+        raise NonFiniteError("grasp must be finite")
+    for i, T in enumerate(g):
+        R = T[:3, :3]
+        if (np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0
+                or np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max() > 1e-12):
+            raise ArgumentError(f"grasp[{i}] is not a rigid transform (orthonormal rotation, last row 0 0 0 1)")
+    return g.copy()
 
 
 def _pack(flat: NDArray[Any], dofs: tuple[int, int]) -> Any:
@@ -329,7 +354,7 @@ def _resolve(
     table = _robot_table(sc)
     if table is None:  # pragma: no cover - Python 3.10 without tomli
         if robot is None or "sensor_frame" in sc.text:
-            raise ValueError(
+            raise ArgumentError(
                 "reading the scenario's [robot] table needs Python 3.11 (tomllib) or tomli; "
                 "or pass robot= (and sensor_frames=)"
             )
@@ -341,7 +366,7 @@ def _resolve(
                 if isinstance(scenario_arg, (str, os.PathLike)) and Path(scenario_arg).is_file():
                     path = Path(scenario_arg).parent / path
                 else:
-                    raise ValueError(
+                    raise ModelError(
                         f"scenario {sc.name!r} names the URDF {str(path)!r} relative to its file, which is "
                         "not known here: pass the scenario's path, or robot=bimanual.Robot.from_urdf(...)"
                     )
@@ -350,27 +375,27 @@ def _resolve(
         else:  # no [robot] table, or builtin = "humanoid"
             robot = Robot.humanoid()
     if robot.urdf is None:
-        raise ValueError("the MuJoCo twin needs a robot loaded from URDF (robot.urdf is None)")
+        raise ModelError("the MuJoCo twin needs a robot loaded from URDF (robot.urdf is None)")
     if arms is None:
         arms = sc.arms
     if arms is None:
         if {"left", "right"} <= set(robot.arm_names):
             arms = SIDES
         else:
-            raise ValueError(
+            raise ArgumentError(
                 f"the robot's arms are {robot.arm_names}: say which holds the payload's left and right "
                 "side with arms=(left_arm, right_arm)"
             )
     arms = tuple(str(a) for a in arms)
     if len(arms) != 2 or arms[0] == arms[1]:
-        raise ValueError(f"arms must name two different arms, got {arms}")
+        raise ArgumentError(f"arms must name two different arms, got {arms}")
     for a in arms:
         if a not in robot.arm_names:
-            raise ValueError(f"the robot has arms {robot.arm_names}, not {a!r}")
+            raise ArgumentError(f"the robot has arms {robot.arm_names}, not {a!r}")
     if sensor_frames is None:
         sensor_frames = (None, None)
     if len(sensor_frames) != 2:
-        raise ValueError("sensor_frames must be two link names (or None), left side first")
+        raise ArgumentError("sensor_frames must be two link names (or None), left side first")
     sides = []
     file_arms = table.get("arms", {}) if isinstance(table.get("arms", {}), dict) else {}
     for side, name, given in zip(SIDES, arms, sensor_frames):
@@ -385,7 +410,7 @@ def _resolve(
         try:
             tip_from_tool = _inv(arm.frame_pose(arm.tool_frame, qz)) @ arm.fk(qz)
         except Exception as exc:  # noqa: BLE001 - the binding's error types vary
-            raise ValueError(f"the tool frame {arm.tool_frame!r} of arm {name!r} is not a frame of its chain") from exc
+            raise ModelError(f"the tool frame {arm.tool_frame!r} of arm {name!r} is not a frame of its chain") from exc
         if np.allclose(tip_from_tool, np.eye(4), rtol=0.0, atol=1e-12):
             tip_from_tool = np.eye(4)
         limits = np.asarray(arm.limits, dtype=float).reshape(arm.dof, 2)
@@ -567,23 +592,30 @@ def _build(
     robot, sides = _resolve(scenario, sc, robot, arms, sensor_frames)
     dofs = (len(sides[0].joints), len(sides[1].joints))
     q0f = _flat_arms("q0", q0, dofs, scalar=False)
-    grasp_a = np.asarray(grasp, dtype=float).reshape(2, 4, 4)
-    kp_f = _flat_arms("kp", kp, dofs)
-    kv_f = _flat_arms("kv", kv, dofs)
-    eff_f = None if effort_limit is None else _flat_arms("effort_limit", effort_limit, dofs, check="not_nan")
-    if timestep_s <= 0.0 or not math.isfinite(timestep_s):
-        raise ValueError("timestep_s must be positive")
+    grasp_a = _grasp_transforms(grasp)
+    kp_f = _nonnegative("kp", _flat_arms("kp", kp, dofs), "N·m/rad")
+    kv_f = _nonnegative("kv", _flat_arms("kv", kv, dofs), "N·m·s/rad")
+    eff_f = None
+    if effort_limit is not None:
+        eff_f = _nonnegative("effort_limit", _flat_arms("effort_limit", effort_limit, dofs, check="not_nan"), "N·m")
+    if not (isinstance(timestep_s, (int, float)) and timestep_s > 0.0 and math.isfinite(timestep_s)):
+        raise ArgumentError(f"timestep_s must be a positive number of seconds, got {timestep_s!r}")
     solref = [float(v) for v in weld_solref]
-    if len(solref) != 2:
-        raise ValueError("weld_solref must be (timeconst_s, dampratio)")
+    # MuJoCo's two forms: (timeconst, dampratio) both positive, or (-stiffness, -damping).
+    if len(solref) != 2 or not all(math.isfinite(v) for v in solref) or not (
+            all(v > 0 for v in solref) or all(v < 0 for v in solref)):
+        raise ArgumentError(f"weld_solref must be (timeconst_s, dampratio), both positive (or MuJoCo's "
+                            f"(-stiffness, -damping)), got {tuple(solref)}")
     solimp = None if weld_solimp is None else [float(v) for v in weld_solimp]
-    if solimp is not None and not 3 <= len(solimp) <= 5:
-        raise ValueError("weld_solimp must have 3 to 5 numbers")
+    if solimp is not None and (not 3 <= len(solimp) <= 5 or not all(math.isfinite(v) for v in solimp)):
+        raise ArgumentError(f"weld_solimp must be 3 to 5 finite numbers, got {tuple(solimp)}")
     gravity = None
     if gravity_m_s2 is not None:
-        gravity = np.asarray(gravity_m_s2, dtype=float).reshape(3)
+        gravity = np.asarray(gravity_m_s2, dtype=float)
+        if gravity.shape != (3,):
+            raise ShapeError(f"gravity_m_s2: expected 3 numbers (m/s², root frame), got shape {gravity.shape}")
         if not np.all(np.isfinite(gravity)):
-            raise ValueError("gravity_m_s2 must be finite")
+            raise NonFiniteError("gravity_m_s2 must be finite")
     size, mass, inertia = _payload_params(sc)
 
     urdf = ET.fromstring(robot.urdf)  # type: ignore[arg-type]
@@ -608,9 +640,9 @@ def _build(
     for s, spec in enumerate(sides):
         for j in spec.joints:
             if j in chain_joint_side:
-                raise ValueError(f"joint {j!r} is on both arms' chains; the twin needs two separate chains")
+                raise ModelError(f"joint {j!r} is on both arms' chains; the twin needs two separate chains")
             if j not in joints_by_name:
-                raise ValueError(f"joint {j!r} of arm {spec.arm!r} is not in the robot's URDF")
+                raise ModelError(f"joint {j!r} of arm {spec.arm!r} is not in the robot's URDF")
             chain_joint_side[j] = s
 
     def fixed_subtree(link: str) -> list[str]:
@@ -624,20 +656,20 @@ def _build(
     hand_body_side: dict[str, int] = {}
     for s, spec in enumerate(sides):
         if spec.sensor not in links:
-            raise ValueError(f"sensor link {spec.sensor!r} of arm {spec.arm!r} is not in the URDF")
+            raise ModelError(f"sensor link {spec.sensor!r} of arm {spec.arm!r} is not in the URDF")
         at = spec.sensor
         while at in parent_joint and parent_joint[at].get("type") == "fixed":
             at = parent_of(parent_joint[at])
         moving = parent_joint.get(at)
         if moving is None or moving.get("name") != spec.joints[-1]:
-            raise ValueError(
+            raise ModelError(
                 f"sensor link {spec.sensor!r} of arm {spec.arm!r} must be fixed to the arm's last moving link "
                 f"(the child of {spec.joints[-1]!r})"
             )
         if spec.tip not in links:
-            raise ValueError(f"the tool frame {spec.tip!r} of arm {spec.arm!r} is not a link of the URDF")
+            raise ModelError(f"the tool frame {spec.tip!r} of arm {spec.arm!r} is not a link of the URDF")
         if spec.tip not in fixed_subtree(spec.sensor):
-            raise ValueError(
+            raise ModelError(
                 f"the tool {spec.tip!r} of arm {spec.arm!r} must be the sensor link {spec.sensor!r} or fixed "
                 "below it (the sensor must carry the payload's load)"
             )
@@ -696,9 +728,9 @@ def _build(
         jtype = "fixed" if joint is None else joint.get("type")
         moving = jtype in ("revolute", "continuous")
         if jtype != "fixed" and not moving:  # pragma: no cover - chains have revolute joints only
-            raise ValueError(f"joint type {jtype!r} of the joint to {link_name!r} is not supported")
+            raise ModelError(f"joint type {jtype!r} of the joint to {link_name!r} is not supported")
         if moving and not any(_massive(links[n]) for n in fixed_subtree(link_name)):
-            raise ValueError(f"link {link_name!r} moves but has no mass (nor has anything fixed to it)")
+            raise ModelError(f"link {link_name!r} moves but has no mass (nor has anything fixed to it)")
         own_body = inertial is not None or moving or parent_body is worldbody or link_name in sides_sensor_bodies
         if not own_body:
             # A massless frame: a site on the nearest body above it.
@@ -755,9 +787,9 @@ def _build(
 
     missing = [j for j in chain_joint_side if j not in arm_joints]
     if missing:  # pragma: no cover - the chains start at the root
-        raise ValueError(f"the chain joints {missing} are not below the root link {root_link!r}")
+        raise ModelError(f"the chain joints {missing} are not below the root link {root_link!r}")
     if sorted(arm_joints) != sorted(chain_joint_side):
-        raise ValueError(f"URDF joints {arm_joints} are not the arms' {sorted(chain_joint_side)}")
+        raise ModelError(f"URDF joints {arm_joints} are not the arms' {sorted(chain_joint_side)}")
 
     # The tool sites (the humanoid's tool links are massless links already named <side>_tool).
     for spec in sides:
@@ -765,15 +797,22 @@ def _build(
         exact = np.array_equal(spec.tip_from_tool, np.eye(4))
         if spec.tip == name and spec.tip in site_link:
             if not exact:
-                raise ValueError(f"the tool of arm {spec.arm!r} is off its tip link {name!r}, a site of that name")
+                raise ModelError(f"the tool of arm {spec.arm!r} is off its tip link {name!r}, a site of that name")
             continue
         body, T = placed[spec.tip]
         add_site(body, name, T @ spec.tip_from_tool)
 
     # Payload: free body at FK_left(q0[0]) @ inv(grasp[0]).
     root_from_payload = robot.arm(sides[0].arm).fk(q0f[: dofs[0]]) @ _inv(grasp_a[0])
+    # The weld holds the hands where q0 puts them: both must put the payload at one place.
+    via_right = robot.arm(sides[1].arm).fk(q0f[dofs[0]:]) @ _inv(grasp_a[1])
+    off_m = float(np.linalg.norm(via_right[:3, 3] - root_from_payload[:3, 3]))
+    off_rad = float(np.arccos(np.clip((np.trace(via_right[:3, :3].T @ root_from_payload[:3, :3]) - 1) / 2, -1, 1)))
+    if off_m > 1e-3 or off_rad > 1e-3:
+        raise ArgumentError(f"q0: the hands are off the grasp (the payload through each hand is {off_m * 1e3:.3g} mm "
+                            f"and {np.degrees(off_rad):.3g}° apart; at most 1 mm and 0.057°)")
     if "payload" in links:
-        raise ValueError("the URDF has a link named 'payload', the name of the twin's payload body")
+        raise ModelError("the URDF has a link named 'payload', the name of the twin's payload body")
     payload = ET.SubElement(worldbody, "body", {"name": "payload", **_pose_attrs(root_from_payload)})
     ET.SubElement(payload, "freejoint", {"name": "payload_free"})
     full = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
@@ -786,9 +825,9 @@ def _build(
     site_names = [s.get("name") for s in root.iter("site")]
     clashes = sorted({n for n in site_names if site_names.count(n) > 1})  # type: ignore[type-var]
     if clashes:
-        raise ValueError(f"site names {clashes} are used twice (a URDF link named like a twin site?)")
+        raise ModelError(f"site names {clashes} are used twice (a URDF link named like a twin site?)")
     if "payload_free" in chain_joint_side:
-        raise ValueError("an arm joint is named 'payload_free', the name of the payload's free joint")
+        raise ModelError("an arm joint is named 'payload_free', the name of the payload's free joint")
 
     equality = ET.SubElement(root, "equality")
     for side in SIDES:
@@ -921,7 +960,7 @@ class MujocoTwin:
         self.omitted_joints: tuple[str, ...] = built.omitted_joints
         self.omitted_links: tuple[str, ...] = built.omitted_links
         self._q0 = built.q0.copy()  # flat (n0 + n1,)
-        self._grasp = np.asarray(grasp, dtype=float).reshape(2, 4, 4).copy()
+        self._grasp = _grasp_transforms(grasp)
         self._root_from_payload0 = built.root_from_payload
         self.model: _mujoco_t.MjModel = mujoco.MjModel.from_xml_string(self.mjcf)
         self.data: _mujoco_t.MjData = mujoco.MjData(self.model)
@@ -996,9 +1035,9 @@ class MujocoTwin:
         """Set the servo targets ``q_cmd`` (rad), ``qd_cmd`` (rad/s) and feed-forward torques
         ``tau_ff`` (N·m), each per arm ((2, n) or a list of two arrays), without stepping."""
         d = self.data
-        d.ctrl[self._act_pos] = self._arms("q_cmd", q_cmd, scalar=False, check="none")
-        d.ctrl[self._act_vel] = self._arms("qd_cmd", qd_cmd, scalar=False, check="none")
-        d.ctrl[self._act_ff] = self._arms("tau_ff", tau_ff, scalar=False, check="none")
+        d.ctrl[self._act_pos] = self._arms("q_cmd", q_cmd, scalar=False)
+        d.ctrl[self._act_vel] = self._arms("qd_cmd", qd_cmd, scalar=False)
+        d.ctrl[self._act_ff] = self._arms("tau_ff", tau_ff, scalar=False)
 
     def step(self, q_cmd: Any, qd_cmd: Any, tau_ff: Any) -> None:
         """One ``mj_step`` with joint torque ``kp (q_cmd - q) + kv (qd_cmd - qd) + tau_ff``.
@@ -1024,11 +1063,11 @@ class MujocoTwin:
             root_from_payload, ``wrench_sensor`` (K, 2, 6) and ``wrench_torso`` (K, 2, 6)
             [force N; torque N·m] (see the class docstring for their timing).
         """
-        qc = self._arms("q_cmd", q_cmd, batch=True, check="none")
-        qdc = self._arms("qd_cmd", qd_cmd, batch=True, check="none")
-        tf = self._arms("tau_ff", tau_ff, batch=True, check="none")
+        qc = self._arms("q_cmd", q_cmd, batch=True)
+        qdc = self._arms("qd_cmd", qd_cmd, batch=True)
+        tf = self._arms("tau_ff", tau_ff, batch=True)
         if qdc.shape != qc.shape or tf.shape != qc.shape:
-            raise ValueError(f"q_cmd, qd_cmd, tau_ff must have the same K; got {len(qc)}, {len(qdc)}, {len(tf)}")
+            raise ShapeError(f"q_cmd, qd_cmd, tau_ff must have the same K; got {len(qc)}, {len(qdc)}, {len(tf)}")
         K, N = qc.shape
         q, qd = np.empty((K, N)), np.empty((K, N))
         out: dict[str, Any] = {

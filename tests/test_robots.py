@@ -365,3 +365,31 @@ def test_waypoints_closer_than_a_control_period_and_bad_sensor_frames_are_refuse
     path.write_text(text.replace('tip_link = "arm_left_7_link"', 'tip_link = "arm_left_7_link"\nsensor_frame = "nope"'))
     with pytest.raises(bimanual.ScenarioError, match=r'sensor_frame: "nope" is not a link'):
         bimanual.run(str(path), level="velocity", progress=False)
+
+
+def test_joint_gains_per_arm_for_arms_of_different_joint_counts():
+    # A review: arms of 7 and 6 joints could not be given gains at all (7 values failed on the
+    # 6-joint arm, 13 were refused), and the docstring asked for both arms' values.
+    urdf = bimanual.assets.path("robots/humanoid.urdf")
+    robot = bimanual.Robot.from_urdf(urdf, arms={"left": ("torso", "left_tool"), "right": ("torso", "right_tool")},
+                                     locked={"right_j3": np.deg2rad(50.0)})
+    assert robot.arm("left").dof == 7 and robot.arm("right").dof == 6
+    k = np.arange(1.0, 14.0) * 1000.0
+    with pytest.raises(bimanual.ArgumentError, match="the arms have 7 and 6 joints: expected 13 values"):
+        bimanual.run("paper-rmrc", engine="rapier", robot=robot, joint_stiffness_nm_per_rad=k[:7], progress=False)
+    gains = bimanual.run("paper-rmrc", level="velocity", engine="rapier", robot=robot, joint_stiffness_nm_per_rad=k,
+                         joint_damping_nms_per_rad=k / 50.0, progress=False).physics
+    np.testing.assert_array_equal(gains["joint_stiffness_nm_per_rad"]["left"], k[:7])
+    np.testing.assert_array_equal(gains["joint_stiffness_nm_per_rad"]["right"], k[7:])
+    np.testing.assert_array_equal(gains["joint_damping_nms_per_rad"]["right"], k[7:] / 50.0)
+
+
+def test_joint_gains_for_equal_arms_are_one_arms_worth_or_both():
+    k = np.arange(1.0, 15.0) * 1000.0
+    for given, left, right in [(k, k[:7], k[7:]), (k[:7], k[:7], k[:7])]:
+        got = bimanual.run("paper-rmrc", level="velocity", engine="rapier", joint_stiffness_nm_per_rad=given,
+                           progress=False).physics["joint_stiffness_nm_per_rad"]
+        np.testing.assert_array_equal(got["left"], left)
+        np.testing.assert_array_equal(got["right"], right)
+    with pytest.raises(bimanual.ArgumentError, match=r"expected 7 \(both arms alike\) or 14 values"):
+        bimanual.run("paper-rmrc", engine="rapier", joint_stiffness_nm_per_rad=k[:9], progress=False)

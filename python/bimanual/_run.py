@@ -347,11 +347,12 @@ def run(
         gravity_m_s2: (rapier) gravitational acceleration in the root frame, default
             ``(0, 0, -9.81)`` (or the scenario's ``[simulation] gravity_m_s2``).
         effort_scale: (rapier) multiplies the URDF effort limits (default 1).
-        joint_stiffness_nm_per_rad: (rapier) joint PD stiffness (N·m/rad), one per joint (both
-            arms); default: the built-in humanoid's tuned gains, else derived from each joint's
-            effort limit (see ``docs/physics.md``).
-        joint_damping_nms_per_rad: (rapier) joint PD damping (N·m·s/rad), one per joint, with
-            the same defaults.
+        joint_stiffness_nm_per_rad: (rapier) joint PD stiffness (N·m/rad): one per joint of
+            both arms (the first arm's joints first, n0 + n1 values), or, when both arms have n
+            joints, n values that both get; default: the built-in humanoid's tuned gains, else
+            derived from each joint's effort limit (see ``docs/physics.md``).
+        joint_damping_nms_per_rad: (rapier) joint PD damping (N·m·s/rad), given as the
+            stiffness is, with the same defaults.
         progress: show a progress bar.
         log: write an MCAP log of the run here (opens in Foxglove; see ``docs/logging.md``).
             Written from Rust while the run goes, under a temporary name, and moved into place

@@ -462,11 +462,11 @@ pub(crate) fn parse_health(obj: Option<&Bound<'_, PyAny>>) -> PyResult<HealthLim
     Ok(limits)
 }
 
-/// A 1-D array of finite numbers, of length `n` if given (else one per joint, at most
-/// `MAX_ARM_JOINTS`).
+/// A 1-D array of finite numbers, of length `n` if given (else one per joint of one arm or of
+/// both, at most `2 × MAX_ARM_JOINTS`; the engine checks the count against the arms).
 fn numbers(obj: &Bound<'_, PyAny>, name: &str, n: Option<usize>) -> PyResult<Vec<f64>> {
     let (values, shape) = convert::any_shape(obj, name)?;
-    let max = bimanual_kinematics::arm_control::MAX_ARM_JOINTS;
+    let max = 2 * bimanual_kinematics::arm_control::MAX_ARM_JOINTS;
     let ok = shape.len() == 1 && n.map_or(shape[0] >= 1 && shape[0] <= max, |n| shape[0] == n);
     if !ok {
         let want = n.map_or(format!("1 to {max} numbers (one per joint)"), |n| {

@@ -128,7 +128,8 @@ pub struct Scenario {
     pub pgs_iterations: Option<usize>,
     /// `[simulation] feedforward`: gravity compensation and load sharing on or off.
     pub feedforward: Option<bool>,
-    /// `[simulation] joint_stiffness_nm_per_rad`: joint PD stiffness (N·m/rad), one per joint.
+    /// `[simulation] joint_stiffness_nm_per_rad`: joint PD stiffness (N·m/rad), one per joint of
+    /// both arms (arm 0 first), or of one arm when both have that many (both get them).
     pub joint_stiffness_nm_per_rad: Option<Vec<f64>>,
     /// `[simulation] joint_damping_nms_per_rad`: joint PD damping (N·m·s/rad), one per joint.
     pub joint_damping_nms_per_rad: Option<Vec<f64>>,

@@ -130,14 +130,21 @@ impl Checks<'_> {
     /// A per-joint array: one number per joint of an arm (its length is checked against the
     /// robot's arm when a run is set up).
     fn joints(&self, key: &str, v: &Option<Vec<f64>>) -> Result<Option<Vec<f64>>, SimError> {
+        self.per_joint(key, v, MAX_ARM_JOINTS, "one number per joint")
+    }
+
+    /// Joint gains: one per joint of one arm (both arms alike) or of both arms (checked against
+    /// the arms when the engine is built).
+    fn gains(&self, key: &str, v: &Option<Vec<f64>>) -> Result<Option<Vec<f64>>, SimError> {
+        self.per_joint(key, v, 2 * MAX_ARM_JOINTS, "one number per joint of one arm or of both")
+    }
+
+    fn per_joint(&self, key: &str, v: &Option<Vec<f64>>, max: usize, what: &str) -> Result<Option<Vec<f64>>, SimError> {
         let Some(v) = v else { return Ok(None) };
-        if !(MIN_ARM_JOINTS..=MAX_ARM_JOINTS).contains(&v.len()) {
+        if !(MIN_ARM_JOINTS..=max).contains(&v.len()) {
             return Err(self.bad(
                 key,
-                format!(
-                    "expected one number per joint ({MIN_ARM_JOINTS} to {MAX_ARM_JOINTS}), got {}",
-                    v.len()
-                ),
+                format!("expected {what} ({MIN_ARM_JOINTS} to {max}), got {}", v.len()),
             ));
         }
         self.finite(key, v)?;
@@ -595,8 +602,8 @@ impl Checks<'_> {
         s: &SimulationFile,
         control_rate_hz: f64,
     ) -> Result<(Option<Vec<f64>>, Option<Vec<f64>>), SimError> {
-        let joint_stiffness = self.joints("simulation.joint_stiffness_nm_per_rad", &s.joint_stiffness_nm_per_rad)?;
-        let joint_damping = self.joints("simulation.joint_damping_nms_per_rad", &s.joint_damping_nms_per_rad)?;
+        let joint_stiffness = self.gains("simulation.joint_stiffness_nm_per_rad", &s.joint_stiffness_nm_per_rad)?;
+        let joint_damping = self.gains("simulation.joint_damping_nms_per_rad", &s.joint_damping_nms_per_rad)?;
         if let Some(r) = s.physics_rate_hz
             && !(r.is_finite() && r >= control_rate_hz)
         {
@@ -685,7 +692,7 @@ mod tests {
             ),
             (
                 format!("{GOOD}[simulation]\njoint_damping_nms_per_rad = [1, 2]\n"),
-                "simulation.joint_damping_nms_per_rad: expected one number per joint (6 to 12), got 2",
+                "simulation.joint_damping_nms_per_rad: expected one number per joint of one arm or of both (6 to 24), got 2",
             ),
         ];
         for (text, expected) in cases {

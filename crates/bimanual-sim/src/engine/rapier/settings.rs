@@ -217,29 +217,44 @@ pub fn default_joint_gains(chain: &Chain) -> JointGains {
     (stiffness, damping)
 }
 
-/// The joint PD gains the arm `name` gets: the settings' if given (one entry per joint, finite
-/// and not negative), else the arm's defaults.
+/// The joint PD gains arm `arm` (named `name`, of the two arms' `dofs`) gets: the settings' if
+/// given, else the arm's defaults. Given gains are one per joint of both arms (arm 0 first), or,
+/// when both arms have the same joint count, one arm's worth that both get; finite and not
+/// negative.
 pub(super) fn joint_gains(
     settings: &PhysicsSettings,
     chain: &Chain,
     name: &str,
+    arm: usize,
+    dofs: [usize; 2],
 ) -> Result<(Vec<f64>, Vec<f64>), SimError> {
     let (default_k, default_d) = default_joint_gains(chain);
     let pick = |given: &Option<Vec<f64>>, default: Vec<f64>, key: &str| -> Result<Vec<f64>, SimError> {
         let Some(v) = given else { return Ok(default) };
-        if v.len() != chain.dof() {
+        let mine = if v.len() == dofs[0] + dofs[1] {
+            let start = if arm == 0 { 0 } else { dofs[0] };
+            &v[start..start + dofs[arm]]
+        } else if dofs[0] == dofs[1] && v.len() == dofs[arm] {
+            &v[..]
+        } else {
+            let alike = match dofs[0] == dofs[1] {
+                true => format!("{} (both arms alike) or ", dofs[0]),
+                false => String::new(),
+            };
             return Err(SimError::Setup(format!(
-                "{key}: arm {name:?} has {} joints, got {} values",
-                chain.dof(),
+                "{key}: the arms have {} and {} joints: expected {alike}{} values (arm 0 first), got {}",
+                dofs[0],
+                dofs[1],
+                dofs[0] + dofs[1],
                 v.len()
             )));
-        }
-        if let Some(bad) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+        };
+        if let Some(bad) = mine.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
             return Err(SimError::Setup(format!(
-                "{key}: gains must be finite and not negative, got {bad}"
+                "{key}: gains must be finite and not negative, got {bad} for arm {name:?}"
             )));
         }
-        Ok(v.clone())
+        Ok(mine.to_vec())
     };
     if default_k.iter().all(|k| *k == 0.0) && settings.joint_stiffness_nm_per_rad.is_none() {
         return Err(SimError::Setup(format!(

@@ -80,7 +80,8 @@ impl RapierEngine {
                 .iter()
                 .map(|j| j.effort_limit_nm * settings.effort_scale)
                 .collect();
-            let (stiffness, damping) = joint_gains(&settings, &chain, name)?;
+            let dofs = [setup.chains[0].dof(), setup.chains[1].dof()];
+            let (stiffness, damping) = joint_gains(&settings, &chain, name, i, dofs)?;
             built.push(Arm {
                 name: name.clone(),
                 last_link_from_tool: chain.last_link_from_tool(),

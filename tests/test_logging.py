@@ -532,6 +532,30 @@ def test_a_bad_compression_is_an_argument_error_before_anything_is_written(tmp_p
         c.open_log(tmp_path / "y.mcap", compression="LZ4")
 
 
+def test_recovering_a_finished_log_with_a_damaged_chunk_says_what_is_missing(tmp_path, rapier_log):
+    # A review: the recovered file said "complete" (the run's own status) and its recovery
+    # record "the run stopped after t = 10 s", with 0.2 s of messages silently gone.
+    path, run = rapier_log
+    with open(path, "rb") as f:
+        third = mcap_reader.make_reader(f).get_summary().chunk_indexes[2]
+    bad = bytearray(path.read_bytes())
+    for k in range(10):
+        bad[third.chunk_start_offset + 5000 + k] ^= 0x5A
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(bad))
+    out = tmp_path / "out.mcap"
+    report = bimanual.logs.recover(damaged, out)
+    assert report.bad_chunks == 1 and report.was_complete
+    log = read_log(out)
+    assert log.result["status"] == "complete (the log was recovered: 1 damaged chunk(s) skipped, so their messages " \
+        "are missing and the times have gaps)"
+    assert log.run == read_log(path).run
+    assert 0 < len(log.time_s) < len(run.time_s) and np.diff(log.time_s).max() > 0.05
+    _, _, meta = read_all(out)
+    assert meta["bimanual.recovery"]["status"].startswith("recovered from a finished log: 1 damaged chunk(s) skipped")
+    assert "1 damaged chunk(s) skipped (their messages are missing)" in info(out)
+
+
 def test_recovering_a_log_whose_first_chunk_is_damaged_says_so(tmp_path, rapier_log):
     path, _ = rapier_log
     with open(path, "rb") as f:

@@ -326,8 +326,10 @@ def info(path: str | os.PathLike[str]) -> str:
                      f"({', '.join(kinds)}), {path.stat().st_size / 1e6:.2f} MB")
     if "bimanual.recovery" in meta:
         rec = meta["bimanual.recovery"]
+        skipped = rec.get("bad_chunks", "0")
         lines.append(f"recovered from {rec.get('source', '?')}: {rec.get('chunks', '?')} complete chunk(s), "
-                     f"{rec.get('dropped_bytes', '?')} bytes of torn tail dropped")
+                     f"{rec.get('dropped_bytes', '?')} bytes of torn tail dropped"
+                     + (f", {skipped} damaged chunk(s) skipped (their messages are missing)" if skipped != "0" else ""))
     if "summary_table" in result:
         lines += ["", result["summary_table"].rstrip()]
     lines += ["", f"{'topic':<22} {'schema':<26} {'encoding':<9} {'messages':>9}"]

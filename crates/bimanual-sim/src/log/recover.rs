@@ -96,7 +96,7 @@ fn salvage(src: &mut File, len: u64, name: &Path, dst: PositionedFile) -> Result
             bad_chunks: 0,
             was_complete: false,
         },
-        has_result: false,
+        result: None,
     };
     let read_to = read_records(src, len, &shown, &mut s)?;
     if s.report.messages == 0 {

@@ -69,7 +69,9 @@ pub(super) struct Salvage {
     pub(super) schemas: BTreeMap<u16, u16>,
     pub(super) channels: BTreeMap<u16, u16>,
     pub(super) report: RecoverReport,
-    pub(super) has_result: bool,
+    /// The source's `bimanual.result`, held back to be written at the end (amended if chunks
+    /// were skipped: it describes the run, not what is left of its log).
+    pub(super) result: Option<Metadata>,
 }
 
 impl Salvage {
@@ -81,10 +83,8 @@ impl Salvage {
         };
         match record {
             Record::Chunk { .. } => self.take_chunk(data)?,
-            Record::Metadata(m) => {
-                self.has_result |= m.name == "bimanual.result";
-                self.w.write_metadata(&m).map_err(write_err)?;
-            }
+            Record::Metadata(m) if m.name == "bimanual.result" => self.result = Some(m),
+            Record::Metadata(m) => self.w.write_metadata(&m).map_err(write_err)?,
             Record::Attachment { header, data, .. } => {
                 let a = mcap::Attachment {
                     log_time: header.log_time,
@@ -165,10 +165,21 @@ impl Salvage {
     pub(super) fn write_closing_metadata(&mut self, source: &str) -> Result<(), McapError> {
         let r = &self.report;
         let end_s = r.last_ns.saturating_sub(LOG_EPOCH_NS) as f64 * 1e-9;
-        let status = format!(
-            "recovered from a partial log: the run stopped (killed, or its disk full) after t = {end_s:.3} s; \
-             messages up to then are kept, the run's summary is missing"
-        );
+        let gaps = (r.bad_chunks > 0).then(|| {
+            format!(
+                "{} damaged chunk(s) skipped, so their messages are missing and the times have gaps",
+                r.bad_chunks
+            )
+        });
+        let status = match (r.was_complete, &gaps) {
+            (true, None) => "recovered from a finished log: every chunk kept".to_string(),
+            (true, Some(gaps)) => format!("recovered from a finished log: {gaps}"),
+            (false, gaps) => format!(
+                "recovered from a partial log: the run stopped (killed, or its disk full) after t = {end_s:.3} s; \
+                 messages up to then are kept{}, the run's summary is missing",
+                gaps.as_ref().map(|g| format!(" but {g}")).unwrap_or_default()
+            ),
+        };
         let mut recovery = BTreeMap::new();
         recovery.insert("source".to_string(), source.to_string());
         recovery.insert("status".to_string(), status.clone());
@@ -181,15 +192,27 @@ impl Salvage {
             name: "bimanual.recovery".into(),
             metadata: recovery,
         })?;
-        if !self.has_result {
-            let mut result = BTreeMap::new();
-            result.insert("status".to_string(), status);
-            result.insert("end_time_s".to_string(), format!("{end_s}"));
-            self.w.write_metadata(&Metadata {
-                name: "bimanual.result".into(),
-                metadata: result,
-            })?;
-        }
+        let result = match self.result.take() {
+            // The run's own result, which describes the whole run: say what its log lacks.
+            Some(mut m) => {
+                if let Some(gaps) = &gaps {
+                    let run = m.metadata.get("status").cloned().unwrap_or_default();
+                    m.metadata
+                        .insert("status".to_string(), format!("{run} (the log was recovered: {gaps})"));
+                }
+                m
+            }
+            None => {
+                let mut result = BTreeMap::new();
+                result.insert("status".to_string(), status);
+                result.insert("end_time_s".to_string(), format!("{end_s}"));
+                Metadata {
+                    name: "bimanual.result".into(),
+                    metadata: result,
+                }
+            }
+        };
+        self.w.write_metadata(&result)?;
         Ok(())
     }
 }

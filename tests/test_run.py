@@ -407,3 +407,11 @@ def test_cli_errors_cannot_forge_lines(tmp_path, capsys):
     assert main(["run", str(path), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "\x1b" not in err
+
+
+def test_a_stiff_servo_that_goes_unstable_at_its_torque_cap_says_so():
+    # A review: k = 1e6 N·m/rad runs cleanly until the torque cap engages, then blows up; the
+    # error named "joint 7" and not the joints at their torque limit, which say why.
+    with pytest.raises(bimanual.SimulationError,
+                       match=r"joint right_j7 spins at .* ten times its limit, with \d+ joint\(s\) at their torque limit"):
+        bimanual.run("paper-rmrc", engine="rapier", joint_stiffness_nm_per_rad=[1e6] * 7, progress=False)

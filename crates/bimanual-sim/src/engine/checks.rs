@@ -50,17 +50,24 @@ pub fn weld_closed(t: f64, arm: &str, open: (f64, f64), max: (f64, f64), saturat
     })
 }
 
-/// No joint spins at more than ten times its velocity limit (rad/s).
-pub fn joint_speeds_bounded(t: f64, arm: &str, state: &JointState, chain: &Chain) -> Result<(), SimError> {
+/// No joint spins at more than ten times its velocity limit (rad/s) (`saturated` of the arm's
+/// joints at their torque limit say why, as a stiff servo against its cap goes unstable).
+pub fn joint_speeds_bounded(
+    t: f64,
+    arm: &str,
+    state: &JointState,
+    chain: &Chain,
+    saturated: usize,
+) -> Result<(), SimError> {
     for j in 0..state.qd.len() {
-        let limit = chain.joints()[j].velocity_limit_rad_s;
-        if state.qd[j].abs() > 10.0 * limit {
+        let joint = &chain.joints()[j];
+        if state.qd[j].abs() > 10.0 * joint.velocity_limit_rad_s {
+            let why = torque_limit_context(", ", saturated);
             return Err(SimError::Diverged {
                 time_s: t,
                 cause: format!(
-                    "arm {arm:?}: joint {} spins at {:.1} rad/s, ten times its limit",
-                    j + 1,
-                    state.qd[j]
+                    "arm {arm:?}: joint {} spins at {:.1} rad/s, ten times its limit{why}",
+                    joint.name, state.qd[j]
                 ),
             });
         }

@@ -245,7 +245,7 @@ impl RapierEngine {
                 self.settings.max_weld_error,
                 saturated,
             )?;
-            checks::joint_speeds_bounded(t, &arm.name, &arm.state, &arm.chain)?;
+            checks::joint_speeds_bounded(t, &arm.name, &arm.state, &arm.chain, saturated)?;
         }
         checks::payload_finite(t, &self.sensing.payload_pose)
     }

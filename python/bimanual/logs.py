@@ -272,10 +272,6 @@ def _arrays(path: Path, meta: dict, topics: list[TopicInfo], urdf: str, data: di
     names = [j["name"] for j in js[0][1]["joints"]]
     run_meta = meta["bimanual.run"]
     arms = json.loads(run_meta["arm_names"]) if "arm_names" in run_meta else ["left", "right"]
-    unknown = [t for t in topics or () if t.startswith("/wrench/") and t[len("/wrench/"):] not in arms]
-    if unknown:
-        raise ArgumentError(f"topics: {', '.join(map(repr, unknown))}: this log's arms are "
-                            f"{', '.join(arms)} (/wrench/<arm>; any one reads every arm's wrenches)")
     K = len(js)
     time_s = np.array([(t - LOG_EPOCH_NS) * 1e-9 for t, _ in js])
     arr = lambda key: np.array([[j.get(key, np.nan) for j in m["joints"]] for _, m in js], dtype=float).reshape(K, len(arms), -1)  # noqa: E731
@@ -349,6 +345,12 @@ def plot(path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *, dpi: 
     except ImportError as exc:
         raise ImportError("plotting needs matplotlib: pip install 'bimanual[plot]'") from exc
 
+    from ._errors import ArgumentError, ArgumentTypeError
+
+    if isinstance(dpi, bool) or not isinstance(dpi, (int, np.integer)):
+        raise ArgumentTypeError(f"dpi: expected a whole number of dots per inch, got {dpi!r}")
+    if not 10 <= dpi <= 1200:
+        raise ArgumentError(f"dpi: expected 10 to 1200 dots per inch, got {dpi}")
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -255,6 +255,8 @@ def test_a_loop_writes_the_same_log_a_run_does_and_an_interrupt_leaves_it_readab
     other.write(0.5, commands[0])
     with pytest.raises(bimanual.ArgumentError, match="forward in time"):
         other.write(0.5, commands[0])
+    with pytest.raises(bimanual.ArgumentTypeError, match="status: expected str, got int"):
+        other.close(status=5)
     other.close()
     # Ctrl-C in the loop: the with block closes the log, marked interrupted, readable.
     with pytest.raises(KeyboardInterrupt):

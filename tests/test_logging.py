@@ -231,6 +231,10 @@ def test_info_and_plots(rapier_log, tmp_path, capsys):
                      "joint_angles_right.png", "payload_error.png"]
     for p in files:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+    for dpi, error in [(0, bimanual.ArgumentError), (100_000, bimanual.ArgumentError), (True, bimanual.ArgumentTypeError),
+                       ("x", bimanual.ArgumentTypeError)]:
+        with pytest.raises(error, match="dpi: expected"):
+            plot(path, tmp_path / "figs", dpi=dpi)
     from bimanual.cli import main
 
     assert main(["info", str(path)]) == 0 and "foxglove.JointStates" in capsys.readouterr().out

@@ -165,9 +165,10 @@ impl PyControllerLog {
 
     /// Finishes the file with ``status`` and moves it into place, and stops the live view;
     /// returns the file's path (None for a live view only).
-    #[pyo3(signature = (status = "complete"))]
-    fn close(&self, status: &str) -> PyResult<Option<String>> {
-        self.finish(status)
+    #[pyo3(signature = (status = None), text_signature = "(self, status='complete')")]
+    fn close(&self, status: Option<&Bound<'_, PyAny>>) -> PyResult<Option<String>> {
+        let status = convert::opt(status, |v| convert::text(v, "status"))?;
+        self.finish(status.as_deref().unwrap_or("complete"))
     }
 
     fn __enter__(slf: Py<Self>) -> Py<Self> {

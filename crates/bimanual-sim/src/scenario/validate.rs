@@ -612,9 +612,28 @@ impl Checks<'_> {
                 format!("must be at least control.control_rate_hz ({control_rate_hz}), got {r}"),
             ));
         }
-        for (key, v) in [("substeps", s.substeps), ("pgs_iterations", s.pgs_iterations)] {
-            if v == Some(0) {
-                return Err(self.bad(&format!("simulation.{key}"), "must be at least 1".into()));
+        if let Some(r) = s.physics_rate_hz {
+            // The engine's own checks, here so that the error names the file and the key.
+            let ratio = r / control_rate_hz;
+            let steps = ratio.round();
+            if (ratio - steps).abs() > 1e-9 || steps > crate::physics::MAX_PHYSICS_STEPS_PER_CONTROL as f64 {
+                return Err(self.bad(
+                    "simulation.physics_rate_hz",
+                    format!(
+                        "must be a whole multiple of control.control_rate_hz ({control_rate_hz} Hz), at most {} times it, got {r}",
+                        crate::physics::MAX_PHYSICS_STEPS_PER_CONTROL
+                    ),
+                ));
+            }
+        }
+        for (key, v, max) in [
+            ("substeps", s.substeps, crate::physics::MAX_SUBSTEPS),
+            ("pgs_iterations", s.pgs_iterations, crate::physics::MAX_PGS_ITERATIONS),
+        ] {
+            if let Some(n) = v
+                && !(1..=max).contains(&n)
+            {
+                return Err(self.bad(&format!("simulation.{key}"), format!("must be 1 to {max}, got {n}")));
             }
         }
         for (key, v) in [
@@ -689,6 +708,22 @@ mod tests {
             (
                 format!("{GOOD}[initial]\nq_left_deg = {seven}\nq_right_deg = {thirteen}\n"),
                 "initial.q_right_deg: expected one number per joint (6 to 12), got 13",
+            ),
+            (
+                format!("{GOOD}[simulation]\nsubsteps = 1000\n"),
+                "simulation.substeps: must be 1 to 100, got 1000",
+            ),
+            (
+                format!("{GOOD}[simulation]\npgs_iterations = 5000\n"),
+                "simulation.pgs_iterations: must be 1 to 1000, got 5000",
+            ),
+            (
+                format!("{GOOD}[simulation]\nphysics_rate_hz = 1500\n"),
+                "simulation.physics_rate_hz: must be a whole multiple of control.control_rate_hz (1000 Hz), at most 100 times it, got 1500",
+            ),
+            (
+                format!("{GOOD}[simulation]\nphysics_rate_hz = 1e9\n"),
+                "simulation.physics_rate_hz: must be a whole multiple of control.control_rate_hz (1000 Hz), at most 100 times it, got 1000000000",
             ),
             (
                 format!("{GOOD}[simulation]\njoint_damping_nms_per_rad = [1, 2]\n"),

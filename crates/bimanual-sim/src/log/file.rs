@@ -69,13 +69,25 @@ pub fn check_target(target: &Path, overwrite: bool) -> Result<PathBuf, SimError>
     Ok(dir)
 }
 
+/// The bytes of the target's name kept in its temporary file's name.
+const TEMP_NAME_BYTES: usize = 150;
+
 /// Creates a new, empty temporary file `.<name>.<pid>-<ns>.partial` in `dir`; the unique name
-/// keeps concurrent runs writing the same target apart.
+/// keeps concurrent runs writing the same target apart. `<name>` is the target's name, cut to
+/// its first 150 bytes: the 40 or so added must not push a legal name past the file system's
+/// 255-byte limit.
 pub(super) fn create_temp(dir: &Path, target: &Path) -> Result<(File, PathBuf), SimError> {
-    let name = target
+    let mut name = target
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_else(|| "run.mcap".into());
+    if name.len() > TEMP_NAME_BYTES {
+        let mut end = TEMP_NAME_BYTES;
+        while !name.is_char_boundary(end) {
+            end -= 1;
+        }
+        name.truncate(end);
+    }
     let stamp = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_nanos())
@@ -135,6 +147,22 @@ mod tests {
     use super::*;
     use crate::log::test_util::{context, scratch};
     use crate::log::{LogOptions, RunLog};
+
+    #[test]
+    fn a_name_near_the_file_system_limit_still_gets_a_temporary_file() {
+        // A review: a legal 230-byte name failed ("File name too long") for its temporary one.
+        let dir = scratch("long-names");
+        for name in ["e".repeat(250), format!("{}é.mcap", "e".repeat(148))] {
+            let target = dir.join(&name);
+            let (file, temp) = create_temp(&dir, &target).unwrap();
+            drop(file);
+            let temp_name = temp.file_name().unwrap().to_str().unwrap();
+            assert!(temp_name.len() <= 255 && temp_name.ends_with(".partial"), "{temp_name}");
+            move_into_place(&temp, &target, false).unwrap();
+            assert!(target.is_file());
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn bad_log_targets_fail_before_the_run_and_say_what_is_wrong() {

@@ -415,3 +415,18 @@ def test_a_stiff_servo_that_goes_unstable_at_its_torque_cap_says_so():
     with pytest.raises(bimanual.SimulationError,
                        match=r"joint right_j7 spins at .* ten times its limit, with \d+ joint\(s\) at their torque limit"):
         bimanual.run("paper-rmrc", engine="rapier", joint_stiffness_nm_per_rad=[1e6] * 7, progress=False)
+
+
+def test_grasp_offsets_that_hold_the_payload_off_its_path_are_named_as_the_cause():
+    # A review: 100 mm offsets on both hands were reported while settling as the arms unable to
+    # hold the payload ("moved 0.100 m"); nothing moved, the offsets put it there.
+    shifted = bimanual.Scenario.load("paper-rmrc").with_values(
+        {"simulation.grasp_offset_left_mm": [100, 0, 0], "simulation.grasp_offset_right_mm": [100, 0, 0]})
+    with pytest.raises(bimanual.SimulationError, match=r"at t = 0\.0000 s: the payload is 0\.100 m from its desired "
+                       r"position: the scenario's grasp offsets .* up to 100 mm"):
+        bimanual.run(shifted, engine="rapier", progress=False)
+    # Smaller offsets run; the payload is held where the offsets put it, 10 mm off its path.
+    small = bimanual.Scenario.load("paper-rmrc").with_values(
+        {"simulation.grasp_offset_left_mm": [10, 0, 0], "simulation.grasp_offset_right_mm": [10, 0, 0]})
+    r = bimanual.run(small, engine="rapier", progress=False)
+    assert r.summary().max_position_error_mm[0] == pytest.approx(10.0, abs=0.1)

@@ -247,7 +247,14 @@ impl Runner {
         };
         if let Some(s) = sensing {
             // A physical payload this far off its path has been dropped or torn away.
-            checks::payload_on_path(t, desired, &actual, s.torque_saturated[0] + s.torque_saturated[1])?;
+            let offsets = &self.controller.setup().scenario.grasp_offset_m;
+            checks::payload_on_path(
+                t,
+                desired,
+                &actual,
+                s.torque_saturated[0] + s.torque_saturated[1],
+                offsets,
+            )?;
         }
         let residual = grasp.residual(&hands);
         self.health

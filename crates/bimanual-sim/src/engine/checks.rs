@@ -4,6 +4,7 @@
 
 use bimanual_kinematics::coordination::JointState;
 use bimanual_kinematics::{Chain, Pose};
+use nalgebra::Vector3;
 
 use crate::error::SimError;
 
@@ -89,14 +90,32 @@ pub fn payload_finite(t: f64, payload: &Pose) -> Result<(), SimError> {
 
 /// A physical payload more than [`MAX_PAYLOAD_DEVIATION_M`] off its desired path has been
 /// dropped or torn away (`saturated`: joints of both arms at their torque limit).
-pub fn payload_on_path(t: f64, desired: &Pose, actual: &Pose, saturated: usize) -> Result<(), SimError> {
+///
+/// `grasp_offset_m` (the scenario's misplaced grasps) is named as the likely cause when it alone
+/// is that large: the hands then hold the payload off its path by design.
+pub fn payload_on_path(
+    t: f64,
+    desired: &Pose,
+    actual: &Pose,
+    saturated: usize,
+    grasp_offset_m: &[Vector3<f64>; 2],
+) -> Result<(), SimError> {
     let off = (desired.translation.vector - actual.translation.vector).norm();
     if off > MAX_PAYLOAD_DEVIATION_M {
-        let why = torque_limit_context(", ", saturated);
-        return Err(SimError::Diverged {
-            time_s: t,
-            cause: format!("the payload is {off:.3} m from its desired position{why}: the arms lost it"),
-        });
+        let largest = grasp_offset_m[0].norm().max(grasp_offset_m[1].norm());
+        let cause = if largest > 0.5 * MAX_PAYLOAD_DEVIATION_M {
+            format!(
+                "the payload is {off:.3} m from its desired position: the scenario's grasp offsets \
+                 (simulation.grasp_offset_left_mm / _right_mm, up to {:.0} mm) hold it off its path, \
+                 beyond the {:.0} mm a run may drift",
+                largest * 1e3,
+                MAX_PAYLOAD_DEVIATION_M * 1e3
+            )
+        } else {
+            let why = torque_limit_context(", ", saturated);
+            format!("the payload is {off:.3} m from its desired position{why}: the arms lost it")
+        };
+        return Err(SimError::Diverged { time_s: t, cause });
     }
     Ok(())
 }

@@ -14,6 +14,9 @@ impl RapierEngine {
     pub(super) fn settle(&mut self, setup: &Setup) -> Result<(), SimError> {
         let steps = (self.settings.settle_s / setup.control_period_s).round() as usize;
         let zeros = setup.q0.each_ref().map(|q| vec![0.0; q.len()]);
+        // Where the built world holds the payload: the path's start, or beside it by the
+        // scenario's grasp offsets (the hands hold it there; that is not a drop).
+        let start = super::from_rapier(self.bodies[self.payload].position());
         for k in 0..steps {
             let t = (k as f64 - steps as f64) * setup.control_period_s;
             let hold = [0, 1].map(|i| CommandView {
@@ -26,7 +29,7 @@ impl RapierEngine {
             let saturated = self.sensing.torque_saturated[0] + self.sensing.torque_saturated[1];
             checks::holds_still(
                 t + setup.control_period_s,
-                &setup.payload_start,
+                &start,
                 &self.sensing.payload_pose,
                 saturated,
             )?;

@@ -536,17 +536,22 @@ def test_a_bad_compression_is_an_argument_error_before_anything_is_written(tmp_p
         c.open_log(tmp_path / "y.mcap", compression="LZ4")
 
 
+def _with_damaged_chunk(path, index, out):
+    """A copy of the log at `path`, at `out`, with 10 bytes flipped inside its chunk `index`."""
+    with open(path, "rb") as f:
+        chunk = mcap_reader.make_reader(f).get_summary().chunk_indexes[index]
+    bad = bytearray(path.read_bytes())
+    for k in range(10):
+        bad[chunk.chunk_start_offset + 5000 + k] ^= 0x5A
+    out.write_bytes(bytes(bad))
+    return out
+
+
 def test_recovering_a_finished_log_with_a_damaged_chunk_says_what_is_missing(tmp_path, rapier_log):
     # A review: the recovered file said "complete" (the run's own status) and its recovery
     # record "the run stopped after t = 10 s", with 0.2 s of messages silently gone.
     path, run = rapier_log
-    with open(path, "rb") as f:
-        third = mcap_reader.make_reader(f).get_summary().chunk_indexes[2]
-    bad = bytearray(path.read_bytes())
-    for k in range(10):
-        bad[third.chunk_start_offset + 5000 + k] ^= 0x5A
-    damaged = tmp_path / "damaged.mcap"
-    damaged.write_bytes(bytes(bad))
+    damaged = _with_damaged_chunk(path, 2, tmp_path / "damaged.mcap")
     out = tmp_path / "out.mcap"
     report = bimanual.logs.recover(damaged, out)
     assert report.bad_chunks == 1 and report.was_complete
@@ -562,13 +567,7 @@ def test_recovering_a_finished_log_with_a_damaged_chunk_says_what_is_missing(tmp
 
 def test_recovering_a_log_whose_first_chunk_is_damaged_says_so(tmp_path, rapier_log):
     path, _ = rapier_log
-    with open(path, "rb") as f:
-        first = mcap_reader.make_reader(f).get_summary().chunk_indexes[0]
-    bad = bytearray(path.read_bytes())
-    for k in range(10):
-        bad[first.chunk_start_offset + 5000 + k] ^= 0x5A
-    damaged = tmp_path / "damaged.mcap"
-    damaged.write_bytes(bytes(bad))
+    damaged = _with_damaged_chunk(path, 0, tmp_path / "damaged.mcap")
     with pytest.raises(bimanual.LogError, match=r"damaged chunk\(s\), the first among them"):
         bimanual.logs.recover(damaged, tmp_path / "out.mcap")
     assert not (tmp_path / "out.mcap").exists()

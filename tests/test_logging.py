@@ -448,6 +448,12 @@ def test_each_topic_group_keeps_its_rate_and_its_own_times(tmp_path):
     with pytest.raises(ValueError, match=r"log_rate_hz\[\"tf\"\]"):
         bimanual.run("paper-rmac", log=tmp_path / "x.mcap", log_rate_hz={"tf": -1}, progress=False)
     assert not (tmp_path / "x.mcap").exists()
+    # A rate given twice, or with nothing to apply to, is said (a review: one was silently used).
+    with pytest.raises(bimanual.ArgumentError, match=r"the /tf rate is given twice"):
+        bimanual.run("paper-rmac", log=tmp_path / "x.mcap", log_tf_rate_hz=30, log_rate_hz={"tf": 10}, progress=False)
+    with pytest.raises(bimanual.ArgumentError, match="log rates apply to a log file or the live view"):
+        bimanual.run("paper-rmac", log_rate_hz={"joints": 100}, progress=False)
+    assert not (tmp_path / "x.mcap").exists()
 
 
 def test_a_damaged_chunk_is_a_log_error_never_wrong_numbers_and_bad_topics_are_refused(tmp_path, rapier_log):

@@ -77,6 +77,20 @@ pub fn log_options(
                 .map_err(|e| error(Kind::Argument, format!("log_rate_hz: {e}")))?;
         }
     }
+    if tf_rate_hz.is_some()
+        && rates.is_some_and(|d| d.cast::<PyDict>().is_ok_and(|d| d.contains("tf").unwrap_or(false)))
+    {
+        return Err(error(
+            Kind::Argument,
+            "the /tf rate is given twice (the tf rate argument and log_rate_hz[\"tf\"]): give one",
+        ));
+    }
+    if path.is_none() && !live && (tf_rate_hz.is_some() || rates.is_some()) {
+        return Err(error(
+            Kind::Argument,
+            "log rates apply to a log file or the live view: give a log path, or pass live=True as well",
+        ));
+    }
     if !live && (live_host.is_some() || live_port.is_some() || realtime) {
         return Err(error(
             Kind::Argument,

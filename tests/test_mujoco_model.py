@@ -303,9 +303,9 @@ def test_bad_twin_arguments_are_typed_errors_naming_them(start):
     # A hostile review: these built a twin (or stepped it) and gave wrong numbers without a word.
     q0, grasp = start
     doubled = grasp * 2
-    with pytest.raises(bimanual.ArgumentError, match=r"grasp\[0\] is not a rigid transform"):
+    with pytest.raises(bimanual.ArgumentError, match=r"^grasp\[0\]: not a rigid transform"):
         make_twin((q0, doubled))
-    with pytest.raises(bimanual.ShapeError, match=r"grasp: expected shape \(2, 4, 4\)"):
+    with pytest.raises(bimanual.ShapeError, match=r"^grasp: expected shape \(2, 4, 4\)"):
         make_twin((q0, grasp[0]))
     with pytest.raises(bimanual.ArgumentError, match="kp must be at least 0"):
         make_twin(start, kp=-KP)

@@ -425,7 +425,7 @@ def test_grasp_offsets_that_hold_the_payload_off_its_path_are_named_as_the_cause
     with pytest.raises(bimanual.SimulationError, match=r"at t = 0\.0000 s: the payload is 0\.100 m from its desired "
                        r"position: the scenario's grasp offsets .* up to 100 mm"):
         bimanual.run(shifted, engine="rapier", progress=False)
-    # Smaller offsets run; the payload is held where the offsets put it, 10 mm off its path.
+    # Smaller offsets run; the payload is held where the offsets put it, 10 mm off its path (along x).
     small = bimanual.Scenario.load("paper-rmrc").with_values(
         {"simulation.grasp_offset_left_mm": [10, 0, 0], "simulation.grasp_offset_right_mm": [10, 0, 0]})
     r = bimanual.run(small, engine="rapier", progress=False)

@@ -88,8 +88,8 @@ from typing import TYPE_CHECKING, Any, Union
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._core import Robot, Scenario
-from ._errors import ArgumentError, ArgumentTypeError, ModelError, NonFiniteError, ShapeError
+from ._core import Grasp, Robot, Scenario
+from ._errors import ArgumentError, ArgumentTypeError, BimanualError, ModelError, NonFiniteError, ShapeError
 
 if TYPE_CHECKING:  # pragma: no cover
     import mujoco as _mujoco_t
@@ -275,22 +275,16 @@ def _nonnegative(name: str, values: FloatArray, unit: str) -> FloatArray:
     return values
 
 
-def _grasp_transforms(grasp: ArrayLike) -> FloatArray:
-    """``grasp`` as (2, 4, 4) rigid transforms (hand_from_payload per side), or a typed error."""
+def _checked_grasp(grasp: ArrayLike) -> tuple[FloatArray, Grasp]:
+    """``grasp`` ((2, 4, 4) ``payload_from_hand``) checked by :class:`bimanual.Grasp` (shape,
+    finite, rigid, two distinct grasp points), as an array and as that ``Grasp``."""
     try:
-        g = np.asarray(grasp, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ArgumentTypeError(f"grasp: expected (2, 4, 4) transforms, got {type(grasp).__name__}") from exc
-    if g.shape != (2, 4, 4):
-        raise ShapeError(f"grasp: expected shape (2, 4, 4), got {g.shape}")
-    if not np.all(np.isfinite(g)):
-        raise NonFiniteError("grasp must be finite")
-    for i, T in enumerate(g):
-        R = T[:3, :3]
-        if (np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0
-                or np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max() > 1e-12):
-            raise ArgumentError(f"grasp[{i}] is not a rigid transform (orthonormal rotation, last row 0 0 0 1)")
-    return g.copy()
+        checked = Grasp(grasp)
+    except BimanualError as exc:  # Grasp names its argument payload_from_hand; here it is grasp
+        text = str(exc)
+        name = "payload_from_hand"
+        raise type(exc)("grasp" + text[len(name):] if text.startswith(name) else f"grasp: {text}") from exc
+    return np.asarray(checked.payload_from_hand, dtype=float), checked
 
 
 def _pack(flat: NDArray[Any], dofs: tuple[int, int]) -> Any:
@@ -497,6 +491,7 @@ class _Built:
     sides: tuple[_Side, _Side]
     dofs: tuple[int, int]
     q0: FloatArray  # flat (n0 + n1,)
+    grasp: FloatArray  # (2, 4, 4) payload_from_hand, checked
     root_from_payload: FloatArray
     hand_bodies: tuple[str, str]
     omitted_joints: tuple[str, ...]
@@ -592,13 +587,17 @@ def _build(
     robot, sides = _resolve(scenario, sc, robot, arms, sensor_frames)
     dofs = (len(sides[0].joints), len(sides[1].joints))
     q0f = _flat_arms("q0", q0, dofs, scalar=False)
-    grasp_a = _grasp_transforms(grasp)
+    grasp_a, grasp_checked = _checked_grasp(grasp)
     kp_f = _nonnegative("kp", _flat_arms("kp", kp, dofs), "N·m/rad")
     kv_f = _nonnegative("kv", _flat_arms("kv", kv, dofs), "N·m·s/rad")
     eff_f = None
     if effort_limit is not None:
         eff_f = _nonnegative("effort_limit", _flat_arms("effort_limit", effort_limit, dofs, check="not_nan"), "N·m")
-    if not (isinstance(timestep_s, (int, float)) and timestep_s > 0.0 and math.isfinite(timestep_s)):
+    try:
+        timestep_s = float(timestep_s)
+    except (TypeError, ValueError) as exc:
+        raise ArgumentTypeError(f"timestep_s: expected a number of seconds, got {timestep_s!r}") from exc
+    if not (timestep_s > 0.0 and math.isfinite(timestep_s)):
         raise ArgumentError(f"timestep_s must be a positive number of seconds, got {timestep_s!r}")
     solref = [float(v) for v in weld_solref]
     # MuJoCo's two forms: (timeconst, dampratio) both positive, or (-stiffness, -damping).
@@ -803,14 +802,14 @@ def _build(
         add_site(body, name, T @ spec.tip_from_tool)
 
     # Payload: free body at FK_left(q0[0]) @ inv(grasp[0]).
-    root_from_payload = robot.arm(sides[0].arm).fk(q0f[: dofs[0]]) @ _inv(grasp_a[0])
-    # The weld holds the hands where q0 puts them: both must put the payload at one place.
-    via_right = robot.arm(sides[1].arm).fk(q0f[dofs[0]:]) @ _inv(grasp_a[1])
-    off_m = float(np.linalg.norm(via_right[:3, 3] - root_from_payload[:3, 3]))
-    off_rad = float(np.arccos(np.clip((np.trace(via_right[:3, :3].T @ root_from_payload[:3, :3]) - 1) / 2, -1, 1)))
+    hands = [robot.arm(sides[0].arm).fk(q0f[: dofs[0]]), robot.arm(sides[1].arm).fk(q0f[dofs[0]:])]
+    root_from_payload = hands[0] @ _inv(grasp_a[0])
+    # The welds hold the hands where q0 puts them: q0 must close the chain the grasp describes.
+    residual = grasp_checked.residual(np.stack(hands))
+    off_m, off_rad = float(np.linalg.norm(residual[:3])), float(np.linalg.norm(residual[3:]))
     if off_m > 1e-3 or off_rad > 1e-3:
-        raise ArgumentError(f"q0: the hands are off the grasp (the payload through each hand is {off_m * 1e3:.3g} mm "
-                            f"and {np.degrees(off_rad):.3g}° apart; at most 1 mm and 0.057°)")
+        raise ArgumentError(f"q0: the hands are off the grasp (closed-chain residual {off_m * 1e3:.3g} mm and "
+                            f"{np.degrees(off_rad):.3g}°; at most 1 mm and 0.057°)")
     if "payload" in links:
         raise ModelError("the URDF has a link named 'payload', the name of the twin's payload body")
     payload = ET.SubElement(worldbody, "body", {"name": "payload", **_pose_attrs(root_from_payload)})
@@ -870,6 +869,7 @@ def _build(
         sides=sides,
         dofs=dofs,
         q0=q0f,
+        grasp=grasp_a,
         root_from_payload=root_from_payload,
         hand_bodies=(hand_bodies[0], hand_bodies[1]),
         omitted_joints=tuple(
@@ -960,7 +960,7 @@ class MujocoTwin:
         self.omitted_joints: tuple[str, ...] = built.omitted_joints
         self.omitted_links: tuple[str, ...] = built.omitted_links
         self._q0 = built.q0.copy()  # flat (n0 + n1,)
-        self._grasp = _grasp_transforms(grasp)
+        self._grasp = built.grasp.copy()
         self._root_from_payload0 = built.root_from_payload
         self.model: _mujoco_t.MjModel = mujoco.MjModel.from_xml_string(self.mjcf)
         self.data: _mujoco_t.MjData = mujoco.MjData(self.model)

@@ -5,8 +5,10 @@ simulated second; and how long ``read_log`` takes on 10 s and 120 s logs.
     python benches/bench_logging.py                 # this build
     python benches/bench_logging.py --seconds 20    # shorter runs
 
-Every figure is the best of ``--repeat`` runs in this process, and the overheads are ratios
-against the run without a log measured in the same invocation. Run it with an older install's
+Every mode runs once per round, ``--repeat`` rounds one after another (so that a slow spell of a
+shared machine falls on every mode); every figure is the mode's best round, and the overheads
+are ratios against the run without a log in the same invocation, the CPU one also as the median
+of the rounds' own ratios ("median"). Run it with an older install's
 interpreter to compare releases (options the older one lacks are skipped)."""
 
 from __future__ import annotations
@@ -54,8 +56,9 @@ def main() -> None:
     new = "log_rate_hz" in params and "live" in params
     sc = scenario(args.seconds)
     tmp = Path(tempfile.mkdtemp(prefix="bimanual-bench-log-"))
-    print(f"bimanual {bimanual.__version__}, {args.seconds:g} s simulated (paper-rmac motion), best of {args.repeat}")
-    print(f"{'engine':<10} {'logging':<22} {'CPU s':>7} {'wall s':>7} {'CPU +%':>7} {'user +%':>7} "
+    print(f"bimanual {bimanual.__version__}, {args.seconds:g} s simulated (paper-rmac motion), "
+          f"best of {args.repeat} interleaved rounds")
+    print(f"{'engine':<10} {'logging':<22} {'CPU s':>7} {'wall s':>7} {'CPU +%':>7} {'median':>7} {'user +%':>7} "
           f"{'wall +%':>7} {'kB/sim-s':>9}")
     for engine in args.engine or ("kinematic", "rapier"):
         base = dict(level="acceleration", engine=engine, record="summary", progress=False)
@@ -69,15 +72,23 @@ def main() -> None:
         if new:
             modes.append(("live, nobody watching", {"live": True, "live_port": 0}))
             modes.append(("file + live", {"log": tmp / "both.mcap", "live": True, "live_port": 0}))
-        ref = None
+        # Every mode once per round, the rounds one after another, so that a slow spell of a
+        # shared machine falls on all of them; each figure is the mode's best round, and the
+        # CPU overhead is also given as the median of the rounds' own ratios.
+        rounds: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _ in modes}
+        for _ in range(args.repeat):
+            for name, extra in modes:
+                def go(extra=extra):
+                    bimanual.run(sc, overwrite=True, **base, **extra) if "log" in extra else bimanual.run(sc, **base, **extra)
+                rounds[name].append(timed(go, 1))
+        ref = tuple(min(r[i] for r in rounds["none"]) for i in range(3))
         for name, extra in modes:
-            def go(extra=extra):
-                bimanual.run(sc, overwrite=True, **base, **extra) if "log" in extra else bimanual.run(sc, **base, **extra)
-            cpu, user, wall = timed(go, args.repeat)
-            ref = ref or (cpu, user, wall)
+            cpu, user, wall = (min(r[i] for r in rounds[name]) for i in range(3))
+            paired = sorted(r[0] / b[0] for r, b in zip(rounds[name], rounds["none"]))
+            median = 100 * (paired[len(paired) // 2] - 1)
             size = os.path.getsize(extra["log"]) / 1e3 / args.seconds if "log" in extra else float("nan")
             print(f"{engine:<10} {name:<22} {cpu:>7.2f} {wall:>7.2f} {100 * (cpu / ref[0] - 1):>7.1f} "
-                  f"{100 * (user / ref[1] - 1):>7.1f} {100 * (wall / ref[2] - 1):>7.1f} {size:>9.1f}")
+                  f"{median:>7.1f} {100 * (user / ref[1] - 1):>7.1f} {100 * (wall / ref[2] - 1):>7.1f} {size:>9.1f}")
     print()
     print(f"{'read_log':<28} {'MB':>6} {'s':>7}")
     for seconds in (10.0, 120.0):

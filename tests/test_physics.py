@@ -116,6 +116,24 @@ def test_rapier_runs_are_deterministic():
     assert np.array_equal(a.payload_actual, b.payload_actual)
 
 
+@pytest.mark.parametrize("physics", [{"substeps": 2}, {"substeps": 4}, {"physics_rate_hz": 3000, "substeps": 2}])
+def test_substeps_track_the_joint_commands_as_one_step_does(physics):
+    # Rapier's substeps all see the spring target a physics step sets; the engine holds the mean
+    # of the substeps' own targets. Holding the period's end instead made the joints lead their
+    # commands by (n − 1)/(2n) of a period's motion: measured 0.2501 and 0.3750 of q̇*·dt at 2 and
+    # 4 substeps, 5.1e-5 and 7.7e-5 rad, and the payload 0.0094 and 0.014 mm off its path. Now:
+    # lead 0.0003 of q̇*·dt, at most 9.4e-7 rad (one step per period: 8.7e-7), the payload
+    # 0.00014 mm off.
+    r = bimanual.run("paper-rmac", level="acceleration", engine="rapier", progress=False, **physics)
+    dt = r.time_s[1] - r.time_s[0]
+    lag, motion = (r.q - r.q_cmd)[200:].ravel(), (r.qd_cmd[200:] * dt).ravel()
+    lead = np.dot(lag, motion) / np.dot(motion, motion)
+    assert abs(lead) <= 0.01, lead
+    assert np.abs(lag).max() <= 2e-6
+    error = r.payload_desired[:, :3, 3] - r.payload_actual[:, :3, 3]
+    assert np.abs(error).max() <= 0.0005e-3
+
+
 def test_physics_settings_and_errors():
     r = bimanual.run("paper-rmpc", level="position", engine="rapier", physics_rate_hz=2000, substeps=1, pgs_iterations=8, progress=False)
     assert r.physics["physics_rate_hz"] == 2000 and r.physics["pgs_iterations"] == 8

@@ -61,8 +61,16 @@ impl RapierEngine {
         for arm in self.arms.iter_mut() {
             arm.weld_impulse = [Vector3::zeros(); 2];
         }
+        // Rapier's substeps all see the target a physics step sets, so each physics step holds
+        // the mean of its substeps' own targets (each at its substep's end, the backward-Euler
+        // spring's instant): the target ramps across the period, the substep k of n of physics
+        // step `sub` ends at (sub + (k + 1)/n)/steps, and the mean is (sub + (n + 1)/(2n))/steps.
+        // Holding the period's end instead made the joints lead their commands by (n − 1)/(2n) of
+        // a period's motion (measured: 0.2501 and 0.3750 of q̇*·dt at 2 and 4 substeps).
+        let substeps = self.params.num_solver_iterations.max(1) as f64;
+        let mean_substep_end = (substeps + 1.0) / (2.0 * substeps);
         for sub in 0..self.steps_per_control {
-            let frac = (sub + 1) as f64 / self.steps_per_control as f64;
+            let frac = (sub as f64 + mean_substep_end) / self.steps_per_control as f64;
             for (arm, c) in self.arms.iter().zip(commands) {
                 let (mb, _) = self
                     .multibody_joints

@@ -141,11 +141,11 @@ def test_on_the_fast_motion_the_difference_is_mujocos_step_and_both_converge_tog
     # Over 1.5 s the two engines differ by about 1 % (force) and 1.8 % (torque) at 1 kHz. Refining
     # each engine's step (the same control, 16 physics steps per control period; MuJoCo's welds
     # 16 times stiffer, as its shorter step allows) tells whose difference that is. Measured: Rapier
-    # at 1 kHz is 0.10 % (force) and 0.38 % (torque) from itself at 16 kHz; MuJoCo at 1 kHz is
+    # at 1 kHz is 0.067 % (force) and 0.38 % (torque) from itself at 16 kHz; MuJoCo at 1 kHz is
     # 1.02 % and 1.79 % from itself refined; refined, the two agree to 0.062 % and 0.22 % (at 32
     # steps 0.031 % and 0.20 %: the forces converge together, the torques to within 0.2 %). So the
     # difference at 1 kHz is MuJoCo's step (explicit position servos, a weld as soft as 1 ms steps
-    # allow), and Rapier at 1 kHz is within 0.11 % and 0.56 % of refined MuJoCo.
+    # allow), and Rapier at 1 kHz is within 0.084 % and 0.56 % of refined MuJoCo.
     text = bimanual.Scenario.load("paper-rmac").text.replace("duration_s = 10.0", "duration_s = 1.5")
     sc = bimanual.Scenario.from_string(text, source="oracle")
     fine = 16

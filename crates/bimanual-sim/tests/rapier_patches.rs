@@ -460,6 +460,42 @@ fn the_mass_matrix_by_blocks_is_bit_for_bit_the_dense_quadform() {
 }
 
 #[test]
+fn after_a_step_the_links_move_as_their_joints_do() {
+    // Patch 15: after a step, each link's body velocity is its Jacobian times the multibody's
+    // final joint velocities, at one substep and at several. Before it, the links kept the
+    // velocities of the start of the step's last substep (measured here: 8.7e-2 m/s or rad/s
+    // apart while the pendulum swings).
+    for substeps in [1, 3] {
+        let mut p = Pendulum::chain(&arm(4, 0, 1.0));
+        p.params.num_solver_iterations = substeps;
+        let mut worst = 0.0f64;
+        for _ in 0..20 {
+            p.step(3);
+            let ids: Vec<_> = p
+                .links
+                .iter()
+                .map(|&h| p.multibody_joints.rigid_body_link(h).unwrap().id)
+                .collect();
+            let mb = p.multibody();
+            let v = mb.generalized_velocity().into_owned();
+            let expected: Vec<_> = ids.iter().map(|&id| mb.body_jacobian(id) * &v).collect();
+            for (k, &h) in p.links.iter().enumerate() {
+                let (body, id) = (&p.bodies[h], k);
+                let (lin, ang) = (body.linvel(), body.angvel());
+                let got = [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z];
+                for (g, e) in got.iter().zip(expected[id].iter()) {
+                    worst = worst.max((g - e).abs());
+                }
+            }
+        }
+        assert!(
+            worst <= 1e-12,
+            "{substeps} substep(s): link velocities {worst:.3e} from J·q̇"
+        );
+    }
+}
+
+#[test]
 fn without_implicit_velocity_terms_the_constraints_matrix_serves_the_free_motion() {
     // Patch 10: with neither the Coriolis nor the gyroscopic term implicit, the free-motion
     // matrix is the constraints' one, so it is built and factored once. From rest every

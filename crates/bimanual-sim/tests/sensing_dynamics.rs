@@ -1,7 +1,8 @@
 //! The wrist sensors during a motion, by Newton's second law of the payload and both hands:
 //! Σ (arm-on-hand force) = m_p (a_p − g) + Σ m_h (a_h − g), with every acceleration taken from
 //! second differences of positions the test computes itself (the payload body's pose; the
-//! hands' centres of mass by forward kinematics of the recorded joint angles), not from the
+//! hands' centres of mass by forward kinematics of the recorded joint angles), and with every
+//! momentum from the recorded joint rates (J(q)·q̇ by this crate's kinematics), not from the
 //! engine's own sensor model. And by Euler's law of the same bodies while the hands roll fast.
 
 use bimanual_humanoid as humanoid;
@@ -47,6 +48,24 @@ impl RapierRun {
             .unwrap()
     }
 
+    /// Arm `a`'s sensor-frame twist at sample `k`: (velocity of the sensor origin, angular
+    /// velocity), torso axes, as J(q)·q̇ of the recorded (end-of-period) joint angles and rates.
+    fn sensor_twist(&self, k: usize, a: usize) -> (Vector3<f64>, Vector3<f64>) {
+        let n = self.setup.chains[0].dof();
+        let at = (2 * k + a) * n..(2 * k + a + 1) * n;
+        let (q, qd) = (&self.r.q[at.clone()], &self.r.qd[at]);
+        let mut j = nalgebra::Matrix6xX::<f64>::zeros(n);
+        self.setup.chains[a]
+            .frame_jacobian_into(&format!("{}_ft_sensor", ARMS[a]), q, &mut j)
+            .unwrap()
+            .unwrap();
+        let twist = j * nalgebra::DVector::from_column_slice(qd);
+        (
+            twist.fixed_rows::<3>(0).into_owned(),
+            twist.fixed_rows::<3>(3).into_owned(),
+        )
+    }
+
     /// Arm `a`'s wrist wrench at sample `k` (torso axes, moment about the sensor origin).
     fn wrist(&self, k: usize, a: usize) -> (Vector3<f64>, Vector3<f64>) {
         let w = &self.r.wrench_torso[(2 * k + a) * 6..(2 * k + a) * 6 + 6];
@@ -60,7 +79,7 @@ impl RapierRun {
 /// Sample k's wrenches are the averages over the control period (t_{k−1}, t_k], so they balance
 /// the momentum gained in it: m (v_k − v_{k−1}) / Δt with v_k = (x_k − x_{k−1}) / Δt, the second
 /// difference centred on k − 1.
-fn newton_residual(substeps: usize, physics_rate_hz: Option<f64>, duration_s: f64) -> (f64, f64, f64) {
+fn newton_residual(substeps: usize, physics_rate_hz: Option<f64>, duration_s: f64) -> (f64, f64, f64, f64) {
     let text = Scenario::load("paper-rmac")
         .unwrap()
         .source_text
@@ -68,7 +87,9 @@ fn newton_residual(substeps: usize, physics_rate_hz: Option<f64>, duration_s: f6
     let mut config = RunConfig::new(RunOptions::new(Level::Acceleration), EngineKind::Rapier);
     config.physics.substeps = Some(substeps);
     config.physics.physics_rate_hz = physics_rate_hz;
-    force_residual(&RapierRun::new(&text, &config))
+    let run = RapierRun::new(&text, &config);
+    let (worst, mg, static_moment) = force_residual(&run);
+    (worst, momentum_residual(&run), mg, static_moment)
 }
 
 /// [`newton_residual`] of a finished run.
@@ -106,21 +127,62 @@ fn force_residual(run: &RapierRun) -> (f64, f64, f64) {
     (worst, m * g.norm(), static_moment)
 }
 
-/// Asserts the balance for one physics setting. Measured on paper-rmac over 10 s (1 kHz
-/// control), against m g = 98 N: 2.0e-4 N at 1 substep, 2.1e-4 N at 2, 3.5e-5 N at 4, 4.7e-5 N
-/// with two physics steps of two substeps per control period; before the sensing summed the
-/// substeps' impulses and expressed them where the weld frame was, 3.6e-3 N, 0.32 N and 1.5 N.
-/// Over 1.5 s: 0.060 N at 1 substep (6e-4 of m g) and 7.9e-3 N at 4. It falls with the substep
-/// length, which points at the integration of the motion rather than at the sensing (not
-/// verified further).
-fn assert_newton(substeps: usize, physics_rate_hz: Option<f64>, duration_s: f64, bound_n: f64) {
-    let (worst, mg, static_moment) = newton_residual(substeps, physics_rate_hz, duration_s);
+/// Largest |Σ F_wrist − Newton| (N) of a finished run with every body's momentum from the
+/// recorded end-of-period joint rates (J(q)·q̇ of each arm's sensor frame; the payload rides on
+/// the left-side hand, a link of that arm's multibody): sample k's wrenches, the averages over
+/// the period ending at t_k, balance m (v_k − v_{k−1}) / Δt − m g summed over payload and hands.
+/// The momenta at the period's ends make this exact at any substep count, where velocities from
+/// positions (`force_residual`) are each physics step's mean over its substeps.
+fn momentum_residual(run: &RapierRun) -> f64 {
+    let (setup, r, hands) = (&run.setup, &run.r, &run.hands);
+    let dt = setup.control_period_s;
+    let g = PhysicsSettings::default().gravity;
+    let m = setup.scenario.payload.mass_kg;
+    let at = |k: usize, a: usize, point: Vector3<f64>| {
+        let (v, w) = run.sensor_twist(k, a);
+        v + w.cross(&(point - run.sensor(k, a).translation.vector))
+    };
+    let hand_com =
+        |k: usize, a: usize| -> Vector3<f64> { (run.sensor(k, a) * nalgebra::Point3::from(hands[a].com_m)).coords };
+    let payload_velocity = |k: usize| at(k, 0, pose_at(&r.payload_actual, k).translation.vector);
+    let mut worst = 0.0f64;
+    for k in 2..r.len() {
+        let mut newton = ((payload_velocity(k) - payload_velocity(k - 1)) / dt - g) * m;
+        let mut measured = Vector3::zeros();
+        for (a, hand) in hands.iter().enumerate() {
+            let v = |k| at(k, a, hand_com(k, a));
+            newton += ((v(k) - v(k - 1)) / dt - g) * hand.mass_kg;
+            measured += run.wrist(k, a).0;
+        }
+        worst = worst.max((measured - newton).norm());
+    }
+    worst
+}
+
+/// Asserts the balance for one physics setting: by momenta (`momentum_residual`) within
+/// `bound_n`, and by positions (`force_residual`) within `position_bound_n`.
+///
+/// Measured on paper-rmac, against m g = 98 N, by momenta: at most 1.2e-12 N over 10 s at 1, 2
+/// and 4 substeps and with two physics steps of two substeps per control period, 7.0e-12 N over
+/// 1.5 s at 1 and 4 substeps (rounding: the sum balances exactly). By positions over 10 s: 9.3e-6,
+/// 2.1e-4, 2.8e-4 and 7.9e-5 N; over 1.5 s 2.8e-3 and 2.2e-2 N: velocities from positions are
+/// the mean over a physics step's substeps, (n − 1)/(2n) of a step behind its end, so they
+/// miss by m·jerk·h·(n − 1)/(2n). Until Rapier patch 15 the carrying hand's reading lagged
+/// instead (its link's velocities were the last substep's start's): 2.0e-4 N over 10 s and
+/// 0.060 N over 1.5 s at 1 substep, by positions. Before the sensing summed the substeps'
+/// impulses and expressed them where the weld frame was, 3.6e-3 N, 0.32 N and 1.5 N.
+fn assert_newton(substeps: usize, physics_rate_hz: Option<f64>, duration_s: f64, bound_n: f64, position_bound_n: f64) {
+    let (by_positions, by_momenta, mg, static_moment) = newton_residual(substeps, physics_rate_hz, duration_s);
+    let what = format!("{duration_s} s, {substeps} substep(s), physics at {physics_rate_hz:?} Hz (m g = {mg:.1} N)");
     assert!(
-        worst < bound_n,
-        "{duration_s} s, {substeps} substep(s), physics at {physics_rate_hz:?} Hz: Σ wrist force misses Newton by {worst:.3e} N \
-         (m g = {mg:.1} N)"
+        by_momenta < bound_n,
+        "{what}: Σ wrist force misses Newton by {by_momenta:.3e} N (momenta)"
     );
-    // Measured ≤ 1.9e-10 N·m (1.7e-8 N·m with the weld by 8 Gauss–Seidel iterations).
+    assert!(
+        by_positions < position_bound_n,
+        "{what}: Σ wrist force misses Newton by {by_positions:.3e} N (positions)"
+    );
+    // Measured ≤ 1.4e-11 N·m (1.7e-8 N·m with the weld by 8 Gauss–Seidel iterations).
     assert!(
         static_moment < 1e-9,
         "wrist moments miss the static balance by {static_moment:.3e} N·m"
@@ -129,30 +191,30 @@ fn assert_newton(substeps: usize, physics_rate_hz: Option<f64>, duration_s: f64,
 
 #[test]
 fn wrist_forces_obey_newton_during_a_motion_at_one_substep() {
-    assert_newton(1, None, 10.0, 1e-3);
+    assert_newton(1, None, 10.0, 1e-9, 5e-5);
 }
 
 #[test]
 fn wrist_forces_obey_newton_during_a_motion_at_two_substeps() {
-    assert_newton(2, None, 10.0, 1e-3);
+    assert_newton(2, None, 10.0, 1e-9, 1e-3);
 }
 
 #[test]
 fn wrist_forces_obey_newton_during_a_motion_at_four_substeps() {
-    assert_newton(4, None, 10.0, 1e-3);
+    assert_newton(4, None, 10.0, 1e-9, 1e-3);
 }
 
 #[test]
 fn wrist_forces_obey_newton_with_physics_faster_than_control() {
     // Two physics steps of two substeps per control period.
-    assert_newton(2, Some(2000.0), 10.0, 1e-3);
+    assert_newton(2, Some(2000.0), 10.0, 1e-9, 5e-4);
 }
 
 #[test]
 fn wrist_forces_obey_newton_on_the_fast_motion() {
     // The paper's motion over 1.5 s instead of 10 s.
-    assert_newton(1, None, 1.5, 0.2);
-    assert_newton(4, None, 1.5, 0.2);
+    assert_newton(1, None, 1.5, 1e-9, 1e-2);
+    assert_newton(4, None, 1.5, 1e-9, 0.1);
 }
 
 /// Largest |Σ M_wrist − Euler| (N·m) about the torso origin over a run of `scenario`: the
@@ -232,12 +294,13 @@ fn wrist_moments_obey_euler_while_the_hands_roll_fast() {
     // their own axes at up to ~9 rad/s² and their rotational inertia shows in the wrist torques.
     let run = fast_turn("{ position_mm = [600, 0, 0], euler_xyz_deg = [0, 90, 0] }");
     let (worst, scale, fastest) = euler_residual(&run);
-    // Measured: 1.45e-3 N·m of up to 71 N·m, hands at up to 9.07 rad/s². Leaving out the
+    // Measured: 1.33e-4 N·m of up to 71 N·m, hands at up to 9.07 rad/s² (1.45e-3 N·m before
+    // Rapier patch 15 gave the links their end-of-step velocities). Leaving out the
     // hands' angular acceleration gives 1.9e-2 N·m; the lever arm of their centre velocity
     // taken as hand centre + link centre instead of their difference, 13 N·m.
     assert!(fastest > 5.0, "the hands turn at only {fastest} rad/s²");
     assert!(
-        worst < 5e-3,
+        worst < 5e-4,
         "Σ wrist moment misses Euler by {worst:.3e} N·m (up to {scale:.3e} N·m)"
     );
 }
@@ -251,16 +314,16 @@ fn wrist_wrenches_obey_newton_and_euler_while_the_hands_swing_fast() {
     let (force, mg, _) = force_residual(&run);
     let (moment, scale, fastest) = euler_residual(&run);
     // Measured: 2.0e-3 N of m g = 98 N (2.97e-3 N with the weld by 8 Gauss–Seidel iterations),
-    // 4.6e-3 N·m of up to 71 N·m, hands at up to 3.0 rad/s². The lever arm's sign flipped in the
+    // 8.9e-4 N·m of up to 71 N·m (4.6e-3 N·m before Rapier patch 15), hands at up to 3.0 rad/s². The lever arm's sign flipped in the
     // hand's centre velocity gives 7.7e-2 N·m (its force errors cancel between the two hands,
     // which swing oppositely).
     assert!(fastest > 2.0, "the hands turn at only {fastest} rad/s²");
     assert!(
-        force < 1e-2,
+        force < 6e-3,
         "Σ wrist force misses Newton by {force:.3e} N (m g = {mg:.1} N)"
     );
     assert!(
-        moment < 1.5e-2,
+        moment < 3e-3,
         "Σ wrist moment misses Euler by {moment:.3e} N·m (up to {scale:.3e} N·m)"
     );
 }

@@ -19,10 +19,10 @@ def pin_model(humanoid_urdf_path):
     return model, model.createData()
 
 
-def paper_rmac(duration_s: float) -> bimanual.RunResult:
+def paper_rmac(duration_s: float, **physics) -> bimanual.RunResult:
     text = bimanual.Scenario.load("paper-rmac").text.replace("duration_s = 10.0", f"duration_s = {duration_s}")
     return bimanual.run(bimanual.Scenario.from_string(text, source="oracle"), level="acceleration",
-                        engine="rapier", progress=False)
+                        engine="rapier", progress=False, **physics)
 
 
 def worst_torque_residual(r: bimanual.RunResult, robot, model, data, every: int = 5) -> float:
@@ -49,14 +49,18 @@ def worst_torque_residual(r: bimanual.RunResult, robot, model, data, every: int 
     return worst
 
 
-@pytest.mark.parametrize("duration_s, bound_nm", [
-    # Measured 5.6e-3 N·m (joint torques reach 98 N·m); 0.045 N·m on the 1.5 s motion, where the
+@pytest.mark.parametrize("duration_s, physics_rate_hz, bound_nm", [
+    # Measured 5.6e-3 N·m (joint torques reach 98 N·m); 0.037 N·m on the 1.5 s motion, where the
     # velocity-product terms (explicit in the engine, taken at the start of the step) change most
-    # within a step, against a reference at the sampled q̇ with a finite-difference q̈.
-    (10.0, 0.015),
-    (1.5, 0.1),
+    # within a step, against a reference at the sampled q̇ with a finite-difference q̈ (0.045
+    # before Rapier patch 15). With physics at 4 kHz the reported torque is the mean of the four
+    # physics steps' (measured 0.023 N·m; it was the last step's, 0.25 N·m).
+    (10.0, None, 0.015),
+    (1.5, None, 0.1),
+    (1.5, 4000.0, 0.1),
 ])
-def test_joint_torques_are_the_inverse_dynamics_with_the_sensed_payload_wrench(robot, pin_model, duration_s, bound_nm):
+def test_joint_torques_are_the_inverse_dynamics_with_the_sensed_payload_wrench(robot, pin_model, duration_s,
+                                                                               physics_rate_hz, bound_nm):
     model, data = pin_model
-    r = paper_rmac(duration_s)
+    r = paper_rmac(duration_s, physics_rate_hz=physics_rate_hz)
     assert worst_torque_residual(r, robot, model, data) <= bound_nm

@@ -61,6 +61,7 @@ impl RapierEngine {
         for arm in self.arms.iter_mut() {
             arm.weld_impulse = [Vector3::zeros(); 2];
         }
+        self.sensing.joint_torque_nm.iter_mut().for_each(|t| t.fill(0.0));
         // Rapier's substeps all see the target a physics step sets, so each physics step holds
         // the mean of its substeps' own targets (each at its substep's end, the backward-Euler
         // spring's instant): the target ramps across the period, the substep k of n of physics
@@ -101,22 +102,27 @@ impl RapierEngine {
             let before = self.tool_poses();
             self.step_once();
             self.accumulate_weld_impulses(&before);
-            for arm in &self.arms {
+            // The torque this physics step applied: the implicit spring and damper at its end
+            // state (backward Euler) plus the explicit part; the period's is their mean.
+            let share = 1.0 / self.steps_per_control as f64;
+            for (i, arm) in self.arms.iter_mut().enumerate() {
                 for &body in &arm.bodies {
                     self.bodies[body].reset_torques(false);
                 }
+                read_joints(&self.multibody_joints, arm);
+                let c = commands[i];
+                let applied = &mut self.sensing.joint_torque_nm[i];
+                for j in 0..arm.dof() {
+                    let target = arm.previous_target[j] + (c.q[j] - arm.previous_target[j]) * frac;
+                    applied[j] += share
+                        * (arm.stiff[j]
+                            * (arm.stiffness[j] * (target - arm.state.q[j]) - arm.damping[j] * arm.state.qd[j])
+                            + arm.explicit[j]);
+                }
             }
         }
-        for (i, arm) in self.arms.iter_mut().enumerate() {
-            read_joints(&self.multibody_joints, arm);
-            let c = commands[i];
+        for (arm, c) in self.arms.iter_mut().zip(commands) {
             arm.previous_target.copy_from_slice(c.q);
-            let applied = &mut self.sensing.joint_torque_nm[i];
-            for j in 0..arm.dof() {
-                applied[j] = arm.stiff[j]
-                    * (arm.stiffness[j] * (c.q[j] - arm.state.q[j]) - arm.damping[j] * arm.state.qd[j])
-                    + arm.explicit[j];
-            }
         }
         Ok(saturated)
     }

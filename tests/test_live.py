@@ -10,6 +10,7 @@ import base64
 import json
 import struct
 
+import numpy as np
 import pytest
 
 import bimanual
@@ -191,3 +192,89 @@ def test_open_log_checks_its_arguments_like_run_and_refuses_times_the_log_cannot
             log.write(1e-10, ctl.initial_q)
         log.write(0.01, ctl.initial_q)
     assert len(bimanual.logs.read_log(tmp_path / "times.mcap").time_s) == 2
+
+
+def _read_until_closed(ws, into: list, timeout_s: float = 10.0) -> None:
+    """Receives message data into ``into`` (topic-less: (subscription, log time)) until the
+    server closes the connection."""
+    from websockets.exceptions import ConnectionClosed
+
+    try:
+        while True:
+            frame = ws.recv(timeout=timeout_s)
+            if not isinstance(frame, str) and frame[0] == 1:
+                into.append(struct.unpack_from("<IQ", frame, 1))
+    except ConnectionClosed:
+        pass
+
+
+def test_a_reading_client_gets_every_message_up_to_the_end_of_the_run():
+    # The SDK's stop closes connections at once, dropping what is queued: the viewer froze on a
+    # state before the run's last (a review saw the last /joint_states at 1.86-1.98 s of 2 s).
+    import threading
+
+    sim = Simulation(None, short(2.0), level="velocity", engine="kinematic", live=True, live_port=0)
+    with connect(sim.live_port) as ws:
+        client = Client(ws)
+        client.subscribe("/joint_states", "/robot_description")
+        client.receive(lambda got: any(t == "/robot_description" for t, _, _ in got))
+        got: list = []
+        reader = threading.Thread(target=_read_until_closed, args=(ws, got))
+        reader.start()
+        while not sim.done:
+            sim.advance(100)
+        sim.finish_log("complete")
+        reader.join(timeout=15)
+        assert not reader.is_alive(), "the server never closed the connection"
+    joints = [t for sub, t in got if client.subscribed[sub] == "/joint_states"]
+    assert joints and (joints[-1] - joints[0]) / 1e9 == pytest.approx(2.0 - 0.001, abs=1e-6), joints[-1]
+
+
+def test_a_client_that_stops_reading_is_disconnected_after_the_run():
+    # The SDK's close handshake has no timeout: a client that stopped reading kept its server
+    # connection (and a few MB of queued messages) for as long as the process lived.
+    sim = Simulation(None, short(1.0), level="velocity", engine="kinematic", live=True, live_port=0)
+    with sync_client.connect(f"ws://127.0.0.1:{sim.live_port}", subprotocols=[SUBPROTOCOL],
+                             open_timeout=10, max_queue=1) as ws:
+        client = Client(ws)
+        client.subscribe("/joint_states", "/tf")
+        while not sim.done:  # nobody reads meanwhile
+            sim.advance(200)
+        sim.finish_log("complete")
+        got: list = []
+        _read_until_closed(ws, got, timeout_s=10.0)  # returns once the server has let go
+
+
+def test_decimated_topics_keep_the_files_phase_when_a_client_joins_late():
+    # /tf goes out at 50 Hz: on multiples of 20 ms, as in a file, whenever the client joined
+    # (an unwatched live view skips samples, and counting only what it kept shifted the phase).
+    sim = Simulation(None, short(1.0), level="velocity", engine="kinematic", live=True, live_port=0)
+    sim.advance(137)
+    with connect(sim.live_port) as ws:
+        client = Client(ws)
+        client.subscribe("/tf", "/robot_description")
+        client.receive(lambda got: any(t == "/robot_description" for t, _, _ in got))
+        sim.advance(300)
+        got = client.receive(lambda got: sum(t == "/tf" for t, _, _ in got) >= 10)
+    sim.finish_log("complete")
+    start = 1_767_225_600_000_000_000  # the log epoch (bimanual.logs.LOG_EPOCH_NS)
+    tf = [t - start for topic, t, _ in got if topic == "/tf"]
+    assert all(t % 20_000_000 == 0 for t in tf), tf[:5]
+
+
+def test_a_value_the_log_cannot_hold_stops_a_live_only_view_with_an_error():
+    ctl = bimanual.Controller("paper-rmrc")
+    ctl.reset(ctl.initial_q)
+    q = ctl.initial_q
+    log = ctl.open_log(live=True, live_port=0)
+    log.write(0.0, q)
+    log.write(0.01, q, {"left": np.full(7, 1e200), "right": np.zeros(7)})
+    log.write(0.02, q)
+    with pytest.raises(LogError, match=r"joint velocity of arm 0 \[0\] \(= 1e200\).*live view stopped"):
+        log.close()
+
+
+@pytest.mark.parametrize("host", ["", "not a host", "256.1.1.1", "127.0.0.1:9999", "127.0.0.1 ", "0", "a\0b", "\udc80"])
+def test_a_live_host_that_is_not_an_address_is_an_argument_error(host):
+    with pytest.raises(bimanual.ArgumentError, match="live_host"):
+        Simulation(None, short(), level="velocity", live=True, live_host=host, live_port=0)

@@ -373,8 +373,8 @@ def run(
             (in the Foxglove app: Open connection → Foxglove WebSocket →
             ``ws://127.0.0.1:8765``), with or without ``log``. A client that connects late
             gets the robot description; with nobody connected it costs next to nothing.
-        live_host: the interface the live view listens on: ``"127.0.0.1"`` (this machine only)
-            by default.
+        live_host: the interface the live view listens on, an IP address or ``"localhost"``:
+            ``"127.0.0.1"`` (this machine only) by default, ``"0.0.0.0"`` for every interface.
         live_port: the live view's port, 8765 by default; 0 picks a free one
             (``sim.live_port`` says which).
         realtime: with ``live``, pace the run to the wall clock (one simulated second per

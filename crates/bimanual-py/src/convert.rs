@@ -533,7 +533,12 @@ pub fn seed(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<u64> {
 /// A str.
 pub fn text(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<String> {
     match obj.cast::<PyString>() {
-        Ok(s) => Ok(s.to_str()?.to_owned()),
+        Ok(s) => s.to_str().map(str::to_owned).map_err(|_| {
+            error(
+                Kind::Argument,
+                format!("{name}: not valid Unicode text (it holds a lone surrogate)"),
+            )
+        }),
         Err(_) if obj.is_instance_of::<PyBytes>() => Err(error(
             Kind::ArgumentType,
             format!("{name}: expected str, got bytes (decode it first, e.g. data.decode())"),

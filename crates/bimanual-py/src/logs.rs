@@ -88,14 +88,17 @@ pub fn log_options(
     if path.is_none() && !live && (tf_rate_hz.is_some() || rates.is_some()) {
         return Err(error(
             Kind::Argument,
-            "log rates apply to a log file or the live view: give a log path, or pass live=True as well",
+            "log rates apply to a log file or the live view: give a log path (--log), or pass live=True (--live) as well",
         ));
     }
     if !live && (live_host.is_some() || live_port.is_some() || realtime) {
         return Err(error(
             Kind::Argument,
-            "live_host, live_port and realtime apply to the live view: pass live=True as well",
+            "live_host, live_port and realtime (--live-host, --live-port, --realtime) apply to the live view: pass live=True (--live) as well",
         ));
+    }
+    if let Some(host) = &live_host {
+        bimanual_sim::log::check_live_host(host).map_err(|why| error(Kind::Argument, format!("live_host: {why}")))?;
     }
     let live = live.then(|| {
         let d = LiveOptions::default();

@@ -8,6 +8,7 @@
 //! robot description when it subscribes to `/robot_description`; the other topics stream on.
 
 use std::sync::Arc;
+use std::time::Duration;
 
 use foxglove::websocket::{ChannelView, Client, ServerListener};
 use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
@@ -26,6 +27,20 @@ pub struct LiveOptions {
     /// Pace the run to real time (one simulated second per wall-clock second), so the view
     /// moves as the motion would; otherwise the run goes flat out.
     pub realtime: bool,
+}
+
+/// Checks an interface to bind the live view to: `localhost` or an IP address (IPv6 with or
+/// without brackets). Host names are refused: resolving one could wait on DNS, and an address
+/// says which interface is exposed.
+pub fn check_live_host(host: &str) -> Result<(), String> {
+    let bare = host.strip_prefix('[').and_then(|h| h.strip_suffix(']')).unwrap_or(host);
+    if host == "localhost" || bare.parse::<std::net::IpAddr>().is_ok() {
+        return Ok(());
+    }
+    Err(format!(
+        "expected an IP address such as \"127.0.0.1\" (this machine only), \"0.0.0.0\" (every \
+         interface) or \"::1\", or \"localhost\"; got {host:?}"
+    ))
 }
 
 impl Default for LiveOptions {
@@ -114,8 +129,13 @@ impl Live {
             .listener(Arc::new(listener))
             .start_blocking()
             .map_err(|e| {
+                let hint = if e.to_string().to_lowercase().contains("address already in use") {
+                    "; the port is taken: pick another live port (0 picks a free one)"
+                } else {
+                    ""
+                };
                 SimError::Log(format!(
-                    "the live view cannot listen on {}:{} ({e}); pick another port with --live-port",
+                    "the live view cannot listen on {}:{} ({e}){hint}",
                     options.host, options.port
                 ))
             })?;
@@ -151,12 +171,31 @@ impl Live {
     }
 }
 
+/// How long the end of a run waits, while a client is connected, for the messages already
+/// queued for it to go out: the SDK's `stop` closes every connection at once, dropping what is
+/// queued, so a viewer would otherwise freeze on a state before the run's last.
+const DRAIN_GRACE: Duration = Duration::from_millis(300);
+/// How long a connection may take to close after the run ends before its server task is
+/// aborted: the SDK's close handshake has no timeout, and a client that stopped reading would
+/// keep the connection (and its queued messages) for as long as the process lives.
+const CLOSE_TIMEOUT: Duration = Duration::from_secs(2);
+
 impl Drop for Live {
     fn drop(&mut self) {
         if let Some(server) = self.server.take() {
-            // Not waited for: a client that stopped reading must never hold up the log's finish
-            // (the SDK's close handshake has no timeout). The port is released at once.
-            server.stop().detach_all();
+            if server.client_count() > 0 {
+                std::thread::sleep(DRAIN_GRACE);
+            }
+            // The port is released at once; the connections close in the background, and
+            // dropping the handle after the timeout aborts the tasks of those that have not
+            // (if the thread cannot start, the handle is dropped, and they are aborted, now).
+            let closing = server.stop();
+            let _ = std::thread::Builder::new()
+                .name("bimanual-live-close".into())
+                .spawn(move || {
+                    std::thread::sleep(CLOSE_TIMEOUT);
+                    drop(closing);
+                });
         }
     }
 }

@@ -48,10 +48,10 @@ use crate::error::SimError;
 use file::{create_temp, move_into_place};
 use live::Live;
 use tf::TfTree;
-use writer::{Msg, write_log};
+use writer::{Batch, Msg, write_log};
 
 pub use file::check_target;
-pub use live::LiveOptions;
+pub use live::{LiveOptions, check_live_host};
 pub use recover::{RecoverReport, recover};
 pub use sample::{JointValues, LogSample, MAX_LOGGED_MAGNITUDE};
 pub use topics::{LogRates, RATE_GROUPS};
@@ -217,8 +217,11 @@ fn send_polling(tx: &SyncSender<Msg>, mut msg: Msg) -> bool {
 pub struct RunLog {
     tx: Option<SyncSender<Msg>>,
     /// The samples not yet sent, and emptied batches coming back from the writer.
-    batch: Vec<LogSample>,
-    free: Receiver<Vec<LogSample>>,
+    batch: Batch,
+    free: Receiver<Batch>,
+    /// Samples pushed so far, the unwatched ones included: each sample travels with its
+    /// index, so the decimated topics keep the file's phase when a live view skips samples.
+    pushed: u64,
     thread: Option<JoinHandle<Result<(), String>>>,
     /// (temporary file, target) of the file log.
     file: Option<(PathBuf, PathBuf)>,
@@ -309,7 +312,7 @@ impl RunLog {
         // Every batch the run can need is made now, so no step allocates one: the one being
         // filled, those in flight, the one the writer is on, and a spare the writer hands back
         // while the run waits on a full channel.
-        let (free_tx, free) = sync_channel::<Vec<LogSample>>(BATCHES_IN_FLIGHT + 2);
+        let (free_tx, free) = sync_channel::<Batch>(BATCHES_IN_FLIGHT + 2);
         for _ in 0..BATCHES_IN_FLIGHT + 2 {
             let _ = free_tx.try_send(Vec::with_capacity(BATCH_SAMPLES));
         }
@@ -321,6 +324,7 @@ impl RunLog {
             tx: Some(tx),
             batch: Vec::with_capacity(BATCH_SAMPLES),
             free,
+            pushed: 0,
             thread: Some(thread),
             file: paths,
             overwrite: options.overwrite,
@@ -396,9 +400,8 @@ impl RunLog {
         }
         self.last_ns = Some(ns);
         self.keep_pace(sample.t);
-        if self.watchers.as_ref().is_some_and(|w| !w.anyone()) {
-            return Ok(());
-        }
+        // Checked before the unwatched live view drops the sample, so that a value that cannot
+        // be logged stops the view (and is reported) whether or not anyone watches just then.
         if let Some(what) = sample.unloggable() {
             self.stopped = Some(format!(
                 "at t = {} s the {what} cannot be logged (not finite, or beyond ±{MAX_LOGGED_MAGNITUDE:e}); \
@@ -407,8 +410,13 @@ impl RunLog {
             ));
             return Ok(());
         }
-        self.batch.push(sample);
-        let span = sample.t - self.batch[0].t;
+        let index = self.pushed;
+        self.pushed += 1;
+        if self.watchers.as_ref().is_some_and(|w| !w.anyone()) {
+            return Ok(());
+        }
+        self.batch.push((index, sample));
+        let span = sample.t - self.batch[0].1.t;
         if self.batch.len() >= BATCH_SAMPLES || span >= BATCH_SPAN_S || self.pace.is_some() {
             self.send_batch();
         }
@@ -489,7 +497,11 @@ impl RunLog {
             }
         }
         let Some((temp, target)) = self.file.take() else {
-            return Ok(None);
+            // A live view only: what stopped it is an error all the same.
+            return match stopped {
+                Some(why) => Err(log_error(format!("{why}; the live view stopped there"))),
+                None => Ok(None),
+            };
         };
         move_into_place(&temp, &target, self.overwrite)?;
         match stopped {
@@ -640,7 +652,7 @@ mod tests {
             .unwrap()
             .to_string();
         assert!(
-            e.contains(&format!("cannot listen on 127.0.0.1:{port}")) && e.contains("--live-port"),
+            e.contains(&format!("cannot listen on 127.0.0.1:{port}")) && e.contains("the port is taken"),
             "{e}"
         );
         for k in 0..50 {

@@ -118,8 +118,9 @@ impl LogSample {
         }
         let first = |what: &str, values: &[f64]| {
             values.iter().position(|v| !loggable(*v)).map(|i| match values.len() {
-                1 => format!("{what} (= {})", values[i]),
-                _ => format!("{what} [{i}] (= {})", values[i]),
+                // `{:?}`: the shortest form that reads back (1e200, not 201 digits).
+                1 => format!("{what} (= {:?})", values[i]),
+                _ => format!("{what} [{i}] (= {:?})", values[i]),
             })
         };
         let arms = |what: &str, v: &[JointValues; 2]| {

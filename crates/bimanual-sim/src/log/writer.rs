@@ -19,10 +19,13 @@ use super::tf::TfTree;
 use super::topics::{self, Every, TOPIC_COUNT, Topic};
 use super::{LOG_EPOCH_NS, LogCompression, LogContext, LogSample};
 
+/// Samples with their indices among all the run pushed (see `RunLog::pushed`).
+pub(super) type Batch = Vec<(u64, LogSample)>;
+
 pub(super) enum Msg {
     /// Samples in time order. The writer hands the emptied vector back on the free channel, so
     /// batches are reused, not allocated, once a few are in flight.
-    Batch(Vec<LogSample>),
+    Batch(Batch),
     Finish(BTreeMap<String, String>),
 }
 
@@ -260,7 +263,7 @@ pub(super) fn write_log(
     mut tree: TfTree,
     every: Every,
     rx: Receiver<Msg>,
-    free: SyncSender<Vec<LogSample>>,
+    free: SyncSender<Batch>,
 ) -> Result<(), String> {
     let mut sinks = Sinks {
         file: file.map(|(f, compression)| open_file(f, compression, &c)).transpose()?,
@@ -269,7 +272,6 @@ pub(super) fn write_log(
     let mut messages = SampleMessages::new(&c);
     let mut scene = Scene::new(&c);
     let mut buf = Vec::with_capacity(16 * 1024);
-    let mut k = 0usize;
     let mut last_t = None;
     let result = loop {
         let msg = match rx.recv() {
@@ -285,14 +287,14 @@ pub(super) fn write_log(
             Msg::Batch(b) => b,
             Msg::Finish(m) => break m,
         };
-        for s in &batch {
+        for (k, s) in &batch {
             let t = super::log_time_ns(s.t);
             if last_t.is_some_and(|l| t <= l) {
                 return Err(format!("log time did not increase at t = {} s", s.t));
             }
             last_t = Some(t);
             let at = |e: String| format!("at t = {} s, {e}", s.t);
-            let due = |n: usize, topic: Topic, sinks: &Sinks| k.is_multiple_of(n) && sinks.wants(topic);
+            let due = |n: usize, topic: Topic, sinks: &Sinks| k.is_multiple_of(n as u64) && sinks.wants(topic);
             if due(every.joints, topics::JOINTS, &sinks) {
                 sinks
                     .send(topics::JOINTS, t, messages.joints(s, t, &mut buf))
@@ -334,7 +336,6 @@ pub(super) fn write_log(
             if let Some(out) = &mut sinks.file {
                 out.end_chunk_if_full().map_err(at)?;
             }
-            k += 1;
         }
         batch.clear();
         let _ = free.try_send(batch); // a full pool just drops it

@@ -178,6 +178,23 @@ def fixed_subtree_mass(urdf, link, chain_joints=()):
     return total
 
 
+def test_rapier_with_a_tool_offset_senses_at_the_tip_link(tmp_path):
+    # A tool offset (`tip_from_tool`) renames the tool frame; the default wrist sensor is still
+    # the tip link (the engine looked for a URDF link named after the tool, and failed).
+    offset = np.eye(4)
+    offset[2, 3] = 0.05
+    urdf = dual_ur5_urdf(tmp_path)
+    robot = bimanual.Robot.from_urdf(urdf, arms=ARMS_DUAL_UR5, tip_from_tool={"left": offset, "right": offset})
+    assert robot.arm("left").tool_frame == "left_tool"
+    sc = bimanual.Scenario.load(str(write_scenario(tmp_path, urdf, ARMS_DUAL_UR5, CARRY_DUAL_UR5, grasp="from_hands")))
+    r = bimanual.run(sc, robot=robot, level="velocity", engine="rapier", progress=False)
+    assert max(r.summary().max_position_error_mm) < 5e-4
+    tips = {name: tip for name, (_, tip) in ARMS_DUAL_UR5.items()}
+    hands = sum(fixed_subtree_mass(urdf, tip) for tip in tips.values())
+    # Held still at t = 0 the two wrist sensors carry the payload and their hands.
+    assert r.wrench_torso[0, :, 2].sum() == pytest.approx((2.0 + hands) * 9.81, abs=2e-3)
+
+
 @pytest.mark.parametrize("robot", ["dual_ur5", "talos", "baxter"])
 def test_rapier_on_other_robots_tracks_and_the_wrist_sensors_carry_the_payload(tmp_path, robot):
     """No URDF edits: the sensor is the tip link, the hand everything fixed beyond it, the joint

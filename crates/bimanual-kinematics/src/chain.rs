@@ -154,6 +154,8 @@ pub struct DhRow {
 pub struct Chain {
     pub(crate) base_frame: String,
     pub(crate) tool_frame: String,
+    /// The tool frame before any tool offset (see [`Chain::tip_frame`]).
+    pub(crate) tip_frame: String,
     pub(crate) joints: Vec<JointSpec>,
     /// n + 1 transforms between consecutive axis frames; see the module docs.
     pub(crate) fused: Vec<Pose>,
@@ -238,6 +240,7 @@ impl Chain {
         fused.push(joints[n - 1].axis_from_link * last_link_from_tool);
         Ok(Chain {
             base_frame: base_frame.into(),
+            tip_frame: tool_frame.clone(),
             tool_frame,
             lower: joints.iter().map(|j| j.spec.lower_rad).collect(),
             upper: joints.iter().map(|j| j.spec.upper_rad).collect(),
@@ -255,12 +258,30 @@ impl Chain {
 
     /// The same chain with its tool moved by `offset` (the new tool in the old tool frame) (a tool offset on the last
     /// link, e.g. a fingertip beyond the flange), renamed `tool_frame`.
+    ///
+    /// The old tool frame (for a URDF chain, the tip link) stays reachable as a fixed frame of
+    /// the last link, under its name: the Rapier engine's default wrist sensor is that link.
     pub fn with_tool_offset(mut self, offset: &Pose, tool_frame: impl Into<String>) -> Chain {
+        let n = self.dof();
+        if n > 0 && self.fixed_frame(&self.tool_frame).is_none() {
+            self.fixed_frames.push(FixedFrame {
+                name: self.tool_frame.clone(),
+                link: n,
+                link_from_frame: self.last_link_from_tool(),
+            });
+        }
+        self.tip_frame = self.tool_frame.clone();
         if let Some(last) = self.fused.last_mut() {
             *last *= offset;
         }
         self.tool_frame = tool_frame.into();
         self
+    }
+
+    /// The frame the chain ends at before any tool offset (for a URDF chain, its tip link);
+    /// the tool frame itself when there is no offset.
+    pub fn tip_frame(&self) -> &str {
+        &self.tip_frame
     }
 
     /// Builds a chain from a D-H table. `base` places D-H frame 0 in the chain's base frame,
@@ -334,6 +355,7 @@ impl Chain {
     pub fn with_frame_names(mut self, base_frame: impl Into<String>, tool_frame: impl Into<String>) -> Chain {
         self.base_frame = base_frame.into();
         self.tool_frame = tool_frame.into();
+        self.tip_frame = self.tool_frame.clone();
         self
     }
 

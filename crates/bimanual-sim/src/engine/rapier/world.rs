@@ -268,7 +268,8 @@ fn sensor_and_hand(
     let name = match sensor_frame {
         Some(n) => n.to_string(),
         None if chain.fixed_frame(&conventional).is_some() => conventional,
-        None => chain.tool_frame().to_string(),
+        // The tip link, also where a tool offset (`tip_from_tool`) moved the tool beyond it.
+        None => chain.tip_frame().to_string(),
     };
     let last = chain.dof();
     let link_from_sensor = if name == chain.tool_frame() {

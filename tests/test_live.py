@@ -227,7 +227,8 @@ def test_a_reading_client_gets_every_message_up_to_the_end_of_the_run():
         reader.join(timeout=15)
         assert not reader.is_alive(), "the server never closed the connection"
     joints = [t for sub, t in got if client.subscribed[sub] == "/joint_states"]
-    assert joints and (joints[-1] - joints[0]) / 1e9 == pytest.approx(2.0 - 0.001, abs=1e-6), joints[-1]
+    start = 1_767_225_600_000_000_000  # the log epoch (bimanual.logs.LOG_EPOCH_NS)
+    assert joints and joints[-1] - start == 2_000_000_000, "the last sample is the run's end, t = 2 s"
 
 
 def test_a_client_that_stops_reading_is_disconnected_after_the_run():

@@ -128,7 +128,7 @@ def test_substeps_track_the_joint_commands_as_one_step_does(physics):
     dt = r.time_s[1] - r.time_s[0]
     lag, motion = (r.q - r.q_cmd)[200:].ravel(), (r.qd_cmd[200:] * dt).ravel()
     lead = np.dot(lag, motion) / np.dot(motion, motion)
-    assert abs(lead) <= 0.01, lead
+    assert abs(lead) <= 0.002, lead
     assert np.abs(lag).max() <= 2e-6
     error = r.payload_desired[:, :3, 3] - r.payload_actual[:, :3, 3]
     assert np.abs(error).max() <= 0.0005e-3

@@ -191,30 +191,30 @@ fn assert_newton(substeps: usize, physics_rate_hz: Option<f64>, duration_s: f64,
 
 #[test]
 fn wrist_forces_obey_newton_during_a_motion_at_one_substep() {
-    assert_newton(1, None, 10.0, 1e-9, 5e-5);
+    assert_newton(1, None, 10.0, 1e-10, 5e-5);
 }
 
 #[test]
 fn wrist_forces_obey_newton_during_a_motion_at_two_substeps() {
-    assert_newton(2, None, 10.0, 1e-9, 1e-3);
+    assert_newton(2, None, 10.0, 1e-10, 1e-3);
 }
 
 #[test]
 fn wrist_forces_obey_newton_during_a_motion_at_four_substeps() {
-    assert_newton(4, None, 10.0, 1e-9, 1e-3);
+    assert_newton(4, None, 10.0, 1e-10, 1e-3);
 }
 
 #[test]
 fn wrist_forces_obey_newton_with_physics_faster_than_control() {
     // Two physics steps of two substeps per control period.
-    assert_newton(2, Some(2000.0), 10.0, 1e-9, 5e-4);
+    assert_newton(2, Some(2000.0), 10.0, 1e-10, 5e-4);
 }
 
 #[test]
 fn wrist_forces_obey_newton_on_the_fast_motion() {
     // The paper's motion over 1.5 s instead of 10 s.
-    assert_newton(1, None, 1.5, 1e-9, 1e-2);
-    assert_newton(4, None, 1.5, 1e-9, 0.1);
+    assert_newton(1, None, 1.5, 1e-10, 1e-2);
+    assert_newton(4, None, 1.5, 1e-10, 0.1);
 }
 
 /// Largest |Σ M_wrist − Euler| (N·m) about the torso origin over a run of `scenario`: the

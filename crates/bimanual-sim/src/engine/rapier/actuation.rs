@@ -72,6 +72,8 @@ impl RapierEngine {
         let mean_substep_end = (substeps + 1.0) / (2.0 * substeps);
         for sub in 0..self.steps_per_control {
             let frac = (sub as f64 + mean_substep_end) / self.steps_per_control as f64;
+            // The spring target this physics step holds, on the ramp from the last period's.
+            let target = |previous: f64, commanded: f64| previous + (commanded - previous) * frac;
             for (arm, c) in self.arms.iter().zip(commands) {
                 let (mb, _) = self
                     .multibody_joints
@@ -81,7 +83,7 @@ impl RapierEngine {
                         cause: "a multibody vanished from the world".into(),
                     })?;
                 for j in 0..arm.dof() {
-                    let target = arm.previous_target[j] + (c.q[j] - arm.previous_target[j]) * frac;
+                    let target = target(arm.previous_target[j], c.q[j]);
                     if let Some(link) = mb.link_mut(arm.link_ids[j]) {
                         link.joint.set_spring(3, arm.stiffness[j] * arm.stiff[j], target);
                     }
@@ -113,7 +115,7 @@ impl RapierEngine {
                 let c = commands[i];
                 let applied = &mut self.sensing.joint_torque_nm[i];
                 for j in 0..arm.dof() {
-                    let target = arm.previous_target[j] + (c.q[j] - arm.previous_target[j]) * frac;
+                    let target = target(arm.previous_target[j], c.q[j]);
                     applied[j] += share
                         * (arm.stiff[j]
                             * (arm.stiffness[j] * (target - arm.state.q[j]) - arm.damping[j] * arm.state.qd[j])

@@ -55,7 +55,12 @@ def main() -> None:
     params = inspect.signature(bimanual.run).parameters
     new = "log_rate_hz" in params and "live" in params
     sc = scenario(args.seconds)
-    tmp = Path(tempfile.mkdtemp(prefix="bimanual-bench-log-"))
+    # The logs are hundreds of MB; they go when the benchmark ends, however it ends.
+    with tempfile.TemporaryDirectory(prefix="bimanual-bench-log-") as tmp:
+        bench(args, sc, new, params, Path(tmp))
+
+
+def bench(args, sc, new, params, tmp: Path) -> None:
     print(f"bimanual {bimanual.__version__}, {args.seconds:g} s simulated (paper-rmac motion), "
           f"best of {args.repeat} interleaved rounds")
     print(f"{'engine':<10} {'logging':<22} {'CPU s':>7} {'wall s':>7} {'CPU +%':>7} {'median':>7} {'user +%':>7} "

@@ -377,6 +377,67 @@ fn user_changes_to_a_multibody_between_steps_take_effect_as_before_the_kinematic
 }
 
 #[test]
+fn user_changes_to_velocities_between_steps_take_effect_as_before_the_velocity_skip() {
+    // Patch 16 skips the start-of-step velocity propagation when the end-of-step writeback
+    // already computed it from the same inputs. A change of joint velocities, of a link body's
+    // velocity or of a link's mass between steps must reach the next step exactly as when the
+    // propagation ran at the start of every step: here as when forward kinematics, which
+    // invalidates the writeback's record, runs right after the change.
+    let edits: [(&str, fn(&mut Pendulum), bool); 3] = [
+        (
+            "joint velocities",
+            |p| p.multibody().generalized_velocity_mut()[1] += 0.7,
+            true,
+        ),
+        // Rapier overwrites a link body's velocity from the joint velocities: no effect, but
+        // the skip must not keep the user's value either (the angular one enters the
+        // velocity-product forces).
+        (
+            "a link body's velocity",
+            |p| {
+                let link = p.links[1];
+                p.bodies[link].set_angvel(rapier3d_f64::prelude::Vector::new(0.3, -0.2, 0.1), true)
+            },
+            false,
+        ),
+        (
+            "a link's mass",
+            |p| {
+                let link = p.links[0];
+                p.bodies[link].set_additional_mass(3.0, true)
+            },
+            true,
+        ),
+    ];
+    for (what, edit, has_effect) in edits {
+        let [mut changed, mut refreshed, mut untouched] = [Pendulum::new(), Pendulum::new(), Pendulum::new()];
+        for p in [&mut changed, &mut refreshed, &mut untouched] {
+            p.step(20);
+        }
+        edit(&mut changed);
+        edit(&mut refreshed);
+        let bodies = &refreshed.bodies;
+        refreshed
+            .multibody_joints
+            .get_mut(refreshed.joint)
+            .unwrap()
+            .0
+            .forward_kinematics(bodies, true);
+        for p in [&mut changed, &mut refreshed, &mut untouched] {
+            p.step(20);
+        }
+        let (a, b, c) = (changed.state(), refreshed.state(), untouched.state());
+        assert_eq!(a, b, "{what}: the change reached the dynamics differently");
+        let moved = a.iter().zip(&c).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        if has_effect {
+            assert!(moved > 1e-3, "{what}: the change had no effect ({moved})");
+        } else {
+            assert_eq!(moved, 0.0, "{what}: the change had an effect ({moved})");
+        }
+    }
+}
+
+#[test]
 fn the_reusable_lu_solves_bit_for_bit_like_nalgebras() {
     // Patch 6 replaces `nalgebra::LU` for the mass matrices: the same elimination and solve in
     // reused storage. On random square matrices (with ties between pivot candidates, an all-zero

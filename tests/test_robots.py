@@ -1,6 +1,7 @@
 """Robots other than the built-in humanoid: TALOS, Baxter (7 joints per arm) and a dual UR5
 (6 joints per arm) from example-robot-data, run from scenario files that name their robot."""
 
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -192,6 +193,40 @@ def test_rapier_with_a_tool_offset_senses_at_the_tip_link(tmp_path):
     tips = {name: tip for name, (_, tip) in ARMS_DUAL_UR5.items()}
     hands = sum(fixed_subtree_mass(urdf, tip) for tip in tips.values())
     # Held still at t = 0 the two wrist sensors carry the payload and their hands.
+    assert r.wrench_torso[0, :, 2].sum() == pytest.approx((2.0 + hands) * 9.81, abs=2e-3)
+
+
+def test_a_tool_offset_refuses_a_urdf_link_with_the_tool_frames_name(tmp_path):
+    # The offset's tool frame is `<arm>_tool`; with a tip link of that name the Rapier engine
+    # put the sensor at the tool frame but took the hand's mass properties of the tip link, and
+    # the wrist moment was off by 0.49 N·m, silently (a review).
+    offset = np.eye(4)
+    offset[2, 3] = 0.05
+    urdf = tmp_path / "renamed.urdf"
+    urdf.write_text(dual_ur5_urdf(tmp_path).read_text().replace("_tool0", "_tool"))
+    arms = {side: (base, tip.replace("_tool0", "_tool")) for side, (base, tip) in ARMS_DUAL_UR5.items()}
+    with pytest.raises(bimanual.ModelError, match=r"arm 'left'.*'left_tool'.*already has a link 'left_tool'"):
+        bimanual.Robot.from_urdf(urdf, arms=arms, tip_from_tool={"left": offset, "right": offset})
+    # Without the offset the name is the tip link's own, and fine.
+    assert bimanual.Robot.from_urdf(urdf, arms=arms).arm("left").tool_frame == "left_tool"
+
+
+def test_rapier_takes_a_link_shaped_like_a_thin_rod(tmp_path):
+    # A link inertia with one principal moment zero (a rod about its own axis) is valid URDF;
+    # Rapier read the zero as a locked rotation and its mass matrix blew up within the settling
+    # (a review: 1e12 rad/s). Its moments are raised to 1e-9 of the largest for Rapier.
+    tree = ET.parse(dual_ur5_urdf(tmp_path))
+    for link in tree.getroot().iter("link"):
+        if link.get("name") == "right_wrist_2_link":
+            inertia = link.find("inertial/inertia")
+            inertia.set("ixx", "0")
+            inertia.set("izz", inertia.get("iyy"))
+    urdf = tmp_path / "rod.urdf"
+    tree.write(urdf)
+    r = bimanual.run(str(write_scenario(tmp_path, urdf, ARMS_DUAL_UR5, CARRY_DUAL_UR5, mass_kg=2.0)),
+                     level="velocity", engine="rapier", progress=False)
+    assert max(r.summary().max_position_error_mm) < 5e-4
+    hands = sum(fixed_subtree_mass(urdf, tip) for _, tip in ARMS_DUAL_UR5.values())
     assert r.wrench_torso[0, :, 2].sum() == pytest.approx((2.0 + hands) * 9.81, abs=2e-3)
 
 

@@ -29,11 +29,14 @@ What the model contains (the same mechanics the Rapier engine builds):
   children, which is the composite inertial Rapier gives the link's body;
 - links without mass (no ``<inertial>``, or mass and inertia all zero) become sites named after
   the link on the nearest body above them, except the wrist sensor link (below);
+- joints that ride on an arm off its chain (a gripper's fingers) arrive already locked (fixed)
+  in the robot's URDF (:meth:`Robot.from_urdf` locks them at 0, or where ``locked=`` says), so
+  their links count in the hand's mass, as in Rapier;
 - left out: every link upstream of the root (e.g. TALOS's legs and torso joints, Baxter's
-  ``base``) and every movable joint that is on neither chain together with the whole subtree
-  below it (heads, fingers, grippers, other limbs): Rapier drops them too, so for the physics
-  they are massless (a gripper's moving fingers do not count in the hand's mass). They are
-  listed in :attr:`MujocoTwin.omitted_joints` and, as comments, in the MJCF. URDF
+  ``base``) and every movable joint that is on neither chain and not carried by an arm,
+  together with the whole subtree below it (a head, another limb): Rapier drops them too, so
+  for the physics they are massless. They are listed in :attr:`MujocoTwin.omitted_joints` and,
+  as comments, in the MJCF. URDF
   ``<dynamics>`` damping/friction, ``<collision>``, meshes and transmissions are ignored (the
   visual boxes, cylinders and spheres become contact-free geoms);
 - the wrist F/T sensor of each side: the sensor link is ``sensor_frames[i]`` if given, else the
@@ -774,8 +777,8 @@ def _build(
             child = child_of(child_joint)
             ctype, cname = child_joint.get("type"), child_joint.get("name")
             if ctype != "fixed" and cname not in chain_joint_side:
-                # Not on an arm chain (fingers, a head, another limb...): left out with everything
-                # below it, as the Rapier engine does.
+                # Not on an arm chain (a head, another limb; fingers arrive locked): left out
+                # with everything below it, as the Rapier engine does.
                 body.append(_comment(f"omitted: joint {cname} ({ctype}) to {child} and the links below it"))
                 continue
             T_child = T_body @ _origin(child_joint.find("origin"))

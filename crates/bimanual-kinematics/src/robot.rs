@@ -101,13 +101,22 @@ impl Robot {
             .iter()
             .map(|a| {
                 let chain = urdf::chain_from_urdf(&model, &a.base_link, &a.tip_link)?;
-                Ok((
-                    a.name.clone(),
-                    match &a.tip_from_tool {
-                        Some(offset) => chain.with_tool_offset(offset, format!("{}_tool", a.name)),
-                        None => chain,
-                    },
-                ))
+                let Some(offset) = &a.tip_from_tool else {
+                    return Ok((a.name.clone(), chain));
+                };
+                // The offset's tool frame is named after the arm; a URDF link of that name
+                // (often the tip link itself) would make two frames answer to it.
+                let tool = format!("{}_tool", a.name);
+                if model.links.iter().any(|l| l.name == tool) {
+                    return Err(ModelError::invalid(
+                        format!("arm '{}'", a.name),
+                        format!(
+                            "tip_from_tool names the offset tool frame '{tool}', but the URDF already has a link \
+                             '{tool}'; rename that link (or the arm)"
+                        ),
+                    ));
+                }
+                Ok((a.name.clone(), chain.with_tool_offset(offset, tool)))
             })
             .collect::<Result<Vec<_>, ModelError>>()?;
         if let Some((joint, ..)) = overrides
@@ -119,6 +128,9 @@ impl Robot {
                 format!("joint '{joint}'"),
                 "is given limits but is on no arm's chain; limits apply to arm joints",
             ));
+        }
+        if let Some(note) = arms.first().and_then(|a| tilted_base_note(&model, &a.base_link)) {
+            notes.push(note);
         }
         let has_options = !overrides.is_empty() || arms.iter().any(|a| a.tip_from_tool.is_some());
         let mut robot = Robot::new(model.name.clone(), chains)?;
@@ -134,8 +146,9 @@ impl Robot {
         self.has_options
     }
 
-    /// What loading changed in the model that a user should know (joints locked because they
-    /// ride on an arm without being on its chain).
+    /// What loading changed in the model, or found in it, that a user should know (joints
+    /// locked because they ride on an arm without being on its chain; an arms' base turned from
+    /// the URDF's root, which gravity's default does not follow).
     pub fn notes(&self) -> &[String] {
         &self.notes
     }
@@ -185,4 +198,24 @@ impl Robot {
     pub fn urdf(&self) -> Option<&str> {
         self.urdf.as_deref()
     }
+}
+
+/// A note when the arms' base link is turned (through fixed joints) from the URDF's root: the
+/// physics takes gravity along the base link's −z unless told otherwise, where a Pinocchio or
+/// MuJoCo user expects the root's.
+fn tilted_base_note(model: &urdf_rs::Robot, base: &str) -> Option<String> {
+    let (root, root_from_base) = urdf::fixed_pose_in_root(model, base)?;
+    let angle = root_from_base.rotation.angle();
+    if root == base || angle < 1e-9 {
+        return None;
+    }
+    let down = root_from_base.rotation.inverse() * nalgebra::Vector3::new(0.0, 0.0, -9.81);
+    Some(format!(
+        "the arms' base link '{base}' is turned {:.3}° from the URDF root '{root}': gravity (gravity_m_s2) is in \
+         '{base}' axes, −9.81 m/s² along its z unless given; the root's −z there is gravity_m_s2 = [{:.6}, {:.6}, {:.6}]",
+        angle.to_degrees(),
+        down.x,
+        down.y,
+        down.z
+    ))
 }

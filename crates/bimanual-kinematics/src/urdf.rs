@@ -77,8 +77,32 @@ fn describe_parse_failure(text: &str, urdf_message: &str) -> String {
             ),
             None => urdf_message.to_string(),
         },
-        other => other.to_string(),
+        other => match missing_limit_velocity(text) {
+            // urdf-rs names the field but not the joint ("custom: missing field `velocity`").
+            Some(joint) if other.contains("missing field") && other.contains("velocity") => joint,
+            _ => other.to_string(),
+        },
     }
+}
+
+/// The first joint whose `<limit>` writes no `velocity` (which URDF requires, as urdfdom does),
+/// described with its position.
+fn missing_limit_velocity(text: &str) -> Option<String> {
+    let tags = xml_scan::tags(text);
+    let mut joint = None;
+    for t in &tags {
+        if t.kind != xml_scan::Kind::Close && t.name == "joint" {
+            joint = t.attributes.iter().find(|(n, _)| *n == "name").map(|(_, v)| *v);
+        }
+        if t.kind != xml_scan::Kind::Close && t.name == "limit" && !t.attributes.iter().any(|(n, _)| *n == "velocity") {
+            return Some(format!(
+                "joint '{}': its <limit> at {} has no velocity attribute, which URDF requires (rad/s)",
+                joint.unwrap_or("?"),
+                xml_scan::position(text, t.offset)
+            ));
+        }
+    }
+    None
 }
 
 /// Sets velocity and effort limits that the text does not write to +inf (no limit); see [`parse`].
@@ -252,6 +276,25 @@ fn find_loop<'a>(
 pub fn origin_pose(o: &urdf_rs::Pose) -> Pose {
     let [r, p, y] = o.rpy.0;
     pose(from_rpy(r, p, y), Vector3::from(o.xyz.0))
+}
+
+/// The URDF's root link and the pose of `link` in it, when only fixed joints lie between them;
+/// `None` when a movable one does.
+pub fn fixed_pose_in_root(robot: &urdf_rs::Robot, link: &str) -> Option<(String, Pose)> {
+    let mut root_from_link = Pose::identity();
+    let mut at = link;
+    // At most one joint per link on the way up; `parse` has refused loops.
+    for _ in 0..=robot.joints.len() {
+        match robot.joints.iter().find(|j| j.child.link == at) {
+            None => return Some((at.to_string(), root_from_link)),
+            Some(j) if j.joint_type == urdf_rs::JointType::Fixed => {
+                root_from_link = origin_pose(&j.origin) * root_from_link;
+                at = &j.parent.link;
+            }
+            Some(_) => return None,
+        }
+    }
+    None
 }
 
 /// Edits of a URDF model a user asks for instead of editing the file: joints locked at an angle

@@ -255,6 +255,43 @@ fn empty_and_non_xml_text_are_named() {
 }
 
 #[test]
+fn a_base_turned_from_the_urdf_root_is_noted_with_the_roots_gravity() {
+    // Gravity defaults to the arms' base z; a base turned from the URDF root by fixed joints
+    // tilted it silently (a review). The note gives the vector that follows the root.
+    let text = ARM.replace(
+        r#"<link name="base"/>"#,
+        r#"<link name="world"/><joint name="mount" type="fixed"><parent link="world"/><child link="base"/>
+    <origin xyz="0 0 1" rpy="0 0.5 0"/></joint><link name="base"/>"#,
+    );
+    let r = load(&text, "b").unwrap();
+    let note = r.notes().iter().find(|n| n.contains("turned")).expect("a note");
+    // R_y(0.5)ᵀ·(0, 0, −9.81) = (9.81·sin 0.5, 0, −9.81·cos 0.5).
+    let expected = format!("[{:.6}, 0.000000, {:.6}]", 9.81 * 0.5f64.sin(), -9.81 * 0.5f64.cos());
+    assert!(
+        note.contains("'base' is turned 28.648° from the URDF root 'world'"),
+        "{note}"
+    );
+    assert!(note.contains(&expected), "{note} / {expected}");
+    // Not turned: no note.
+    let level = text.replace(r#"rpy="0 0.5 0""#, r#"rpy="0 0 0""#);
+    assert!(load(&level, "b").unwrap().notes().iter().all(|n| !n.contains("turned")));
+}
+
+#[test]
+fn a_limit_without_velocity_names_its_joint() {
+    // urdf-rs said only "missing field `velocity`" (a review).
+    let text = ARM.replace(
+        r#"<joint name="j2" type="continuous">"#,
+        "<joint name=\"j2\" type=\"continuous\">\n  <limit lower=\"-3\" upper=\"3\" effort=\"150\"/>",
+    );
+    let message = load(&text, "b").unwrap_err().to_string();
+    assert!(
+        message.contains("joint 'j2': its <limit> at line ") && message.contains("has no velocity attribute"),
+        "{message}"
+    );
+}
+
+#[test]
 fn comments_and_cdata_do_not_confuse_the_limit_scan() {
     // A commented-out <limit> with a velocity must not count as written.
     let text = ARM.replace(

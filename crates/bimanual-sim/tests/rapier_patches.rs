@@ -331,6 +331,9 @@ fn add_chain(
 /// A named change to a pendulum between steps.
 type Edit = (&'static str, fn(&mut Pendulum));
 
+/// A named change to a pendulum between steps, and whether it changes the motion.
+type EditWithEffect = (&'static str, fn(&mut Pendulum), bool);
+
 #[test]
 fn user_changes_to_a_multibody_between_steps_take_effect_as_before_the_kinematics_skip() {
     // Patch 4 skips the start-of-step forward kinematics when nothing it reads has changed. A
@@ -383,7 +386,7 @@ fn user_changes_to_velocities_between_steps_take_effect_as_before_the_velocity_s
     // velocity or of a link's mass between steps must reach the next step exactly as when the
     // propagation ran at the start of every step: here as when forward kinematics, which
     // invalidates the writeback's record, runs right after the change.
-    let edits: [(&str, fn(&mut Pendulum), bool); 3] = [
+    let edits: [EditWithEffect; 3] = [
         (
             "joint velocities",
             |p| p.multibody().generalized_velocity_mut()[1] += 0.7,

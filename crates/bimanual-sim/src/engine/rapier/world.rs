@@ -6,7 +6,7 @@ use bimanual_kinematics::coordination::JointState;
 use bimanual_kinematics::dynamics::DynamicsWork;
 use bimanual_kinematics::se3::Pose;
 use bimanual_kinematics::wrench::GraspGeometry;
-use nalgebra::{DVector, Vector3, Vector6};
+use nalgebra::{DVector, Matrix3, Vector3, Vector6};
 use rapier3d_f64::prelude as rp;
 
 use super::settings::{PhysicsSettings, integration, joint_gains};
@@ -46,11 +46,7 @@ impl RapierEngine {
             let mut axis_in_parent = Vec::with_capacity(n);
             for (j, frame) in frames.iter().enumerate() {
                 let inertial = chain.inertials()[j];
-                let mp = rp::MassProperties::with_inertia_matrix(
-                    rv(&inertial.com_m),
-                    inertial.mass_kg,
-                    inertial.inertia_kg_m2.into(),
-                );
+                let mp = mass_properties(&inertial.com_m, inertial.mass_kg, &inertial.inertia_kg_m2);
                 let body = bodies.insert(
                     rp::RigidBodyBuilder::dynamic()
                         .pose(to_rapier(frame))
@@ -118,11 +114,7 @@ impl RapierEngine {
         // the reduced-coordinate dynamics, instead of two welds that hold the loop shut only
         // as far as the iterations converge (0.3-0.45 N of spurious squeeze at 8 iterations).
         let payload_props = setup.scenario.payload;
-        let mp = rp::MassProperties::with_inertia_matrix(
-            rp::Vector::ZERO,
-            payload_props.mass_kg,
-            payload_props.inertia_kg_m2.into(),
-        );
+        let mp = mass_properties(&Vector3::zeros(), payload_props.mass_kg, &payload_props.inertia_kg_m2);
         let payload = bodies.insert(
             rp::RigidBodyBuilder::dynamic()
                 .pose(to_rapier(&setup.payload_start))
@@ -241,6 +233,31 @@ impl RapierEngine {
 
 /// Reads the arm's joint angles and rates from its multibody into `arm.state` (NaN if the
 /// multibody is gone).
+/// A body's mass properties for Rapier: centre of mass (m), mass (kg), inertia about the centre
+/// of mass (kg·m²). Rapier keeps inverse principal moments, a zero one meaning a rotation
+/// locked (infinitely stiff), and inverts them back for a multibody link: one zero moment of an
+/// otherwise positive inertia (a thin rod about its axis, valid in a URDF) made the arm's mass
+/// matrix blow up (10¹² rad/s within the settling). Such moments are raised to
+/// [`MIN_PRINCIPAL_MOMENT`] of the largest; a point mass (all moments zero) and every other
+/// inertia go to Rapier unchanged.
+pub(super) fn mass_properties(com_m: &Vector3<f64>, mass_kg: f64, inertia_kg_m2: &Matrix3<f64>) -> rp::MassProperties {
+    let eigen = inertia_kg_m2.symmetric_eigen();
+    let largest = eigen.eigenvalues.max();
+    let floor = MIN_PRINCIPAL_MOMENT * largest;
+    let inertia = if largest > 0.0 && eigen.eigenvalues.iter().any(|&m| m < floor) {
+        let raised = eigen.eigenvalues.map(|m| m.max(floor));
+        eigen.eigenvectors * Matrix3::from_diagonal(&raised) * eigen.eigenvectors.transpose()
+    } else {
+        *inertia_kg_m2
+    };
+    rp::MassProperties::with_inertia_matrix(rv(com_m), mass_kg, inertia.into())
+}
+
+/// The smallest principal moment Rapier is given, as a fraction of the body's largest: a rod's
+/// moment about its own axis becomes 1e-9 of its moment across it (for a 1 kg, 0.5 m rod about
+/// 2e-11 kg·m², against 1e-4 kg·m² of a typical joint's rotor inertia).
+pub(super) const MIN_PRINCIPAL_MOMENT: f64 = 1e-9;
+
 pub(super) fn read_joints(set: &rp::MultibodyJointSet, arm: &mut Arm) {
     let st = &mut arm.state;
     let Some((mb, _)) = set.get(arm.first_joint) else {

@@ -194,6 +194,19 @@ def test_cli_run(capsys):
     assert main(["run", "paper-nope", "--no-progress"]) == 2
 
 
+def test_cli_refuses_a_repeated_key_instead_of_keeping_the_last(capsys, tmp_path):
+    from bimanual.cli import main
+
+    log = tmp_path / "x.mcap"
+    assert main(["run", "paper-rmrc", "--no-progress", "--log", str(log),
+                 "--log-rate", "joints=100", "--log-rate", "joints=10"]) == 2
+    assert "--log-rate: joints is given twice (100.0 and 10.0)" in capsys.readouterr().err
+    assert not log.exists()
+    assert main(["run", "paper-rmrc", "--no-progress", "--health", "max_tracking_error_m=0.1",
+                 "--health", "max_tracking_error_m=0.2"]) == 2
+    assert "--health: max_tracking_error_m is given twice" in capsys.readouterr().err
+
+
 def test_open_loop_in_the_scenario_file_is_the_papers_open_loop():
     text = bimanual.Scenario.load("paper-rmrc").text.replace("control_rate_hz = 1000", "control_rate_hz = 1000\nopen_loop = true")
     from_file = bimanual.run(bimanual.Scenario.from_string(text), level="velocity", progress=False)

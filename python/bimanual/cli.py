@@ -89,14 +89,14 @@ def _run(args: argparse.Namespace) -> int:
         log=args.log,
         overwrite=args.overwrite,
         log_tf_rate_hz=args.tf_rate,
-        log_rate_hz=dict(args.log_rate) if args.log_rate else None,
+        log_rate_hz=_pairs(args.log_rate, "--log-rate") if args.log_rate else None,
         log_compression=args.log_compression,
         live=args.live,
         live_host=args.live_host,
         live_port=args.live_port,
         realtime=args.realtime,
         strict=not args.no_strict,
-        health=dict(args.health) if args.health else None,
+        health=_pairs(args.health, "--health") if args.health else None,
         record=args.record,
         record_rate_hz=args.record_rate,
         arms=tuple(args.arms) if args.arms else None,
@@ -117,6 +117,19 @@ def _run(args: argparse.Namespace) -> int:
         print(f"bimanual: the run exceeded {len(result.violations)} health threshold(s) (see the table)", file=sys.stderr)
         return 1
     return 0
+
+
+def _pairs(items: list[tuple[str, object]], flag: str) -> dict[str, object]:
+    """The ``KEY=VALUE`` items of a repeatable flag as a dict; a key given twice is an error
+    (argparse's ``append`` would keep the last one silently)."""
+    out: dict[str, object] = {}
+    for key, value in items:
+        if key in out:
+            from ._errors import ArgumentError
+
+            raise ArgumentError(f"{flag}: {key} is given twice ({out[key]} and {value}); give it once")
+        out[key] = value
+    return out
 
 
 def _health_item(text: str) -> tuple[str, float]:

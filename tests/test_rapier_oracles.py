@@ -49,18 +49,22 @@ def worst_torque_residual(r: bimanual.RunResult, robot, model, data, every: int 
     return worst
 
 
-@pytest.mark.parametrize("duration_s, physics_rate_hz, bound_nm", [
+@pytest.mark.parametrize("duration_s, physics, bound_nm", [
     # Measured 5.6e-3 N·m (joint torques reach 98 N·m); 0.037 N·m on the 1.5 s motion, where the
     # velocity-product terms (explicit in the engine, taken at the start of the step) change most
     # within a step, against a reference at the sampled q̇ with a finite-difference q̈ (0.045
     # before Rapier patch 15). With physics at 4 kHz the reported torque is the mean of the four
-    # physics steps' (measured 0.023 N·m; it was the last step's, 0.25 N·m).
-    (10.0, None, 0.015),
-    (1.5, None, 0.1),
-    (1.5, 4000.0, 0.1),
+    # physics steps' (measured 0.023 N·m; it was the last step's, 0.25 N·m). With substeps the
+    # springs act at each substep's end state, and the torque is taken at their mean (Rapier
+    # patch 17; at the step's end state it missed by (K·q̇ + D·q̈)·h·(n − 1)/(2n), 3.2 N·m at 2).
+    (10.0, {}, 0.015),
+    (1.5, {}, 0.1),
+    (1.5, {"physics_rate_hz": 4000.0}, 0.1),
+    (1.5, {"substeps": 2}, 0.1),
+    (1.5, {"substeps": 4}, 0.1),
 ])
 def test_joint_torques_are_the_inverse_dynamics_with_the_sensed_payload_wrench(robot, pin_model, duration_s,
-                                                                               physics_rate_hz, bound_nm):
+                                                                               physics, bound_nm):
     model, data = pin_model
-    r = paper_rmac(duration_s, physics_rate_hz=physics_rate_hz)
+    r = paper_rmac(duration_s, **physics)
     assert worst_torque_residual(r, robot, model, data) <= bound_nm

@@ -560,6 +560,58 @@ fn after_a_step_the_links_move_as_their_joints_do() {
 }
 
 #[test]
+fn the_substeps_mean_state_is_the_mean_of_their_end_states() {
+    // Patch 17: after a step of n substeps, a DoF's mean state is the mean of the states its
+    // substeps ended at; here those of n steps of dt/n with one substep each, which a sprung,
+    // damped pendulum takes through the same states.
+    let sprung = |substeps: usize, dt: f64| {
+        let mut p = Pendulum::new();
+        p.params.dt = dt;
+        p.params.num_solver_iterations = substeps;
+        for (i, rest) in [(0, 0.3), (1, -0.2)] {
+            p.multibody().link_mut(i + 1).unwrap().joint.set_spring(3, 40.0, rest);
+        }
+        p.multibody().damping_mut().fill(0.5);
+        p
+    };
+    let n = 3;
+    let (mut whole, mut split) = (sprung(n, 0.01), sprung(1, 0.01 / n as f64));
+    let mut worst = 0.0f64;
+    for _ in 0..30 {
+        whole.step(1);
+        let mut sums = [[0.0; 2]; 2];
+        for _ in 0..n {
+            split.step(1);
+            let mb = split.multibody();
+            for (dof, sum) in sums.iter_mut().enumerate() {
+                let (q, v) = mb.substep_mean_state(dof).unwrap();
+                sum[0] += q / n as f64;
+                sum[1] += v / n as f64;
+            }
+        }
+        let mb = whole.multibody();
+        for (dof, sum) in sums.iter().enumerate() {
+            let (q, v) = mb.substep_mean_state(dof).unwrap();
+            worst = worst.max((q - sum[0]).abs()).max((v - sum[1]).abs());
+        }
+    }
+    assert!(worst <= 1e-12, "substeps' mean state {worst:.3e} from the split steps'");
+    // The mean is not the end state (which a torque read after the step used).
+    let mb = whole.multibody();
+    let (end_q, end_v) = (mb.link(1).unwrap().joint().coords()[3], mb.generalized_velocity()[0]);
+    let (mean_q, mean_v) = mb.substep_mean_state(0).unwrap();
+    assert!(
+        (end_q - mean_q).abs() > 1e-5 && (end_v - mean_v).abs() > 1e-4,
+        "{end_q} {mean_q} {end_v} {mean_v}"
+    );
+    // And one substep's mean state is its end state.
+    let mb = split.multibody();
+    let end = mb.generalized_velocity()[1];
+    assert_eq!(mb.substep_mean_state(1).unwrap().1, end);
+    assert_eq!(mb.substep_mean_state(2), None);
+}
+
+#[test]
 fn without_implicit_velocity_terms_the_constraints_matrix_serves_the_free_motion() {
     // Patch 10: with neither the Coriolis nor the gyroscopic term implicit, the free-motion
     // matrix is the constraints' one, so it is built and factored once. From rest every

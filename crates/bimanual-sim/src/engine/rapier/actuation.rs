@@ -104,22 +104,26 @@ impl RapierEngine {
             let before = self.tool_poses();
             self.step_once();
             self.accumulate_weld_impulses(&before);
-            // The torque this physics step applied: the implicit spring and damper at its end
-            // state (backward Euler) plus the explicit part; the period's is their mean.
+            // The torque this physics step applied: the implicit spring and damper at each
+            // substep's end state (backward Euler), so at the substeps' mean state (Rapier patch
+            // 17; with one substep, the step's end state), plus the explicit part; the period's
+            // is the mean over its physics steps.
             let share = 1.0 / self.steps_per_control as f64;
             for (i, arm) in self.arms.iter_mut().enumerate() {
                 for &body in &arm.bodies {
                     self.bodies[body].reset_torques(false);
                 }
                 read_joints(&self.multibody_joints, arm);
+                let mb = self.multibody_joints.get(arm.first_joint).map(|(mb, _)| mb);
                 let c = commands[i];
                 let applied = &mut self.sensing.joint_torque_nm[i];
                 for j in 0..arm.dof() {
                     let target = target(arm.previous_target[j], c.q[j]);
+                    let (q, qd) = mb
+                        .and_then(|mb| mb.substep_mean_state(arm.dofs[j]))
+                        .unwrap_or((f64::NAN, f64::NAN));
                     applied[j] += share
-                        * (arm.stiff[j]
-                            * (arm.stiffness[j] * (target - arm.state.q[j]) - arm.damping[j] * arm.state.qd[j])
-                            + arm.explicit[j]);
+                        * (arm.stiff[j] * (arm.stiffness[j] * (target - q) - arm.damping[j] * qd) + arm.explicit[j]);
                 }
             }
         }

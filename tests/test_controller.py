@@ -1,5 +1,7 @@
 """bimanual.Controller in the user's own loop: the same controller bimanual.run drives."""
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -230,6 +232,49 @@ def test_a_streamed_target_that_jumps_away_is_an_error_not_a_broken_chain():
     with pytest.raises(bimanual.SimulationError, match="the target is far from the commanded hands"):
         for k in range(1, 2000):
             c.step(k * c.period_s, payload_pose=far)
+
+
+def test_ctrl_c_in_a_log_block_stays_ctrl_c_when_closing_the_log_fails(tmp_path):
+    # A sample the log cannot hold stops it; finishing then fails. That failure used to replace
+    # the KeyboardInterrupt leaving the block, so a loop's Ctrl-C handler never ran (a review).
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    c.reset(c.initial_q)
+    bad = c.trajectory.sample(0.0)["pose"].copy()
+    bad[0, 3] = 1e200
+    with pytest.raises(KeyboardInterrupt) as caught:
+        with c.open_log(tmp_path / "ki.mcap") as log:
+            log.write(0.0, c.initial_q)
+            log.write(0.001, c.initial_q, payload_pose=bad)
+            raise KeyboardInterrupt
+    notes = getattr(caught.value, "__notes__", [])
+    if sys.version_info >= (3, 11):
+        assert any("closing the log failed" in n and "1e200" in n for n in notes), notes
+    # Without an exception in flight the failure is raised.
+    with pytest.raises(bimanual.LogError, match="1e200"):
+        with c.open_log(tmp_path / "plain.mcap") as log:
+            log.write(0.0, c.initial_q)
+            log.write(0.001, c.initial_q, payload_pose=bad)
+
+
+def test_a_log_of_arms_with_different_joint_counts_is_refused_not_mixed(tmp_path):
+    # 6 + 8 joints split evenly into 2 x 7 and read_log mixed the arms' joints (a review).
+    text = bimanual.assets.path("robots/humanoid.urdf", directory=tmp_path).read_text()
+    text = text.replace('<joint name="right_ft_joint" type="fixed">',
+                        '<joint name="right_ft_joint" type="revolute"><axis xyz="0 0 1"/>'
+                        '<limit lower="-3" upper="3" effort="10" velocity="3"/>')
+    robot = bimanual.Robot.from_urdf_string(text, arms={"left": ("torso", "left_tool"), "right": ("torso", "right_tool")},
+                                           locked={"left_j7": 0.0})
+    assert [len(robot.arm(a).joint_names) for a in ("left", "right")] == [6, 8]
+    c = bimanual.Controller("paper-rmrc", robot=robot, level="velocity")
+    c.reset(c.initial_q)
+    path = tmp_path / "uneven.mcap"
+    with c.open_log(path) as log:
+        for k in range(5):
+            log.write(k * c.period_s, c.initial_q)
+    from bimanual.logs import read_log
+
+    with pytest.raises(bimanual.LogError, match="different joint counts \\(6 and 8 joints\\)"):
+        read_log(path)
 
 
 def test_a_loop_writes_the_same_log_a_run_does_and_an_interrupt_leaves_it_readable(tmp_path):

@@ -5,6 +5,7 @@ from the readers, log targets checked before the run."""
 
 import _thread
 import json
+import os
 import sys
 import threading
 from collections import defaultdict
@@ -289,8 +290,12 @@ def _bad_inputs(tmp, small_log):
     (tmp / "link.json").symlink_to("taken.json")
     (tmp / "dangling.json").symlink_to("gone.json")
     (tmp / "figs-file").write_text("")
+    os.mkfifo(tmp / "fifo.mcap")  # reading one waited for a writer forever (a review)
     return [
         ("info missing", ["info", tmp / "missing.mcap"], "No such file"),
+        ("info a pipe", ["info", tmp / "fifo.mcap"], "is not a regular file"),
+        ("plot a pipe", ["plot", tmp / "fifo.mcap", "-o", tmp / "figs"], "is not a regular file"),
+        ("recover a pipe", ["recover", tmp / "fifo.mcap", "-o", tmp / "out.mcap"], "is not a regular file"),
         ("info directory", ["info", tmp], "is a directory"),
         ("info not mcap", ["info", tmp / "notes.txt"], "not an MCAP file"),
         ("info empty", ["info", tmp / "empty.mcap"], "is empty"),
@@ -577,3 +582,59 @@ def test_recovering_a_log_whose_first_chunk_is_damaged_says_so(tmp_path, rapier_
     with pytest.raises(bimanual.LogError, match=r"damaged chunk\(s\), the first among them"):
         bimanual.logs.recover(damaged, tmp_path / "out.mcap")
     assert not (tmp_path / "out.mcap").exists()
+
+
+def _rewrite(source, target, keep=lambda messages: messages):
+    """Rewrites a bimanual log with the `mcap` package's own writer, its messages as `keep`
+    orders or thins them (another MCAP writer's file)."""
+    from mcap.writer import Writer
+
+    with open(source, "rb") as f:
+        reader = mcap_reader.make_reader(f)
+        summary = reader.get_summary()
+        metadata = list(reader.iter_metadata())
+        attachments = list(reader.iter_attachments())
+        messages = [(channel.id, m) for _, channel, m in reader.iter_messages()]
+    with open(target, "wb") as f:
+        w = Writer(f)
+        w.start()
+        schema_ids = {sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in summary.schemas.items()}
+        channel_ids = {cid: w.register_channel(c.topic, c.message_encoding, schema_ids.get(c.schema_id, 0), c.metadata)
+                       for cid, c in summary.channels.items()}
+        for cid, m in keep(messages):
+            w.add_message(channel_ids[cid], m.log_time, m.data, m.publish_time, m.sequence)
+        for meta in metadata:
+            w.add_metadata(meta.name, meta.metadata)
+        for a in attachments:
+            w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+        w.finish()
+
+
+def test_a_log_from_another_writer_reads_in_time_order_or_says_what_is_wrong(tmp_path, small_log):
+    # Another MCAP writer may store messages out of log-time order; read_log returned them
+    # unsorted, and arrays of topics read side by side misaligned when one topic had fewer
+    # messages (a review).
+    ours = read_log(small_log)
+    backwards = tmp_path / "backwards.mcap"
+    _rewrite(small_log, backwards, lambda messages: messages[::-1])
+    theirs = read_log(backwards)
+    np.testing.assert_array_equal(theirs.time_s, ours.time_s)
+    np.testing.assert_array_equal(theirs.q, ours.q)
+    np.testing.assert_array_equal(theirs.payload_actual, ours.payload_actual)
+    thinned = tmp_path / "thinned.mcap"
+    with open(small_log, "rb") as f:
+        actual = next(c.id for c in mcap_reader.make_reader(f).get_summary().channels.values()
+                      if c.topic == "/payload/actual")
+    def every_other_actual(messages):
+        kept, seen = [], 0
+        for c, m in messages:
+            if c == actual:
+                seen += 1
+                if seen % 2:
+                    continue
+            kept.append((c, m))
+        return kept
+
+    _rewrite(small_log, thinned, every_other_actual)
+    with pytest.raises(bimanual.LogError, match="/payload/desired and /payload/actual have different message times"):
+        read_log(thinned)

@@ -20,6 +20,7 @@ import contextlib
 import json
 import os
 import shlex
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -51,12 +52,24 @@ def _mcap():
     return make_reader, DecoderFactory
 
 
+def _regular_file(path: Path) -> None:
+    """A LogError unless ``path`` is a regular file where it exists: opening a FIFO or a device
+    to read waits for a writer that may never come."""
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        return  # opening it says what is wrong
+    if not stat.S_ISREG(mode):
+        raise LogError(f"'{path}' is not a regular file (a pipe, socket or device); a log is a file")
+
+
 def _check_log_file(path: str | os.PathLike[str]) -> Path:
     """The path of a finished MCAP file, or a LogError saying why it is not one. Reads only the
     first and last 8 bytes, so it works without the mcap package and on huge files."""
     path = Path(path)
     if path.is_dir():
         raise LogError(f"'{path}' is a directory, not a log file")
+    _regular_file(path)
     try:
         with open(path, "rb") as f:
             head = f.read(len(MCAP_MAGIC))
@@ -145,6 +158,33 @@ class LogData:
 LOG_TOPICS = ("/joint_states", "/payload/desired", "/payload/actual", "/tracking_error", "/internal_force", "/tf")
 
 
+def _in_time_order(path: Path, d: dict) -> None:
+    """Puts each topic's messages into log-time order (bimanual writes them so; another MCAP
+    writer need not), in place, and checks that the topics read side by side (the payload's
+    three, the arms' wrenches) have the same message times."""
+    def order(entry):
+        t, *arrays = entry
+        if len(t) > 1 and np.any(np.diff(t) < 0):
+            i = np.argsort(t, kind="stable")
+            return (t[i], *(a[i] for a in arrays))
+        return entry
+
+    for key in ("position", "velocity", "effort", "payload_desired", "payload_actual", "tracking_error", "tf",
+                "internal"):
+        if key in d:
+            d[key] = order(d[key])
+    d["wrench"] = {arm: order(entry) for arm, entry in d["wrench"].items()}
+    side_by_side = [("/payload/desired", d["payload_desired"][0]), ("/payload/actual", d["payload_actual"][0]),
+                    ("/tracking_error", d["tracking_error"][0])]
+    side_by_side += [(f"/wrench/{arm}", entry[0]) for arm, entry in d["wrench"].items()]
+    for group in (side_by_side[:3], side_by_side[3:]):
+        read = [(name, t) for name, t in group if len(t)]
+        for name, t in read[1:]:
+            if not np.array_equal(t, read[0][1]):
+                raise LogError(f"'{path}': {read[0][0]} and {name} have different message times "
+                               f"({len(read[0][1])} and {len(t)} messages); bimanual writes them in step")
+
+
 def _quat_pose(rows: np.ndarray) -> np.ndarray:
     """(K, 7) position + quaternion (x, y, z, w) rows as (K, 4, 4) transforms."""
     K = rows.shape[0]
@@ -193,6 +233,7 @@ def read_log(path: str | os.PathLike[str], *, topics: list[str] | None = None) -
     meta = d["metadata"]
     if "bimanual.run" not in meta:
         raise LogError(f"'{path}' is not a bimanual log (no bimanual.run metadata)")
+    _in_time_order(path, d)
     time_s, q = d["position"]
     if len(time_s) == 0:
         raise LogError(f"'{path}' has no /joint_states messages")
@@ -203,8 +244,13 @@ def read_log(path: str | os.PathLike[str], *, topics: list[str] | None = None) -
         raise ArgumentError(f"topics: {', '.join(map(repr, unknown))}: this log's arms are "
                             f"{', '.join(arms)} (/wrench/<arm>; any one reads every arm's wrenches)")
     K = len(time_s)
-    if q.shape[1] % len(arms):
-        raise LogError(f"'{path}': its arms have different joint counts ({q.shape[1]} joints in all); "
+    # Per-arm joint counts from the metadata where the log has them (an even total such as 6 + 8
+    # would split evenly and mix the arms' joints).
+    per_arm_names = json.loads(run_meta["joint_names"]) if "joint_names" in run_meta else None
+    counts = [len(n) for n in per_arm_names] if per_arm_names else [q.shape[1] / max(len(arms), 1)]
+    if q.shape[1] % len(arms) or len(set(counts)) > 1:
+        raise LogError(f"'{path}': its arms have different joint counts "
+                       f"({' and '.join(map(str, counts)) if len(set(counts)) > 1 else q.shape[1]} joints); "
                        "LogData holds (K, 2, n) arrays of equal arms only")
     per_arm = lambda a: a.reshape(K, len(arms), -1)  # noqa: E731
     topic_infos = [TopicInfo(*t) for t in d["topics"]]
@@ -458,6 +504,7 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str], *, ove
     existing output)."""
     from ._core import recover_log
 
+    _regular_file(Path(path))
     d = recover_log(os.fspath(path), os.fspath(output), overwrite)
     return Recovered(path=Path(d["output"]), source=Path(path), messages=d["messages"], chunks=d["chunks"],
                      bad_chunks=d["bad_chunks"], start_s=d["start_s"], end_s=d["end_s"],

@@ -189,10 +189,31 @@ impl PyControllerLog {
                 Some(k) => {
                     let name = k.getattr("__name__").map(|n| n.to_string()).unwrap_or_default();
                     let why = value.map(|v| v.to_string()).unwrap_or_default();
-                    format!("interrupted: {name}: {why}")
+                    if why.is_empty() {
+                        format!("interrupted: {name}")
+                    } else {
+                        format!("interrupted: {name}: {why}")
+                    }
                 }
             };
-            self.finish(&status)?;
+            let finished = self.finish(&status);
+            // With an exception on its way out of the block (Ctrl-C: the loop's own handler
+            // must see it), a failure to finish the log goes on it as a note instead of
+            // replacing it.
+            match (finished, value.filter(|v| !v.is_none())) {
+                (Err(e), Some(v)) => {
+                    let py = v.py();
+                    let note = format!("bimanual: closing the log failed: {}", e.value(py));
+                    // `add_note` is Python 3.11's; on 3.10 the failure is a warning.
+                    if v.call_method1("add_note", (note.clone(),)).is_err() {
+                        let text = std::ffi::CString::new(note.replace('\0', " "))?;
+                        PyErr::warn(py, &py.get_type::<pyo3::exceptions::PyUserWarning>(), &text, 1)?;
+                    }
+                }
+                (finished, _) => {
+                    finished?;
+                }
+            }
         }
         Ok(false)
     }

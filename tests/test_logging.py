@@ -610,6 +610,18 @@ def _rewrite(source, target, keep=lambda messages: messages):
         w.finish()
 
 
+def test_the_layout_file_gets_the_mode_a_plain_write_would(tmp_path):
+    # Written through mkstemp, it was 0600 whatever the umask (a review).
+    from bimanual.cli import main
+
+    old = os.umask(0o022)
+    try:
+        assert main(["layout", "-o", str(tmp_path / "layout.json")]) == 0
+    finally:
+        os.umask(old)
+    assert (tmp_path / "layout.json").stat().st_mode & 0o777 == 0o644
+
+
 def test_a_log_from_another_writer_reads_in_time_order_or_says_what_is_wrong(tmp_path, small_log):
     # Another MCAP writer may store messages out of log-time order; read_log returned them
     # unsorted, and arrays of topics read side by side misaligned when one topic had fewer

@@ -7,10 +7,10 @@ need a file on disk (Pinocchio, MuJoCo, Foxglove) get one from :func:`path`.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 from . import _core
+from ._files import write_text_atomically
 
 __all__ = ["names", "text", "path"]
 
@@ -45,12 +45,5 @@ def path(name: str, *, directory: str | os.PathLike[str] | None = None) -> Path:
     except OSError:
         pass
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=target.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(content)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_text_atomically(target, content)
     return target

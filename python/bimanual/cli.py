@@ -6,7 +6,6 @@ import argparse
 import os
 import signal
 import sys
-import tempfile
 import threading
 
 import numpy as np
@@ -182,21 +181,14 @@ def _cmd_layout(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from . import assets
+    from ._files import write_text_atomically
 
     out = Path(args.output)
     if not _writable(out, args.overwrite):
         return 2
     name = "bimanual-layout.json" if args.engine == "rapier" else "bimanual-layout-kinematic.json"
     try:
-        # Through a temporary file beside it: a failed write leaves the old file whole.
-        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(assets.text(f"foxglove/{name}"))
-            os.replace(tmp, out)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_text_atomically(out, assets.text(f"foxglove/{name}"))
     except OSError as exc:
         print(f"bimanual: cannot write {out}: {exc.strerror or exc}", file=sys.stderr)
         return 2

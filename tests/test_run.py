@@ -207,6 +207,17 @@ def test_cli_refuses_a_repeated_key_instead_of_keeping_the_last(capsys, tmp_path
     assert "--health: max_tracking_error_m is given twice" in capsys.readouterr().err
 
 
+def test_cli_errors_name_the_flag_typed(capsys, tmp_path):
+    # They named run()'s argument only (control_rate_hz), which the user never typed (a review).
+    from bimanual.cli import main
+
+    for argv, says in [(["--rate", "0"], "control_rate_hz (--rate): "),
+                       (["--record-rate", "10"], "record_rate_hz (--record-rate): "),
+                       (["--log", str(tmp_path / "x.mcap"), "--log-rate", "joint=10"], "log_rate_hz (--log-rate): ")]:
+        assert main(["run", "paper-rmrc", "--no-progress", *argv]) == 2
+        assert says in capsys.readouterr().err, argv
+
+
 def test_open_loop_in_the_scenario_file_is_the_papers_open_loop():
     text = bimanual.Scenario.load("paper-rmrc").text.replace("control_rate_hz = 1000", "control_rate_hz = 1000\nopen_loop = true")
     from_file = bimanual.run(bimanual.Scenario.from_string(text), level="velocity", progress=False)

@@ -377,6 +377,23 @@ def _interrupted(exc: KeyboardInterrupt) -> str:
     return f"bimanual: {what}"
 
 
+# `bimanual run`'s flags by the `run()` argument they set, for errors that name the argument.
+_RUN_FLAGS = {"control_rate_hz": "--rate", "log_tf_rate_hz": "--tf-rate", "log_rate_hz": "--log-rate",
+              "record_rate_hz": "--record-rate", "live_port": "--live-port", "live_host": "--live-host",
+              "log_compression": "--log-compression", "health": "--health", "feedback": "--feedback",
+              "level": "--level", "record": "--record"}
+
+
+def _with_flag(message: str) -> str:
+    """An error that starts with a `run()` argument's name (``control_rate_hz: must be
+    positive``) names the flag typed as well (``control_rate_hz (--rate): ...``)."""
+    name = message.split(":", 1)[0].split("[", 1)[0].split(" ", 1)[0]
+    flag = _RUN_FLAGS.get(name)
+    if flag is None or flag in message:
+        return message
+    return f"{name} ({flag}){message[len(name):]}"
+
+
 def _one_line(text: object) -> str:
     """Error text with control characters escaped, so a name read from a file (a scenario
     name with a newline or a terminal escape) cannot forge more lines."""
@@ -399,7 +416,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bimanual: {_one_line(e)}", file=sys.stderr)
         return 2
     except BimanualError as e:
-        print(f"bimanual: {type(e).__name__}: {_one_line(e)}", file=sys.stderr)
+        message = _with_flag(str(e)) if args.func is _cmd_run else str(e)
+        print(f"bimanual: {type(e).__name__}: {_one_line(message)}", file=sys.stderr)
         return 2
     except ImportError as e:  # an optional dependency: the message names the extra to install
         print(f"bimanual: {_one_line(e)}", file=sys.stderr)

@@ -293,7 +293,9 @@ class Controller:
     ) -> ControllerLog:
         """An MCAP log of this loop (the file ``run(log=...)`` writes) and/or a live view of it
         (``live=True``); open it after :meth:`reset`. ``compression``: the file's chunk
-        compression, ``"zstd"``, ``"lz4"`` or ``"none"``."""
+        compression, ``"zstd"``, ``"lz4"`` or ``"none"``. ``log_rate_hz`` and ``tf_rate_hz``
+        keep every round(control rate / rate)-th write, so they assume one write per control
+        period (:attr:`period_s`)."""
     def step_into(
         self,
         t_s: float,

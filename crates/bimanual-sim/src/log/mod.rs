@@ -478,6 +478,8 @@ impl RunLog {
         let stopped = self.stopped.take();
         if let Some(why) = &stopped {
             result.insert("log_stopped".to_string(), why.clone());
+            // `samples` counts the run's (or loop's) samples; the file holds fewer.
+            result.insert("samples_logged".to_string(), self.pushed.to_string());
         }
         let _ = tx.send(Msg::Finish(result));
         drop(tx);
@@ -633,6 +635,7 @@ mod tests {
         let result = metadata(&bytes, "bimanual.result");
         assert_eq!(result["status"], "complete");
         assert!(result["log_stopped"].contains("actual payload position"), "{result:?}");
+        assert_eq!(result["samples_logged"], "100", "the file holds the 100 finite samples");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -328,6 +328,32 @@ fn add_chain(
     joint.unwrap()
 }
 
+/// Steps three pendulums 20 steps, applies `edit` to two of them, runs forward kinematics by
+/// hand on one of those (what a step did before the skips), steps all three 20 more, requires
+/// the two edited ones to be equal bit for bit and returns how far the edit moved them from the
+/// untouched one.
+fn edit_between_steps(what: &str, edit: fn(&mut Pendulum)) -> f64 {
+    let [mut changed, mut refreshed, mut untouched] = [Pendulum::new(), Pendulum::new(), Pendulum::new()];
+    for p in [&mut changed, &mut refreshed, &mut untouched] {
+        p.step(20);
+    }
+    edit(&mut changed);
+    edit(&mut refreshed);
+    let bodies = &refreshed.bodies;
+    refreshed
+        .multibody_joints
+        .get_mut(refreshed.joint)
+        .unwrap()
+        .0
+        .forward_kinematics(bodies, true);
+    for p in [&mut changed, &mut refreshed, &mut untouched] {
+        p.step(20);
+    }
+    let (a, b, c) = (changed.state(), refreshed.state(), untouched.state());
+    assert_eq!(a, b, "{what}: the change reached the dynamics differently");
+    a.iter().zip(&c).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}
+
 /// A named change to a pendulum between steps.
 type Edit = (&'static str, fn(&mut Pendulum));
 
@@ -356,25 +382,7 @@ fn user_changes_to_a_multibody_between_steps_take_effect_as_before_the_kinematic
         }),
     ];
     for (what, edit) in edits {
-        let [mut changed, mut refreshed, mut untouched] = [Pendulum::new(), Pendulum::new(), Pendulum::new()];
-        for p in [&mut changed, &mut refreshed, &mut untouched] {
-            p.step(20);
-        }
-        edit(&mut changed);
-        edit(&mut refreshed);
-        let bodies = &refreshed.bodies;
-        refreshed
-            .multibody_joints
-            .get_mut(refreshed.joint)
-            .unwrap()
-            .0
-            .forward_kinematics(bodies, true);
-        for p in [&mut changed, &mut refreshed, &mut untouched] {
-            p.step(20);
-        }
-        let (a, b, c) = (changed.state(), refreshed.state(), untouched.state());
-        assert_eq!(a, b, "{what}: the change reached the dynamics differently");
-        let moved = a.iter().zip(&c).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        let moved = edit_between_steps(what, edit);
         assert!(moved > 1e-3, "{what}: the change had no effect ({moved})");
     }
 }
@@ -413,25 +421,7 @@ fn user_changes_to_velocities_between_steps_take_effect_as_before_the_velocity_s
         ),
     ];
     for (what, edit, has_effect) in edits {
-        let [mut changed, mut refreshed, mut untouched] = [Pendulum::new(), Pendulum::new(), Pendulum::new()];
-        for p in [&mut changed, &mut refreshed, &mut untouched] {
-            p.step(20);
-        }
-        edit(&mut changed);
-        edit(&mut refreshed);
-        let bodies = &refreshed.bodies;
-        refreshed
-            .multibody_joints
-            .get_mut(refreshed.joint)
-            .unwrap()
-            .0
-            .forward_kinematics(bodies, true);
-        for p in [&mut changed, &mut refreshed, &mut untouched] {
-            p.step(20);
-        }
-        let (a, b, c) = (changed.state(), refreshed.state(), untouched.state());
-        assert_eq!(a, b, "{what}: the change reached the dynamics differently");
-        let moved = a.iter().zip(&c).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        let moved = edit_between_steps(what, edit);
         if has_effect {
             assert!(moved > 1e-3, "{what}: the change had no effect ({moved})");
         } else {

@@ -622,6 +622,17 @@ def test_the_layout_file_gets_the_mode_a_plain_write_would(tmp_path):
     assert (tmp_path / "layout.json").stat().st_mode & 0o777 == 0o644
 
 
+
+def test_the_layout_goes_to_standard_output_with_a_dash(tmp_path, capsys, monkeypatch):
+    # `-o -` wrote a file named "-" (a review).
+    from bimanual.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["layout", "-o", "-", "--engine", "kinematic"]) == 0
+    assert json.loads(capsys.readouterr().out) == json.loads(bimanual.assets.text("foxglove/bimanual-layout-kinematic.json"))
+    assert not (tmp_path / "-").exists()
+
+
 def test_a_log_from_another_writer_reads_in_time_order_or_says_what_is_wrong(tmp_path, small_log):
     # Another MCAP writer may store messages out of log-time order; read_log returned them
     # unsorted, and arrays of topics read side by side misaligned when one topic had fewer

@@ -183,10 +183,13 @@ def _cmd_layout(args: argparse.Namespace) -> int:
     from . import assets
     from ._files import write_text_atomically
 
+    name = "bimanual-layout.json" if args.engine == "rapier" else "bimanual-layout-kinematic.json"
+    if args.output == "-":
+        sys.stdout.write(assets.text(f"foxglove/{name}"))
+        return 0
     out = Path(args.output)
     if not _writable(out, args.overwrite):
         return 2
-    name = "bimanual-layout.json" if args.engine == "rapier" else "bimanual-layout-kinematic.json"
     try:
         write_text_atomically(out, assets.text(f"foxglove/{name}"))
     except OSError as exc:
@@ -355,7 +358,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an existing image")
     p.set_defaults(func=_cmd_plot_sweep)
     p = sub.add_parser("layout", help="write the Foxglove layout for bimanual logs")
-    p.add_argument("-o", "--output", default="bimanual-layout.json", help="file to write (default bimanual-layout.json)")
+    p.add_argument("-o", "--output", default="bimanual-layout.json",
+                   help="file to write (default bimanual-layout.json; - for standard output)")
     p.add_argument("--engine", default="rapier", choices=["rapier", "kinematic"],
                    help="the engine of the logs it shows: rapier (default; with wrist wrenches and internal force) or "
                         "kinematic")

@@ -378,8 +378,9 @@ def test_review_fixes_shared_joints_special_files_long_tables_and_messages(tmp_p
     # overwrite replaces regular files only: never a FIFO or a symbolic link.
     fifo = tmp_path / "pipe.mcap"
     os.mkfifo(fifo)
-    with pytest.raises(bimanual.LogError, match="not a regular file"):
-        bimanual.run(_short(), log=fifo, overwrite=True, progress=False)
+    for overwrite in (True, False):  # without overwrite it said "exists; pass overwrite" (a review)
+        with pytest.raises(bimanual.LogError, match="not a regular file"):
+            bimanual.run(_short(), log=fifo, overwrite=overwrite, progress=False)
     real = tmp_path / "real.mcap"
     real.write_bytes(b"keep me")
     link = tmp_path / "link.mcap"

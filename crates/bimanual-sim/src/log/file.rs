@@ -33,22 +33,23 @@ pub fn check_target(target: &Path, overwrite: bool) -> Result<PathBuf, SimError>
             "log path '{shown}' is a dangling symbolic link (to '{to}')"
         )));
     }
+    // `overwrite` replaces a regular file, nothing else: never a device, a FIFO or a symbolic
+    // link (renaming over it would replace the link, not what it points to). Said before the
+    // "exists" error, which would suggest an overwrite that cannot be done.
+    if let Ok(meta) = std::fs::symlink_metadata(target) {
+        if meta.file_type().is_symlink() {
+            return Err(log_error(format!(
+                "log path '{shown}' is a symbolic link; a log replaces regular files only"
+            )));
+        }
+        if !meta.file_type().is_file() {
+            return Err(log_error(format!(
+                "log path '{shown}' is not a regular file (a device, FIFO or socket); a log is written to a file"
+            )));
+        }
+    }
     if target.exists() && !overwrite {
         return Err(SimError::LogExists(shown.to_string()));
-    }
-    // `overwrite` replaces a regular file, nothing else: never a device, a FIFO or a symbolic
-    // link (renaming over it would replace the link, not what it points to).
-    if let Ok(meta) = std::fs::symlink_metadata(target)
-        && !meta.file_type().is_file()
-    {
-        let kind = if meta.file_type().is_symlink() {
-            "a symbolic link"
-        } else {
-            "not a regular file (a device, FIFO or socket)"
-        };
-        return Err(log_error(format!(
-            "log path '{shown}' is {kind}; overwrite only replaces regular files"
-        )));
     }
     let dir = match target.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),

@@ -246,11 +246,10 @@ def read_log(path: str | os.PathLike[str], *, topics: list[str] | None = None) -
     K = len(time_s)
     # Per-arm joint counts from the metadata where the log has them (an even total such as 6 + 8
     # would split evenly and mix the arms' joints).
-    per_arm_names = json.loads(run_meta["joint_names"]) if "joint_names" in run_meta else None
-    counts = [len(n) for n in per_arm_names] if per_arm_names else [q.shape[1] / max(len(arms), 1)]
+    counts = [len(names) for names in json.loads(run_meta.get("joint_names", "[]"))]
     if q.shape[1] % len(arms) or len(set(counts)) > 1:
-        raise LogError(f"'{path}': its arms have different joint counts "
-                       f"({' and '.join(map(str, counts)) if len(set(counts)) > 1 else q.shape[1]} joints); "
+        joints = f"{' and '.join(map(str, counts))} joints" if len(set(counts)) > 1 else f"{q.shape[1]} joints in all"
+        raise LogError(f"'{path}': its arms have different joint counts ({joints}); "
                        "LogData holds (K, 2, n) arrays of equal arms only")
     per_arm = lambda a: a.reshape(K, len(arms), -1)  # noqa: E731
     topic_infos = [TopicInfo(*t) for t in d["topics"]]
@@ -504,7 +503,6 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str], *, ove
     existing output)."""
     from ._core import recover_log
 
-    _regular_file(Path(path))
     d = recover_log(os.fspath(path), os.fspath(output), overwrite)
     return Recovered(path=Path(d["output"]), source=Path(path), messages=d["messages"], chunks=d["chunks"],
                      bad_chunks=d["bad_chunks"], start_s=d["start_s"], end_s=d["end_s"],

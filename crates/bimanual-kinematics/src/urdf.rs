@@ -94,7 +94,7 @@ fn missing_limit_velocity(text: &str) -> Option<String> {
         if t.kind != xml_scan::Kind::Close && t.name == "joint" {
             joint = t.attributes.iter().find(|(n, _)| *n == "name").map(|(_, v)| *v);
         }
-        if t.kind != xml_scan::Kind::Close && t.name == "limit" && !t.attributes.iter().any(|(n, _)| *n == "velocity") {
+        if t.kind != xml_scan::Kind::Close && t.name == "limit" && !t.has("velocity") {
             return Some(format!(
                 "joint '{}': its <limit> at {} has no velocity attribute, which URDF requires (rad/s)",
                 joint.unwrap_or("?"),
@@ -281,11 +281,12 @@ pub fn origin_pose(o: &urdf_rs::Pose) -> Pose {
 /// The URDF's root link and the pose of `link` in it, when only fixed joints lie between them;
 /// `None` when a movable one does.
 pub fn fixed_pose_in_root(robot: &urdf_rs::Robot, link: &str) -> Option<(String, Pose)> {
+    let tree = Tree::new(robot);
     let mut root_from_link = Pose::identity();
     let mut at = link;
     // At most one joint per link on the way up; `parse` has refused loops.
     for _ in 0..=robot.joints.len() {
-        match robot.joints.iter().find(|j| j.child.link == at) {
+        match tree.parent_joint.get(at) {
             None => return Some((at.to_string(), root_from_link)),
             Some(j) if j.joint_type == urdf_rs::JointType::Fixed => {
                 root_from_link = origin_pose(&j.origin) * root_from_link;
@@ -714,7 +715,7 @@ mod xml_scan {
     }
 
     impl Tag<'_> {
-        fn has(&self, attribute: &str) -> bool {
+        pub fn has(&self, attribute: &str) -> bool {
             self.attributes.iter().any(|(n, _)| *n == attribute)
         }
     }

@@ -77,6 +77,16 @@ const TEMP_NAME_BYTES: usize = 150;
 /// keeps concurrent runs writing the same target apart. `<name>` is the target's name, cut to
 /// its first 150 bytes: the 40 or so added must not push a legal name past the file system's
 /// 255-byte limit.
+/// An error unless `path` is a regular file where it exists (a log read from a FIFO or a
+/// device would wait for a writer that may never come); what does not exist, opening reports.
+pub(super) fn check_readable(path: &Path) -> Result<(), String> {
+    match std::fs::metadata(path) {
+        Ok(meta) if meta.is_dir() => Err("it is a directory, not a log file".into()),
+        Ok(meta) if !meta.is_file() => Err("it is not a regular file (a pipe, socket or device)".into()),
+        _ => Ok(()),
+    }
+}
+
 pub(super) fn create_temp(dir: &Path, target: &Path) -> Result<(File, PathBuf), SimError> {
     let mut name = target
         .file_name()

@@ -129,6 +129,7 @@ fn check_stamp(ts: &Option<Timestamp>, log_time: u64, topic: &str) -> Result<(),
 /// metadata, the topic list and the robot description are always read.
 pub fn read_log(path: &Path, topics: Option<&[&str]>) -> Result<LogColumns, SimError> {
     let fail = |what: String| SimError::Log(format!("cannot read log '{}': {what}", path.display()));
+    super::file::check_readable(path).map_err(fail)?;
     let bytes = std::fs::read(path).map_err(|e| fail(e.to_string()))?;
     read_bytes(&bytes, topics).map_err(fail)
 }

@@ -46,6 +46,9 @@ pub fn recover(partial: &Path, out: &Path, overwrite: bool) -> Result<RecoverRep
     if partial.is_dir() {
         return Err(log_error(format!("'{source}' is a directory, not a log file")));
     }
+    if let Err(why) = super::file::check_readable(partial) {
+        return Err(log_error(format!("'{source}': {why}")));
+    }
     let mut file = File::open(partial).map_err(|e| log_error(format!("cannot open '{source}': {e}")))?;
     let len = file
         .metadata()

@@ -231,8 +231,6 @@ impl RapierEngine {
     }
 }
 
-/// Reads the arm's joint angles and rates from its multibody into `arm.state` (NaN if the
-/// multibody is gone).
 /// A body's mass properties for Rapier: centre of mass (m), mass (kg), inertia about the centre
 /// of mass (kg·m²). Rapier keeps inverse principal moments, a zero one meaning a rotation
 /// locked (infinitely stiff), and inverts them back for a multibody link: one zero moment of an
@@ -258,6 +256,8 @@ pub(super) fn mass_properties(com_m: &Vector3<f64>, mass_kg: f64, inertia_kg_m2:
 /// 2e-11 kg·m², against 1e-4 kg·m² of a typical joint's rotor inertia).
 pub(super) const MIN_PRINCIPAL_MOMENT: f64 = 1e-9;
 
+/// Reads the arm's joint angles and rates from its multibody into `arm.state` (NaN if the
+/// multibody is gone).
 pub(super) fn read_joints(set: &rp::MultibodyJointSet, arm: &mut Arm) {
     let st = &mut arm.state;
     let Some((mb, _)) = set.get(arm.first_joint) else {

@@ -8,7 +8,7 @@
 
 use nalgebra::Vector3;
 
-use crate::se3::{Pose, from_euler_xyz, pose, rot_x, so3_exp, so3_log, to_euler_xyz};
+use crate::se3::{Pose, pose, rot_x, so3_exp, so3_log, to_euler_xyz};
 
 /// Pose, twist and acceleration of a rigid body, all in the reference frame; linear quantities
 /// refer to the body origin.
@@ -248,12 +248,14 @@ pub fn euler_xyz_rates(
     let e2d = (e1 * ed.x).cross(&e2);
     let e3d = (e1 * ed.x + e2 * ed.y).cross(&e3);
     let alpha = e1 * edd.x + e2 * edd.y + e3 * edd.z + e2d * ed.y + e3d * ed.z;
-    (from_euler_xyz(e.x, e.y, e.z), w, alpha)
+    // Rx(a)·Ry(b)·Rz(c), as `from_euler_xyz` forms it, without the first two sines again.
+    (rxy * crate::se3::rot_z(e.z), w, alpha)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::se3::from_euler_xyz;
 
     #[test]
     fn extrapolation_is_constant_acceleration_motion() {
@@ -332,6 +334,9 @@ mod tests {
         // Mid-way the Euler angles are exactly half-way.
         let mid = to_euler_xyz(&traj.sample(5.0).pose.rotation);
         assert!((mid - Vector3::new(2.5, 5.0, 7.5).map(f64::to_radians)).amax() < 1e-14);
+        // Its rotation is from_euler_xyz's, bit for bit (it shares the first two factors).
+        let e = Vector3::new(0.7, -1.1, 2.9);
+        assert_eq!(euler_xyz_rates(&e, &e, &e).0, from_euler_xyz(e.x, e.y, e.z));
         // A large, non-commuting motion too.
         let end = pose(from_euler_xyz(1.0, -0.7, 2.5), Vector3::new(0.1, 0.2, 0.3));
         fd_check(&QuinticPose::new(start, end, 3.0, OrientationPath::EulerXyz, None).unwrap());

@@ -1,6 +1,7 @@
 //! Runs one scenario repeatedly, for profiling (perf, callgrind) either engine, optionally with
 //! a full-rate log compressed as given (the file goes to the temp directory):
-//! `cargo run --release -p bimanual-sim --example profile_run -- [LEVEL] [kinematic|rapier] [RUNS] [zstd|lz4|none]`
+//! `cargo run --release -p bimanual-sim --example profile_run -- [LEVEL] [kinematic|rapier] [RUNS] [zstd|lz4|none]
+//! [GROUP=HZ,...]` (the last, log rates as `--log-rate` takes them, e.g. `payload=100,tf=10`)
 
 use bimanual_kinematics::control::Level;
 use bimanual_sim::log::LogOptions;
@@ -22,6 +23,10 @@ fn main() {
         let mut options = LogOptions::new(&path);
         options.overwrite = true;
         options.compression = c.parse().unwrap();
+        for pair in args.next().iter().flat_map(|r| r.split(',')) {
+            let (group, hz) = pair.split_once('=').expect("GROUP=HZ");
+            options.rates.set(group, Some(hz.parse().unwrap())).unwrap();
+        }
         config.log = Some(options);
         path
     });

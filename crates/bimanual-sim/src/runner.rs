@@ -234,13 +234,17 @@ impl Runner {
                 cause: e.to_string(),
             })
         };
-        let hands = [hand(0)?, hand(1)?];
+        let sensing = self.engine.sensing();
+        // A physics engine has the hands already, from the same joints (no second FK per step).
+        let hands = match sensing {
+            Some(s) => s.tool_pose,
+            None => [hand(0)?, hand(1)?],
+        };
         let grasp = self.controller.grasp();
         let by_arm = [
             grasp.ref_from_payload_via_hand(0, &hands[0]),
             grasp.ref_from_payload_via_hand(1, &hands[1]),
         ];
-        let sensing = self.engine.sensing();
         let actual = match sensing {
             Some(s) => s.payload_pose,
             None => grasp.payload_pose(&hands),

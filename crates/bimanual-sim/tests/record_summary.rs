@@ -136,6 +136,7 @@ fn summary_row_reads_back_what_push_stored() {
         });
         let sensing = Sensing {
             payload_pose: actual,
+            tool_pose: [Pose::identity(); 2],
             wrist_wrench: [WristWrench::default(); 2],
             on_payload: [Vector6::zeros(); 2],
             joint_torque_nm: [joint(k, 0, 1.0), joint(k, 1, 1.0)],

@@ -327,3 +327,34 @@ fn wrist_wrenches_obey_newton_and_euler_while_the_hands_swing_fast() {
         "Σ wrist moment misses Euler by {moment:.3e} N·m (up to {scale:.3e} N·m)"
     );
 }
+
+#[test]
+fn the_recorded_hands_are_the_forward_kinematics_of_the_recorded_joints() {
+    // On Rapier the record's hands come from the simulated last links, not from a second FK
+    // pass; they must be what FK of the recorded angles gives (rounding only).
+    let run = fast_turn("{ position_mm = [600, 0, 0], euler_xyz_deg = [0, 90, 0] }");
+    let n = run.setup.chains[0].dof();
+    let samples = run.r.time_s.len();
+    let mut worst = (0.0f64, 0.0f64);
+    for k in 0..samples {
+        for a in 0..2 {
+            let q = &run.r.q[(2 * k + a) * n..(2 * k + a + 1) * n];
+            let hand = run.setup.chains[a].fk(q).unwrap();
+            let by_fk = hand * run.setup.grasp.payload_from_hand[a].inverse();
+            let recorded = pose_at(&run.r.payload_by_arm, 2 * k + a);
+            // Entrywise: the angle of a near-identity rotation (an arccos) resolves only 1e-8.
+            let dr = (recorded.rotation.matrix() - by_fk.rotation.matrix()).amax();
+            worst.0 = worst
+                .0
+                .max((recorded.translation.vector - by_fk.translation.vector).norm());
+            worst.1 = worst.1.max(dr);
+        }
+    }
+    // Measured: 9.5e-16 m and 1.3e-15 in the rotation entries over the 1 s fast turn.
+    assert!(
+        worst.0 < 1e-12 && worst.1 < 1e-12,
+        "recorded hands differ from FK of the recorded joints by {:.3e} m, {:.3e} (rotation entries) over {samples} samples",
+        worst.0,
+        worst.1
+    );
+}

@@ -34,6 +34,9 @@ pub struct WristWrench {
 pub struct Sensing {
     /// The payload body's pose in the torso frame (`torso_from_payload`, origin at its centre).
     pub payload_pose: Pose,
+    /// Each arm's tool frame in the torso frame (`torso_from_tool`), from its simulated last
+    /// link: the model's forward kinematics of the measured joints, to rounding.
+    pub tool_pose: [Pose; 2],
     /// Wrist force/torque readings of the left-side (0) and right-side (1) arm.
     pub wrist_wrench: [WristWrench; 2],
     /// Wrench each hand applies to the payload about its grasp point, torso axes, `[f; τ]`.

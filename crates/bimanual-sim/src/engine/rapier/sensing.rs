@@ -87,6 +87,7 @@ impl RapierEngine {
         self.sensing.payload_pose = payload_pose;
         self.sensing.torque_saturated = saturated;
         let tools = self.tool_poses();
+        self.sensing.tool_pose = tools;
         // The welded hand's wrench from the weld impulses: on the last link (body 1) from the
         // payload over the period, moments about the tool point at the period's end.
         for (i, arm) in self.arms.iter().enumerate() {

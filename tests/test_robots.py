@@ -445,3 +445,30 @@ def test_joint_gains_for_equal_arms_are_one_arms_worth_or_both():
         np.testing.assert_array_equal(got["right"], right)
     with pytest.raises(bimanual.ArgumentError, match=r"expected 7 \(both arms alike\) or 14 values"):
         bimanual.run("paper-rmrc", engine="rapier", joint_stiffness_nm_per_rad=k[:9], progress=False)
+
+
+def test_a_sensor_frame_beside_the_path_to_the_tool_is_refused(tmp_path):
+    # A review: a sensor frame on a sibling of the hand's path to the tool (a finger, a camera
+    # mount) was accepted, and its reading carried the payload's load, which does not pass
+    # through it (12.75 N static where 2.94 N was right).
+    urdf = Path(bimanual.assets.path("robots/humanoid.urdf")).read_text()
+    mount = ('<joint name="left_camera_joint" type="fixed"><origin xyz="0 0.05 0" rpy="0 0 0"/>'
+             '<parent link="left_hand"/><child link="left_camera"/></joint><link name="left_camera">'
+             '<inertial><mass value="0.3"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/>'
+             '</inertial></link></robot>')
+    (tmp_path / "camera.urdf").write_text(urdf.replace("</robot>", mount))
+    base = bimanual.Scenario.load("paper-rmrc").text
+
+    def scenario(sensor):
+        path = tmp_path / f"{sensor}.toml"
+        path.write_text(base + '\n[robot]\nurdf = "camera.urdf"\n[robot.arms.left]\nbase_link = "torso"\n'
+                        f'tip_link = "left_tool"\nsensor_frame = "{sensor}"\n[robot.arms.right]\n'
+                        'base_link = "torso"\ntip_link = "right_tool"\n')
+        return str(path)
+
+    with pytest.raises(bimanual.ScenarioError, match=r'sensor_frame: "left_camera" is not on the way from arm '
+                                                     r'"left"\'s last moving link to its tool "left_tool"'):
+        bimanual.run(scenario("left_camera"), engine="rapier", progress=False)
+    # On the path it is fine, and the hand it weighs is everything below it, the camera too.
+    on_path = bimanual.run(scenario("left_hand"), engine="rapier", progress=False)
+    assert np.isfinite(on_path.wrench_sensor).all()

@@ -455,3 +455,34 @@ def test_grasp_offsets_that_hold_the_payload_off_its_path_are_named_as_the_cause
         {"simulation.grasp_offset_left_mm": [10, 0, 0], "simulation.grasp_offset_right_mm": [10, 0, 0]})
     r = bimanual.run(small, engine="rapier", progress=False)
     assert r.summary().max_position_error_mm[0] == pytest.approx(10.0, abs=0.1)
+
+
+@pytest.mark.parametrize("record", ["full", "summary"])
+def test_a_taken_result_ends_the_simulation(record):
+    # A review: taking the result mid-run and stepping on panicked on the second take (a Rust
+    # "divide by zero"), or, with record="summary", handed out arrays of zero joints.
+    sim = bimanual._core.Simulation(None, bimanual.Scenario.load("paper-rmrc"), level="velocity", record=record)
+    sim.advance(5)
+    first = sim.take_result()
+    assert first["summary"]["samples"] == 6
+    for again in (lambda: sim.advance(100), sim.take_result):
+        with pytest.raises(bimanual.SimulationError, match="cannot go on: its record was already taken"):
+            again()
+    assert sim.steps_done == 5
+
+
+@pytest.mark.parametrize("engine", ["kinematic", "rapier"])
+def test_a_failed_simulation_goes_no_further(engine):
+    # A review: after a failure each advance stepped the failed world on, recorded samples past
+    # the failure and failed again later, so the result mixed both sides of it.
+    sim = bimanual._core.Simulation(None, bimanual.Scenario.load("paper-rmrc"), level="velocity", engine=engine,
+                                    control_rate_hz=5.0)
+    with pytest.raises(bimanual.SimulationError) as failure:
+        sim.advance(10_000)
+    steps = sim.steps_done
+    with pytest.raises(bimanual.SimulationError, match="cannot go on: it failed earlier") as again:
+        sim.advance(10_000)
+    assert str(failure.value).split(";")[0] in str(again.value)
+    assert sim.steps_done == steps
+    # The result ends where the run failed.
+    assert sim.take_result()["time_s"][-1] <= failure.value.time_s

@@ -298,6 +298,24 @@ pub fn fixed_pose_in_root(robot: &urdf_rs::Robot, link: &str) -> Option<(String,
     None
 }
 
+/// Whether `link` is `ancestor` or hangs below it through fixed joints only (so that a wrench
+/// applied at `link` passes through `ancestor`'s frame).
+pub fn is_fixed_below(robot: &urdf_rs::Robot, ancestor: &str, link: &str) -> bool {
+    let tree = Tree::new(robot);
+    let mut at = link;
+    // At most one joint per link on the way up; `parse` has refused loops.
+    for _ in 0..=robot.joints.len() {
+        if at == ancestor {
+            return true;
+        }
+        match tree.parent_joint.get(at) {
+            Some(j) if j.joint_type == urdf_rs::JointType::Fixed => at = &j.parent.link,
+            _ => return false,
+        }
+    }
+    false
+}
+
 /// Edits of a URDF model a user asks for instead of editing the file: joints locked at an angle
 /// (they become fixed joints, so their links join the link above them everywhere: chains, mass
 /// properties, physics) and joint limits replaced.

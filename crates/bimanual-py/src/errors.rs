@@ -177,6 +177,7 @@ pub fn sim_error(e: SimError) -> PyErr {
             SimError::Kinematics(k) => kinematics(k.clone(), ""),
             SimError::Setup(_) => error(Kind::Argument, msg),
             SimError::Log(_) => error(Kind::Log, msg),
+            SimError::Ended(_) => error_with(py, Kind::Simulation, msg, &[("time_s", py.None())]),
             SimError::LogExists(path) => {
                 let p = path.clone().into_py_any(py).unwrap_or_else(|_| py.None());
                 error_with(py, Kind::LogExists, msg, &[("path", p)])

@@ -673,7 +673,7 @@ impl PySimulation {
         let steps = convert::count(steps, "steps", 0, usize::MAX)?;
         self.with_runner(|r| match py.detach(|| r.advance(steps)) {
             Ok(n) => Ok(n),
-            Err(e @ SimError::Log(_)) => Err(sim_error(e)),
+            Err(e @ (SimError::Log(_) | SimError::Ended(_))) => Err(sim_error(e)),
             Err(e) => {
                 let status = format!("failed: {e}");
                 let err = sim_error(e);
@@ -753,13 +753,12 @@ impl PySimulation {
     }
 
     /// Everything recorded as NumPy arrays plus run metadata and the summary. The recorded
-    /// arrays are handed over without a copy, so this can be called once.
+    /// arrays are handed over without a copy, so this can be called once, and it ends the
+    /// simulation: a later ``advance`` or ``take_result`` raises ``SimulationError``.
+    /// ``finish_log`` still works.
     fn take_result<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         self.with_runner(|r| {
-            let rec = r.take_record();
-            if rec.is_empty() && !matches!(self.record, RecordMode::Summary) {
-                return Err(error(Kind::Argument, "the result of this simulation was already taken"));
-            }
+            let rec = r.take_record().map_err(sim_error)?;
             let s = r.summary();
             let d = record_dict(py, rec)?;
             d.set_item("summary", summary_dict(py, &s)?)?;

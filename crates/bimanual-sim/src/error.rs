@@ -53,6 +53,9 @@ pub enum SimError {
     /// The log could not be written.
     #[error("{0}")]
     Log(String),
+    /// The run was asked to go on after it had ended (it failed, or its record was taken).
+    #[error("this run cannot go on: {0}")]
+    Ended(String),
     /// A run-health threshold was exceeded (see [`crate::health`]); `arm` is None for the
     /// closed chain.
     #[error("{message}")]

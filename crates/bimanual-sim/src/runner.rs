@@ -35,6 +35,10 @@ pub struct Runner {
     summary: SummaryBuilder,
     /// Keep every this many control periods in the record (None: keep none).
     record_stride: Option<usize>,
+    /// Why the run can go no further (its first failure, or its record handed out), if so: a
+    /// failed step leaves the world part-way through a period, and stepping on would append
+    /// samples from after the failure to the record.
+    ended: Option<String>,
 }
 
 impl Runner {
@@ -69,6 +73,7 @@ impl Runner {
             controller,
             engine,
             step: 0,
+            ended: None,
         };
         let desired = runner.setup().scenario.trajectory.sample(0.0).pose;
         // Sample 0 has no control step yet: its σ_min is the exact one at the start posture.
@@ -110,14 +115,26 @@ impl Runner {
         &self.record
     }
 
-    /// Moves the record out (what was kept so far), leaving an empty one.
-    pub fn take_record(&mut self) -> Record {
-        std::mem::take(&mut self.record)
+    /// Moves the record out (what was kept so far). That ends the run: it cannot advance any
+    /// further, and the record cannot be taken twice (both are [`SimError::Ended`]). The
+    /// summary and the log stay available.
+    pub fn take_record(&mut self) -> Result<Record, SimError> {
+        const TAKEN: &str = "its record was already taken";
+        if self.ended.as_deref() == Some(TAKEN) {
+            return Err(SimError::Ended(TAKEN.into()));
+        }
+        self.ended = Some(TAKEN.into());
+        Ok(std::mem::take(&mut self.record))
+    }
+
+    /// Why the run cannot advance any further (a failure, its record taken), if so.
+    pub fn ended(&self) -> Option<&str> {
+        self.ended.as_deref()
     }
 
     /// The record (what was kept so far), consuming the runner.
-    pub fn into_record(mut self) -> Record {
-        self.take_record()
+    pub fn into_record(self) -> Record {
+        self.record
     }
 
     /// The paper's table over every control period so far, with the health violations.
@@ -173,6 +190,9 @@ impl Runner {
 
     /// Runs up to `max_steps` control periods; returns how many ran.
     pub fn advance(&mut self, max_steps: usize) -> Result<usize, SimError> {
+        if let Some(why) = &self.ended {
+            return Err(SimError::Ended(why.clone()));
+        }
         let end = self.step.saturating_add(max_steps).min(self.controller.setup().n_steps);
         let start = self.step;
         let outcome = (|| {
@@ -181,6 +201,9 @@ impl Runner {
             }
             Ok(end - start)
         })();
+        if let Err(e) = &outcome {
+            self.ended = Some(format!("it failed earlier ({e})"));
+        }
         // The run pauses here (Python between chunks, a caller's loop): a live view sees every
         // step so far, not only full batches.
         if let Some(log) = &mut self.log {

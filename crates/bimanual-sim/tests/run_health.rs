@@ -219,3 +219,45 @@ fn the_controller_refuses_measured_hands_off_their_grasp_naming_the_arm() {
     c.check_states(false);
     c.step(0.001, Some([&off[0], &off[1]])).unwrap();
 }
+
+#[test]
+fn a_failed_run_goes_no_further_and_its_record_stops_at_the_failure() {
+    let s = scenario(|t| t);
+    for engine in [EngineKind::Kinematic, EngineKind::Rapier] {
+        let options = RunOptions {
+            control_rate_hz: Some(5.0),
+            ..RunOptions::new(Level::Velocity)
+        };
+        let robot = humanoid::robot().unwrap();
+        let mut built = build(&robot, &s, &RunConfig::new(options, engine)).unwrap();
+        let first = built.runner.advance(usize::MAX).unwrap_err();
+        let (steps, samples) = (built.runner.steps_done(), built.runner.record().time_s.len());
+        // Asked again, it says why instead of stepping the failed world on.
+        match built.runner.advance(usize::MAX) {
+            Err(SimError::Ended(why)) => assert!(why.contains(&first.to_string()), "{engine}: {why}"),
+            other => panic!("{engine}: expected Ended, got {other:?}"),
+        }
+        assert_eq!(built.runner.steps_done(), steps, "{engine}");
+        assert_eq!(built.runner.record().time_s.len(), samples, "{engine}");
+    }
+}
+
+#[test]
+fn a_taken_record_ends_the_run_and_cannot_be_taken_twice() {
+    let robot = humanoid::robot().unwrap();
+    let options = RunOptions::new(Level::Velocity);
+    let mut built = build(
+        &robot,
+        &scenario(|t| t),
+        &RunConfig::new(options, EngineKind::Kinematic),
+    )
+    .unwrap();
+    built.runner.advance(5).unwrap();
+    let record = built.runner.take_record().unwrap();
+    assert_eq!(record.time_s.len(), 6);
+    assert!(matches!(built.runner.advance(1), Err(SimError::Ended(_))));
+    assert!(matches!(built.runner.take_record(), Err(SimError::Ended(_))));
+    assert_eq!(built.runner.steps_done(), 5);
+    // The summary still covers what ran.
+    assert_eq!(built.runner.summary().samples, 6);
+}

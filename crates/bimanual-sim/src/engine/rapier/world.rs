@@ -69,8 +69,13 @@ impl RapierEngine {
                 parents.push(parent);
                 parent = body;
             }
-            let (sensor_frame, last_link_from_sensor, hand) =
-                sensor_and_hand(urdf, &chain, name, settings.sensor_frames[i].as_deref())?;
+            let (sensor_frame, last_link_from_sensor, hand) = sensor_and_hand(
+                urdf,
+                &chain,
+                name,
+                settings.sensor_frames[i].as_deref(),
+                &setup.scenario.name,
+            )?;
             let effort = chain
                 .joints()
                 .iter()
@@ -275,11 +280,13 @@ pub(super) fn read_joints(set: &rp::MultibodyJointSet, arm: &mut Arm) {
 /// The wrist sensor's frame name, its pose on the last link and the hand's mass properties
 /// beyond it (sensor frame). The sensor is the frame named `sensor_frame` if given, else `<arm>_ft_sensor` if the
 /// chain has it, else the tip link itself; the hand is everything rigidly attached beyond it.
+/// `scenario` names the scenario whose file gave `sensor_frame`.
 fn sensor_and_hand(
     urdf: &urdf_rs::Robot,
     chain: &bimanual_kinematics::Chain,
     arm: &str,
     sensor_frame: Option<&str>,
+    scenario: &str,
 ) -> Result<(String, Pose, bimanual_kinematics::chain::Inertial), SimError> {
     let conventional = format!("{arm}_ft_sensor");
     let name = match sensor_frame {
@@ -315,6 +322,19 @@ fn sensor_and_hand(
                  it is on link {}",
                 frame.link
             )));
+        }
+        // The sensor model takes the payload's wrench on the hand as passing through the
+        // sensor: the tool must hang below it (a sibling frame would read the payload wrongly).
+        if !bimanual_kinematics::urdf::is_fixed_below(urdf, &name, chain.tip_frame()) {
+            let problem = format!(
+                "{name:?} is not on the way from arm {arm:?}'s last moving link to its tool {:?}, so the \
+                 payload's load would not pass through a sensor there; name a frame on that path",
+                chain.tool_frame()
+            );
+            return Err(match sensor_frame {
+                Some(_) => SimError::scenario(scenario, &format!("robot.arms.{arm}.sensor_frame"), problem),
+                None => SimError::Setup(format!("the conventional wrist sensor frame {problem}")),
+            });
         }
         frame.link_from_frame
     };

@@ -232,6 +232,9 @@ def test_a_streamed_target_that_jumps_away_is_an_error_not_a_broken_chain():
     with pytest.raises(bimanual.SimulationError, match="the target is far from the commanded hands"):
         for k in range(1, 2000):
             c.step(k * c.period_s, payload_pose=far)
+    # A refused step leaves no trace, not even on the clock (a review: the next step at an
+    # earlier time than the refused one was "time went backwards").
+    c.step(k * c.period_s - 0.5 * c.period_s, payload_pose=c.trajectory.sample(0.0)["pose"])
 
 
 def test_ctrl_c_in_a_log_block_stays_ctrl_c_when_closing_the_log_fails(tmp_path):

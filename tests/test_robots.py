@@ -472,3 +472,5 @@ def test_a_sensor_frame_beside_the_path_to_the_tool_is_refused(tmp_path):
     # On the path it is fine, and the hand it weighs is everything below it, the camera too.
     on_path = bimanual.run(scenario("left_hand"), engine="rapier", progress=False)
     assert np.isfinite(on_path.wrench_sensor).all()
+    # The result says which frame each arm's readings are in.
+    assert on_path.physics["sensor_frames"] == {"left": "left_hand", "right": "right_ft_sensor"}

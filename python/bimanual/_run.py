@@ -102,7 +102,9 @@ class ArmTrace:
 
 
 class RunResult:
-    """Everything a run recorded, as NumPy arrays (SI units, torso frame).
+    """Everything a run recorded, as NumPy arrays (SI units). "Torso" below is the root frame,
+    the link both arms start from: the humanoid's torso, or that link of your own robot
+    (``docs/robots.md``).
 
     With ``record="full"`` (the default) samples are taken at t = 0 and after every control
     period (K = steps + 1 rows); ``"decimated"`` keeps about ``record_rate_hz`` of them per
@@ -138,7 +140,9 @@ class RunResult:
         #: "summary").
         self.record: str = data["record"]
         self.record_rate_hz: float | None = data["record_rate_hz"]
-        #: Physics settings used (engine "rapier"), else None.
+        #: Physics settings used (engine "rapier"), else None: rates, solver settings, gravity,
+        #: the joint gains each arm got and ``sensor_frames``, each arm's wrist sensor frame
+        #: (the frame of :attr:`wrench_sensor`).
         self.physics: dict[str, Any] | None = data["physics"]
         self.time_s: np.ndarray = data["time_s"]
         #: Joints of each arm, in ``arm_names`` order.

@@ -391,6 +391,8 @@ pub struct PySimulation {
     physics: Option<PhysicsSettings>,
     /// The joint PD gains each arm got (physics engines).
     joint_gains: Option<[bimanual_sim::physics::JointGains; 2]>,
+    /// Each arm's wrist sensor frame (physics engines).
+    sensor_frames: Option<[String; 2]>,
     record: RecordMode,
 }
 
@@ -661,6 +663,7 @@ impl PySimulation {
             feedback: setup.settings.feedback.name(),
             physics: built.physics,
             joint_gains: built.joint_gains,
+            sensor_frames: built.sensor_frames,
             record: config.options.record,
             runner: Mutex::new(Some(built.runner)),
         })
@@ -804,6 +807,13 @@ impl PySimulation {
                         }
                         pd.set_item("joint_stiffness_nm_per_rad", stiffness)?;
                         pd.set_item("joint_damping_nms_per_rad", damping)?;
+                    }
+                    if let Some(frames) = &self.sensor_frames {
+                        let by_arm = PyDict::new(py);
+                        for (name, frame) in self.arm_names.iter().zip(frames) {
+                            by_arm.set_item(name, frame)?;
+                        }
+                        pd.set_item("sensor_frames", by_arm)?;
                     }
                     d.set_item("physics", pd)?;
                 }

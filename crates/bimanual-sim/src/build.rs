@@ -217,6 +217,8 @@ pub struct Built {
     pub physics: Option<PhysicsSettings>,
     /// The joint PD stiffness (N·m/rad) and damping (N·m·s/rad) each arm got (physics only).
     pub joint_gains: Option<[crate::physics::JointGains; 2]>,
+    /// Each arm's wrist sensor frame, the frame its wrench readings are in (physics only).
+    pub sensor_frames: Option<[String; 2]>,
     /// What the user should know before the run (e.g. a joint near its effort limit at rest).
     pub warnings: Vec<String>,
 }
@@ -316,6 +318,7 @@ pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<B
         runner: Runner::with_log(setup, engine, log)?,
         physics,
         joint_gains,
+        sensor_frames,
         warnings,
     })
 }

@@ -158,7 +158,7 @@ impl Controller {
         Ok(())
     }
 
-    fn check_time(&mut self, t_s: f64) -> Result<(), SimError> {
+    fn check_time(&self, t_s: f64) -> Result<(), SimError> {
         if !t_s.is_finite() {
             return Err(SimError::Setup(format!("t_s: must be a finite time, got {t_s}")));
         }
@@ -169,7 +169,6 @@ impl Controller {
                 "t_s: time went backwards, from {last} s (the last step or reset) to {t_s} s"
             )));
         }
-        self.last_t = Some(t_s);
         Ok(())
     }
 
@@ -227,6 +226,8 @@ impl Controller {
             self.own[i].q.copy_from_slice(c.q);
             self.own[i].qd.copy_from_slice(c.qd);
         }
+        // Only a step that commanded moves the clock: a refused one leaves no trace.
+        self.last_t = Some(t_s);
         Ok(info)
     }
 }

@@ -251,11 +251,15 @@ impl Scenario {
     /// `[robot] urdf` path is resolved against `source`'s folder.
     pub fn parse(text: &str, source: &str) -> Result<Scenario, SimError> {
         let f: schema::File = toml::from_str(text).map_err(|e| {
-            let msg = e.message().to_string();
-            let at = e
-                .span()
-                .map_or_else(|| "(whole file)".to_string(), |s| line_col(text, s.start));
-            SimError::scenario(source, &at, msg)
+            let msg = plain_types(e.message());
+            match e.span() {
+                None => SimError::scenario(source, "(whole file)", msg),
+                // A value of the wrong type names its key; a syntax error only has a position.
+                Some(s) => match key_at(text, s.start) {
+                    Some(key) => SimError::scenario(source, &key, format!("{msg} ({})", line_col(text, s.start))),
+                    None => SimError::scenario(source, &line_col(text, s.start), msg),
+                },
+            }
         })?;
         validate::scenario(f, text, source)
     }
@@ -291,6 +295,45 @@ impl Scenario {
             }
         }
     }
+}
+
+/// The dotted key (`simulation.substeps`, `trajectory.waypoints[2].time_s`) of the innermost
+/// value at byte `offset` of the TOML `text`, if the text parses and a value lies there.
+fn key_at(text: &str, offset: usize) -> Option<String> {
+    use toml::de::{DeTable, DeValue};
+    fn in_table(t: &DeTable<'_>, offset: usize, path: &str) -> Option<String> {
+        t.iter().find_map(|(k, v)| {
+            let path = if path.is_empty() {
+                k.get_ref().to_string()
+            } else {
+                format!("{path}.{}", k.get_ref())
+            };
+            in_value(v.get_ref(), v.span(), offset, path)
+        })
+    }
+    fn in_value(v: &DeValue<'_>, span: std::ops::Range<usize>, offset: usize, path: String) -> Option<String> {
+        match v {
+            // A table's own span may be its header only: look inside whatever it says.
+            DeValue::Table(t) => in_table(t, offset, &path).or_else(|| span.contains(&offset).then_some(path)),
+            DeValue::Array(a) => a
+                .iter()
+                .enumerate()
+                .find_map(|(i, item)| in_value(item.get_ref(), item.span(), offset, format!("{path}[{i}]")))
+                .or_else(|| span.contains(&offset).then_some(path)),
+            _ => span.contains(&offset).then_some(path),
+        }
+    }
+    let doc = DeTable::parse(text).ok()?;
+    in_table(doc.get_ref(), offset, "")
+}
+
+/// serde's Rust type names in a message, in words a scenario's author knows.
+fn plain_types(message: &str) -> String {
+    message
+        .replace("expected usize", "expected a whole number, 0 or more")
+        .replace("expected u32", "expected a whole number, 0 or more")
+        .replace("expected u64", "expected a whole number, 0 or more")
+        .replace("expected f64", "expected a number")
 }
 
 /// `line L, column C` (1-based) of the byte `offset` in `text`.
@@ -367,9 +410,22 @@ end = { position_mm = [700, 0, 272], euler_xyz_deg = [0, 0, 10] }
     fn toml_errors_name_the_key_or_the_position() {
         assert!(err(&GOOD.replace("duration_s", "duration")).contains("unknown field `duration`"));
         assert!(err(&GOOD.replace("mass_kg = 10.0\n", "")).contains("missing field `mass_kg`"));
+        // A value of the wrong type: its key, then where it is.
+        let e = err(&GOOD.replace("mass_kg = 10.0", "mass_kg = \"heavy\""));
+        assert!(e.starts_with("test.toml: payload.mass_kg: "), "{e}");
+        assert!(e.contains("expected a number (line 5, column 11)"), "{e}");
+        // A whole number asked for (a review: "expected usize" with only a position).
+        let e = err(&format!("{GOOD}[simulation]\nsubsteps = 2.5\n"));
+        assert!(e.starts_with("test.toml: simulation.substeps: "), "{e}");
         assert!(
-            err(&GOOD.replace("mass_kg = 10.0", "mass_kg = \"heavy\"")).starts_with("test.toml: line 5, column 11:")
+            e.contains("expected a whole number, 0 or more (line 12, column 12)"),
+            "{e}"
         );
+        // Inside an inline table, and an array's element.
+        let e = err(&GOOD.replace("position_mm = [700, 0, 272]", "position_mm = [700, \"x\", 272]"));
+        assert!(e.starts_with("test.toml: trajectory.end.position_mm[1]: "), "{e}");
+        // A syntax error has only the position.
+        assert!(err(&GOOD.replace("mass_kg = 10.0", "mass_kg = = 10.0")).starts_with("test.toml: line 5, column"));
     }
 
     #[test]

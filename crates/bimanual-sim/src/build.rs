@@ -183,14 +183,15 @@ pub fn check_static_efforts(setup: &Setup, physics: &PhysicsSettings) -> Result<
             let limit = spec.effort_limit_nm * physics.effort_scale;
             let share = t.abs() / limit;
             let what = format!(
-                "arm {:?} joint {:?} needs {:.1} N·m to hold the payload at the start pose",
+                "arm {:?} joint {:?} needs {} N·m to hold the payload at the start pose",
                 setup.arm_names[i],
                 spec.name,
-                t.abs()
+                crate::error::number_to(t.abs(), 1)
             );
             if share > 1.0 {
                 return Err(SimError::Infeasible(format!(
-                    "{what}, beyond its effort limit of {limit:.1} N·m{}: the arms cannot hold it",
+                    "{what}, beyond its effort limit of {} N·m{}: the arms cannot hold it",
+                    crate::error::number_to(limit, 1),
                     if physics.effort_scale != 1.0 {
                         " (after effort_scale)"
                     } else {

@@ -102,3 +102,42 @@ impl SimError {
         }
     }
 }
+
+/// Whether `x` is written out in full in a message (else in exponent form: Rust's `{}` writes
+/// 1e300 as 301 digits and 1e-300 as 302).
+fn everyday(x: f64) -> bool {
+    let a = x.abs();
+    a == 0.0 || (1e-3..1e9).contains(&a) || !x.is_finite()
+}
+
+/// `x` for a message, shortest form.
+pub(crate) fn number(x: f64) -> String {
+    if everyday(x) { format!("{x}") } else { format!("{x:e}") }
+}
+
+/// `x` for a message with `decimals` after the point.
+pub(crate) fn number_to(x: f64, decimals: usize) -> String {
+    if everyday(x) {
+        format!("{x:.decimals$}")
+    } else {
+        format!("{x:.decimals$e}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{number, number_to};
+
+    #[test]
+    fn numbers_beyond_everyday_magnitudes_take_an_exponent() {
+        assert_eq!(number_to(1234.56, 1), "1234.6");
+        assert_eq!(number_to(0.0, 1), "0.0");
+        assert_eq!(number_to(1e300, 1), "1.0e300");
+        assert_eq!(number_to(-2.5e-300, 3), "-2.500e-300");
+        assert_eq!(number_to(f64::INFINITY, 1), "inf");
+        assert_eq!(
+            (number(1500.0), number(0.5), number(1e9), number(1e-300)),
+            ("1500".into(), "0.5".into(), "1e9".into(), "1e-300".into())
+        );
+    }
+}

@@ -609,7 +609,10 @@ impl Checks<'_> {
         {
             return Err(self.bad(
                 "simulation.physics_rate_hz",
-                format!("must be at least control.control_rate_hz ({control_rate_hz}), got {r}"),
+                format!(
+                    "must be at least control.control_rate_hz ({control_rate_hz}), got {}",
+                    crate::error::number(r)
+                ),
             ));
         }
         if let Some(r) = s.physics_rate_hz {
@@ -620,8 +623,9 @@ impl Checks<'_> {
                 return Err(self.bad(
                     "simulation.physics_rate_hz",
                     format!(
-                        "must be a whole multiple of control.control_rate_hz ({control_rate_hz} Hz), at most {} times it, got {r}",
-                        crate::physics::MAX_PHYSICS_STEPS_PER_CONTROL
+                        "must be a whole multiple of control.control_rate_hz ({control_rate_hz} Hz), at most {} times it, got {}",
+                        crate::physics::MAX_PHYSICS_STEPS_PER_CONTROL,
+                        crate::error::number(r)
                     ),
                 ));
             }
@@ -723,7 +727,7 @@ mod tests {
             ),
             (
                 format!("{GOOD}[simulation]\nphysics_rate_hz = 1e9\n"),
-                "simulation.physics_rate_hz: must be a whole multiple of control.control_rate_hz (1000 Hz), at most 100 times it, got 1000000000",
+                "simulation.physics_rate_hz: must be a whole multiple of control.control_rate_hz (1000 Hz), at most 100 times it, got 1e9",
             ),
             (
                 format!("{GOOD}[simulation]\njoint_damping_nms_per_rad = [1, 2]\n"),

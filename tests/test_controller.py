@@ -247,7 +247,12 @@ def test_ctrl_c_in_a_log_block_stays_ctrl_c_when_closing_the_log_fails(tmp_path)
     with pytest.raises(KeyboardInterrupt) as caught:
         with c.open_log(tmp_path / "ki.mcap") as log:
             log.write(0.0, c.initial_q)
-            log.write(0.001, c.initial_q, payload_pose=bad)
+            # The write that cannot be logged says so at once (a review: it was silent until
+            # close, and so was every write after it).
+            with pytest.raises(bimanual.LogError, match=r"at t = 0.001 s the actual payload position \[0\] \(= 1e200\) cannot be logged"):
+                log.write(0.001, c.initial_q, payload_pose=bad)
+            with pytest.raises(bimanual.LogError, match="the log stopped earlier: at t = 0.001 s"):
+                log.write(0.002, c.initial_q)
             raise KeyboardInterrupt
     notes = getattr(caught.value, "__notes__", [])
     if sys.version_info >= (3, 11):
@@ -257,6 +262,10 @@ def test_ctrl_c_in_a_log_block_stays_ctrl_c_when_closing_the_log_fails(tmp_path)
         with c.open_log(tmp_path / "plain.mcap") as log:
             log.write(0.0, c.initial_q)
             log.write(0.001, c.initial_q, payload_pose=bad)
+    # `info` says the log stopped, and how much it holds (a review: it said "complete" only).
+    text = bimanual.logs.info(tmp_path / "ki.mcap")
+    assert "the log stopped at t = 0.001 s the actual payload position [0] (= 1e200)" in text, text
+    assert "it holds 1 of 1 samples" in text, text
 
 
 def test_a_log_of_arms_with_different_joint_counts_is_refused_not_mixed(tmp_path):
@@ -314,3 +323,28 @@ def test_a_loop_writes_the_same_log_a_run_does_and_an_interrupt_leaves_it_readab
             raise KeyboardInterrupt
     cut = read_log(tmp_path / "cut.mcap")
     assert cut.result["status"].startswith("interrupted: KeyboardInterrupt") and len(cut.time_s) == 50
+
+
+def test_a_streamed_loop_logs_the_target_it_follows(tmp_path):
+    # A review: the log's desired payload was the scenario's motion whatever the controller
+    # followed, so a loop holding a streamed target still logged a 44 mm tracking error.
+    from bimanual.logs import read_log
+
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    with pytest.raises(bimanual.ArgumentError, match="open_log: call reset"):
+        c.open_log(tmp_path / "early.mcap")
+    hold = c.trajectory.start_pose
+    c.reset(c.initial_q, payload_pose=hold)
+    with c.open_log(tmp_path / "held.mcap") as log:
+        for k in range(3000):
+            t = k * c.period_s
+            command = c.step(t, payload_pose=hold)
+            log.write(t, command.q, command.qd)
+        # Between steps the streamed target is unknown: it must be given.
+        with pytest.raises(bimanual.ArgumentError, match="payload_desired: the controller follows a streamed target"):
+            log.write(t + 0.5 * c.period_s, command.q)
+        log.write(t + 0.5 * c.period_s, command.q, payload_desired=hold)
+    data = read_log(tmp_path / "held.mcap")
+    np.testing.assert_array_equal(data.payload_desired, np.repeat(hold[None], 3001, axis=0))
+    # The hands hold the payload where it is asked: the logged error is the controller's.
+    assert np.abs(data.payload_actual[:, :3, 3] - hold[:3, 3]).max() < 1e-9

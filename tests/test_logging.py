@@ -543,6 +543,7 @@ def test_a_bad_compression_is_an_argument_error_before_anything_is_written(tmp_p
         bimanual.run("paper-rmpc", log=tmp_path / "x.mcap", log_compression=3, progress=False)
     assert not (tmp_path / "x.mcap").exists()
     c = bimanual.Controller("paper-rmrc", level="velocity")
+    c.reset(c.initial_q)
     with pytest.raises(bimanual.ArgumentError, match=r'^compression: expected'):
         c.open_log(tmp_path / "y.mcap", compression="LZ4")
 

@@ -321,8 +321,11 @@ class ControllerLog:
         qd: ArrayLike | dict[str, ArrayLike] | None = None,
         *,
         payload_pose: ArrayLike | None = None,
+        payload_desired: ArrayLike | None = None,
     ) -> None:
-        """One sample: measured joints (rad, rad/s) and the payload pose (default: where the hands hold it)."""
+        """One sample: measured joints (rad, rad/s), the payload pose (default: where the hands
+        hold it) and the desired one (default: the controller's target at ``t_s``, streamed or
+        the scenario's; a streamed session writing at a time it did not step at must give it)."""
     def close(self, status: str = "complete") -> str | None:
         """Finishes the file and moves it into place, stops the live view; returns the file's path
         (None for a live view only)."""

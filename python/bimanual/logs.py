@@ -360,6 +360,10 @@ def info(path: str | os.PathLike[str]) -> str:
     lines = [f"{path}: {run.get('package', '?')}",
              f"scenario {run.get('scenario', '?')}, {run.get('level', '?')} level, {run.get('engine', '?')} engine, "
              f"{run.get('control_rate_hz', '?')} Hz, status: {result.get('status', 'unknown')}"]
+    if "log_stopped" in result:
+        # The run (or loop) went on after the log stopped: say so, and how much the file holds.
+        lines.append(f"the log stopped {result['log_stopped']}; it holds {result.get('samples_logged', '?')} of "
+                     f"{result.get('samples', '?')} samples")
     if st:
         dur = (st.message_end_time - st.message_start_time) * 1e-9
         kinds = sorted({c.compression or "none" for c in summary.chunk_indexes}) or ["none"]

@@ -285,7 +285,7 @@ pub struct PyController {
 }
 
 impl PyController {
-    fn with<T>(&self, f: impl FnOnce(&mut Controller) -> PyResult<T>) -> PyResult<T> {
+    pub(crate) fn with<T>(&self, f: impl FnOnce(&mut Controller) -> PyResult<T>) -> PyResult<T> {
         let mut guard = self
             .inner
             .try_lock()
@@ -669,8 +669,9 @@ impl PyController {
     /// An MCAP log of this loop at ``path`` (the file :func:`bimanual.run` writes: joints,
     /// desired and actual payload, ``/tf``, the robot description; opens in Foxglove): a
     /// :class:`ControllerLog` to :meth:`~ControllerLog.write` once per period, as a context
-    /// manager or closed by hand. It records the grasp as it is now (open it after
-    /// :meth:`reset`). An existing file is an error unless ``overwrite=True``.
+    /// manager or closed by hand. Open it after :meth:`reset`; it follows the controller's
+    /// grasp and target as they are at each write. An existing file is an error unless
+    /// ``overwrite=True``.
     ///
     /// ``path=None`` with ``live=True`` serves the loop live only. ``log_rate_hz`` sets the rate
     /// of each topic group (``{"joints": 100, "tf": 30}``; None = every period) by keeping every
@@ -684,7 +685,7 @@ impl PyController {
             live_host=None, live_port=None, compression='zstd')")]
     #[allow(clippy::too_many_arguments)]
     fn open_log(
-        &self,
+        slf: &Bound<'_, Self>,
         path: Option<&Bound<'_, PyAny>>,
         overwrite: Option<&Bound<'_, PyAny>>,
         tf_rate_hz: Option<&Bound<'_, PyAny>>,
@@ -694,6 +695,13 @@ impl PyController {
         live_port: Option<&Bound<'_, PyAny>>,
         compression: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<crate::loop_log::PyControllerLog> {
+        let this = slf.borrow();
+        if !this.ready.load(std::sync::atomic::Ordering::SeqCst) {
+            return Err(error(
+                Kind::Argument,
+                "open_log: call reset(q) with the measured joints first (the log records the grasp it sets)",
+            ));
+        }
         // The same converters as run(): one message per mistake, naming the argument.
         let flag = |v: Option<&Bound<'_, PyAny>>, name: &str| convert::opt(v, |v| convert::flag(v, name));
         let path = convert::opt(path, |v| convert::path(v, "path"))?;
@@ -709,17 +717,17 @@ impl PyController {
             crate::logs::compression(compression, "compression")?,
         )?
         .ok_or_else(|| error(Kind::Argument, "open_log: give a path, live=True, or both"))?;
-        self.with(|c| {
+        this.with(|c| {
             let context =
-                bimanual_sim::log::LogContext::for_run(c.setup(), &self.robot, "your loop", None, &options.rates)
+                bimanual_sim::log::LogContext::for_run(c.setup(), &this.robot, "your loop", None, &options.rates)
                     .map_err(sim_error)?;
             let log = bimanual_sim::log::RunLog::create(&options, context).map_err(sim_error)?;
             Ok(crate::loop_log::PyControllerLog::new(
                 log,
+                slf.clone().unbind(),
                 c.setup().chains.clone(),
-                *c.grasp(),
                 c.setup().scenario.trajectory.clone(),
-                self.arm_names.clone(),
+                this.arm_names.clone(),
             ))
         })
     }

@@ -5,7 +5,6 @@
 use std::collections::BTreeMap;
 use std::sync::Mutex;
 
-use bimanual_kinematics::closed_chain::Grasp;
 use bimanual_kinematics::trajectory::PayloadTrajectory;
 use bimanual_kinematics::{Chain, Pose};
 use bimanual_sim::log::{JointValues, LogSample, RunLog};
@@ -28,8 +27,9 @@ pub struct PyControllerLog {
     /// The file (None: live view only) and the live view's port.
     path: Option<std::path::PathBuf>,
     live_port: Option<u16>,
+    /// The controller whose loop this logs: its grasp and its target at each write.
+    controller: Py<crate::controller::PyController>,
     chains: [Chain; 2],
-    grasp: Grasp,
     trajectory: PayloadTrajectory,
     dofs: [usize; 2],
     arm_names: [String; 2],
@@ -44,8 +44,8 @@ struct Open {
 impl PyControllerLog {
     pub fn new(
         log: RunLog,
+        controller: Py<crate::controller::PyController>,
         chains: [Chain; 2],
-        grasp: Grasp,
         trajectory: PayloadTrajectory,
         arm_names: [String; 2],
     ) -> PyControllerLog {
@@ -58,8 +58,8 @@ impl PyControllerLog {
                 samples: 0,
                 last_t: None,
             })),
+            controller,
             chains,
-            grasp,
             trajectory,
             arm_names,
         }
@@ -99,21 +99,47 @@ impl PyControllerLog {
 
     /// One sample at ``t_s`` (s, increasing): the measured joints ``q`` (rad) and ``qd`` (rad/s,
     /// default 0), ``{arm: (n,)}`` or (2, n), and the payload pose you measured
-    /// (``payload_pose``, 4x4, root frame; default: where the hands at ``q`` hold it). The
-    /// desired payload pose is the controller's trajectory at ``t_s``.
-    #[pyo3(signature = (t_s, q, qd = None, *, payload_pose = None))]
+    /// (``payload_pose``, 4x4, root frame; default: where the hands at ``q`` hold it, through
+    /// the controller's grasp now). The desired payload pose is ``payload_desired`` (4x4, root
+    /// frame) if given, else the target of the controller's step at ``t_s`` (a streamed one
+    /// too), else the scenario's motion at ``t_s``; in a streamed session a write at a time the
+    /// controller did not step at needs ``payload_desired``.
+    #[pyo3(signature = (t_s, q, qd = None, *, payload_pose = None, payload_desired = None))]
     fn write(
         &self,
+        py: Python<'_>,
         t_s: &Bound<'_, PyAny>,
         q: &Bound<'_, PyAny>,
         qd: Option<&Bound<'_, PyAny>>,
         payload_pose: Option<&Bound<'_, PyAny>>,
+        payload_desired: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
         let t = convert::finite(t_s, "t_s", " s")?;
         let q = crate::controller::per_arm(q, "q", &self.arm_names, self.dofs)?;
         let qd = match qd.filter(|v| !v.is_none()) {
             Some(v) => crate::controller::per_arm(v, "qd", &self.arm_names, self.dofs)?,
             None => [vec![0.0; self.dofs[0]], vec![0.0; self.dofs[1]]],
+        };
+        let given_desired = convert::opt(payload_desired, |v| convert::pose(v, "payload_desired"))?;
+        let (grasp, target) = self
+            .controller
+            .bind(py)
+            .borrow()
+            .with(|c| Ok((*c.grasp(), c.target().copied())))?;
+        let desired = match (given_desired, target) {
+            (Some(p), _) => p,
+            (None, Some(target)) if target.t_s == t => target.pose,
+            (None, Some(target)) if target.streamed => {
+                return Err(error(
+                    Kind::Argument,
+                    format!(
+                        "payload_desired: the controller follows a streamed target and did not step at t_s = {t} s \
+                         (its last target is from {} s): give the target you stream",
+                        target.t_s
+                    ),
+                ));
+            }
+            (None, _) => self.trajectory.sample(t).pose,
         };
         let actual: Pose = match convert::opt(payload_pose, |v| convert::pose(v, "payload_pose"))? {
             Some(p) => p,
@@ -123,7 +149,7 @@ impl PyControllerLog {
                         .fk(&q[i])
                         .map_err(|e| crate::errors::kinematics(e, &format!("q[{:?}]", self.arm_names[i])))
                 };
-                self.grasp.payload_pose(&[hand(0)?, hand(1)?])
+                grasp.payload_pose(&[hand(0)?, hand(1)?])
             }
         };
         let mut guard = self
@@ -139,7 +165,10 @@ impl PyControllerLog {
                 format!("t_s: log samples must go forward in time, got {t} s after {last} s"),
             ));
         }
-        let desired = self.trajectory.sample(t).pose;
+        // Your loop hears of a sample the log cannot hold when it writes it, not at close.
+        if let Some(why) = open.log.stopped() {
+            return Err(error(Kind::Log, format!("the log stopped earlier: {why}")));
+        }
         open.log
             .push(LogSample {
                 t,
@@ -154,6 +183,9 @@ impl PyControllerLog {
                 internal: None,
             })
             .map_err(sim_error)?;
+        if let Some(why) = open.log.stopped() {
+            return Err(error(Kind::Log, format!("{why}; close() keeps what the log holds")));
+        }
         if self.live_port.is_some() {
             // Your loop paces itself: a live view shows each period as it is written.
             open.log.flush();

@@ -26,11 +26,25 @@ pub struct Controller {
     coordinator: Coordinator,
     /// The time of the last step (s); None before the first.
     last_t: Option<f64>,
+    /// The payload target of the last step or reset: its time, pose and whether it was streamed.
+    target: Option<Target>,
     /// The measured state used when the caller gives none: the controller's own command.
     own: [JointState; 2],
     /// Check the commanded and measured hands against the grasp and the target each step;
     /// off for the runner, which checks every engine's state itself after the step.
     guard: Option<Health>,
+}
+
+/// The payload pose a controller aimed at, at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Target {
+    /// When (s).
+    pub t_s: f64,
+    /// The desired payload pose then, root frame.
+    pub pose: bimanual_kinematics::Pose,
+    /// Whether it was a streamed target (`step_toward`, or `reset` at a given payload pose)
+    /// rather than the scenario's motion.
+    pub streamed: bool,
 }
 
 fn control_error(names: &[String; 2], t: f64, (i, error): (usize, KinematicsError)) -> SimError {
@@ -56,6 +70,7 @@ impl Controller {
             setup,
             coordinator,
             last_t: None,
+            target: None,
             own,
             guard: Some(Health::new(setup_health, true)),
         })
@@ -155,7 +170,17 @@ impl Controller {
         }
         // The loop starts where it was reset: a first step before that is time going back.
         self.last_t = Some(t_s);
+        self.target = Some(Target {
+            t_s,
+            pose: payload,
+            streamed: payload_given,
+        });
         Ok(())
+    }
+
+    /// The payload target of the last step (or of the reset, before the first step).
+    pub fn target(&self) -> Option<&Target> {
+        self.target.as_ref()
     }
 
     fn check_time(&self, t_s: f64) -> Result<(), SimError> {
@@ -178,7 +203,7 @@ impl Controller {
         let dt = self.setup.control_period_s;
         let traj = &self.setup.scenario.trajectory;
         let (now, mid, next) = (traj.sample(t_s), traj.sample(t_s + 0.5 * dt), traj.sample(t_s + dt));
-        self.step_along(t_s, &now, &mid, &next, measured)
+        self.step_along(t_s, &now, &mid, &next, measured, false)
     }
 
     /// One control period from `t_s` towards an online target (teleoperation, a planner): the
@@ -192,7 +217,7 @@ impl Controller {
     ) -> Result<[StepInfo; 2], SimError> {
         let dt = self.setup.control_period_s;
         let (mid, next) = (target.extrapolate(0.5 * dt), target.extrapolate(dt));
-        self.step_along(t_s, target, &mid, &next, measured)
+        self.step_along(t_s, target, &mid, &next, measured, true)
     }
 
     fn step_along(
@@ -202,6 +227,7 @@ impl Controller {
         mid: &MotionState,
         next: &MotionState,
         measured: Option<[&JointState; 2]>,
+        streamed: bool,
     ) -> Result<[StepInfo; 2], SimError> {
         self.check_time(t_s)?;
         if let Some(guard) = &mut self.guard {
@@ -228,6 +254,11 @@ impl Controller {
         }
         // Only a step that commanded moves the clock: a refused one leaves no trace.
         self.last_t = Some(t_s);
+        self.target = Some(Target {
+            t_s,
+            pose: now.pose,
+            streamed,
+        });
         Ok(info)
     }
 }

@@ -365,6 +365,11 @@ impl RunLog {
         }
     }
 
+    /// Why the log stopped taking samples (a value it cannot hold), if it did.
+    pub fn stopped(&self) -> Option<&str> {
+        self.stopped.as_deref()
+    }
+
     /// Queues one sample (blocks only if the writer is hundreds of samples behind). If the
     /// writer has stopped on an error (a full disk), the sample is dropped and the run goes on:
     /// losing the log must not lose the run. [`RunLog::finish`] reports the error.

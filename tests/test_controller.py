@@ -348,3 +348,18 @@ def test_a_streamed_loop_logs_the_target_it_follows(tmp_path):
     np.testing.assert_array_equal(data.payload_desired, np.repeat(hold[None], 3001, axis=0))
     # The hands hold the payload where it is asked: the logged error is the controller's.
     assert np.abs(data.payload_actual[:, :3, 3] - hold[:3, 3]).max() < 1e-9
+
+
+def test_a_log_closed_before_its_first_sample_reads_as_no_samples(tmp_path):
+    # A review: such a log (a loop that failed before its first write) was finished and indexed
+    # but read_log and plot refused it, so its metadata could not be read.
+    from bimanual.logs import read_log
+
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    c.reset(c.initial_q)
+    c.open_log(tmp_path / "none.mcap").close()
+    data = read_log(tmp_path / "none.mcap")
+    assert data.q.shape == data.qd.shape == (0, 2, 7) and data.time_s.shape == (0,)
+    assert data.payload_desired.shape == (0, 4, 4)
+    assert data.joint_names[0] == "left_j1" and len(data.joint_names) == 14
+    assert data.result["status"] == "complete" and data.result["samples"] == "0"

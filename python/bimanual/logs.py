@@ -235,9 +235,15 @@ def read_log(path: str | os.PathLike[str], *, topics: list[str] | None = None) -
         raise LogError(f"'{path}' is not a bimanual log (no bimanual.run metadata)")
     _in_time_order(path, d)
     time_s, q = d["position"]
-    if len(time_s) == 0:
-        raise LogError(f"'{path}' has no /joint_states messages")
     run_meta = meta["bimanual.run"]
+    counts = [len(names) for names in json.loads(run_meta.get("joint_names", "[]"))]
+    joint_names = list(d["joint_names"])
+    if len(time_s) == 0:
+        # A run or loop that ended before its first sample: K = 0 rows, shaped by the metadata.
+        if not counts:
+            raise LogError(f"'{path}' has no /joint_states messages and no joint names in its metadata")
+        q = np.zeros((0, sum(counts)))
+        joint_names = [n for names in json.loads(run_meta["joint_names"]) for n in names]
     arms = json.loads(run_meta["arm_names"]) if "arm_names" in run_meta else ["left", "right"]
     unknown = [t for t in topics or () if t.startswith("/wrench/") and t[len("/wrench/"):] not in arms]
     if unknown:
@@ -246,19 +252,18 @@ def read_log(path: str | os.PathLike[str], *, topics: list[str] | None = None) -
     K = len(time_s)
     # Per-arm joint counts from the metadata where the log has them (an even total such as 6 + 8
     # would split evenly and mix the arms' joints).
-    counts = [len(names) for names in json.loads(run_meta.get("joint_names", "[]"))]
     if q.shape[1] % len(arms) or len(set(counts)) > 1:
         joints = f"{' and '.join(map(str, counts))} joints" if len(set(counts)) > 1 else f"{q.shape[1]} joints in all"
         raise LogError(f"'{path}': its arms have different joint counts ({joints}); "
                        "LogData holds (K, 2, n) arrays of equal arms only")
-    per_arm = lambda a: a.reshape(K, len(arms), -1)  # noqa: E731
+    per_arm = lambda a: a.reshape(K, len(arms), q.shape[1] // len(arms))  # noqa: E731
     topic_infos = [TopicInfo(*t) for t in d["topics"]]
     payload_t, desired = d["payload_desired"]
     _, actual = d["payload_actual"]
     _, err = d["tracking_error"]
     out = LogData(
         path=path, run=run_meta, result=meta.get("bimanual.result", {}), topics=topic_infos, urdf=d["urdf"],
-        arm_names=arms, joint_names=list(d["joint_names"]), time_s=time_s, q=per_arm(q),
+        arm_names=arms, joint_names=joint_names, time_s=time_s, q=per_arm(q),
         qd=per_arm(d["velocity"][1]), effort=per_arm(d["effort"][1]),
         payload_desired=_quat_pose(desired), payload_actual=_quat_pose(actual),
         error_mm=err[:, :3], error_euler_xyz_deg=err[:, 3:], tf_time_s=d["tf"][0],

@@ -70,6 +70,10 @@ def test_bad_use_is_a_typed_error_naming_the_argument():
         c.step(0.6, q={"left": np.zeros(6), "right": q0["right"]})
     with pytest.raises(bimanual.NonFiniteError):
         c.step(0.6, q={"left": np.full(7, np.nan), "right": q0["right"]})
+    # An array of the wrong shape is told the shape it needs (a review: "(N, 7)").
+    for bad, got in ((np.zeros((2, 6)), r"\(2, 6\)"), (np.zeros(14), r"\(14,\)")):
+        with pytest.raises(bimanual.ShapeError, match=rf"q: expected shape \(2, 7\) \(arms .*\), got {got}"):
+            c.step(0.6, q=bad)
     with pytest.raises(bimanual.ArgumentError, match='not "middle"'):
         c.reset({"middle": q0["left"], "right": q0["right"]})
     # Hands that do not hold the grasp are an error, unless the grasp is taken from them.

@@ -9,6 +9,7 @@ from __future__ import annotations
 import base64
 import json
 import struct
+import warnings
 
 import numpy as np
 import pytest
@@ -277,7 +278,18 @@ def test_a_value_the_log_cannot_hold_stops_a_live_only_view_with_an_error():
         log.close()
 
 
-@pytest.mark.parametrize("host", ["", "not a host", "256.1.1.1", "127.0.0.1:9999", "127.0.0.1 ", "0", "a\0b", "\udc80"])
+@pytest.mark.parametrize("host", ["", "not a host", "256.1.1.1", "127.0.0.1:9999", "127.0.0.1 ", "0", "a\0b", "\udc80",
+                                  "224.0.0.1", "255.255.255.255", "ff02::1"])
 def test_a_live_host_that_is_not_an_address_is_an_argument_error(host):
     with pytest.raises(bimanual.ArgumentError, match="live_host"):
         Simulation(None, short(), level="velocity", live=True, live_host=host, live_port=0)
+
+
+def test_a_live_view_beyond_loopback_warns_that_anyone_can_connect():
+    # A review: "0.0.0.0" served with no word that the protocol has no authentication.
+    with pytest.warns(UserWarning, match="served to anyone who can reach this machine"):
+        sim = Simulation(None, short(), level="velocity", live=True, live_host="0.0.0.0", live_port=0)
+    sim.finish_log("complete")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Simulation(None, short(), level="velocity", live=True, live_host="127.0.0.1", live_port=0).finish_log("complete")

@@ -45,6 +45,20 @@ pub fn per_arm(obj: &Bound<'_, PyAny>, what: &str, names: &[String; 2], dofs: [u
             ),
         ));
     }
+    // An array says its shape: name the one expected, (2, n), not the batch converter's (N, n).
+    if let Some(shape) = obj.getattr("shape").ok().and_then(|s| s.extract::<Vec<usize>>().ok())
+        && shape != [2, dofs[0]]
+    {
+        return Err(error(
+            Kind::Shape,
+            format!(
+                "{what}: expected shape (2, {}) (arms {names:?}), got ({}{})",
+                dofs[0],
+                shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", "),
+                if shape.len() == 1 { "," } else { "" }
+            ),
+        ));
+    }
     let v = convert::batch(obj, what, &[dofs[0]])?;
     if v.rows != 2 {
         return Err(error(

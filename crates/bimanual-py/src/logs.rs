@@ -99,6 +99,16 @@ pub fn log_options(
     }
     if let Some(host) = &live_host {
         bimanual_sim::log::check_live_host(host).map_err(|why| error(Kind::Argument, format!("live_host: {why}")))?;
+        if live && !bimanual_sim::log::is_loopback_host(host) {
+            Python::attach(|py| {
+                let text = std::ffi::CString::new(format!(
+                    "live_host {host:?}: the live view is served to anyone who can reach this machine on that \
+                     address (Foxglove's WebSocket protocol has no authentication)"
+                ))
+                .unwrap_or_default();
+                PyErr::warn(py, &py.get_type::<pyo3::exceptions::PyUserWarning>(), &text, 2)
+            })?;
+        }
     }
     let live = live.then(|| {
         let d = LiveOptions::default();

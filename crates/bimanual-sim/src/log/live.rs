@@ -34,13 +34,31 @@ pub struct LiveOptions {
 /// says which interface is exposed.
 pub fn check_live_host(host: &str) -> Result<(), String> {
     let bare = host.strip_prefix('[').and_then(|h| h.strip_suffix(']')).unwrap_or(host);
-    if host == "localhost" || bare.parse::<std::net::IpAddr>().is_ok() {
+    if host == "localhost" {
+        return Ok(());
+    }
+    if let Ok(ip) = bare.parse::<std::net::IpAddr>() {
+        // A server listens on one of this machine's own addresses (or all of them).
+        let v4_broadcast = matches!(ip, std::net::IpAddr::V4(v4) if v4.is_broadcast());
+        if ip.is_multicast() || v4_broadcast {
+            return Err(format!(
+                "{host:?} is a multicast or broadcast address; a server listens on one of this machine's \
+                 addresses, e.g. \"127.0.0.1\" (this machine only) or \"0.0.0.0\" (every interface)"
+            ));
+        }
         return Ok(());
     }
     Err(format!(
         "expected an IP address such as \"127.0.0.1\" (this machine only), \"0.0.0.0\" (every \
          interface) or \"::1\", or \"localhost\"; got {host:?}"
     ))
+}
+
+/// Whether a live view on `host` (checked by [`check_live_host`]) is reachable only from this
+/// machine.
+pub fn is_loopback_host(host: &str) -> bool {
+    let bare = host.strip_prefix('[').and_then(|h| h.strip_suffix(']')).unwrap_or(host);
+    host == "localhost" || bare.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback())
 }
 
 impl Default for LiveOptions {

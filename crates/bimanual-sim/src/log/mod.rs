@@ -51,7 +51,7 @@ use tf::TfTree;
 use writer::{Batch, Msg, write_log};
 
 pub use file::check_target;
-pub use live::{LiveOptions, check_live_host};
+pub use live::{LiveOptions, check_live_host, is_loopback_host};
 pub use recover::{RecoverReport, recover};
 pub use sample::{JointValues, LogSample, MAX_LOGGED_MAGNITUDE};
 pub use topics::{LogRates, RATE_GROUPS};
@@ -390,7 +390,7 @@ impl RunLog {
         if !(sample.t >= 0.0 && sample.t <= MAX_LOG_TIME_S) {
             return Err(SimError::Setup(format!(
                 "t_s: a log sample's time must be between 0 and {MAX_LOG_TIME_S:e} s, got {} s",
-                sample.t
+                crate::error::number(sample.t)
             )));
         }
         let ns = log_time_ns(sample.t);

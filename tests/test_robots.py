@@ -469,8 +469,18 @@ def test_a_sensor_frame_beside_the_path_to_the_tool_is_refused(tmp_path):
     with pytest.raises(bimanual.ScenarioError, match=r'sensor_frame: "left_camera" is not on the way from arm '
                                                      r'"left"\'s last moving link to its tool "left_tool"'):
         bimanual.run(scenario("left_camera"), engine="rapier", progress=False)
-    # On the path it is fine, and the hand it weighs is everything below it, the camera too.
+    # On the path it is fine, and the hand it weighs is everything below it, the camera too: at
+    # rest the two sensors carry the payload and both hands below them, by the masses in the
+    # URDF's own text (left: hand 1 kg + camera 0.3 kg; right: hand 1 kg; payload 10 kg).
     on_path = bimanual.run(scenario("left_hand"), engine="rapier", progress=False)
-    assert np.isfinite(on_path.wrench_sensor).all()
+    import xml.etree.ElementTree as ET
+
+    masses = {link.get("name"): float(link.find("inertial/mass").get("value"))
+              for link in ET.fromstring((tmp_path / "camera.urdf").read_text()).iter("link")
+              if link.find("inertial/mass") is not None}
+    carried = bimanual.Scenario.load("paper-rmrc").payload["mass_kg"] + masses["left_hand"] + masses["left_camera"] + masses["right_hand"]
+    lift = on_path.wrench_torso[0, :, 2].sum()
+    # Measured 7.4e-13 N; leaving out the camera would be 2.94 N.
+    assert abs(lift - 9.81 * carried) < 1e-9, (lift, 9.81 * carried)
     # The result says which frame each arm's readings are in.
     assert on_path.physics["sensor_frames"] == {"left": "left_hand", "right": "right_ft_sensor"}

@@ -52,10 +52,9 @@ pub fn per_arm(obj: &Bound<'_, PyAny>, what: &str, names: &[String; 2], dofs: [u
         return Err(error(
             Kind::Shape,
             format!(
-                "{what}: expected shape (2, {}) (arms {names:?}), got ({}{})",
+                "{what}: expected shape (2, {}) (arms {names:?}), got {}",
                 dofs[0],
-                shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", "),
-                if shape.len() == 1 { "," } else { "" }
+                convert::shape_text(&shape)
             ),
         ));
     }

@@ -127,11 +127,6 @@ impl Runner {
         Ok(std::mem::take(&mut self.record))
     }
 
-    /// Why the run cannot advance any further (a failure, its record taken), if so.
-    pub fn ended(&self) -> Option<&str> {
-        self.ended.as_deref()
-    }
-
     /// The record (what was kept so far), consuming the runner.
     pub fn into_record(self) -> Record {
         self.record

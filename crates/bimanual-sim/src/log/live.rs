@@ -33,11 +33,10 @@ pub struct LiveOptions {
 /// without brackets). Host names are refused: resolving one could wait on DNS, and an address
 /// says which interface is exposed.
 pub fn check_live_host(host: &str) -> Result<(), String> {
-    let bare = host.strip_prefix('[').and_then(|h| h.strip_suffix(']')).unwrap_or(host);
     if host == "localhost" {
         return Ok(());
     }
-    if let Ok(ip) = bare.parse::<std::net::IpAddr>() {
+    if let Some(ip) = ip_of(host) {
         // A server listens on one of this machine's own addresses (or all of them).
         let v4_broadcast = matches!(ip, std::net::IpAddr::V4(v4) if v4.is_broadcast());
         if ip.is_multicast() || v4_broadcast {
@@ -57,8 +56,13 @@ pub fn check_live_host(host: &str) -> Result<(), String> {
 /// Whether a live view on `host` (checked by [`check_live_host`]) is reachable only from this
 /// machine.
 pub fn is_loopback_host(host: &str) -> bool {
+    host == "localhost" || ip_of(host).is_some_and(|ip| ip.is_loopback())
+}
+
+/// The IP address `host` writes, IPv6 with or without brackets.
+fn ip_of(host: &str) -> Option<std::net::IpAddr> {
     let bare = host.strip_prefix('[').and_then(|h| h.strip_suffix(']')).unwrap_or(host);
-    host == "localhost" || bare.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback())
+    bare.parse().ok()
 }
 
 impl Default for LiveOptions {

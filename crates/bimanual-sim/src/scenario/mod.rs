@@ -331,8 +331,6 @@ fn key_at(text: &str, offset: usize) -> Option<String> {
 fn plain_types(message: &str) -> String {
     message
         .replace("expected usize", "expected a whole number, 0 or more")
-        .replace("expected u32", "expected a whole number, 0 or more")
-        .replace("expected u64", "expected a whole number, 0 or more")
         .replace("expected f64", "expected a number")
 }
 

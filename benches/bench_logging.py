@@ -1,5 +1,6 @@
 """What logging costs: CPU time (all threads: the run and the log writer) and wall time of a run
-without a log, with one, with reduced rates and with a live view nobody watches; bytes per
+without a log, with one at the default rates, with every group at full rate, with reduced rates
+and with a live view nobody watches; bytes per
 simulated second; and how long ``read_log`` takes on 10 s and 120 s logs.
 
     python benches/bench_logging.py                 # this build
@@ -24,6 +25,9 @@ import bimanual
 from bimanual.logs import read_log
 
 LOW_RATES = {"joints": 100, "wrenches": 100, "payload": 100, "tf": 10}
+# Every group but the 3D view at the control rate (until 2026-12-25 the default logged the payload
+# topics at full rate too; the default now: joints and wrenches at full rate, payload 100 Hz).
+FULL_RATES = {"joints": None, "wrenches": None, "payload": None, "tf": 50}
 
 
 def scenario(seconds: float) -> bimanual.Scenario:
@@ -68,12 +72,13 @@ def bench(args, sc, new, params, tmp: Path) -> None:
     for engine in args.engine or ("kinematic", "rapier"):
         base = dict(level="acceleration", engine=engine, record="summary", progress=False)
         modes = [("none", {})]
-        modes.append(("file, full rate", {"log": tmp / "full.mcap"}))
+        modes.append(("file, default rates", {"log": tmp / "default.mcap"}))
         if new:
+            modes.append(("file, all at full rate", {"log": tmp / "full.mcap", "log_rate_hz": FULL_RATES}))
             modes.append(("file, 100 Hz / tf 10", {"log": tmp / "low.mcap", "log_rate_hz": LOW_RATES}))
         if "log_compression" in params:
-            modes.append(("file, full rate, lz4", {"log": tmp / "lz4.mcap", "log_compression": "lz4"}))
-            modes.append(("file, full rate, none", {"log": tmp / "none.mcap", "log_compression": "none"}))
+            modes.append(("file, default, lz4", {"log": tmp / "lz4.mcap", "log_compression": "lz4"}))
+            modes.append(("file, default, none", {"log": tmp / "none.mcap", "log_compression": "none"}))
         if new:
             modes.append(("live, nobody watching", {"live": True, "live_port": 0}))
             modes.append(("file + live", {"log": tmp / "both.mcap", "live": True, "live_port": 0}))

@@ -349,7 +349,9 @@ def test_a_streamed_loop_logs_the_target_it_follows(tmp_path):
             log.write(t + 0.5 * c.period_s, command.q)
         log.write(t + 0.5 * c.period_s, command.q, payload_desired=hold)
     data = read_log(tmp_path / "held.mcap")
-    np.testing.assert_array_equal(data.payload_desired, np.repeat(hold[None], 3001, axis=0))
+    # 3001 writes; the payload group at its default 100 Hz keeps every 10th and the last.
+    np.testing.assert_array_equal(data.payload_desired, np.repeat(hold[None], 301, axis=0))
+    assert data.payload_time_s[-1] == pytest.approx(2999.5 * c.period_s, abs=1e-9)
     # The hands hold the payload where it is asked: the logged error is the controller's.
     assert np.abs(data.payload_actual[:, :3, 3] - hold[:3, 3]).max() < 1e-9
 

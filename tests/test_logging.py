@@ -78,8 +78,11 @@ def test_every_topic_with_its_schema_encoding_and_count(rapier_log):
         counts[topic] += 1
     K = len(result)  # 10 001 samples: t = 0 and every 1 ms control period
     tf_ticks = (K - 1) // 20 + 1  # 50 Hz of a 1 kHz run
+    payload_ticks = (K - 1) // 10 + 1  # the payload group's default 100 Hz
+    payload_topics = ("/payload/desired", "/payload/actual", "/tracking_error")
     for topic in EXPECTED:
-        want = 1 if topic == "/robot_description" else tf_ticks if topic in ("/tf", "/scene") else K
+        want = (1 if topic == "/robot_description" else tf_ticks if topic in ("/tf", "/scene")
+                else payload_ticks if topic in payload_topics else K)
         assert counts[topic] == want, (topic, counts[topic], want)
     assert summary.statistics.message_count == sum(counts.values())
     # The protobuf schemas are FileDescriptorSets that define the message they are named after.
@@ -149,7 +152,8 @@ def test_logged_values_equal_the_run_result(rapier_log):
     log = read_log(path)
     # Log times are whole nanoseconds; the record's are k·Δt in floating point.
     np.testing.assert_array_equal(np.round(log.time_s * 1e9), np.round(r.time_s * 1e9))
-    np.testing.assert_array_equal(log.payload_time_s, log.time_s)
+    # The payload group at its default 100 Hz: every 10th control period of 1 ms.
+    np.testing.assert_array_equal(log.payload_time_s, log.time_s[::10])
     np.testing.assert_array_equal(log.wrench_time_s, log.time_s)
     np.testing.assert_array_equal(log.q, r.q)
     np.testing.assert_array_equal(log.qd, r.qd)
@@ -158,9 +162,9 @@ def test_logged_values_equal_the_run_result(rapier_log):
     np.testing.assert_array_equal(log.wrench_torso, r.wrench_torso)
     np.testing.assert_array_equal(log.internal[:, 0], r.squeeze_n)
     # Poses travel as quaternions: equal to rounding.
-    np.testing.assert_allclose(log.payload_actual, r.payload_actual, atol=1e-15)
-    np.testing.assert_allclose(log.payload_desired, r.payload_desired, atol=1e-15)
-    np.testing.assert_allclose(log.error_mm, 1e3 * r.error[:, :3], atol=1e-12)
+    np.testing.assert_allclose(log.payload_actual, r.payload_actual[::10], atol=1e-15)
+    np.testing.assert_allclose(log.payload_desired, r.payload_desired[::10], atol=1e-15)
+    np.testing.assert_allclose(log.error_mm, 1e3 * r.error[::10, :3], atol=1e-12)
     assert log.summary["internal"]["peak_squeeze_n"] == pytest.approx(r.summary().internal["peak_squeeze_n"])
 
 

@@ -295,7 +295,8 @@ class Controller:
         (``live=True``); open it after :meth:`reset`. ``compression``: the file's chunk
         compression, ``"zstd"``, ``"lz4"`` or ``"none"``. ``log_rate_hz`` and ``tf_rate_hz``
         keep every round(control rate / rate)-th write, so they assume one write per control
-        period (:attr:`period_s`)."""
+        period (:attr:`period_s`); the defaults are :func:`bimanual.run`'s (joints every write,
+        the payload topics 100 Hz, ``/tf`` 50 Hz), and every group takes the last write."""
     def step_into(
         self,
         t_s: float,

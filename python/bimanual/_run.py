@@ -364,14 +364,14 @@ def run(
             the exception says where.
         overwrite: replace an existing log file (otherwise :class:`LogExistsError`).
         log_rate_hz: how often each topic group is logged (and served live), in Hz, e.g.
-            ``{"joints": 100, "tf": 30}``: ``"joints"`` (``/joint_states``), ``"wrenches"``
-            (``/wrench/*``, ``/internal_force``), ``"payload"`` (``/payload/*``,
-            ``/tracking_error``) — every control step by default (None) — and ``"tf"``
-            (``/tf``, ``/scene``, 50 Hz by default). A group is logged every
-            round(control rate / rate)-th step.
+            ``{"joints": 100, "tf": 30}``: ``"joints"`` (``/joint_states``) and ``"wrenches"``
+            (``/wrench/*``, ``/internal_force``) every control step by default (None),
+            ``"payload"`` (``/payload/*``, ``/tracking_error``) 100 Hz and ``"tf"`` (``/tf``,
+            ``/scene``) 50 Hz by default. A group is logged every round(control rate /
+            rate)-th step, and every group at the run's last instant.
         log_tf_rate_hz: the same as ``log_rate_hz={"tf": ...}`` (kept from 0.1).
         log_compression: how the log file's chunks are compressed: ``"zstd"`` (the smallest
-            files), ``"lz4"`` (about half the writer's CPU time, larger files) or ``"none"``;
+            files), ``"lz4"`` (larger files, and no less CPU time than zstd) or ``"none"``;
             all three open in Foxglove (see ``docs/logging.md``).
         live: serve the run's topics live over Foxglove's WebSocket protocol while it runs
             (in the Foxglove app: Open connection → Foxglove WebSocket →

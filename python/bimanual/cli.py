@@ -302,10 +302,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tf-rate", type=float, metavar="HZ", help="rate of /tf and /scene in the log (default 50; "
                                                                "the same as --log-rate tf=HZ)")
     p.add_argument("--log-rate", type=_rate_item, action="append", metavar="GROUP=HZ",
-                   help="rate of a topic group in the log and the live view: joints, wrenches, payload (default: every "
-                        "control step, also GROUP=full) or tf (default 50); repeatable")
+                   help="rate of a topic group in the log and the live view: joints, wrenches (default: every control "
+                        "step, also GROUP=full), payload (default 100) or tf (default 50); repeatable")
     p.add_argument("--log-compression", choices=["zstd", "lz4", "none"], default="zstd",
-                   help="the log's chunk compression: zstd (smallest, default), lz4 (less CPU) or none")
+                   help="the log's chunk compression: zstd (smallest, default), lz4 or none (the least CPU, "
+                        "twice the bytes)")
     p.add_argument("--live", action="store_true",
                    help="serve the run live to the Foxglove app (ws://127.0.0.1:8765; Open connection → Foxglove WebSocket)")
     p.add_argument("--live-host", metavar="HOST", help="interface the live view binds (default 127.0.0.1, this machine only)")

@@ -12,6 +12,9 @@ pub struct Robot {
     root_link: String,
     arms: Vec<(String, Chain)>,
     urdf: Option<String>,
+    /// `urdf` parsed (and edited), shared by clones: the physics and the log's `/tf` tree
+    /// build from it without parsing the text again.
+    model: Option<std::sync::Arc<urdf_rs::Robot>>,
     notes: Vec<String>,
     /// Loaded with locked joints, limit overrides or tool offsets.
     has_options: bool,
@@ -46,6 +49,7 @@ impl Robot {
             root_link: root,
             arms,
             urdf: None,
+            model: None,
             notes: Vec::new(),
             has_options: false,
         })
@@ -135,6 +139,7 @@ impl Robot {
         let has_options = !overrides.is_empty() || arms.iter().any(|a| a.tip_from_tool.is_some());
         let mut robot = Robot::new(model.name.clone(), chains)?;
         robot.urdf = Some(text);
+        robot.model = Some(std::sync::Arc::new(model));
         robot.has_options = has_options;
         robot.notes = notes;
         Ok(robot)
@@ -197,6 +202,12 @@ impl Robot {
     /// changed it; `None` for a robot built with [`Robot::new`].
     pub fn urdf(&self) -> Option<&str> {
         self.urdf.as_deref()
+    }
+
+    /// The model [`Robot::urdf`] holds, parsed (the same links and joints as parsing that
+    /// text); `None` for a robot built with [`Robot::new`].
+    pub fn urdf_model(&self) -> Option<&std::sync::Arc<urdf_rs::Robot>> {
+        self.model.as_ref()
     }
 }
 

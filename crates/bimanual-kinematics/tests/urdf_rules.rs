@@ -305,3 +305,45 @@ fn comments_and_cdata_do_not_confuse_the_limit_scan() {
         (f64::INFINITY, f64::INFINITY)
     );
 }
+
+/// The parsed model a robot keeps (which the physics and the log's `/tf` build from) is its
+/// URDF text parsed: as loaded, and after edits (a locked passenger joint, new limits), where
+/// the text is written from the edited model.
+#[test]
+fn the_kept_model_is_the_kept_text_parsed() {
+    use bimanual_kinematics::robot::ArmSpec;
+    use bimanual_kinematics::urdf::{Overrides, to_text};
+    let arm = |tip: &str| ArmSpec {
+        name: "arm".into(),
+        base_link: "base".into(),
+        tip_link: tip.into(),
+        tip_from_tool: None,
+    };
+    let limits = Overrides {
+        locked: Vec::new(),
+        limits: vec![("j1".into(), -0.5, 0.25)],
+    };
+    for (tip, overrides, edited) in [
+        ("finger", Overrides::default(), false),
+        ("b", Overrides::default(), true), // finger_joint rides on the arm: locked at 0
+        ("finger", limits, true),
+    ] {
+        let r = Robot::from_urdf_with(ARM, &[arm(tip)], &overrides).unwrap();
+        let text = r.urdf().unwrap();
+        assert_eq!(text != ARM, edited, "tip {tip}");
+        let model = r.urdf_model().unwrap();
+        assert_eq!(
+            to_text(model).unwrap(),
+            to_text(&parse(text).unwrap()).unwrap(),
+            "tip {tip}"
+        );
+    }
+    let built = Robot::new(
+        "r",
+        vec![(
+            "arm".into(),
+            chain_from_urdf(&parse(ARM).unwrap(), "base", "b").unwrap(),
+        )],
+    );
+    assert!(built.unwrap().urdf_model().is_none());
+}

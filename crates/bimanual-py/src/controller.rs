@@ -688,7 +688,8 @@ impl PyController {
     ///
     /// ``path=None`` with ``live=True`` serves the loop live only. ``log_rate_hz`` sets the rate
     /// of each topic group (``{"joints": 100, "tf": 30}``; None = every period) by keeping every
-    /// round(control rate / rate)-th write, so it assumes one write per period; ``live=True``
+    /// round(control rate / rate)-th write, so it assumes one write per period (the defaults are
+    /// :func:`bimanual.run`'s, and every group takes the last write); ``live=True``
     /// serves the same topics to the Foxglove app on ``ws://live_host:live_port`` while the loop
     /// runs (see :func:`bimanual.run`). ``compression`` is the file's chunk compression:
     /// ``"zstd"``, ``"lz4"`` or ``"none"``.

@@ -1,7 +1,7 @@
 //! Runs one scenario repeatedly, for profiling (perf, callgrind) either engine, optionally with
 //! a full-rate log compressed as given (the file goes to the temp directory):
 //! `cargo run --release -p bimanual-sim --example profile_run -- [LEVEL] [kinematic|rapier] [RUNS] [zstd|lz4|none]
-//! [GROUP=HZ,...]` (the last, log rates as `--log-rate` takes them, e.g. `payload=100,tf=10`)
+//! [GROUP=HZ,...]` (the last, log rates as `--log-rate` takes them, e.g. `payload=full,tf=10`)
 
 use bimanual_kinematics::control::Level;
 use bimanual_sim::log::LogOptions;
@@ -25,7 +25,8 @@ fn main() {
         options.compression = c.parse().unwrap();
         for pair in args.next().iter().flat_map(|r| r.split(',')) {
             let (group, hz) = pair.split_once('=').expect("GROUP=HZ");
-            options.rates.set(group, Some(hz.parse().unwrap())).unwrap();
+            let hz = (hz != "full").then(|| hz.parse().expect("HZ or full"));
+            options.rates.set(group, hz).unwrap();
         }
         config.log = Some(options);
         path

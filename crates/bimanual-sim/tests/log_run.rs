@@ -194,7 +194,7 @@ fn a_short_run_logs_every_topic_at_its_rate_with_timestamps_at_log_time() {
     assert_eq!(run["log_epoch_ns"], LOG_EPOCH_NS.to_string());
     assert_eq!(
         run["log_rates_hz"],
-        r#"{"joints":null,"wrenches":null,"payload":null,"tf":50.0}"#
+        r#"{"joints":null,"wrenches":null,"payload":100.0,"tf":50.0}"#
     );
     assert_eq!(
         run["log_rates_kept_hz"],

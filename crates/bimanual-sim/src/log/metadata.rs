@@ -27,12 +27,12 @@ impl LogContext {
         physics: Option<PhysicsLog<'_>>,
         rates: &super::LogRates,
     ) -> Result<LogContext, SimError> {
-        let urdf = robot
-            .urdf()
-            .ok_or_else(|| {
-                SimError::Setup("logging needs a robot loaded from URDF (for /robot_description and /tf)".into())
-            })?
-            .to_string();
+        let (Some(urdf), Some(model)) = (robot.urdf(), robot.urdf_model()) else {
+            return Err(SimError::Setup(
+                "logging needs a robot loaded from URDF (for /robot_description and /tf)".into(),
+            ));
+        };
+        let (urdf, model) = (urdf.to_string(), model.clone());
         let joint_names: [Vec<String>; 2] =
             std::array::from_fn(|a| setup.chains[a].joint_names().map(str::to_string).collect());
         let s = &setup.settings;
@@ -135,6 +135,7 @@ impl LogContext {
         put("log_encoding", "protobuf".to_string());
         Ok(LogContext {
             urdf,
+            model,
             root_frame: robot.root_link().to_string(),
             arm_names: setup.arm_names.clone(),
             // Without physics no wrench is logged; the tool frames stand in.

@@ -166,8 +166,10 @@ impl LogOptions {
 /// What the log needs to know about the run, once.
 #[derive(Debug, Clone)]
 pub struct LogContext {
-    /// The robot's URDF text (for `/robot_description` and `/tf`).
+    /// The robot's URDF text (for `/robot_description`).
     pub urdf: String,
+    /// `urdf` parsed (for the `/tf` tree).
+    pub model: std::sync::Arc<urdf_rs::Robot>,
     /// Name of the robot's root link: the frame of the payload poses and of the torso-axes
     /// wrenches.
     pub root_frame: String,
@@ -257,7 +259,7 @@ impl RunLog {
             Some(path) => Some((check_target(path, options.overwrite)?, path)),
             None => None,
         };
-        let tree = TfTree::new(&context)?;
+        let tree = TfTree::new(&context);
         let live = match &options.live {
             Some(l) => Some(Live::start(
                 l,
@@ -585,7 +587,7 @@ mod tests {
         };
         let options = LogOptions::new("/nonexistent/run.mcap");
         let c = context();
-        let tree = TfTree::new(&c).unwrap();
+        let tree = TfTree::new(&c);
         let paths = (PathBuf::from("/dev/full"), PathBuf::from("/nonexistent/run.mcap"));
         let mut log = RunLog::start(Some((file, paths.0, paths.1)), None, &options, c, tree).unwrap();
         for k in 0..3000 {
@@ -628,15 +630,14 @@ mod tests {
             "the log ends at the last finite sample"
         );
         let read = read::read_log(&path, None).unwrap();
-        for s in [
-            &read.position,
-            &read.payload_actual,
-            &read.wrench["right"],
-            &read.internal,
-        ] {
+        for s in [&read.position, &read.wrench["right"], &read.internal] {
             assert_eq!(s.len(), 100);
             assert!(s.values.iter().all(|v| v.is_finite()), "every logged number is finite");
         }
+        // The payload group (100 Hz) ends at the last finite sample too.
+        assert_eq!(read.payload_actual.len(), 11);
+        assert_eq!(read.payload_actual.time_s[10], 0.099);
+        assert!(read.payload_actual.values.iter().all(|v| v.is_finite()));
         let result = metadata(&bytes, "bimanual.result");
         assert_eq!(result["status"], "complete");
         assert!(result["log_stopped"].contains("actual payload position"), "{result:?}");

@@ -294,20 +294,32 @@ mod tests {
             assert_eq!(row(&log.position)[..7], *s.q[0].as_slice());
             assert_eq!(row(&log.velocity)[7..], *s.qd[1].as_slice());
             assert_eq!(row(&log.effort)[3], s.joint_torque_nm.unwrap()[0][3]);
-            assert_eq!(row(&log.payload_actual)[..3], *s.actual.translation.vector.as_slice());
             let w = row(&log.wrench["left"]);
             assert_eq!(w[..6], s.wrench_sensor.unwrap()[0]);
             assert_eq!(w[6..], s.wrench_torso.unwrap()[0]);
             assert_eq!(row(&log.internal), s.internal.unwrap());
+        }
+        // The payload group at its default 100 Hz: every 10th sample, and the last one.
+        let payload_ks: Vec<usize> = (0..300).step_by(10).chain([299]).collect();
+        assert_eq!(log.payload_actual.len(), payload_ks.len());
+        for (i, &k) in payload_ks.iter().enumerate() {
+            let s = sample(k);
+            let row = |series: &Series| series.values[i * series.width..(i + 1) * series.width].to_vec();
+            assert_eq!(log.payload_actual.time_s[i], s.t);
+            assert_eq!(row(&log.payload_actual)[..3], *s.actual.translation.vector.as_slice());
             let dx_mm = (s.desired.translation.vector.x - s.actual.translation.vector.x) * 1e3;
             assert_eq!(row(&log.tracking_error)[0], dx_mm);
         }
-        // /tf at 50 Hz of a 1 kHz run: every 20th sample, with every URDF joint and both payloads.
-        assert_eq!(log.tf.len(), 15);
+        // /tf at 50 Hz of a 1 kHz run: every 20th sample and the last, with every URDF joint
+        // and both payloads.
+        assert_eq!(log.tf.len(), 16);
         assert_eq!(log.tf.time_s[1], 0.02);
+        assert_eq!(log.tf.time_s[15], 0.299, "the last instant is on every topic");
         let counts: BTreeMap<_, _> = log.topics.iter().map(|t| (t.topic.as_str(), t.count)).collect();
         assert_eq!(counts["/joint_states"], 300);
-        assert_eq!(counts["/tf"], 15);
+        assert_eq!(counts["/tf"], 16);
+        assert_eq!(counts["/scene"], 16);
+        assert_eq!(counts["/payload/desired"], 31);
         // Only the topics asked for are decoded.
         let some = read_log(&path, Some(&["/internal_force"])).unwrap();
         assert!(some.position.is_empty() && some.wrench.is_empty());

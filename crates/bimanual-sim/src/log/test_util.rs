@@ -21,6 +21,7 @@ pub(super) fn context() -> LogContext {
     let names = |arm: &str| (1..=7).map(|i| format!("{arm}_j{i}")).collect();
     LogContext {
         urdf: bimanual_humanoid::URDF.to_string(),
+        model: std::sync::Arc::new(bimanual_kinematics::urdf::parse(bimanual_humanoid::URDF).unwrap()),
         root_frame: "torso".into(),
         arm_names: ["left".into(), "right".into()],
         sensor_frames: ["left_ft_sensor".into(), "right_ft_sensor".into()],

@@ -7,7 +7,6 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use super::encode::{encode, quat, stamp, vec3};
 use super::{LogContext, LogSample};
-use crate::error::SimError;
 
 /// One URDF joint as the `/tf` tree needs it.
 #[derive(Debug, Clone)]
@@ -26,8 +25,8 @@ pub(super) struct TfTree {
 }
 
 impl TfTree {
-    pub(super) fn new(c: &LogContext) -> Result<TfTree, SimError> {
-        let robot = bimanual_kinematics::urdf::parse(&c.urdf).map_err(SimError::from)?;
+    pub(super) fn new(c: &LogContext) -> TfTree {
+        let robot = &*c.model;
         let mut joints = Vec::new();
         let mut transforms = Vec::new();
         let frame = |parent: &str, child: &str| FrameTransform {
@@ -51,10 +50,10 @@ impl TfTree {
         }
         transforms.push(frame(&c.root_frame, "payload"));
         transforms.push(frame(&c.root_frame, "payload_desired"));
-        Ok(TfTree {
+        TfTree {
             joints,
             message: FrameTransforms { transforms },
-        })
+        }
     }
 
     /// The `/tf` bytes of sample `s`: every joint turned by its angle, and both payload frames.

@@ -37,12 +37,15 @@ pub struct LogRates {
 }
 
 impl Default for LogRates {
-    /// Joints, wrenches and the payload at the control rate; the 3D view at 50 Hz.
+    /// Joints and wrenches at the control rate (what a controller or a force analysis needs
+    /// sample by sample); the payload topics at 100 Hz and the 3D view at 50 Hz, which show a
+    /// smooth motion as well and cost a fifth of a full-rate log's bytes and CPU time (the
+    /// run's own result has every sample).
     fn default() -> Self {
         LogRates {
             joints_hz: None,
             wrenches_hz: None,
-            payload_hz: None,
+            payload_hz: Some(100.0),
             tf_hz: Some(50.0),
         }
     }
@@ -110,6 +113,20 @@ pub(crate) struct Every {
     pub(crate) tf: usize,
 }
 
+impl Every {
+    /// Control steps between two messages of `topic` (its group's; 1 for the description,
+    /// which is written once, at the start).
+    pub(super) fn of(&self, topic: Topic) -> usize {
+        match topic {
+            JOINTS => self.joints,
+            t if WRENCH.contains(&t) || t == INTERNAL => self.wrenches,
+            DESIRED | ACTUAL | ERROR => self.payload,
+            TF | SCENE => self.tf,
+            _ => 1,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -122,7 +139,7 @@ mod tests {
             Every {
                 joints: 1,
                 wrenches: 1,
-                payload: 1,
+                payload: 10,
                 tf: 20
             }
         );

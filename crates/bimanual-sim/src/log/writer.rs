@@ -255,12 +255,79 @@ fn close_file(mut out: Out, result: BTreeMap<String, String>) -> Result<(), Stri
     Ok(())
 }
 
-/// The writer thread's loop: every sample's topics, each group at its rate, until Finish.
+/// The encoders of the sampled topics and the buffer they share.
+struct Encoders {
+    messages: SampleMessages,
+    tree: TfTree,
+    scene: Scene,
+    buf: Vec<u8>,
+    /// The index of the last sample each topic was written at.
+    written_at: [Option<u64>; TOPIC_COUNT],
+}
+
+impl Encoders {
+    /// Writes sample `s` (index `k`, log time `t`) to every topic `due` says, that a sink takes.
+    fn write(
+        &mut self,
+        sinks: &mut Sinks,
+        k: u64,
+        s: &LogSample,
+        t: u64,
+        due: impl Fn(Topic) -> bool,
+    ) -> Result<(), String> {
+        let at = |e: String| format!("at t = {} s, {e}", s.t);
+        let buf = &mut self.buf;
+        let mut send = |sinks: &mut Sinks, topic: Topic, data: Option<&[u8]>| -> Result<(), String> {
+            match data {
+                Some(data) => {
+                    self.written_at[topic.index()] = Some(k);
+                    sinks.send(topic, t, data).map_err(at)
+                }
+                None => Ok(()),
+            }
+        };
+        let go = |topic: Topic, sinks: &Sinks| due(topic) && sinks.wants(topic);
+        if go(topics::JOINTS, sinks) {
+            send(sinks, topics::JOINTS, Some(self.messages.joints(s, t, buf)))?;
+        }
+        for a in 0..2 {
+            if go(topics::WRENCH[a], sinks) {
+                send(sinks, topics::WRENCH[a], self.messages.wrench(a, s, t, buf))?;
+            }
+        }
+        if go(topics::INTERNAL, sinks) {
+            send(sinks, topics::INTERNAL, self.messages.internal(s, t, buf))?;
+        }
+        if go(topics::DESIRED, sinks) {
+            send(sinks, topics::DESIRED, Some(self.messages.payload(&s.desired, t, buf)))?;
+        }
+        if go(topics::ACTUAL, sinks) {
+            send(sinks, topics::ACTUAL, Some(self.messages.payload(&s.actual, t, buf)))?;
+        }
+        if go(topics::ERROR, sinks) {
+            send(sinks, topics::ERROR, Some(self.messages.error(s, t, buf)))?;
+        }
+        if go(topics::TF, sinks) {
+            send(sinks, topics::TF, Some(self.tree.encode(s, t, buf)))?;
+        }
+        if go(topics::SCENE, sinks) {
+            send(sinks, topics::SCENE, Some(self.scene.encode(s, t, buf)))?;
+        }
+        if let Some(out) = &mut sinks.file {
+            out.end_chunk_if_full().map_err(at)?;
+        }
+        Ok(())
+    }
+}
+
+/// The writer thread's loop: every sample's topics, each group at its rate, until Finish; then
+/// the last sample once more on every topic its rate skipped, so that every topic ends at the
+/// run's last instant (the final pose in the 3D view, the final error).
 pub(super) fn write_log(
     file: Option<(PositionedFile, LogCompression)>,
     live: Option<Live>,
     c: LogContext,
-    mut tree: TfTree,
+    tree: TfTree,
     every: Every,
     rx: Receiver<Msg>,
     free: SyncSender<Batch>,
@@ -269,10 +336,16 @@ pub(super) fn write_log(
         file: file.map(|(f, compression)| open_file(f, compression, &c)).transpose()?,
         live,
     };
-    let mut messages = SampleMessages::new(&c);
-    let mut scene = Scene::new(&c);
-    let mut buf = Vec::with_capacity(16 * 1024);
+    let mut encoders = Encoders {
+        messages: SampleMessages::new(&c),
+        scene: Scene::new(&c),
+        tree,
+        buf: Vec::with_capacity(16 * 1024),
+        written_at: [None; TOPIC_COUNT],
+    };
     let mut last_t = None;
+    // The last sample taken (for the final write).
+    let mut last: Option<(u64, LogSample)> = None;
     let result = loop {
         let msg = match rx.recv() {
             Ok(m) => m,
@@ -287,59 +360,25 @@ pub(super) fn write_log(
             Msg::Batch(b) => b,
             Msg::Finish(m) => break m,
         };
-        for (k, s) in &batch {
+        for &(k, ref s) in &batch {
             let t = super::log_time_ns(s.t);
             if last_t.is_some_and(|l| t <= l) {
                 return Err(format!("log time did not increase at t = {} s", s.t));
             }
             last_t = Some(t);
-            let at = |e: String| format!("at t = {} s, {e}", s.t);
-            let due = |n: usize, topic: Topic, sinks: &Sinks| k.is_multiple_of(n as u64) && sinks.wants(topic);
-            if due(every.joints, topics::JOINTS, &sinks) {
-                sinks
-                    .send(topics::JOINTS, t, messages.joints(s, t, &mut buf))
-                    .map_err(at)?;
-            }
-            for a in 0..2 {
-                if due(every.wrenches, topics::WRENCH[a], &sinks)
-                    && let Some(m) = messages.wrench(a, s, t, &mut buf)
-                {
-                    sinks.send(topics::WRENCH[a], t, m).map_err(at)?;
-                }
-            }
-            if due(every.wrenches, topics::INTERNAL, &sinks)
-                && let Some(m) = messages.internal(s, t, &mut buf)
-            {
-                sinks.send(topics::INTERNAL, t, m).map_err(at)?;
-            }
-            if due(every.payload, topics::DESIRED, &sinks) {
-                sinks
-                    .send(topics::DESIRED, t, messages.payload(&s.desired, t, &mut buf))
-                    .map_err(at)?;
-            }
-            if due(every.payload, topics::ACTUAL, &sinks) {
-                sinks
-                    .send(topics::ACTUAL, t, messages.payload(&s.actual, t, &mut buf))
-                    .map_err(at)?;
-            }
-            if due(every.payload, topics::ERROR, &sinks) {
-                sinks
-                    .send(topics::ERROR, t, messages.error(s, t, &mut buf))
-                    .map_err(at)?;
-            }
-            if due(every.tf, topics::TF, &sinks) {
-                sinks.send(topics::TF, t, tree.encode(s, t, &mut buf)).map_err(at)?;
-            }
-            if due(every.tf, topics::SCENE, &sinks) {
-                sinks.send(topics::SCENE, t, scene.encode(s, t, &mut buf)).map_err(at)?;
-            }
-            if let Some(out) = &mut sinks.file {
-                out.end_chunk_if_full().map_err(at)?;
-            }
+            encoders.write(&mut sinks, k, s, t, |topic| k.is_multiple_of(every.of(topic) as u64))?;
+        }
+        if let Some(&newest) = batch.last() {
+            last = Some(newest);
         }
         batch.clear();
         let _ = free.try_send(batch); // a full pool just drops it
     };
+    if let Some((k, s)) = &last {
+        let written_at = encoders.written_at;
+        let t = super::log_time_ns(s.t);
+        encoders.write(&mut sinks, *k, s, t, |topic| written_at[topic.index()] != Some(*k))?;
+    }
     drop(sinks.live.take()); // the viewers see the run end before the file is closed
     match sinks.file {
         Some(out) => close_file(out, result),

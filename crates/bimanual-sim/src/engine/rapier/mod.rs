@@ -173,11 +173,10 @@ impl RapierEngine {
         robot: &bimanual_kinematics::Robot,
         settings: PhysicsSettings,
     ) -> Result<RapierEngine, SimError> {
-        let text = robot
-            .urdf()
+        let urdf = robot
+            .urdf_model()
             .ok_or_else(|| SimError::Setup("the Rapier engine needs a robot loaded from URDF".into()))?;
-        let urdf = bimanual_kinematics::urdf::parse(text).map_err(SimError::from)?;
-        RapierEngine::new(setup, &urdf, settings)
+        RapierEngine::new(setup, urdf, settings)
     }
 
     /// An extra wrench on the payload, `[f; τ]` (N, N·m) at its centre, torso axes, kept until

@@ -463,6 +463,16 @@ def test_each_topic_group_keeps_its_rate_and_its_own_times(tmp_path):
     with pytest.raises(bimanual.ArgumentError, match="log rates apply to a log file or the live view"):
         bimanual.run("paper-rmac", log_rate_hz={"joints": 100}, progress=False)
     assert not (tmp_path / "x.mcap").exists()
+    # So are a file's options without a file (they were silently ignored).
+    for kw in ({"overwrite": True}, {"log_compression": "lz4"}, {"log_compression": "none", "live": True, "live_port": 0}):
+        with pytest.raises(bimanual.ArgumentError, match=r"apply to a log file: give a log path \(--log\)"):
+            bimanual.run("paper-rmac", progress=False, **kw)
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    c.reset(c.initial_q)
+    with pytest.raises(bimanual.ArgumentError, match="apply to a log file"):
+        c.open_log(live=True, live_port=0, overwrite=True)
+    with pytest.raises(bimanual.ArgumentError, match="overwrite applies to the runs' log files: give log_dir"):
+        bimanual.sweep("paper-rmrc", {"payload.mass_kg": [5.0]}, executor="serial", overwrite=True)
 
 
 def test_a_damaged_chunk_is_a_log_error_never_wrong_numbers_and_bad_topics_are_refused(tmp_path, rapier_log):

@@ -540,6 +540,8 @@ def sweep(
         raise ArgumentTypeError(f"engine: expected 'kinematic' or 'rapier', got {type(engine).__name__}")
     if log_dir is not None and not isinstance(log_dir, (str, os.PathLike)):
         raise ArgumentTypeError(f"log_dir: expected a folder path, got {type(log_dir).__name__}")
+    if overwrite and log_dir is None:
+        raise ArgumentError("overwrite applies to the runs' log files: give log_dir as well")
     fixed = dict(run_args or {})
     for name in fixed:
         if name not in _RUN_ARGS:

@@ -91,6 +91,13 @@ pub fn log_options(
             "log rates apply to a log file or the live view: give a log path (--log), or pass live=True (--live) as well",
         ));
     }
+    if path.is_none() && (overwrite || compression != LogCompression::default()) {
+        return Err(error(
+            Kind::Argument,
+            "overwrite and a log compression other than zstd (--overwrite, --log-compression) apply to a log \
+             file: give a log path (--log) as well",
+        ));
+    }
     if !live && (live_host.is_some() || live_port.is_some() || realtime) {
         return Err(error(
             Kind::Argument,

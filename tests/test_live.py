@@ -270,11 +270,11 @@ def test_a_value_the_log_cannot_hold_stops_a_live_only_view_with_an_error():
     q = ctl.initial_q
     log = ctl.open_log(live=True, live_port=0)
     log.write(0.0, q)
-    with pytest.raises(LogError, match=r"joint velocity of arm 0 \[0\] \(= 1e200\) cannot be logged"):
+    with pytest.raises(LogError, match=r"velocity of joint 'left_j1' of the left arm \(= 1e200\) cannot be logged"):
         log.write(0.01, q, {"left": np.full(7, 1e200), "right": np.zeros(7)})
     with pytest.raises(LogError, match="the log stopped earlier"):
         log.write(0.02, q)
-    with pytest.raises(LogError, match=r"joint velocity of arm 0 \[0\] \(= 1e200\).*live view stopped"):
+    with pytest.raises(LogError, match=r"velocity of joint 'left_j1' of the left arm \(= 1e200\).*live view stopped"):
         log.close()
 
 

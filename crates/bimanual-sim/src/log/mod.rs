@@ -53,7 +53,7 @@ use writer::{Batch, Msg, write_log};
 pub use file::check_target;
 pub use live::{LiveOptions, check_live_host, is_loopback_host};
 pub use recover::{RecoverReport, recover};
-pub use sample::{JointValues, LogSample, MAX_LOGGED_MAGNITUDE};
+pub use sample::{JointValues, LogSample, MAX_LOGGED_MAGNITUDE, SampleNames};
 pub use topics::{LogRates, RATE_GROUPS};
 pub use writer::ZSTD_LEVEL;
 
@@ -240,6 +240,8 @@ pub struct RunLog {
     stopped: Option<String>,
     /// A live view with no file: who is watching (samples nobody watches are not sent).
     watchers: Option<live::Watchers>,
+    /// The arms' and joints' names, for saying which value could not be logged.
+    names: SampleNames,
 }
 
 fn log_error(e: impl std::fmt::Display) -> SimError {
@@ -292,6 +294,10 @@ impl RunLog {
         context: LogContext,
         tree: TfTree,
     ) -> Result<RunLog, SimError> {
+        let names = SampleNames {
+            arms: context.arm_names.clone(),
+            joints: context.joint_names.clone(),
+        };
         let every = options.rates.every(context.control_rate_hz);
         let live_port = live.as_ref().map(Live::port);
         let watchers = if file.is_none() {
@@ -336,6 +342,7 @@ impl RunLog {
             failed: None,
             stopped: None,
             watchers,
+            names,
         })
     }
 
@@ -409,7 +416,7 @@ impl RunLog {
         self.keep_pace(sample.t);
         // Checked before the unwatched live view drops the sample, so that a value that cannot
         // be logged stops the view (and is reported) whether or not anyone watches just then.
-        if let Some(what) = sample.unloggable() {
+        if let Some(what) = sample.unloggable(&self.names) {
             self.stopped = Some(format!(
                 "at t = {} s the {what} cannot be logged (not finite, or beyond ±{MAX_LOGGED_MAGNITUDE:e}); \
                  the log stops at the sample before",
@@ -716,24 +723,29 @@ mod tests {
 
     #[test]
     fn every_field_of_a_sample_is_checked_before_it_is_logged() {
-        assert_eq!(sample(3).unloggable(), None);
+        let c = context();
+        let names = SampleNames {
+            arms: c.arm_names.clone(),
+            joints: c.joint_names.clone(),
+        };
+        assert_eq!(sample(3).unloggable(&names), None);
         let huge = 2.0 * MAX_LOGGED_MAGNITUDE;
         type Set = fn(&mut LogSample, f64);
         let cases: [(&str, Set); 9] = [
             ("time", |s, v| s.t = v),
-            ("joint position of arm 1 [2]", |s, v| s.q[1][2] = v),
-            ("joint velocity of arm 0 [0]", |s, v| s.qd[0][0] = v),
-            ("joint effort of arm 1 [6]", |s, v| {
+            ("position of joint 'right_j3' of the right arm", |s, v| s.q[1][2] = v),
+            ("velocity of joint 'left_j1' of the left arm", |s, v| s.qd[0][0] = v),
+            ("effort of joint 'right_j7' of the right arm", |s, v| {
                 s.joint_torque_nm.as_mut().unwrap()[1][6] = v
             }),
             ("desired payload rotation", |s, v| {
                 s.desired.rotation = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_element(v))
             }),
             ("actual payload position [2]", |s, v| s.actual.translation.vector.z = v),
-            ("wrist wrench (sensor axes) of arm 0 [5]", |s, v| {
+            ("wrist wrench (sensor axes) of the left arm [5]", |s, v| {
                 s.wrench_sensor.as_mut().unwrap()[0][5] = v
             }),
-            ("wrist wrench (torso axes) of arm 1 [1]", |s, v| {
+            ("wrist wrench (torso axes) of the right arm [1]", |s, v| {
                 s.wrench_torso.as_mut().unwrap()[1][1] = v
             }),
             ("internal force [2]", |s, v| s.internal.as_mut().unwrap()[2] = v),
@@ -742,13 +754,13 @@ mod tests {
             for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, huge, -huge] {
                 let mut s = sample(3);
                 set(&mut s, v);
-                let got = s.unloggable().unwrap_or_default();
+                let got = s.unloggable(&names).unwrap_or_default();
                 assert!(got.starts_with(what), "{what} = {v}: {got}");
             }
         }
         // A value at the bound is still logged.
         let mut s = sample(3);
         s.internal = Some([MAX_LOGGED_MAGNITUDE, -MAX_LOGGED_MAGNITUDE, 0.0]);
-        assert_eq!(s.unloggable(), None);
+        assert_eq!(s.unloggable(&names), None);
     }
 }

@@ -79,6 +79,15 @@ pub struct LogSample {
     pub internal: Option<[f64; 3]>,
 }
 
+/// The names a message about a sample's values uses.
+#[derive(Debug, Clone, Default)]
+pub struct SampleNames {
+    /// Each arm's name.
+    pub arms: [String; 2],
+    /// Each arm's joint names, in chain order.
+    pub joints: [Vec<String>; 2],
+}
+
 /// The largest magnitude a logged value may have. The encoders take norms, unit conversions and
 /// rotations of the values; below this bound every one of those stays finite (a square is at most
 /// 1e300, under `f64::MAX` ≈ 1.8e308), so no message ever holds `null`.
@@ -110,8 +119,9 @@ impl LogSample {
     }
 
     /// The first value that cannot be logged faithfully — not finite, or beyond
-    /// ±[`MAX_LOGGED_MAGNITUDE`] — as "what (= value)"; None when the whole sample can be.
-    pub fn unloggable(&self) -> Option<String> {
+    /// ±[`MAX_LOGGED_MAGNITUDE`] — as "what (= value)", naming arms and joints by `names`; None
+    /// when the whole sample can be.
+    pub fn unloggable(&self, names: &SampleNames) -> Option<String> {
         // The common case, checked without building any text: every value is fine.
         if self.all_loggable() {
             return None;
@@ -124,20 +134,30 @@ impl LogSample {
             })
         };
         let arms = |what: &str, v: &[JointValues; 2]| {
-            (0..2).find_map(|a| first(&format!("{what} of arm {a}"), v[a].as_slice()))
+            (0..2).find_map(|a| {
+                let values = v[a].as_slice();
+                let i = values.iter().position(|v| !loggable(*v))?;
+                let joint = names.joints[a]
+                    .get(i)
+                    .map_or_else(|| format!("{i}"), |n| format!("'{n}'"));
+                Some(format!(
+                    "{what} of joint {joint} of the {} arm (= {:?})",
+                    names.arms[a], values[i]
+                ))
+            })
         };
         let wrench = |what: &str, w: &Option<[[f64; 6]; 2]>| {
             w.as_ref()
-                .and_then(|w| (0..2).find_map(|a| first(&format!("{what} of arm {a}"), &w[a])))
+                .and_then(|w| (0..2).find_map(|a| first(&format!("{what} of the {} arm", names.arms[a]), &w[a])))
         };
         let pose = |what: &str, p: &Pose| {
             first(&format!("{what} position"), p.translation.vector.as_slice())
                 .or_else(|| first(&format!("{what} rotation"), p.rotation.matrix().as_slice()))
         };
         first("time", &[self.t])
-            .or_else(|| arms("joint position", &self.q))
-            .or_else(|| arms("joint velocity", &self.qd))
-            .or_else(|| self.joint_torque_nm.as_ref().and_then(|e| arms("joint effort", e)))
+            .or_else(|| arms("position", &self.q))
+            .or_else(|| arms("velocity", &self.qd))
+            .or_else(|| self.joint_torque_nm.as_ref().and_then(|e| arms("effort", e)))
             .or_else(|| pose("desired payload", &self.desired))
             .or_else(|| pose("actual payload", &self.actual))
             .or_else(|| wrench("wrist wrench (sensor axes)", &self.wrench_sensor))

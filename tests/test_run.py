@@ -205,6 +205,12 @@ def test_cli_refuses_a_repeated_key_instead_of_keeping_the_last(capsys, tmp_path
     assert main(["run", "paper-rmrc", "--no-progress", "--health", "max_tracking_error_m=0.1",
                  "--health", "max_tracking_error_m=0.2"]) == 2
     assert "--health: max_tracking_error_m is given twice" in capsys.readouterr().err
+    # A single-valued option given twice (argparse kept the last: only b.mcap was written).
+    with pytest.raises(SystemExit) as exit_:
+        main(["run", "paper-rmrc", "--no-progress", "--log", str(log), "--log", str(tmp_path / "b.mcap")])
+    assert exit_.value.code == 2
+    assert f"--log is given twice ({str(log)!r} and {str(tmp_path / 'b.mcap')!r}); give it once" in capsys.readouterr().err
+    assert not log.exists() and not (tmp_path / "b.mcap").exists()
 
 
 def test_cli_errors_name_the_flag_typed(capsys, tmp_path):

@@ -279,10 +279,31 @@ def _writable(out, overwrite: bool) -> bool:
     return True
 
 
+class _StoreOnce(argparse.Action):
+    """A single-valued option given twice is an error: argparse's own ``store`` keeps the last
+    one silently (``--log a.mcap --log b.mcap`` wrote only b.mcap)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = namespace.__dict__.setdefault("_given_once", {})
+        if self.dest in given:
+            parser.error(f"{option_string} is given twice ({given[self.dest]!r} and {values!r}); give it once")
+        given[self.dest] = values
+        setattr(namespace, self.dest, values)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bimanual", description="Coordinated dual-arm manipulation.")
     parser.add_argument("--version", action="version", version=f"bimanual {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
+    add_parser = sub.add_parser
+
+    def once_only(*args, **kwargs) -> argparse.ArgumentParser:
+        p = add_parser(*args, **kwargs)
+        p.register("action", None, _StoreOnce)  # the default action: single-valued options
+        p.register("action", "store", _StoreOnce)
+        return p
+
+    sub.add_parser = once_only
     p = sub.add_parser("humanoid", help="print the bundled humanoid model")
     p.set_defaults(func=_cmd_humanoid)
     p = sub.add_parser("scenarios", help="list the built-in scenarios")

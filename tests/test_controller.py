@@ -318,6 +318,8 @@ def test_a_loop_writes_the_same_log_a_run_does_and_an_interrupt_leaves_it_readab
         other.write(0.5, commands[0])
     with pytest.raises(bimanual.ArgumentTypeError, match="status: expected str, got int"):
         other.close(status=5)
+    with pytest.raises(bimanual.ArgumentError, match=r"status: a control character \('\\0'\)"):
+        other.close(status="done\0")
     other.close()
     # Ctrl-C in the loop: the with block closes the log, marked interrupted, readable.
     with pytest.raises(KeyboardInterrupt):

@@ -200,6 +200,16 @@ impl PyControllerLog {
     #[pyo3(signature = (status = None), text_signature = "(self, status='complete')")]
     fn close(&self, status: Option<&Bound<'_, PyAny>>) -> PyResult<Option<String>> {
         let status = convert::opt(status, |v| convert::text(v, "status"))?;
+        // Readers show the status as one line of text (`bimanual info`, Foxglove's metadata).
+        if let Some(c) = status.as_deref().and_then(|s| s.chars().find(|c| c.is_control())) {
+            return Err(error(
+                Kind::Argument,
+                format!(
+                    "status: a control character ({:?}) cannot be a log's status; give plain text",
+                    c
+                ),
+            ));
+        }
         self.finish(status.as_deref().unwrap_or("complete"))
     }
 

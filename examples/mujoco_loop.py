@@ -221,8 +221,10 @@ def main(argv=None) -> dict:
     wrench_sensor = np.empty((steps, 2, 6))            # [f N; τ N·m], each sensor's axes
     sensor_mat = np.empty((steps, 2, 3, 3))            # world_from_sensor rotations
     t_bimanual = t_mujoco = 0.0
-    # The log of the loop, if asked: measured joints and the MuJoCo payload each period. Closed
-    # "interrupted" when the loop stops on an exception (Ctrl-C included), readable either way.
+    # The log of the loop, if asked: measured joints each period and the MuJoCo payload at the
+    # log's payload rate (100 Hz by default; log_rate_hz={"payload": None} for every period).
+    # Closed "interrupted" when the loop stops on an exception (Ctrl-C included), readable
+    # either way.
     log = controller.open_log(args.log) if args.log else None
     loop_start = time.perf_counter()
     try:

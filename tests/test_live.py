@@ -247,6 +247,38 @@ def test_a_client_that_stops_reading_is_disconnected_after_the_run():
         _read_until_closed(ws, got, timeout_s=10.0)  # returns once the server has let go
 
 
+def test_a_viewer_there_at_the_end_sees_the_runs_last_instant():
+    # A review: samples nobody watches never reach the writer, and the end of the log re-sent
+    # the last one the writer had (mid-run, when the first viewer left) to a viewer there at
+    # the end: the 3D view jumped back to t = 0.5 s of a 1 s run.
+    import threading
+
+    sim = Simulation(None, short(1.0), level="velocity", engine="kinematic", live=True, live_port=0)
+    with connect(sim.live_port) as ws:
+        first = Client(ws)
+        first.subscribe("/joint_states", "/tf", "/robot_description")
+        first.receive(lambda got: any(t == "/robot_description" for t, _, _ in got))
+        sim.advance(50)
+        first.receive(lambda got: sum(t == "/joint_states" for t, _, _ in got) >= 50)
+    while not sim.done:  # nobody watching
+        sim.advance(100)
+    with connect(sim.live_port) as ws:
+        late = Client(ws)
+        topics = ("/joint_states", "/tf", "/payload/actual", "/tracking_error")
+        late.subscribe(*topics, "/robot_description")
+        late.receive(lambda got: any(t == "/robot_description" for t, _, _ in got))
+        got: list = []
+        reader = threading.Thread(target=_read_until_closed, args=(ws, got))
+        reader.start()
+        sim.finish_log("complete")
+        reader.join(timeout=15)
+        assert not reader.is_alive(), "the server never closed the connection"
+    start = 1_767_225_600_000_000_000  # the log epoch (bimanual.logs.LOG_EPOCH_NS)
+    for topic in topics:
+        times = [t - start for sub, t in got if late.subscribed[sub] == topic]
+        assert times == [1_000_000_000], (topic, times)
+
+
 def test_decimated_topics_keep_the_files_phase_when_a_client_joins_late():
     # /tf goes out at 50 Hz: on multiples of 20 ms, as in a file, whenever the client joined
     # (an unwatched live view skips samples, and counting only what it kept shifted the phase).

@@ -327,7 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "step, also GROUP=full), payload (default 100) or tf (default 50); repeatable")
     p.add_argument("--log-compression", choices=["zstd", "lz4", "none"], default="zstd",
                    help="the log's chunk compression: zstd (smallest, default), lz4 or none (the least CPU, "
-                        "twice the bytes)")
+                        "1.8 times the bytes)")
     p.add_argument("--live", action="store_true",
                    help="serve the run live to the Foxglove app (ws://127.0.0.1:8765; Open connection → Foxglove WebSocket)")
     p.add_argument("--live-host", metavar="HOST", help="interface the live view binds (default 127.0.0.1, this machine only)")

@@ -125,22 +125,24 @@ class LogData:
     q: np.ndarray
     qd: np.ndarray
     effort: np.ndarray
-    #: (K, 4, 4) desired and actual torso_from_payload.
+    #: (P, 4, 4) desired and actual torso_from_payload, at ``payload_time_s`` (P of them).
     payload_desired: np.ndarray
     payload_actual: np.ndarray
-    #: (K, 3) position error (mm) and (K, 3) x-y-z Euler error (deg).
+    #: (P, 3) position error (mm) and (P, 3) x-y-z Euler error (deg), at ``payload_time_s``.
     error_mm: np.ndarray
     error_euler_xyz_deg: np.ndarray
-    #: (K, 2, 6) wrist [f; τ] in sensor and torso axes, or None without physics.
+    #: (W, 2, 6) wrist [f; τ] in sensor and torso axes at ``wrench_time_s``, or None without
+    #: physics.
     wrench_sensor: np.ndarray | None = None
     wrench_torso: np.ndarray | None = None
-    #: (K, 3) squeeze, internal force and moment, or None without physics.
+    #: (W, 3) squeeze, internal force and moment at ``wrench_time_s``, or None without physics.
     internal: np.ndarray | None = None
     #: /tf message times (s) and the number of transforms in each.
     tf_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     #: Times (s) of the payload topics (``payload_*``, ``error_*``) and of the wrench topics
-    #: (``wrench_*``, ``internal``), which may be logged at their own rates (``log_rate_hz``);
-    #: equal to ``time_s`` at the default rates.
+    #: (``wrench_*``, ``internal``), which may be logged at their own rates (``log_rate_hz``).
+    #: At the default rates ``wrench_time_s`` equals ``time_s`` (every control step) and
+    #: ``payload_time_s`` is every 10th of a 1 kHz run's times (100 Hz) and its last.
     payload_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     wrench_time_s: np.ndarray | None = None
 

@@ -1,5 +1,5 @@
 //! Runs one scenario repeatedly, for profiling (perf, callgrind) either engine, optionally with
-//! a full-rate log compressed as given (the file goes to the temp directory):
+//! a log at the default rates compressed as given (the file goes to the temp directory):
 //! `cargo run --release -p bimanual-sim --example profile_run -- [LEVEL] [kinematic|rapier] [RUNS] [zstd|lz4|none]
 //! [GROUP=HZ,...]` (the last, log rates as `--log-rate` takes them, e.g. `payload=full,tf=10`)
 

@@ -242,6 +242,9 @@ pub struct RunLog {
     watchers: Option<live::Watchers>,
     /// The arms' and joints' names, for saying which value could not be logged.
     names: SampleNames,
+    /// The last sample if nobody watched it (a live view alone): sent at the end all the same,
+    /// so that a viewer there at the end sees the run's last instant, not an older one.
+    unwatched_last: Option<(u64, LogSample)>,
 }
 
 fn log_error(e: impl std::fmt::Display) -> SimError {
@@ -343,6 +346,7 @@ impl RunLog {
             stopped: None,
             watchers,
             names,
+            unwatched_last: None,
         })
     }
 
@@ -427,8 +431,10 @@ impl RunLog {
         let index = self.pushed;
         self.pushed += 1;
         if self.watchers.as_ref().is_some_and(|w| !w.anyone()) {
+            self.unwatched_last = Some((index, sample));
             return Ok(());
         }
+        self.unwatched_last = None;
         self.batch.push((index, sample));
         let span = sample.t - self.batch[0].1.t;
         if self.batch.len() >= BATCH_SAMPLES || span >= BATCH_SPAN_S || self.pace.is_some() {
@@ -443,6 +449,15 @@ impl RunLog {
         if self.failed.is_none() && self.tx.is_some() {
             self.send_batch();
         }
+    }
+
+    /// Hands the writer every sample still to send, the run's last one included even if nobody
+    /// watched it: the log is about to end.
+    fn flush_last(&mut self) {
+        if let Some(last) = self.unwatched_last.take() {
+            self.batch.push(last);
+        }
+        self.flush();
     }
 
     /// Hands the samples so far to the writer, going on in an emptied batch from the pool made
@@ -484,7 +499,7 @@ impl RunLog {
     /// A log that stopped at a non-finite value is finished and moved into place all the same;
     /// the error then says so and where it is.
     pub fn finish(mut self, mut result: BTreeMap<String, String>) -> Result<Option<PathBuf>, SimError> {
-        self.flush();
+        self.flush_last();
         if let Some(failed) = self.failed.take() {
             return Err(log_error(failed));
         }
@@ -533,7 +548,7 @@ impl RunLog {
 impl Drop for RunLog {
     fn drop(&mut self) {
         // Dropped without finish (a panic upstream): still close the file properly.
-        self.flush();
+        self.flush_last();
         if let Some(tx) = self.tx.take() {
             let mut meta = BTreeMap::new();
             meta.insert("status".to_string(), "aborted".to_string());
@@ -738,7 +753,7 @@ mod tests {
             ("effort of joint 'right_j7' of the right arm", |s, v| {
                 s.joint_torque_nm.as_mut().unwrap()[1][6] = v
             }),
-            ("desired payload rotation", |s, v| {
+            ("desired payload rotation [0]", |s, v| {
                 s.desired.rotation = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_element(v))
             }),
             ("actual payload position [2]", |s, v| s.actual.translation.vector.z = v),
@@ -755,7 +770,7 @@ mod tests {
                 let mut s = sample(3);
                 set(&mut s, v);
                 let got = s.unloggable(&names).unwrap_or_default();
-                assert!(got.starts_with(what), "{what} = {v}: {got}");
+                assert_eq!(got, format!("{what} (= {v:?})"));
             }
         }
         // A value at the bound is still logged.

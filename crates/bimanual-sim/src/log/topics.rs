@@ -39,8 +39,8 @@ pub struct LogRates {
 impl Default for LogRates {
     /// Joints and wrenches at the control rate (what a controller or a force analysis needs
     /// sample by sample); the payload topics at 100 Hz and the 3D view at 50 Hz, which show a
-    /// smooth motion as well and cost a fifth of a full-rate log's bytes and CPU time (the
-    /// run's own result has every sample).
+    /// smooth motion as well, for a fifth fewer bytes than a log of every group at full rate
+    /// (the run's own result has every sample).
     fn default() -> Self {
         LogRates {
             joints_hz: None,
@@ -130,6 +130,21 @@ impl Every {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_topic_takes_its_groups_rate() {
+        let e = Every {
+            joints: 2,
+            wrenches: 3,
+            payload: 5,
+            tf: 7,
+        };
+        assert_eq!(e.of(JOINTS), 2);
+        assert_eq!([e.of(WRENCH[0]), e.of(WRENCH[1]), e.of(INTERNAL)], [3; 3]);
+        assert_eq!([e.of(DESIRED), e.of(ACTUAL), e.of(ERROR)], [5; 3]);
+        assert_eq!([e.of(TF), e.of(SCENE)], [7; 2]);
+        assert_eq!(e.of(DESCRIPTION), 1, "written once, at the start");
+    }
 
     #[test]
     fn rates_become_whole_steps_and_bad_ones_are_named() {

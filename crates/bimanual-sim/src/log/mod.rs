@@ -163,6 +163,16 @@ impl LogOptions {
     }
 }
 
+impl LogContext {
+    /// The arms' and joints' names, as messages about a sample's values use them.
+    fn sample_names(&self) -> SampleNames {
+        SampleNames {
+            arms: self.arm_names.clone(),
+            joints: self.joint_names.clone(),
+        }
+    }
+}
+
 /// What the log needs to know about the run, once.
 #[derive(Debug, Clone)]
 pub struct LogContext {
@@ -297,10 +307,7 @@ impl RunLog {
         context: LogContext,
         tree: TfTree,
     ) -> Result<RunLog, SimError> {
-        let names = SampleNames {
-            arms: context.arm_names.clone(),
-            joints: context.joint_names.clone(),
-        };
+        let names = context.sample_names();
         let every = options.rates.every(context.control_rate_hz);
         let live_port = live.as_ref().map(Live::port);
         let watchers = if file.is_none() {
@@ -738,11 +745,7 @@ mod tests {
 
     #[test]
     fn every_field_of_a_sample_is_checked_before_it_is_logged() {
-        let c = context();
-        let names = SampleNames {
-            arms: c.arm_names.clone(),
-            joints: c.joint_names.clone(),
-        };
+        let names = context().sample_names();
         assert_eq!(sample(3).unloggable(&names), None);
         let huge = 2.0 * MAX_LOGGED_MAGNITUDE;
         type Set = fn(&mut LogSample, f64);

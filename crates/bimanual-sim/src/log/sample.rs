@@ -80,7 +80,7 @@ pub struct LogSample {
 }
 
 /// The names a message about a sample's values uses.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct SampleNames {
     /// Each arm's name.
     pub arms: [String; 2],

@@ -371,3 +371,41 @@ def test_a_log_closed_before_its_first_sample_reads_as_no_samples(tmp_path):
     assert data.payload_desired.shape == (0, 4, 4)
     assert data.joint_names[0] == "left_j1" and len(data.joint_names) == 14
     assert data.result["status"] == "complete" and data.result["samples"] == "0"
+
+
+def _speed_limits() -> np.ndarray:
+    robot = bimanual.Robot.humanoid()
+    return np.array([robot.arm(name).velocity_limits for name in ("left", "right")])
+
+
+def test_an_rmac_command_never_moves_a_joint_faster_than_its_limit():
+    # A review: a glitched velocity reading (1e4 rad/s), a reset at 1e6 rad/s or a streamed twist
+    # of 1e6 m/s gave a command whose q was radians from the last one after a 1 ms period,
+    # while its q̇ was limited: q followed the unlimited acceleration.
+    limits = _speed_limits()
+    c = bimanual.Controller("paper-rmrc", level="acceleration", feedback="measured")
+    q0 = np.array([c.initial_q[n] for n in c.arm_names])
+    dt = c.period_s
+
+    def moved(cmd, q_before):
+        return np.abs(np.asarray(cmd.q) - q_before) / (limits * dt)
+
+    c.reset(q0)
+    c.step(0.0, q=q0, qd=np.zeros((2, 7)))
+    spike = np.zeros((2, 7))
+    spike[0, 0] = 1e4
+    before = np.array(c.step(0.001, q=q0, qd=np.zeros((2, 7))).q)
+    cmd = c.step(0.002, q=before, qd=spike)
+    assert moved(cmd, before).max() <= 1 + 1e-9
+    assert np.all(np.abs(cmd.qd) <= limits * (1 + 1e-12))
+
+    c.reset(q0, qd=np.full((2, 7), 1e6))
+    cmd = c.step(0.0)
+    assert moved(cmd, q0).max() <= 1 + 1e-9
+
+    pose = c.trajectory.sample(0.0)["pose"]
+    c.reset(q0, payload_pose=pose)
+    c.step(0.0, payload_pose=pose)
+    before = np.array(c.step(0.001, payload_pose=pose).q)
+    cmd = c.step(0.002, payload_pose=pose, payload_twist=[1e6, 0, 0, 0, 0, 0])
+    assert moved(cmd, before).max() <= 1 + 1e-9

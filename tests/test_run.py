@@ -282,9 +282,14 @@ def _short(duration_s: float = 1.0) -> bimanual.Scenario:
     return bimanual.Scenario.from_string(text, source="short.toml")
 
 
+# The paper's open-loop resolution at 5 Hz: 5.3 mm of tracking error and 0.93 mm of closed-chain
+# residual (Euler's rule over 0.2 s periods), against limits of 2 mm and 0.5 mm.
+COARSE = dict(control_rate_hz=5.0, open_loop=True, health={"max_tracking_error_m": 2e-3, "max_residual_m": 5e-4})
+
+
 def test_a_run_that_cannot_track_fails_loudly_with_time_arm_and_quantity():
     with pytest.raises(bimanual.SimulationError) as info:
-        bimanual.run("paper-rmrc", control_rate_hz=5.0, progress=False)
+        bimanual.run("paper-rmrc", **COARSE, progress=False)
     e = info.value
     assert 0 < e.time_s < 10
     assert e.quantity in ("tracking_error_m", "tracking_error_rad", "residual_m", "residual_rad")
@@ -293,7 +298,7 @@ def test_a_run_that_cannot_track_fails_loudly_with_time_arm_and_quantity():
 
 
 def test_a_lenient_run_records_its_violations_in_the_result_and_the_summary():
-    r = bimanual.run("paper-rmrc", control_rate_hz=5.0, strict=False, progress=False)
+    r = bimanual.run("paper-rmrc", **COARSE, strict=False, progress=False)
     assert len(r) == 51 and r.violations == r.summary().violations
     by = {(v["quantity"], v["arm"]) for v in r.violations}
     assert ("tracking_error_m", "left") in by and ("residual_m", None) in by
@@ -306,7 +311,10 @@ def test_a_lenient_run_records_its_violations_in_the_result_and_the_summary():
 
 def test_health_thresholds_are_settable_and_checked():
     loose = {k: float("inf") for k in ("max_tracking_error_m", "max_tracking_error_rad", "max_residual_m", "max_residual_rad")}
-    assert bimanual.run("paper-rmrc", control_rate_hz=5.0, health=loose, progress=False).violations == ()
+    assert bimanual.run("paper-rmrc", **{**COARSE, "health": loose}, progress=False).violations == ()
+    # Gains the rate cannot hold are refused before the run, not found out by a health limit.
+    with pytest.raises(bimanual.ArgumentError, match=r"velocity_kp_per_s = 50 /s at the control rate 5 Hz"):
+        bimanual.run("paper-rmrc", control_rate_hz=5.0, progress=False)
     with pytest.raises(bimanual.ArgumentError, match='health: "speed" is not a health threshold'):
         bimanual.run(_short(), health={"speed": 1.0}, progress=False)
     with pytest.raises(bimanual.ArgumentError, match="max_residual_m: must be positive"):
@@ -349,9 +357,10 @@ def test_record_modes_bound_memory_and_keep_the_summary_exact():
 def test_cli_reports_health_failures_and_violations(capsys):
     from bimanual.cli import main
 
-    assert main(["run", "paper-rmrc", "--rate", "5", "--no-progress"]) == 2
+    coarse = ["--rate", "5", "--open-loop", "--health", "max_tracking_error_m=0.002"]
+    assert main(["run", "paper-rmrc", *coarse, "--no-progress"]) == 2
     assert "SimulationError" in capsys.readouterr().err
-    assert main(["run", "paper-rmrc", "--rate", "5", "--no-progress", "--no-strict"]) == 1
+    assert main(["run", "paper-rmrc", *coarse, "--no-progress", "--no-strict"]) == 1
     out = capsys.readouterr()
     assert "health violations (" in out.out and "exceeded" in out.err
     assert main(["run", "paper-rmrc", "--no-progress", "--record", "summary",
@@ -484,7 +493,7 @@ def test_a_failed_simulation_goes_no_further(engine):
     # A review: after a failure each advance stepped the failed world on, recorded samples past
     # the failure and failed again later, so the result mixed both sides of it.
     sim = bimanual._core.Simulation(None, bimanual.Scenario.load("paper-rmrc"), level="velocity", engine=engine,
-                                    control_rate_hz=5.0)
+                                    **COARSE)
     with pytest.raises(bimanual.SimulationError) as failure:
         sim.advance(10_000)
     steps = sim.steps_done

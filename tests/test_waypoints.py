@@ -60,3 +60,14 @@ def test_waypoint_motions_are_tracked_at_every_level(level):
 def test_bad_waypoints_name_the_key(edit, message):
     with pytest.raises(bimanual.ScenarioError, match=message):
         bimanual.Scenario.from_string(WAYPOINTS.replace(*edit))
+
+
+def test_waypoints_closer_than_a_microsecond_are_refused_not_sampled_to_nan():
+    # A review: 1e-300 s apart, samples were NaN with no error (the pieces divide by Δt⁵).
+    poses = np.stack([np.eye(4)] * 3)
+    poses[1, 0, 3], poses[2, 0, 3] = 0.1, 0.2
+    for gap in (1e-300, 1e-12, 9.9e-7):
+        with pytest.raises(bimanual.ArgumentError, match=r"waypoint 1 at .* s after the one before, closer than 1e-6 s"):
+            bimanual.PayloadTrajectory.waypoints([0.0, gap, 1.0], poses)
+    sampled = bimanual.PayloadTrajectory.waypoints([0.0, 1e-6, 1.0], poses).sample(np.array([5e-7, 0.5]))
+    assert all(np.isfinite(v).all() for v in sampled.values())

@@ -154,7 +154,77 @@ impl Default for Gains {
     }
 }
 
+/// A feedback gain at which a controller's discrete error dynamics diverge at its control
+/// period ([`Gains::unstable_at`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UnstableGain {
+    /// The gain's field name in [`Gains`].
+    pub gain: &'static str,
+    /// Its value (the field's unit).
+    pub value: f64,
+    /// The largest value of the gain at which the error no longer grows, with the period and the
+    /// other gains as given.
+    pub largest_stable: f64,
+    /// The condition it breaks, e.g. `"K_p Δt ≤ 2"`.
+    pub condition: &'static str,
+}
+
 impl Gains {
+    /// The first gain with which `level`'s error dynamics grow from step to step at the control
+    /// period `dt_s`, or None. Each law's update of a small error is linear:
+    ///
+    /// - RMRC: `e ← (1 − K_p Δt) e`, bounded iff `K_p Δt ≤ 2`;
+    /// - RMAC: `(e, ė) ← A (e, ė)` with the period's constant-acceleration update,
+    ///   `A = [[1 − K_p Δt²/2, Δt − K_d Δt²/2], [−K_p Δt, 1 − K_d Δt]]`, whose eigenvalues lie in
+    ///   the closed unit disc iff `K_d Δt ≤ 2` and `K_p Δt ≤ 2 K_d` (Jury's conditions on
+    ///   `det A = 1 − K_d Δt + K_p Δt²/2`, `tr A = 2 − K_d Δt − K_p Δt²/2`); the null-space
+    ///   joint rates `← (1 − k_n Δt)`, bounded iff `k_n Δt ≤ 2`.
+    ///
+    /// RMPC has no feedback gain. The bounds are exact for the controller's own command state
+    /// ([`Feedback::Commanded`]) and for measured joints that follow the command; a plant with
+    /// its own lag (a physics engine, a robot) may need more margin.
+    pub fn unstable_at(&self, level: Level, dt_s: f64) -> Option<UnstableGain> {
+        // Relative slack so that a gain exactly at a bound (40 /s at 20 Hz) is not refused for
+        // the rounding of K Δt.
+        let over = |product: f64, bound: f64| product > bound * (1.0 + 1e-12);
+        let h = dt_s;
+        match level {
+            Level::Position => None,
+            Level::Velocity => over(self.velocity_kp_per_s * h, 2.0).then(|| UnstableGain {
+                gain: "velocity_kp_per_s",
+                value: self.velocity_kp_per_s,
+                largest_stable: 2.0 / h,
+                condition: "K_p Δt ≤ 2",
+            }),
+            Level::Acceleration => {
+                if over(self.acceleration_kd_per_s * h, 2.0) {
+                    Some(UnstableGain {
+                        gain: "acceleration_kd_per_s",
+                        value: self.acceleration_kd_per_s,
+                        largest_stable: 2.0 / h,
+                        condition: "K_d Δt ≤ 2",
+                    })
+                } else if over(self.acceleration_kp_per_s2 * h, 2.0 * self.acceleration_kd_per_s) {
+                    Some(UnstableGain {
+                        gain: "acceleration_kp_per_s2",
+                        value: self.acceleration_kp_per_s2,
+                        largest_stable: 2.0 * self.acceleration_kd_per_s / h,
+                        condition: "K_p Δt ≤ 2 K_d",
+                    })
+                } else if over(self.null_damping_per_s * h, 2.0) {
+                    Some(UnstableGain {
+                        gain: "null_damping_per_s",
+                        value: self.null_damping_per_s,
+                        largest_stable: 2.0 / h,
+                        condition: "k_n Δt ≤ 2",
+                    })
+                } else {
+                    None
+                }
+            }
+        }
+    }
+
     /// All gains zero: the payload motion resolved with no correction of integration drift.
     pub fn open_loop() -> Self {
         Gains {
@@ -453,14 +523,18 @@ impl<const N: usize> ArmController<N> {
 
     /// Restarts the controller from the joint state `q` (rad, within the limits), `qd` (rad/s):
     /// the command becomes that state with zero acceleration and the null-space ramp starts
-    /// again.
+    /// again. A `qd` above a joint's speed limit is scaled down, all joints alike, to the limits.
     pub fn reset(&mut self, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> Result<(), KinematicsError> {
         self.chain.check_within_limits("q", q.as_slice(), 1e-9)?;
         self.chain.check_q("qd", qd.as_slice())?;
         self.v_min = smallest_direction(&self.chain, q)?;
+        // The command never exceeds a speed limit: a faster measured state is taken scaled down
+        // to the limits, as every step's command is.
+        let mut qd = *qd;
+        limit_speed(&mut qd, &self.speed);
         self.command = ArmCommand {
             q: *q,
-            qd: *qd,
+            qd,
             qdd: SVector::zeros(),
         };
         self.elapsed_s = 0.0;
@@ -682,7 +756,12 @@ impl<const N: usize> ArmController<N> {
         }
         let mut q_new = q_cmd + qd_cmd * dt + qdd * (0.5 * dt * dt);
         let mut qd_new = qd_cmd + qdd * dt;
-        info.velocity_saturated |= limit_speed(&mut qd_new, &self.speed);
+        if limit_speed(&mut qd_new, &self.speed) {
+            info.velocity_saturated = true;
+            // The position follows the limited rates (the constant acceleration that reaches
+            // them), not the unlimited q̈, which would move q faster than any joint may.
+            q_new = q_cmd + (qd_cmd + qd_new) * (0.5 * dt);
+        }
         info.position_saturated = self.clamp_position(&mut q_new, &mut qd_new);
         let qdd_applied = (qd_new - qd_cmd) / dt;
         self.command = ArmCommand {

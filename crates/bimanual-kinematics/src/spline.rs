@@ -12,6 +12,8 @@ use crate::trajectory::{MotionState, euler_xyz_rates};
 
 /// Most waypoints a path may have.
 pub const MAX_WAYPOINTS: usize = 1_000_000;
+/// Smallest time between two waypoints (s): the pieces between them scale as 1/Δt⁵.
+pub const MIN_WAYPOINT_SPACING_S: f64 = 1e-6;
 
 /// A smooth path through timed poses.
 #[derive(Debug, Clone, PartialEq)]
@@ -102,6 +104,15 @@ impl SplinePose {
                 times_s[k - 1]
             ));
         }
+        // The quintic pieces divide by Δt⁵: at 1e-300 s apart that overflows to NaN, and closer
+        // than a microsecond no controller samples the piece anyway.
+        if let Some(k) = (1..n).find(|&k| times_s[k] - times_s[k - 1] < MIN_WAYPOINT_SPACING_S) {
+            return Err(format!(
+                "waypoint {k} at {:?} s is {:?} s after the one before, closer than {MIN_WAYPOINT_SPACING_S:?} s",
+                times_s[k],
+                times_s[k] - times_s[k - 1]
+            ));
+        }
         let mut rates = vec![[Vector3::zeros(); 2]; n];
         let mut accelerations = vec![[Vector3::zeros(); 2]; n];
         for (part, source) in [positions_m, euler_rad].into_iter().enumerate() {
@@ -115,6 +126,16 @@ impl SplinePose {
                     accelerations[k][part][axis] = m[k];
                 }
             }
+        }
+        if let Some(k) = (0..n).find(|&k| {
+            !rates[k]
+                .iter()
+                .chain(&accelerations[k])
+                .all(|v| v.iter().all(|x| x.is_finite()))
+        }) {
+            return Err(format!(
+                "the spline's rate or acceleration at waypoint {k} is not finite (waypoints too close for their distance)"
+            ));
         }
         let at = |k: usize| {
             let e = euler_rad[k];

@@ -844,3 +844,113 @@ fn with_eight_joints_a_joint_at_its_speed_limit_leaves_the_self_motion_to_the_ot
         assert!(e.amax() < 1e-9, "{level:?}: hand moved by {e}");
     }
 }
+
+/// The largest eigenvalue modulus of RMAC's error update over one period (the matrix the
+/// stability bound of `Gains::unstable_at` is derived from), from nalgebra's eigenvalues.
+fn rmac_spectral_radius(kp: f64, kd: f64, h: f64) -> f64 {
+    let a = nalgebra::Matrix2::new(1.0 - 0.5 * kp * h * h, h - 0.5 * kd * h * h, -kp * h, 1.0 - kd * h);
+    a.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max)
+}
+
+#[test]
+fn the_gain_bounds_are_where_the_error_update_leaves_the_unit_disc() {
+    let h = 0.01;
+    let mut rng = SplitMix64::new(7);
+    let mut seen = [0usize; 2];
+    for _ in 0..20_000 {
+        let gains = Gains {
+            acceleration_kp_per_s2: rng.range(0.0, 3000.0),
+            acceleration_kd_per_s: rng.range(0.0, 300.0),
+            null_damping_per_s: 0.0,
+            ..Gains::default()
+        };
+        let rho = rmac_spectral_radius(gains.acceleration_kp_per_s2, gains.acceleration_kd_per_s, h);
+        // Clear of the boundary (the radius moves like a square root near a double root).
+        if (rho - 1.0).abs() < 1e-6 {
+            continue;
+        }
+        let refused = gains.unstable_at(Level::Acceleration, h).is_some();
+        assert_eq!(refused, rho > 1.0, "{gains:?}: spectral radius {rho}");
+        seen[refused as usize] += 1;
+    }
+    assert!(seen[0] > 1000 && seen[1] > 1000, "{seen:?}");
+    // RMRC and the null-space damping: one factor each, 1 − K Δt.
+    for (kp, refused) in [(199.0, false), (200.0, false), (201.0, true)] {
+        let g = Gains {
+            velocity_kp_per_s: kp,
+            ..Gains::default()
+        };
+        assert_eq!(g.unstable_at(Level::Velocity, h).is_some(), refused, "K_p {kp}");
+        assert_eq!(g.unstable_at(Level::Position, h), None);
+    }
+    let g = Gains {
+        null_damping_per_s: 201.0,
+        ..Gains::default()
+    };
+    let u = g.unstable_at(Level::Acceleration, h).unwrap();
+    assert_eq!((u.gain, u.largest_stable), ("null_damping_per_s", 200.0));
+    // Exactly at a bound (K_d Δt = 2 at 20 Hz with the defaults) is kept; open loop never refused.
+    assert_eq!(Gains::default().unstable_at(Level::Acceleration, 0.05), None);
+    assert_eq!(Gains::open_loop().unstable_at(Level::Acceleration, 10.0), None);
+    let u = Gains::default().unstable_at(Level::Velocity, 0.05).unwrap();
+    assert_eq!(u.gain, "velocity_kp_per_s");
+    assert!((u.largest_stable - 40.0).abs() < 1e-12);
+}
+
+/// The pose error after `steps` periods of `dt` holding a target 1 mm beside the start, the
+/// controller on its own command (an ideal plant), relative to that 1 mm.
+fn error_growth(level: Level, gains: Gains, dt: f64, steps: usize) -> f64 {
+    let arm = humanoid_arm("left");
+    let q0 = SVector::<f64, 7>::from([0.2, 0.3, -0.4, 1.0, 0.5, -0.2, 0.1]);
+    let mut target = arm.fk(q0.as_slice()).unwrap();
+    target.translation.vector.x += 1e-3;
+    let hold = rest(target);
+    let targets = HandTargets {
+        start: hold,
+        mid: hold,
+        end: hold,
+    };
+    let mut settings = ControlSettings::new(level);
+    settings.null_space = NullSpace::None;
+    settings.gains = gains;
+    let mut c = ArmController::<7>::new(&arm, &q0).unwrap();
+    let (mut q, mut qd) = (q0, SVector::zeros());
+    for _ in 0..steps {
+        c.step(&settings, &targets, &q, &qd, dt).unwrap();
+        q = c.command().q;
+        qd = c.command().qd;
+    }
+    pose_error(&target, &arm.fk(q.as_slice()).unwrap()).norm() / 1e-3
+}
+
+#[test]
+fn the_controller_error_decays_inside_the_gain_bounds_and_grows_outside() {
+    let h = 0.01;
+    let rmrc = |kp: f64| Gains {
+        velocity_kp_per_s: kp,
+        ..Gains::default()
+    };
+    let rmac = |kp: f64, kd: f64| Gains {
+        acceleration_kp_per_s2: kp,
+        acceleration_kd_per_s: kd,
+        null_damping_per_s: 0.0,
+        ..Gains::default()
+    };
+    // (level, gains inside, gains outside, periods): |1 − K_p Δt| = 0.9 against 1.1; K_d Δt =
+    // 1.9 against 2.1 (eigenvalues −0.90 against −1.10); K_p Δt = 1.8 K_d against 2.2 K_d
+    // (|λ| = 0.9975 against 1.0025).
+    for (level, inside, outside, steps) in [
+        (Level::Velocity, rmrc(190.0), rmrc(210.0), 40),
+        (Level::Acceleration, rmac(1000.0, 190.0), rmac(1000.0, 210.0), 60),
+        (Level::Acceleration, rmac(900.0, 5.0), rmac(1100.0, 5.0), 1500),
+    ] {
+        assert!(inside.unstable_at(level, h).is_none());
+        assert!(outside.unstable_at(level, h).is_some());
+        let (kept, grown) = (
+            error_growth(level, inside, h, steps),
+            error_growth(level, outside, h, steps),
+        );
+        assert!(kept < 0.1, "{level:?} {inside:?}: error ×{kept}");
+        assert!(grown > 5.0, "{level:?} {outside:?}: error ×{grown}");
+    }
+}

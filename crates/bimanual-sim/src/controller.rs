@@ -47,6 +47,52 @@ pub struct Target {
     pub streamed: bool,
 }
 
+/// Refuses gains with which the controllers' error would grow every control period (a run
+/// would otherwise fail later, on a health limit, without saying why).
+fn check_gains(setup: &Setup) -> Result<(), SimError> {
+    let (settings, dt) = (&setup.settings, setup.control_period_s);
+    let Some(u) = settings.gains.unstable_at(settings.level, dt) else {
+        return Ok(());
+    };
+    let unit = match u.gain {
+        "acceleration_kp_per_s2" => "/s²",
+        _ => "/s",
+    };
+    // The bound on the gain is `bound / Δt`, so the rate must be at least `value / bound`.
+    let bound = u.largest_stable * dt;
+    let remedy = if bound > 0.0 {
+        format!(
+            "lower it to at most {} {unit} (scenario [control] {}) or raise the control rate to at least {} Hz",
+            short(u.largest_stable),
+            u.gain,
+            short(u.value / bound)
+        )
+    } else {
+        // K_p with K_d = 0: the constant-acceleration update grows at every rate.
+        String::from("it needs acceleration_kd_per_s > 0 at any rate")
+    };
+    Err(SimError::Setup(format!(
+        "control gain {} = {} {unit} at the control rate {} Hz (Δt = {dt} s) breaks {}: {}'s error would grow \
+         every control period; {remedy}",
+        u.gain,
+        u.value,
+        short(1.0 / dt),
+        u.condition,
+        settings.level.acronym(),
+    )))
+}
+
+/// `x` to six significant digits, without trailing zeros (40, 333.333).
+fn short(x: f64) -> String {
+    let digits = (5 - x.abs().log10().floor() as i32).clamp(0, 17) as usize;
+    let text = format!("{x:.digits$}");
+    if text.contains('.') {
+        text.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        text
+    }
+}
+
 fn control_error(names: &[String; 2], t: f64, (i, error): (usize, KinematicsError)) -> SimError {
     SimError::Control {
         time_s: t,
@@ -58,6 +104,7 @@ fn control_error(names: &[String; 2], t: f64, (i, error): (usize, KinematicsErro
 impl Controller {
     /// A controller ready to step from the setup's initial posture at t = 0.
     pub fn new(setup: Setup) -> Result<Controller, SimError> {
+        check_gains(&setup)?;
         let coordinator = Coordinator::new(
             [&setup.chains[0], &setup.chains[1]],
             setup.grasp,

@@ -21,15 +21,41 @@ fn run(scenario: &Scenario, options: RunOptions, engine: EngineKind) -> Result<S
     Ok(built.runner.summary())
 }
 
+/// The paper's open-loop resolution at 5 Hz (5.3 mm of tracking error, 0.93 mm of closed-chain
+/// residual on the kinematic engine) against limits of 2 mm and 0.5 mm: a run that cannot track.
+fn coarse() -> RunOptions {
+    let mut options = RunOptions {
+        control_rate_hz: Some(5.0),
+        open_loop: true,
+        ..RunOptions::new(Level::Velocity)
+    };
+    options.health.max_tracking_error_m = 2e-3;
+    options.health.max_residual_m = 5e-4;
+    options
+}
+
 #[test]
-fn a_control_rate_far_too_low_fails_on_both_engines_with_time_arm_and_quantity() {
+fn gains_the_control_rate_cannot_hold_are_refused_before_the_run() {
+    let options = RunOptions {
+        control_rate_hz: Some(5.0),
+        ..RunOptions::new(Level::Velocity)
+    };
+    let robot = humanoid::robot().unwrap();
+    match build(&robot, &scenario(|t| t), &RunConfig::new(options, EngineKind::Kinematic)) {
+        Err(SimError::Setup(m)) => assert!(
+            m.starts_with("control gain velocity_kp_per_s = 50 /s at the control rate 5 Hz (Δt = 0.2 s) breaks K_p Δt ≤ 2")
+                && m.ends_with("lower it to at most 10 /s (scenario [control] velocity_kp_per_s) or raise the control rate to at least 25 Hz"),
+            "{m}"
+        ),
+        other => panic!("expected a setup error, got {:?}", other.map(|_| ())),
+    }
+}
+
+#[test]
+fn a_run_that_cannot_track_fails_on_both_engines_with_time_arm_and_quantity() {
     let s = scenario(|t| t);
     for engine in [EngineKind::Kinematic, EngineKind::Rapier] {
-        let options = RunOptions {
-            control_rate_hz: Some(5.0),
-            ..RunOptions::new(Level::Velocity)
-        };
-        match run(&s, options, engine) {
+        match run(&s, coarse(), engine) {
             Err(SimError::Unhealthy {
                 time_s,
                 quantity,
@@ -52,9 +78,8 @@ fn a_control_rate_far_too_low_fails_on_both_engines_with_time_arm_and_quantity()
 fn a_lenient_run_finishes_and_records_first_time_peak_and_count() {
     let s = scenario(|t| t);
     let options = RunOptions {
-        control_rate_hz: Some(5.0),
         strict: false,
-        ..RunOptions::new(Level::Velocity)
+        ..coarse()
     };
     let summary = run(&s, options, EngineKind::Kinematic).unwrap();
     assert_eq!(summary.samples, 51);
@@ -63,7 +88,7 @@ fn a_lenient_run_finishes_and_records_first_time_peak_and_count() {
         .iter()
         .find(|v| v.quantity == Quantity::TrackingPosition && v.arm == Some(0))
         .expect("left arm tracking violation recorded");
-    assert!(v.first_value > 0.02 && v.peak_value >= v.first_value);
+    assert!(v.first_value > 2e-3 && v.peak_value >= v.first_value);
     assert!(v.peak_time_s >= v.first_time_s && v.samples >= 1 && v.samples <= 51);
     assert!(summary.table().contains("health violations"));
     assert!(
@@ -224,12 +249,8 @@ fn the_controller_refuses_measured_hands_off_their_grasp_naming_the_arm() {
 fn a_failed_run_goes_no_further_and_its_record_stops_at_the_failure() {
     let s = scenario(|t| t);
     for engine in [EngineKind::Kinematic, EngineKind::Rapier] {
-        let options = RunOptions {
-            control_rate_hz: Some(5.0),
-            ..RunOptions::new(Level::Velocity)
-        };
         let robot = humanoid::robot().unwrap();
-        let mut built = build(&robot, &s, &RunConfig::new(options, engine)).unwrap();
+        let mut built = build(&robot, &s, &RunConfig::new(coarse(), engine)).unwrap();
         let first = built.runner.advance(usize::MAX).unwrap_err();
         let (steps, samples) = (built.runner.steps_done(), built.runner.record().time_s.len());
         // Asked again, it says why instead of stepping the failed world on.

@@ -84,7 +84,10 @@ fn check_gains(setup: &Setup) -> Result<(), SimError> {
 
 /// `x` to six significant digits, without trailing zeros (40, 333.333).
 fn short(x: f64) -> String {
-    let digits = (5 - x.abs().log10().floor() as i32).clamp(0, 17) as usize;
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let digits = (5 - x.abs().log10().floor() as i64).clamp(0, 17) as usize;
     let text = format!("{x:.digits$}");
     if text.contains('.') {
         text.trim_end_matches('0').trim_end_matches('.').to_string()
@@ -359,4 +362,22 @@ fn check_state(
             }
             e
         })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn short_keeps_six_significant_digits_and_no_trailing_zeros() {
+        for (x, text) in [
+            (40.0, "40"),
+            (1.0 / 0.003, "333.333"),
+            (12.5, "12.5"),
+            (2e-7, "0.0000002"),
+            (1e20, "100000000000000000000"),
+            (0.0, "0"),
+            (f64::INFINITY, "inf"),
+        ] {
+            assert_eq!(super::short(x), text);
+        }
+    }
 }

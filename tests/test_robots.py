@@ -484,3 +484,34 @@ def test_a_sensor_frame_beside_the_path_to_the_tool_is_refused(tmp_path):
     assert abs(lift - 9.81 * carried) < 1e-9, (lift, 9.81 * carried)
     # The result says which frame each arm's readings are in.
     assert on_path.physics["sensor_frames"] == {"left": "left_hand", "right": "right_ft_sensor"}
+
+
+def _two_arm_urdf(joints: int) -> str:
+    """A base with two planar-ish arms of `joints` revolute joints each, 0.2 m links."""
+    parts = ['<robot name="small"><link name="base"><inertial><mass value="1"/>'
+             '<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>']
+    for side, y in (("l", 0.2), ("r", -0.2)):
+        parent = "base"
+        for j in range(joints):
+            link = f"{side}{j}"
+            axis = "0 0 1" if j % 2 == 0 else "0 1 0"
+            origin = f"0 {y} 0" if j == 0 else "0.2 0 0"
+            parts.append(f'<link name="{link}"><inertial><mass value="0.5"/><inertia ixx="0.001" iyy="0.001" '
+                         f'izz="0.001" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+                         f'<joint name="{side}_j{j}" type="revolute"><parent link="{parent}"/><child link="{link}"/>'
+                         f'<origin xyz="{origin}"/><axis xyz="{axis}"/>'
+                         f'<limit lower="-2" upper="2" effort="50" velocity="2"/></joint>')
+            parent = link
+    return "".join(parts) + "</robot>"
+
+
+def test_composing_for_an_arm_the_controllers_cannot_drive_names_the_arm():
+    # A review: a 3-joint arm was reported as "initial.q_left_deg: expected one number per joint
+    # (6 to 12), got 3", as if the angles given were wrong.
+    robot = bimanual.Robot.from_urdf_string(_two_arm_urdf(3), arms={"left": ("base", "l2"), "right": ("base", "r2")})
+    start = np.eye(4)
+    start[0, 3] = 0.4
+    with pytest.raises(bimanual.ScenarioError, match=r'arms: arm "left" has 3 joints; the controllers drive arms of 6 to 12'):
+        bimanual.Scenario.from_hands(robot, {"left": [0.1, 0.2, 0.3], "right": [0.1, 0.2, 0.3]}, times_s=[0.0, 1.0],
+                                     poses=[start, start], size_m=[0.1] * 3, mass_kg=1.0,
+                                     inertia_kg_m2=[0.01] * 3)

@@ -447,11 +447,13 @@ pub fn joints_carried_by_chains(robot: &urdf_rs::Robot, chains: &[(&str, &str)])
     let mut carried = Vec::new();
     let mut seen: std::collections::HashSet<&str> = moving_links.iter().copied().collect();
     let mut todo = moving_links;
+    let children = child_joints(robot);
     while let Some(link) = todo.pop() {
-        for j in robot
-            .joints
-            .iter()
-            .filter(|j| j.parent.link == link && !on_chain.contains(&j.name))
+        for j in children
+            .get(link)
+            .into_iter()
+            .flatten()
+            .filter(|j| !on_chain.contains(&j.name))
         {
             if j.joint_type != urdf_rs::JointType::Fixed {
                 carried.push(j.name.clone());
@@ -513,17 +515,27 @@ fn z_onto(axis: &Vector3<f64>) -> Rotation3<f64> {
 }
 
 struct Tree<'a> {
-    robot: &'a urdf_rs::Robot,
     links: HashMap<&'a str, &'a urdf_rs::Link>,
     parent_joint: HashMap<&'a str, &'a urdf_rs::Joint>,
+    child_joints: HashMap<&'a str, Vec<&'a urdf_rs::Joint>>,
+}
+
+/// Each link's child joints, in URDF order: walks down the tree look children up here rather
+/// than scan every joint per link (quadratic: 100 000 fixed joints took minutes).
+fn child_joints(robot: &urdf_rs::Robot) -> HashMap<&str, Vec<&urdf_rs::Joint>> {
+    let mut children: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
+    for j in &robot.joints {
+        children.entry(j.parent.link.as_str()).or_default().push(j);
+    }
+    children
 }
 
 impl<'a> Tree<'a> {
     fn new(robot: &'a urdf_rs::Robot) -> Self {
         Tree {
-            robot,
             links: robot.links.iter().map(|l| (l.name.as_str(), l)).collect(),
             parent_joint: robot.joints.iter().map(|j| (j.child.link.as_str(), j)).collect(),
+            child_joints: child_joints(robot),
         }
     }
 
@@ -535,10 +547,11 @@ impl<'a> Tree<'a> {
         while k < out.len() {
             let (name, here) = out[k];
             for j in self
-                .robot
-                .joints
-                .iter()
-                .filter(|j| j.parent.link == name && j.joint_type == urdf_rs::JointType::Fixed)
+                .child_joints
+                .get(name)
+                .into_iter()
+                .flatten()
+                .filter(|j| j.joint_type == urdf_rs::JointType::Fixed)
             {
                 out.push((j.child.link.as_str(), here * origin_pose(&j.origin)));
             }

@@ -141,6 +141,20 @@ pub fn from_hands(robot: &Robot, spec: &FromHands) -> Result<Scenario, SimError>
                 ),
             )
         })?;
+        // Say it of the arm, not of the angles the composed file would then carry.
+        let range = bimanual_kinematics::arm_control::MIN_ARM_JOINTS..=bimanual_kinematics::arm_control::MAX_ARM_JOINTS;
+        if !range.contains(&chain.dof()) {
+            return Err(SimError::scenario(
+                &source,
+                "arms",
+                format!(
+                    "arm {name:?} has {} joints; the controllers drive arms of {} to {} joints",
+                    chain.dof(),
+                    range.start(),
+                    range.end()
+                ),
+            ));
+        }
         hands.push(chain.fk(q)?);
     }
     let start = spec.poses[0];

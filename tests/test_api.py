@@ -129,7 +129,7 @@ def test_urdf_file_loading(humanoid_urdf_path):
         (lambda a: a.fk(None), bimanual.ArgumentTypeError, "q: expected an array of real numbers, got NoneType"),
         (lambda a: a.fk(["a"] * 7), bimanual.ArgumentTypeError, "q: expected real numbers, got an array of text"),
         (lambda a: a.fk([0, 0, 0, np.nan, 0, 0, 0]), bimanual.NonFiniteError, "q[3] is NaN, which is not a finite number"),
-        (lambda a: a.jacobian(np.zeros(7), frame="world"), bimanual.ArgumentError, 'frame: expected "base" or "body", got "world"'),
+        (lambda a: a.jacobian(np.zeros(7), frame="world"), bimanual.ArgumentError, 'frame: expected "base" or "body" (also "tool"), got "world"'),
         (lambda a: a.jacobian_dot(np.zeros(7), [np.inf] * 7), bimanual.NonFiniteError, "qd[0] is inf"),
         (lambda a: a.fk_batch(np.zeros((5, 6))), bimanual.ShapeError, "Q: expected shape (N, 7), got (5, 6)"),
         (lambda a: a.fk_batch(np.array([[0.0] * 7, [np.nan] * 7])), bimanual.NonFiniteError, "Q[1, 0] is NaN"),

@@ -773,7 +773,7 @@ NONFINITE_CASES += [
     ("from_dh tool", lambda: bimanual.Arm.from_dh([[0.1, 0, 0, 0]], tool=_pose_with((0, 3), np.nan)), "tool[0, 3] is NaN"),
     ("from_dh limits NaN", lambda: bimanual.Arm.from_dh([[0.1, 0, 0, 0]] * 2, limits=[[0, 1], [np.nan, 1]]),
      "limits[1, 0] is NaN"),
-    ("sample scalar", lambda: SAMPLER.sample(np.nan), "t_s[] is NaN"),
+    ("sample scalar", lambda: SAMPLER.sample(np.nan), "t_s is NaN"),
     ("sample 1-D", lambda: SAMPLER.sample([0.0, 1.0, np.inf]), "t_s[2] is inf"),
     ("sample 3-D", lambda: SAMPLER.sample(_nan_at((2, 3, 4), (1, 2, 3))), "t_s[1, 2, 3] is NaN"),
     ("sample transposed", lambda: SAMPLER.sample(_nan_at((2, 3), (1, 0)).T), "t_s[0, 1] is NaN"),

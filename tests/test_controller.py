@@ -409,3 +409,12 @@ def test_an_rmac_command_never_moves_a_joint_faster_than_its_limit():
     before = np.array(c.step(0.001, payload_pose=pose).q)
     cmd = c.step(0.002, payload_pose=pose, payload_twist=[1e6, 0, 0, 0, 0, 0])
     assert moved(cmd, before).max() <= 1 + 1e-9
+
+
+def test_a_huge_time_is_written_short_in_the_error():
+    # A review: t = 1e300 s was printed with four decimals, 306 digits (now as 1.0000e300).
+    c = bimanual.Controller("paper-rmrc")
+    c.reset(c.initial_q)
+    with pytest.raises(bimanual.SimulationError, match=r"at t = 1\.0000e300 s") as info:
+        c.step(1e300)
+    assert len(str(info.value)) < 400

@@ -42,7 +42,7 @@ fn parse_frame(frame: Option<&Bound<'_, PyAny>>) -> PyResult<JacobianFrame> {
         "body" | "tool" => Ok(JacobianFrame::Body),
         other => Err(error(
             Kind::Argument,
-            format!("frame: expected \"base\" or \"body\", got {other:?}"),
+            format!("frame: expected \"base\" or \"body\" (also \"tool\"), got {other:?}"),
         )),
     }
 }

@@ -247,12 +247,20 @@ fn check_values(name: &str, shape: &[usize], values: &[f64], allowed: Values) ->
             idx[k] = rest % d.max(&1);
             rest /= d.max(&1);
         }
-        let at = idx.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", ");
+        // A scalar has no index to show.
+        let entry = if shape.is_empty() {
+            name.to_string()
+        } else {
+            format!(
+                "{name}[{}]",
+                idx.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", ")
+            )
+        };
         return Err(error(
             Kind::NonFinite,
             match allowed {
-                Values::Finite => format!("{name}[{at}] is {}, which is not a finite number", values[i]),
-                Values::NotNan => format!("{name}[{at}] is NaN"),
+                Values::Finite => format!("{entry} is {}, which is not a finite number", values[i]),
+                Values::NotNan => format!("{entry} is NaN"),
             },
         ));
     }

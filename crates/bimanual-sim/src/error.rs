@@ -20,7 +20,7 @@ pub enum SimError {
         problem: String,
     },
     /// The controller of an arm failed (e.g. IK could not reach the target).
-    #[error("at t = {time_s:.4} s, arm {arm:?}: {error}")]
+    #[error("at t = {} s, arm {arm:?}: {error}", number_to(*.time_s, 4))]
     Control {
         /// Simulation time of the step that failed (s).
         time_s: f64,
@@ -30,7 +30,7 @@ pub enum SimError {
         error: KinematicsError,
     },
     /// The simulation left the physically meaningful range.
-    #[error("at t = {time_s:.4} s: {cause}")]
+    #[error("at t = {} s: {cause}", number_to(*.time_s, 4))]
     Diverged {
         /// Simulation time of the check that failed (s).
         time_s: f64,

@@ -187,13 +187,13 @@ impl Violation {
         let q = self.quantity;
         let (value, limit) = q.readable_pair(self.first_value, self.threshold);
         format!(
-            "at t = {:.4} s, {}: {} {value} exceeds the limit {limit} (health {}); worst {} at t = {:.4} s over {} sample(s)",
-            self.first_time_s,
+            "at t = {} s, {}: {} {value} exceeds the limit {limit} (health {}); worst {} at t = {} s over {} sample(s)",
+            crate::error::number_to(self.first_time_s, 4),
             subject(self.arm, arm_names),
             q.label(),
             q.limit_key(),
             q.readable(self.peak_value),
-            self.peak_time_s,
+            crate::error::number_to(self.peak_time_s, 4),
             self.samples
         )
     }
@@ -300,8 +300,9 @@ impl Health {
                 value,
                 threshold,
                 message: format!(
-                    "at t = {t:.4} s, {}: {} {shown} exceeds the limit {limit} (health {}); \
+                    "at t = {} s, {}: {} {shown} exceeds the limit {limit} (health {}); \
                      pass strict=False to record violations and keep running",
+                    crate::error::number_to(t, 4),
                     subject(arm, arm_names),
                     quantity.label(),
                     quantity.limit_key()

@@ -178,16 +178,25 @@ impl Gains {
     ///   `A = [[1 − K_p Δt²/2, Δt − K_d Δt²/2], [−K_p Δt, 1 − K_d Δt]]`, whose eigenvalues lie in
     ///   the closed unit disc iff `K_d Δt ≤ 2` and `K_p Δt ≤ 2 K_d` (Jury's conditions on
     ///   `det A = 1 − K_d Δt + K_p Δt²/2`, `tr A = 2 − K_d Δt − K_p Δt²/2`); the null-space
-    ///   joint rates `← (1 − k_n Δt)`, bounded iff `k_n Δt ≤ 2`.
+    ///   joint rates, damped at the period's start with [`Discretization::Euler`],
+    ///   `v ← (1 − a) v` with `a = k_n Δt`, bounded iff `a ≤ 2`; damped at the predicted
+    ///   middle with [`Discretization::Midpoint`], `v₊ = (1 − 3a/2) v + (a/2) v₋` (the midpoint
+    ///   carries the last period's acceleration), bounded iff `a ≤ 1`.
     ///
-    /// RMPC has no feedback gain. The bounds are exact for the controller's own command state
-    /// ([`Feedback::Commanded`]) and for measured joints that follow the command; a plant with
-    /// its own lag (a physics engine, a robot) may need more margin.
-    pub fn unstable_at(&self, level: Level, dt_s: f64) -> Option<UnstableGain> {
+    /// RMPC has no feedback gain. The null-space objective's gain (`null_gain`) is not checked:
+    /// its stiffness depends on the robot's joint ranges and, for manipulability, on the pose.
+    /// The bounds are exact for the controller's own command state ([`Feedback::Commanded`])
+    /// and for measured joints that follow the command; a plant with its own lag (a physics
+    /// engine, a robot) may need more margin.
+    pub fn unstable_at(&self, level: Level, discretization: Discretization, dt_s: f64) -> Option<UnstableGain> {
         // Relative slack so that a gain exactly at a bound (40 /s at 20 Hz) is not refused for
         // the rounding of K Δt.
         let over = |product: f64, bound: f64| product > bound * (1.0 + 1e-12);
         let h = dt_s;
+        let null_bound = match discretization {
+            Discretization::Midpoint => 1.0,
+            Discretization::Euler => 2.0,
+        };
         match level {
             Level::Position => None,
             Level::Velocity => over(self.velocity_kp_per_s * h, 2.0).then(|| UnstableGain {
@@ -211,12 +220,16 @@ impl Gains {
                         largest_stable: 2.0 * self.acceleration_kd_per_s / h,
                         condition: "K_p Δt ≤ 2 K_d",
                     })
-                } else if over(self.null_damping_per_s * h, 2.0) {
+                } else if over(self.null_damping_per_s * h, null_bound) {
                     Some(UnstableGain {
                         gain: "null_damping_per_s",
                         value: self.null_damping_per_s,
-                        largest_stable: 2.0 / h,
-                        condition: "k_n Δt ≤ 2",
+                        largest_stable: null_bound / h,
+                        condition: if null_bound == 1.0 {
+                            "k_n Δt ≤ 1 (midpoint discretisation)"
+                        } else {
+                            "k_n Δt ≤ 2 (Euler discretisation)"
+                        },
                     })
                 } else {
                     None

@@ -869,7 +869,9 @@ fn the_gain_bounds_are_where_the_error_update_leaves_the_unit_disc() {
         if (rho - 1.0).abs() < 1e-6 {
             continue;
         }
-        let refused = gains.unstable_at(Level::Acceleration, h).is_some();
+        let refused = gains
+            .unstable_at(Level::Acceleration, Discretization::Midpoint, h)
+            .is_some();
         assert_eq!(refused, rho > 1.0, "{gains:?}: spectral radius {rho}");
         seen[refused as usize] += 1;
     }
@@ -880,19 +882,38 @@ fn the_gain_bounds_are_where_the_error_update_leaves_the_unit_disc() {
             velocity_kp_per_s: kp,
             ..Gains::default()
         };
-        assert_eq!(g.unstable_at(Level::Velocity, h).is_some(), refused, "K_p {kp}");
-        assert_eq!(g.unstable_at(Level::Position, h), None);
+        for d in [Discretization::Midpoint, Discretization::Euler] {
+            assert_eq!(g.unstable_at(Level::Velocity, d, h).is_some(), refused, "K_p {kp}");
+            assert_eq!(g.unstable_at(Level::Position, d, h), None);
+        }
     }
-    let g = Gains {
-        null_damping_per_s: 201.0,
+    // The null-space damping: a ≤ 1 at the midpoint (the last period's acceleration enters),
+    // a ≤ 2 with Euler's rule.
+    let damping = |k: f64| Gains {
+        null_damping_per_s: k,
         ..Gains::default()
     };
-    let u = g.unstable_at(Level::Acceleration, h).unwrap();
+    assert_eq!(
+        damping(100.0).unstable_at(Level::Acceleration, Discretization::Midpoint, h),
+        None
+    );
+    let u = damping(101.0)
+        .unstable_at(Level::Acceleration, Discretization::Midpoint, h)
+        .unwrap();
+    assert_eq!((u.gain, u.largest_stable), ("null_damping_per_s", 100.0));
+    assert_eq!(
+        damping(199.0).unstable_at(Level::Acceleration, Discretization::Euler, h),
+        None
+    );
+    let u = damping(201.0)
+        .unstable_at(Level::Acceleration, Discretization::Euler, h)
+        .unwrap();
     assert_eq!((u.gain, u.largest_stable), ("null_damping_per_s", 200.0));
     // Exactly at a bound (K_d Δt = 2 at 20 Hz with the defaults) is kept; open loop never refused.
-    assert_eq!(Gains::default().unstable_at(Level::Acceleration, 0.05), None);
-    assert_eq!(Gains::open_loop().unstable_at(Level::Acceleration, 10.0), None);
-    let u = Gains::default().unstable_at(Level::Velocity, 0.05).unwrap();
+    let mid = Discretization::Midpoint;
+    assert_eq!(Gains::default().unstable_at(Level::Acceleration, mid, 0.05), None);
+    assert_eq!(Gains::open_loop().unstable_at(Level::Acceleration, mid, 10.0), None);
+    let u = Gains::default().unstable_at(Level::Velocity, mid, 0.05).unwrap();
     assert_eq!(u.gain, "velocity_kp_per_s");
     assert!((u.largest_stable - 40.0).abs() < 1e-12);
 }
@@ -944,13 +965,66 @@ fn the_controller_error_decays_inside_the_gain_bounds_and_grows_outside() {
         (Level::Acceleration, rmac(1000.0, 190.0), rmac(1000.0, 210.0), 60),
         (Level::Acceleration, rmac(900.0, 5.0), rmac(1100.0, 5.0), 1500),
     ] {
-        assert!(inside.unstable_at(level, h).is_none());
-        assert!(outside.unstable_at(level, h).is_some());
+        assert!(inside.unstable_at(level, Discretization::Midpoint, h).is_none());
+        assert!(outside.unstable_at(level, Discretization::Midpoint, h).is_some());
         let (kept, grown) = (
             error_growth(level, inside, h, steps),
             error_growth(level, outside, h, steps),
         );
         assert!(kept < 0.1, "{level:?} {inside:?}: error ×{kept}");
         assert!(grown > 5.0, "{level:?} {outside:?}: error ×{grown}");
+    }
+}
+
+/// The joint rates' growth over `steps` periods of RMAC holding the hand still, started from a
+/// null-space rate of 0.01 rad/s (the task sees no error), with null-space damping `k_n`.
+fn null_rate_growth(k_n: f64, discretization: Discretization, dt: f64, steps: usize) -> f64 {
+    let arm = humanoid_arm("left");
+    let q0 = SVector::<f64, 7>::from([0.2, 0.3, -0.4, 1.0, 0.5, -0.2, 0.1]);
+    let mut j = SMatrix::<f64, 6, 7>::zeros();
+    arm.jacobian_into(q0.as_slice(), JacobianFrame::Base, &mut j).unwrap();
+    let v = SVector::<f64, 7>::from([1.0, -0.5, 0.3, 0.2, -0.7, 0.4, 0.6]);
+    let jjt_inv = (j * j.transpose()).try_inverse().unwrap();
+    let mut null = v - j.transpose() * (jjt_inv * (j * v));
+    null *= 0.01 / null.norm();
+    let hold = rest(arm.fk(q0.as_slice()).unwrap());
+    let targets = HandTargets {
+        start: hold,
+        mid: hold,
+        end: hold,
+    };
+    let mut settings = ControlSettings::new(Level::Acceleration);
+    settings.null_space = NullSpace::None;
+    settings.discretization = discretization;
+    settings.gains.null_damping_per_s = k_n;
+    let mut c = ArmController::<7>::new(&arm, &q0).unwrap();
+    c.reset(&q0, &null).unwrap();
+    let (mut q, mut qd) = (q0, null);
+    for _ in 0..steps {
+        c.step(&settings, &targets, &q, &qd, dt).unwrap();
+        q = c.command().q;
+        qd = c.command().qd;
+    }
+    qd.norm() / 0.01
+}
+
+#[test]
+fn the_null_space_damping_bound_is_where_the_null_rates_stop_decaying() {
+    // k_n Δt = 0.9 against 1.1 at the midpoint (roots −0.87 against −1.14), 1.9 against 2.1
+    // with Euler's rule (1 − k_n Δt = −0.9 against −1.1).
+    let h = 0.01;
+    for (d, inside, outside) in [
+        (Discretization::Midpoint, 90.0, 110.0),
+        (Discretization::Euler, 190.0, 210.0),
+    ] {
+        let damping = |k: f64| Gains {
+            null_damping_per_s: k,
+            ..Gains::default()
+        };
+        assert!(damping(inside).unstable_at(Level::Acceleration, d, h).is_none());
+        assert!(damping(outside).unstable_at(Level::Acceleration, d, h).is_some());
+        let (kept, grown) = (null_rate_growth(inside, d, h, 30), null_rate_growth(outside, d, h, 30));
+        assert!(kept < 0.1, "{d:?} k_n {inside}: rates ×{kept}");
+        assert!(grown > 5.0, "{d:?} k_n {outside}: rates ×{grown}");
     }
 }

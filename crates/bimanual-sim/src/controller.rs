@@ -51,7 +51,7 @@ pub struct Target {
 /// would otherwise fail later, on a health limit, without saying why).
 fn check_gains(setup: &Setup) -> Result<(), SimError> {
     let (settings, dt) = (&setup.settings, setup.control_period_s);
-    let Some(u) = settings.gains.unstable_at(settings.level, dt) else {
+    let Some(u) = settings.gains.unstable_at(settings.level, settings.discretization, dt) else {
         return Ok(());
     };
     let unit = match u.gain {

@@ -192,3 +192,60 @@ def test_ctrl_c_is_answered_within_a_second_however_long_the_run(tmp_path):
         timer.cancel()
     assert interrupted_at, "the run ended before the interrupt"
     assert answered - interrupted_at[0] < 1.0, f"Ctrl-C answered after {answered - interrupted_at[0]:.2f} s"
+
+
+def _children(pid):
+    """Pids whose parent is `pid` (from /proc)."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                out.append(int(entry))
+    return out
+
+
+def _alive(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_sigterm_ends_a_sweep_like_ctrl_c_and_leaves_no_worker_behind(tmp_path):
+    # A review: SIGTERM (a batch scheduler's time limit) killed the sweep at once with no table,
+    # and its pool workers lived on, re-parented, holding the output pipe open.
+    study = tmp_path / "study.toml"
+    study.write_text(f'scenario = "paper-rmrc"\nengine = "rapier"\n[grid]\n"trajectory.duration_s" = [{DURATION_S}]\n'
+                     '"payload.mass_kg" = [5.0, 6.0, 7.0, 8.0]\n')
+    out, logs = tmp_path / "table.csv", tmp_path / "logs"
+    logs.mkdir()
+    proc = subprocess.Popen([sys.executable, "-m", "bimanual.cli", "sweep", str(study), "-o", str(out), "--workers", "2",
+                             "--log-dir", str(logs), "--no-progress"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
+    deadline = time.monotonic() + 120
+    while not any(p.stat().st_size > MID_RUN_BYTES for p in logs.glob(".*.partial")):
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            pytest.fail(f"the sweep ended (or never logged) before it was signalled: {proc.communicate()}")
+        time.sleep(0.05)
+    workers = _children(proc.pid)
+    assert workers
+    proc.send_signal(signal.SIGTERM)
+    _, err = _finish(proc, timeout=120)
+    assert proc.returncode == 143, err
+    assert "sweep interrupted" in err and "Traceback" not in err, err
+    assert out.exists()
+    deadline = time.monotonic() + 10
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [w for w in workers if _alive(w)], "a worker outlived the sweep"
+    # The runs in flight were interrupted like a Ctrl-C: complete logs, nothing left partial.
+    assert not list(logs.glob(".*.partial"))
+    assert list(logs.glob("*.mcap"))

@@ -11,12 +11,14 @@ See ``docs/sweeps.md``.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import inspect
 import itertools
 import math
 import numbers
 import os
 import re
+import signal
 import sys
 import time
 import warnings
@@ -270,6 +272,16 @@ def _slug(point: Mapping[str, Any]) -> str:
 
 # ---------------------------------------------------------------------------------------------
 # One run, in a worker
+
+
+def _interrupt_workers(pool: cf.ProcessPoolExecutor) -> None:
+    """Ctrl-C to each worker of our own pool, when only this process was signalled (SIGTERM):
+    their runs then stop and close their logs as a terminal's Ctrl-C would have them do, and
+    no worker outlives the sweep. (`_processes` is the pool's table of its worker processes.)"""
+    processes = getattr(pool, "_processes", None) or {}
+    for process in list(processes.values()):
+        with contextlib.suppress(OSError, AttributeError, TypeError):
+            os.kill(process.pid, signal.SIGINT)
 
 
 def _run_point(task: dict[str, Any]) -> dict[str, Any]:
@@ -622,10 +634,12 @@ def sweep(
                 rows.append(_row_of(future, pending.pop(future)))
                 bar.update(1)
             submit(len(done))
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         interrupted = True
         for future in pending:
             future.cancel()
+        if getattr(exc, "interrupt_workers", False) and pool is owned and isinstance(pool, cf.ProcessPoolExecutor):
+            _interrupt_workers(pool)
         # What is running finishes (a terminal's Ctrl-C has already interrupted local workers,
         # whose runs close their logs); a second Ctrl-C stops waiting. Dask runs are not
         # waited for.

@@ -53,6 +53,10 @@ class _Terminated(KeyboardInterrupt):
     """SIGTERM, raised like Ctrl-C so that run() finishes the log the same way; main() tells
     the two apart for the exit code (143 = 128 + SIGTERM, 130 = 128 + SIGINT)."""
 
+    #: Only this process got it (a scheduler's SIGTERM, not a terminal's Ctrl-C to the whole
+    #: process group): a sweep passes it on to its own workers as Ctrl-C.
+    interrupt_workers = True
+
 
 def _raise_terminated(signum, frame):
     # Once: a second SIGTERM (a supervisor repeating itself) must not cut short the log's finish.
@@ -212,8 +216,22 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         return 2
     study = load_study(args.study)
     executor = args.executor if args.executor != "process" else None
-    result = sweep(**study, executor=executor, max_workers=args.workers, log_dir=args.log_dir,
-                   overwrite=args.overwrite, progress=not args.no_progress)
+    terminated = []
+
+    def on_sigterm(signum, frame):
+        terminated.append(signum)
+        _raise_terminated(signum, frame)
+
+    # SIGTERM (a batch scheduler's time limit) ends the sweep as Ctrl-C does: the runs in flight
+    # stop and close their logs, and the finished rows are written.
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, on_sigterm) if main_thread else None
+    try:
+        result = sweep(**study, executor=executor, max_workers=args.workers, log_dir=args.log_dir,
+                       overwrite=args.overwrite, progress=not args.no_progress)
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
     try:
         (result.to_parquet if out.suffix == ".parquet" else result.to_csv)(out)
     except OSError as exc:
@@ -228,7 +246,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     print(f"{len(result)} of {result.runs} runs in {result.wall_time_s:.1f} s, {failed} failed; table written to {out}")
     for row in result.failed[:5]:
         print(f"  run {row['run']}: {row['error_type']}: {_one_line(row['error'])}", file=sys.stderr)
-    return 130 if result.interrupted else (1 if failed else 0)
+    if result.interrupted:
+        return 143 if terminated else 130
+    return 1 if failed else 0
 
 
 def _cmd_plot_sweep(args: argparse.Namespace) -> int:

@@ -560,6 +560,16 @@ def test_a_bad_compression_is_an_argument_error_before_anything_is_written(tmp_p
     c.reset(c.initial_q)
     with pytest.raises(bimanual.ArgumentError, match=r'^compression: expected'):
         c.open_log(tmp_path / "y.mcap", compression="LZ4")
+    # None is refused, not read as the default: pandas and h5py take compression=None as none.
+    with pytest.raises(bimanual.ArgumentError, match=r'log_compression=None: give "zstd" \(the default\), "lz4" or "none"'):
+        bimanual.run("paper-rmpc", log=tmp_path / "x.mcap", log_compression=None, progress=False)
+    with pytest.raises(bimanual.ArgumentError, match=r'^compression=None: give'):
+        c.open_log(tmp_path / "y.mcap", compression=None)
+    assert not (tmp_path / "x.mcap").exists() and not (tmp_path / "y.mcap").exists()
+    # Omitted, it is zstd, as documented.
+    with c.open_log(tmp_path / "y.mcap"):
+        pass
+    assert read_all(tmp_path / "y.mcap")[2]["bimanual.run"]["log_compression"] == "zstd"
 
 
 def _with_damaged_chunk(path, index, out):

@@ -694,7 +694,7 @@ impl PyController {
     /// runs (see :func:`bimanual.run`). ``compression`` is the file's chunk compression:
     /// ``"zstd"``, ``"lz4"`` or ``"none"``.
     #[pyo3(signature = (path = None, *, overwrite = None, tf_rate_hz = None, log_rate_hz = None, live = None,
-        live_host = None, live_port = None, compression = None),
+        live_host = None, live_port = None, compression = crate::logs::CompressionArg::Omitted),
         text_signature = "(self, path=None, *, overwrite=False, tf_rate_hz=None, log_rate_hz=None, live=False, \
             live_host=None, live_port=None, compression='zstd')")]
     #[allow(clippy::too_many_arguments)]
@@ -707,7 +707,7 @@ impl PyController {
         live: Option<&Bound<'_, PyAny>>,
         live_host: Option<&Bound<'_, PyAny>>,
         live_port: Option<&Bound<'_, PyAny>>,
-        compression: Option<&Bound<'_, PyAny>>,
+        compression: crate::logs::CompressionArg<'_>,
     ) -> PyResult<crate::loop_log::PyControllerLog> {
         let this = slf.borrow();
         if !this.ready.load(std::sync::atomic::Ordering::SeqCst) {
@@ -728,7 +728,7 @@ impl PyController {
             convert::opt(live_host, |v| convert::text(v, "live_host"))?,
             convert::opt(live_port, |v| convert::count(v, "live_port", 0, u16::MAX as usize))?.map(|p| p as u16),
             false,
-            crate::logs::compression(compression, "compression")?,
+            crate::logs::compression(&compression, "compression")?,
         )?
         .ok_or_else(|| error(Kind::Argument, "open_log: give a path, live=True, or both"))?;
         this.with(|c| {

@@ -138,10 +138,34 @@ pub fn log_options(
 }
 
 /// The log file's chunk compression from argument `name` (None: the default, zstd).
-pub fn compression(v: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<LogCompression> {
-    match convert::opt(v, |v| convert::text(v, name))? {
-        None => Ok(LogCompression::default()),
-        Some(c) => c.parse().map_err(|why| error(Kind::Argument, format!("{name}: {why}"))),
+pub fn compression(v: &CompressionArg<'_>, name: &str) -> PyResult<LogCompression> {
+    match v {
+        CompressionArg::Omitted => Ok(LogCompression::default()),
+        CompressionArg::Given(v) if v.is_none() => Err(error(
+            Kind::Argument,
+            format!(
+                "{name}=None: give \"zstd\" (the default), \"lz4\" or \"none\" for no compression (None could \
+                 mean either, so it is not taken)"
+            ),
+        )),
+        CompressionArg::Given(v) => convert::text(v, name)?
+            .parse()
+            .map_err(|why| error(Kind::Argument, format!("{name}: {why}"))),
+    }
+}
+
+/// A compression argument, omitted or given. Unlike the other options, whose None means their
+/// default, None is refused here: pandas and h5py read `compression=None` as no compression,
+/// where the default is zstd.
+pub enum CompressionArg<'py> {
+    Omitted,
+    Given(Bound<'py, PyAny>),
+}
+
+impl<'a, 'py> FromPyObject<'a, 'py> for CompressionArg<'py> {
+    type Error = std::convert::Infallible;
+    fn extract(obj: pyo3::Borrowed<'a, 'py, PyAny>) -> Result<Self, Self::Error> {
+        Ok(CompressionArg::Given(obj.to_owned()))
     }
 }
 

@@ -528,7 +528,8 @@ impl PySimulation {
     #[new]
     #[pyo3(signature = (robot, scenario, *, level, engine = None, control_rate_hz = None, open_loop = None,
         feedback = None, feedforward = None, physics_rate_hz = None, substeps = None, pgs_iterations = None,
-        log = None, overwrite = None, log_tf_rate_hz = None, log_rate_hz = None, log_compression = None,
+        log = None, overwrite = None, log_tf_rate_hz = None, log_rate_hz = None,
+        log_compression = crate::logs::CompressionArg::Omitted,
         live = None, live_host = None,
         live_port = None, realtime = None, strict = None, health = None, record = None,
         record_rate_hz = None, arms = None, gravity_m_s2 = None, effort_scale = None,
@@ -557,7 +558,7 @@ impl PySimulation {
         overwrite: Option<&Bound<'_, PyAny>>,
         log_tf_rate_hz: Option<&Bound<'_, PyAny>>,
         log_rate_hz: Option<&Bound<'_, PyAny>>,
-        log_compression: Option<&Bound<'_, PyAny>>,
+        log_compression: crate::logs::CompressionArg<'_>,
         live: Option<&Bound<'_, PyAny>>,
         live_host: Option<&Bound<'_, PyAny>>,
         live_port: Option<&Bound<'_, PyAny>>,
@@ -636,7 +637,7 @@ impl PySimulation {
             opt_text(live_host, "live_host")?,
             convert::opt(live_port, |v| convert::count(v, "live_port", 0, u16::MAX as usize))?.map(|p| p as u16),
             opt_flag(realtime, "realtime")?.unwrap_or(false),
-            crate::logs::compression(log_compression, "log_compression")?,
+            crate::logs::compression(&log_compression, "log_compression")?,
         )?;
         let config = RunConfig {
             options,

@@ -184,88 +184,112 @@ fn read_bytes(bytes: &[u8], topics: Option<&[&str]>) -> Result<LogColumns, Strin
     out.tf = Series::new(1);
     // With the chunk CRCs checked, a damaged chunk is an error once it is read (never wrong
     // numbers), and a garbage record length in it is an error before anything is allocated for
-    // it (mcap patch 6).
+    // it (mcap patch 6). The CRC is known at the chunk's end, after its messages: a message that
+    // does not decode is reported only if its chunk's CRC matches (else the damage is the cause).
     let checked = enumset::EnumSet::only(mcap::read::Options::ValidateChunkCrcs);
+    let mut undecodable = None;
     for m in mcap::MessageStream::new_with_options(bytes, checked).map_err(|e| e.to_string())? {
-        let m = m.map_err(|e| e.to_string())?;
-        let topic = m.channel.topic.as_str();
-        if !wanted(topic) {
+        // The summary read, so what fails here is a chunk's bytes (CRC, zstd's own checks, or
+        // a record cut short).
+        let m = m.map_err(|e| {
+            format!(
+                "a chunk of it is damaged ({e}): its bytes changed after they were written; \
+                 `bimanual recover` copies the undamaged chunks into a new log"
+            )
+        })?;
+        if undecodable.is_some() || !wanted(m.channel.topic.as_str()) {
             continue;
         }
-        let t = m.log_time;
-        let bad = |e: prost::DecodeError| format!("a {topic} message does not decode ({e})");
-        let data = m.data.as_ref();
-        match topic {
-            "/robot_description" => {
-                let n = data
-                    .get(..4)
-                    .map_or(0, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
-                let text = data.get(4..4 + n).ok_or("the robot description is cut short")?;
-                out.urdf = String::from_utf8_lossy(text).into_owned();
-            }
-            "/joint_states" => {
-                let js = JointStates::decode(data).map_err(bad)?;
-                check_stamp(&js.timestamp, t, topic)?;
-                if out.joint_names.is_empty() {
-                    out.joint_names = js.joints.iter().map(|j| j.name.clone()).collect();
-                    let n = out.joint_names.len();
-                    joints = (Series::new(n), Series::new(n), Series::new(n));
-                }
-                if js.joints.len() != out.joint_names.len() {
-                    return Err(format!(
-                        "a /joint_states message has {} joints, the first had {}",
-                        js.joints.len(),
-                        out.joint_names.len()
-                    ));
-                }
-                let nan = |v: Option<f64>| v.unwrap_or(f64::NAN);
-                joints.0.push(t, js.joints.iter().map(|j| nan(j.position)));
-                joints.1.push(t, js.joints.iter().map(|j| nan(j.velocity)));
-                joints.2.push(t, js.joints.iter().map(|j| nan(j.effort)));
-            }
-            "/payload/desired" | "/payload/actual" => {
-                let p = PoseInFrame::decode(data).map_err(bad)?;
-                check_stamp(&p.timestamp, t, topic)?;
-                let pose = p.pose.unwrap_or_default();
-                let row = v3(&pose.position).into_iter().chain(q4(&pose.orientation));
-                match topic {
-                    "/payload/desired" => out.payload_desired.push(t, row),
-                    _ => out.payload_actual.push(t, row),
-                }
-            }
-            "/tracking_error" => {
-                let e = TrackingError::decode(data).map_err(bad)?;
-                check_stamp(&e.timestamp, t, topic)?;
-                out.tracking_error
-                    .push(t, v3(&e.position_mm).into_iter().chain(v3(&e.euler_xyz_deg)));
-            }
-            "/internal_force" => {
-                let i = InternalForce::decode(data).map_err(bad)?;
-                check_stamp(&i.timestamp, t, topic)?;
-                out.internal
-                    .push(t, [i.squeeze_n, i.internal_force_n, i.internal_moment_nm]);
-            }
-            "/tf" => {
-                let tf = FrameTransforms::decode(data).map_err(bad)?;
-                out.tf.push(t, [tf.transforms.len() as f64]);
-            }
-            _ => {
-                if let Some(arm) = topic.strip_prefix("/wrench/") {
-                    let w = WrenchStamped::decode(data).map_err(bad)?;
-                    check_stamp(&w.timestamp, t, topic)?;
-                    let row = [&w.force, &w.torque, &w.force_in_torso, &w.torque_in_torso]
-                        .into_iter()
-                        .flat_map(v3);
-                    out.wrench
-                        .entry(arm.to_string())
-                        .or_insert_with(|| Series::new(12))
-                        .push(t, row);
-                }
-            }
+        if let Err(e) = take_message(&mut out, &mut joints, &m) {
+            undecodable = Some(e);
         }
+    }
+    if let Some(e) = undecodable {
+        return Err(e);
     }
     (out.position, out.velocity, out.effort) = joints;
     Ok(out)
+}
+
+/// Decodes one message of a wanted topic into its columns.
+fn take_message(
+    out: &mut LogColumns,
+    joints: &mut (Series, Series, Series),
+    m: &mcap::Message<'_>,
+) -> Result<(), String> {
+    let topic = m.channel.topic.as_str();
+    let t = m.log_time;
+    let bad = |e: prost::DecodeError| format!("a {topic} message does not decode ({e})");
+    let data = m.data.as_ref();
+    match topic {
+        "/robot_description" => {
+            let n = data
+                .get(..4)
+                .map_or(0, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+            let text = data.get(4..4 + n).ok_or("the robot description is cut short")?;
+            out.urdf = String::from_utf8_lossy(text).into_owned();
+        }
+        "/joint_states" => {
+            let js = JointStates::decode(data).map_err(bad)?;
+            check_stamp(&js.timestamp, t, topic)?;
+            if out.joint_names.is_empty() {
+                out.joint_names = js.joints.iter().map(|j| j.name.clone()).collect();
+                let n = out.joint_names.len();
+                *joints = (Series::new(n), Series::new(n), Series::new(n));
+            }
+            if js.joints.len() != out.joint_names.len() {
+                return Err(format!(
+                    "a /joint_states message has {} joints, the first had {}",
+                    js.joints.len(),
+                    out.joint_names.len()
+                ));
+            }
+            let nan = |v: Option<f64>| v.unwrap_or(f64::NAN);
+            joints.0.push(t, js.joints.iter().map(|j| nan(j.position)));
+            joints.1.push(t, js.joints.iter().map(|j| nan(j.velocity)));
+            joints.2.push(t, js.joints.iter().map(|j| nan(j.effort)));
+        }
+        "/payload/desired" | "/payload/actual" => {
+            let p = PoseInFrame::decode(data).map_err(bad)?;
+            check_stamp(&p.timestamp, t, topic)?;
+            let pose = p.pose.unwrap_or_default();
+            let row = v3(&pose.position).into_iter().chain(q4(&pose.orientation));
+            match topic {
+                "/payload/desired" => out.payload_desired.push(t, row),
+                _ => out.payload_actual.push(t, row),
+            }
+        }
+        "/tracking_error" => {
+            let e = TrackingError::decode(data).map_err(bad)?;
+            check_stamp(&e.timestamp, t, topic)?;
+            out.tracking_error
+                .push(t, v3(&e.position_mm).into_iter().chain(v3(&e.euler_xyz_deg)));
+        }
+        "/internal_force" => {
+            let i = InternalForce::decode(data).map_err(bad)?;
+            check_stamp(&i.timestamp, t, topic)?;
+            out.internal
+                .push(t, [i.squeeze_n, i.internal_force_n, i.internal_moment_nm]);
+        }
+        "/tf" => {
+            let tf = FrameTransforms::decode(data).map_err(bad)?;
+            out.tf.push(t, [tf.transforms.len() as f64]);
+        }
+        _ => {
+            if let Some(arm) = topic.strip_prefix("/wrench/") {
+                let w = WrenchStamped::decode(data).map_err(bad)?;
+                check_stamp(&w.timestamp, t, topic)?;
+                let row = [&w.force, &w.torque, &w.force_in_torso, &w.torque_in_torso]
+                    .into_iter()
+                    .flat_map(v3);
+                out.wrench
+                    .entry(arm.to_string())
+                    .or_insert_with(|| Series::new(12))
+                    .push(t, row);
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -336,6 +360,41 @@ mod tests {
         assert!(e.contains("bad.mcap"), "{e}");
         let e = read_log(&dir.join("missing.mcap"), None).unwrap_err().to_string();
         assert!(e.contains("missing.mcap"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A review: bytes flipped inside a chunk were reported as a message that does not decode
+    /// (the CRC is checked at the chunk's end, after its messages). Wherever the damage is, the
+    /// error now says the chunk is damaged, and never are numbers read from it.
+    #[test]
+    fn bytes_changed_inside_a_chunk_are_reported_as_a_damaged_chunk() {
+        let dir = scratch("read-flipped");
+        let path = write(&dir.join("log.mcap"), 3000);
+        let bytes = std::fs::read(&path).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        let chunk = &summary.chunk_indexes[1];
+        let (start, len) = (chunk.chunk_start_offset as usize, chunk.chunk_length as usize);
+        let mut reasons = BTreeMap::new();
+        // Past the chunk's own header (times, sizes, CRC, compression name): its records.
+        for at in (start + 60..start + len).step_by(len / 40) {
+            let mut bad = bytes.clone();
+            bad[at] ^= 0x5A;
+            let e = read_bytes(&bad, None)
+                .err()
+                .unwrap_or_else(|| panic!("byte {at} flipped read back"));
+            assert!(!e.contains("does not decode"), "byte {at}: {e}");
+            assert!(
+                e.ends_with("`bimanual recover` copies the undamaged chunks into a new log"),
+                "{e}"
+            );
+            *reasons.entry(e.split(" (").next().unwrap().to_string()).or_insert(0) += 1;
+        }
+        assert_eq!(
+            reasons.keys().collect::<Vec<_>>(),
+            ["a chunk of it is damaged"],
+            "{reasons:?}"
+        );
+        assert!(reasons["a chunk of it is damaged"] >= 40, "{reasons:?}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -297,3 +297,14 @@ def test_cli_humanoid(capsys):
     assert main(["humanoid"]) == 0
     out = capsys.readouterr().out
     assert "left_j4" in out and "torso -> right_tool" in out
+
+
+def test_scenario_simulation_gives_the_files_physics_settings_in_si_units():
+    s = bimanual.Scenario.load("paper-rmpc")
+    assert all(v is None for k, v in s.simulation.items() if k != "grasp_offset_m")
+    np.testing.assert_array_equal(s.simulation["grasp_offset_m"], np.zeros((2, 3)))
+    s = s.with_values({"simulation.substeps": 2, "simulation.effort_scale": 0.5, "simulation.physics_rate_hz": 2000,
+                       "simulation.grasp_offset_left_mm": [1.0, 2.0, 3.0], "simulation.feedforward": False})
+    sim = s.simulation
+    assert (sim["substeps"], sim["effort_scale"], sim["physics_rate_hz"], sim["feedforward"]) == (2, 0.5, 2000.0, False)
+    np.testing.assert_allclose(sim["grasp_offset_m"], [[1e-3, 2e-3, 3e-3], [0.0, 0.0, 0.0]], rtol=1e-15)

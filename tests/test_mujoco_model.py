@@ -299,6 +299,19 @@ def test_wrench_torso_is_sensor_wrench_in_torso_axes(start):
     assert twin.time_s == 0.0 and np.all(twin.qd == 0.0)
 
 
+def test_the_twin_takes_the_scenarios_gravity_unless_given(start):
+    # A review: a scenario on Mars ([simulation] gravity_m_s2) got Earth's gravity in the twin,
+    # whose wrist forces then disagreed with Rapier's by a factor of 2.6 without a word.
+    q0, grasp = start
+    mars = bimanual.Scenario.load("paper-rmpc").with_values({"simulation.gravity_m_s2": [0.0, 0.0, -3.71]})
+    np.testing.assert_array_equal(mars.simulation["gravity_m_s2"], [0.0, 0.0, -3.71])
+    assert bimanual.Scenario.load("paper-rmpc").simulation["gravity_m_s2"] is None
+    twin = MujocoTwin(scenario=mars, q0=q0, grasp=grasp, kp=KP, kv=KV)
+    np.testing.assert_array_equal(twin.model.opt.gravity, [0.0, 0.0, -3.71])
+    twin = MujocoTwin(scenario=mars, q0=q0, grasp=grasp, kp=KP, kv=KV, gravity_m_s2=[0.0, -1.0, 0.0])
+    np.testing.assert_array_equal(twin.model.opt.gravity, [0.0, -1.0, 0.0])
+
+
 def test_bad_twin_arguments_are_typed_errors_naming_them(start):
     # A hostile review: these built a twin (or stepped it) and gave wrong numbers without a word.
     q0, grasp = start

@@ -172,6 +172,9 @@ class Scenario:
     @property
     def payload(self) -> dict[str, Any]: ...
     @property
+    def simulation(self) -> dict[str, Any]:
+        """The file's ``[simulation]`` settings (``gravity_m_s2``, ``substeps``, ...), None where absent."""
+    @property
     def grasp_frames(self) -> FloatArray | None:
         """``payload_from_hand`` of the left and right grasps, (2, 4, 4); None for ``from_hands``."""
     @property

@@ -10,7 +10,8 @@ torque.
 Frames and units: SI throughout (m, rad, s, kg, N, N·m). The MuJoCo world frame *is* the root
 frame of the two arm chains (their common ``base_frame``, :attr:`bimanual.Robot.root_frame`:
 ``torso`` on the humanoid), which is fixed at the world origin; gravity is
-``gravity_m_s2`` in that frame, by default 9.81 m/s² along its −z, as in the Rapier engine.
+``gravity_m_s2`` in that frame, by default the scenario's ``[simulation] gravity_m_s2``, else
+9.81 m/s² along its −z, as in the Rapier engine.
 Poses are 4x4 homogeneous transforms ``a_from_b``. Arm arrays are per arm, arms in
 :data:`SIDES` order: row 0 the arm holding the payload's left side, row 1 the right one. When
 both arms have n joints they are (2, n) arrays (the humanoid: (2, 7)); arms of different joint
@@ -557,7 +558,8 @@ def build_mjcf(
             of ``<joint>_ff``), scalar or per arm, inf = none; default unlimited. The PD
             actuators are never clamped.
         gravity_m_s2: (3,) gravitational acceleration in the root frame (m/s²), e.g. a Rapier
-            run's ``physics["gravity_m_s2"]``; default (0, 0, -9.81).
+            run's ``physics["gravity_m_s2"]``; default the scenario's ``[simulation]
+            gravity_m_s2``, else (0, 0, -9.81), as in the Rapier engine.
 
     Returns:
         The MJCF document as a string (``<compiler angle="radian">``; world frame = the chains'
@@ -611,6 +613,9 @@ def _build(
     solimp = None if weld_solimp is None else [float(v) for v in weld_solimp]
     if solimp is not None and (not 3 <= len(solimp) <= 5 or not all(math.isfinite(v) for v in solimp)):
         raise ArgumentError(f"weld_solimp must be 3 to 5 finite numbers, got {tuple(solimp)}")
+    # The scenario's [simulation] gravity unless given here, as the Rapier engine takes it.
+    if gravity_m_s2 is None:
+        gravity_m_s2 = sc.simulation["gravity_m_s2"]
     gravity = None
     if gravity_m_s2 is not None:
         gravity = np.asarray(gravity_m_s2, dtype=float)

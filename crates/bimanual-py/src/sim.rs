@@ -248,6 +248,30 @@ impl PyScenario {
         pose_array(py, self.scenario.trajectory.end())
     }
 
+    /// The file's ``[simulation]`` settings, None where it leaves the engine's default:
+    /// ``physics_rate_hz``, ``substeps``, ``pgs_iterations``, ``feedforward``, ``gravity_m_s2``
+    /// ((3,), m/s², root frame; None: 9.81 along −z), ``effort_scale``,
+    /// ``joint_stiffness_nm_per_rad``, ``joint_damping_nms_per_rad``, and ``grasp_offset_m``
+    /// ((2, 3), m, payload axes; zeros unless the file misplaces a grasp). A run's keywords
+    /// override them; :class:`bimanual.mujoco.MujocoTwin` takes its gravity from here.
+    #[getter]
+    fn simulation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = &self.scenario;
+        let d = PyDict::new(py);
+        d.set_item("physics_rate_hz", s.physics_rate_hz)?;
+        d.set_item("substeps", s.substeps)?;
+        d.set_item("pgs_iterations", s.pgs_iterations)?;
+        d.set_item("feedforward", s.feedforward)?;
+        d.set_item("gravity_m_s2", s.gravity_m_s2.map(|g| array1(py, &g)))?;
+        d.set_item("effort_scale", s.effort_scale)?;
+        let gains = |v: &Option<Vec<f64>>| v.as_ref().map(|v| array1(py, v));
+        d.set_item("joint_stiffness_nm_per_rad", gains(&s.joint_stiffness_nm_per_rad))?;
+        d.set_item("joint_damping_nms_per_rad", gains(&s.joint_damping_nms_per_rad))?;
+        let offsets: Vec<f64> = s.grasp_offset_m.iter().flat_map(|v| v.iter().copied()).collect();
+        d.set_item("grasp_offset_m", PyArray1::from_slice(py, &offsets).reshape([2, 3])?)?;
+        Ok(d)
+    }
+
     /// ``{"size_m": (3,), "mass_kg": float, "inertia_kg_m2": (3, 3)}`` (inertia about the
     /// centre, payload axes).
     #[getter]

@@ -346,6 +346,27 @@ def test_the_cli_errors_are_one_line_in_a_subprocess_too(tmp_path):
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
 
 
+def test_the_cli_shows_the_runs_table_when_its_log_fails_on_a_full_disk(tmp_path):
+    # A review: the run went on without its log, as documented, but the CLI printed only the
+    # error, so a finished run's results were lost. A file-size limit stands in for a full disk.
+    import resource
+    import signal
+    import subprocess
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG from write(), not a kill
+        resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, 300_000))
+
+    r = subprocess.run([sys.executable, "-m", "bimanual.cli", "run", "paper-rmrc", "--log", str(tmp_path / "x.mcap"),
+                        "--no-progress"], capture_output=True, text=True, timeout=120, preexec_fn=limit)
+    assert r.returncode == 2, r.stderr
+    assert r.stdout.startswith("paper-rmrc: velocity level, kinematic engine, 1000 Hz, 10 s"), r.stdout
+    assert "max closed-chain residual (mm, deg)" in r.stdout and "log written" not in r.stdout
+    assert r.stderr.startswith("bimanual: LogError: at t = ") and "writing the log failed: File too large" in r.stderr
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert not (tmp_path / "x.mcap").exists() and len(list(tmp_path.glob(".x.mcap.*.partial"))) == 1
+
+
 @pytest.mark.parametrize("module, command, extra", [("matplotlib", "plot", "'bimanual[plot]'"),
                                                     ("mcap.reader", "info", "'bimanual[plot]'")])
 def test_a_missing_optional_dependency_names_the_extra(monkeypatch, small_log, tmp_path, capsys, module, command, extra):

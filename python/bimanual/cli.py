@@ -7,6 +7,7 @@ import os
 import signal
 import sys
 import threading
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -14,6 +15,9 @@ from . import __version__
 from ._core import Robot
 from ._errors import BimanualError
 from .logs import UnfinishedLogError
+
+if TYPE_CHECKING:
+    from ._run import RunResult
 
 
 def _cmd_humanoid(args: argparse.Namespace) -> int:
@@ -78,9 +82,30 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ._errors import LogError
+
+    try:
+        result = _call_run(args)
+    except LogError as exc:
+        # The log failed (a full disk) but the run went on and finished: show what it gave
+        # before the error, which main() then reports.
+        if getattr(exc, "result", None) is not None:
+            _print_result(exc.result)
+        raise
+    _print_result(result)
+    if result.log_path is not None:
+        print(f"log written to {result.log_path}")
+    if result.violations:
+        # The table above lists them; say it where scripts look, and in the exit code.
+        print(f"bimanual: the run exceeded {len(result.violations)} health threshold(s) (see the table)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _call_run(args: argparse.Namespace) -> RunResult:
     from ._run import run
 
-    result = run(
+    return run(
         args.scenario,
         level=args.level,
         engine=args.engine,
@@ -104,6 +129,10 @@ def _run(args: argparse.Namespace) -> int:
         record_rate_hz=args.record_rate,
         arms=tuple(args.arms) if args.arms else None,
     )
+
+
+def _print_result(result: RunResult) -> None:
+    """The run's settings line and summary table."""
     extra = ", open loop" if result.open_loop else ""
     if result.physics is not None:
         p = result.physics
@@ -113,13 +142,6 @@ def _run(args: argparse.Namespace) -> int:
     print(f"{result.scenario}: {result.level} level, {result.engine} engine, {result.control_rate_hz:g} Hz, "
           f"{(result.summary().samples - 1) / result.control_rate_hz:g} s{extra}")
     print(result.summary())
-    if result.log_path is not None:
-        print(f"log written to {result.log_path}")
-    if result.violations:
-        # The table above lists them; say it where scripts look, and in the exit code.
-        print(f"bimanual: the run exceeded {len(result.violations)} health threshold(s) (see the table)", file=sys.stderr)
-        return 1
-    return 0
 
 
 def _pairs(items: list[tuple[str, object]], flag: str) -> dict[str, object]:

@@ -54,7 +54,8 @@ pub struct TrackingError {
     /// Difference desired − actual of the x-y-z Euler angles (deg, each wrapped into [−180, 180)).
     #[prost(message, optional, tag = "3")]
     pub euler_xyz_deg: Option<Vector3>,
-    /// Difference desired − actual of the z-y-x Euler angles (deg, each wrapped into [−180, 180)).
+    /// Difference desired − actual of the z-y-x Euler angles (deg, each wrapped into [−180, 180)),
+    /// in the sequence's order: `x` is the yaw (about z), `y` the pitch, `z` the roll (about x).
     #[prost(message, optional, tag = "4")]
     pub euler_zyx_deg: Option<Vector3>,
     /// Norm of the position error (mm).

@@ -284,6 +284,39 @@ def small_log(tmp_path_factory):
     return path
 
 
+def test_the_log_readers_take_paths_as_run_does_and_name_a_wrong_type(small_log, tmp_path):
+    # A review: None or an int gave Python's own TypeError, and bytes (which run(log=) takes)
+    # could not be read back.
+    L = bimanual.logs
+    assert L.read_log(os.fsencode(small_log)).q.shape[0] == 1001
+    for call, name in [(lambda: L.read_log(None), "path"), (lambda: L.info(3), "path"),
+                       (lambda: L.plot(small_log, None), "out_dir"), (lambda: L.recover(None, tmp_path / "o"), "path"),
+                       (lambda: L.recover(small_log, None), "output")]:
+        with pytest.raises(bimanual.ArgumentTypeError, match=rf"^{name}: expected a path \(str or os.PathLike\), got"):
+            call()
+
+
+def test_a_figure_that_cannot_be_written_whole_leaves_the_old_one(small_log, tmp_path):
+    # A review: on a full disk `plot` left a truncated PNG under the figure's name, over a good one.
+    import resource
+    import signal
+    import subprocess
+
+    figs = tmp_path / "figs"
+    figs.mkdir()
+    (figs / "joint_angles_left.png").write_bytes(b"the old figure")
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (8_000, 8_000))
+
+    r = subprocess.run([sys.executable, "-m", "bimanual.cli", "plot", str(small_log), "-o", str(figs)],
+                       capture_output=True, text=True, timeout=120, preexec_fn=limit)
+    assert r.returncode == 2 and "cannot write figure" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert (figs / "joint_angles_left.png").read_bytes() == b"the old figure"
+    assert sorted(p.name for p in figs.iterdir()) == ["joint_angles_left.png"]
+
+
 def _bad_inputs(tmp, small_log):
     """(name, argv, text the one error line must contain) for every bad input the CLI meets."""
     (tmp / "notes.txt").write_text("not a log")

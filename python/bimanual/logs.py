@@ -63,10 +63,23 @@ def _regular_file(path: Path) -> None:
         raise LogError(f"'{path}' is not a regular file (a pipe, socket or device); a log is a file")
 
 
+def _as_path(value: Any, name: str) -> Path:
+    """``value`` as a Path (str, bytes or os.PathLike, as :func:`bimanual.run` takes ``log=``),
+    or an ArgumentTypeError naming the argument."""
+    from ._errors import ArgumentTypeError
+
+    if isinstance(value, (str, bytes, os.PathLike)):
+        try:
+            return Path(os.fsdecode(value))
+        except TypeError:  # a PathLike whose __fspath__ returns something else
+            pass
+    raise ArgumentTypeError(f"{name}: expected a path (str or os.PathLike), got {type(value).__name__}")
+
+
 def _check_log_file(path: str | os.PathLike[str]) -> Path:
     """The path of a finished MCAP file, or a LogError saying why it is not one. Reads only the
     first and last 8 bytes, so it works without the mcap package and on huge files."""
-    path = Path(path)
+    path = _as_path(path, "path")
     if path.is_dir():
         raise LogError(f"'{path}' is a directory, not a log file")
     _regular_file(path)
@@ -410,7 +423,7 @@ def plot(path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *, dpi: 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out = Path(out_dir)
+    out = _as_path(out_dir, "out_dir")
     if out.exists() and not out.is_dir():
         raise LogError(f"cannot write figures to '{out}': it exists and is not a directory")
     log = read_log(path)
@@ -469,9 +482,14 @@ def _save(fig, path: Path, dpi: int) -> Path:
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
+    # Written beside and then moved over the target, so a full disk never leaves a truncated
+    # figure under its name (or replaces a good one with it).
+    temp = path.with_name(f".{path.name}.{os.getpid()}.partial")
     try:
-        fig.savefig(path, dpi=dpi)
+        fig.savefig(temp, dpi=dpi, format="png")
+        os.replace(temp, path)
     except OSError as exc:
+        temp.unlink(missing_ok=True)
         raise LogError(f"cannot write figure '{path}': {exc.strerror or exc}") from exc
     finally:
         plt.close(fig)
@@ -514,7 +532,8 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str], *, ove
     existing output)."""
     from ._core import recover_log
 
-    d = recover_log(os.fspath(path), os.fspath(output), overwrite)
-    return Recovered(path=Path(d["output"]), source=Path(path), messages=d["messages"], chunks=d["chunks"],
+    source = _as_path(path, "path")
+    d = recover_log(os.fspath(source), os.fspath(_as_path(output, "output")), overwrite)
+    return Recovered(path=Path(d["output"]), source=source, messages=d["messages"], chunks=d["chunks"],
                      bad_chunks=d["bad_chunks"], start_s=d["start_s"], end_s=d["end_s"],
                      dropped_bytes=d["dropped_bytes"], was_complete=d["was_complete"])

@@ -663,6 +663,19 @@ def test_recovering_a_log_whose_first_chunk_is_damaged_says_so(tmp_path, rapier_
     assert not (tmp_path / "out.mcap").exists()
 
 
+def test_a_changed_metadata_record_is_damage_not_a_number(small_log, tmp_path):
+    # A review: "samples":1001 changed to 9001 inside bimanual.result read back as 9001; the
+    # data section's CRC was written but never checked.
+    data = small_log.read_bytes()
+    assert data.count(b'"samples":1001') == 1
+    bad = tmp_path / "edited.mcap"
+    bad.write_bytes(data.replace(b'"samples":1001', b'"samples":9001'))
+    for call in (read_log, info):
+        with pytest.raises(bimanual.LogError, match=r"it is damaged: the data section's CRC does not match"):
+            call(bad)
+    assert read_log(small_log).summary["samples"] == 1001
+
+
 def _rewrite(source, target, keep=lambda messages: messages):
     """Rewrites a bimanual log with the `mcap` package's own writer, its messages as `keep`
     orders or thins them (another MCAP writer's file)."""

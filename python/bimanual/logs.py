@@ -367,8 +367,11 @@ def _arrays(path: Path, meta: dict, topics: list[TopicInfo], urdf: str, data: di
 
 def info(path: str | os.PathLike[str]) -> str:
     """The run's settings, summary table and topics, as text."""
+    from ._core import check_log
+
     make_reader, _ = _mcap()
     path = _check_log_file(path)
+    check_log(path)  # the mcap package checks no CRC of what is shown here
     with _reading(path), open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()

@@ -77,6 +77,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(asset_names, m)?)?;
     m.add_function(wrap_pyfunction!(logs::recover_log, m)?)?;
     m.add_function(wrap_pyfunction!(logs::read_log, m)?)?;
+    m.add_function(wrap_pyfunction!(logs::check_log, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     // The IK defaults from their one source, for the test that the signatures show them.
     let ik = bimanual_kinematics::IkOptions::default();

@@ -169,6 +169,14 @@ impl<'a, 'py> FromPyObject<'a, 'py> for CompressionArg<'py> {
     }
 }
 
+/// Checks a finished log's data and summary CRCs (a LogError if they do not match).
+#[pyfunction]
+pub fn check_log(py: Python<'_>, path: &Bound<'_, PyAny>) -> PyResult<()> {
+    let path = convert::path(path, "path")?;
+    py.detach(|| bimanual_sim::log::read::check_file(&path))
+        .map_err(sim_error)
+}
+
 /// Reads a bimanual log into a dict of NumPy arrays (see `bimanual.logs.read_log`); `topics`
 /// limits what is decoded. A JSON log of an older release comes back with only
 /// ``legacy_json=True`` and the metadata, for the JSON reader.

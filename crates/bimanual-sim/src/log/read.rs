@@ -134,7 +134,65 @@ pub fn read_log(path: &Path, topics: Option<&[&str]>) -> Result<LogColumns, SimE
     read_bytes(&bytes, topics).map_err(fail)
 }
 
+/// Checks the two CRCs that cover what the chunks' own do not: the data section's (the header,
+/// metadata, schemas, channels and the chunk records as stored) and the summary section's
+/// (indexes, statistics). A writer that computed none writes 0, which is not checked; a file
+/// whose data-end record is not where bimanual's writer puts it is not checked either (its
+/// chunks' CRCs still are).
+pub fn check_section_crcs(bytes: &[u8]) -> Result<(), String> {
+    const MAGIC: usize = 8;
+    const FOOTER: usize = 1 + 8 + 8 + 8 + 4; // opcode, length, summary start, offsets start, CRC
+    const DATA_END: usize = 1 + 8 + 4; // opcode, length, CRC
+    let damaged = |what: &str| {
+        format!(
+            "it is damaged: {what} (its bytes changed after they were written); `bimanual recover` \
+             may save its undamaged chunks into a new log"
+        )
+    };
+    let Some(footer_at) = bytes.len().checked_sub(MAGIC + FOOTER) else {
+        return Err("it is too short to be a finished MCAP file".into());
+    };
+    let footer = &bytes[footer_at..footer_at + FOOTER];
+    let u32_at = |b: &[u8], i: usize| u32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    let u64_at = |b: &[u8], i: usize| u64::from_le_bytes(std::array::from_fn(|k| b[i + k]));
+    if footer[0] != mcap::records::op::FOOTER || u64_at(footer, 1) != 20 {
+        return Err(damaged("its footer record is not one"));
+    }
+    let summary_start = u64_at(footer, 9);
+    if summary_start == 0 {
+        return Ok(()); // no summary section: the reader says so
+    }
+    let Some(summary_start) = usize::try_from(summary_start)
+        .ok()
+        .filter(|&s| (MAGIC + DATA_END..=footer_at).contains(&s))
+    else {
+        return Err(damaged("its footer points outside the file"));
+    };
+    let saved = u32_at(footer, 25);
+    if saved != 0 && crc32fast::hash(&bytes[summary_start..footer_at + 25]) != saved {
+        return Err(damaged("the summary section's CRC does not match"));
+    }
+    let data_end = &bytes[summary_start - DATA_END..summary_start];
+    if data_end[0] == mcap::records::op::DATA_END && u64_at(data_end, 1) == 4 {
+        let saved = u32_at(data_end, 9);
+        if saved != 0 && crc32fast::hash(&bytes[..summary_start - DATA_END]) != saved {
+            return Err(damaged("the data section's CRC does not match"));
+        }
+    }
+    Ok(())
+}
+
+/// [`check_section_crcs`] of the file at `path` (what `bimanual info` checks before it shows
+/// the file's metadata).
+pub fn check_file(path: &Path) -> Result<(), SimError> {
+    let fail = |what: String| SimError::Log(format!("cannot read log '{}': {what}", path.display()));
+    super::file::check_readable(path).map_err(fail)?;
+    let bytes = std::fs::read(path).map_err(|e| fail(e.to_string()))?;
+    check_section_crcs(&bytes).map_err(fail)
+}
+
 fn read_bytes(bytes: &[u8], topics: Option<&[&str]>) -> Result<LogColumns, String> {
+    check_section_crcs(bytes)?;
     let summary = mcap::Summary::read(bytes)
         .map_err(|e| e.to_string())?
         .ok_or("it has no MCAP summary section")?;
@@ -364,20 +422,58 @@ mod tests {
     }
 
     /// A review: bytes flipped inside a chunk were reported as a message that does not decode
-    /// (the CRC is checked at the chunk's end, after its messages). Wherever the damage is, the
-    /// error now says the chunk is damaged, and never are numbers read from it.
+    /// (the chunk's CRC is checked at its end, after its messages), and bytes changed in a
+    /// metadata record were not noticed at all. Wherever the damage is, the error now says the
+    /// file is damaged, and never are numbers read from it.
     #[test]
-    fn bytes_changed_inside_a_chunk_are_reported_as_a_damaged_chunk() {
+    fn bytes_changed_anywhere_are_reported_as_damage() {
         let dir = scratch("read-flipped");
         let path = write(&dir.join("log.mcap"), 3000);
         let bytes = std::fs::read(&path).unwrap();
+        check_section_crcs(&bytes).unwrap();
         let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
         let chunk = &summary.chunk_indexes[1];
         let (start, len) = (chunk.chunk_start_offset as usize, chunk.chunk_length as usize);
+        let footer_at = bytes.len() - 8 - 29;
+        let summary_start = u64::from_le_bytes(bytes[footer_at + 9..footer_at + 17].try_into().unwrap()) as usize;
+        let metadata = summary.metadata_indexes[0].offset as usize;
+        let note = |reasons: &mut BTreeMap<String, usize>, e: String| {
+            *reasons.entry(e.split(" (").next().unwrap().to_string()).or_insert(0) += 1
+        };
         let mut reasons = BTreeMap::new();
-        // Past the chunk's own header (times, sizes, CRC, compression name): its records.
-        for at in (start + 60..start + len).step_by(len / 40) {
+        // A chunk's records (past its header: times, sizes, CRC, compression name), a metadata
+        // record, the summary: the section CRCs catch each.
+        let chunk_bytes = (start + 60..start + len).step_by(len / 40);
+        for at in chunk_bytes
+            .clone()
+            .chain([metadata + 20, summary_start + 30, bytes.len() - 20])
+        {
             let mut bad = bytes.clone();
+            bad[at] ^= 0x5A;
+            note(
+                &mut reasons,
+                read_bytes(&bad, None)
+                    .err()
+                    .unwrap_or_else(|| panic!("byte {at} flipped read back")),
+            );
+        }
+        assert_eq!(
+            reasons.keys().map(String::as_str).collect::<Vec<_>>(),
+            [
+                "it is damaged: the data section's CRC does not match",
+                "it is damaged: the summary section's CRC does not match"
+            ],
+            "{reasons:?}"
+        );
+        // A writer that computes no section CRCs (0): the chunks' own CRCs still catch it.
+        reasons.clear();
+        let no_crcs = |b: &mut Vec<u8>| {
+            b[summary_start - 4..summary_start].fill(0);
+            b[footer_at + 25..footer_at + 29].fill(0);
+        };
+        for at in chunk_bytes {
+            let mut bad = bytes.clone();
+            no_crcs(&mut bad);
             bad[at] ^= 0x5A;
             let e = read_bytes(&bad, None)
                 .err()
@@ -387,14 +483,19 @@ mod tests {
                 e.ends_with("`bimanual recover` copies the undamaged chunks into a new log"),
                 "{e}"
             );
-            *reasons.entry(e.split(" (").next().unwrap().to_string()).or_insert(0) += 1;
+            note(&mut reasons, e);
         }
         assert_eq!(
             reasons.keys().collect::<Vec<_>>(),
             ["a chunk of it is damaged"],
             "{reasons:?}"
         );
-        assert!(reasons["a chunk of it is damaged"] >= 40, "{reasons:?}");
+        let mut whole = bytes.clone();
+        no_crcs(&mut whole);
+        assert_eq!(
+            read_bytes(&whole, None).unwrap().position,
+            read_bytes(&bytes, None).unwrap().position
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

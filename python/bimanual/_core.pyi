@@ -495,7 +495,7 @@ def asset_text(name: str) -> str: ...
 def asset_names() -> list[str]: ...
 def recover_log(partial: str | PathLike[str], output: str | PathLike[str], overwrite: bool = False) -> dict[str, Any]:
     """Recovers an unfinished log into a complete MCAP; keys ``output``, ``messages``, ``chunks``,
-    ``start_s``, ``end_s``, ``dropped_bytes``, ``bad_chunks``, ``was_complete``."""
+    ``start_s``, ``end_s``, ``dropped_bytes``, ``bad_chunks``, ``was_complete``, ``damaged_outside_chunks``."""
 def check_log(path: str | PathLike[str]) -> None:
     """Checks a finished log's data and summary section CRCs; a LogError if they do not match."""
 def read_log(path: str | PathLike[str], topics: list[str] | None = None) -> dict[str, Any]:

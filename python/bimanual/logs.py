@@ -515,11 +515,17 @@ class Recovered:
     dropped_bytes: int
     #: The source was already a finished log (then nothing was lost).
     was_complete: bool
+    #: The source's data section CRC did not match although every chunk's did: one of its
+    #: metadata, schema or channel records is damaged, and was copied as it is.
+    damaged_outside_chunks: bool = False
 
     def __str__(self) -> str:
         lost = ("the source was complete" if self.was_complete
                 else f"dropped the unfinished last {self.dropped_bytes} bytes")
         bad = f", skipped {self.bad_chunks} damaged chunks" if self.bad_chunks else ""
+        if self.damaged_outside_chunks:
+            bad += (", but a metadata, schema or channel record of the source is damaged (its data CRC does not "
+                    "match): values copied from it may be wrong")
         return (f"recovered {self.messages} messages, t = {self.start_s:.3f} to {self.end_s:.3f} s, "
                 f"from {self.chunks} chunk(s) of {self.source} into {self.path} ({lost}{bad})")
 
@@ -539,4 +545,5 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str], *, ove
     d = recover_log(os.fspath(source), os.fspath(_as_path(output, "output")), overwrite)
     return Recovered(path=Path(d["output"]), source=source, messages=d["messages"], chunks=d["chunks"],
                      bad_chunks=d["bad_chunks"], start_s=d["start_s"], end_s=d["end_s"],
-                     dropped_bytes=d["dropped_bytes"], was_complete=d["was_complete"])
+                     dropped_bytes=d["dropped_bytes"], was_complete=d["was_complete"],
+                     damaged_outside_chunks=d["damaged_outside_chunks"])

@@ -33,6 +33,7 @@ pub fn recover_log(
     d.set_item("dropped_bytes", report.dropped_bytes)?;
     d.set_item("bad_chunks", report.bad_chunks)?;
     d.set_item("was_complete", report.was_complete)?;
+    d.set_item("damaged_outside_chunks", report.damaged_outside_chunks)?;
     Ok(d.unbind())
 }
 

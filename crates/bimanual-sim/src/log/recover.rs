@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::Read;
+use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use mcap::McapError;
@@ -35,6 +35,10 @@ pub struct RecoverReport {
     pub bad_chunks: u64,
     /// The file already had its data end record (it was finished, only not moved into place).
     pub was_complete: bool,
+    /// A finished source damaged where no chunk CRC looks: its data section CRC does not match
+    /// although every chunk's does (a metadata, schema or channel record was copied as it is),
+    /// or a record before its data end does not parse (what follows is lost: `dropped_bytes`).
+    pub damaged_outside_chunks: bool,
 }
 
 /// Reads `partial` (a `.partial` file of a killed run, or any MCAP file) up to its last complete
@@ -98,10 +102,19 @@ fn salvage(src: &mut File, len: u64, name: &Path, dst: PositionedFile) -> Result
             dropped_bytes: 0,
             bad_chunks: 0,
             was_complete: false,
+            damaged_outside_chunks: false,
         },
         result: None,
+        data_crc: None,
     };
     let read_to = read_records(src, len, &shown, &mut s)?;
+    if let (Some(saved), 0) = (s.data_crc.filter(|&c| c != 0), s.report.bad_chunks) {
+        s.report.damaged_outside_chunks = crc_of_first(src, read_to, &shown)? != saved;
+    }
+    // A file that ends with the magic was finished: stopping short of its data end is damage.
+    if !s.report.was_complete && ends_with_magic(src, len) {
+        s.report.damaged_outside_chunks = true;
+    }
     if s.report.messages == 0 {
         let why = if s.report.bad_chunks > 0 {
             // Messages only come from damaged files this way: the first chunk declares the
@@ -110,6 +123,9 @@ fn salvage(src: &mut File, len: u64, name: &Path, dst: PositionedFile) -> Result
                 "{} damaged chunk(s), the first among them, and it declares the channels",
                 s.report.bad_chunks
             )
+        } else if s.report.damaged_outside_chunks {
+            // A finished file read only up to a damaged record: not a run that stopped early.
+            format!("its record at byte {read_to} is damaged, and the records after it cannot be found")
         } else {
             "the run stopped before its first chunk was written".to_string()
         };
@@ -131,6 +147,31 @@ fn salvage(src: &mut File, len: u64, name: &Path, dst: PositionedFile) -> Result
     file.sync_all()
         .map_err(|e| log_error(format!("syncing the recovered log failed: {e}")))?;
     Ok(s.report)
+}
+
+/// The CRC-32 of the first `n` bytes of `src` (the data section of a finished source).
+fn crc_of_first(src: &mut File, n: u64, shown: &str) -> Result<u32, SimError> {
+    let fail = |e: std::io::Error| log_error(format!("reading '{shown}' failed: {e}"));
+    src.seek(SeekFrom::Start(0)).map_err(fail)?;
+    let mut hasher = crc32fast::Hasher::new();
+    let mut buf = vec![0u8; 1 << 20];
+    let mut left = n;
+    while left > 0 {
+        let want = buf.len().min(usize::try_from(left).unwrap_or(usize::MAX));
+        let got = src.read(&mut buf[..want]).map_err(fail)?;
+        if got == 0 {
+            break;
+        }
+        hasher.update(&buf[..got]);
+        left -= got as u64;
+    }
+    Ok(hasher.finalize())
+}
+
+/// Whether `src` ends with the MCAP magic (a finished file, whatever happened inside it).
+fn ends_with_magic(src: &mut File, len: u64) -> bool {
+    let mut tail = [0u8; 8];
+    len >= 16 && src.seek(SeekFrom::Start(len - 8)).is_ok() && src.read_exact(&mut tail).is_ok() && tail == *mcap::MAGIC
 }
 
 /// Streams the records of `src` into `s` until the data section ends or a record is torn or
@@ -317,6 +358,54 @@ mod tests {
             .collect();
         names.sort();
         assert_eq!(names, ["full.mcap", "out.mcap"]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A review: one changed byte in a finished log's header or metadata made recovery say "the
+    /// run stopped before its first chunk was written", and a changed metadata value was copied
+    /// into a recovered file that then read as sound. Both are now said.
+    #[test]
+    fn damage_outside_the_chunks_of_a_finished_log_is_named() {
+        let dir = scratch("outside");
+        let full = write(&dir.join("full.mcap"), 3000);
+        let bytes = std::fs::read(&full).unwrap();
+        let (bad, out) = (dir.join("bad.mcap"), dir.join("out.mcap"));
+        let report = recover(&full, &out, true).unwrap();
+        assert!(report.was_complete && !report.damaged_outside_chunks && report.bad_chunks == 0);
+        // A value changed in the result record (same length, still parses).
+        let at = bytes.windows(8).rposition(|w| w == b"complete").unwrap();
+        let mut edited = bytes.clone();
+        edited[at..at + 8].copy_from_slice(b"COMPLETE");
+        std::fs::write(&bad, &edited).unwrap();
+        let report = recover(&bad, &out, true).unwrap();
+        assert!(report.damaged_outside_chunks && report.bad_chunks == 0 && report.messages > 0);
+        let got = std::fs::read(&out).unwrap();
+        let status = &metadata(&got, "bimanual.recovery")["status"];
+        assert!(
+            status.starts_with("recovered from a finished log: its data section's CRC does not match"),
+            "{status}"
+        );
+        assert!(metadata(&got, "bimanual.result")["status"].starts_with("COMPLETE (the log was recovered: its data"));
+        // Every byte of the header and the records before the first chunk: an error naming the
+        // damage, or a recovery that says something outside the chunks is damaged.
+        for at in 8..300 {
+            let mut flipped = bytes.clone();
+            flipped[at] ^= 0x5A;
+            std::fs::write(&bad, &flipped).unwrap();
+            match recover(&bad, &out, true) {
+                Ok(r) => assert!(r.damaged_outside_chunks || r.bad_chunks > 0, "byte {at}: {r:?}"),
+                Err(e) => {
+                    let e = e.to_string();
+                    assert!(!e.contains("the run stopped"), "byte {at}: {e}");
+                    assert!(
+                        ["is damaged", "damaged chunk", "no complete MCAP record"]
+                            .iter()
+                            .any(|w| e.contains(w)),
+                        "byte {at}: {e}"
+                    );
+                }
+            }
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

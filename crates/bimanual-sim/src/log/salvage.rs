@@ -72,6 +72,8 @@ pub(super) struct Salvage {
     /// The source's `bimanual.result`, held back to be written at the end (amended if chunks
     /// were skipped: it describes the run, not what is left of its log).
     pub(super) result: Option<Metadata>,
+    /// The data section's CRC as the source's data-end record gives it (0: none computed).
+    pub(super) data_crc: Option<u32>,
 }
 
 impl Salvage {
@@ -95,7 +97,12 @@ impl Salvage {
                 };
                 self.w.attach(&a).map_err(write_err)?;
             }
-            Record::DataEnd(_) | Record::Footer(_) => {
+            Record::DataEnd(d) => {
+                self.data_crc = Some(d.data_section_crc);
+                self.report.was_complete = true;
+                return Ok(Flow::DataEnd);
+            }
+            Record::Footer(_) => {
                 self.report.was_complete = true;
                 return Ok(Flow::DataEnd);
             }
@@ -171,7 +178,21 @@ impl Salvage {
                 r.bad_chunks
             )
         });
+        let gaps = gaps.or_else(|| {
+            (r.damaged_outside_chunks && r.was_complete).then(|| {
+                "its data section's CRC does not match while every chunk's does, so one of its \
+                 metadata, schema or channel records is damaged (the values copied from them may be wrong)"
+                    .to_string()
+            })
+        });
         let status = match (r.was_complete, &gaps) {
+            // A finished file read only up to a record that does not parse: not a killed run.
+            (false, _) if r.damaged_outside_chunks => format!(
+                "recovered from a damaged log: a record after t = {end_s:.3} s does not parse, so its last {} \
+                 bytes are lost{}",
+                r.dropped_bytes,
+                gaps.as_ref().map(|g| format!(", and {g}")).unwrap_or_default()
+            ),
             (true, None) => "recovered from a finished log: every chunk kept".to_string(),
             (true, Some(gaps)) => format!("recovered from a finished log: {gaps}"),
             (false, gaps) => format!(

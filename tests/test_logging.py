@@ -514,17 +514,34 @@ def test_each_topic_group_keeps_its_rate_and_its_own_times(tmp_path):
     # A rate given twice, or with nothing to apply to, is said (a review: one was silently used).
     with pytest.raises(bimanual.ArgumentError, match=r"the /tf rate is given twice"):
         bimanual.run("paper-rmac", log=tmp_path / "x.mcap", log_tf_rate_hz=30, log_rate_hz={"tf": 10}, progress=False)
-    with pytest.raises(bimanual.ArgumentError, match="log rates apply to a log file or the live view"):
+    with pytest.raises(bimanual.ArgumentError, match=r"log rates \(log_rate_hz, log_tf_rate_hz; --log-rate, --tf-rate\) "
+                       r"apply to a log file or the live view: give a log path \(log=, --log\), or pass live=True"):
         bimanual.run("paper-rmac", log_rate_hz={"joints": 100}, progress=False)
+    # Any mapping is a mapping (a review: MappingProxyType was refused), anything else a type error.
+    import types
+
+    r2 = bimanual.run("paper-rmpc", log=tmp_path / "m.mcap", log_rate_hz=types.MappingProxyType({"joints": 100}),
+                      control_rate_hz=200, progress=False)
+    assert json.loads(read_log(r2.log_path).run["log_rates_hz"])["joints"] == 100.0
+    with pytest.raises(bimanual.ArgumentTypeError, match=r"log_rate_hz: expected a dict of group to Hz"):
+        bimanual.run("paper-rmac", log=tmp_path / "x.mcap", log_rate_hz=[("joints", 100)], progress=False)
     assert not (tmp_path / "x.mcap").exists()
     # So are a file's options without a file (they were silently ignored).
     for kw in ({"overwrite": True}, {"log_compression": "lz4"}, {"log_compression": "none", "live": True, "live_port": 0}):
-        with pytest.raises(bimanual.ArgumentError, match=r"apply to a log file: give a log path \(--log\)"):
+        with pytest.raises(bimanual.ArgumentError, match=r"apply to a log file: give a log path \(log=, --log\)"):
             bimanual.run("paper-rmac", progress=False, **kw)
     c = bimanual.Controller("paper-rmrc", level="velocity")
     c.reset(c.initial_q)
-    with pytest.raises(bimanual.ArgumentError, match="apply to a log file"):
+    # open_log's own keywords, not run()'s or the CLI's (a review: it named --log-compression).
+    with pytest.raises(bimanual.ArgumentError, match=r"^overwrite and a compression other than zstd apply to a log "
+                       r"file: give a path as well$"):
         c.open_log(live=True, live_port=0, overwrite=True)
+    with pytest.raises(bimanual.ArgumentError, match=r"^live_host and live_port apply to the live view: pass "
+                       r"live=True as well$"):
+        c.open_log(tmp_path / "y.mcap", live_port=0)
+    with pytest.raises(bimanual.ArgumentError, match=r"^the /tf rate is given twice \(tf_rate_hz and"):
+        c.open_log(tmp_path / "y.mcap", tf_rate_hz=10, log_rate_hz={"tf": 10})
+    assert not (tmp_path / "y.mcap").exists()
     with pytest.raises(bimanual.ArgumentError, match="overwrite applies to the runs' log files: give log_dir"):
         bimanual.sweep("paper-rmrc", {"payload.mass_kg": [5.0]}, executor="serial", overwrite=True)
 

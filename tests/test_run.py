@@ -221,7 +221,7 @@ def test_cli_errors_name_the_flag_typed(capsys, tmp_path):
                        (["--record-rate", "10"], "record_rate_hz (--record-rate): "),
                        (["--log", str(tmp_path / "x.mcap"), "--log-rate", "joint=10"], "log_rate_hz (--log-rate): "),
                        (["--log-compression", "lz4"], "(--overwrite, --log-compression) apply to a log file"),
-                       (["--overwrite"], "give a log path (--log) as well")]:
+                       (["--overwrite"], "give a log path (log=, --log) as well")]:
         assert main(["run", "paper-rmrc", "--no-progress", *argv]) == 2
         assert says in capsys.readouterr().err, argv
 

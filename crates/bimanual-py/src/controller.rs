@@ -720,6 +720,7 @@ impl PyController {
         let flag = |v: Option<&Bound<'_, PyAny>>, name: &str| convert::opt(v, |v| convert::flag(v, name));
         let path = convert::opt(path, |v| convert::path(v, "path"))?;
         let options = crate::logs::log_options(
+            &crate::logs::OPEN_LOG_ARGS,
             path,
             flag(overwrite, "overwrite")?.unwrap_or(false),
             convert::opt(tf_rate_hz, |v| convert::positive(v, "tf_rate_hz", " Hz"))?,

@@ -4,7 +4,7 @@
 use bimanual_sim::log::{LiveOptions, LogCompression, LogOptions, LogRates, RATE_GROUPS, recover};
 use numpy::PyArrayMethods;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyMapping};
 
 use crate::convert;
 use crate::errors::{Kind, error, sim_error};
@@ -37,11 +37,43 @@ pub fn recover_log(
     Ok(d.unbind())
 }
 
-/// The log (file and/or live view) a run or a loop asked for, or None. `rates` is a dict of
+/// How the caller names the log's arguments, for the messages: `run()` and the CLI, or
+/// `Controller.open_log`.
+pub struct LogArgNames {
+    pub path: &'static str,
+    pub overwrite_compression: &'static str,
+    pub rates: &'static str,
+    pub tf_rate: &'static str,
+    pub live: &'static str,
+    pub live_options: &'static str,
+}
+
+/// `run()`'s keywords, with the CLI's flags.
+pub const RUN_ARGS: LogArgNames = LogArgNames {
+    path: "a log path (log=, --log)",
+    overwrite_compression: "overwrite and a log_compression other than zstd (--overwrite, --log-compression)",
+    rates: "log rates (log_rate_hz, log_tf_rate_hz; --log-rate, --tf-rate)",
+    tf_rate: "log_tf_rate_hz",
+    live: "live=True (--live)",
+    live_options: "live_host, live_port and realtime (--live-host, --live-port, --realtime)",
+};
+
+/// `Controller.open_log`'s keywords.
+pub const OPEN_LOG_ARGS: LogArgNames = LogArgNames {
+    path: "a path",
+    overwrite_compression: "overwrite and a compression other than zstd",
+    rates: "log rates (log_rate_hz, tf_rate_hz)",
+    tf_rate: "tf_rate_hz",
+    live: "live=True",
+    live_options: "live_host and live_port",
+};
+
+/// The log (file and/or live view) a run or a loop asked for, or None. `rates` is a mapping of
 /// group name ("joints", "wrenches", "payload", "tf") to Hz, or None for every control step;
 /// `tf_rate_hz` is the older spelling of its "tf" entry.
 #[allow(clippy::too_many_arguments)]
 pub fn log_options(
+    names: &LogArgNames,
     path: Option<std::path::PathBuf>,
     overwrite: bool,
     tf_rate_hz: Option<f64>,
@@ -57,9 +89,9 @@ pub fn log_options(
         r.set("tf", Some(tf)).map_err(|e| error(Kind::Argument, e))?;
     }
     if let Some(rates) = rates {
-        let dict = rates.cast::<PyDict>().map_err(|_| {
+        let dict = rates.cast::<PyMapping>().map_err(|_| {
             error(
-                Kind::Argument,
+                Kind::ArgumentType,
                 format!(
                     "log_rate_hz: expected a dict of group to Hz (groups: {}), got {}",
                     RATE_GROUPS.join(", "),
@@ -67,7 +99,8 @@ pub fn log_options(
                 ),
             )
         })?;
-        for (k, v) in dict.iter() {
+        for item in dict.items()?.iter() {
+            let (k, v) = item.extract::<(Bound<'_, PyAny>, Bound<'_, PyAny>)>()?;
             let name = convert::text(&k, "log_rate_hz key")?;
             let hz = if v.is_none() {
                 None
@@ -79,30 +112,41 @@ pub fn log_options(
         }
     }
     if tf_rate_hz.is_some()
-        && rates.is_some_and(|d| d.cast::<PyDict>().is_ok_and(|d| d.contains("tf").unwrap_or(false)))
+        && rates.is_some_and(|d| d.cast::<PyMapping>().is_ok_and(|d| d.contains("tf").unwrap_or(false)))
     {
         return Err(error(
             Kind::Argument,
-            "the /tf rate is given twice (the tf rate argument and log_rate_hz[\"tf\"]): give one",
+            format!(
+                "the /tf rate is given twice ({} and log_rate_hz[\"tf\"]): give one",
+                names.tf_rate
+            ),
         ));
     }
     if path.is_none() && !live && (tf_rate_hz.is_some() || rates.is_some()) {
         return Err(error(
             Kind::Argument,
-            "log rates apply to a log file or the live view: give a log path (--log), or pass live=True (--live) as well",
+            format!(
+                "{} apply to a log file or the live view: give {}, or pass {} as well",
+                names.rates, names.path, names.live
+            ),
         ));
     }
     if path.is_none() && (overwrite || compression != LogCompression::default()) {
         return Err(error(
             Kind::Argument,
-            "overwrite and a log compression other than zstd (--overwrite, --log-compression) apply to a log \
-             file: give a log path (--log) as well",
+            format!(
+                "{} apply to a log file: give {} as well",
+                names.overwrite_compression, names.path
+            ),
         ));
     }
     if !live && (live_host.is_some() || live_port.is_some() || realtime) {
         return Err(error(
             Kind::Argument,
-            "live_host, live_port and realtime (--live-host, --live-port, --realtime) apply to the live view: pass live=True (--live) as well",
+            format!(
+                "{} apply to the live view: pass {} as well",
+                names.live_options, names.live
+            ),
         ));
     }
     if let Some(host) = &live_host {

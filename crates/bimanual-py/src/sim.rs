@@ -653,6 +653,7 @@ impl PySimulation {
             })?,
         };
         let log = crate::logs::log_options(
+            &crate::logs::RUN_ARGS,
             convert::opt(log, |v| convert::path(v, "log"))?,
             opt_flag(overwrite, "overwrite")?.unwrap_or(false),
             convert::opt(log_tf_rate_hz, |v| convert::positive(v, "log_tf_rate_hz", " Hz"))?,

@@ -1352,3 +1352,18 @@ def test_mutated_scenario_gives_a_scenario_or_a_scenario_error(text):
     # Accepted: its motion samples to finite numbers.
     d = scenario.sample(np.linspace(0.0, scenario.duration_s, 5))
     assert all(np.isfinite(v).all() for v in d.values())
+
+
+def test_every_dict_argument_takes_any_mapping():
+    # A review: a MappingProxyType (read-only dict) was refused where the stubs say Mapping.
+    import types
+
+    frozen = types.MappingProxyType
+    run = bimanual.run("paper-rmpc", health=frozen({"max_tracking_error_m": 0.05}), control_rate_hz=100,
+                       progress=False)
+    assert run.summary().samples == 1001
+    c = bimanual.Controller("paper-rmrc", level="velocity", control=frozen({"velocity_kp_per_s": 5.0}))
+    c.reset(frozen(dict(c.initial_q)))
+    np.testing.assert_array_equal(c.step(0.0).q.shape, (2, 7))
+    with pytest.raises(bimanual.ArgumentTypeError, match=r"^health: expected a dict of thresholds"):
+        bimanual.run("paper-rmpc", health=[("max_tracking_error_m", 0.05)], progress=False)

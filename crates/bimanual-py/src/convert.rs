@@ -791,6 +791,17 @@ pub fn jacobian_view(out: &mut [f64], n: usize) -> MatrixViewMut<'_, f64, U6, Dy
     MatrixViewMut::from_slice_with_strides_generic(out, U6, Dyn(n), Dyn(n), U1)
 }
 
+/// The (key, value) pairs of a dict or any other `collections.abc.Mapping` (a
+/// `MappingProxyType`, a `ChainMap`), in its order; an error if `obj` is not a mapping, which
+/// callers replace with their own message.
+pub fn mapping<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Vec<(Bound<'py, PyAny>, Bound<'py, PyAny>)>> {
+    if let Ok(d) = obj.cast::<pyo3::types::PyDict>() {
+        return Ok(d.iter().collect());
+    }
+    let m = obj.cast::<pyo3::types::PyMapping>()?;
+    m.items()?.iter().map(|item| item.extract()).collect()
+}
+
 pub fn array1<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, v)
 }

@@ -89,7 +89,7 @@ pub fn log_options(
         r.set("tf", Some(tf)).map_err(|e| error(Kind::Argument, e))?;
     }
     if let Some(rates) = rates {
-        let dict = rates.cast::<PyMapping>().map_err(|_| {
+        let dict = convert::mapping(rates).map_err(|_| {
             error(
                 Kind::ArgumentType,
                 format!(
@@ -99,8 +99,7 @@ pub fn log_options(
                 ),
             )
         })?;
-        for item in dict.items()?.iter() {
-            let (k, v) = item.extract::<(Bound<'_, PyAny>, Bound<'_, PyAny>)>()?;
+        for (k, v) in dict {
             let name = convert::text(&k, "log_rate_hz key")?;
             let hz = if v.is_none() {
                 None

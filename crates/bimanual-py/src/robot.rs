@@ -4,7 +4,6 @@ use std::sync::Arc;
 
 use bimanual_kinematics::Robot;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
 
 use crate::arm::PyArm;
 use crate::convert;
@@ -17,7 +16,7 @@ pub struct PyRobot {
 }
 
 fn arm_specs(arms: &Bound<'_, PyAny>) -> PyResult<Vec<(String, String, String)>> {
-    let arms = arms.cast::<PyDict>().map_err(|_| {
+    let arms = convert::mapping(arms).map_err(|_| {
         error(
             Kind::ArgumentType,
             "arms: expected a dict {name: (base_link, tip_link)}",
@@ -55,9 +54,8 @@ fn named<T>(
     let Some(obj) = obj.filter(|o| !o.is_none()) else {
         return Ok(Vec::new());
     };
-    let dict = obj
-        .cast::<PyDict>()
-        .map_err(|_| error(Kind::ArgumentType, format!("{what}: expected a dict {expect}")))?;
+    let dict =
+        convert::mapping(obj).map_err(|_| error(Kind::ArgumentType, format!("{what}: expected a dict {expect}")))?;
     dict.iter()
         .map(|(k, v)| {
             let name = convert::text(&k, &format!("{what}: key"))?;

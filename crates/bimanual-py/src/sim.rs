@@ -102,8 +102,7 @@ impl PyScenario {
             .get()
             .robot
             .clone();
-        let dict = q
-            .cast::<PyDict>()
+        let dict = convert::mapping(q)
             .map_err(|_| error(Kind::ArgumentType, "q: expected a dict {arm: joint angles (rad)}"))?;
         let mut angles: Vec<(String, Vec<f64>)> = Vec::new();
         for (k, v) in dict.iter() {
@@ -468,7 +467,7 @@ pub(crate) fn parse_health(obj: Option<&Bound<'_, PyAny>>) -> PyResult<HealthLim
     let Some(obj) = obj.filter(|o| !o.is_none()) else {
         return Ok(limits);
     };
-    let dict = obj.cast::<PyDict>().map_err(|_| {
+    let dict = convert::mapping(obj).map_err(|_| {
         error(
             Kind::ArgumentType,
             format!(

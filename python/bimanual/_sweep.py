@@ -15,11 +15,13 @@ import contextlib
 import inspect
 import itertools
 import math
+import multiprocessing.context
 import numbers
 import os
 import re
 import signal
 import sys
+import threading
 import time
 import warnings
 from dataclasses import dataclass
@@ -440,15 +442,39 @@ class _Serial(cf.Executor):
         return future
 
 
+class _QuietStart(multiprocessing.context.SpawnProcess):
+    """A spawned worker started with Ctrl-C ignored: one still importing bimanual when Ctrl-C
+    comes (a terminal's, or `_interrupt_workers`) would print a KeyboardInterrupt traceback from
+    the middle of its imports. An ignored SIGINT survives exec, and Python then leaves it
+    ignored; `_worker_takes_ctrl_c` takes it back once the worker is up."""
+
+    def start(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return super().start()  # only the main thread may touch signal handlers
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            super().start()
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+
+class _QuietSpawn(multiprocessing.context.SpawnContext):
+    Process = _QuietStart
+
+
+def _worker_takes_ctrl_c() -> None:
+    """A worker's initializer: Ctrl-C interrupts its runs again (they then close their logs)."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def _executor(executor: Any, max_workers: int | None) -> tuple[cf.Executor, int, Any]:
     """(executor, how many runs go at once, what to close afterwards or None)."""
     workers = max_workers or os.cpu_count() or 1
     if executor is None or executor == "process":
-        import multiprocessing
-
         # spawn, not fork: a forked child of a process with threads (a log writer, a live view)
         # can inherit a held lock.
-        pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=_QuietSpawn(),
+                                      initializer=_worker_takes_ctrl_c)
         return pool, workers, pool
     if executor == "serial":
         return _Serial(), 1, None

@@ -124,6 +124,33 @@ class RunResult:
         residual: (K, 6) closed-chain residual ``[Δp; Δθ]`` of the right hand relative to the
             left against the grasp, in the left hand frame.
         grasp: (2, 4, 4) ``payload_from_hand`` fixed at grasp time.
+        scenario, level, engine, control_rate_hz (Hz), open_loop, feedback: what ran.
+        arm_names: the arms holding the payload's left and right side, the order of every
+            per-arm axis.
+        record, record_rate_hz: what was kept of the samples (``"full"``, ``"decimated"``,
+            ``"summary"``) and the rate kept (Hz; None for ``"summary"``).
+        log_path: where the run's MCAP log is, else None.
+        violations: health thresholds the run exceeded (``strict=False``).
+
+    Physics engines only (None for the kinematic engine):
+
+    Attributes:
+        physics: the settings used: rates (Hz), substeps, solver settings, ``gravity_m_s2``
+            (m/s², torso axes), the joint gains each arm got (N·m/rad, N·m·s/rad), and
+            ``sensor_frames``, each arm's wrist sensor frame.
+        wrench_sensor: (K, 2, 6) wrist wrench ``[f; τ]`` (N, N·m) the arm exerts on the hand,
+            about the sensor origin, in sensor axes (the frame ``physics["sensor_frames"]``
+            names).
+        wrench_torso: (K, 2, 6) the same wrench, about the sensor origin, in torso axes.
+        on_payload: (K, 2, 6) the wrench ``[f; τ]`` (N, N·m) each hand applies to the payload,
+            about its grasp point, in torso axes.
+        squeeze_n: (K,) squeeze along the line between the grasp points (N, positive =
+            pressing together).
+        internal_force_n, internal_moment_nm: (K,) norms of the internal force (N) and moment
+            (N·m) of the left-side hand's share.
+        weld_error: (K, 2, 2) each hand's weld opening (m, rad); the rigid grasp is 0.
+        joint_torque, joint_feedforward: (K, 2, n) actuator torques and their feed-forward
+            part (N·m).
     """
 
     def __init__(self, data: dict[str, Any]):

@@ -83,7 +83,10 @@ pub(super) fn scenario(f: File, text: &str, source: &str) -> Result<Scenario, Si
         },
         effort_scale: match s.effort_scale {
             Some(x) if !(x.is_finite() && x > 0.0) => {
-                return Err(check.bad("simulation.effort_scale", format!("must be positive, got {x}")));
+                return Err(check.bad(
+                    "simulation.effort_scale",
+                    format!("must be a positive finite number, got {x}"),
+                ));
             }
             other => other,
         },

@@ -118,7 +118,9 @@ pub(super) fn integration(settings: &PhysicsSettings, dt: f64) -> Result<(rp::In
     let steps_per_control = ratio.round() as usize;
     if steps_per_control == 0 || (ratio - steps_per_control as f64).abs() > 1e-9 {
         return Err(SimError::Setup(format!(
-            "physics_rate_hz ({physics_rate}) must be a whole multiple of the control rate ({control_rate} Hz)"
+            "physics_rate_hz ({physics_rate}) must be a whole multiple of the control rate ({control_rate} Hz): \
+             change one (physics_rate_hz= or the scenario's [simulation] physics_rate_hz; control_rate_hz= or \
+             its [control] control_rate_hz)"
         )));
     }
     if settings.substeps == 0 || settings.pgs_iterations == 0 {

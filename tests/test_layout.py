@@ -152,3 +152,60 @@ def test_the_cli_writes_the_layout_of_the_engine_asked_for(tmp_path):
         assert json.loads(out.read_text()) == layout(engine)
     assert main(["layout", "-o", str(tmp_path / "default.json")]) == 0
     assert json.loads((tmp_path / "default.json").read_text()) == layout("rapier")
+
+
+@pytest.fixture(scope="module")
+def other_robot_log(tmp_path_factory):
+    """A Rapier log of two UR5s named "port" and "stbd" under a root link "base" (not the
+    humanoid's left/right arms, <arm>_j1..7 joints and torso)."""
+    from robots import ARMS_DUAL_UR5, CARRY_DUAL_UR5, dual_ur5_urdf
+    from test_robots import write_scenario
+
+    directory = tmp_path_factory.mktemp("ur5")
+    scenario = write_scenario(directory, dual_ur5_urdf(directory), ARMS_DUAL_UR5, CARRY_DUAL_UR5,
+                              names=("port", "stbd"), sides=("port", "stbd"))
+    path = directory / "run.mcap"
+    bimanual.run(str(scenario), level="velocity", engine="rapier", log=path, record="summary", progress=False)
+    return path
+
+
+def test_a_layout_fitted_to_another_robots_log_plots_its_arms_and_follows_its_root(other_robot_log, tmp_path):
+    # A review: the shipped layout names the humanoid's arms, joints and torso, so on another
+    # robot's log every plot was empty and the 3D view followed a frame that does not exist.
+    from bimanual.cli import main
+
+    fitted = bimanual.layout.foxglove_layout(other_robot_log)
+    messages = first_messages(other_robot_log)
+    log = bimanual.logs.read_log(other_robot_log)
+    assert log.run["root_frame"] == "base" and log.arm_names == ["port", "stbd"]
+    three_d = fitted["configById"]["3D!bimanual"]
+    assert three_d["followTf"] == three_d["layers"]["grid"]["frameId"] == "base"
+    assert {t.parent_frame_id for t in messages["/tf"].transforms} >= {"base"}
+    joints = json.loads(log.run["joint_names"])
+    for arm, names in zip(log.arm_names, joints):
+        plot = fitted["configById"][f"Plot!{arm}_joints"]
+        assert [s["label"] for s in plot["paths"]] == names and plot["foxglovePanelTitle"].startswith(f"{arm} arm")
+        assert f"Plot!{arm}_force" in fitted["configById"] and f"Plot!{arm}_torque" in fitted["configById"]
+    placed = panels_in(fitted["layout"])
+    for tab in fitted["configById"]["Tab!plots"]["tabs"]:
+        placed |= panels_in(tab["layout"])
+    assert placed == set(fitted["configById"])
+    text = json.dumps(fitted)
+    for humanoid in ("Plot!left", "Plot!right", "/wrench/left", "/wrench/right", '"left arm', "torso"):
+        assert humanoid not in text, humanoid
+    for key, cfg in fitted["configById"].items():
+        for series in cfg.get("paths", []):
+            m = PATH.match(series["value"])
+            assert m and m["topic"] in messages, (key, series["value"])
+            assert isinstance(resolve(messages[m["topic"]], m["rest"]), float), (key, series["value"])
+    # The same from the CLI; an engine that is not the log's is refused.
+    out = tmp_path / "fitted.json"
+    assert main(["layout", "--log", str(other_robot_log), "-o", str(out)]) == 0
+    assert json.loads(out.read_text()) == fitted
+    with pytest.raises(bimanual.ArgumentError, match=r"engine='kinematic', but the log .* is of the rapier engine"):
+        bimanual.layout.foxglove_layout(other_robot_log, engine="kinematic")
+
+
+def test_a_layout_fitted_to_a_humanoid_log_is_the_shipped_one(logs):
+    for engine, path in logs.items():
+        assert bimanual.layout.foxglove_layout(path) == layout(engine)

@@ -16,7 +16,7 @@ Units are SI throughout (m, rad, s, N, N·m); poses are 4x4 homogeneous transfor
 
 from __future__ import annotations
 
-from . import assets, logs
+from . import assets, layout, logs
 from ._core import (
     Arm,
     ArmController,
@@ -75,6 +75,7 @@ __all__ = [
     "load_study",
     "plot_sweep",
     "assets",
+    "layout",
     "logs",
     "__version__",
     "BimanualError",

@@ -206,22 +206,25 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 def _cmd_layout(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from . import assets
-    from ._files import write_text_atomically
+    import json
 
-    name = "bimanual-layout.json" if args.engine == "rapier" else "bimanual-layout-kinematic.json"
+    from ._files import write_text_atomically
+    from .layout import foxglove_layout
+
+    text = json.dumps(foxglove_layout(args.log, engine=args.engine), indent=2, ensure_ascii=False) + "\n"
     if args.output == "-":
-        sys.stdout.write(assets.text(f"foxglove/{name}"))
+        sys.stdout.write(text)
         return 0
     out = Path(args.output)
     if not _writable(out, args.overwrite):
         return 2
     try:
-        write_text_atomically(out, assets.text(f"foxglove/{name}"))
+        write_text_atomically(out, text)
     except OSError as exc:
         print(f"bimanual: cannot write {out}: {exc.strerror or exc}", file=sys.stderr)
         return 2
-    print(f"wrote {out} (for {args.engine}-engine logs): in Foxglove, Layouts → Import from file…")
+    fits = f"the robot of {args.log}" if args.log else f"{args.engine or 'rapier'}-engine logs of the humanoid"
+    print(f"wrote {out} (for {fits}): in Foxglove, Layouts → Import from file…")
     return 0
 
 
@@ -424,9 +427,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("layout", help="write the Foxglove layout for bimanual logs")
     p.add_argument("-o", "--output", default="bimanual-layout.json",
                    help="file to write (default bimanual-layout.json; - for standard output)")
-    p.add_argument("--engine", default="rapier", choices=["rapier", "kinematic"],
+    p.add_argument("--engine", default=None, choices=["rapier", "kinematic"],
                    help="the engine of the logs it shows: rapier (default; with wrist wrenches and internal force) or "
-                        "kinematic")
+                        "kinematic; with --log, the log's")
+    p.add_argument("--log", default=None,
+                   help="fit the layout to this log's robot (its arms, joints and root frame) and engine; without it "
+                        "the layout is the humanoid's")
     p.add_argument("--overwrite", action="store_true", help="replace an existing file")
     p.set_defaults(func=_cmd_layout)
     return parser

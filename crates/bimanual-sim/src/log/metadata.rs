@@ -102,6 +102,8 @@ impl LogContext {
         put("log_epoch_ns", LOG_EPOCH_NS.to_string());
         let quoted = |v: &[String]| v.iter().map(|n| format!("{n:?}")).collect::<Vec<_>>().join(",");
         put("arm_names", format!("[{}]", quoted(&setup.arm_names)));
+        // The frame /tf is rooted at (the arms' common base), which a layout's 3D view follows.
+        put("root_frame", robot.root_link().to_string());
         put(
             "joint_names",
             format!("[[{}],[{}]]", quoted(&joint_names[0]), quoted(&joint_names[1])),

@@ -503,3 +503,13 @@ def test_a_failed_simulation_goes_no_further(engine):
     assert sim.steps_done == steps
     # The result ends where the run failed.
     assert sim.take_result()["time_s"][-1] <= failure.value.time_s
+
+
+def test_rates_come_back_as_given_or_as_used_not_with_rounding_noise(tmp_path):
+    # A review: 7000 Hz came back as 6999.999999999999 (1 / (1 / 7000)), and a physics rate a
+    # hair off the control rate was echoed as given although the run stepped at the control rate.
+    r = bimanual.run(_short(), control_rate_hz=7000, log=tmp_path / "r.mcap", record="summary", progress=False)
+    assert r.control_rate_hz == 7000.0
+    assert bimanual.logs.read_log(tmp_path / "r.mcap").run["control_rate_hz"] == "7000"
+    r = bimanual.run(_short(), engine="rapier", physics_rate_hz=1000.0000001, record="summary", progress=False)
+    assert (r.control_rate_hz, r.physics["physics_rate_hz"]) == (1000.0, 1000.0)

@@ -682,7 +682,7 @@ impl PySimulation {
             level,
             engine,
             scenario: scenario.name.clone(),
-            control_rate_hz: 1.0 / setup.control_period_s,
+            control_rate_hz: setup.control_rate_hz,
             open_loop: config.options.open_loop || scenario.open_loop,
             arm_names: setup.arm_names.clone(),
             feedback: setup.settings.feedback.name(),
@@ -814,7 +814,7 @@ impl PySimulation {
             match &self.physics {
                 Some(p) => {
                     let pd = PyDict::new(py);
-                    pd.set_item("physics_rate_hz", p.physics_rate_hz.unwrap_or(self.control_rate_hz))?;
+                    pd.set_item("physics_rate_hz", p.physics_rate_hz_used(self.control_rate_hz))?;
                     pd.set_item("substeps", p.substeps)?;
                     pd.set_item("pgs_iterations", p.pgs_iterations)?;
                     pd.set_item("stabilization_iterations", p.stabilization_iterations)?;

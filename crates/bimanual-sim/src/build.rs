@@ -280,7 +280,7 @@ pub fn build(robot: &Robot, scenario: &Scenario, config: &RunConfig) -> Result<B
             }
             // The world settles for `settle_s` at the physics rate before t = 0, without a
             // chance to check for Ctrl-C: bound the rate so that takes seconds at most.
-            let physics_rate = p.physics_rate_hz.unwrap_or(1.0 / setup.control_period_s);
+            let physics_rate = p.physics_rate_hz.unwrap_or(setup.control_rate_hz);
             if physics_rate > MAX_PHYSICS_RATE_HZ {
                 return Err(SimError::Setup(format!(
                     "physics_rate_hz: the Rapier engine steps at most {MAX_PHYSICS_RATE_HZ} Hz, got {physics_rate:?} \

@@ -50,7 +50,7 @@ impl Runner {
     /// A run that also writes every sample to an MCAP log (see [`crate::log`]).
     pub fn with_log(setup: Setup, engine: Box<dyn Engine>, log: Option<RunLog>) -> Result<Runner, SimError> {
         let sensing = engine.sensing().is_some();
-        let control_rate_hz = 1.0 / setup.control_period_s;
+        let control_rate_hz = setup.control_rate_hz;
         let kept = setup.record.samples(control_rate_hz, setup.n_steps);
         let dofs = [setup.chains[0].dof(), setup.chains[1].dof()];
         let geometry = GraspGeometry::new(&setup.grasp.payload_from_hand);

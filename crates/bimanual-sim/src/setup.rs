@@ -100,8 +100,11 @@ pub struct Setup {
     pub grasp: Grasp,
     /// The payload's pose at t = 0, root frame (the trajectory's start).
     pub payload_start: Pose,
-    /// The control period (s).
+    /// The control period (s): 1 / [`Setup::control_rate_hz`].
     pub control_period_s: f64,
+    /// The control rate as given (Hz): what runs report, where 1 / `control_period_s` can be a
+    /// rounding away (7000 Hz came back as 6999.999999999999).
+    pub control_rate_hz: f64,
     /// Control periods in the run.
     pub n_steps: usize,
     /// The run-health thresholds.
@@ -350,6 +353,7 @@ impl Setup {
             grasp,
             payload_start,
             control_period_s: dt,
+            control_rate_hz: rate,
             n_steps,
             health: options.health,
             strict: options.strict,

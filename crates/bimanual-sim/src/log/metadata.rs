@@ -46,7 +46,7 @@ impl LogContext {
         put("scenario_toml", setup.scenario.source_text.clone());
         put("level", s.level.name().to_string());
         put("engine", engine.to_string());
-        put("control_rate_hz", format!("{}", 1.0 / setup.control_period_s));
+        put("control_rate_hz", format!("{}", setup.control_rate_hz));
         put(
             "duration_s",
             format!("{}", setup.n_steps as f64 * setup.control_period_s),
@@ -85,7 +85,7 @@ impl LogContext {
                 "physics",
                 format!(
                     r#"{{"physics_rate_hz":{},"substeps":{},"pgs_iterations":{},"stabilization_iterations":{},"direct_weld_solve":{},"implicit_velocity_terms":{},"feedforward":{},"gravity_m_s2":{:?},"effort_scale":{:?},"joint_stiffness_nm_per_rad":{},"joint_damping_nms_per_rad":{}}}"#,
-                    p.physics_rate_hz.unwrap_or(1.0 / setup.control_period_s),
+                    p.physics_rate_hz_used(setup.control_rate_hz),
                     p.substeps,
                     p.pgs_iterations,
                     p.stabilization_iterations,
@@ -121,7 +121,7 @@ impl LogContext {
             ),
         );
         // What is kept: the control rate over each group's whole number of steps.
-        let control_hz = 1.0 / setup.control_period_s;
+        let control_hz = setup.control_rate_hz;
         let e = rates.every(control_hz);
         let kept = |n: usize| format!("{:?}", control_hz / n as f64);
         put(
@@ -147,7 +147,7 @@ impl LogContext {
             },
             joint_names,
             payload_size_m: setup.scenario.payload.size_m,
-            control_rate_hz: 1.0 / setup.control_period_s,
+            control_rate_hz: setup.control_rate_hz,
             physics: physics.is_some(),
             metadata: m,
         })

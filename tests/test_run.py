@@ -455,8 +455,19 @@ def test_a_stiff_servo_that_goes_unstable_at_its_torque_cap_says_so():
     # A review: k = 1e6 N·m/rad runs cleanly until the torque cap engages, then blows up; the
     # error named "joint 7" and not the joints at their torque limit, which say why.
     with pytest.raises(bimanual.SimulationError,
-                       match=r"joint right_j7 spins at .* ten times its limit, with \d+ joint\(s\) at their torque limit"):
+                       match=r"joint right_j7 spins at .* ten times its limit, with \d+ joint\(s\) at their torque limit") as info:
         bimanual.run("paper-rmrc", engine="rapier", joint_stiffness_nm_per_rad=[1e6] * 7, progress=False)
+    # The arm it names is the error's `arm` too (a review: None), and so is the time.
+    assert info.value.arm == "right" and info.value.time_s > 0
+    # A failure of the payload names no arm; one found before the run, no time.
+    shifted = bimanual.Scenario.load("paper-rmrc").with_values(
+        {"simulation.grasp_offset_left_mm": [100, 0, 0], "simulation.grasp_offset_right_mm": [100, 0, 0]})
+    with pytest.raises(bimanual.SimulationError, match="the payload is") as info:
+        bimanual.run(shifted, engine="rapier", progress=False)
+    assert info.value.arm is None and info.value.time_s == 0.0
+    with pytest.raises(bimanual.SimulationError, match="before the run") as info:
+        bimanual.run("paper-rmrc", engine="rapier", effort_scale=0.2, progress=False)
+    assert info.value.arm is None and info.value.time_s is None
 
 
 def test_grasp_offsets_that_hold_the_payload_off_its_path_are_named_as_the_cause():

@@ -80,13 +80,15 @@ class ScenarioError(BimanualError, ValueError):
 class SimulationError(BimanualError, RuntimeError):
     """A run failed: diverged, lost the payload, or exceeded a health threshold.
 
-    Attributes: ``time_s`` (when). A health violation also carries ``arm`` (its name, or None
-    for the closed chain), ``quantity`` (e.g. ``"tracking_error_m"``, ``"residual_rad"``),
-    ``value`` and ``threshold`` (SI units). ``log_path`` says where the log went, if one was
-    being written.
+    Attributes: ``time_s`` (when, s; None for a run refused before it starts) and ``arm`` (the
+    arm whose joints, hand or controller failed, or None: the payload, the closed chain, or
+    before the run). A health violation also carries ``quantity`` (e.g. ``"tracking_error_m"``,
+    ``"residual_rad"``), ``value`` and ``threshold`` (SI units). ``log_path`` says where the
+    log went, if one was being written.
     """
 
-    time_s: float
+    time_s: float | None = None
+    arm: str | None = None
 
 
 class LogError(BimanualError, OSError):

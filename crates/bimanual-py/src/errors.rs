@@ -146,9 +146,10 @@ pub fn sim_error(e: SimError) -> PyErr {
                 error_with(py, Kind::Simulation, msg, &[("time_s", t), ("arm", a)])
             }
             SimError::Infeasible(_) => error_with(py, Kind::Simulation, msg, &[("time_s", py.None())]),
-            SimError::Diverged { time_s, .. } => {
+            SimError::Diverged { time_s, arm, .. } => {
                 let t = time_s.into_py_any(py).unwrap_or_else(|_| py.None());
-                error_with(py, Kind::Simulation, msg, &[("time_s", t)])
+                let a = arm.into_py_any(py).unwrap_or_else(|_| py.None());
+                error_with(py, Kind::Simulation, msg, &[("time_s", t), ("arm", a)])
             }
             SimError::Unhealthy {
                 time_s,

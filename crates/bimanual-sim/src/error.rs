@@ -34,6 +34,8 @@ pub enum SimError {
     Diverged {
         /// Simulation time of the check that failed (s).
         time_s: f64,
+        /// The arm whose joints or hand left the range, if one did (not the payload).
+        arm: Option<String>,
         /// What left the range, naming the arm, joint or quantity.
         cause: String,
     },

@@ -237,6 +237,7 @@ impl Runner {
             if let Some(j) = s.q.iter().chain(s.qd.iter()).position(|v| !v.is_finite()) {
                 return Err(SimError::Diverged {
                     time_s: t,
+                    arm: Some(self.controller.setup().arm_names[i].clone()),
                     cause: format!(
                         "arm {:?}: joint {} state is not finite",
                         self.controller.setup().arm_names[i],
@@ -249,6 +250,7 @@ impl Runner {
         let hand = |i: usize| {
             chains[i].fk(state[i].q.as_slice()).map_err(|e| SimError::Diverged {
                 time_s: t,
+                arm: Some(self.controller.setup().arm_names[i].clone()),
                 cause: e.to_string(),
             })
         };

@@ -254,7 +254,7 @@ fn weak_actuators_that_lose_the_payload_stop_the_run_with_time_and_cause() {
         ..Default::default()
     };
     match try_engine(&st, weak).and_then(|e| run(st.clone(), e)) {
-        Err(SimError::Diverged { time_s, cause }) => {
+        Err(SimError::Diverged { time_s, cause, .. }) => {
             // It cannot even hold still: caught while settling before t = 0.
             assert!(time_s > -0.2 && time_s < 0.0, "{time_s}");
             assert!(
@@ -275,7 +275,7 @@ fn a_simulation_that_turns_to_nan_stops_at_once_with_the_time() {
         ..Default::default()
     };
     match try_engine(&st, broken).and_then(|e| run(st.clone(), e)) {
-        Err(SimError::Diverged { time_s, cause }) => {
+        Err(SimError::Diverged { time_s, cause, .. }) => {
             // The first physics step, which is the first step of settling 0.2 s before t = 0.
             assert!((time_s - (-0.2 + 0.001)).abs() < 1e-12, "stopped at {time_s}");
             assert!(cause.contains("NaN") && cause.contains("settling"), "{cause}");

@@ -25,6 +25,7 @@ pub fn joint_state_finite(t: f64, arm: &str, state: &JointState) -> Result<(), S
     match state.q.iter().chain(state.qd.iter()).position(|v| !v.is_finite()) {
         Some(j) => Err(SimError::Diverged {
             time_s: t,
+            arm: Some(arm.to_string()),
             cause: format!(
                 "arm {arm:?}: joint {} state became NaN or infinite",
                 j % state.q.len() + 1
@@ -44,6 +45,7 @@ pub fn weld_closed(t: f64, arm: &str, open: (f64, f64), max: (f64, f64), saturat
     let why = torque_limit_context(" ", saturated);
     Err(SimError::Diverged {
         time_s: t,
+        arm: Some(arm.to_string()),
         cause: format!(
             "the hand of arm {arm:?} lost the payload{why}: its weld is open by {dp:.4} m and {da:.4} rad (limits {} m, {} rad)",
             max.0, max.1
@@ -66,6 +68,7 @@ pub fn joint_speeds_bounded(
             let why = torque_limit_context(", ", saturated);
             return Err(SimError::Diverged {
                 time_s: t,
+                arm: Some(arm.to_string()),
                 cause: format!(
                     "arm {arm:?}: joint {} spins at {:.1} rad/s, ten times its limit{why}",
                     joint.name, state.qd[j]
@@ -83,6 +86,7 @@ pub fn payload_finite(t: f64, payload: &Pose) -> Result<(), SimError> {
     } else {
         Err(SimError::Diverged {
             time_s: t,
+            arm: None,
             cause: "the payload pose became NaN".into(),
         })
     }
@@ -115,7 +119,11 @@ pub fn payload_on_path(
             let why = torque_limit_context(", ", saturated);
             format!("the payload is {off:.3} m from its desired position{why}: the arms lost it")
         };
-        return Err(SimError::Diverged { time_s: t, cause });
+        return Err(SimError::Diverged {
+            time_s: t,
+            arm: None,
+            cause,
+        });
     }
     Ok(())
 }
@@ -127,6 +135,7 @@ pub fn holds_still(t: f64, start: &Pose, payload: &Pose, saturated: usize) -> Re
     if drop > MAX_PAYLOAD_DEVIATION_M {
         return Err(SimError::Diverged {
             time_s: t,
+            arm: None,
             cause: format!(
                 "while settling at rest before t = 0, the payload moved {drop:.3} m with {saturated} joint(s) at their torque limit: the arms cannot hold it"
             ),
@@ -138,8 +147,9 @@ pub fn holds_still(t: f64, start: &Pose, payload: &Pose, saturated: usize) -> Re
 /// A failure during the settle before t = 0 says so.
 pub fn while_settling(e: SimError) -> SimError {
     match e {
-        SimError::Diverged { time_s, cause } => SimError::Diverged {
+        SimError::Diverged { time_s, arm, cause } => SimError::Diverged {
             time_s,
+            arm,
             cause: format!("while settling at rest before t = 0, {cause}"),
         },
         other => other,

@@ -80,6 +80,7 @@ impl RapierEngine {
                     .get_mut(arm.first_joint)
                     .ok_or_else(|| SimError::Diverged {
                         time_s: t,
+                        arm: None,
                         cause: "a multibody vanished from the world".into(),
                     })?;
                 for j in 0..arm.dof() {

@@ -269,7 +269,8 @@ def test_ctrl_c_in_a_log_block_stays_ctrl_c_when_closing_the_log_fails(tmp_path)
     # `info` says the log stopped, and how much it holds (a review: it said "complete" only).
     text = bimanual.logs.info(tmp_path / "ki.mcap")
     assert "the log stopped at t = 0.001 s the actual payload position [0] (= 1e200)" in text, text
-    assert "it holds 1 of 1 samples" in text, text
+    # Of the three samples the loop wrote (a review: "1 of 1", the refused ones not counted).
+    assert "it holds 1 of 3 samples" in text, text
 
 
 def test_a_log_of_arms_with_different_joint_counts_is_refused_not_mixed(tmp_path):

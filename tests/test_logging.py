@@ -770,3 +770,21 @@ def test_a_log_from_another_writer_reads_in_time_order_or_says_what_is_wrong(tmp
     _rewrite(small_log, thinned, every_other_actual)
     with pytest.raises(bimanual.LogError, match="/payload/desired and /payload/actual have different message times"):
         read_log(thinned)
+
+
+def test_info_on_another_writers_mcap_says_it_is_not_a_bimanual_log(tmp_path):
+    # A review: it printed "scenario ?, ? level, ? engine" as if the run's settings were unknown.
+    from mcap.writer import Writer
+
+    path = tmp_path / "other.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        channel = w.register_channel("/chatter", "json", w.register_schema("Msg", "jsonschema", b"{}"))
+        w.add_message(channel, log_time=1, data=b"{}", publish_time=1)
+        w.finish()
+    text = info(path)
+    assert text.startswith(f"{path}: an MCAP file, but not a bimanual log (no bimanual.run metadata)"), text
+    assert "?" not in text and "/chatter" in text
+    with pytest.raises(bimanual.LogError, match="not a bimanual log"):
+        read_log(path)

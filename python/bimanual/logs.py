@@ -380,9 +380,12 @@ def info(path: str | os.PathLike[str]) -> str:
         meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
     run, result = meta.get("bimanual.run", {}), meta.get("bimanual.result", {})
     st = summary.statistics
-    lines = [f"{path}: {run.get('package', '?')}",
-             f"scenario {run.get('scenario', '?')}, {run.get('level', '?')} level, {run.get('engine', '?')} engine, "
-             f"{run.get('control_rate_hz', '?')} Hz, status: {result.get('status', 'unknown')}"]
+    if run:
+        lines = [f"{path}: {run.get('package', '?')}",
+                 f"scenario {run.get('scenario', '?')}, {run.get('level', '?')} level, {run.get('engine', '?')} "
+                 f"engine, {run.get('control_rate_hz', '?')} Hz, status: {result.get('status', 'unknown')}"]
+    else:  # another writer's MCAP: what it holds, without a run's settings it does not have
+        lines = [f"{path}: an MCAP file, but not a bimanual log (no bimanual.run metadata)"]
     if "log_stopped" in result:
         # The run (or loop) went on after the log stopped: say so, and how much the file holds.
         lines.append(f"the log stopped {result['log_stopped']}; it holds {result.get('samples_logged', '?')} of "

@@ -165,6 +165,9 @@ impl PyControllerLog {
                 format!("t_s: log samples must go forward in time, got {t} s after {last} s"),
             ));
         }
+        // Every sample your loop writes counts, so that a stopped log says how many it lacks.
+        open.samples += 1;
+        open.last_t = Some(t);
         // Your loop hears of a sample the log cannot hold when it writes it, not at close.
         if let Some(why) = open.log.stopped() {
             return Err(error(Kind::Log, format!("the log stopped earlier: {why}")));
@@ -190,8 +193,6 @@ impl PyControllerLog {
             // Your loop paces itself: a live view shows each period as it is written.
             open.log.flush();
         }
-        open.samples += 1;
-        open.last_t = Some(t);
         Ok(())
     }
 

@@ -20,7 +20,7 @@ use crate::sim::{PyScenario, parse_level};
 pub fn per_arm(obj: &Bound<'_, PyAny>, what: &str, names: &[String; 2], dofs: [usize; 2]) -> PyResult<[Vec<f64>; 2]> {
     if let Ok(d) = convert::mapping(obj) {
         let mut out: [Option<Vec<f64>>; 2] = [None, None];
-        for (k, v) in d.iter() {
+        for (k, v) in d {
             let arm = convert::text(&k, &format!("{what}: key"))?;
             let i = names.iter().position(|n| *n == arm).ok_or_else(|| {
                 error(
@@ -418,7 +418,7 @@ impl PyController {
                     ),
                 )
             })?;
-            for (k, v) in d.iter() {
+            for (k, v) in d {
                 let key = convert::text(&k, "control: key")?;
                 if key == "feedback" {
                     return Err(error(Kind::Argument, "control: give feedback= as its own argument"));

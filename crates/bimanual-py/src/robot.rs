@@ -23,7 +23,7 @@ fn arm_specs(arms: &Bound<'_, PyAny>) -> PyResult<Vec<(String, String, String)>>
         )
     })?;
     let mut out = Vec::new();
-    for (k, v) in arms.iter() {
+    for (k, v) in arms {
         let name = convert::text(&k, "arms: key")?;
         let pair = v.extract::<(Bound<'_, PyAny>, Bound<'_, PyAny>)>().map_err(|_| {
             error(
@@ -56,7 +56,7 @@ fn named<T>(
     };
     let dict =
         convert::mapping(obj).map_err(|_| error(Kind::ArgumentType, format!("{what}: expected a dict {expect}")))?;
-    dict.iter()
+    dict.into_iter()
         .map(|(k, v)| {
             let name = convert::text(&k, &format!("{what}: key"))?;
             let value = read(&v, &format!("{what}[{name:?}]"))?;

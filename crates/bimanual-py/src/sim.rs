@@ -105,7 +105,7 @@ impl PyScenario {
         let dict = convert::mapping(q)
             .map_err(|_| error(Kind::ArgumentType, "q: expected a dict {arm: joint angles (rad)}"))?;
         let mut angles: Vec<(String, Vec<f64>)> = Vec::new();
-        for (k, v) in dict.iter() {
+        for (k, v) in dict {
             let arm = convert::text(&k, "q: key")?;
             let n = robot
                 .arm(&arm)
@@ -477,7 +477,7 @@ pub(crate) fn parse_health(obj: Option<&Bound<'_, PyAny>>) -> PyResult<HealthLim
             ),
         )
     })?;
-    for (k, v) in dict.iter() {
+    for (k, v) in dict {
         let key = convert::text(&k, "health: key")?;
         let value = convert::real(&v, &format!("health[{key:?}]"))?;
         limits

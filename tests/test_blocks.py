@@ -302,3 +302,23 @@ def test_an_impossible_sample_is_an_out_of_memory_error():
     times = np.broadcast_to(0.0, (10**6, 10**6))        # 1e12 times, no memory behind them
     with pytest.raises(bimanual.OutOfMemoryError):
         tr.sample(times)
+
+
+def test_arm_controller_refuses_a_period_its_gains_are_unstable_at(left):
+    # A review: Controller checks K_p Δt ≤ 2 at its control rate, ArmController took any dt_s,
+    # and its error grew every period (2 mm → 16.5 mm in 40 steps at K_p Δt = 2.5).
+    c = ArmController(left, Q0, level="velocity", velocity_kp_per_s=50.0, null_space="none")
+    target = left.fk(Q0)
+    target[:3, 3] += [0.002, 0.0, 0.0]
+    with pytest.raises(bimanual.ArgumentError, match=r"^dt_s = 0\.05 s: the gain velocity_kp_per_s = 50 breaks "
+                       r"K_p Δt ≤ 2 .* lower it to at most 40 or step with dt_s ≤ 0\.04 s"):
+        c.step(target, dt_s=0.05)
+    # At the bound it converges: the error shrinks every period (K_p Δt = 1.6 here).
+    errors = []
+    for _ in range(40):
+        r = c.step(target, dt_s=0.032)
+        errors.append(np.linalg.norm(left.fk(r["q"])[:3, 3] - target[:3, 3]))
+    assert errors[-1] < 1e-9 and all(b <= a * 0.61 for a, b in zip(errors[:10], errors[1:11])), errors[:11]
+    a = ArmController(left, Q0, level="acceleration", null_space="none")
+    with pytest.raises(bimanual.ArgumentError, match=r"^dt_s = 0\.2 s: the gain acceleration_kd_per_s"):
+        a.step(target, dt_s=0.2)

@@ -110,19 +110,28 @@ def test_step_into_writes_the_same_command_into_the_callers_arrays_without_new_o
     tracemalloc.stop()
     grown = sum(s.size_diff for s in after.compare_to(before, "filename") if s.size_diff > 0)
     assert grown < 10_000, f"{grown} bytes allocated over 1000 step_into calls"
-    with pytest.raises(bimanual.ShapeError, match=r"q_out: expected shape \[2, 7\]"):
+    with pytest.raises(bimanual.ShapeError, match=r"q_out: expected shape \(2, 7\), got \(2, 6\)"):
         a.step_into(2.0, np.zeros((2, 6)), qd)
     with pytest.raises(bimanual.ArgumentError, match="C-contiguous"):
         a.step_into(2.0, np.zeros((7, 2)).T, qd)
+    frozen = np.zeros((2, 7))
+    frozen.flags.writeable = False
+    with pytest.raises(bimanual.ArgumentError, match=r"^qd_out: must be writable \(it is read-only"):
+        a.step_into(2.0, q, frozen)
+    # A refused output costs no period (a review: the controller stepped, then the write
+    # failed, and the command was lost): the same instant steps now, and only once.
+    a.step_into(2.0, q, qd)
+    with pytest.raises(bimanual.ArgumentError, match=r"t_s: 2 s was stepped already"):
+        a.step_into(2.0, q, qd)
     # One array for two outputs would get the rates over the angles: refused before stepping.
     with pytest.raises(bimanual.ArgumentError, match="q_out and qd_out: share memory"):
-        a.step_into(2.0, q, q)
+        a.step_into(2.001, q, q)
     with pytest.raises(bimanual.ArgumentError, match="qd_out and qdd_out: share memory"):
-        a.step_into(2.0, q, qd, qd)
+        a.step_into(2.001, q, qd, qd)
     both = np.zeros((4, 7))
     with pytest.raises(bimanual.ArgumentError, match="q_out and qd_out: share memory"):
-        a.step_into(2.0, both[:2], both[1:3])
-    a.step_into(2.0, both[:2], both[2:])  # adjacent halves of one buffer are fine
+        a.step_into(2.001, both[:2], both[1:3])
+    a.step_into(2.001, both[:2], both[2:])  # adjacent halves of one buffer are fine
 
 
 def test_step_into_reads_measured_joints_by_logical_index_whatever_their_strides():
@@ -159,10 +168,11 @@ def test_the_command_reports_the_hand_targets_and_the_measured_pose_error():
     desired = c.trajectory.sample(0.25)
     grasp = bimanual.Grasp(c.grasp)
     hands = grasp.resolve(desired["pose"], desired["velocity"], desired["acceleration"])
-    for k in range(250):
+    for k in range(249):
         c.step(k * c.period_s)
     # Measured left joints 2e-4 rad off: the pose error is the target minus the measured hand.
-    q = {arm: c.step(0.25 - c.period_s).arm(arm)["q"] for arm in c.arm_names}
+    last = c.step(0.25 - c.period_s)
+    q = {arm: last.arm(arm)["q"] for arm in c.arm_names}
     q["left"] = q["left"] + 2e-4
     command = c.step(0.25, q=q)
     for i, arm in enumerate(c.arm_names):

@@ -234,6 +234,33 @@ impl PyArmController {
         target_accel: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let dt = convert::positive(dt_s, "dt_s", " s")?;
+        // The bound Controller checks at its control rate, here at the period given (a review:
+        // K_p Δt = 2.5 was taken and the error grew every period).
+        if let Some(u) = self
+            .settings
+            .gains
+            .unstable_at(self.settings.level, self.settings.discretization, dt)
+        {
+            let short = bimanual_sim::error::short;
+            let remedy = if u.largest_stable > 0.0 {
+                // Each bound is K Δt ≤ c: the period that meets it is Δt · largest / K.
+                format!(
+                    "lower it to at most {} or step with dt_s ≤ {} s",
+                    short(u.largest_stable),
+                    short(dt * u.largest_stable / u.value)
+                )
+            } else {
+                String::from("it needs acceleration_kd_per_s > 0 at any period")
+            };
+            return Err(error(
+                Kind::Argument,
+                format!(
+                    "dt_s = {dt} s: the gain {} = {} breaks {} at this period, so the error would grow every \
+                     step; {remedy}",
+                    u.gain, u.value, u.condition,
+                ),
+            ));
+        }
         let now = motion(target_pose, target_twist, target_accel, "target_")?;
         let targets = HandTargets {
             start: HandTarget::from_motion(&now),

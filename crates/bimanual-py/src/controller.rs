@@ -4,7 +4,7 @@
 
 use std::sync::Mutex;
 
-use bimanual_kinematics::control::{Level, StepInfo};
+use bimanual_kinematics::control::{Feedback, Level, StepInfo};
 use bimanual_kinematics::coordination::JointState;
 use bimanual_sim::{Controller, RunOptions, Setup};
 use numpy::{PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
@@ -194,13 +194,20 @@ fn read_into(obj: &Bound<'_, PyAny>, name: &str, shape: &[usize], out: &mut [f64
     let a = obj.cast::<PyArrayDyn<f64>>().map_err(|_| {
         error(
             Kind::ArgumentType,
-            format!("{name}: step_into takes float64 NumPy arrays of shape {shape:?}"),
+            format!(
+                "{name}: step_into takes float64 NumPy arrays of shape {}",
+                convert::shape_text(shape)
+            ),
         )
     })?;
     if a.shape() != shape {
         return Err(error(
             Kind::Shape,
-            format!("{name}: expected shape {shape:?}, got {:?}", a.shape()),
+            format!(
+                "{name}: expected shape {}, got {}",
+                convert::shape_text(shape),
+                convert::shape_text(a.shape())
+            ),
         ));
     }
     let ro = a
@@ -222,17 +229,26 @@ fn read_into(obj: &Bound<'_, PyAny>, name: &str, shape: &[usize], out: &mut [f64
 }
 
 /// Writes `values` into the caller's C-contiguous float64 array of `shape`.
-fn write_into(obj: &Bound<'_, PyAny>, name: &str, shape: &[usize], values: [&[f64]; 2]) -> PyResult<()> {
+/// `obj` as an output `step_into` can write: a float64 array of `shape`, C-contiguous and
+/// writable. Checked before the controller steps, so a bad output never costs a period.
+fn output<'py>(obj: &Bound<'py, PyAny>, name: &str, shape: &[usize]) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
     let a = obj.cast::<PyArrayDyn<f64>>().map_err(|_| {
         error(
             Kind::ArgumentType,
-            format!("{name}: step_into writes into float64 NumPy arrays of shape {shape:?}"),
+            format!(
+                "{name}: step_into writes into float64 NumPy arrays of shape {}",
+                convert::shape_text(shape)
+            ),
         )
     })?;
     if a.shape() != shape {
         return Err(error(
             Kind::Shape,
-            format!("{name}: expected shape {shape:?}, got {:?}", a.shape()),
+            format!(
+                "{name}: expected shape {}, got {}",
+                convert::shape_text(shape),
+                convert::shape_text(a.shape())
+            ),
         ));
     }
     if !a.is_c_contiguous() {
@@ -241,9 +257,23 @@ fn write_into(obj: &Bound<'_, PyAny>, name: &str, shape: &[usize], values: [&[f6
             format!("{name}: must be C-contiguous and writable"),
         ));
     }
-    let mut rw = a
-        .try_readwrite()
-        .map_err(|e| error(Kind::Argument, format!("{name}: {e}")))?;
+    // A read-only array (or one borrowed elsewhere) cannot be written: said now, in words.
+    a.try_readwrite().map_err(|_| {
+        error(
+            Kind::Argument,
+            format!("{name}: must be writable (it is read-only or in use)"),
+        )
+    })?;
+    Ok(a.clone())
+}
+
+fn write_into(a: &Bound<'_, PyArrayDyn<f64>>, name: &str, values: [&[f64]; 2]) -> PyResult<()> {
+    let mut rw = a.try_readwrite().map_err(|_| {
+        error(
+            Kind::Argument,
+            format!("{name}: must be writable (it is read-only or in use)"),
+        )
+    })?;
     let out = rw
         .as_slice_mut()
         .map_err(|_| error(Kind::Argument, format!("{name}: must be C-contiguous and writable")))?;
@@ -298,6 +328,22 @@ pub struct PyController {
 }
 
 impl PyController {
+    /// An error unless the controller can do without measured joint rates (given joints but no
+    /// `qd`): at the acceleration level with measured feedback it closes on them, and zeros
+    /// would be wrong numbers (a review: taken silently; ArmController already refused).
+    fn rates_not_needed(&self) -> PyResult<()> {
+        self.with(|c| {
+            let s = &c.setup().settings;
+            if s.level == Level::Acceleration && s.feedback == Feedback::Measured {
+                return Err(error(
+                    Kind::Argument,
+                    "qd: the acceleration level with feedback=\"measured\" needs the measured joint rates",
+                ));
+            }
+            Ok(())
+        })
+    }
+
     pub(crate) fn with<T>(&self, f: impl FnOnce(&mut Controller) -> PyResult<T>) -> PyResult<T> {
         let mut guard = self
             .inner
@@ -533,8 +579,9 @@ impl PyController {
         Ok(())
     }
 
-    /// One control period from ``t_s`` (s; not before the last step's): the :class:`Command`
-    /// for ``[t_s, t_s + period_s]``. With ``q`` (and ``qd``) the measured joints are fed back
+    /// One control period from ``t_s`` (s; after the last step's, or at the reset's): the
+    /// :class:`Command` for ``[t_s, t_s + period_s]``. Each call commands one period ahead, so
+    /// the same ``t_s`` twice is an error; call it once per period. With ``q`` (and ``qd``) the measured joints are fed back
     /// (with ``feedback="measured"``; the default commanded feedback closes on the controller's
     /// own state); without, the controller's own command state. By default the payload follows
     /// the scenario's motion; ``payload_pose`` (4x4, root frame) with ``payload_twist``
@@ -564,7 +611,10 @@ impl PyController {
                 let q = per_arm(q, "q", &self.arm_names, self.dofs)?;
                 let qd = match qd {
                     Some(v) => per_arm(v, "qd", &self.arm_names, self.dofs)?,
-                    None => [vec![0.0; self.dofs[0]], vec![0.0; self.dofs[1]]],
+                    None => {
+                        self.rates_not_needed()?;
+                        [vec![0.0; self.dofs[0]], vec![0.0; self.dofs[1]]]
+                    }
                 };
                 Some([0, 1].map(|i| JointState {
                     q: nalgebra::DVector::from_column_slice(&q[i]),
@@ -644,6 +694,9 @@ impl PyController {
         ])?;
         let shape = [2, self.dofs[0]];
         let n = self.dofs[0];
+        let q_out = output(q_out, "q_out", &shape)?;
+        let qd_out = output(qd_out, "qd_out", &shape)?;
+        let qdd_out = qdd_out.map(|o| output(o, "qdd_out", &shape)).transpose()?;
         let mut buffers = self
             .measured
             .try_lock()
@@ -660,7 +713,10 @@ impl PyController {
                         buffers[0].qd.copy_from_slice(&flat[..n]);
                         buffers[1].qd.copy_from_slice(&flat[n..2 * n]);
                     }
-                    None => buffers.iter_mut().for_each(|b| b.qd.fill(0.0)),
+                    None => {
+                        self.rates_not_needed()?;
+                        buffers.iter_mut().for_each(|b| b.qd.fill(0.0))
+                    }
                 }
                 true
             }
@@ -670,10 +726,10 @@ impl PyController {
         self.with(|c| {
             let measured = given.then(|| [&buffers[0], &buffers[1]]);
             c.step(t, measured).map_err(sim_error)?;
-            write_into(q_out, "q_out", &shape, [c.command(0).q, c.command(1).q])?;
-            write_into(qd_out, "qd_out", &shape, [c.command(0).qd, c.command(1).qd])?;
-            if let Some(out) = qdd_out {
-                write_into(out, "qdd_out", &shape, [c.command(0).qdd, c.command(1).qdd])?;
+            write_into(&q_out, "q_out", [c.command(0).q, c.command(1).q])?;
+            write_into(&qd_out, "qd_out", [c.command(0).qd, c.command(1).qd])?;
+            if let Some(out) = &qdd_out {
+                write_into(out, "qdd_out", [c.command(0).qdd, c.command(1).qdd])?;
             }
             Ok(())
         })

@@ -15,7 +15,7 @@ use bimanual_kinematics::control::StepInfo;
 use bimanual_kinematics::coordination::{Coordinator, JointState};
 use bimanual_kinematics::trajectory::MotionState;
 
-use crate::error::SimError;
+use crate::error::{SimError, short};
 use crate::health::Health;
 use crate::setup::Setup;
 
@@ -24,8 +24,10 @@ use crate::setup::Setup;
 pub struct Controller {
     setup: Setup,
     coordinator: Coordinator,
-    /// The time of the last step (s); None before the first.
+    /// The time of the last step or reset (s); None before the first.
     last_t: Option<f64>,
+    /// Whether `last_t` is a step's (a step may start at its reset's time, not at a step's).
+    stepped: bool,
     /// The payload target of the last step or reset: its time, pose and whether it was streamed.
     target: Option<Target>,
     /// The measured state used when the caller gives none: the controller's own command.
@@ -82,20 +84,6 @@ fn check_gains(setup: &Setup) -> Result<(), SimError> {
     )))
 }
 
-/// `x` to six significant digits, without trailing zeros (40, 333.333).
-fn short(x: f64) -> String {
-    if x == 0.0 || !x.is_finite() {
-        return format!("{x}");
-    }
-    let digits = (5 - x.abs().log10().floor() as i64).clamp(0, 17) as usize;
-    let text = format!("{x:.digits$}");
-    if text.contains('.') {
-        text.trim_end_matches('0').trim_end_matches('.').to_string()
-    } else {
-        text
-    }
-}
-
 fn control_error(names: &[String; 2], t: f64, (i, error): (usize, KinematicsError)) -> SimError {
     SimError::Control {
         time_s: t,
@@ -120,6 +108,7 @@ impl Controller {
             setup,
             coordinator,
             last_t: None,
+            stepped: false,
             target: None,
             own,
             guard: Some(Health::new(setup_health, true)),
@@ -220,6 +209,7 @@ impl Controller {
         }
         // The loop starts where it was reset: a first step before that is time going back.
         self.last_t = Some(t_s);
+        self.stepped = false;
         self.target = Some(Target {
             t_s,
             pose: payload,
@@ -242,6 +232,18 @@ impl Controller {
         {
             return Err(SimError::Setup(format!(
                 "t_s: time went backwards, from {last} s (the last step or reset) to {t_s} s"
+            )));
+        }
+        // Each step commands one control period ahead: the same instant twice would command
+        // two periods' motion for one (a review: the command crept on while t_s stood still).
+        if self.stepped
+            && let Some(last) = self.last_t
+            && t_s == last
+        {
+            return Err(SimError::Setup(format!(
+                "t_s: {t_s} s was stepped already; each step commands the next control period ({} s), so step \
+                 at a later time",
+                self.setup.control_period_s
             )));
         }
         Ok(())
@@ -304,6 +306,7 @@ impl Controller {
         }
         // Only a step that commanded moves the clock: a refused one leaves no trace.
         self.last_t = Some(t_s);
+        self.stepped = true;
         self.target = Some(Target {
             t_s,
             pose: now.pose,
@@ -377,7 +380,7 @@ mod tests {
             (0.0, "0"),
             (f64::INFINITY, "inf"),
         ] {
-            assert_eq!(super::short(x), text);
+            assert_eq!(crate::error::short(x), text);
         }
     }
 }

@@ -117,6 +117,20 @@ pub(crate) fn number(x: f64) -> String {
     if everyday(x) { format!("{x}") } else { format!("{x:e}") }
 }
 
+/// `x` to six significant digits, without trailing zeros (40, 333.333), for a message.
+pub fn short(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let digits = (5 - x.abs().log10().floor() as i64).clamp(0, 17) as usize;
+    let text = format!("{x:.digits$}");
+    if text.contains('.') {
+        text.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        text
+    }
+}
+
 /// `x` for a message with `decimals` after the point.
 pub(crate) fn number_to(x: f64, decimals: usize) -> String {
     if everyday(x) {

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -405,3 +406,14 @@ def test_cli_checks_its_outputs_before_the_work(tmp_path, capsys):
     bad.write_bytes(b"not parquet")
     assert main(["plot-sweep", str(bad), "--value", "samples", "--x", "x", "-o", str(tmp_path / "c.png")]) == 2
     assert "cannot read" in capsys.readouterr().err
+
+
+def test_cli_sweep_to_parquet_without_pandas_says_so_before_any_run(tmp_path, capsys, monkeypatch):
+    # A review: every run finished, then the table was lost to "to_pandas needs pandas".
+    study = tmp_path / "study.toml"
+    study.write_text(STUDY)
+    monkeypatch.setitem(sys.modules, "pyarrow", None)  # makes `import pyarrow` raise ImportError
+    assert main(["sweep", str(study), "-o", str(tmp_path / "r.parquet"), "--executor", "serial", "--no-progress"]) == 2
+    captured = capsys.readouterr()
+    assert "a .parquet table needs pyarrow: pip install 'bimanual[sweep]', or write a .csv" in captured.err
+    assert "runs" not in captured.out and not (tmp_path / "r.parquet").exists()

@@ -237,6 +237,20 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if out.suffix not in (".parquet", ".csv"):
         print(f"bimanual: -o {out}: expected a .parquet or .csv file", file=sys.stderr)
         return 2
+    if out.suffix == ".parquet":
+        # Said before the runs, not after hours of them (a review: the table was lost).
+        import importlib
+
+        missing = []
+        for module in ("pandas", "pyarrow"):
+            try:
+                importlib.import_module(module)
+            except ImportError:
+                missing.append(module)
+        if missing:
+            print(f"bimanual: -o {out}: a .parquet table needs {' and '.join(missing)}: "
+                  f"pip install 'bimanual[sweep]', or write a .csv", file=sys.stderr)
+            return 2
     if not _writable(out, args.overwrite):
         return 2
     study = load_study(args.study)
@@ -259,13 +273,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGTERM, previous)
     try:
         (result.to_parquet if out.suffix == ".parquet" else result.to_csv)(out)
-    except OSError as exc:
+    except (OSError, ImportError) as exc:
         # The runs are done: keep their table somewhere rather than lose it.
         import tempfile
 
         fallback = Path(tempfile.mkdtemp(prefix="bimanual-sweep-")) / "results.csv"
         result.to_csv(fallback)
-        print(f"bimanual: cannot write {out} ({exc.strerror or exc}); the table is in {fallback}", file=sys.stderr)
+        why = getattr(exc, "strerror", None) or exc
+        print(f"bimanual: cannot write {out} ({why}); the table is in {fallback}", file=sys.stderr)
         return 2
     failed = len(result.failed)
     print(f"{len(result)} of {result.runs} runs in {result.wall_time_s:.1f} s, {failed} failed; table written to {out}")

@@ -130,3 +130,34 @@ def test_a_five_joint_arm_loads_for_kinematics_but_checks_and_runs_refuse_it(tmp
                  lambda: bimanual.run(str(scenario), robot=robot, progress=False)):
         with pytest.raises(bimanual.ArgumentError, match="has 5 joints; the controllers drive arms of 6 to 12"):
             call()
+
+
+def _humanoid_from_file(directory, extra=""):
+    urdf = bimanual.assets.path("robots/humanoid.urdf", directory=directory)
+    text = bimanual.Scenario.load("paper-rmrc").text + f'''
+[robot]
+urdf = "{urdf}"
+[robot.arms.left]
+base_link = "torso"
+tip_link = "left_tool"
+[robot.arms.right]
+base_link = "torso"
+tip_link = "right_tool"
+{extra}'''
+    path = directory / "humanoid-file.toml"
+    path.write_text(text)
+    return path
+
+
+def test_the_humanoid_is_recognised_by_what_it_is_not_by_its_joint_names(tmp_path):
+    # A review: any 7-joint arm named left_j1..left_j7 got the humanoid's start-posture seed
+    # (no search); with a tighter left_j7 limit that seed is out of range and the run refused.
+    # The humanoid's own URDF, loaded as a user's file, still starts where the built-in one does.
+    builtin = bimanual.run("paper-rmrc", record="summary", progress=False)
+    same = bimanual.run(str(_humanoid_from_file(tmp_path)), record="full", progress=False)
+    np.testing.assert_array_equal(same.q[0], bimanual.run("paper-rmrc", progress=False).q[0])
+    assert same.summary().max_position_error_mm == builtin.summary().max_position_error_mm
+    # The same names on a different arm (a limit changed): the multi-start search finds a start.
+    tighter = bimanual.run(str(_humanoid_from_file(tmp_path, "[robot.limits_deg]\nleft_j7 = [-80, 80]\n")),
+                           progress=False)
+    assert abs(tighter.q[0, 0, 6]) <= np.radians(80) and max(tighter.summary().max_position_error_mm) < 1e-6

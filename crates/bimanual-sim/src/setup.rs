@@ -179,22 +179,38 @@ fn pick_arms(robot: &Robot, names: Option<&[String; 2]>) -> Result<[(String, Cha
     Ok(arms)
 }
 
-/// The built-in humanoid's natural seed (rad) for `chain` if it is one of the humanoid's arms
-/// (recognised by its joint names), else None.
+/// The built-in humanoid's natural seed (rad) for `chain` if it is one of the humanoid's arms,
+/// else None. Recognised by what it is, not by its names: its joints, limits and tool pose
+/// at two postures equal the humanoid's (a review: any arm named `left_j1`…`left_j7` was taken
+/// for the humanoid and got its seed instead of the multi-start search).
 fn humanoid_seed(chain: &Chain) -> Option<[f64; 7]> {
+    static HUMANOID: std::sync::OnceLock<Option<Robot>> = std::sync::OnceLock::new();
     if chain.dof() != 7 {
         return None;
     }
-    for (side, prefix) in [(0, "left"), (1, "right")] {
-        if chain
-            .joint_names()
-            .enumerate()
-            .all(|(j, n)| n == format!("{prefix}_j{}", j + 1))
-        {
-            return Some(natural_seed(side));
+    let humanoid = HUMANOID.get_or_init(|| bimanual_humanoid::robot().ok()).as_ref()?;
+    [(0, "left"), (1, "right")].into_iter().find_map(|(side, name)| {
+        let arm = humanoid.arm(name)?;
+        same_arm(chain, arm, &natural_seed(side)).then(|| natural_seed(side))
+    })
+}
+
+/// Whether two chains are the same arm: joint names, limits, and tool poses at q = 0 and at
+/// `probe` equal (to 1e-12 m and 1e-12 in the rotation's entries).
+fn same_arm(a: &Chain, b: &Chain, probe: &[f64]) -> bool {
+    let same_pose = |q: &[f64]| match (a.fk(q), b.fk(q)) {
+        (Ok(pa), Ok(pb)) => {
+            (pa.translation.vector - pb.translation.vector).norm() < 1e-12
+                && (pa.rotation.matrix() - pb.rotation.matrix()).abs().max() < 1e-12
         }
-    }
-    None
+        _ => false,
+    };
+    a.dof() == b.dof()
+        && a.joint_names().eq(b.joint_names())
+        && a.lower() == b.lower()
+        && a.upper() == b.upper()
+        && same_pose(&vec![0.0; a.dof()])
+        && same_pose(probe)
 }
 
 /// The initial posture of `chain` with its hand at `hand`: IK from the humanoid's natural seed on

@@ -524,3 +524,13 @@ def test_rates_come_back_as_given_or_as_used_not_with_rounding_noise(tmp_path):
     assert bimanual.logs.read_log(tmp_path / "r.mcap").run["control_rate_hz"] == "7000"
     r = bimanual.run(_short(), engine="rapier", physics_rate_hz=1000.0000001, record="summary", progress=False)
     assert (r.control_rate_hz, r.physics["physics_rate_hz"]) == (1000.0, 1000.0)
+
+
+def test_the_cli_draws_no_progress_bar_into_a_pipe():
+    # A review: about 200 carriage-return redraws went into CI logs and files.
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "bimanual.cli", "run", "paper-rmrc"], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0 and "\r" not in r.stderr and "max |position error|" in r.stdout, r.stderr

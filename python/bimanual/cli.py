@@ -113,7 +113,7 @@ def _call_run(args: argparse.Namespace) -> RunResult:
         control_rate_hz=args.rate,
         feedback=args.feedback,
         open_loop=args.open_loop,
-        progress=not args.no_progress,
+        progress=_show_progress(args),
         log=args.log,
         overwrite=args.overwrite,
         log_tf_rate_hz=args.tf_rate,
@@ -142,6 +142,11 @@ def _print_result(result: RunResult) -> None:
     print(f"{result.scenario}: {result.level} level, {result.engine} engine, {result.control_rate_hz:g} Hz, "
           f"{(result.summary().samples - 1) / result.control_rate_hz:g} s{extra}")
     print(result.summary())
+
+
+def _show_progress(args: argparse.Namespace) -> bool:
+    """A progress bar on a terminal only: in a CI log or a file its redraws are noise."""
+    return not args.no_progress and sys.stderr.isatty()
 
 
 def _pairs(items: list[tuple[str, object]], flag: str) -> dict[str, object]:
@@ -267,7 +272,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     previous = signal.signal(signal.SIGTERM, on_sigterm) if main_thread else None
     try:
         result = sweep(**study, executor=executor, max_workers=args.workers, log_dir=args.log_dir,
-                       overwrite=args.overwrite, progress=not args.no_progress)
+                       overwrite=args.overwrite, progress=_show_progress(args))
     finally:
         if main_thread:
             signal.signal(signal.SIGTERM, previous)
@@ -377,7 +382,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--feedback", choices=["commanded", "measured"], help="joint state RMRC/RMAC feed back (default commanded)")
     p.add_argument("--rate", type=float, metavar="HZ", help="control rate, overriding the scenario's")
     p.add_argument("--open-loop", action="store_true", help="no feedback: the paper's pure resolution")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (there is none unless standard error is a terminal)")
     p.add_argument("--log", metavar="FILE.mcap", help="write an MCAP log of the run (opens in Foxglove)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing log file")
     p.add_argument("--tf-rate", type=float, metavar="HZ", help="rate of /tf and /scene in the log (default 50; "
@@ -428,7 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, metavar="N", help="processes of the local pool (default: all cores)")
     p.add_argument("--log-dir", metavar="DIR", help="write each run's MCAP log into this folder")
     p.add_argument("--overwrite", action="store_true", help="replace an existing table or logs")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (there is none unless standard error is a terminal)")
     p.set_defaults(func=_cmd_sweep)
     p = sub.add_parser("plot-sweep", help="draw a figure (line plot or heat map) from a sweep's table")
     p.add_argument("table", help="a .parquet or .csv table written by `bimanual sweep`")

@@ -401,12 +401,14 @@ def test_the_cli_shows_the_runs_table_when_its_log_fails_on_a_full_disk(tmp_path
 
 
 @pytest.mark.parametrize("module, command, extra", [("matplotlib", "plot", "'bimanual[plot]'"),
-                                                    ("mcap.reader", "info", "'bimanual[plot]'")])
+                                                    ("mcap.reader", "info", "'bimanual[plot]'"),
+                                                    ("matplotlib", "plot-sweep", "'bimanual[plot]'")])
 def test_a_missing_optional_dependency_names_the_extra(monkeypatch, small_log, tmp_path, capsys, module, command, extra):
     from bimanual.cli import main
 
     monkeypatch.setitem(sys.modules, module, None)  # makes `import module` raise ImportError
-    argv = [command, str(small_log)] + (["-o", str(tmp_path / "figs")] if command == "plot" else [])
+    argv = [command, str(small_log)] + {"plot": ["-o", str(tmp_path / "figs")],
+                                        "plot-sweep": ["--value", "v", "--x", "x"]}.get(command, [])
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"pip install {extra}" in err, err

@@ -297,8 +297,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot_sweep(args: argparse.Namespace) -> int:
-    import matplotlib
-    import matplotlib.figure
+    try:
+        import matplotlib
+        import matplotlib.figure
+    except ImportError:
+        print("bimanual: plot-sweep needs matplotlib: pip install 'bimanual[plot]'", file=sys.stderr)
+        return 2
 
     matplotlib.use("Agg")
     from pathlib import Path

@@ -81,10 +81,12 @@ fn obj<'py, T: IntoPyObjectExt<'py>>(py: Python<'py>, v: T) -> Py<PyAny> {
 /// Converts a kinematics error; `context` (e.g. "arm 'left'") prefixes the message when given.
 pub fn kinematics(e: KinematicsError, context: &str) -> PyErr {
     Python::attach(|py| {
-        let msg = if context.is_empty() {
-            e.to_string()
+        let text = e.to_string();
+        // Some errors name their argument already ("q0: joint … outside its limits").
+        let msg = if context.is_empty() || text.starts_with(&format!("{context}: ")) {
+            text
         } else {
-            format!("{context}: {e}")
+            format!("{context}: {text}")
         };
         match &e {
             KinematicsError::WrongLength { .. } => error_with(py, Kind::Shape, msg, &[]),

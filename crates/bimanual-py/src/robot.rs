@@ -155,8 +155,19 @@ impl PyRobot {
         limits: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyRobot> {
         let path = convert::path(path, "path")?;
-        let text = std::fs::read_to_string(&path)
-            .map_err(|e| error(Kind::Model, format!("cannot read URDF file '{}': {e}", path.display())))?;
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            // URDF text passed as a path: say where text goes (a review: the whole text was
+            // shown as a file name).
+            let shown = path.display().to_string();
+            if shown.trim_start().starts_with('<') {
+                error(
+                    Kind::Model,
+                    "path: this is URDF text, not a file path; pass it to Robot.from_urdf_string",
+                )
+            } else {
+                error(Kind::Model, format!("cannot read URDF file '{shown}': {e}"))
+            }
+        })?;
         from_text(
             &text,
             arms,

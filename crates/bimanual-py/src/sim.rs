@@ -385,12 +385,13 @@ impl PyScenario {
 
     fn __repr__(&self) -> String {
         format!(
-            "Scenario(name={:?}, duration_s={}, control_rate_hz={}, orientation={:?}, default_level={:?})",
+            "Scenario(name={:?}, duration_s={}, control_rate_hz={}, orientation={:?}, default_level={})",
             self.scenario.name,
             self.scenario.duration_s(),
             self.scenario.control_rate_hz,
             self.orientation(),
-            self.default_level()
+            // Python's spelling: None, or the level's name in quotes.
+            self.default_level().map_or("None".to_string(), |l| format!("{l:?}"))
         )
     }
 }

@@ -87,7 +87,7 @@ impl PhysicsSettings {
     }
 
     /// The physics rate a run at `control_rate_hz` steps at (Hz): a whole number of physics
-    /// steps per control period (see [`integration`], which refuses a rate more than 1e-9 off
+    /// steps per control period (see `integration`, which refuses a rate more than 1e-9 off
     /// one), so runs report the rate used rather than a near one they were given.
     pub fn physics_rate_hz_used(&self, control_rate_hz: f64) -> f64 {
         match self.physics_rate_hz {

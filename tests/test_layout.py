@@ -209,3 +209,17 @@ def test_a_layout_fitted_to_another_robots_log_plots_its_arms_and_follows_its_ro
 def test_a_layout_fitted_to_a_humanoid_log_is_the_shipped_one(logs):
     for engine, path in logs.items():
         assert bimanual.layout.foxglove_layout(path) == layout(engine)
+
+
+def test_fitting_arms_named_like_the_shipped_ones_the_other_way_round():
+    # "right" holding the left side and "left" the right: no panel overwrites one still to move.
+    fitted = bimanual.layout.fit(layout("rapier"), ["right", "left"], [["a1", "a2"], ["b1"]], "base")
+    config = fitted["configById"]
+    assert [s["label"] for s in config["Plot!right_joints"]["paths"]] == ["a1", "a2"]
+    assert [s["label"] for s in config["Plot!left_joints"]["paths"]] == ["b1"]
+    assert config["Plot!right_force"]["paths"][0]["value"] == "/wrench/right.force.x"
+    assert config["Plot!right_joints"]["foxglovePanelTitle"].startswith("right arm")
+    placed = panels_in(fitted["layout"])
+    for tab in config["Tab!plots"]["tabs"]:
+        placed |= panels_in(tab["layout"])
+    assert placed == set(config)

@@ -61,22 +61,25 @@ def fit(layout: dict[str, Any], arms: list[str], joints: list[list[str]], root: 
     out = copy.deepcopy(layout)
     config = out["configById"]
     renamed: dict[str, str] = {}
-    for old_arm, arm, arm_joints in zip(_SHIPPED_ARMS, arms, joints):
-        for key in [k for k in config if k.startswith(f"Plot!{old_arm}_")]:
-            panel = config.pop(key)
-            new_key = f"Plot!{arm}_{key.removeprefix(f'Plot!{old_arm}_')}"
-            renamed[key] = new_key
-            title = panel.get("foxglovePanelTitle", "")
-            if title.startswith(f"{old_arm} "):
-                panel["foxglovePanelTitle"] = f"{arm} {title.removeprefix(old_arm + ' ')}"
-            if key.endswith("_joints"):
-                template = panel["paths"][0]
-                panel["paths"] = [dict(template, value=f'/joint_states.joints[:]{{name=="{name}"}}.position', label=name)
-                                  for name in arm_joints]
-            else:
-                for series in panel["paths"]:
-                    series["value"] = series["value"].replace(f"/wrench/{old_arm}.", f"/wrench/{arm}.", 1)
-            config[new_key] = panel
+    # Every per-arm panel is taken out before any goes back, so that an arm named like the other
+    # shipped one ("right" holding the left side) does not overwrite a panel still to be moved.
+    moved = [(key, old_arm, arm, arm_joints, config.pop(key))
+             for old_arm, arm, arm_joints in zip(_SHIPPED_ARMS, arms, joints)
+             for key in [k for k in config if k.startswith(f"Plot!{old_arm}_")]]
+    for key, old_arm, arm, arm_joints, panel in moved:
+        new_key = f"Plot!{arm}_{key.removeprefix(f'Plot!{old_arm}_')}"
+        renamed[key] = new_key
+        title = panel.get("foxglovePanelTitle", "")
+        if title.startswith(f"{old_arm} "):
+            panel["foxglovePanelTitle"] = f"{arm} {title.removeprefix(old_arm + ' ')}"
+        if key.endswith("_joints"):
+            template = panel["paths"][0]
+            panel["paths"] = [dict(template, value=f'/joint_states.joints[:]{{name=="{name}"}}.position', label=name)
+                              for name in arm_joints]
+        else:
+            for series in panel["paths"]:
+                series["value"] = series["value"].replace(f"/wrench/{old_arm}.", f"/wrench/{arm}.", 1)
+        config[new_key] = panel
     for tab in config.get("Tab!plots", {}).get("tabs", []):
         tab["layout"] = _rename_panels(tab["layout"], renamed)
     out["layout"] = _rename_panels(out["layout"], renamed)

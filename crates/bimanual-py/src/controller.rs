@@ -228,7 +228,6 @@ fn read_into(obj: &Bound<'_, PyAny>, name: &str, shape: &[usize], out: &mut [f64
     Ok(())
 }
 
-/// Writes `values` into the caller's C-contiguous float64 array of `shape`.
 /// `obj` as an output `step_into` can write: a float64 array of `shape`, C-contiguous and
 /// writable. Checked before the controller steps, so a bad output never costs a period.
 fn output<'py>(obj: &Bound<'py, PyAny>, name: &str, shape: &[usize]) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
@@ -267,6 +266,7 @@ fn output<'py>(obj: &Bound<'py, PyAny>, name: &str, shape: &[usize]) -> PyResult
     Ok(a.clone())
 }
 
+/// Writes both arms' `values` into an array [`output`] accepted.
 fn write_into(a: &Bound<'_, PyArrayDyn<f64>>, name: &str, values: [&[f64]; 2]) -> PyResult<()> {
     let mut rw = a.try_readwrite().map_err(|_| {
         error(
@@ -581,9 +581,10 @@ impl PyController {
 
     /// One control period from ``t_s`` (s; after the last step's, or at the reset's): the
     /// :class:`Command` for ``[t_s, t_s + period_s]``. Each call commands one period ahead, so
-    /// the same ``t_s`` twice is an error; call it once per period. With ``q`` (and ``qd``) the measured joints are fed back
-    /// (with ``feedback="measured"``; the default commanded feedback closes on the controller's
-    /// own state); without, the controller's own command state. By default the payload follows
+    /// the same ``t_s`` twice is an error; call it once per period. With ``q`` (and ``qd``) the
+    /// measured joints are fed back (with ``feedback="measured"``; the default commanded
+    /// feedback closes on the controller's own state); without, the controller's own command
+    /// state. By default the payload follows
     /// the scenario's motion; ``payload_pose`` (4x4, root frame) with ``payload_twist``
     /// ``[v; ω]`` and ``payload_accel`` ``[a; α]`` (default 0) stream an online target instead.
     #[pyo3(signature = (t_s, q = None, qd = None, *, payload_pose = None, payload_twist = None, payload_accel = None),

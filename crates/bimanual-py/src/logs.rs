@@ -181,7 +181,8 @@ pub fn log_options(
     }))
 }
 
-/// The log file's chunk compression from argument `name` (None: the default, zstd).
+/// The log file's chunk compression from argument `name` (omitted: the default, zstd; None
+/// refused).
 pub fn compression(v: &CompressionArg<'_>, name: &str) -> PyResult<LogCompression> {
     match v {
         CompressionArg::Omitted => Ok(LogCompression::default()),

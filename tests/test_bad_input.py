@@ -1367,3 +1367,23 @@ def test_every_dict_argument_takes_any_mapping():
     np.testing.assert_array_equal(c.step(0.0).q.shape, (2, 7))
     with pytest.raises(bimanual.ArgumentTypeError, match=r"^health: expected a dict of thresholds"):
         bimanual.run("paper-rmpc", health=[("max_tracking_error_m", 0.05)], progress=False)
+
+
+def test_a_ctrl_c_during_the_mapping_check_reaches_the_caller():
+    # A review: PyO3's Mapping check runs isinstance(obj, collections.abc.Mapping) and swallowed
+    # any exception raised there as "unraisable", so a Ctrl-C landing in it during a 1 kHz loop
+    # (reset, step(q=...), ControllerLog.write) was lost and the loop went on. An object whose
+    # __class__ raises KeyboardInterrupt makes that landing deterministic.
+    class Interrupting:
+        @property
+        def __class__(self):
+            raise KeyboardInterrupt
+
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    with pytest.raises(KeyboardInterrupt):
+        c.reset(Interrupting())
+    with pytest.raises(KeyboardInterrupt):
+        bimanual.run("paper-rmpc", health=Interrupting(), progress=False)
+    # Arrays, lists and tuples never reach that check (a C type test answers).
+    c.reset(np.stack([c.initial_q[a] for a in c.arm_names]))
+    c.reset([list(c.initial_q[a]) for a in c.arm_names])

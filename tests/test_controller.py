@@ -310,15 +310,17 @@ def test_a_loop_writes_the_same_log_a_run_does_and_an_interrupt_leaves_it_readab
     c = bimanual.Controller("paper-rmrc", level="velocity")
     c.reset(c.initial_q)
     path = tmp_path / "loop.mcap"
-    commands = []
+    commands, velocities = [], []
     with c.open_log(path) as log:
         for k in range(200):
             command = c.step(k * c.period_s)
             log.write((k + 1) * c.period_s, command.q, command.qd)
             commands.append(command.q)
+            velocities.append(command.qd)
     data = read_log(path)
     assert data.result["status"] == "complete" and data.run["engine"] == "your loop"
     np.testing.assert_array_equal(data.q, np.array(commands))
+    np.testing.assert_array_equal(data.qd, np.array(velocities))
     np.testing.assert_allclose(data.time_s, (np.arange(200) + 1) * c.period_s, atol=1e-9)
     # Never over an existing file; time must go forward.
     with pytest.raises(bimanual.LogExistsError):
@@ -340,6 +342,31 @@ def test_a_loop_writes_the_same_log_a_run_does_and_an_interrupt_leaves_it_readab
             raise KeyboardInterrupt
     cut = read_log(tmp_path / "cut.mcap")
     assert cut.result["status"].startswith("interrupted: KeyboardInterrupt") and len(cut.time_s) == 50
+
+
+def test_a_loop_that_gives_no_velocities_logs_none_rather_than_zeros(tmp_path):
+    # A review: without qd the log held velocities of exactly 0 rad/s, a made-up measurement
+    # that Foxglove plotted and read_log returned as data.
+    from mcap_protobuf.decoder import DecoderFactory
+    from mcap.reader import make_reader
+
+    from bimanual.logs import read_log
+
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    c.reset(c.initial_q)
+    path = tmp_path / "angles.mcap"
+    with c.open_log(path) as log:
+        for k in range(20):
+            log.write(k * c.period_s, c.step(k * c.period_s).q)
+    data = read_log(path)
+    assert data.qd.shape == data.q.shape == (20, 2, 7)
+    assert np.isnan(data.qd).all() and np.isfinite(data.q).all()
+    # As Foxglove sees it: each joint's velocity field is absent, not zero.
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        _, _, _, msg = next(reader.iter_decoded_messages(topics=["/joint_states"]))
+    assert len(msg.joints) == 14
+    assert all(j.HasField("position") and not j.HasField("velocity") for j in msg.joints)
 
 
 def test_a_streamed_loop_logs_the_target_it_follows(tmp_path):

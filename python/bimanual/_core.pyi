@@ -327,7 +327,8 @@ class ControllerLog:
         payload_pose: ArrayLike | None = None,
         payload_desired: ArrayLike | None = None,
     ) -> None:
-        """One sample: measured joints (rad, rad/s), the payload pose (default: where the hands
+        """One sample: measured joints (rad; ``qd`` rad/s, without it no velocities are logged, read
+        back as NaN), the payload pose (default: where the hands
         hold it) and the desired one (default: the controller's target at ``t_s``, streamed or
         the scenario's; a streamed session writing at a time it did not step at must give it)."""
     def close(self, status: str = "complete") -> str | None:

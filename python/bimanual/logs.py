@@ -134,7 +134,8 @@ class LogData:
     arm_names: list[str]
     joint_names: list[str]
     time_s: np.ndarray
-    #: (K, 2, 7) joint angles (rad), velocities (rad/s), efforts (N·m; NaN without physics).
+    #: (K, 2, 7) joint angles (rad), velocities (rad/s; NaN where a loop logged none), efforts
+    #: (N·m; NaN without physics).
     q: np.ndarray
     qd: np.ndarray
     effort: np.ndarray

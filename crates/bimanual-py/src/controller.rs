@@ -18,7 +18,7 @@ use crate::sim::{PyScenario, parse_level};
 
 /// Joint values of both arms from `{arm: (n,)}` or a (2, n) array in `names` order.
 pub fn per_arm(obj: &Bound<'_, PyAny>, what: &str, names: &[String; 2], dofs: [usize; 2]) -> PyResult<[Vec<f64>; 2]> {
-    if let Ok(d) = convert::mapping(obj) {
+    if let Some(d) = convert::mapping(obj)? {
         let mut out: [Option<Vec<f64>>; 2] = [None, None];
         for (k, v) in d {
             let arm = convert::text(&k, &format!("{what}: key"))?;
@@ -455,7 +455,7 @@ impl PyController {
         options.health = crate::sim::parse_health(health)?;
         let mut setup = Setup::new(&robot, &scenario, &options).map_err(sim_error)?;
         if let Some(c) = control.filter(|c| !c.is_none()) {
-            let d = convert::mapping(c).map_err(|_| {
+            let d = convert::mapping(c)?.ok_or_else(|| {
                 error(
                     Kind::ArgumentType,
                     format!(

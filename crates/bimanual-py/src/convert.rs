@@ -792,14 +792,39 @@ pub fn jacobian_view(out: &mut [f64], n: usize) -> MatrixViewMut<'_, f64, U6, Dy
 }
 
 /// The (key, value) pairs of a dict or any other `collections.abc.Mapping` (a
-/// `MappingProxyType`, a `ChainMap`), in its order; an error if `obj` is not a mapping, which
-/// callers replace with their own message.
-pub fn mapping<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Vec<(Bound<'py, PyAny>, Bound<'py, PyAny>)>> {
-    if let Ok(d) = obj.cast::<pyo3::types::PyDict>() {
-        return Ok(d.iter().collect());
+/// `MappingProxyType`, a `ChainMap`), in its order; None if `obj` is not a mapping (callers
+/// give their own message). An error only from Python itself: a Ctrl-C landing in the
+/// `isinstance` check, or a mapping whose `items()` raises.
+pub fn mapping<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Option<Vec<(Bound<'py, PyAny>, Bound<'py, PyAny>)>>> {
+    use pyo3::types::{PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+    if let Ok(d) = obj.cast::<PyDict>() {
+        return Ok(Some(d.iter().collect()));
     }
-    let m = obj.cast::<pyo3::types::PyMapping>()?;
-    m.items()?.iter().map(|item| item.extract()).collect()
+    // Arrays, sequences, text and numbers are never mappings: answered by C type checks. Asking
+    // `collections.abc` runs Python code, where a Ctrl-C can land; PyO3's own `PyMapping`
+    // check would swallow that KeyboardInterrupt as "unraisable" and a 1 kHz loop would go on.
+    if obj.cast::<numpy::PyUntypedArray>().is_ok()
+        || obj.cast::<PyList>().is_ok()
+        || obj.cast::<PyTuple>().is_ok()
+        || obj.cast::<PyString>().is_ok()
+        || obj.cast::<PyFloat>().is_ok()
+        || obj.cast::<PyInt>().is_ok()
+    {
+        return Ok(None);
+    }
+    static MAPPING: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
+    let py = obj.py();
+    let abc = MAPPING.get_or_try_init(py, || -> PyResult<Py<PyAny>> {
+        Ok(py.import("collections.abc")?.getattr("Mapping")?.unbind())
+    })?;
+    if !obj.is_instance(abc.bind(py))? {
+        return Ok(None);
+    }
+    obj.call_method0("items")?
+        .try_iter()?
+        .map(|item| item?.extract())
+        .collect::<PyResult<Vec<_>>>()
+        .map(Some)
 }
 
 pub fn array1<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {

@@ -89,7 +89,7 @@ pub fn log_options(
         r.set("tf", Some(tf)).map_err(|e| error(Kind::Argument, e))?;
     }
     if let Some(rates) = rates {
-        let dict = convert::mapping(rates).map_err(|_| {
+        let dict = convert::mapping(rates)?.ok_or_else(|| {
             error(
                 Kind::ArgumentType,
                 format!(

@@ -97,8 +97,9 @@ impl PyControllerLog {
         self.live_port
     }
 
-    /// One sample at ``t_s`` (s, increasing): the measured joints ``q`` (rad) and ``qd`` (rad/s,
-    /// default 0), ``{arm: (n,)}`` or (2, n), and the payload pose you measured
+    /// One sample at ``t_s`` (s, increasing): the measured joints ``q`` (rad) and ``qd`` (rad/s;
+    /// without it the sample logs no velocities, which ``read_log`` gives as NaN), ``{arm: (n,)}``
+    /// or (2, n), and the payload pose you measured
     /// (``payload_pose``, 4x4, root frame; default: where the hands at ``q`` hold it, through
     /// the controller's grasp now). The desired payload pose is ``payload_desired`` (4x4, root
     /// frame) if given, else the target of the controller's step at ``t_s`` (a streamed one
@@ -116,10 +117,8 @@ impl PyControllerLog {
     ) -> PyResult<()> {
         let t = convert::finite(t_s, "t_s", " s")?;
         let q = crate::controller::per_arm(q, "q", &self.arm_names, self.dofs)?;
-        let qd = match qd.filter(|v| !v.is_none()) {
-            Some(v) => crate::controller::per_arm(v, "qd", &self.arm_names, self.dofs)?,
-            None => [vec![0.0; self.dofs[0]], vec![0.0; self.dofs[1]]],
-        };
+        // Without qd the log holds no velocities (read back as NaN), not a made-up zero.
+        let qd = convert::opt(qd, |v| crate::controller::per_arm(v, "qd", &self.arm_names, self.dofs))?;
         let given_desired = convert::opt(payload_desired, |v| convert::pose(v, "payload_desired"))?;
         let (grasp, target) = self
             .controller
@@ -176,7 +175,7 @@ impl PyControllerLog {
             .push(LogSample {
                 t,
                 q: [JointValues::new(&q[0]), JointValues::new(&q[1])],
-                qd: [JointValues::new(&qd[0]), JointValues::new(&qd[1])],
+                qd: qd.map(|qd| [JointValues::new(&qd[0]), JointValues::new(&qd[1])]),
                 joint_torque_nm: None,
                 desired,
                 actual,

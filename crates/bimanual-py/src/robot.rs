@@ -16,7 +16,7 @@ pub struct PyRobot {
 }
 
 fn arm_specs(arms: &Bound<'_, PyAny>) -> PyResult<Vec<(String, String, String)>> {
-    let arms = convert::mapping(arms).map_err(|_| {
+    let arms = convert::mapping(arms)?.ok_or_else(|| {
         error(
             Kind::ArgumentType,
             "arms: expected a dict {name: (base_link, tip_link)}",
@@ -55,7 +55,7 @@ fn named<T>(
         return Ok(Vec::new());
     };
     let dict =
-        convert::mapping(obj).map_err(|_| error(Kind::ArgumentType, format!("{what}: expected a dict {expect}")))?;
+        convert::mapping(obj)?.ok_or_else(|| error(Kind::ArgumentType, format!("{what}: expected a dict {expect}")))?;
     dict.into_iter()
         .map(|(k, v)| {
             let name = convert::text(&k, &format!("{what}: key"))?;

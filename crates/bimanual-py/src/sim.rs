@@ -102,8 +102,8 @@ impl PyScenario {
             .get()
             .robot
             .clone();
-        let dict = convert::mapping(q)
-            .map_err(|_| error(Kind::ArgumentType, "q: expected a dict {arm: joint angles (rad)}"))?;
+        let dict = convert::mapping(q)?
+            .ok_or_else(|| error(Kind::ArgumentType, "q: expected a dict {arm: joint angles (rad)}"))?;
         let mut angles: Vec<(String, Vec<f64>)> = Vec::new();
         for (k, v) in dict {
             let arm = convert::text(&k, "q: key")?;
@@ -468,7 +468,7 @@ pub(crate) fn parse_health(obj: Option<&Bound<'_, PyAny>>) -> PyResult<HealthLim
     let Some(obj) = obj.filter(|o| !o.is_none()) else {
         return Ok(limits);
     };
-    let dict = convert::mapping(obj).map_err(|_| {
+    let dict = convert::mapping(obj)?.ok_or_else(|| {
         error(
             Kind::ArgumentType,
             format!(

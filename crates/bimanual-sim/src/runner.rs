@@ -313,7 +313,7 @@ impl Runner {
             log.push(LogSample {
                 t,
                 q: arr([&state[0].q, &state[1].q]),
-                qd: arr([&state[0].qd, &state[1].qd]),
+                qd: Some(arr([&state[0].qd, &state[1].qd])),
                 joint_torque_nm: sensing.map(|s| arr([&s.joint_torque_nm[0], &s.joint_torque_nm[1]])),
                 desired: *desired,
                 actual,

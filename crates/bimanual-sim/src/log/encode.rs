@@ -141,11 +141,13 @@ impl Layout {
 }
 
 /// `foxglove.JointStates`: per joint, field 2 (`joints`) holding its name and, as explicit-
-/// presence doubles (always written), position, velocity and, with physics, effort.
+/// presence doubles, position (always), velocity (when the sample has it) and effort (with
+/// physics). A value the sample lacks is left out, which readers take as "not measured".
 struct JointStatesLayout {
     names: Vec<String>,
-    /// Whether the layout holds efforts (the samples of one run all do, or none do).
-    with_effort: bool,
+    /// Which optional fields the layout holds: velocity, effort (the samples of one run all
+    /// have the same, so the layout is rebuilt only if that changes).
+    with: (bool, bool),
     layout: Layout,
     /// The numbers in slot order, reused between samples.
     values: Vec<f64>,
@@ -155,38 +157,50 @@ impl JointStatesLayout {
     fn new(names: Vec<String>) -> Self {
         let mut b = JointStatesLayout {
             names,
-            with_effort: false,
+            with: (true, false),
             layout: Layout::default(),
             values: Vec::new(),
         };
-        b.build(false);
+        b.build((true, false));
         b
     }
 
-    fn build(&mut self, with_effort: bool) {
-        self.with_effort = with_effort;
+    fn build(&mut self, with: (bool, bool)) {
+        self.with = with;
+        let (velocity, effort) = with;
         self.layout = self.names.iter().fold(Layout::default(), |layout, name| {
-            let joint = Layout::default().text(1, name).double(2).double(3);
-            layout.message(2, if with_effort { joint.double(5) } else { joint })
+            let mut joint = Layout::default().text(1, name).double(2);
+            if velocity {
+                joint = joint.double(3);
+            }
+            if effort {
+                joint = joint.double(5);
+            }
+            layout.message(2, joint)
         });
         self.values = vec![0.0; self.layout.slots.len()];
     }
 
-    /// Both arms' joints in chain order (effort only with physics) at `t`.
+    /// Both arms' joints in chain order (velocity when known, effort only with physics) at `t`.
     fn encode<'b>(&mut self, s: &LogSample, t: u64, buf: &'b mut Vec<u8>) -> &'b [u8] {
-        let effort = s.joint_torque_nm.as_ref();
-        if effort.is_some() != self.with_effort {
-            self.build(effort.is_some());
+        let (velocity, effort) = (s.qd.as_ref(), s.joint_torque_nm.as_ref());
+        let with = (velocity.is_some(), effort.is_some());
+        if with != self.with {
+            self.build(with);
         }
-        let per_joint = if self.with_effort { 3 } else { 2 };
+        let per_joint = 1 + usize::from(with.0) + usize::from(with.1);
         let mut joint = self.values.chunks_exact_mut(per_joint);
         for a in 0..2 {
             for i in 0..s.q[a].len() {
                 let Some(v) = joint.next() else { break };
                 v[0] = s.q[a][i];
-                v[1] = s.qd[a][i];
+                let mut k = 1;
+                if let Some(qd) = velocity {
+                    v[k] = qd[a][i];
+                    k += 1;
+                }
                 if let Some(effort) = effort {
-                    v[2] = effort[a][i];
+                    v[k] = effort[a][i];
                 }
             }
         }
@@ -297,7 +311,7 @@ mod tests {
                 joints.push(JointState {
                     name: name.next().unwrap().clone(),
                     position: Some(s.q[a][i]),
-                    velocity: Some(s.qd[a][i]),
+                    velocity: s.qd.as_ref().map(|v| v[a][i]),
                     acceleration: None,
                     effort: s.joint_torque_nm.as_ref().map(|e| e[a][i]),
                 });
@@ -333,8 +347,8 @@ mod tests {
                     JointValues::new(&v)
                 };
                 s.q = [values(left), values(right)];
-                s.qd = [values(left), values(right)];
-                // Efforts come and go (a run keeps one or the other; the layout follows).
+                // Velocities and efforts come and go (a run keeps one choice; the layout follows).
+                s.qd = (k % 4 != 1).then(|| [values(left), values(right)]);
                 s.joint_torque_nm = (k % 3 != 0).then(|| [values(left), values(right)]);
                 if k == 5 {
                     s.q[0][0] = -0.0;

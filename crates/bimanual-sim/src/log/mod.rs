@@ -752,7 +752,9 @@ mod tests {
         let cases: [(&str, Set); 9] = [
             ("time", |s, v| s.t = v),
             ("position of joint 'right_j3' of the right arm", |s, v| s.q[1][2] = v),
-            ("velocity of joint 'left_j1' of the left arm", |s, v| s.qd[0][0] = v),
+            ("velocity of joint 'left_j1' of the left arm", |s, v| {
+                s.qd.as_mut().unwrap()[0][0] = v
+            }),
             ("effort of joint 'right_j7' of the right arm", |s, v| {
                 s.joint_torque_nm.as_mut().unwrap()[1][6] = v
             }),

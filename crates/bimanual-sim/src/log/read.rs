@@ -374,7 +374,7 @@ mod tests {
             assert_eq!(log.position.time_s[k], s.t, "times are exact to the ns");
             let row = |series: &Series| series.values[k * series.width..(k + 1) * series.width].to_vec();
             assert_eq!(row(&log.position)[..7], *s.q[0].as_slice());
-            assert_eq!(row(&log.velocity)[7..], *s.qd[1].as_slice());
+            assert_eq!(row(&log.velocity)[7..], *s.qd.unwrap()[1].as_slice());
             assert_eq!(row(&log.effort)[3], s.joint_torque_nm.unwrap()[0][3]);
             let w = row(&log.wrench["left"]);
             assert_eq!(w[..6], s.wrench_sensor.unwrap()[0]);

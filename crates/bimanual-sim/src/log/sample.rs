@@ -58,8 +58,9 @@ pub struct LogSample {
     pub t: f64,
     /// Measured joint angles (rad) of the left-side and right-side arm.
     pub q: [JointValues; 2],
-    /// Measured joint velocities (rad/s) of each arm.
-    pub qd: [JointValues; 2],
+    /// Measured joint velocities (rad/s) of each arm; None when they are not known (a loop that
+    /// logs only angles), and the log then holds no velocity rather than a made-up zero.
+    pub qd: Option<[JointValues; 2]>,
     /// Actuator joint torques (N·m) of each arm (physics engines only).
     pub joint_torque_nm: Option<[JointValues; 2]>,
     /// Desired payload pose in the root frame (`root_from_payload`).
@@ -109,7 +110,7 @@ impl LogSample {
         let wrenches = |w: &Option<[[f64; 6]; 2]>| w.as_ref().is_none_or(|w| fine(&w[0]) && fine(&w[1]));
         fine(&[self.t])
             && joints(&self.q)
-            && joints(&self.qd)
+            && self.qd.as_ref().is_none_or(joints)
             && self.joint_torque_nm.as_ref().is_none_or(joints)
             && pose(&self.desired)
             && pose(&self.actual)
@@ -156,7 +157,7 @@ impl LogSample {
         };
         first("time", &[self.t])
             .or_else(|| arms("position", &self.q))
-            .or_else(|| arms("velocity", &self.qd))
+            .or_else(|| self.qd.as_ref().and_then(|v| arms("velocity", v)))
             .or_else(|| self.joint_torque_nm.as_ref().and_then(|e| arms("effort", e)))
             .or_else(|| pose("desired payload", &self.desired))
             .or_else(|| pose("actual payload", &self.actual))

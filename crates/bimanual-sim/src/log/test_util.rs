@@ -38,7 +38,7 @@ pub(super) fn sample(k: usize) -> LogSample {
     LogSample {
         t: x,
         q: [JointValues::new(&[x; 7]); 2],
-        qd: [JointValues::new(&[1.0; 7]); 2],
+        qd: Some([JointValues::new(&[1.0; 7]); 2]),
         joint_torque_nm: Some([JointValues::new(&[2.0; 7]); 2]),
         desired: Pose::identity(),
         actual: Pose::translation(x, 0.0, 0.0),

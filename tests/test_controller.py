@@ -456,3 +456,18 @@ def test_a_huge_time_is_written_short_in_the_error():
     with pytest.raises(bimanual.SimulationError, match=r"at t = 1\.0000e300 s") as info:
         c.step(1e300)
     assert len(str(info.value)) < 400
+
+
+@pytest.mark.parametrize(("level", "keyword"), [("velocity", "payload_twist"), ("acceleration", "payload_accel")])
+def test_an_overflowing_streamed_target_is_refused_and_the_command_stands(level, keyword):
+    # A review: a finite but enormous streamed target (1e200) returned NaN commands without an
+    # error, and every later step then failed naming q, which the caller never passed.
+    c = bimanual.Controller("paper-rmrc", level=level)
+    q0 = np.stack([c.initial_q[a] for a in c.arm_names])
+    hold = c.trajectory.start_pose
+    c.reset(q0, payload_pose=hold)
+    with pytest.raises(bimanual.SimulationError, match="command came out non-finite .* previous command stands"):
+        c.step(0.0, payload_pose=hold, **{keyword: np.full(6, 1e200)})
+    command = c.step(0.0, payload_pose=hold)
+    assert np.isfinite(command.q).all() and np.isfinite(command.qd).all()
+    np.testing.assert_allclose(command.q, q0, atol=1e-12)

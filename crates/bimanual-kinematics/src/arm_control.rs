@@ -43,6 +43,9 @@ pub trait ArmControl: Send + Sync + std::fmt::Debug {
         qd: &[f64],
         dt: f64,
     ) -> Result<StepInfo, KinematicsError>;
+    /// Puts the controller back as it was before its last step; see
+    /// [`ArmController::undo_step`].
+    fn undo_step(&mut self);
     /// The exact smallest singular value of J at the current command.
     fn sigma_min_now(&self) -> Result<f64, KinematicsError>;
     /// Restarts from the joint state `q` (rad), `qd` (rad/s); see [`ArmController::reset`].
@@ -96,6 +99,10 @@ impl<const N: usize> ArmControl for ArmController<N> {
     ) -> Result<StepInfo, KinematicsError> {
         let (q, qd) = (vector::<N>("measured q", q)?, vector::<N>("measured qd", qd)?);
         ArmController::step(self, settings, target, &q, &qd, dt)
+    }
+
+    fn undo_step(&mut self) {
+        ArmController::undo_step(self)
     }
 
     fn sigma_min_now(&self) -> Result<f64, KinematicsError> {

@@ -468,6 +468,16 @@ pub struct ArmController<const N: usize> {
     ik: IkSolver<Const<N>>,
     /// Control time since the start (s), for the null-space ramp.
     elapsed_s: f64,
+    /// What the last step changed, as it was before it ([`Self::undo_step`]).
+    before_step: StepState<N>,
+}
+
+/// The state a step changes: restoring it undoes the step.
+#[derive(Debug, Clone, Copy)]
+struct StepState<const N: usize> {
+    command: ArmCommand<N>,
+    v_min: Vector6<f64>,
+    elapsed_s: f64,
 }
 
 /// The exact eigenvector of J Jᵀ's smallest eigenvalue at `q`: the warm start of the per-step
@@ -531,6 +541,15 @@ impl<const N: usize> ArmController<N> {
             v_min: smallest_direction(chain, q0)?,
             ik: IkSolver::new(Const::<N>),
             elapsed_s: 0.0,
+            before_step: StepState {
+                command: ArmCommand {
+                    q: *q0,
+                    qd: SVector::zeros(),
+                    qdd: SVector::zeros(),
+                },
+                v_min: Vector6::zeros(),
+                elapsed_s: 0.0,
+            },
         })
     }
 
@@ -551,6 +570,7 @@ impl<const N: usize> ArmController<N> {
             qdd: SVector::zeros(),
         };
         self.elapsed_s = 0.0;
+        self.before_step = self.step_state();
         Ok(())
     }
 
@@ -587,6 +607,7 @@ impl<const N: usize> ArmController<N> {
         qd: &SVector<f64, N>,
         dt: f64,
     ) -> Result<StepInfo, KinematicsError> {
+        self.before_step = self.step_state();
         if !(dt > 0.0 && dt.is_finite()) {
             return Err(KinematicsError::InvalidArgument {
                 what: "dt",
@@ -603,9 +624,44 @@ impl<const N: usize> ArmController<N> {
             Level::Position => self.rmpc(settings, &target.end, dt),
             Level::Velocity => self.rmrc(settings, target, q, dt),
             Level::Acceleration => self.rmac(settings, target, q, qd, dt),
-        }?;
-        self.elapsed_s += dt;
-        Ok(info)
+        };
+        // A step that fails, or whose arithmetic overflowed (a hand target of 1e200 m/s² is
+        // finite, its command is not), leaves the controller as it was: never a NaN command.
+        let c = &self.command;
+        let non_finite = c.q.iter().chain(&c.qd).chain(&c.qdd).position(|v| !v.is_finite());
+        match (info, non_finite) {
+            (Ok(info), None) => {
+                self.elapsed_s += dt;
+                Ok(info)
+            }
+            (Err(e), _) => {
+                self.undo_step();
+                Err(e)
+            }
+            (Ok(_), Some(k)) => {
+                self.undo_step();
+                Err(KinematicsError::CommandNotFinite { joint: k % N })
+            }
+        }
+    }
+
+    fn step_state(&self) -> StepState<N> {
+        StepState {
+            command: self.command,
+            v_min: self.v_min,
+            elapsed_s: self.elapsed_s,
+        }
+    }
+
+    /// Puts the controller back as it was before its last step (for a caller whose step of
+    /// several arms failed part way); after a failed step it changes nothing.
+    pub fn undo_step(&mut self) {
+        let StepState {
+            command,
+            v_min,
+            elapsed_s,
+        } = self.before_step;
+        (self.command, self.v_min, self.elapsed_s) = (command, v_min, elapsed_s);
     }
 
     fn rmpc(&mut self, s: &ControlSettings, target: &HandTarget, dt: f64) -> Result<StepInfo, KinematicsError> {

@@ -111,21 +111,31 @@ impl Coordinator {
             self.grasp.resolve(end),
         );
         let mut info = [StepInfo::default(); 2];
+        let targets = self.targets;
         for i in 0..2 {
             self.targets[i] = HandTargets {
                 start: a[i],
                 mid: b[i],
                 end: c[i],
             };
-            info[i] = self.arms[i]
-                .step(
-                    &self.settings,
-                    &self.targets[i],
-                    measured[i].q.as_slice(),
-                    measured[i].qd.as_slice(),
-                    dt,
-                )
-                .map_err(|e| (i, e))?;
+            let stepped = self.arms[i].step(
+                &self.settings,
+                &self.targets[i],
+                measured[i].q.as_slice(),
+                measured[i].qd.as_slice(),
+                dt,
+            );
+            match stepped {
+                Ok(step) => info[i] = step,
+                Err(e) => {
+                    // Both arms or neither: the arm that stepped already goes back too.
+                    for arm in &mut self.arms[..i] {
+                        arm.undo_step();
+                    }
+                    self.targets = targets;
+                    return Err((i, e));
+                }
+            }
         }
         Ok(info)
     }

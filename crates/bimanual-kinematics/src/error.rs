@@ -120,6 +120,16 @@ pub enum KinematicsError {
         /// What is wrong with it, e.g. `must be positive and finite`.
         problem: &'static str,
     },
+    /// A controller step computed a command that is not finite (its arithmetic overflowed on a
+    /// finite but enormous hand target); the controller keeps the command it had.
+    #[error(
+        "the joint command came out non-finite at joint {joint}: the hand's target motion (its pose, twist or \
+         acceleration) is too large to resolve; the previous command stands"
+    )]
+    CommandNotFinite {
+        /// Index of the first joint whose command (q, then qd, then qdd) is not finite.
+        joint: usize,
+    },
     /// An arm's joint count is outside what the fixed-size controllers are compiled for.
     #[error("an arm of {got} joints is not supported: arms need {min} to {max} revolute joints")]
     UnsupportedJointCount {

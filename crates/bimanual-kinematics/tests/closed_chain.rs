@@ -145,4 +145,45 @@ fn one_coordinated_step_moves_both_hands_along_the_payload_motion() {
     }
     // And they moved: the payload went 4 cm up and forward by now.
     assert!((want.translation.vector - start.translation.vector).norm() > 0.05);
+
+    // A step refused for one arm leaves both as they were (a review: the first arm had moved,
+    // and an overflowing target left NaN commands behind), and the next step goes on from there.
+    let before = [0, 1].map(|i| c.command(i).q.to_vec());
+    c.settings.feedback = bimanual_kinematics::control::Feedback::Measured;
+    let mut bad = state.clone();
+    bad[1].q[3] = f64::NAN;
+    let (arm, e) = c
+        .step(
+            &sample(t),
+            &sample(t + 0.5 * dt),
+            &sample(t + dt),
+            [&bad[0], &bad[1]],
+            dt,
+        )
+        .unwrap_err();
+    assert_eq!(arm, 1, "{e}");
+    c.settings.feedback = bimanual_kinematics::control::Feedback::Commanded;
+    let mut huge = sample(t);
+    huge.linear_velocity.fill(1e308);
+    huge.angular_velocity.fill(1e308);
+    let (arm, e) = c.step(&huge, &huge, &huge, [&state[0], &state[1]], dt).unwrap_err();
+    assert_eq!(
+        (arm, &e),
+        (0, &bimanual_kinematics::KinematicsError::CommandNotFinite { joint: 0 })
+    );
+    for i in 0..2 {
+        assert_eq!(c.command(i).q, before[i].as_slice(), "arm {i}");
+        assert!(c.command(i).qd.iter().chain(c.command(i).qdd).all(|v| v.is_finite()));
+    }
+    c.step(
+        &sample(t),
+        &sample(t + 0.5 * dt),
+        &sample(t + dt),
+        [&state[0], &state[1]],
+        dt,
+    )
+    .unwrap();
+    let after = chains[0].fk(c.command(0).q).unwrap();
+    let e = pose_error(&traj.sample(t + dt).pose, &grasp.ref_from_payload_via_hand(0, &after));
+    assert!(e.norm() < 1e-5, "{e}");
 }

@@ -123,7 +123,9 @@ pub fn kinematics(e: KinematicsError, context: &str) -> PyErr {
                     ("iterations", obj(py, *iterations)),
                 ],
             ),
-            KinematicsError::InvalidArgument { .. } => error_with(py, Kind::Argument, msg, &[]),
+            KinematicsError::InvalidArgument { .. } | KinematicsError::CommandNotFinite { .. } => {
+                error_with(py, Kind::Argument, msg, &[])
+            }
             KinematicsError::UnsupportedJointCount { .. } => error_with(py, Kind::Model, msg, &[]),
         }
     })

@@ -471,3 +471,25 @@ def test_an_overflowing_streamed_target_is_refused_and_the_command_stands(level,
     command = c.step(0.0, payload_pose=hold)
     assert np.isfinite(command.q).all() and np.isfinite(command.qd).all()
     np.testing.assert_allclose(command.q, q0, atol=1e-12)
+
+
+def test_a_refused_log_write_changes_nothing(tmp_path):
+    # A review: a write at a time beyond the log's range was refused but remembered as the last
+    # time, so every later write "went backwards", and the file's end time and sample count
+    # named the refused write.
+    from bimanual.logs import read_log
+
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    c.reset(c.initial_q)
+    path = tmp_path / "refused.mcap"
+    with c.open_log(path) as log:
+        log.write(0.0, c.initial_q)
+        for bad_t in (2e9, 1e300):
+            with pytest.raises(bimanual.ArgumentError, match=r"between 0 and 1e9 s, got (2e9|1e300) s"):
+                log.write(bad_t, c.initial_q)
+        log.write(0.001, c.initial_q)
+        with pytest.raises(bimanual.ArgumentError, match=r"forward in time, got 0\.001 s after 0\.001 s"):
+            log.write(0.001, c.initial_q)
+    data = read_log(path)
+    np.testing.assert_allclose(data.time_s, [0.0, 0.001], atol=1e-12)
+    assert data.result["samples"] == "2" and data.result["end_time_s"] == "0.001"

@@ -189,7 +189,7 @@ def test_open_log_checks_its_arguments_like_run_and_refuses_times_the_log_cannot
     assert not (tmp_path / "never.mcap").exists()
     with ctl.open_log(tmp_path / "times.mcap") as log:
         log.write(0.0, ctl.initial_q)
-        with pytest.raises(ValueError, match="at least 1 ns apart"):
+        with pytest.raises(ValueError, match="at least 1 ns"):
             log.write(1e-10, ctl.initial_q)
         log.write(0.01, ctl.initial_q)
     assert len(bimanual.logs.read_log(tmp_path / "times.mcap").time_s) == 2

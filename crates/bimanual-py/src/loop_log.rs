@@ -156,14 +156,17 @@ impl PyControllerLog {
             .try_lock()
             .map_err(|_| error(Kind::Log, "the log is busy in another thread"))?;
         let open = guard.as_mut().ok_or_else(|| error(Kind::Log, "the log is closed"))?;
+        // A refused write changes nothing: neither the count nor the last time (a review: one
+        // time out of range made every later write "go backwards" and the file's end time wrong).
         if let Some(last) = open.last_t
             && t <= last
         {
             return Err(error(
                 Kind::Argument,
-                format!("t_s: log samples must go forward in time, got {t} s after {last} s"),
+                format!("t_s: log samples must go forward in time, got {t:?} s after {last:?} s"),
             ));
         }
+        open.log.check_time(t).map_err(sim_error)?;
         // Every sample your loop writes counts, so that a stopped log says how many it lacks.
         open.samples += 1;
         open.last_t = Some(t);

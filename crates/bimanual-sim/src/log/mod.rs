@@ -390,6 +390,31 @@ impl RunLog {
         self.stopped.as_deref()
     }
 
+    /// The log time (ns) of a sample at `t` (s), or why [`Self::push`] would refuse that time: a
+    /// time the log cannot stamp, or one not at least 1 ns after the last sample's. Changes
+    /// nothing, so a caller can check before it counts the sample.
+    pub fn check_time(&self, t: f64) -> Result<u64, SimError> {
+        // A time the log cannot stamp is the caller's mistake: refused here, not by the writer
+        // (which would end the log).
+        if !(t >= 0.0 && t <= MAX_LOG_TIME_S) {
+            return Err(SimError::Setup(format!(
+                "t_s: a log sample's time must be between 0 and {MAX_LOG_TIME_S:e} s, got {} s",
+                crate::error::number(t)
+            )));
+        }
+        let ns = log_time_ns(t);
+        if let Some(last) = self.last_ns
+            && ns <= last
+        {
+            return Err(SimError::Setup(format!(
+                "t_s: log samples must go forward in time by at least 1 ns, got {} s after {} s",
+                crate::error::number(t),
+                crate::error::number((last - LOG_EPOCH_NS) as f64 / 1e9)
+            )));
+        }
+        Ok(ns)
+    }
+
     /// Queues one sample (blocks only if the writer is hundreds of samples behind). If the
     /// writer has stopped on an error (a full disk), the sample is dropped and the run goes on:
     /// losing the log must not lose the run. [`RunLog::finish`] reports the error.
@@ -405,24 +430,7 @@ impl RunLog {
         if self.tx.is_none() {
             return Err(log_error("the log is already finished"));
         }
-        // A time the log cannot stamp is the caller's mistake: refused here, not by the writer
-        // (which would end the log).
-        if !(sample.t >= 0.0 && sample.t <= MAX_LOG_TIME_S) {
-            return Err(SimError::Setup(format!(
-                "t_s: a log sample's time must be between 0 and {MAX_LOG_TIME_S:e} s, got {} s",
-                crate::error::number(sample.t)
-            )));
-        }
-        let ns = log_time_ns(sample.t);
-        if let Some(last) = self.last_ns
-            && ns <= last
-        {
-            return Err(SimError::Setup(format!(
-                "t_s: log samples must be at least 1 ns apart in time, got {} s after {} s",
-                sample.t,
-                (last - LOG_EPOCH_NS) as f64 / 1e9
-            )));
-        }
+        let ns = self.check_time(sample.t)?;
         self.last_ns = Some(ns);
         self.keep_pace(sample.t);
         // Checked before the unwatched live view drops the sample, so that a value that cannot

@@ -53,7 +53,10 @@ def test_a_locked_torso_scenario_runs_from_the_base_link(tmp_path):
     assert max(r.summary().max_position_error_mm) < 1e-6
     unlocked = path.with_name("unlocked.toml")
     unlocked.write_text(text.split("[robot.locked_deg]")[0])
-    with pytest.raises(bimanual.ArgumentError, match="share the movable joint"):
+    # The message says how to lock them without editing the URDF (it said "make them fixed in
+    # the URDF", against docs/robots.md).
+    with pytest.raises(bimanual.ArgumentError, match=r"share the movable joint\(s\) torso_1_joint, torso_2_joint: .*"
+                       r'locked=\{"torso_1_joint": 0.0, "torso_2_joint": 0.0\}\), or \[robot.locked_deg\]'):
         bimanual.run(str(unlocked), level="velocity", progress=False)
 
 

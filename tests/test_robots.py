@@ -515,3 +515,14 @@ def test_composing_for_an_arm_the_controllers_cannot_drive_names_the_arm():
         bimanual.Scenario.from_hands(robot, {"left": [0.1, 0.2, 0.3], "right": [0.1, 0.2, 0.3]}, times_s=[0.0, 1.0],
                                      poses=[start, start], size_m=[0.1] * 3, mass_kg=1.0,
                                      inertia_kg_m2=[0.01] * 3)
+
+
+def test_a_urdf_value_that_is_not_a_number_is_named_where_it_is():
+    # A review: urdf-rs's "custom: Wrong vector element count, expected 3 found 2 for [0 abc 0]"
+    # named no element and no line, and miscounted.
+    text = bimanual.assets.text("robots/humanoid.urdf")
+    arms = {"left": ("torso", "left_tool"), "right": ("torso", "right_tool")}
+    bad = text.replace('<axis xyz="0 0 1"/>', '<axis xyz="0 0 one"/>', 1)
+    line = text[: text.index('<axis xyz="0 0 1"/>')].count("\n") + 1
+    with pytest.raises(bimanual.ModelError, match=rf"""joint 'left_j1': <axis xyz="0 0 one"> at line {line}, column \d+: 'one' is not a number"""):
+        bimanual.Robot.from_urdf_string(bad, arms=arms)

@@ -80,9 +80,64 @@ fn describe_parse_failure(text: &str, urdf_message: &str) -> String {
         other => match missing_limit_velocity(text) {
             // urdf-rs names the field but not the joint ("custom: missing field `velocity`").
             Some(joint) if other.contains("missing field") && other.contains("velocity") => joint,
-            _ => other.to_string(),
+            // urdf-rs says "Wrong vector element count, expected 3 found 2 for [0 abc 0]" for a
+            // value that is not a number, and names neither the element nor where it is.
+            _ => malformed_number(text).unwrap_or_else(|| other.trim_start_matches("custom: ").to_string()),
         },
     }
+}
+
+/// How many numbers each numeric attribute of URDF holds, by element.
+fn numeric_arity(element: &str, attribute: &str) -> Option<usize> {
+    let n = match (element, attribute) {
+        ("origin", "xyz" | "rpy") | ("axis", "xyz") | ("mesh", "scale") | ("box", "size") => 3,
+        ("color", "rgba") => 4,
+        ("limit", "lower" | "upper" | "effort" | "velocity")
+        | ("mass", "value")
+        | ("inertia", "ixx" | "ixy" | "ixz" | "iyy" | "iyz" | "izz")
+        | ("cylinder" | "capsule", "radius" | "length")
+        | ("sphere", "radius")
+        | ("dynamics", "damping" | "friction")
+        | ("mimic", "multiplier" | "offset")
+        | ("safety_controller", "soft_lower_limit" | "soft_upper_limit" | "k_position" | "k_velocity") => 1,
+        _ => return None,
+    };
+    Some(n)
+}
+
+/// The first numeric attribute that does not hold its count of numbers, described with the
+/// joint or link it belongs to and its position.
+fn malformed_number(text: &str) -> Option<String> {
+    let mut owner: Option<String> = None;
+    for t in xml_scan::tags(text) {
+        if t.kind != xml_scan::Kind::Close && matches!(t.name, "joint" | "link") {
+            let name = t.attributes.iter().find(|(n, _)| *n == "name").map_or("?", |(_, v)| v);
+            owner = Some(format!("{} '{name}'", t.name));
+        }
+        if t.kind == xml_scan::Kind::Close {
+            continue;
+        }
+        for (attribute, value) in &t.attributes {
+            let Some(arity) = numeric_arity(t.name, attribute) else {
+                continue;
+            };
+            let words: Vec<&str> = value.split_whitespace().collect();
+            let problem = match words.iter().find(|w| w.parse::<f64>().is_err()) {
+                Some(w) => format!("'{w}' is not a number"),
+                None if words.len() != arity => {
+                    format!("expected {arity} number(s) separated by spaces, found {}", words.len())
+                }
+                None => continue,
+            };
+            let whose = owner.as_ref().map_or(String::new(), |o| format!("{o}: "));
+            return Some(format!(
+                "{whose}<{} {attribute}=\"{value}\"> at {}: {problem}",
+                t.name,
+                xml_scan::position(text, t.offset)
+            ));
+        }
+    }
+    None
 }
 
 /// The first joint whose `<limit>` writes no `velocity` (which URDF requires, as urdfdom does),

@@ -347,3 +347,38 @@ fn the_kept_model_is_the_kept_text_parsed() {
     );
     assert!(built.unwrap().urdf_model().is_none());
 }
+
+#[test]
+fn a_value_that_is_not_a_number_is_named_with_its_element_and_position() {
+    // urdf-rs said "custom: Wrong vector element count, expected 3 found 2 for [0 abc 0]": no
+    // element, no position, and a count that was not the problem (a review).
+    let cases = [
+        (
+            r#"<origin xyz="0.5 0 0"/>"#,
+            r#"<origin xyz="0.5 abc 0"/>"#,
+            "joint 'j2': <origin xyz=\"0.5 abc 0\"> at line 5, column 73: 'abc' is not a number",
+        ),
+        (
+            r#"<origin xyz="0.5 0 0"/>"#,
+            r#"<origin xyz="0.5,0,0"/>"#,
+            "joint 'j2': <origin xyz=\"0.5,0,0\"> at line 5, column 73: '0.5,0,0' is not a number",
+        ),
+        (
+            r#"<origin xyz="0.5 0 0"/>"#,
+            r#"<origin xyz="0.5 0" rpy="0 0 0"/>"#,
+            "joint 'j2': <origin xyz=\"0.5 0\"> at line 5, column 73: expected 3 number(s) separated by spaces, found 2",
+        ),
+        (
+            r#"<axis xyz="0 1 0"/>"#,
+            r#"<axis xyz="0 1 0 0"/>"#,
+            "joint 'j1': <axis xyz=\"0 1 0 0\"> at line 3, column 74: expected 3 number(s) separated by spaces, found 4",
+        ),
+    ];
+    for (old, new, want) in cases {
+        assert!(ARM.contains(old), "{old}");
+        assert_eq!(
+            err(&ARM.replacen(old, new, 1), "b"),
+            format!("URDF could not be parsed: {want}")
+        );
+    }
+}

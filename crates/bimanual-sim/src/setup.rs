@@ -170,10 +170,16 @@ fn pick_arms(robot: &Robot, names: Option<&[String; 2]>) -> Result<[(String, Cha
     if !shared.is_empty() {
         return Err(SimError::Setup(format!(
             "arms {:?} and {:?} share the movable joint(s) {}: a run drives each arm's joints on their own; \
-             lock the shared joints (make them fixed in the URDF) or start both arms after them",
+             lock them at an angle (Robot.from_urdf(..., locked={{{}}}), or [robot.locked_deg] in a scenario) \
+             or start both arms after them",
             arms[0].0,
             arms[1].0,
-            shared.join(", ")
+            shared.join(", "),
+            shared
+                .iter()
+                .map(|j| format!("{j:?}: 0.0"))
+                .collect::<Vec<_>>()
+                .join(", ")
         )));
     }
     Ok(arms)

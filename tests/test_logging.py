@@ -790,3 +790,23 @@ def test_info_on_another_writers_mcap_says_it_is_not_a_bimanual_log(tmp_path):
     assert "?" not in text and "/chatter" in text
     with pytest.raises(bimanual.LogError, match="not a bimanual log"):
         read_log(path)
+
+
+def test_a_log_still_being_written_says_so(tmp_path):
+    # A review: read_log on the temporary file of a loop's open log said "is not an MCAP file
+    # (it is empty)", and later "the run was killed", while the run was alive.
+    from bimanual.logs import UnfinishedLogError, read_log
+
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    c.reset(c.initial_q)
+    with c.open_log(tmp_path / "open.mcap") as log:
+        log.write(0.0, c.initial_q)
+        (partial,) = tmp_path.glob(".open.mcap.*.partial")
+        with pytest.raises(UnfinishedLogError, match=rf"still being written by process {os.getpid()}, or its run "
+                                                     "was killed"):
+            read_log(partial)
+    # A temporary file whose writer is gone: the run was killed.
+    dead = tmp_path / f".gone.mcap.{2**22 + 12345}-1.partial"
+    dead.write_bytes(b"")
+    with pytest.raises(UnfinishedLogError, match=r"unfinished log \(the run was killed\)"):
+        read_log(dead)

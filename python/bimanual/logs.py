@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shlex
 import stat
 from dataclasses import dataclass, field
@@ -40,7 +41,8 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 class UnfinishedLogError(LogError):
     """The file is the log of a run that was killed before the log was finished (no summary, no
-    end magic); :func:`recover` turns what it holds into a complete log."""
+    end magic), or the temporary file of one still being written; :func:`recover` turns what it
+    holds into a complete log."""
 
 
 def _mcap():
@@ -91,13 +93,38 @@ def _check_log_file(path: str | os.PathLike[str]) -> Path:
             tail = f.read() if size >= 2 * len(MCAP_MAGIC) else b""
     except OSError as exc:
         raise LogError(f"cannot open log '{path}': {exc.strerror or exc}") from exc
+    writer = _writer_of_partial(path)
     if head != MCAP_MAGIC:
+        if writer is not None and size < 4096:
+            # The writer buffers its first records: a log that has just opened is still empty.
+            raise UnfinishedLogError(f"'{path}' is the temporary file of an unfinished log ({writer}) and holds "
+                                     "no complete record yet; read the log when its run has finished")
         what = "is empty" if size == 0 else "does not start with the MCAP magic bytes"
         raise LogError(f"'{path}' is not an MCAP file (it {what})")
     if tail != MCAP_MAGIC:
-        raise UnfinishedLogError(f"{path} is an unfinished log (the run was killed); recover it with: "
+        raise UnfinishedLogError(f"{path} is an unfinished log ({writer or 'the run was killed'}); recover it with: "
                                  f"bimanual recover {shlex.quote(str(path))} -o OUT.mcap")
     return path
+
+
+_PARTIAL = re.compile(r"^\..+\.(\d+)-\d+\.partial$")
+
+
+def _writer_of_partial(path: Path) -> str | None:
+    """For a log's temporary file (``.NAME.<pid>-<ns>.partial``, moved into place when the log
+    is finished), whether the process writing it still runs on this machine, in words; None
+    for any other file."""
+    match = _PARTIAL.match(path.name)
+    if match is None:
+        return None
+    pid = int(match.group(1))
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return "the run was killed"
+    except (PermissionError, OverflowError, OSError):
+        pass  # it exists (another user's), or cannot be asked
+    return f"still being written by process {pid}, or its run was killed"
 
 
 @contextlib.contextmanager

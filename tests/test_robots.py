@@ -526,3 +526,18 @@ def test_a_urdf_value_that_is_not_a_number_is_named_where_it_is():
     line = text[: text.index('<axis xyz="0 0 1"/>')].count("\n") + 1
     with pytest.raises(bimanual.ModelError, match=rf"""joint 'left_j1': <axis xyz="0 0 one"> at line {line}, column \d+: 'one' is not a number"""):
         bimanual.Robot.from_urdf_string(bad, arms=arms)
+
+
+def test_a_scenario_file_whose_urdf_is_missing_is_refused_when_loaded(tmp_path):
+    # A review: Scenario.load succeeded and the missing file was first reported by check() or run().
+    text = bimanual.Scenario.load("paper-rmrc").text + (
+        '\n[robot]\nurdf = "robots/nope.urdf"\n[robot.arms.a]\nbase_link = "x"\ntip_link = "y"\n'
+        '[robot.arms.b]\nbase_link = "x"\ntip_link = "z"\n')
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    with pytest.raises(bimanual.ScenarioError, match=r"robot\.urdf: .*robots/nope\.urdf does not exist \(a relative "
+                                                     r"path is taken from the scenario file's folder\)"):
+        bimanual.Scenario.load(str(path))
+    (tmp_path / "robots" / "nope.urdf").mkdir(parents=True)
+    with pytest.raises(bimanual.ScenarioError, match=r"nope\.urdf is a directory"):
+        bimanual.Scenario.load(str(path))

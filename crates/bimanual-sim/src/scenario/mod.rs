@@ -244,7 +244,31 @@ impl Scenario {
         }
         let text = std::fs::read_to_string(path)
             .map_err(|e| SimError::scenario(name_or_path, "file", format!("cannot read: {e}")))?;
-        Scenario::parse(&text, name_or_path)
+        let scenario = Scenario::parse(&text, name_or_path)?;
+        // A file's URDF is there when the file is read: said now, not first at check or run
+        // time (a review). Text parsed on its own (a composed scenario names the URDF its saved
+        // file will sit beside) is checked when the robot is loaded.
+        if let Some(RobotSpec {
+            source: RobotSource::Urdf(urdf),
+            ..
+        }) = &scenario.robot
+            && !urdf.is_file()
+        {
+            let why = if urdf.is_dir() {
+                "is a directory"
+            } else {
+                "does not exist"
+            };
+            return Err(SimError::scenario(
+                name_or_path,
+                "robot.urdf",
+                format!(
+                    "{} {why} (a relative path is taken from the scenario file's folder)",
+                    urdf.display()
+                ),
+            ));
+        }
+        Ok(scenario)
     }
 
     /// Parses and validates scenario text; `source` names it in errors, and a relative

@@ -171,8 +171,8 @@ fn one_coordinated_step_moves_both_hands_along_the_payload_motion() {
         (arm, &e),
         (0, &bimanual_kinematics::KinematicsError::CommandNotFinite { joint: 0 })
     );
-    for i in 0..2 {
-        assert_eq!(c.command(i).q, before[i].as_slice(), "arm {i}");
+    for (i, q) in before.iter().enumerate() {
+        assert_eq!(c.command(i).q, q.as_slice(), "arm {i}");
         assert!(c.command(i).qd.iter().chain(c.command(i).qdd).all(|v| v.is_finite()));
     }
     c.step(

@@ -791,11 +791,14 @@ pub fn jacobian_view(out: &mut [f64], n: usize) -> MatrixViewMut<'_, f64, U6, Dy
     MatrixViewMut::from_slice_with_strides_generic(out, U6, Dyn(n), Dyn(n), U1)
 }
 
+/// One (key, value) pair of a mapping.
+pub type Item<'py> = (Bound<'py, PyAny>, Bound<'py, PyAny>);
+
 /// The (key, value) pairs of a dict or any other `collections.abc.Mapping` (a
 /// `MappingProxyType`, a `ChainMap`), in its order; None if `obj` is not a mapping (callers
 /// give their own message). An error only from Python itself: a Ctrl-C landing in the
 /// `isinstance` check, or a mapping whose `items()` raises.
-pub fn mapping<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Option<Vec<(Bound<'py, PyAny>, Bound<'py, PyAny>)>>> {
+pub fn mapping<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Option<Vec<Item<'py>>>> {
     use pyo3::types::{PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
     if let Ok(d) = obj.cast::<PyDict>() {
         return Ok(Some(d.iter().collect()));

@@ -396,7 +396,7 @@ impl RunLog {
     pub fn check_time(&self, t: f64) -> Result<u64, SimError> {
         // A time the log cannot stamp is the caller's mistake: refused here, not by the writer
         // (which would end the log).
-        if !(t >= 0.0 && t <= MAX_LOG_TIME_S) {
+        if !(0.0..=MAX_LOG_TIME_S).contains(&t) {
             return Err(SimError::Setup(format!(
                 "t_s: a log sample's time must be between 0 and {MAX_LOG_TIME_S:e} s, got {} s",
                 crate::error::number(t)

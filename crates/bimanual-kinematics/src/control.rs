@@ -627,10 +627,12 @@ impl<const N: usize> ArmController<N> {
         };
         // A step that fails, or whose arithmetic overflowed (a hand target of 1e200 m/s² is
         // finite, its command is not), leaves the controller as it was: never a NaN command.
+        // One sum tells (a NaN or an infinity anywhere makes it non-finite, and so would finite
+        // entries near f64::MAX, which no arm can be commanded); the joint is found only then.
         let c = &self.command;
-        let non_finite = c.q.iter().chain(&c.qd).chain(&c.qdd).position(|v| !v.is_finite());
-        match (info, non_finite) {
-            (Ok(info), None) => {
+        let finite = (c.q.sum() + c.qd.sum() + c.qdd.sum()).is_finite();
+        match (info, finite) {
+            (Ok(info), true) => {
                 self.elapsed_s += dt;
                 Ok(info)
             }
@@ -638,7 +640,15 @@ impl<const N: usize> ArmController<N> {
                 self.undo_step();
                 Err(e)
             }
-            (Ok(_), Some(k)) => {
+            (Ok(_), false) => {
+                let all = || c.q.iter().chain(&c.qd).chain(&c.qdd);
+                let k = all().position(|v| !v.is_finite()).unwrap_or_else(|| {
+                    all()
+                        .map(|v| v.abs())
+                        .enumerate()
+                        .fold((0, 0.0), |m, (i, v)| if v > m.1 { (i, v) } else { m })
+                        .0
+                });
                 self.undo_step();
                 Err(KinematicsError::CommandNotFinite { joint: k % N })
             }

@@ -58,7 +58,10 @@ class Arm:
     @property
     def tool_frame(self) -> str: ...
     @property
-    def fixed_frames(self) -> list[str]: ...
+    def fixed_frames(self) -> list[str]:
+        """Every named frame rigidly attached to one of the arm's links: each link's own frame and
+        the fixed children of the URDF (a sensor, a camera, the tool); the names ``frame_pose``
+        and ``frame_jacobian`` take."""
     def fk(self, q: ArrayLike) -> FloatArray:
         """``base_from_tool``, 4x4."""
     def frames(self, q: ArrayLike) -> FloatArray:

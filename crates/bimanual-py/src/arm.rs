@@ -346,7 +346,9 @@ impl PyArm {
         self.chain.tool_frame()
     }
 
-    /// Names of the frames fixed to the arm's links (sensor, hand, tool, ...).
+    /// Every named frame rigidly attached to one of the arm's links: each link's own frame and
+    /// the fixed children of the URDF (a sensor, a camera, the tool); the names ``frame_pose``
+    /// and ``frame_jacobian`` take.
     #[getter]
     fn fixed_frames(&self) -> Vec<String> {
         self.chain.fixed_frames().iter().map(|f| f.name.clone()).collect()

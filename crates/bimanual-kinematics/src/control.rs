@@ -525,6 +525,12 @@ impl<const N: usize> ArmController<N> {
                 0.0
             }
         });
+        let command = ArmCommand {
+            q: *q0,
+            qd: SVector::zeros(),
+            qdd: SVector::zeros(),
+        };
+        let v_min = smallest_direction(chain, q0)?;
         Ok(ArmController {
             chain: chain.clone(),
             lower,
@@ -532,22 +538,15 @@ impl<const N: usize> ArmController<N> {
             speed,
             mid,
             inv_half_range_sq,
-            command: ArmCommand {
-                q: *q0,
-                qd: SVector::zeros(),
-                qdd: SVector::zeros(),
-            },
+            command,
             j: SMatrix::zeros(),
-            v_min: smallest_direction(chain, q0)?,
+            v_min,
             ik: IkSolver::new(Const::<N>),
             elapsed_s: 0.0,
+            // Before any step: undoing changes nothing.
             before_step: StepState {
-                command: ArmCommand {
-                    q: *q0,
-                    qd: SVector::zeros(),
-                    qdd: SVector::zeros(),
-                },
-                v_min: Vector6::zeros(),
+                command,
+                v_min,
                 elapsed_s: 0.0,
             },
         })

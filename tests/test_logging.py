@@ -808,5 +808,6 @@ def test_a_log_still_being_written_says_so(tmp_path):
     # A temporary file whose writer is gone: the run was killed.
     dead = tmp_path / f".gone.mcap.{2**22 + 12345}-1.partial"
     dead.write_bytes(b"")
-    with pytest.raises(UnfinishedLogError, match=r"unfinished log \(the run was killed\)"):
+    with pytest.raises(UnfinishedLogError, match=r"unfinished log \(the run was killed\) and holds no complete record "
+                                                 r"yet; there is nothing to recover"):
         read_log(dead)

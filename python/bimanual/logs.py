@@ -97,17 +97,20 @@ def _check_log_file(path: str | os.PathLike[str]) -> Path:
     if head != MCAP_MAGIC:
         if writer is not None and size < 4096:
             # The writer buffers its first records: a log that has just opened is still empty.
+            then = ("there is nothing to recover" if writer == _KILLED
+                    else "read the log when its run has finished")
             raise UnfinishedLogError(f"'{path}' is the temporary file of an unfinished log ({writer}) and holds "
-                                     "no complete record yet; read the log when its run has finished")
+                                     f"no complete record yet; {then}")
         what = "is empty" if size == 0 else "does not start with the MCAP magic bytes"
         raise LogError(f"'{path}' is not an MCAP file (it {what})")
     if tail != MCAP_MAGIC:
-        raise UnfinishedLogError(f"{path} is an unfinished log ({writer or 'the run was killed'}); recover it with: "
+        raise UnfinishedLogError(f"{path} is an unfinished log ({writer or _KILLED}); recover it with: "
                                  f"bimanual recover {shlex.quote(str(path))} -o OUT.mcap")
     return path
 
 
 _PARTIAL = re.compile(r"^\..+\.(\d+)-\d+\.partial$")
+_KILLED = "the run was killed"
 
 
 def _writer_of_partial(path: Path) -> str | None:
@@ -121,7 +124,7 @@ def _writer_of_partial(path: Path) -> str | None:
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
-        return "the run was killed"
+        return _KILLED
     except (PermissionError, OverflowError, OSError):
         pass  # it exists (another user's), or cannot be asked
     return f"still being written by process {pid}, or its run was killed"

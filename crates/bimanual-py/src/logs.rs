@@ -4,7 +4,7 @@
 use bimanual_sim::log::{LiveOptions, LogCompression, LogOptions, LogRates, RATE_GROUPS, recover};
 use numpy::PyArrayMethods;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyMapping};
+use pyo3::types::PyDict;
 
 use crate::convert;
 use crate::errors::{Kind, error, sim_error};
@@ -85,6 +85,7 @@ pub fn log_options(
     compression: LogCompression,
 ) -> PyResult<Option<LogOptions>> {
     let mut r = LogRates::default();
+    let mut tf_in_rates = false;
     if let Some(tf) = tf_rate_hz {
         r.set("tf", Some(tf)).map_err(|e| error(Kind::Argument, e))?;
     }
@@ -101,6 +102,7 @@ pub fn log_options(
         })?;
         for (k, v) in dict {
             let name = convert::text(&k, "log_rate_hz key")?;
+            tf_in_rates |= name == "tf";
             let hz = if v.is_none() {
                 None
             } else {
@@ -110,9 +112,7 @@ pub fn log_options(
                 .map_err(|e| error(Kind::Argument, format!("log_rate_hz: {e}")))?;
         }
     }
-    if tf_rate_hz.is_some()
-        && rates.is_some_and(|d| d.cast::<PyMapping>().is_ok_and(|d| d.contains("tf").unwrap_or(false)))
-    {
+    if tf_rate_hz.is_some() && tf_in_rates {
         return Err(error(
             Kind::Argument,
             format!(

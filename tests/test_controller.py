@@ -61,7 +61,7 @@ def test_bad_use_is_a_typed_error_naming_the_argument():
         c.step(0.0)
     q0 = c.initial_q
     c.reset(q0)
-    with pytest.raises(bimanual.ArgumentError, match=r"time went backwards, from 0 s \(the last step or reset\)"):
+    with pytest.raises(bimanual.ArgumentError, match=r"time went backwards, from 0.0 s \(the last step or reset\) to -1.0 s"):
         c.step(-1.0)  # before the reset time
     c.step(0.5)
     with pytest.raises(bimanual.ArgumentError, match="time went backwards"):
@@ -121,8 +121,11 @@ def test_step_into_writes_the_same_command_into_the_callers_arrays_without_new_o
     # A refused output costs no period (a review: the controller stepped, then the write
     # failed, and the command was lost): the same instant steps now, and only once.
     a.step_into(2.0, q, qd)
-    with pytest.raises(bimanual.ArgumentError, match=r"t_s: 2 s was stepped already"):
+    with pytest.raises(bimanual.ArgumentError, match=r"t_s: 2.0 s was stepped already"):
         a.step_into(2.0, q, qd)
+    # Times print in shortest form (a review: 1e300 came out as 301 digits).
+    with pytest.raises(bimanual.ArgumentError, match=r"time went backwards, from 2.0 s \(the last step or reset\) to -1e300 s"):
+        a.step_into(-1e300, q, qd)
     # One array for two outputs would get the rates over the angles: refused before stepping.
     with pytest.raises(bimanual.ArgumentError, match="q_out and qd_out: share memory"):
         a.step_into(2.001, q, q)

@@ -495,6 +495,17 @@ def test_read_log_decodes_only_the_topics_asked_for(rapier_log):
     assert some.wrench_sensor is None and some.payload_actual.shape == (0, 4, 4) and len(some.tf_time_s) == 0
 
 
+def test_read_log_refuses_a_topic_the_log_does_not_have(tmp_path):
+    # A review: wrenches asked of a kinematic log came back as None, as if not asked for.
+    path = tmp_path / "kin.mcap"
+    bimanual.run("paper-rmrc", control_rate_hz=100, log=path, progress=False)
+    for topic in ("/wrench/left", "/internal_force"):
+        with pytest.raises(bimanual.ArgumentError, match=rf"topics: '.*kin.mcap' has no {topic} topic \(a kinematic-engine "
+                           r"run logs no wrenches or internal force\); it has /joint_states, "):
+            read_log(path, topics=[topic])
+    assert read_log(path, topics=["/tf"]).tf_time_s.size > 0
+
+
 def test_each_topic_group_keeps_its_rate_and_its_own_times(tmp_path):
     path = tmp_path / "rates.mcap"
     r = bimanual.run("paper-rmac", level="acceleration", engine="rapier", log=path,
@@ -508,6 +519,7 @@ def test_each_topic_group_keeps_its_rate_and_its_own_times(tmp_path):
     np.testing.assert_array_equal(log.q, r.q[::2])
     np.testing.assert_array_equal(log.wrench_sensor, r.wrench_sensor)
     assert json.loads(log.run["log_rates_hz"]) == {"joints": 500.0, "wrenches": None, "payload": 100.0, "tf": 50.0}
+    assert json.loads(log.run["log_rates_kept_hz"]) == {"joints": 500.0, "wrenches": 1000.0, "payload": 100.0, "tf": 50.0}
     with pytest.raises(ValueError, match="unknown log rate group 'joint'"):
         bimanual.run("paper-rmac", log=tmp_path / "x.mcap", log_rate_hz={"joint": 10}, progress=False)
     with pytest.raises(ValueError, match=r"log_rate_hz\[\"tf\"\]"):

@@ -256,7 +256,8 @@ def read_log(path: str | os.PathLike[str], *, topics: list[str] | None = None) -
     ``topics`` limits what is decoded (names from :data:`LOG_TOPICS`, wrenches as
     ``/wrench/left``..., where any one arm's reads every arm's, as the wrench arrays hold all
     arms); the fields of topics left out are empty. ``/joint_states`` is always
-    read, since its times are ``time_s``."""
+    read, since its times are ``time_s``. Asking for a topic the log does not have (a
+    kinematic-engine run's wrenches) raises :class:`ArgumentError`."""
     from ._core import read_log as _read
 
     from ._errors import ArgumentError, ArgumentTypeError
@@ -295,6 +296,13 @@ def read_log(path: str | os.PathLike[str], *, topics: list[str] | None = None) -
     if unknown:
         raise ArgumentError(f"topics: {', '.join(map(repr, unknown))}: this log's arms are "
                             f"{', '.join(arms)} (/wrench/<arm>; any one reads every arm's wrenches)")
+    topic_infos = [TopicInfo(*t) for t in d["topics"]]
+    logged = {t.topic for t in topic_infos}
+    missing = [t for t in topics or () if t not in logged]
+    if missing:
+        why = " (a kinematic-engine run logs no wrenches or internal force)" if run_meta.get("engine") == "kinematic" else ""
+        raise ArgumentError(f"topics: '{path}' has no {', '.join(missing)} topic{why}; it has "
+                            f"{', '.join(sorted(logged))}")
     K = len(time_s)
     # Per-arm joint counts from the metadata where the log has them (an even total such as 6 + 8
     # would split evenly and mix the arms' joints).
@@ -303,7 +311,6 @@ def read_log(path: str | os.PathLike[str], *, topics: list[str] | None = None) -
         raise LogError(f"'{path}': its arms have different joint counts ({joints}); "
                        "LogData holds (K, 2, n) arrays of equal arms only")
     per_arm = lambda a: a.reshape(K, len(arms), q.shape[1] // len(arms))  # noqa: E731
-    topic_infos = [TopicInfo(*t) for t in d["topics"]]
     payload_t, desired = d["payload_desired"]
     _, actual = d["payload_actual"]
     _, err = d["tracking_error"]

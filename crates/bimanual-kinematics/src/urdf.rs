@@ -228,6 +228,23 @@ fn validate(robot: &urdf_rs::Robot) -> Result<(), ModelError> {
             ));
         }
     }
+    // A mimic joint names the joint it follows, as urdfdom and Pinocchio require, even when the
+    // mimic is off the arms (a typo there is a model error the user wants to hear about).
+    for j in &robot.joints {
+        let Some(m) = &j.mimic else { continue };
+        let problem = if m.joint == j.name {
+            Some("mimics itself".to_string())
+        } else if !joint_names.contains(m.joint.as_str()) {
+            Some(format!("mimics joint '{}', which does not exist", m.joint))
+        } else if !m.multiplier.unwrap_or(1.0).is_finite() || !m.offset.unwrap_or(0.0).is_finite() {
+            Some("mimic multiplier or offset is NaN or infinity".to_string())
+        } else {
+            None
+        };
+        if let Some(problem) = problem {
+            return Err(ModelError::invalid(format!("URDF joint '{}'", j.name), problem));
+        }
+    }
     for l in &robot.links {
         let i = &l.inertial;
         let values = [
@@ -726,7 +743,13 @@ pub fn chain_from_urdf(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) 
                     (f64::NEG_INFINITY, f64::INFINITY)
                 } else {
                     let (l, u) = (j.limit.lower, j.limit.upper);
-                    if l.is_nan() || u.is_nan() || l > u {
+                    if let Some((side, _)) = [("lower", l), ("upper", u)].into_iter().find(|(_, v)| v.is_nan()) {
+                        return Err(ModelError::invalid(
+                            format!("URDF joint '{}'", j.name),
+                            format!("<limit {side}> is not a number (NaN)"),
+                        ));
+                    }
+                    if l > u {
                         return Err(ModelError::invalid(
                             format!("URDF joint '{}'", j.name),
                             format!("limit lower {l} rad > upper {u} rad"),

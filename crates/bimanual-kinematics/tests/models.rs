@@ -63,6 +63,17 @@ fn urdf_errors_name_the_problem() {
         err(&bad_limits, "base", "b"),
         "URDF joint 'j1': limit lower 1 rad > upper -1 rad"
     );
+    // A review: a NaN limit was reported as "limit lower NaN rad > upper 1 rad".
+    for (written, side) in [
+        (r#"lower="nan" upper="1""#, "lower"),
+        (r#"lower="-1" upper="NaN""#, "upper"),
+    ] {
+        let nan_limit = TWO_LINK.replace(r#"lower="-1" upper="1""#, written);
+        assert_eq!(
+            err(&nan_limit, "base", "b"),
+            format!("URDF joint 'j1': <limit {side}> is not a number (NaN)")
+        );
+    }
     let nan = TWO_LINK.replace(r#"<origin xyz="0.5 0 0"/>"#, r#"<origin xyz="nan 0 0"/>"#);
     assert_eq!(
         err(&nan, "base", "b"),

@@ -56,6 +56,34 @@ fn mimic_joint_off_the_chain_is_accepted() {
 }
 
 #[test]
+fn a_mimic_must_follow_a_joint_that_exists_anywhere_in_the_urdf() {
+    // A review: a mimic naming no joint was accepted off the chain (urdfdom and Pinocchio refuse
+    // it), so a typo in a gripper went unnoticed.
+    for (mimic, problem) in [
+        (r#"<mimic joint="j3"/>"#, "mimics joint 'j3', which does not exist"),
+        (r#"<mimic joint="finger_joint"/>"#, "mimics itself"),
+        (
+            r#"<mimic joint="j2" multiplier="nan"/>"#,
+            "mimic multiplier or offset is NaN or infinity",
+        ),
+        (
+            r#"<mimic joint="j2" offset="inf"/>"#,
+            "mimic multiplier or offset is NaN or infinity",
+        ),
+    ] {
+        let text = ARM.replace(
+            r#"effort="5" velocity="2"/></joint>"#,
+            &format!(r#"effort="5" velocity="2"/>{mimic}</joint>"#),
+        );
+        assert_eq!(
+            err(&text, "b"),
+            format!("URDF joint 'finger_joint': {problem}"),
+            "{mimic}"
+        );
+    }
+}
+
+#[test]
 fn velocity_and_effort_must_be_positive_or_absent() {
     for (attribute, written) in [("velocity", r#"velocity="1""#), ("effort", r#"effort="10""#)] {
         for value in ["nan", "NaN", "-inf", "0", "0.0", "-1", "-0"] {

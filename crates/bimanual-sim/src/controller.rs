@@ -169,7 +169,7 @@ impl Controller {
         payload: Option<&bimanual_kinematics::Pose>,
     ) -> Result<(), SimError> {
         if !t_s.is_finite() {
-            return Err(SimError::Setup(format!("t_s: must be a finite time, got {t_s}")));
+            return Err(SimError::Setup(format!("t_s: must be a finite time, got {t_s:?}")));
         }
         let payload_given = payload.is_some();
         let payload = payload
@@ -225,13 +225,13 @@ impl Controller {
 
     fn check_time(&self, t_s: f64) -> Result<(), SimError> {
         if !t_s.is_finite() {
-            return Err(SimError::Setup(format!("t_s: must be a finite time, got {t_s}")));
+            return Err(SimError::Setup(format!("t_s: must be a finite time, got {t_s:?}")));
         }
         if let Some(last) = self.last_t
             && t_s < last
         {
             return Err(SimError::Setup(format!(
-                "t_s: time went backwards, from {last} s (the last step or reset) to {t_s} s"
+                "t_s: time went backwards, from {last:?} s (the last step or reset) to {t_s:?} s"
             )));
         }
         // Each step commands one control period ahead: the same instant twice would command
@@ -241,7 +241,7 @@ impl Controller {
             && t_s == last
         {
             return Err(SimError::Setup(format!(
-                "t_s: {t_s} s was stepped already; each step commands the next control period ({} s), so step \
+                "t_s: {t_s:?} s was stepped already; each step commands the next control period ({:?} s), so step \
                  at a later time",
                 self.setup.control_period_s
             )));

@@ -197,8 +197,8 @@ fn a_short_run_logs_every_topic_at_its_rate_with_timestamps_at_log_time() {
         r#"{"joints":null,"wrenches":null,"payload":100.0,"tf":50.0}"#
     );
     assert_eq!(
-        run["log_rates_kept_hz"],
-        r#"{"joints":100.0,"wrenches":100.0,"payload":100.0,"tf":50.0}"#
+        run["log_rates_kept_hz"], r#"{"joints":100.0,"payload":100.0,"tf":50.0}"#,
+        "a kinematic run logs no wrenches, so it keeps none"
     );
     assert_eq!(run["log_encoding"], "protobuf");
     for key in ["gains", "arm_names", "joint_names", "log_rates_hz"] {

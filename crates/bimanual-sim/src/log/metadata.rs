@@ -120,16 +120,20 @@ impl LogContext {
                 rate(rates.tf_hz)
             ),
         );
-        // What is kept: the control rate over each group's whole number of steps.
+        // What is kept: the control rate over each group's whole number of steps. Without
+        // physics no wrench is logged, so none is listed as kept.
         let control_hz = setup.control_rate_hz;
         let e = rates.every(control_hz);
         let kept = |n: usize| format!("{:?}", control_hz / n as f64);
+        let wrenches = match physics {
+            Some(_) => format!(r#""wrenches":{},"#, kept(e.wrenches)),
+            None => String::new(),
+        };
         put(
             "log_rates_kept_hz",
             format!(
-                r#"{{"joints":{},"wrenches":{},"payload":{},"tf":{}}}"#,
+                r#"{{"joints":{},{wrenches}"payload":{},"tf":{}}}"#,
                 kept(e.joints),
-                kept(e.wrenches),
                 kept(e.payload),
                 kept(e.tf)
             ),

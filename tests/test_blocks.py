@@ -322,3 +322,45 @@ def test_arm_controller_refuses_a_period_its_gains_are_unstable_at(left):
     a = ArmController(left, Q0, level="acceleration", null_space="none")
     with pytest.raises(bimanual.ArgumentError, match=r"^dt_s = 0\.2 s: the gain acceleration_kd_per_s"):
         a.step(target, dt_s=0.2)
+
+
+def _straight_arm():
+    """Seven joints in a line (axes z y y z y z y, 0.25 m apart), ±2.9 rad, 1.5 rad/s."""
+    def link(n):
+        return (f'<link name="{n}"><inertial><mass value="1"/>'
+                '<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>')
+    axes = ["0 0 1", "0 1 0", "0 1 0", "0 0 1", "0 1 0", "0 0 1", "0 1 0"]
+    body = link("base") + "".join(link(f"l{i}") for i in range(1, 8)) + link("tool")
+    for i, ax in enumerate(axes, 1):
+        parent = "base" if i == 1 else f"l{i - 1}"
+        body += (f'<joint name="j{i}" type="revolute"><parent link="{parent}"/><child link="l{i}"/>'
+                 f'<origin xyz="0 0 {0.1 if i == 1 else 0.25}"/><axis xyz="{ax}"/>'
+                 '<limit lower="-2.9" upper="2.9" velocity="1.5" effort="50"/></joint>')
+    body += '<joint name="tj" type="fixed"><parent link="l7"/><child link="tool"/><origin xyz="0 0 0.1"/></joint>'
+    return bimanual.Robot.from_urdf_string(f'<robot name="straight">{body}</robot>', arms={"a": ("base", "tool")}).arm("a")
+
+
+@pytest.mark.parametrize("level", ["velocity", "acceleration"])
+def test_saturation_in_the_null_space_never_does_worse_than_the_uniform_slow_down(level):
+    # A review: a reachable target 1.65 m away, far beyond what the speed limits allow in one
+    # period, made saturation in the null space (the default) fix joints at their limits with
+    # a task no set of joints could meet; the rates reversed at full speed every period and the
+    # hand was still 0.91 m off after 10 s, where the uniform slow-down converges in 4 s. It now
+    # fixes joints only while the remaining ones can meet the whole task.
+    arm = _straight_arm()
+    target = np.eye(4)
+    target[:3, 3] = [0.5, 0.5, 0.2]
+    final = {}
+    for sns in (True, False):
+        c = bimanual.ArmController(arm, np.zeros(7), level=level, saturate_in_null_space=sns)
+        previous, reversals = np.zeros(7), 0
+        for k in range(4000):
+            cmd = c.step(target, dt_s=0.001)
+            reversals += k > 2 and np.abs(cmd["qd"] - previous).max() > 1.0
+            previous = cmd["qd"]
+        final[sns] = np.linalg.norm(cmd["pose_error"][:3])
+        # Measured: 2 (velocity) and 8 (acceleration) periods with a rate change above 1 rad/s
+        # with saturation in the null space, none without; before the fix 2656 and 1223.
+        assert reversals <= (20 if sns else 0), f"{level}, sns={sns}: {reversals} rate reversals"
+    # Measured after 4 s: 1.9e-13 / 1.9e-13 m (velocity), 3.1e-11 / 5.4e-11 m (acceleration).
+    assert final[True] < 1e-9 and final[False] < 1e-9, final

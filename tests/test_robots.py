@@ -294,7 +294,9 @@ def test_talos_default_null_space_tracks_as_well_as_none_where_limits_bind(tmp_p
         for level in ("velocity", "acceleration"):
             r = bimanual.run(str(path), level=level, progress=False, strict=False)
             errors[label, level] = max(r.summary().max_position_error_mm)
-    # Measured: none 11.7 / 11.6 mm, default 11.6 / 11.6 mm (the motion is beyond the limits).
+    # Measured (velocity / acceleration): none 2.53 / 1.86 mm, default 2.53 / 1.88 mm (the
+    # motion is beyond the limits). Before saturation in the null space put the task first and
+    # stopped fixing joints for a task no set could meet (session 22): 11.7 / 11.6 and 11.6 / 11.6.
     for level in ("velocity", "acceleration"):
         assert errors["default", level] <= 1.01 * errors["none", level], errors
 

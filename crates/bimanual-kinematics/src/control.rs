@@ -491,6 +491,14 @@ fn smallest_direction<const N: usize>(chain: &Chain, q: &SVector<f64, N>) -> Res
 }
 
 /// Factorisation of `J Jᵀ + λ² I` and what went into it.
+/// A task solution with joints fixed at their bounds: the joint rates (or accelerations), the
+/// factor of `J_W J_Wᵀ + λ² I` for the free joints' Jacobian, and which joints are fixed.
+struct Saturated<const N: usize> {
+    u: SVector<f64, N>,
+    chol: nalgebra::Cholesky<f64, U6>,
+    fixed: [bool; N],
+}
+
 struct Factor {
     chol: nalgebra::Cholesky<f64, U6>,
     sigma_min: f64,
@@ -751,9 +759,9 @@ impl<const N: usize> ArmController<N> {
                     self.speed[i].min((self.upper[i] - q) / dt),
                 )
             });
-            if let Some((u, fixed)) = self.solve_within(f.damping, &x, &z, &lo, &hi, qd_new) {
+            if let Some(u) = self.solve_within(&f, &x, &z, &lo, &hi, qd_new) {
                 qd_new = u;
-                info.velocity_saturated |= fixed > 0;
+                info.velocity_saturated = true;
             }
         }
         info.velocity_saturated |= limit_speed(&mut qd_new, &self.speed);
@@ -803,6 +811,7 @@ impl<const N: usize> ArmController<N> {
         if Self::REDUNDANT {
             z -= qd_lin * s.gains.null_damping_per_s;
         }
+        let z_damping = z;
         if Self::REDUNDANT && s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
             z += self.objective_gradient(s.null_space, &q_lin) * (s.gains.null_gain * s.null_weight(self.elapsed_s));
         }
@@ -827,9 +836,12 @@ impl<const N: usize> ArmController<N> {
                     ((self.speed[i] - v) / dt).min((self.upper[i] - q - v * dt) / h),
                 )
             });
-            if let Some((u, fixed)) = self.solve_within(f.damping, &x, &z, &lo, &hi, qdd) {
+            // Where a limit binds, the null-space damping stays and the objective yields: a
+            // null-space acceleration builds rates that take the speed the task needs in the
+            // periods after (measured on TALOS: +1.7 % tracking error with it, +0.2 % without).
+            if let Some(u) = self.solve_within(&f, &x, &z_damping, &lo, &hi, qdd) {
                 qdd = u;
-                info.velocity_saturated |= fixed > 0;
+                info.velocity_saturated = true;
             }
         }
         let mut q_new = q_cmd + qd_cmd * dt + qdd * (0.5 * dt * dt);
@@ -903,61 +915,183 @@ impl<const N: usize> ArmController<N> {
         (lo, hi)
     }
 
-    /// Saturation in the null space (after Flacco, De Luca and Khatib 2012, without task
-    /// scaling): while the solution `u = J⁺x + (I − J⁺J) z` puts a joint outside `[lo, hi]`,
-    /// the joint that exceeds its bound most is fixed at that bound, its column taken out of J,
-    /// and the task re-solved with the remaining joints:
-    /// `u = u_S + J_W⁺ (x − J u_S) + (I − J_W⁺ J_W) z_W`.
-    /// At most N − 6 joints are fixed (the task needs six). Returns the solution and how many
-    /// joints were fixed, or None when `first` (the unconstrained solution) is already within
-    /// the bounds or nothing can be fixed.
-    #[allow(clippy::too_many_arguments)]
+    /// Saturation in the null space (after Flacco, De Luca and Khatib, "Control of redundant
+    /// robots under hard joint constraints: saturation in the null space", IEEE TRO 2015), the
+    /// task before the null-space motion. When `first = J⁺x + (I − J⁺J) z` puts a joint outside
+    /// `[lo, hi]`:
+    /// 1. The task alone, `J⁺x`; while it puts a joint outside, the joint the task meets first
+    ///    is fixed at the bound it passes, its column taken out of J, and the task re-solved with
+    ///    the others: `u = u_S + J_W⁺ (x − J u_S)`. "Meets first": writing `u(s) = s·a + b`
+    ///    (`a = J_W⁺ x`) for the task scaled by s, the free joint whose bound caps s lowest
+    ///    (Flacco's critical joint; if none caps it below 1, the one that needs s > 1). At most
+    ///    N − 6 joints are fixed (the task needs six).
+    /// 2. Then `z_kept` (what the caller keeps of its null-space motion where a limit binds)
+    ///    within the free joints' null space, `(I − J_W⁺ J_W) z_W`, saturated the same way
+    ///    (a joint it would take past a bound is fixed there while the task can still be met
+    ///    without it), the rest scaled down by the largest β in [0, 1] that keeps the bounds.
+    ///
+    /// When no set meets the whole task, the task alone, `J⁺x`, which the caller's uniform
+    /// slow-down scales keeping its direction. (The paper's best scaled task among the sets was
+    /// tried: on redundant arms far from their target it switched sets from one period to the
+    /// next, the rates reversing at full speed, and converged more slowly than the uniform
+    /// slow-down; a review found it.) None when `first` is within the bounds.
     fn solve_within(
         &self,
-        damping: f64,
+        f: &Factor,
         x: &Vector6<f64>,
-        z: &SVector<f64, N>,
+        z_kept: &SVector<f64, N>,
         lo: &SVector<f64, N>,
         hi: &SVector<f64, N>,
         first: SVector<f64, N>,
-    ) -> Option<(SVector<f64, N>, usize)> {
-        let worst = |u: &SVector<f64, N>, fixed: &[bool; N]| -> Option<usize> {
-            let mut best: Option<(usize, f64)> = None;
+    ) -> Option<SVector<f64, N>> {
+        if within(&first, lo, hi) {
+            return None;
+        }
+        // The task first, saturated on its own (a review: the null-space objective, fixing
+        // joints of its own and slowed down with the task, made the hand lag where the limits
+        // bind).
+        let task = self.j.transpose() * f.chol.solve(x);
+        let Saturated { u, chol, fixed } = if within(&task, lo, hi) {
+            Saturated {
+                u: task,
+                chol: f.chol,
+                fixed: [false; N],
+            }
+        } else {
+            match self.saturate(f, x, lo, hi, task) {
+                Some(found) => found,
+                // No set meets the whole task: the task alone, for the uniform slow-down.
+                None => return Some(task),
+            }
+        };
+        if z_kept.iter().all(|v| *v == 0.0) {
+            return Some(u);
+        }
+        // Then the null-space motion kept, in the null space of the joints left free, saturated
+        // the same way: while it would take a joint past a bound, that joint is fixed there too
+        // if the task can still be met without it; what remains is scaled down.
+        let (mut u, mut chol, mut fixed) = (u, chol, fixed);
+        let lambda_sq = f.damping * f.damping;
+        let mut j_w = self.j;
+        let mut u_s = SVector::<f64, N>::zeros();
+        for k in (0..N).filter(|&k| fixed[k]) {
+            j_w.column_mut(k).fill(0.0);
+            u_s[k] = u[k];
+        }
+        loop {
+            let mut z_w = *z_kept;
+            for k in (0..N).filter(|&k| fixed[k]) {
+                z_w[k] = 0.0;
+            }
+            let null = z_w - j_w.transpose() * chol.solve(&(j_w * z_w));
+            // The largest β in [0, 1] keeping u + β·null within the bounds, and the joint that
+            // caps it.
+            let (mut beta, mut capping) = (1.0_f64, None);
             for i in (0..N).filter(|&i| !fixed[i]) {
-                let excess = (lo[i] - u[i]).max(u[i] - hi[i]);
-                let tol = 1e-12 * (1.0 + lo[i].abs().max(hi[i].abs()));
-                if excess > tol && best.is_none_or(|(_, e)| excess > e) {
-                    best = Some((i, excess));
+                let room = if null[i] > 0.0 {
+                    (hi[i] - u[i]) / null[i]
+                } else if null[i] < 0.0 {
+                    (lo[i] - u[i]) / null[i]
+                } else {
+                    continue;
+                };
+                if room.max(0.0) < beta {
+                    (beta, capping) = (room.max(0.0), Some(i));
                 }
             }
-            best.map(|(i, _)| i)
+            let Some(i) = capping.filter(|_| fixed.iter().filter(|f| !**f).count() > 6) else {
+                return Some(u + null * beta);
+            };
+            // Fix it at the bound it reaches, if the task can do without it.
+            let mut j_try = j_w;
+            j_try.column_mut(i).fill(0.0);
+            let mut u_s_try = u_s;
+            u_s_try[i] = if null[i] > 0.0 { hi[i] } else { lo[i] };
+            let m: Matrix6<f64> = j_try * j_try.transpose() + Matrix6::identity() * lambda_sq;
+            let Some(c) = m.cholesky() else {
+                return Some(u + null * beta);
+            };
+            let u_try = u_s_try + j_try.transpose() * c.solve(&(x - self.j * u_s_try));
+            let mut fixed_try = fixed;
+            fixed_try[i] = true;
+            if (0..N).any(|k| !fixed_try[k] && !within_one(u_try[k], lo[k], hi[k])) {
+                return Some(u + null * beta);
+            }
+            (u, chol, fixed, j_w, u_s) = (u_try, c, fixed_try, j_try, u_s_try);
+        }
+    }
+
+    /// The joints fixed one by one, as [`Self::solve_within`] says, from the task-only solution
+    /// `first` (outside the bounds): the solution, the factor of `J_W J_Wᵀ + λ² I` and the
+    /// fixed joints, or None when no set meets the whole task.
+    fn saturate(
+        &self,
+        f: &Factor,
+        x: &Vector6<f64>,
+        lo: &SVector<f64, N>,
+        hi: &SVector<f64, N>,
+        first: SVector<f64, N>,
+    ) -> Option<Saturated<N>> {
+        let tol = |i: usize| within_tolerance(lo[i], hi[i]);
+        let outside = |u: &SVector<f64, N>, fixed: &[bool; N]| {
+            (0..N).any(|i| !fixed[i] && (lo[i] - u[i]).max(u[i] - hi[i]) > tol(i))
         };
-        let mut u = first;
         let mut fixed = [false; N];
+        let lambda_sq = f.damping * f.damping;
         let mut u_s = SVector::<f64, N>::zeros();
         let mut j_w = self.j;
+        let mut chol = f.chol;
         let mut n_fixed = 0;
-        while let Some(i) = worst(&u, &fixed) {
+        let mut u = first;
+        loop {
+            if n_fixed > 0 && !outside(&u, &fixed) {
+                return Some(Saturated { u, chol, fixed });
+            }
+            // u(s) = s·a + b with this set; u(1) = a + b is `u`.
+            let a = j_w.transpose() * chol.solve(x);
+            let b = u - a;
+            // The range of s that keeps every free joint within its bounds, with the joints
+            // that cap it from above (the first to reach a bound as s grows) and from below.
+            let (mut s_min, mut s_max) = (f64::NEG_INFINITY, f64::INFINITY);
+            let (mut capping, mut raising) = (None, None);
+            for i in (0..N).filter(|&i| !fixed[i]) {
+                let (l, h) = if a[i] > 0.0 {
+                    ((lo[i] - b[i]) / a[i], (hi[i] - b[i]) / a[i])
+                } else if a[i] < 0.0 {
+                    ((hi[i] - b[i]) / a[i], (lo[i] - b[i]) / a[i])
+                } else if b[i] < lo[i] - tol(i) || b[i] > hi[i] + tol(i) {
+                    (f64::INFINITY, f64::NEG_INFINITY) // outside at any scale
+                } else {
+                    continue;
+                };
+                if raising.is_none() || l > s_min {
+                    (s_min, raising) = (l, Some(i));
+                }
+                if capping.is_none() || h < s_max {
+                    (s_max, capping) = (h, Some(i));
+                }
+            }
+            // u(1) is outside: either a joint passes a bound below s = 1 (fix the first to),
+            // or one needs more than the full task to come within its bounds.
+            let critical = if s_max < 1.0 { capping } else { raising };
+            let Some(i) = critical else { break };
             if N - n_fixed <= 6 {
                 break;
             }
+            // Fix the critical joint at the bound it is past at s = 1.
             fixed[i] = true;
             n_fixed += 1;
             u_s[i] = u[i].clamp(lo[i], hi[i]);
             j_w.column_mut(i).fill(0.0);
-            let a: Matrix6<f64> = j_w * j_w.transpose() + Matrix6::identity() * (damping * damping);
+            let m: Matrix6<f64> = j_w * j_w.transpose() + Matrix6::identity() * lambda_sq;
             // Removing columns can leave J_W J_Wᵀ singular (λ = 0 and a degenerate remainder):
-            // keep the last solution then, and let the uniform slow-down handle the rest.
-            let Some(chol) = a.cholesky() else { break };
-            let mut z_w = *z;
-            for k in (0..N).filter(|&k| fixed[k]) {
-                z_w[k] = 0.0;
-            }
-            let task = j_w.transpose() * chol.solve(&(x - self.j * u_s));
-            let null = z_w - j_w.transpose() * chol.solve(&(j_w * z_w));
-            u = u_s + task + null;
+            // leave it to the uniform slow-down then.
+            let Some(c) = m.cholesky() else { break };
+            chol = c;
+            u = u_s + j_w.transpose() * chol.solve(&(x - self.j * u_s));
         }
-        (n_fixed > 0).then_some((u, n_fixed))
+        // No set meets the full task.
+        None
     }
 
     /// `(I − J⁺J) z` with the same damped inverse.
@@ -987,6 +1121,21 @@ impl<const N: usize> ArmController<N> {
         }
         hit
     }
+}
+
+/// How far past a bound `[lo, hi]` still counts as within it (rounding).
+fn within_tolerance(lo: f64, hi: f64) -> f64 {
+    1e-12 * (1.0 + lo.abs().max(hi.abs()))
+}
+
+/// Whether every entry of `u` is within its bounds (to [`within_tolerance`]).
+fn within<const N: usize>(u: &SVector<f64, N>, lo: &SVector<f64, N>, hi: &SVector<f64, N>) -> bool {
+    (0..N).all(|i| within_one(u[i], lo[i], hi[i]))
+}
+
+/// Whether `u` is within `[lo, hi]` (to [`within_tolerance`]).
+fn within_one(u: f64, lo: f64, hi: f64) -> bool {
+    (lo - u).max(u - hi) <= within_tolerance(lo, hi)
 }
 
 /// Scales `qd` down uniformly so no joint exceeds its speed limit; true if it had to.

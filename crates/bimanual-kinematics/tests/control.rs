@@ -919,9 +919,23 @@ fn the_gain_bounds_are_where_the_error_update_leaves_the_unit_disc() {
 }
 
 /// The pose error after `steps` periods of `dt` holding a target 1 mm beside the start, the
-/// controller on its own command (an ideal plant), relative to that 1 mm.
+/// controller on its own command (an ideal plant), relative to that 1 mm. The arm is the
+/// humanoid's without speed or position limits: the growth is the linear loop's, not capped
+/// by how the controller saturates.
 fn error_growth(level: Level, gains: Gains, dt: f64, steps: usize) -> f64 {
-    let arm = humanoid_arm("left");
+    use bimanual_humanoid::{self as humanoid, Side};
+    let mut specs: Vec<_> = humanoid::dh_arm(Side::Left).unwrap().joints().to_vec();
+    for j in &mut specs {
+        (j.lower_rad, j.upper_rad, j.velocity_limit_rad_s) = (f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY);
+    }
+    let arm = bimanual_kinematics::Chain::from_dh(
+        &humanoid::DH_TABLE,
+        bimanual_kinematics::DhConvention::Standard,
+        humanoid::torso_from_arm_base(Side::Left),
+        Pose::identity(),
+        Some(specs),
+    )
+    .unwrap();
     let q0 = SVector::<f64, 7>::from([0.2, 0.3, -0.4, 1.0, 0.5, -0.2, 0.1]);
     let mut target = arm.fk(q0.as_slice()).unwrap();
     target.translation.vector.x += 1e-3;
@@ -959,10 +973,13 @@ fn the_controller_error_decays_inside_the_gain_bounds_and_grows_outside() {
     };
     // (level, gains inside, gains outside, periods): |1 − K_p Δt| = 0.9 against 1.1; K_d Δt =
     // 1.9 against 2.1 (eigenvalues −0.90 against −1.10); K_p Δt = 1.8 K_d against 2.2 K_d
-    // (|λ| = 0.9975 against 1.0025).
+    // (|λ| = 0.9975 against 1.0025). Measured on the arm without limits (error_growth): ×0.015
+    // against ×79, ×0.013 against ×64 (80 periods: at 60 the growing mode had reached only
+    // ×3.7; with the humanoid's limits the old saturation's solutions had amplified it to
+    // ×11.6), ×0.023 against ×37.
     for (level, inside, outside, steps) in [
         (Level::Velocity, rmrc(190.0), rmrc(210.0), 40),
-        (Level::Acceleration, rmac(1000.0, 190.0), rmac(1000.0, 210.0), 60),
+        (Level::Acceleration, rmac(1000.0, 190.0), rmac(1000.0, 210.0), 80),
         (Level::Acceleration, rmac(900.0, 5.0), rmac(1100.0, 5.0), 1500),
     ] {
         assert!(inside.unstable_at(level, Discretization::Midpoint, h).is_none());

@@ -104,7 +104,8 @@ fn command_dict<'py>(py: Python<'py>, arm: &dyn ArmControl) -> PyResult<Bound<'p
 ///     velocity_kp_per_s, acceleration_kp_per_s2, acceleration_kd_per_s, null_gain,
 ///         null_damping_per_s: gains (≥ 0; defaults as in a run).
 ///     null_ramp_s: the null-space term ramps in over this long (s).
-///     saturate_in_null_space: joints at a limit leave the solve (default True).
+///     saturate_in_null_space: joints at a limit leave the solve while the others can meet the
+///         whole task; else the uniform slow-down (default True).
 #[pyclass(frozen, module = "bimanual", name = "ArmController")]
 pub struct PyArmController {
     inner: Mutex<Box<dyn ArmControl>>,

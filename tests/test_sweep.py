@@ -199,6 +199,73 @@ def test_ctrl_c_returns_what_finished(capsys):
     assert "sweep interrupted; 3 of 5 runs finished" in capsys.readouterr().err
 
 
+def test_a_second_ctrl_c_stops_the_wait_and_keeps_the_finished_rows(monkeypatch, capsys):
+    # A review: the second Ctrl-C, raised in the wait for the runs in flight, escaped sweep()
+    # and took every finished row with it (the CLI wrote no table).
+    def ctrl_c(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cf, "wait", ctrl_c)  # the first wait is Ctrl-C, the wait after it too
+    r = bimanual.sweep(short(), {"payload.mass_kg": [5.0, 6.0, 7.0]}, executor=_InterruptAfter(99),
+                       max_workers=1, progress=False)
+    assert r.interrupted and [row["run"] for row in r] == [0, 1] and not r.failed
+    assert "sweep interrupted; 2 of 3 runs finished" in capsys.readouterr().err
+
+
+def test_an_empty_table_keeps_its_parameter_columns(tmp_path):
+    # A review: a sweep interrupted before its first row wrote a header without the parameters.
+    r = bimanual.sweep(short(), {"payload.mass_kg": [5.0, 6.0]}, executor=_InterruptAfter(1), progress=False)
+    assert r.interrupted and len(r) == 0
+    header = r.to_csv(tmp_path / "empty.csv").read_text().splitlines()[0].split(",")
+    assert header[:2] == ["run", "payload.mass_kg"] and "max_position_error_mm" in header
+
+
+def test_a_varied_level_key_runs_at_that_level():
+    # A review: sweeping the scenario's own "level" ran every point at the base scenario's level
+    # while the table showed three levels.
+    levels = ["velocity", "acceleration", "position"]
+    r = bimanual.sweep(short(), {"level": levels}, run_args={"control_rate_hz": 100}, executor="serial",
+                       progress=False)
+    for row, level in zip(r, levels):
+        alone = bimanual.run(short(level=level), control_rate_hz=100, progress=False, strict=False)
+        assert row["level"] == level
+        assert row["mean_position_error_mm"] == alone.summary().mean_position_error_mm
+    assert len({row["mean_position_error_mm"] for row in r}) == 3
+    assert r.level is None and r.engine == "kinematic"  # None: it varies
+    assert bimanual.sweep(short(), {"payload.mass_kg": [5.0]}, level="acceleration", executor="serial",
+                          progress=False).level == "acceleration"
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(params={"control.control_rate_hz": [100, 200]}, run_args={"control_rate_hz": 50}),
+     r"params\['control.control_rate_hz'\]: the run\(\) argument control_rate_hz=50 overrides it at every point"),
+    (dict(params={"simulation.feedforward": [True, False]}, engine="rapier", run_args={"feedforward": True}),
+     r"params\['simulation.feedforward'\]: the run\(\) argument feedforward=True overrides it"),
+    (dict(params={"level": ["velocity"]}, level="position"), r"params\['level'\]: the run\(\) argument level='position'"),
+    (dict(params={"control.control_rate_hz": [100], "run.control_rate_hz": [100]}),
+     r"the run\(\) argument run.control_rate_hz in params overrides it"),
+    (dict(params={"payload.mass_kg": [1.0]}, engine="rapier", run_args={"engine": "kinematic"}),
+     r"engine: given as engine='rapier' and in run_args \('kinematic'\); give it once"),
+    (dict(params={"run.engine": ["rapier"]}, engine="kinematic"),
+     r"params\['run.engine'\]: also fixed \(engine='kinematic'\); vary it or fix it, not both"),
+])
+def test_a_setting_given_in_two_places_is_refused(kwargs, message):
+    # A review: the fixed run() argument silently won over the varied scenario key (the rows said
+    # 100 and 200 Hz, both ran at 50).
+    with pytest.raises(bimanual.ArgumentError, match=message):
+        bimanual.sweep(short(), executor="serial", progress=False, **kwargs)
+
+
+def test_cli_sweep_overwrite_replaces_the_table_without_a_log_dir(tmp_path, capsys):
+    # A review: --overwrite without --log-dir was refused ("overwrite applies to the runs' log files").
+    study = tmp_path / "study.toml"
+    study.write_text("scenario = 'paper-rmrc'\n[run]\ncontrol_rate_hz = 100\n[grid]\n'payload.mass_kg' = [5.0]\n")
+    out = tmp_path / "t.csv"
+    out.write_text("old")
+    assert main(["sweep", str(study), "-o", str(out), "--executor", "serial", "--no-progress", "--overwrite"]) == 0
+    assert out.read_text().startswith("run,payload.mass_kg,")
+
+
 def test_tables_round_trip(serial_grid, tmp_path):
     pd = pytest.importorskip("pandas")
     df = serial_grid.to_pandas()
@@ -342,7 +409,7 @@ def test_more_mistakes_are_typed_and_early(tmp_path):
         (dict(params=one, run_args="feedforward"), bimanual.ArgumentTypeError, "run_args: expected a dict"),
         (dict(params=one, log_dir=5), bimanual.ArgumentTypeError, "log_dir: expected a folder path"),
         (dict(params=one, overwrite="no"), bimanual.ArgumentTypeError, "overwrite: expected True or False"),
-        (dict(params=one, engine=None), bimanual.ArgumentTypeError, "engine: expected"),
+        (dict(params=one, engine=5), bimanual.ArgumentTypeError, "engine: expected"),
         (dict(params=one, executor="garbage"), bimanual.ArgumentError, "expected 'process', 'serial' or 'dask://"),
         (dict(params=one, executor="dask://"), bimanual.ArgumentError, "names no scheduler"),
         (dict(params=one, executor=shut), bimanual.ArgumentError, "refuses work"),

@@ -245,6 +245,16 @@ def _split(point: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     return scenario_values, run_values
 
 
+def _run_arg_of(key: str) -> str | None:
+    """The run() argument that overrides scenario key ``key`` when given (``"level"``,
+    ``"control.control_rate_hz"`` → ``control_rate_hz``, ``"simulation.feedforward"`` …), or None."""
+    section, _, name = key.partition(".")
+    if not name:
+        return "level" if section == "level" else None
+    name = name.split("[")[0]
+    return name if section in ("control", "simulation") and name in _RUN_ARGS else None
+
+
 def _columns(point: Mapping[str, Any]) -> dict[str, Any]:
     """A point as table columns: vectors become one column per entry (``key[0]``, ``key[1]`` …)."""
     out: dict[str, Any] = {}
@@ -350,7 +360,7 @@ class SweepResult:
     FIGURES = FIGURES
 
     def __init__(self, rows: list[dict[str, Any]], params: list[str], *, runs: int, interrupted: bool,
-                 wall_time_s: float, engine: str, level: str):
+                 wall_time_s: float, engine: str | None, level: str | None):
         self.rows = sorted(rows, key=lambda r: r["run"])
         self.params = params
         self.runs = runs
@@ -358,7 +368,8 @@ class SweepResult:
         self.wall_time_s = wall_time_s
         self.engine = engine
         self.level = level
-        names: list[str] = ["run"]
+        # With no rows (an interrupted sweep's), the header still names the parameters.
+        names: list[str] = ["run"] + ([] if self.rows else list(params))
         for row in self.rows:
             for key in row:
                 if key not in names and key not in FIGURES and key not in _STATUS:
@@ -511,7 +522,7 @@ def sweep(
     params: Mapping[str, Any],
     *,
     samples: int | None = None,
-    engine: str = "kinematic",
+    engine: str | None = None,
     level: str | None = None,
     seed: int = 0,
     executor: Any = None,
@@ -532,8 +543,9 @@ def sweep(
             ``"simulation.grasp_offset_right_mm"``, ``"payload.size_m[1]"``) or run arguments
             (``"run.feedforward"``, ``"run.control_rate_hz"``, ``"run.level"``).
         samples: how many random draws (random designs only).
-        engine: ``"kinematic"`` or ``"rapier"``, as for :func:`bimanual.run`.
-        level: as for :func:`bimanual.run`; default: the scenario's own.
+        engine: ``"kinematic"`` (default) or ``"rapier"``, as for :func:`bimanual.run`.
+        level: as for :func:`bimanual.run`; default: the scenario's own (at each point, so a
+            varied ``"level"`` key is run at the level it names).
         seed: seeds the random draws: the same seed gives the same design, on any executor.
         executor: where the runs go: None (a local process pool, ``max_workers`` processes,
             default all cores), ``"serial"`` (this process), ``"dask://host:port"`` (a Dask
@@ -574,7 +586,7 @@ def sweep(
     for flag, value in (("overwrite", overwrite), ("progress", progress)):
         if not isinstance(value, (bool, np.bool_)):
             raise ArgumentTypeError(f"{flag}: expected True or False, got {type(value).__name__}")
-    if not isinstance(engine, str):
+    if engine is not None and not isinstance(engine, str):
         raise ArgumentTypeError(f"engine: expected 'kinematic' or 'rapier', got {type(engine).__name__}")
     if log_dir is not None and not isinstance(log_dir, (str, os.PathLike)):
         raise ArgumentTypeError(f"log_dir: expected a folder path, got {type(log_dir).__name__}")
@@ -585,18 +597,36 @@ def sweep(
         if name not in _RUN_ARGS:
             raise ArgumentError(f"run_args: run() has no argument {name!r} a sweep can set "
                                 f"(it takes {', '.join(sorted(_RUN_ARGS))})")
-    fixed.setdefault("strict", False)
-    fixed["engine"] = fixed.get("engine", engine)
-    fixed["level"] = fixed.get("level", level or scenario.default_level or "position")
+    # Each setting from one place only: the same run() argument given twice, or a varied
+    # scenario key that a fixed run() argument would override, is refused (a review: the
+    # override won silently while the table showed the varied values).
+    for name, value in (("engine", engine), ("level", level)):
+        if value is not None and name in fixed:
+            raise ArgumentError(f"{name}: given as {name}={value!r} and in run_args ({fixed[name]!r}); give it once")
+        if value is not None:
+            fixed[name] = value
 
     names, points = _design(params, samples, seed)
+    for key in names:
+        if key.startswith("run."):
+            if key[4:] in fixed:
+                raise ArgumentError(f"params[{key!r}]: also fixed ({key[4:]}={fixed[key[4:]]!r}); vary it or fix it, not both")
+            continue
+        arg = _run_arg_of(key)
+        if arg is not None and (arg in fixed or f"run.{arg}" in names):
+            where = f"run.{arg} in params" if f"run.{arg}" in names else f"{arg}={fixed[arg]!r}"
+            raise ArgumentError(f"params[{key!r}]: the run() argument {where} overrides it at every point; "
+                                f"vary one of them")
+    fixed.setdefault("strict", False)
+    if "run.engine" not in names:
+        fixed.setdefault("engine", "kinematic")
     log_folder = None if log_dir is None else Path(log_dir)
     if log_folder is not None and not log_folder.is_dir():
         raise ArgumentError(f"log_dir: {str(log_folder)!r} is not a folder")
 
     # Every point is checked here, before anything runs: one message per mistake, naming the point.
     tasks = []
-    texts: dict[tuple, tuple[str, str]] = {}
+    texts: dict[tuple, tuple[str, str, str | None]] = {}
     for index, point in enumerate(points):
         scenario_values, run_values = _split(point)
         key = repr(sorted(scenario_values.items()))
@@ -605,15 +635,19 @@ def sweep(
                 varied = scenario.with_values(scenario_values) if scenario_values else scenario
             except BimanualError as exc:
                 raise type(exc)(f"run {index} of the design ({_describe(point)}): {exc}") from None
-            texts[key] = (varied.text, varied.source)
-        text, source = texts[key]
+            texts[key] = (varied.text, varied.source, varied.default_level)
+        text, source, default_level = texts[key]
         log = None
         if log_folder is not None:
             log = str(log_folder / f"run{index:05d}_{_slug(point)}.mcap")
             if Path(log).exists() and not overwrite:
                 raise LogExistsError(f"log_dir: {log!r} exists (pass overwrite=True to replace it)")
+        args = {**fixed, **run_values}
+        if "level" not in args:
+            # The varied scenario's own level (its "level" key may be what the design varies).
+            args["level"] = default_level or "position"
         tasks.append({"index": index, "columns": _columns(point), "text": text, "source": source,
-                      "run_args": {**fixed, **run_values}, "log": log, "overwrite": overwrite})
+                      "run_args": args, "log": log, "overwrite": overwrite})
     _check_run_args(tasks)
 
     started = time.perf_counter()
@@ -671,7 +705,10 @@ def sweep(
         # waited for.
         running = [f for f in pending if not f.cancelled()]
         if not _is_dask(pool):
-            cf.wait(running)
+            try:
+                cf.wait(running)
+            except KeyboardInterrupt:
+                pass  # a second Ctrl-C: stop waiting, keep the rows that finished
         for future in running:
             if future.done() and not future.cancelled() and not isinstance(future.exception(), KeyboardInterrupt):
                 rows.append(_row_of(future, pending[future]))
@@ -684,8 +721,12 @@ def sweep(
                 owned.close()
     if interrupted:
         print(f"bimanual: sweep interrupted; {len(rows)} of {len(tasks)} runs finished", file=sys.stderr)
+    def common(name: str) -> str | None:
+        values = {t["run_args"][name] for t in tasks}
+        return values.pop() if len(values) == 1 else None
+
     return SweepResult(rows, names, runs=len(tasks), interrupted=interrupted,
-                       wall_time_s=time.perf_counter() - started, engine=fixed["engine"], level=fixed["level"])
+                       wall_time_s=time.perf_counter() - started, engine=common("engine"), level=common("level"))
 
 
 def _describe(point: Mapping[str, Any]) -> str:

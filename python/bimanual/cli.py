@@ -271,8 +271,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, on_sigterm) if main_thread else None
     try:
+        # --overwrite replaces the table (checked above) and, with --log-dir, the logs.
         result = sweep(**study, executor=executor, max_workers=args.workers, log_dir=args.log_dir,
-                       overwrite=args.overwrite, progress=_show_progress(args))
+                       overwrite=args.overwrite and args.log_dir is not None, progress=_show_progress(args))
     finally:
         if main_thread:
             signal.signal(signal.SIGTERM, previous)

@@ -266,6 +266,20 @@ def test_cli_sweep_overwrite_replaces_the_table_without_a_log_dir(tmp_path, caps
     assert out.read_text().startswith("run,payload.mass_kg,")
 
 
+def test_plot_sweep_refuses_what_it_cannot_draw(serial_grid, tmp_path):
+    # A review: x = y crashed inside pandas; an all-empty column (a kinematic sweep's squeeze)
+    # drew blank axes from a CSV and was "not a numeric column" from a SweepResult.
+    pytest.importorskip("pandas")
+    pytest.importorskip("matplotlib")
+    csv = serial_grid.to_csv(tmp_path / "k.csv")
+    for table in (serial_grid, csv):
+        with pytest.raises(bimanual.ArgumentError, match=r"'peak_squeeze_n': no run has a value of it \(a physics "
+                           r"figure: the kinematic engine has none\)"):
+            bimanual.plot_sweep(table, "peak_squeeze_n", "payload.mass_kg")
+        with pytest.raises(bimanual.ArgumentError, match=r"y: the same column as x \('payload.mass_kg'\)"):
+            bimanual.plot_sweep(table, "mean_position_error_mm", "payload.mass_kg", "payload.mass_kg")
+
+
 def test_tables_round_trip(serial_grid, tmp_path):
     pd = pytest.importorskip("pandas")
     df = serial_grid.to_pandas()

@@ -864,12 +864,21 @@ def plot_sweep(table: Any, value: str, x: str, y: str | None = None, *, by: str 
     for name in (value, x, y, by):
         if name is not None and name not in frame.columns:
             raise ArgumentError(f"{name!r}: the table has no such column (it has {', '.join(map(str, frame.columns))})")
+    if y is not None and y == x:
+        raise ArgumentError(f"y: the same column as x ({x!r}); a heat map needs two parameters")
     if "status" in frame.columns:
         frame = frame[frame["status"] == "ok"]
     if frame.empty:
         raise ArgumentError("table: no run succeeded, so there is nothing to draw")
     import pandas as pd
 
+    for name in (value, x, y):
+        # Empty in every row (a kinematic sweep's wrenches; a CSV reads them as NaN, Parquet as
+        # None): said, not drawn as an empty figure.
+        if name is not None and frame[name].isna().all():
+            physics = FIGURES[FIGURES.index("peak_squeeze_n"):FIGURES.index("violations")]
+            why = " (a physics figure: the kinematic engine has none)" if name in physics else ""
+            raise ArgumentError(f"{name!r}: no run has a value of it{why}")
     if not pd.api.types.is_numeric_dtype(frame[value]):
         raise ArgumentError(f"value: {value!r} is not a numeric column (its values are like {frame[value].iloc[0]!r})")
     if ax is None:

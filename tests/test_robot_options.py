@@ -109,6 +109,25 @@ def test_frame_jacobian_of_a_named_frame_matches_pinocchio():
         arm.frame_jacobian("nope", q)
 
 
+def test_the_base_and_tool_frames_are_frames_by_name_too(rng):
+    # A review: with tip_from_tool the arm's tool_frame ("left_tool") was not a name frame_pose
+    # took, and a D-H arm listed no frames at all ("it has " and nothing).
+    tool = np.eye(4)
+    tool[:3, 3] = [0.0, 0.0, 0.12]
+    arm = bimanual.Robot.from_urdf(talos_urdf(), arms=ARMS_TALOS, tip_from_tool={"left": tool}).arm("left")
+    dh = bimanual.Arm.from_dh([[0.3, 0.0, 0.0, 0.0], [0.25, 0.0, 0.0, 0.0]], tool=tool)
+    for a in (arm, dh):
+        q = rng.uniform(-0.5, 0.5, a.dof)
+        assert a.tool_frame in a.fixed_frames and a.base_frame in a.fixed_frames
+        np.testing.assert_array_equal(a.frame_pose(a.tool_frame, q), a.fk(q))
+        np.testing.assert_allclose(a.frame_jacobian(a.tool_frame, q), a.jacobian(q), atol=1e-15)
+        np.testing.assert_array_equal(a.frame_pose(a.base_frame, q), np.eye(4))
+        assert not a.frame_jacobian(a.base_frame, q).any()
+        with pytest.raises(bimanual.ArgumentError, match=rf"no frame \"nope\"; it has .*{a.tool_frame}"):
+            a.frame_pose("nope", q)
+    assert dh.fixed_frames == ["base", "tool"]
+
+
 def test_option_mistakes_are_errors_naming_the_joint():
     with pytest.raises(bimanual.ModelError, match="locked at 10, outside its limits"):
         bimanual.Robot.from_urdf(talos_urdf(), arms=FROM_BASE, locked={"torso_1_joint": 10.0, "torso_2_joint": 0.0})

@@ -59,9 +59,9 @@ class Arm:
     def tool_frame(self) -> str: ...
     @property
     def fixed_frames(self) -> list[str]:
-        """Every named frame rigidly attached to one of the arm's links: each link's own frame and
-        the fixed children of the URDF (a sensor, a camera, the tool); the names ``frame_pose``
-        and ``frame_jacobian`` take."""
+        """Every named frame rigidly attached to one of the arm's links: each link's own frame, the
+        fixed children of the URDF (a sensor, a camera) and the arm's base and tool frames
+        (``base_frame``, ``tool_frame``); the names ``frame_pose`` and ``frame_jacobian`` take."""
     def fk(self, q: ArrayLike) -> FloatArray:
         """``base_from_tool``, 4x4."""
     def frames(self, q: ArrayLike) -> FloatArray:

@@ -410,6 +410,28 @@ impl Chain {
         self.fixed_frames.iter().find(|f| f.name == name)
     }
 
+    /// Where the frame `name` sits: `(link, link_from_frame)`, link 0 the base and n the last
+    /// link. The fixed frames, and the chain's base and tool frames under their names even
+    /// when the list lacks them (a D-H chain's, a tool offset's).
+    pub fn frame_on_link(&self, name: &str) -> Option<(usize, Pose)> {
+        if let Some(f) = self.fixed_frame(name) {
+            return Some((f.link, f.link_from_frame));
+        }
+        if name == self.tool_frame && self.dof() > 0 {
+            return Some((self.dof(), self.last_link_from_tool()));
+        }
+        (name == self.base_frame).then(|| (0, Pose::identity()))
+    }
+
+    /// Every name [`Self::frame_on_link`] takes: the fixed frames, then the base and tool frames
+    /// if the list lacks them.
+    pub fn frame_names(&self) -> impl Iterator<Item = &str> {
+        let extra = [self.base_frame.as_str(), self.tool_frame.as_str()]
+            .into_iter()
+            .filter(|n| self.fixed_frame(n).is_none());
+        self.fixed_frames.iter().map(|f| f.name.as_str()).chain(extra)
+    }
+
     /// From the last link frame to the tool frame.
     pub fn last_link_from_tool(&self) -> Pose {
         let n = self.dof();

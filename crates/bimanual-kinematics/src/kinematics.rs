@@ -101,20 +101,20 @@ impl Chain {
 
     /// Pose in the base frame of a named fixed frame (sensor, hand, ...) of this chain.
     pub fn fixed_frame_pose(&self, name: &str, q: &[f64]) -> Result<Option<Pose>, KinematicsError> {
-        let Some(frame) = self.fixed_frame(name) else {
+        let Some((on, link_from_frame)) = self.frame_on_link(name) else {
             return Ok(None);
         };
         self.check_q("q", q)?;
-        if frame.link == 0 {
-            return Ok(Some(frame.link_from_frame));
+        if on == 0 {
+            return Ok(Some(link_from_frame));
         }
         let mut link = Pose::identity();
         self.forward(q, |i, r, p| {
-            if i + 1 == frame.link {
+            if i + 1 == on {
                 link = pose(Rotation3::from_matrix_unchecked(*r), *p) * self.axis_from_link[i];
             }
         });
-        Ok(Some(link * frame.link_from_frame))
+        Ok(Some(link * link_from_frame))
     }
 
     /// Geometric Jacobian of a named fixed frame of this chain (base axes, reference point at
@@ -130,7 +130,7 @@ impl Chain {
         let Some(at) = self.fixed_frame_pose(name, q)? else {
             return Ok(None);
         };
-        let link = self.fixed_frame(name).map_or(0, |f| f.link);
+        let link = self.frame_on_link(name).map_or(0, |(link, _)| link);
         j.fill(0.0);
         self.forward(q, |i, r, p| {
             if i < link {

@@ -88,7 +88,7 @@ impl IkArgs<'_, '_> {
 impl PyArm {
     /// The error for a frame name the arm does not have, listing the ones it has.
     fn no_frame(&self, name: &str) -> PyErr {
-        let names: Vec<&str> = self.chain.fixed_frames().iter().map(|f| f.name.as_str()).collect();
+        let names: Vec<&str> = self.chain.frame_names().collect();
         error(
             Kind::Argument,
             format!("name: arm has no frame {name:?}; it has {}", names.join(", ")),
@@ -346,12 +346,12 @@ impl PyArm {
         self.chain.tool_frame()
     }
 
-    /// Every named frame rigidly attached to one of the arm's links: each link's own frame and
-    /// the fixed children of the URDF (a sensor, a camera, the tool); the names ``frame_pose``
-    /// and ``frame_jacobian`` take.
+    /// Every named frame rigidly attached to one of the arm's links: each link's own frame, the
+    /// fixed children of the URDF (a sensor, a camera) and the arm's base and tool frames
+    /// (``base_frame``, ``tool_frame``); the names ``frame_pose`` and ``frame_jacobian`` take.
     #[getter]
     fn fixed_frames(&self) -> Vec<String> {
-        self.chain.fixed_frames().iter().map(|f| f.name.clone()).collect()
+        self.chain.frame_names().map(str::to_string).collect()
     }
 
     /// Pose of the tool in the base frame, ``base_from_tool`` (4x4, m).

@@ -212,6 +212,33 @@ def test_a_second_ctrl_c_stops_the_wait_and_keeps_the_finished_rows(monkeypatch,
     assert "sweep interrupted; 2 of 3 runs finished" in capsys.readouterr().err
 
 
+class _WorkerTakesCtrlC(cf.Executor):
+    """Runs tasks inline; the second run is stopped by a Ctrl-C its worker received."""
+
+    def __init__(self):
+        self.count = 0
+
+    def submit(self, fn, /, *args, **kwargs):
+        self.count += 1
+        f: cf.Future = cf.Future()
+        if self.count == 2:
+            f.set_exception(KeyboardInterrupt())
+        else:
+            f.set_result(fn(*args, **kwargs))
+        return f
+
+
+def test_a_run_stopped_midway_is_a_row_pointing_at_its_log(tmp_path, capsys):
+    # A review: the runs an interruption stopped (their logs closed, marked interrupted) had no
+    # row, so nothing in the table said where their logs were.
+    r = bimanual.sweep(short(), {"payload.mass_kg": [5.0, 6.0, 7.0]}, executor=_WorkerTakesCtrlC(),
+                       max_workers=1, log_dir=tmp_path, progress=False)
+    assert r.interrupted and [(row["run"], row["status"]) for row in r] == [(0, "ok"), (1, "interrupted")]
+    assert r[1]["log_path"].endswith("run00001_payload.mass_kg=6.mcap") and r[1]["error_type"] == "KeyboardInterrupt"
+    assert not r.failed and r[0] is r.rows[0]
+    assert "sweep interrupted; 1 of 3 runs finished" in capsys.readouterr().err
+
+
 def test_an_empty_table_keeps_its_parameter_columns(tmp_path):
     # A review: a sweep interrupted before its first row wrote a header without the parameters.
     r = bimanual.sweep(short(), {"payload.mass_kg": [5.0, 6.0]}, executor=_InterruptAfter(1), progress=False)
@@ -397,6 +424,8 @@ def test_cli_sweep_and_plot_sweep(tmp_path, capsys):
     ("scenario = 'paper-rmrc'\ncolour = 1", "colour: unknown key"),
     ("scenario = 'paper-rmrc'\n[random]\nx = { gamma = [1, 2] }", "random.x: gamma"),
     ("scenario = 'paper-rmrc'\n[grid]\nx = 5", "grid.x: expected a list"),
+    ("scenario = 'paper-rmrc'\n[grid]\npayload.mass_kg = [5]",
+     "grid.payload: expected a list of values .for the key payload.mass_kg, quote it: 'payload.mass_kg' = "),
     ("scenario = 'paper-rmrc'\n[grid]\nx = [1]\n[random]\nx = { normal = [0, 1] }", "x: in both"),
     ("scenario = [", "study.toml"),
     ("scenario = 'paper-rmrc'\ngrid = 5", "grid: expected a table"),

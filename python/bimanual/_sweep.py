@@ -350,10 +350,12 @@ def _figures(result: Any) -> dict[str, Any]:
 class SweepResult:
     """The rows of a sweep, one per run in design order: the varied parameters (vectors as one
     column per entry), the summary figures (:data:`FIGURES`, None where a run failed or the
-    engine has no physics) and the run's ``status`` (``"ok"``, ``"failed"``), ``error_type``,
-    ``error``, ``error_time_s``, ``wall_time_s`` and ``log_path``.
+    engine has no physics) and the run's ``status`` (``"ok"``, ``"failed"``,
+    ``"interrupted"``), ``error_type``, ``error``, ``error_time_s``, ``wall_time_s`` and
+    ``log_path``.
 
-    ``interrupted`` is True when Ctrl-C stopped the sweep: the rows are those that finished.
+    ``interrupted`` is True when Ctrl-C stopped the sweep: the rows are those that finished, and
+    a row with ``status="interrupted"`` (and its ``log_path``) for each run it stopped midway.
     """
 
     #: The summary figures of each row, in column order.
@@ -384,8 +386,13 @@ class SweepResult:
 
     @property
     def failed(self) -> list[dict[str, Any]]:
-        """The rows of runs that raised (their ``error_type`` and ``error`` say why)."""
-        return [r for r in self.rows if r["status"] != "ok"]
+        """The rows of runs that raised (their ``error_type`` and ``error`` say why), not those
+        an interruption stopped."""
+        return [r for r in self.rows if r["status"] == "failed"]
+
+    def __getitem__(self, index: int) -> dict[str, Any]:
+        """Row ``index`` (in design order, as iteration gives them)."""
+        return self.rows[index]
 
     def column(self, name: str) -> np.ndarray:
         """One column as a NumPy array (float, NaN for None, where the column is numeric)."""
@@ -641,7 +648,7 @@ def sweep(
         if log_folder is not None:
             log = str(log_folder / f"run{index:05d}_{_slug(point)}.mcap")
             if Path(log).exists() and not overwrite:
-                raise LogExistsError(f"log_dir: {log!r} exists (pass overwrite=True to replace it)")
+                raise LogExistsError(f"log_dir: {log!r} exists (pass overwrite=True, or --overwrite to bimanual sweep, to replace it)")
         args = {**fixed, **run_values}
         if "level" not in args:
             # The varied scenario's own level (its "level" key may be what the design varies).
@@ -691,7 +698,11 @@ def sweep(
         while pending:
             done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
             for future in done:
-                rows.append(_row_of(future, pending.pop(future)))
+                task = pending.pop(future)
+                if not future.cancelled() and isinstance(future.exception(), KeyboardInterrupt):
+                    rows.append(_interrupted_row(task))  # the worker took the Ctrl-C first
+                    raise KeyboardInterrupt
+                rows.append(_row_of(future, task))
                 bar.update(1)
             submit(len(done))
     except KeyboardInterrupt as exc:
@@ -710,7 +721,11 @@ def sweep(
             except KeyboardInterrupt:
                 pass  # a second Ctrl-C: stop waiting, keep the rows that finished
         for future in running:
-            if future.done() and not future.cancelled() and not isinstance(future.exception(), KeyboardInterrupt):
+            if not future.done() or future.cancelled():
+                continue
+            if isinstance(future.exception(), KeyboardInterrupt):
+                rows.append(_interrupted_row(pending[future]))
+            else:
                 rows.append(_row_of(future, pending[future]))
     finally:
         bar.close()
@@ -720,7 +735,8 @@ def sweep(
             else:
                 owned.close()
     if interrupted:
-        print(f"bimanual: sweep interrupted; {len(rows)} of {len(tasks)} runs finished", file=sys.stderr)
+        finished = sum(r["status"] != "interrupted" for r in rows)
+        print(f"bimanual: sweep interrupted; {finished} of {len(tasks)} runs finished", file=sys.stderr)
     def common(name: str) -> str | None:
         values = {t["run_args"][name] for t in tasks}
         return values.pop() if len(values) == 1 else None
@@ -774,6 +790,14 @@ def _row_of(future: cf.Future, task: Mapping[str, Any]) -> dict[str, Any]:
     return _failed_row(task, exc, "the worker failed")
 
 
+def _interrupted_row(task: Mapping[str, Any]) -> dict[str, Any]:
+    """The row of a run an interruption stopped midway: where its log is (a review: those logs,
+    closed at their final names, had no row pointing at them)."""
+    row = _failed_row(task, KeyboardInterrupt(), "interrupted")
+    row.update(status="interrupted", error="interrupted (Ctrl-C or SIGTERM) before the end")
+    return row
+
+
 def _failed_row(task: Mapping[str, Any], exc: BaseException, what: str) -> dict[str, Any]:
     row: dict[str, Any] = {"run": task["index"], **task["columns"], **dict.fromkeys(FIGURES)}
     row.update(status="failed", error_type=type(exc).__name__, error=f"{what}: {exc}",
@@ -823,7 +847,12 @@ def load_study(path: str | os.PathLike[str]) -> dict[str, Any]:
     params: dict[str, Any] = {}
     for key, values in data.get("grid", {}).items():
         if not isinstance(values, list):
-            raise ScenarioError(f"{path}: grid.{key}: expected a list of values")
+            # An unquoted dotted key (payload.mass_kg = [...]) is a TOML table: say so.
+            hint = ""
+            if isinstance(values, dict) and values:
+                inner = next(iter(values))
+                hint = f" (for the key {key}.{inner}, quote it: '{key}.{inner}' = [...])"
+            raise ScenarioError(f"{path}: grid.{key}: expected a list of values{hint}")
         params[key] = values
     kinds = {"uniform": Uniform, "log_uniform": LogUniform, "normal": Normal}
     for key, spec in data.get("random", {}).items():

@@ -759,7 +759,7 @@ impl<const N: usize> ArmController<N> {
                     self.speed[i].min((self.upper[i] - q) / dt),
                 )
             });
-            if let Some(u) = self.solve_within(&f, &x, &z, &lo, &hi, qd_new) {
+            if let Some(u) = self.solve_within(&f, &x, &z, &SVector::zeros(), &lo, &hi, qd_new) {
                 qd_new = u;
                 info.velocity_saturated = true;
             }
@@ -836,10 +836,9 @@ impl<const N: usize> ArmController<N> {
                     ((self.speed[i] - v) / dt).min((self.upper[i] - q - v * dt) / h),
                 )
             });
-            // Where a limit binds, the null-space damping stays and the objective yields: a
-            // null-space acceleration builds rates that take the speed the task needs in the
-            // periods after (measured on TALOS: +1.7 % tracking error with it, +0.2 % without).
-            if let Some(u) = self.solve_within(&f, &x, &z_damping, &lo, &hi, qdd) {
+            // With no feasible set, the null-space damping stays and the objective yields to
+            // the task.
+            if let Some(u) = self.solve_within(&f, &x, &z, &z_damping, &lo, &hi, qdd) {
                 qdd = u;
                 info.velocity_saturated = true;
             }
@@ -916,29 +915,29 @@ impl<const N: usize> ArmController<N> {
     }
 
     /// Saturation in the null space (after Flacco, De Luca and Khatib, "Control of redundant
-    /// robots under hard joint constraints: saturation in the null space", IEEE TRO 2015), the
-    /// task before the null-space motion. When `first = J⁺x + (I − J⁺J) z` puts a joint outside
-    /// `[lo, hi]`:
-    /// 1. The task alone, `J⁺x`; while it puts a joint outside, the joint the task meets first
-    ///    is fixed at the bound it passes, its column taken out of J, and the task re-solved with
-    ///    the others: `u = u_S + J_W⁺ (x − J u_S)`. "Meets first": writing `u(s) = s·a + b`
-    ///    (`a = J_W⁺ x`) for the task scaled by s, the free joint whose bound caps s lowest
-    ///    (Flacco's critical joint; if none caps it below 1, the one that needs s > 1). At most
-    ///    N − 6 joints are fixed (the task needs six).
-    /// 2. Then `z_kept` (what the caller keeps of its null-space motion where a limit binds)
-    ///    within the free joints' null space, `(I − J_W⁺ J_W) z_W`, saturated the same way
-    ///    (a joint it would take past a bound is fixed there while the task can still be met
-    ///    without it), the rest scaled down by the largest β in [0, 1] that keeps the bounds.
+    /// robots under hard joint constraints: saturation in the null space", IEEE TRO 2015). When
+    /// `first = J⁺x + (I − J⁺J) z` puts a joint outside `[lo, hi]`, the joint the task meets
+    /// first is fixed at the bound it passes, its column taken out of J, and the task and the
+    /// null-space motion re-solved with the others: `u = u_S + J_W⁺ (x − J u_S) + (I − J_W⁺ J_W) z_W`.
+    /// "Meets first": writing `u(s) = s·a + b` (`a = J_W⁺ x`) for the task scaled by s, the free
+    /// joint whose bound caps s lowest (Flacco's critical joint; if none caps it below 1, the one
+    /// that needs s > 1). At most N − 6 joints are fixed (the task needs six); the first set
+    /// within the bounds is the answer.
     ///
-    /// When no set meets the whole task, the task alone, `J⁺x`, which the caller's uniform
-    /// slow-down scales keeping its direction. (The paper's best scaled task among the sets was
-    /// tried: on redundant arms far from their target it switched sets from one period to the
-    /// next, the rates reversing at full speed, and converged more slowly than the uniform
-    /// slow-down; a review found it.) None when `first` is within the bounds.
+    /// When no set is (a target far beyond what the limits allow in one period), the task alone,
+    /// saturated the same way, plus `z_kept` (what the caller keeps of its null-space motion
+    /// then) within the free joints' null space, `β (I − J_W⁺ J_W) z_W`, with the largest β in
+    /// [0, 1] that keeps the bounds; when not even the task alone fits, `J⁺x`, which the caller's
+    /// uniform slow-down scales keeping its direction. (Before session 22 the last set's
+    /// solution was kept: the rates reversed at full speed every period and the hand stalled; the
+    /// paper's best scaled task among the sets switched sets from period to period too; both
+    /// found by reviews.) None when `first` is within the bounds.
+    #[allow(clippy::too_many_arguments)]
     fn solve_within(
         &self,
         f: &Factor,
         x: &Vector6<f64>,
+        z: &SVector<f64, N>,
         z_kept: &SVector<f64, N>,
         lo: &SVector<f64, N>,
         hi: &SVector<f64, N>,
@@ -947,9 +946,11 @@ impl<const N: usize> ArmController<N> {
         if within(&first, lo, hi) {
             return None;
         }
-        // The task first, saturated on its own (a review: the null-space objective, fixing
-        // joints of its own and slowed down with the task, made the hand lag where the limits
-        // bind).
+        // The task and the null-space motion together, while a set of joints meets both.
+        if let Some(found) = self.saturate(f, x, z, lo, hi, first) {
+            return Some(found.u);
+        }
+        // None does: the task first, saturated on its own.
         let task = self.j.transpose() * f.chol.solve(x);
         let Saturated { u, chol, fixed } = if within(&task, lo, hi) {
             Saturated {
@@ -958,7 +959,7 @@ impl<const N: usize> ArmController<N> {
                 fixed: [false; N],
             }
         } else {
-            match self.saturate(f, x, lo, hi, task) {
+            match self.saturate(f, x, &SVector::zeros(), lo, hi, task) {
                 Some(found) => found,
                 // No set meets the whole task: the task alone, for the uniform slow-down.
                 None => return Some(task),
@@ -967,58 +968,27 @@ impl<const N: usize> ArmController<N> {
         if z_kept.iter().all(|v| *v == 0.0) {
             return Some(u);
         }
-        // Then the null-space motion kept, in the null space of the joints left free, saturated
-        // the same way: while it would take a joint past a bound, that joint is fixed there too
-        // if the task can still be met without it; what remains is scaled down.
-        let (mut u, mut chol, mut fixed) = (u, chol, fixed);
-        let lambda_sq = f.damping * f.damping;
+        // Then the null-space motion kept, in the null space of the joints left free, scaled
+        // down to the bounds: u + β (I − J_W⁺ J_W) z_W, the largest β in [0, 1].
         let mut j_w = self.j;
-        let mut u_s = SVector::<f64, N>::zeros();
+        let mut z_w = *z_kept;
         for k in (0..N).filter(|&k| fixed[k]) {
             j_w.column_mut(k).fill(0.0);
-            u_s[k] = u[k];
+            z_w[k] = 0.0;
         }
-        loop {
-            let mut z_w = *z_kept;
-            for k in (0..N).filter(|&k| fixed[k]) {
-                z_w[k] = 0.0;
-            }
-            let null = z_w - j_w.transpose() * chol.solve(&(j_w * z_w));
-            // The largest β in [0, 1] keeping u + β·null within the bounds, and the joint that
-            // caps it.
-            let (mut beta, mut capping) = (1.0_f64, None);
-            for i in (0..N).filter(|&i| !fixed[i]) {
-                let room = if null[i] > 0.0 {
-                    (hi[i] - u[i]) / null[i]
-                } else if null[i] < 0.0 {
-                    (lo[i] - u[i]) / null[i]
-                } else {
-                    continue;
-                };
-                if room.max(0.0) < beta {
-                    (beta, capping) = (room.max(0.0), Some(i));
-                }
-            }
-            let Some(i) = capping.filter(|_| fixed.iter().filter(|f| !**f).count() > 6) else {
-                return Some(u + null * beta);
+        let null = z_w - j_w.transpose() * chol.solve(&(j_w * z_w));
+        let mut beta = 1.0_f64;
+        for i in (0..N).filter(|&i| !fixed[i]) {
+            let room = if null[i] > 0.0 {
+                (hi[i] - u[i]) / null[i]
+            } else if null[i] < 0.0 {
+                (lo[i] - u[i]) / null[i]
+            } else {
+                continue;
             };
-            // Fix it at the bound it reaches, if the task can do without it.
-            let mut j_try = j_w;
-            j_try.column_mut(i).fill(0.0);
-            let mut u_s_try = u_s;
-            u_s_try[i] = if null[i] > 0.0 { hi[i] } else { lo[i] };
-            let m: Matrix6<f64> = j_try * j_try.transpose() + Matrix6::identity() * lambda_sq;
-            let Some(c) = m.cholesky() else {
-                return Some(u + null * beta);
-            };
-            let u_try = u_s_try + j_try.transpose() * c.solve(&(x - self.j * u_s_try));
-            let mut fixed_try = fixed;
-            fixed_try[i] = true;
-            if (0..N).any(|k| !fixed_try[k] && !within_one(u_try[k], lo[k], hi[k])) {
-                return Some(u + null * beta);
-            }
-            (u, chol, fixed, j_w, u_s) = (u_try, c, fixed_try, j_try, u_s_try);
+            beta = beta.min(room.max(0.0));
         }
+        Some(u + null * beta)
     }
 
     /// The joints fixed one by one, as [`Self::solve_within`] says, from the task-only solution
@@ -1028,6 +998,7 @@ impl<const N: usize> ArmController<N> {
         &self,
         f: &Factor,
         x: &Vector6<f64>,
+        z: &SVector<f64, N>,
         lo: &SVector<f64, N>,
         hi: &SVector<f64, N>,
         first: SVector<f64, N>,
@@ -1088,7 +1059,13 @@ impl<const N: usize> ArmController<N> {
             // leave it to the uniform slow-down then.
             let Some(c) = m.cholesky() else { break };
             chol = c;
-            u = u_s + j_w.transpose() * chol.solve(&(x - self.j * u_s));
+            let mut z_w = *z;
+            for k in (0..N).filter(|&k| fixed[k]) {
+                z_w[k] = 0.0;
+            }
+            let task = j_w.transpose() * chol.solve(&(x - self.j * u_s));
+            let null = z_w - j_w.transpose() * chol.solve(&(j_w * z_w));
+            u = u_s + task + null;
         }
         // No set meets the full task.
         None
@@ -1130,12 +1107,7 @@ fn within_tolerance(lo: f64, hi: f64) -> f64 {
 
 /// Whether every entry of `u` is within its bounds (to [`within_tolerance`]).
 fn within<const N: usize>(u: &SVector<f64, N>, lo: &SVector<f64, N>, hi: &SVector<f64, N>) -> bool {
-    (0..N).all(|i| within_one(u[i], lo[i], hi[i]))
-}
-
-/// Whether `u` is within `[lo, hi]` (to [`within_tolerance`]).
-fn within_one(u: f64, lo: f64, hi: f64) -> bool {
-    (lo - u).max(u - hi) <= within_tolerance(lo, hi)
+    (0..N).all(|i| (lo[i] - u[i]).max(u[i] - hi[i]) <= within_tolerance(lo[i], hi[i]))
 }
 
 /// Scales `qd` down uniformly so no joint exceeds its speed limit; true if it had to.

@@ -283,6 +283,25 @@ def test_a_setting_given_in_two_places_is_refused(kwargs, message):
         bimanual.sweep(short(), executor="serial", progress=False, **kwargs)
 
 
+def test_open_loop_overrides_the_gains_and_run_defaults_override_nothing():
+    # A review of the check above: open_loop=True zeroes the gains a design varies, silently;
+    # while control_rate_hz=None and open_loop=False (run()'s defaults) were refused as overrides.
+    for kwargs, where in [(dict(params={"control.velocity_kp_per_s": [5.0, 50.0]}, run_args={"open_loop": True}),
+                           "open_loop=True"),
+                          (dict(params={"control.null_gain": [0.5], "run.open_loop": [True, False]}),
+                           "run.open_loop in params")]:
+        with pytest.raises(bimanual.ArgumentError, match=rf"{where} sets every gain to zero, which overrides it"):
+            bimanual.sweep(short(), executor="serial", progress=False, **kwargs)
+    r = bimanual.sweep(short(), {"control.control_rate_hz": [100, 200]}, run_args={"control_rate_hz": None},
+                       executor="serial", progress=False)
+    assert [row["samples"] for row in r] == [101, 201]
+    r = bimanual.sweep(short(), {"control.open_loop": [True, False]},
+                       run_args={"control_rate_hz": 100, "open_loop": False}, executor="serial", progress=False)
+    alone = bimanual.run(short(**{"control.open_loop": True}), control_rate_hz=100, progress=False, strict=False)
+    assert r[0]["mean_position_error_mm"] == alone.summary().mean_position_error_mm != r[1]["mean_position_error_mm"]
+
+
+
 def test_cli_sweep_overwrite_replaces_the_table_without_a_log_dir(tmp_path, capsys):
     # A review: --overwrite without --log-dir was refused ("overwrite applies to the runs' log files").
     study = tmp_path / "study.toml"

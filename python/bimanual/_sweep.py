@@ -245,6 +245,17 @@ def _split(point: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     return scenario_values, run_values
 
 
+#: The [control] gains open loop sets to zero.
+_GAINS = frozenset({"velocity_kp_per_s", "acceleration_kp_per_s2", "acceleration_kd_per_s", "null_gain",
+                    "null_damping_per_s", "velocity_kp", "acceleration_kp", "acceleration_kd", "null_damping"})
+
+
+def _is_run_default(name: str, value: Any) -> bool:
+    """Whether ``value`` is run()'s own default for argument ``name`` (None or a bool)."""
+    default = inspect.signature(run).parameters[name].default
+    return (value is None and default is None) or (isinstance(default, bool) and value is default)
+
+
 def _run_arg_of(key: str) -> str | None:
     """The run() argument that overrides scenario key ``key`` when given (``"level"``,
     ``"control.control_rate_hz"`` → ``control_rate_hz``, ``"simulation.feedforward"`` …), or None."""
@@ -604,6 +615,11 @@ def sweep(
         if name not in _RUN_ARGS:
             raise ArgumentError(f"run_args: run() has no argument {name!r} a sweep can set "
                                 f"(it takes {', '.join(sorted(_RUN_ARGS))})")
+    # An argument at run()'s own default (None: the scenario's; open_loop=False) sets nothing, so
+    # it overrides nothing (a review: control_rate_hz=None was refused beside a varied rate).
+    # strict is the exception: a sweep's default is False, run()'s True.
+    fixed = {k: v for k, v in fixed.items()
+             if k == "strict" or not _is_run_default(k, v)}
     # Each setting from one place only: the same run() argument given twice, or a varied
     # scenario key that a fixed run() argument would override, is refused (a review: the
     # override won silently while the table showed the varied values).
@@ -619,6 +635,10 @@ def sweep(
             if key[4:] in fixed:
                 raise ArgumentError(f"params[{key!r}]: also fixed ({key[4:]}={fixed[key[4:]]!r}); vary it or fix it, not both")
             continue
+        if key.startswith("control.") and key.split("[")[0][8:] in _GAINS and (fixed.get("open_loop") or "run.open_loop" in names):
+            where = "run.open_loop in params" if "run.open_loop" in names else "open_loop=True"
+            raise ArgumentError(f"params[{key!r}]: {where} sets every gain to zero, which overrides it; "
+                                "vary one of them")
         arg = _run_arg_of(key)
         if arg is not None and (arg in fixed or f"run.{arg}" in names):
             where = f"run.{arg} in params" if f"run.{arg}" in names else f"{arg}={fixed[arg]!r}"

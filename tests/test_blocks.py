@@ -358,8 +358,9 @@ def test_saturation_in_the_null_space_never_does_worse_than_the_uniform_slow_dow
             cmd = c.step(target, dt_s=0.001)
             reversals += k > 2 and np.abs(cmd["qd"] - previous).max() > 1.0
             previous = cmd["qd"]
-        final[sns] = np.linalg.norm(cmd["pose_error"][:3])
-        # Measured: 2 (velocity) and 8 (acceleration) periods with a rate change above 1 rad/s
+        # The hand's distance from the target by the arm's own FK of the commanded angles.
+        final[sns] = np.linalg.norm(arm.fk(cmd["q"])[:3, 3] - target[:3, 3])
+        # Measured: 2 (velocity) and 7 (acceleration) periods with a rate change above 1 rad/s
         # with saturation in the null space, none without; before the fix 2656 and 1223.
         assert reversals <= (20 if sns else 0), f"{level}, sns={sns}: {reversals} rate reversals"
     # Measured after 4 s: 1.9e-13 / 1.9e-13 m (velocity), 3.1e-11 / 5.4e-11 m (acceleration).

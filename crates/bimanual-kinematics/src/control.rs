@@ -490,7 +490,6 @@ fn smallest_direction<const N: usize>(chain: &Chain, q: &SVector<f64, N>) -> Res
     Ok(eig.eigenvectors.column(k).into_owned())
 }
 
-/// Factorisation of `J Jᵀ + λ² I` and what went into it.
 /// A task solution with joints fixed at their bounds: the joint rates (or accelerations), the
 /// factor of `J_W J_Wᵀ + λ² I` for the free joints' Jacobian, and which joints are fixed.
 struct Saturated<const N: usize> {
@@ -499,6 +498,7 @@ struct Saturated<const N: usize> {
     fixed: [bool; N],
 }
 
+/// Factorisation of `J Jᵀ + λ² I` and what went into it.
 struct Factor {
     chol: nalgebra::Cholesky<f64, U6>,
     sigma_min: f64,
@@ -991,9 +991,9 @@ impl<const N: usize> ArmController<N> {
         Some(u + null * beta)
     }
 
-    /// The joints fixed one by one, as [`Self::solve_within`] says, from the task-only solution
-    /// `first` (outside the bounds): the solution, the factor of `J_W J_Wᵀ + λ² I` and the
-    /// fixed joints, or None when no set meets the whole task.
+    /// The joints fixed one by one, as [`Self::solve_within`] says, from `first` = `J⁺x` plus
+    /// the null-space motion `z` (zero for the task alone), outside the bounds: the solution,
+    /// the factor of `J_W J_Wᵀ + λ² I` and the fixed joints, or None when no set meets it all.
     fn saturate(
         &self,
         f: &Factor,

@@ -162,6 +162,13 @@ def test_measured_joints_outside_their_limits_are_reported_not_clamped():
     assert command.arm("left")["measured_outside_limits"] == ["left_j7"]
     assert command.arm("right")["measured_outside_limits"] == []
     assert c.step(0.001).arm("left")["measured_outside_limits"] == []   # own state: none to report
+    # A measured rate above the speed limit is reported too (a review: 1e6 rad/s went unsaid).
+    speed = bimanual.Robot.humanoid().arm("right").velocity_limits
+    qd = np.zeros((2, 7))
+    qd[1, 2] = -1.01 * speed[2]
+    command = c.step(0.002, q=np.array([c.initial_q["left"], c.initial_q["right"]]), qd=qd)
+    assert command.arm("right")["measured_over_speed_limit"] == ["right_j3"]
+    assert command.arm("left")["measured_over_speed_limit"] == []
 
 
 def test_the_command_reports_the_hand_targets_and_the_measured_pose_error():
@@ -246,7 +253,7 @@ def test_a_streamed_target_that_jumps_away_is_an_error_not_a_broken_chain():
     c.step(0.0, payload_pose=here)
     far = here.copy()
     far[0, 3] += 5.0
-    with pytest.raises(bimanual.SimulationError, match="the target is far from the commanded hands"):
+    with pytest.raises(bimanual.SimulationError, match="the command would leave the hands off their target or their grasp"):
         for k in range(1, 2000):
             c.step(k * c.period_s, payload_pose=far)
     # A refused step leaves no trace, not even on the clock (a review: the next step at an
@@ -440,16 +447,32 @@ def test_an_rmac_command_never_moves_a_joint_faster_than_its_limit():
     assert moved(cmd, before).max() <= 1 + 1e-9
     assert np.all(np.abs(cmd.qd) <= limits * (1 + 1e-12))
 
+    # Every joint at its speed limit opens the chain within one period: the command is refused
+    # before it is given; with the grasp check off it keeps to the limits.
     c.reset(q0, qd=np.full((2, 7), 1e6))
-    cmd = c.step(0.0)
+    with pytest.raises(bimanual.SimulationError, match="closed-chain residual"):
+        c.step(0.0)
+    off = float("inf")
+    loose = bimanual.Controller("paper-rmrc", level="acceleration", feedback="measured",
+                                health={"max_residual_m": off, "max_residual_rad": off,
+                                        "max_tracking_error_m": off, "max_tracking_error_rad": off})
+    loose.reset(q0, qd=np.full((2, 7), 1e6))
+    cmd = loose.step(0.0)
     assert moved(cmd, q0).max() <= 1 + 1e-9
 
+    # A streamed twist of 1e6 m/s leaves the hands 1000 m behind: refused, and within the
+    # limits when the checks are off.
     pose = c.trajectory.sample(0.0)["pose"]
-    c.reset(q0, payload_pose=pose)
-    c.step(0.0, payload_pose=pose)
-    before = np.array(c.step(0.001, payload_pose=pose).q)
-    cmd = c.step(0.002, payload_pose=pose, payload_twist=[1e6, 0, 0, 0, 0, 0])
-    assert moved(cmd, before).max() <= 1 + 1e-9
+    for controller in (c, loose):
+        controller.reset(q0, payload_pose=pose)
+        controller.step(0.0, payload_pose=pose)
+        before = np.array(controller.step(0.001, payload_pose=pose).q)
+        if controller is c:
+            with pytest.raises(bimanual.SimulationError, match="tracking error"):
+                c.step(0.002, payload_pose=pose, payload_twist=[1e6, 0, 0, 0, 0, 0])
+        else:
+            cmd = loose.step(0.002, payload_pose=pose, payload_twist=[1e6, 0, 0, 0, 0, 0])
+            assert moved(cmd, before).max() <= 1 + 1e-9
 
 
 def test_a_huge_time_is_written_short_in_the_error():
@@ -496,3 +519,66 @@ def test_a_refused_log_write_changes_nothing(tmp_path):
     data = read_log(path)
     np.testing.assert_allclose(data.time_s, [0.0, 0.001], atol=1e-12)
     assert data.result["samples"] == "2" and data.result["end_time_s"] == "0.001"
+
+
+@pytest.mark.parametrize("level", ["velocity", "acceleration"])
+def test_a_command_that_would_open_the_chain_is_refused_before_it_is_given(level):
+    # A review: a streamed 1 m/s step saturated both arms by different amounts; the command
+    # that opened the chain past 2.5 mm was returned, and only the next step raised.
+    robot = bimanual.Robot.humanoid()
+    c, twin = (bimanual.Controller("paper-rmrc", level=level) for _ in range(2))
+    for controller in (c, twin):
+        controller.reset(controller.initial_q)
+    grasp = bimanual.Grasp(c.grasp)
+    start = c.trajectory.start_pose
+    twist = np.array([1.0, 0, 0, 0, 0, 0])
+
+    def target(k):
+        pose = start.copy()
+        pose[0, 3] += k * c.period_s
+        return pose
+
+    with pytest.raises(bimanual.SimulationError, match="the command would leave the hands off") as info:
+        for k in range(300):
+            cmd = c.step(k * c.period_s, payload_pose=target(k), payload_twist=twist)
+            hands = np.array([robot.arm(a).fk(cmd.arm(a)["q"]) for a in c.arm_names])
+            r = grasp.residual(hands)
+            assert np.linalg.norm(r[:3]) <= 2.5e-3 and np.linalg.norm(r[3:]) <= np.radians(0.25)
+    assert 20 < k < 100 and info.value.time_s == pytest.approx((k + 1) * c.period_s)
+    # The refused step left no trace: taken again, and by a twin that never took it, it is
+    # refused with the same numbers.
+    for j in range(k):
+        twin.step(j * c.period_s, payload_pose=target(j), payload_twist=twist)
+    for controller in (c, twin):
+        with pytest.raises(bimanual.SimulationError) as again:
+            controller.step(k * c.period_s, payload_pose=target(k), payload_twist=twist)
+        assert str(again.value) == str(info.value)
+
+
+def test_a_position_level_command_keeps_its_rates_within_the_speed_limits():
+    # A review: q kept to the limits, but the q̇ commanded with it reached 1.67 times them.
+    limits = _speed_limits()
+    c = bimanual.Controller("paper-rmrc", level="position")
+    c.reset(c.initial_q)
+    start = c.trajectory.start_pose
+    flagged = 0
+    for k in range(30):
+        pose = start.copy()
+        pose[0, 3] += 1.0 * k * c.period_s
+        cmd = c.step(k * c.period_s, payload_pose=pose, payload_twist=[1.0, 0, 0, 0, 0, 0])
+        assert np.all(np.abs(cmd.qd) <= limits * (1 + 1e-12))
+        flagged += cmd.arm("left")["velocity_saturated"]
+    assert flagged > 0
+
+
+def test_steps_less_than_half_a_period_apart_are_refused():
+    # A review: t_s + 1e-12 was accepted and commanded a whole period: 59 such steps ran the
+    # joints 2.4e-3 rad ahead of the target.
+    c = bimanual.Controller("paper-rmrc", level="velocity")
+    c.reset(c.initial_q)
+    c.step(0.0)
+    for dt in (1e-12, 0.49 * c.period_s):
+        with pytest.raises(bimanual.ArgumentError, match=r"t_s: .* is only .* s after the last step \(0\.0 s\)"):
+            c.step(dt)
+    c.step(0.5 * c.period_s)  # a jittery loop
+    c.step(3.0 * c.period_s)  # a late one

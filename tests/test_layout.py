@@ -150,6 +150,8 @@ def test_the_cli_writes_the_layout_of_the_engine_asked_for(tmp_path):
         out = tmp_path / f"{engine}.json"
         assert main(["layout", "--engine", engine, "-o", str(out)]) == 0
         assert json.loads(out.read_text()) == layout(engine)
+        # Byte for byte the file that ships (a review: "N·m" was escaped in one, not the other).
+        assert out.read_text(encoding="utf-8") == bimanual.assets.text(LAYOUTS[engine])
     assert main(["layout", "-o", str(tmp_path / "default.json")]) == 0
     assert json.loads((tmp_path / "default.json").read_text()) == layout("rapier")
 

@@ -1,6 +1,7 @@
 """Coordinated runs on the kinematic engine: the paper's three cases at all three levels."""
 
 import _thread
+import sys
 import threading
 import time
 
@@ -114,26 +115,25 @@ def test_level_aliases_and_rates():
 def test_unreachable_target_raises_with_time():
     text = bimanual.Scenario.load("paper-rmpc").text.replace("position_mm = [700, 0, 372]", "position_mm = [2000, 0, 372]")
     sc = bimanual.Scenario.from_string(text, source="far.toml")
-    with pytest.raises(bimanual.SimulationError) as info:
-        bimanual.run(sc, level="position", progress=False, health={"max_residual_m": float("inf")})
-    assert 0 < info.value.time_s < 10 and info.value.arm in ("left", "right")
-    assert "inverse kinematics did not converge" in str(info.value)
-    # Velocity and acceleration level cannot reach it either: they stretch the arms into the
-    # singularity, saturate, and the health policy stops the run when the error passes 20 mm ...
-    for level in ("velocity", "acceleration"):
+    # Every level stretches the arms towards the singularity and lags (position level commands
+    # the nearest IK answer: a review found a 7.7e-10 m miss stopping a run even with
+    # strict=False), and the health policy stops the run when the error passes 20 mm ...
+    for level in ("position", "velocity", "acceleration"):
         with pytest.raises(bimanual.SimulationError) as info:
             bimanual.run(sc, level=level, progress=False)
         assert 0 < info.value.time_s < 10
         assert info.value.quantity in ("tracking_error_m", "tracking_error_rad", "residual_m", "residual_rad")
         assert info.value.value > info.value.threshold
     # ... or, with strict=False, runs on and says what went wrong.
-    for level in ("velocity", "acceleration"):
+    for level in ("position", "velocity", "acceleration"):
         s = bimanual.run(sc, level=level, progress=False, strict=False).summary()
-        assert {v["quantity"] for v in s.violations} >= {"tracking_error_m", "residual_m"}
+        assert {v["quantity"] for v in s.violations} >= {"tracking_error_m"}
         assert max(s.max_position_error_mm) > 900
-        assert min(s.velocity_saturated_steps) > 100
         assert max(s.min_sigma) < 1e-6
-        assert s.max_residual_mm > 100
+        if level != "position":  # the IK answer never opens the chain: both hands stretch alike
+            assert {v["quantity"] for v in s.violations} >= {"residual_m"}
+            assert min(s.velocity_saturated_steps) > 100
+            assert s.max_residual_mm > 100
 
 
 def test_bad_scenarios_name_the_key(tmp_path):
@@ -224,6 +224,15 @@ def test_cli_errors_name_the_flag_typed(capsys, tmp_path):
                        (["--overwrite"], "give a log path (log=, --log) as well")]:
         assert main(["run", "paper-rmrc", "--no-progress", *argv]) == 2
         assert says in capsys.readouterr().err, argv
+    # A rate the scenario file sets is not blamed on a flag nobody typed (a review), and the
+    # period count is written short.
+    odd = tmp_path / "odd.toml"
+    odd.write_text(bimanual.Scenario.load("paper-rmrc").text.replace("control_rate_hz = 1000", "control_rate_hz = 333.33"),
+                   encoding="utf-8")
+    assert main(["run", str(odd), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "control_rate_hz: 10 s is not a whole number of control periods at 333.33 Hz (3333.3 periods)" in err
+    assert "--rate" not in err
 
 
 def test_open_loop_in_the_scenario_file_is_the_papers_open_loop():
@@ -534,3 +543,13 @@ def test_the_cli_draws_no_progress_bar_into_a_pipe():
     r = subprocess.run([sys.executable, "-m", "bimanual.cli", "run", "paper-rmrc"], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 0 and "\r" not in r.stderr and "max |position error|" in r.stdout, r.stderr
+
+
+def test_no_progress_bar_is_drawn_into_a_file_or_a_pipe(tmp_path):
+    # A review: run()'s default bar redrew itself about 200 times into a redirected stderr.
+    import subprocess
+
+    code = "import bimanual; bimanual.run('paper-rmrc', level='velocity')"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stderr == ""

@@ -349,8 +349,11 @@ def test_logs_are_named_by_run_and_parameters_and_never_clobbered(tmp_path):
         bimanual.sweep(short(), {"payload.mass_kg": [5.0]}, executor="serial", log_dir=tmp_path, progress=False)
     bimanual.sweep(short(), {"payload.mass_kg": [5.0]}, executor="serial", log_dir=tmp_path, overwrite=True,
                    progress=False)
-    with pytest.raises(bimanual.ArgumentError, match="is not a folder"):
+    with pytest.raises(bimanual.ArgumentError, match="missing' does not exist"):
         bimanual.sweep(short(), {"payload.mass_kg": [5.0]}, log_dir=tmp_path / "missing", progress=False)
+    (tmp_path / "file").write_text("", encoding="utf-8")
+    with pytest.raises(bimanual.ArgumentError, match="file' is not a folder"):
+        bimanual.sweep(short(), {"payload.mass_kg": [5.0]}, log_dir=tmp_path / "file", progress=False)
 
 
 def test_grasp_offset_squeezes_the_payload_in_proportion():
@@ -546,3 +549,26 @@ def test_cli_sweep_to_parquet_without_pandas_says_so_before_any_run(tmp_path, ca
     captured = capsys.readouterr()
     assert "a .parquet table needs pyarrow: pip install 'bimanual[sweep]', or write a .csv" in captured.err
     assert "runs" not in captured.out and not (tmp_path / "r.parquet").exists()
+
+
+def test_a_script_without_a_main_guard_and_one_read_from_stdin_sweep_once(tmp_path):
+    # A review: the README's snippet saved as a script (no `if __name__ == "__main__":`) failed
+    # all its runs with BrokenProcessPool, as every spawned worker ran the script again; read
+    # from standard input, every worker failed with FileNotFoundError. Workers now never run
+    # the caller's script.
+    import subprocess
+
+    script = tmp_path / "study.py"
+    script.write_text(
+        "import bimanual\n"
+        "print('script ran')\n"
+        "r = bimanual.sweep('paper-rmrc', {'payload.mass_kg': [5, 10]}, max_workers=2, progress=False)\n"
+        "print('failed', len(r.failed), 'runs', len(r))\n",
+        encoding="utf-8",
+    )
+    for args, stdin in (([str(script)], None), (["-"], script.read_text(encoding="utf-8"))):
+        out = subprocess.run([sys.executable, *args], input=stdin, capture_output=True, text=True,
+                             timeout=120, cwd=tmp_path)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.count("script ran") == 1
+        assert "failed 0 runs 2" in out.stdout

@@ -230,8 +230,9 @@ class Command:
     def qdd(self) -> FloatArray:
         """(2, n) joint accelerations (rad/s²) over the period."""
     def arm(self, name: str) -> dict[str, Any]:
-        """One arm's ``q``, ``qd``, ``qdd``, ``sigma_min``, ``damping``, saturation flags,
-        ``measured_outside_limits``, the resolved hand target at ``t_s`` (``target_pose``,
+        """One arm's ``q``, ``qd``, ``qdd``, ``sigma_min``, ``damping``, saturation flags and
+        ``slowdown`` (the speed limits' factor, both arms alike),
+        ``measured_outside_limits``, ``measured_over_speed_limit``, the resolved hand target at ``t_s`` (``target_pose``,
         ``target_twist``, ``target_accel``) and ``pose_error`` [Δp; Δθ] (m, rad) against it."""
 
 class Controller:

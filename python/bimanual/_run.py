@@ -278,11 +278,23 @@ class RunResult:
                 f"samples={len(self)}, duration_s={end}{health})")
 
 
+def _bar_shows() -> bool:
+    """Whether a progress bar would be seen: standard error is a terminal, or this is a
+    notebook kernel (tqdm draws a widget there). Into a file or a pipe (a CI log, a batch job's
+    output) a bar is hundreds of redrawn lines, so none is drawn (a review)."""
+    try:
+        if sys.stderr is not None and sys.stderr.isatty():
+            return True
+    except (AttributeError, ValueError, OSError):  # a replaced or closed stderr
+        pass
+    return "ipykernel" in sys.modules
+
+
 class _Progress:
-    """tqdm when available, else a one-line text bar on stderr."""
+    """tqdm when available, else a one-line text bar on stderr; only where it can be seen."""
 
     def __init__(self, total: int, description: str, enabled: bool, unit: str = "step"):
-        self.total, self.done, self.enabled = total, 0, enabled and total > 0
+        self.total, self.done, self.enabled = total, 0, enabled and total > 0 and _bar_shows()
         self._bar = None
         if self.enabled:
             try:
@@ -384,7 +396,8 @@ def run(
             derived from each joint's effort limit (see ``docs/physics.md``).
         joint_damping_nms_per_rad: (rapier) joint PD damping (N·m·s/rad), given as the
             stiffness is, with the same defaults.
-        progress: show a progress bar.
+        progress: show a progress bar (on a terminal or in a notebook; none is drawn into a
+            file or a pipe).
         log: write an MCAP log of the run here (opens in Foxglove; see ``docs/logging.md``).
             Written from Rust while the run goes, under a temporary name, and moved into place
             at the end; on Ctrl-C or an error what was written is kept as a complete file and

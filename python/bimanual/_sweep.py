@@ -471,20 +471,43 @@ class _Serial(cf.Executor):
         return future
 
 
+@contextlib.contextmanager
+def _main_script_hidden():
+    """While a worker is spawned, the main module shows neither a file nor a module name, so
+    the worker does not run the caller's script again (spawn re-imports it so that functions
+    defined there unpickle; a worker here only needs ``bimanual._sweep``). A review found a
+    script without ``if __name__ == "__main__":`` failing every run with BrokenProcessPool,
+    and a script read from standard input failing with FileNotFoundError."""
+    main = sys.modules.get("__main__")
+    if main is None:
+        yield
+        return
+    saved = {name: main.__dict__[name] for name in ("__file__", "__spec__") if name in main.__dict__}
+    main.__dict__.pop("__file__", None)
+    main.__dict__["__spec__"] = None
+    try:
+        yield
+    finally:
+        main.__dict__.pop("__spec__", None)
+        main.__dict__.update(saved)
+
+
 class _QuietStart(multiprocessing.context.SpawnProcess):
     """A spawned worker started with Ctrl-C ignored: one still importing bimanual when Ctrl-C
     comes (a terminal's, or `_interrupt_workers`) would print a KeyboardInterrupt traceback from
     the middle of its imports. An ignored SIGINT survives exec, and Python then leaves it
-    ignored; `_worker_takes_ctrl_c` takes it back once the worker is up."""
+    ignored; `_worker_takes_ctrl_c` takes it back once the worker is up. The caller's main
+    script is not run again in the worker (`_main_script_hidden`)."""
 
     def start(self) -> None:
-        if threading.current_thread() is not threading.main_thread():
-            return super().start()  # only the main thread may touch signal handlers
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-        try:
-            super().start()
-        finally:
-            signal.signal(signal.SIGINT, previous)
+        with _main_script_hidden():
+            if threading.current_thread() is not threading.main_thread():
+                return super().start()  # only the main thread may touch signal handlers
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            try:
+                super().start()
+            finally:
+                signal.signal(signal.SIGINT, previous)
 
 
 class _QuietSpawn(multiprocessing.context.SpawnContext):
@@ -576,7 +599,7 @@ def sweep(
         log_dir: write each run's MCAP log into this folder, named by its index and parameters
             (``run00003_payload.mass_kg=20.mcap``); existing files are an error unless
             ``overwrite``.
-        progress: a progress bar counting runs.
+        progress: a progress bar counting runs (on a terminal or in a notebook).
 
     Returns:
         A :class:`SweepResult` (``to_pandas()``, ``to_csv()``, ``to_parquet()``, ``plot()``). A
@@ -649,7 +672,8 @@ def sweep(
         fixed.setdefault("engine", "kinematic")
     log_folder = None if log_dir is None else Path(log_dir)
     if log_folder is not None and not log_folder.is_dir():
-        raise ArgumentError(f"log_dir: {str(log_folder)!r} is not a folder")
+        why = "is not a folder" if log_folder.exists() else "does not exist (create it first)"
+        raise ArgumentError(f"log_dir: {str(log_folder)!r} {why}")
 
     # Every point is checked here, before anything runs: one message per mistake, naming the point.
     tasks = []

@@ -289,7 +289,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         print(f"bimanual: cannot write {out} ({why}); the table is in {fallback}", file=sys.stderr)
         return 2
     failed = len(result.failed)
-    print(f"{len(result)} of {result.runs} runs in {result.wall_time_s:.1f} s, {failed} failed; table written to {out}")
+    stopped = sum(row["status"] == "interrupted" for row in result)
+    interrupted = f", {stopped} interrupted" if stopped else ""
+    print(f"{len(result) - stopped} of {result.runs} runs in {result.wall_time_s:.1f} s, {failed} failed{interrupted}; "
+          f"table written to {out}")
     for row in result.failed[:5]:
         print(f"  run {row['run']}: {row['error_type']}: {_one_line(row['error'])}", file=sys.stderr)
     if result.interrupted:
@@ -483,12 +486,14 @@ _RUN_FLAGS = {"control_rate_hz": "--rate", "log_tf_rate_hz": "--tf-rate", "log_r
               "level": "--level", "record": "--record"}
 
 
-def _with_flag(message: str) -> str:
+def _with_flag(message: str, argv: list[str]) -> str:
     """An error that starts with a `run()` argument's name (``control_rate_hz: must be
-    positive``) names the flag typed as well (``control_rate_hz (--rate): ...``)."""
+    positive``) names the flag as well (``control_rate_hz (--rate): ...``) when that flag was
+    typed (a review: a rate from the scenario file was blamed on --rate)."""
     name = message.split(":", 1)[0].split("[", 1)[0].split(" ", 1)[0]
     flag = _RUN_FLAGS.get(name)
-    if flag is None or flag in message:
+    typed = flag is not None and any(a == flag or a.startswith(flag + "=") for a in argv)
+    if not typed or flag in message:
         return message
     return f"{name} ({flag}){message[len(name):]}"
 
@@ -508,6 +513,7 @@ def main(argv: list[str] | None = None) -> int:
     import warnings
 
     warnings.showwarning = _show_warning
+    argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
@@ -515,7 +521,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bimanual: {_one_line(e)}", file=sys.stderr)
         return 2
     except BimanualError as e:
-        message = _with_flag(str(e)) if args.func is _cmd_run else str(e)
+        message = _with_flag(str(e), argv) if args.func is _cmd_run else str(e)
         print(f"bimanual: {type(e).__name__}: {_one_line(message)}", file=sys.stderr)
         return 2
     except ImportError as e:  # an optional dependency: the message names the extra to install

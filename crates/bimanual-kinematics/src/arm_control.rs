@@ -42,6 +42,18 @@ pub trait ArmControl: Send + Sync + std::fmt::Debug {
         q: &[f64],
         qd: &[f64],
         dt: f64,
+    ) -> Result<StepInfo, KinematicsError> {
+        self.step_slowed(settings, target, q, qd, dt, 1.0)
+    }
+    /// [`Self::step`] slowed down by at least `slowdown`; see [`ArmController::step_slowed`].
+    fn step_slowed(
+        &mut self,
+        settings: &ControlSettings,
+        target: &HandTargets,
+        q: &[f64],
+        qd: &[f64],
+        dt: f64,
+        slowdown: f64,
     ) -> Result<StepInfo, KinematicsError>;
     /// Puts the controller back as it was before its last step; see
     /// [`ArmController::undo_step`].
@@ -89,16 +101,17 @@ impl<const N: usize> ArmControl for ArmController<N> {
         }
     }
 
-    fn step(
+    fn step_slowed(
         &mut self,
         settings: &ControlSettings,
         target: &HandTargets,
         q: &[f64],
         qd: &[f64],
         dt: f64,
+        slowdown: f64,
     ) -> Result<StepInfo, KinematicsError> {
         let (q, qd) = (vector::<N>("measured q", q)?, vector::<N>("measured qd", qd)?);
-        ArmController::step(self, settings, target, &q, &qd, dt)
+        ArmController::step_slowed(self, settings, target, &q, &qd, dt, slowdown)
     }
 
     fn undo_step(&mut self) {

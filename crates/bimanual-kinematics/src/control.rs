@@ -450,6 +450,10 @@ pub struct StepInfo {
     pub position_saturated: bool,
     /// IK iterations (RMPC only).
     pub ik_iterations: usize,
+    /// What the arm's joint motion over the period was divided by to keep to the speed limits
+    /// (1: nothing). Two arms holding one payload slow down together: the coordinator steps
+    /// the other arm again with the larger factor, so the hands stay on one rigid motion.
+    pub slowdown: f64,
 }
 
 /// Resolved-motion controller of one arm with `N` joints.
@@ -614,7 +618,28 @@ impl<const N: usize> ArmController<N> {
         qd: &SVector<f64, N>,
         dt: f64,
     ) -> Result<StepInfo, KinematicsError> {
+        self.step_slowed(settings, target, q, qd, dt, 1.0)
+    }
+
+    /// [`Self::step`] with the joint motion over the period divided by at least `slowdown`
+    /// (≥ 1; more where the speed limits need it): what the other arm's limits impose on this
+    /// one when both hold a payload ([`StepInfo::slowdown`]).
+    pub fn step_slowed(
+        &mut self,
+        settings: &ControlSettings,
+        target: &HandTargets,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        dt: f64,
+        slowdown: f64,
+    ) -> Result<StepInfo, KinematicsError> {
         self.before_step = self.step_state();
+        if !(slowdown >= 1.0 && slowdown.is_finite()) {
+            return Err(KinematicsError::InvalidArgument {
+                what: "slowdown",
+                problem: "must be a finite number ≥ 1",
+            });
+        }
         if !(dt > 0.0 && dt.is_finite()) {
             return Err(KinematicsError::InvalidArgument {
                 what: "dt",
@@ -628,9 +653,9 @@ impl<const N: usize> ArmController<N> {
             Feedback::Measured => (q, qd),
         };
         let info = match settings.level {
-            Level::Position => self.rmpc(settings, &target.end, dt),
-            Level::Velocity => self.rmrc(settings, target, q, dt),
-            Level::Acceleration => self.rmac(settings, target, q, qd, dt),
+            Level::Position => self.rmpc(settings, &target.end, dt, slowdown),
+            Level::Velocity => self.rmrc(settings, target, q, dt, slowdown),
+            Level::Acceleration => self.rmac(settings, target, q, qd, dt, slowdown),
         };
         // A step that fails, or whose arithmetic overflowed (a hand target of 1e200 m/s² is
         // finite, its command is not), leaves the controller as it was: never a NaN command.
@@ -681,34 +706,62 @@ impl<const N: usize> ArmController<N> {
         (self.command, self.v_min, self.elapsed_s) = (command, v_min, elapsed_s);
     }
 
-    fn rmpc(&mut self, s: &ControlSettings, target: &HandTarget, dt: f64) -> Result<StepInfo, KinematicsError> {
+    fn rmpc(
+        &mut self,
+        s: &ControlSettings,
+        target: &HandTarget,
+        dt: f64,
+        slowdown: f64,
+    ) -> Result<StepInfo, KinematicsError> {
         let previous = self.command.q;
         // Warm start extrapolated along the last velocity: one Gauss-Newton step usually lands.
         let warm = (previous + self.command.qd * dt).zip_zip_map(&self.lower, &self.upper, |q, lo, hi| q.clamp(lo, hi));
         let mut next = previous;
-        let report = self
-            .ik
-            .solve(&self.chain, &target.pose, warm.as_slice(), &s.ik, next.as_mut_slice())?;
+        // A near miss (a target just out of reach, a solve that stalls by a hair above its
+        // tolerance near a singularity) is commanded as the best answer found, as RMRC and RMAC
+        // command what they can: the health checks judge how far the hand is off (a review:
+        // a 7.7e-10 m miss stopped the run even with strict=False). A target too far for any
+        // finite answer stays an error.
+        let (iterations, converged) =
+            match self
+                .ik
+                .solve(&self.chain, &target.pose, warm.as_slice(), &s.ik, next.as_mut_slice())
+            {
+                Ok(report) => (report.iterations, true),
+                Err(KinematicsError::IkNotConverged {
+                    iterations,
+                    residual_m,
+                    residual_rad,
+                    ..
+                }) if residual_m.is_finite() && residual_rad.is_finite() => (iterations, false),
+                Err(e) => return Err(e),
+            };
         let mut info = StepInfo {
-            ik_iterations: report.iterations,
+            ik_iterations: iterations,
             ..StepInfo::default()
         };
         // Keep joint speeds within limits by shortening the step (the pose then lags, visibly).
-        let scale = ((next - previous) / dt).component_div(&self.speed).amax();
+        let scale = ((next - previous) / dt).component_div(&self.speed).amax().max(slowdown);
         if scale > 1.0 {
             next = previous + (next - previous) / scale;
             info.velocity_saturated = true;
         }
         // Velocity and acceleration that go with the new pose, for motor feed-forward. The
-        // solver already holds the Jacobian at its answer unless the step was shortened.
-        if info.velocity_saturated {
+        // solver already holds the Jacobian at its answer unless the step was shortened or the
+        // solve missed.
+        if info.velocity_saturated || !converged {
             self.chain
                 .jacobian_into(next.as_slice(), JacobianFrame::Base, &mut self.j)?;
         } else {
             self.j.copy_from(self.ik.jacobian());
         }
         let f = self.factor(&s.damping);
-        let qd_new = self.j.transpose() * f.chol.solve(&target.twist);
+        let mut qd_new = self.j.transpose() * f.chol.solve(&target.twist);
+        // The rate commanded with the pose is within the speed limits too (a review: a fast
+        // target gave rates of 1.6x the limits while q itself kept to them).
+        let rate_scale = slow_down(&mut qd_new, &self.speed, slowdown);
+        info.velocity_saturated |= rate_scale > 1.0;
+        info.slowdown = scale.max(rate_scale).max(1.0);
         let (bias, _) = self.chain.bias_acceleration(next.as_slice(), qd_new.as_slice())?;
         let qdd_new = self.j.transpose() * f.chol.solve(&(target.acceleration - bias));
         info.sigma_min = f.sigma_min;
@@ -727,6 +780,7 @@ impl<const N: usize> ArmController<N> {
         target: &HandTargets,
         q: &SVector<f64, N>,
         dt: f64,
+        slowdown: f64,
     ) -> Result<StepInfo, KinematicsError> {
         // Feedback on the measured pose now; feed-forward through the Jacobian at the predicted
         // middle of the period (midpoint rule), unless the paper's Euler form is asked for.
@@ -764,7 +818,8 @@ impl<const N: usize> ArmController<N> {
                 info.velocity_saturated = true;
             }
         }
-        info.velocity_saturated |= limit_speed(&mut qd_new, &self.speed);
+        info.slowdown = slow_down(&mut qd_new, &self.speed, slowdown);
+        info.velocity_saturated |= info.slowdown > 1.0;
         let mut q_new = self.command.q + qd_new * dt;
         info.position_saturated = self.clamp_position(&mut q_new, &mut qd_new);
         let qdd = (qd_new - self.command.qd) / dt;
@@ -783,6 +838,7 @@ impl<const N: usize> ArmController<N> {
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
         dt: f64,
+        slowdown: f64,
     ) -> Result<StepInfo, KinematicsError> {
         // Errors from the measured state now; J, J̇q̇ and the desired acceleration at the
         // predicted middle of the period, where a constant q̈ best matches the motion.
@@ -845,7 +901,8 @@ impl<const N: usize> ArmController<N> {
         }
         let mut q_new = q_cmd + qd_cmd * dt + qdd * (0.5 * dt * dt);
         let mut qd_new = qd_cmd + qdd * dt;
-        if limit_speed(&mut qd_new, &self.speed) {
+        info.slowdown = slow_down(&mut qd_new, &self.speed, slowdown);
+        if info.slowdown > 1.0 {
             info.velocity_saturated = true;
             // The position follows the limited rates (the constant acceleration that reaches
             // them), not the unlimited q̈, which would move q faster than any joint may.
@@ -1111,6 +1168,18 @@ fn within<const N: usize>(u: &SVector<f64, N>, lo: &SVector<f64, N>, hi: &SVecto
 }
 
 /// Scales `qd` down uniformly so no joint exceeds its speed limit; true if it had to.
+/// Divides `qd` by the larger of `slowdown` and what keeps every joint within `speed`, when
+/// that is above 1; returns the factor (1: unchanged).
+fn slow_down<const N: usize>(qd: &mut SVector<f64, N>, speed: &SVector<f64, N>, slowdown: f64) -> f64 {
+    let ratio = qd.abs().component_div(speed).amax().max(slowdown);
+    if ratio > 1.0 {
+        *qd /= ratio;
+        ratio
+    } else {
+        1.0
+    }
+}
+
 fn limit_speed<const N: usize>(qd: &mut SVector<f64, N>, speed: &SVector<f64, N>) -> bool {
     let ratio = qd.abs().component_div(speed).amax();
     if ratio > 1.0 {

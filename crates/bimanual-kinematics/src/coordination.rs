@@ -40,6 +40,8 @@ pub struct Coordinator {
     arms: [Box<dyn ArmControl>; 2],
     /// Each hand's targets of the last step (at rest at the grasp before the first).
     targets: [HandTargets; 2],
+    /// The targets before the last step ([`Self::undo_step`]).
+    targets_before: [HandTargets; 2],
 }
 
 impl Coordinator {
@@ -61,6 +63,7 @@ impl Coordinator {
             grasp,
             arms,
             targets,
+            targets_before: targets,
         })
     }
 
@@ -75,6 +78,7 @@ impl Coordinator {
             self.arms[i].reset(q[i], qd[i]).map_err(|e| (i, e))?;
         }
         self.grasp = grasp;
+        self.targets_before = self.targets;
         Ok(())
     }
 
@@ -111,32 +115,69 @@ impl Coordinator {
             self.grasp.resolve(end),
         );
         let mut info = [StepInfo::default(); 2];
-        let targets = self.targets;
+        self.targets_before = self.targets;
         for i in 0..2 {
             self.targets[i] = HandTargets {
                 start: a[i],
                 mid: b[i],
                 end: c[i],
             };
-            let stepped = self.arms[i].step(
-                &self.settings,
-                &self.targets[i],
-                measured[i].q.as_slice(),
-                measured[i].qd.as_slice(),
-                dt,
-            );
-            match stepped {
+        }
+        for i in 0..2 {
+            match self.step_arm(i, measured[i], dt, 1.0) {
                 Ok(step) => info[i] = step,
-                Err(e) => {
-                    // Both arms or neither: the arm that stepped already goes back too.
-                    for arm in &mut self.arms[..i] {
-                        arm.undo_step();
-                    }
-                    self.targets = targets;
-                    return Err((i, e));
+                Err(e) => return Err(self.step_failed(i, e, i == 1)),
+            }
+        }
+        // The hands slow down together: an arm slowed less than the other by its speed limits
+        // is stepped again with the other's factor, so both hands keep to one rigid motion of
+        // the payload (a review: each arm slowed on its own and the commanded chain opened).
+        let slowdown = info[0].slowdown.max(info[1].slowdown);
+        for i in 0..2 {
+            if info[i].slowdown < slowdown {
+                self.arms[i].undo_step();
+                match self.step_arm(i, measured[i], dt, slowdown) {
+                    Ok(step) => info[i] = step,
+                    Err(e) => return Err(self.step_failed(i, e, true)),
                 }
             }
         }
         Ok(info)
+    }
+
+    fn step_arm(
+        &mut self,
+        i: usize,
+        measured: &JointState,
+        dt: f64,
+        slowdown: f64,
+    ) -> Result<StepInfo, KinematicsError> {
+        self.arms[i].step_slowed(
+            &self.settings,
+            &self.targets[i],
+            measured.q.as_slice(),
+            measured.qd.as_slice(),
+            dt,
+            slowdown,
+        )
+    }
+
+    /// Both arms or neither: after arm `i` failed (a failed step leaves it as it was), the
+    /// other goes back too if it stepped in this period.
+    fn step_failed(&mut self, i: usize, e: KinematicsError, other_stepped: bool) -> (usize, KinematicsError) {
+        if other_stepped {
+            self.arms[1 - i].undo_step();
+        }
+        self.targets = self.targets_before;
+        (i, e)
+    }
+
+    /// Puts both arms and the targets back as they were before the last step (for a caller
+    /// that refuses the commands it gave); after a failed step it changes nothing.
+    pub fn undo_step(&mut self) {
+        for arm in &mut self.arms {
+            arm.undo_step();
+        }
+        self.targets = self.targets_before;
     }
 }

@@ -124,7 +124,7 @@ pub enum KinematicsError {
     /// finite but enormous hand target); the controller keeps the command it had.
     #[error(
         "the joint command came out non-finite at joint {joint}: the hand's target motion (its pose, twist or \
-         acceleration) is too large to resolve; the previous command stands"
+         acceleration), or the measured joint state fed back, is too large to resolve; the previous command stands"
     )]
     CommandNotFinite {
         /// Index of the first joint whose command (q, then qd, then qdd) is not finite.

@@ -104,7 +104,9 @@ where
     }
 
     /// Solves `fk(q) = target` from the warm start `q0`, writing the answer into `q_out`.
-    /// `q0` must lie within the joint limits. On failure the error carries the best residual.
+    /// `q0` must lie within the joint limits. When no start converges, the error carries the best
+    /// start's residual and `q_out` holds its answer (within the limits), for a caller that can
+    /// use a near miss (the position-level controller: its health checks judge the miss).
     pub fn solve(
         &mut self,
         chain: &Chain,
@@ -178,6 +180,7 @@ where
             let cost = a.residual_m.powi(2) + a.residual_rad.powi(2);
             if best.is_none_or(|(c, _, _)| cost < c) {
                 best = Some((cost, a.residual_m, a.residual_rad));
+                q_out.copy_from_slice(self.q.as_slice());
             }
         }
         let (_, residual_m, residual_rad) = best.unwrap_or((f64::INFINITY, f64::INFINITY, f64::INFINITY));

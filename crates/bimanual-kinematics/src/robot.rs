@@ -85,13 +85,41 @@ impl Robot {
             .collect();
         let passengers = urdf::joints_carried_by_chains(&model, &ends)?;
         if !passengers.is_empty() {
+            // A mimic joint is locked where its master is (a review: a finger mimicking one
+            // locked at 0.03 m stayed at 0, its frames 3 cm off).
+            let locked: Vec<(String, f64)> = passengers
+                .iter()
+                .map(|j| (j.clone(), urdf::mimic_locked_value(&model, j, &overrides.locked)))
+                .collect();
+            let followers: Vec<String> = locked
+                .iter()
+                .filter(|(j, v)| *v != 0.0 && urdf::mimics(&model, j).is_some())
+                .map(|(j, v)| format!("{j} at {v}"))
+                .collect();
+            let except = if followers.is_empty() {
+                String::new()
+            } else {
+                format!(" (mimic joints where their master is: {})", followers.join(", "))
+            };
             notes.push(format!(
-                "joints {} move with an arm but are on no arm's chain: locked at 0, so their links count in the \
-                 arm's mass properties (lock them at another angle with locked=)",
+                "joints {} move with an arm but are on no arm's chain: locked at 0{except}, so their links count in \
+                 the arm's mass properties (lock them at another angle with locked=)",
                 passengers.join(", ")
             ));
+            // A mimic of a joint that stays movable (an arm joint) cannot follow it once locked.
+            for j in &passengers {
+                if let Some((master, _, _)) = urdf::mimics(&model, j)
+                    && !passengers.contains(&master)
+                    && !overrides.locked.iter().any(|(l, _)| *l == master)
+                {
+                    notes.push(format!(
+                        "joint {j} mimics {master}, which moves: locked, {j} cannot follow it (its links stay where \
+                         {master} = 0 puts them)"
+                    ));
+                }
+            }
             let lock = urdf::Overrides {
-                locked: passengers.into_iter().map(|j| (j, 0.0)).collect(),
+                locked,
                 limits: Vec::new(),
             };
             lock.apply(&mut model)?;

@@ -388,6 +388,33 @@ pub fn is_fixed_below(robot: &urdf_rs::Robot, ancestor: &str, link: &str) -> boo
     false
 }
 
+/// The joint `name` mimics, with its multiplier and offset, or None.
+pub fn mimics(model: &urdf_rs::Robot, name: &str) -> Option<(String, f64, f64)> {
+    let m = model.joints.iter().find(|j| j.name == name)?.mimic.as_ref()?;
+    Some((m.joint.clone(), m.multiplier.unwrap_or(1.0), m.offset.unwrap_or(0.0)))
+}
+
+/// The value a joint off the arms' chains is locked at: the user's (`locked`), else, for a
+/// mimic joint, `multiplier · master + offset` with its master's locked value, else 0.
+pub fn mimic_locked_value(model: &urdf_rs::Robot, name: &str, locked: &[(String, f64)]) -> f64 {
+    let mut scale = 1.0;
+    let mut shift = 0.0;
+    let mut joint = name.to_string();
+    // A chain of mimics, followed a bounded number of links (a cycle ends there).
+    for _ in 0..=model.joints.len() {
+        if let Some((_, v)) = locked.iter().find(|(l, _)| *l == joint) {
+            return scale * v + shift;
+        }
+        let Some((master, multiplier, offset)) = mimics(model, &joint) else {
+            break;
+        };
+        shift += scale * offset;
+        scale *= multiplier;
+        joint = master;
+    }
+    shift
+}
+
 /// Edits of a URDF model a user asks for instead of editing the file: joints locked at an angle
 /// (they become fixed joints, so their links join the link above them everywhere: chains, mass
 /// properties, physics) and joint limits replaced.

@@ -98,14 +98,19 @@ fn unreachable_target_is_an_error_with_the_residual() {
         restarts: 3,
         ..Default::default()
     };
-    match solver.solve(&arm, &far, &[0.0; 7], &opts, &mut q) {
+    let residual = match solver.solve(&arm, &far, &[0.0; 7], &opts, &mut q) {
         Err(KinematicsError::IkNotConverged { residual_m, .. }) => {
             // The arm reaches 1.15 m from the shoulder at (0, 0.3, 0.25): at best 3 - ~1.2 m short.
             assert!(residual_m > 1.6 && residual_m < 2.0, "{residual_m}");
+            residual_m
         }
         other => panic!("expected IkNotConverged, got {other:?}"),
-    }
-    assert_eq!(q, [0.0; 7], "output untouched on failure");
+    };
+    // The output holds the best start's answer, within the limits, and its miss is the one
+    // reported (the position-level controller commands it).
+    arm.check_within_limits("q", &q, 0.0).unwrap();
+    let miss = (arm.fk(&q).unwrap().translation.vector - far.translation.vector).norm();
+    assert!((miss - residual).abs() < 1e-12, "{miss} against {residual}");
 }
 
 #[test]

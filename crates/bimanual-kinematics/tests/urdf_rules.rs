@@ -56,6 +56,60 @@ fn mimic_joint_off_the_chain_is_accepted() {
 }
 
 #[test]
+fn a_mimic_off_the_chain_is_locked_where_its_master_is() {
+    // A review: a finger mimicking one locked at 0.03 stayed at 0, its frames 3 cm off.
+    let two_fingers = ARM
+        .replace(r#"<link name="finger"/>"#, r#"<link name="finger"/><link name="finger2"/>"#)
+        .replace(
+            "</robot>",
+            r#"<joint name="finger2_joint" type="prismatic"><parent link="b"/><child link="finger2"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="5" velocity="2"/><mimic joint="finger_joint" multiplier="2" offset="0.1"/></joint>
+</robot>"#,
+        );
+    let spec = [bimanual_kinematics::robot::ArmSpec {
+        name: "arm".into(),
+        base_link: "base".into(),
+        tip_link: "b".into(),
+        tip_from_tool: None,
+    }];
+    let finger2_z = |locked: Vec<(String, f64)>| {
+        let overrides = bimanual_kinematics::urdf::Overrides {
+            locked,
+            limits: Vec::new(),
+        };
+        let r = Robot::from_urdf_with(&two_fingers, &spec, &overrides).unwrap();
+        let (_, pose) = r.arm("arm").unwrap().frame_on_link("finger2").unwrap();
+        (pose.translation.z, r.notes().join("\n"))
+    };
+    // The master locked by the user at 0.2: the mimic at 2 · 0.2 + 0.1.
+    let (z, notes) = finger2_z(vec![("finger_joint".into(), 0.2)]);
+    assert!((z - 0.5).abs() < 1e-12, "{z}");
+    assert!(notes.contains("finger2_joint at 0.5"), "{notes}");
+    // Both left to the automatic lock: the master at 0, the mimic at its offset.
+    let (z, _) = finger2_z(Vec::new());
+    assert!((z - 0.1).abs() < 1e-12, "{z}");
+    // The user's own lock of the mimic wins.
+    let (z, _) = finger2_z(vec![("finger_joint".into(), 0.2), ("finger2_joint".into(), 0.0)]);
+    assert!(z.abs() < 1e-12, "{z}");
+}
+
+#[test]
+fn a_mimic_of_a_moving_arm_joint_is_said_to_stay_put() {
+    let finger_mimics = ARM.replace(
+        r#"effort="5" velocity="2"/></joint>"#,
+        r#"effort="5" velocity="2"/><mimic joint="j2"/></joint>"#,
+    );
+    let r = load(&finger_mimics, "b").unwrap();
+    assert!(
+        r.notes()
+            .iter()
+            .any(|n| n.contains("joint finger_joint mimics j2, which moves")),
+        "{:?}",
+        r.notes()
+    );
+}
+
+#[test]
 fn a_mimic_must_follow_a_joint_that_exists_anywhere_in_the_urdf() {
     // A review: a mimic naming no joint was accepted off the chain (urdfdom and Pinocchio refuse
     // it), so a typo in a gripper went unnoticed.

@@ -45,10 +45,10 @@ pub fn per_arm(obj: &Bound<'_, PyAny>, what: &str, names: &[String; 2], dofs: [u
             ),
         ));
     }
-    // An array says its shape: name the one expected, (2, n), not the batch converter's (N, n).
-    if let Some(shape) = obj.getattr("shape").ok().and_then(|s| s.extract::<Vec<usize>>().ok())
-        && shape != [2, dofs[0]]
-    {
+    // Name the shape expected, (2, n), not the batch converter's (N, n), whatever was given (a
+    // review: a Python float got the batch message).
+    let shape = convert::float_array(obj, what)?.shape().to_vec();
+    if shape != [2, dofs[0]] {
         return Err(error(
             Kind::Shape,
             format!(
@@ -91,6 +91,8 @@ pub struct PyCommand {
     pose_error: [nalgebra::Vector6<f64>; 2],
     /// Joints whose measured angle was outside its limits, per arm (reported, not clamped).
     outside_limits: [Vec<String>; 2],
+    /// Joints whose measured rate was above its speed limit, per arm (reported, not clamped).
+    over_speed_limit: [Vec<String>; 2],
 }
 
 impl PyCommand {
@@ -147,9 +149,12 @@ impl PyCommand {
 
     /// One arm's command: ``q``, ``qd``, ``qdd`` ((n,) arrays), ``sigma_min`` (smallest singular
     /// value of the Jacobian inverted), ``damping`` (the DLS λ), ``velocity_saturated`` and
-    /// ``position_saturated`` (a joint limit shaped the command), ``ik_iterations`` (RMPC), and
-    /// ``measured_outside_limits``: the joints whose measured angle was outside its limits (a
-    /// fact about the robot, reported rather than clamped). ``target_pose`` (4x4),
+    /// ``position_saturated`` (a joint limit shaped the command), ``ik_iterations`` (RMPC),
+    /// ``slowdown`` (what the arm's motion over the period was divided by for the speed limits,
+    /// both arms alike; 1: nothing), and
+    /// ``measured_outside_limits`` and ``measured_over_speed_limit``: the joints whose measured
+    /// angle was outside its limits, or whose measured rate was above its speed limit (facts
+    /// about the robot, reported rather than clamped). ``target_pose`` (4x4),
     /// ``target_twist`` [v; ω] and ``target_accel`` [a; α] are the hand's desired motion at
     /// ``t_s`` as the grasp resolved it (root frame, at the tool origin); ``pose_error`` is
     /// ``[Δp; Δθ]`` (m, rad, root frame) of the measured hand (the commanded one when ``step``
@@ -172,7 +177,9 @@ impl PyCommand {
         d.set_item("velocity_saturated", info.velocity_saturated)?;
         d.set_item("position_saturated", info.position_saturated)?;
         d.set_item("ik_iterations", info.ik_iterations)?;
+        d.set_item("slowdown", info.slowdown)?;
         d.set_item("measured_outside_limits", self.outside_limits[i].clone())?;
+        d.set_item("measured_over_speed_limit", self.over_speed_limit[i].clone())?;
         let target = &self.targets[i];
         d.set_item("target_pose", convert::pose_array(py, &target.pose)?)?;
         d.set_item("target_twist", convert::array1(py, target.twist.as_slice()))?;
@@ -253,7 +260,9 @@ fn output<'py>(obj: &Bound<'py, PyAny>, name: &str, shape: &[usize]) -> PyResult
     if !a.is_c_contiguous() {
         return Err(error(
             Kind::Argument,
-            format!("{name}: must be C-contiguous and writable"),
+            format!(
+                "{name}: must be C-contiguous (row-major, no gaps; np.ascontiguousarray makes one), got a Fortran-order or strided array"
+            ),
         ));
     }
     // A read-only array (or one borrowed elsewhere) cannot be written: said now, in words.
@@ -274,9 +283,12 @@ fn write_into(a: &Bound<'_, PyArrayDyn<f64>>, name: &str, values: [&[f64]; 2]) -
             format!("{name}: must be writable (it is read-only or in use)"),
         )
     })?;
-    let out = rw
-        .as_slice_mut()
-        .map_err(|_| error(Kind::Argument, format!("{name}: must be C-contiguous and writable")))?;
+    let out = rw.as_slice_mut().map_err(|_| {
+        error(
+            Kind::Argument,
+            format!("{name}: must be C-contiguous (row-major, no gaps)"),
+        )
+    })?;
     let n = values[0].len();
     out[..n].copy_from_slice(values[0]);
     out[n..].copy_from_slice(values[1]);
@@ -370,6 +382,16 @@ impl PyController {
                 .map(|(j, _)| j.name.clone())
                 .collect()
         };
+        let too_fast = |i: usize| -> Vec<String> {
+            let Some(m) = measured else { return Vec::new() };
+            c.setup().chains[i]
+                .joints()
+                .iter()
+                .zip(m[i].qd.iter())
+                .filter(|(j, qd)| qd.abs() > j.velocity_limit_rad_s)
+                .map(|(j, _)| j.name.clone())
+                .collect()
+        };
         let take = |f: fn(bimanual_kinematics::arm_control::CommandView<'_>) -> &[f64]| {
             [f(c.command(0)).to_vec(), f(c.command(1)).to_vec()]
         };
@@ -383,6 +405,7 @@ impl PyController {
             targets: [c.targets(0).start, c.targets(1).start],
             pose_error: [0, 1].map(|i| bimanual_kinematics::pose_error(&c.targets(i).start.pose, &hands[i])),
             outside_limits: [outside(0), outside(1)],
+            over_speed_limit: [too_fast(0), too_fast(1)],
         }
     }
 }

@@ -27,20 +27,34 @@ pub fn sample_dict<'py>(
     let vel = convert::new_array(py, &with(&[6]))?;
     let acc = convert::new_array(py, &with(&[6]))?;
     let (times, _) = convert::any_shape(t_s, "t_s")?;
+    // In chunks without the GIL, checking for Ctrl-C between them (a review: 3e6 times held
+    // the GIL for 1.8 s and ignored Ctrl-C).
+    let sample_chunk = |times: &[f64], ps: &mut [f64], vs: &mut [f64], as_: &mut [f64]| {
+        for (k, &t) in times.iter().enumerate() {
+            let m = trajectory.sample(t);
+            convert::write_pose(&m.pose, &mut ps[16 * k..16 * k + 16]);
+            vs[6 * k..6 * k + 3].copy_from_slice(m.linear_velocity.as_slice());
+            vs[6 * k + 3..6 * k + 6].copy_from_slice(m.angular_velocity.as_slice());
+            as_[6 * k..6 * k + 3].copy_from_slice(m.linear_acceleration.as_slice());
+            as_[6 * k + 3..6 * k + 6].copy_from_slice(m.angular_acceleration.as_slice());
+        }
+    };
+    const CHUNK: usize = 1 << 16;
     convert::fill(&poses, |ps| {
         convert::fill(&vel, |vs| {
-            convert::fill(&acc, |as_| {
-                for (k, &t) in times.iter().enumerate() {
-                    let m = trajectory.sample(t);
-                    convert::write_pose(&m.pose, &mut ps[16 * k..16 * k + 16]);
-                    vs[6 * k..6 * k + 3].copy_from_slice(m.linear_velocity.as_slice());
-                    vs[6 * k + 3..6 * k + 6].copy_from_slice(m.angular_velocity.as_slice());
-                    as_[6 * k..6 * k + 3].copy_from_slice(m.linear_acceleration.as_slice());
-                    as_[6 * k + 3..6 * k + 6].copy_from_slice(m.angular_acceleration.as_slice());
+            convert::fill(&acc, |as_| -> PyResult<()> {
+                let chunks = times
+                    .chunks(CHUNK)
+                    .zip(ps.chunks_mut(16 * CHUNK))
+                    .zip(vs.chunks_mut(6 * CHUNK).zip(as_.chunks_mut(6 * CHUNK)));
+                for ((t, p), (v, a)) in chunks {
+                    py.detach(|| sample_chunk(t, p, v, a));
+                    py.check_signals()?;
                 }
+                Ok(())
             })
         })
-    })???;
+    })????;
     let d = PyDict::new(py);
     d.set_item("pose", poses)?;
     d.set_item("velocity", vel)?;

@@ -236,14 +236,25 @@ impl Controller {
         }
         // Each step commands one control period ahead: the same instant twice would command
         // two periods' motion for one (a review: the command crept on while t_s stood still).
+        // Nor may steps come much faster than the period (a review: 59 steps within 6e-11 s
+        // moved the joints 2.4e-3 rad ahead of the target). Half a period leaves room for a
+        // loop's jitter; a late step is allowed (documented: one period per call).
+        let period = self.setup.control_period_s;
         if self.stepped
             && let Some(last) = self.last_t
-            && t_s == last
+            && t_s - last < 0.5 * period
         {
+            let when = if t_s == last {
+                format!("t_s: {t_s:?} s was stepped already")
+            } else {
+                format!(
+                    "t_s: {t_s:?} s is only {:?} s after the last step ({last:?} s)",
+                    t_s - last
+                )
+            };
             return Err(SimError::Setup(format!(
-                "t_s: {t_s:?} s was stepped already; each step commands the next control period ({:?} s), so step \
-                 at a later time",
-                self.setup.control_period_s
+                "{when}; each step commands the next control period ({period:?} s), so step at least half a \
+                 period later"
             )));
         }
         Ok(())
@@ -282,16 +293,18 @@ impl Controller {
         streamed: bool,
     ) -> Result<[StepInfo; 2], SimError> {
         self.check_time(t_s)?;
-        if let Some(guard) = &mut self.guard {
-            // The hands as last commanded must still hold the payload on its target (a streamed
-            // target that jumps, or a command that saturated one arm, breaks the chain), and the
-            // measured hands must be there too.
-            let own = [&self.own[0], &self.own[1]];
-            for (state, checked) in [(Some(own), Checked::Command), (measured, Checked::Measured)] {
-                if let Some(state) = state {
-                    check_state(guard, &self.setup, self.coordinator.grasp(), t_s, now, state, checked)?;
-                }
-            }
+        // The measured hands must be on their grasp and near their target.
+        if let (Some(guard), Some(state)) = (&mut self.guard, measured) {
+            let q = [state[0].q.as_slice(), state[1].q.as_slice()];
+            check_state(
+                guard,
+                &self.setup,
+                self.coordinator.grasp(),
+                t_s,
+                &now.pose,
+                q,
+                Checked::Measured,
+            )?;
         }
         let dt = self.setup.control_period_s;
         let own = [&self.own[0], &self.own[1]];
@@ -299,6 +312,26 @@ impl Controller {
             .coordinator
             .step(now, mid, next, measured.unwrap_or(own), dt)
             .map_err(|e| control_error(&self.setup.arm_names, t_s, e))?;
+        if let Some(guard) = &mut self.guard {
+            // The command is checked before it is given (a review: it was checked one step
+            // later, so a command that opened the chain reached the robot): the hands it
+            // commands must hold the payload on the period's end target. A streamed target
+            // that jumps, or a limit that keeps one arm from following, fails here.
+            let q = [self.coordinator.command(0).q, self.coordinator.command(1).q];
+            let checked = check_state(
+                guard,
+                &self.setup,
+                self.coordinator.grasp(),
+                t_s + dt,
+                &next.pose,
+                q,
+                Checked::Command,
+            );
+            if let Err(e) = checked {
+                self.coordinator.undo_step();
+                return Err(e);
+            }
+        }
         for i in 0..2 {
             let c = self.coordinator.command(i);
             self.own[i].q.copy_from_slice(c.q);
@@ -331,13 +364,13 @@ fn check_state(
     setup: &Setup,
     grasp: &Grasp,
     t_s: f64,
-    now: &MotionState,
-    measured: [&JointState; 2],
+    desired: &bimanual_kinematics::Pose,
+    q: [&[f64]; 2],
     checked: Checked,
 ) -> Result<(), SimError> {
     let hand = |i: usize| {
         setup.chains[i]
-            .fk(measured[i].q.as_slice())
+            .fk(q[i])
             .map_err(|e| control_error(&setup.arm_names, t_s, (i, e)))
     };
     let hands = [hand(0)?, hand(1)?];
@@ -346,7 +379,7 @@ fn check_state(
         grasp.ref_from_payload_via_hand(1, &hands[1]),
     ];
     guard
-        .check(t_s, &now.pose, &by_arm, &grasp.residual(&hands), &setup.arm_names)
+        .check(t_s, desired, &by_arm, &grasp.residual(&hands), &setup.arm_names)
         .map_err(|mut e| {
             if let SimError::Unhealthy { message, .. } = &mut e {
                 // The run's advice (strict=False) does not apply to a loop: the health limits do.
@@ -357,8 +390,9 @@ fn check_state(
                         "a hand is off its grasp or its target",
                     ),
                     Checked::Command => (
-                        "the target is far from the commanded hands",
-                        "a streamed target jumped, or a limit kept one arm from following and the chain opened",
+                        "the command would leave the hands off their target or their grasp",
+                        "a streamed target jumped, or a limit kept one arm from following and the chain opened; \
+                         the previous command stands",
                     ),
                 };
                 *message = format!("{subject}: {what}; {why} (Controller(health={{...}}) sets the limits)");

@@ -75,8 +75,9 @@ pub fn step_count(duration_s: f64, rate_hz: f64) -> Result<usize, String> {
     }
     if (periods - steps).abs() > 1e-9 * steps.max(1.0) {
         return Err(format!(
-            "control_rate_hz: {duration_s} s is not a whole number of control periods at {rate_hz} Hz ({periods} periods); \
-             choose a rate whose period divides the duration"
+            "control_rate_hz: {duration_s} s is not a whole number of control periods at {rate_hz} Hz ({} periods); \
+             choose a rate whose period divides the duration",
+            crate::error::short(periods)
         ));
     }
     Ok(steps as usize)

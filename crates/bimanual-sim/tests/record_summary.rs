@@ -133,6 +133,7 @@ fn summary_row_reads_back_what_push_stored() {
             velocity_saturated: (k + a) % 2 == 0,
             position_saturated: k == 2 && a == 1,
             ik_iterations: 0,
+            slowdown: 1.0,
         });
         let sensing = Sensing {
             payload_pose: actual,

@@ -219,8 +219,12 @@ def test_rmrc_first_step_is_the_pose_error_times_the_gain_through_the_jacobian(l
     target = left.fk(Q0)
     target[:3, 3] += [0.002, -0.001, 0.003]
     r = c.step(target, dt_s=0.001)
-    # J q̇ = K_p e whatever the null-space term adds (it lies in J's null space).
-    np.testing.assert_allclose(left.jacobian(Q0) @ r["qd"], 20.0 * np.r_[0.002, -0.001, 0.003, 0, 0, 0], atol=1e-12)
+    # J q̇ = K_p e whatever the null-space term adds (it lies in J's null space; at the first step
+    # its ramp has it at zero). J is taken at the period's midpoint: predicted from the last
+    # rates (at rest, Q0) and, as the new rates differ, again at the midpoint they give.
+    x = 20.0 * np.r_[0.002, -0.001, 0.003, 0, 0, 0]
+    first = np.linalg.pinv(left.jacobian(Q0)) @ x
+    np.testing.assert_allclose(left.jacobian(Q0 + 0.0005 * first) @ r["qd"], x, atol=1e-12)
     np.testing.assert_allclose(r["q"], Q0 + 0.001 * r["qd"], atol=1e-15)
     assert r["sigma_min"] > 0.05 and r["damping"] == 0.0 and not r["velocity_saturated"]
 

@@ -571,14 +571,71 @@ def test_a_position_level_command_keeps_its_rates_within_the_speed_limits():
     assert flagged > 0
 
 
-def test_steps_less_than_half_a_period_apart_are_refused():
+def test_steps_less_than_a_quarter_period_apart_are_refused():
     # A review: t_s + 1e-12 was accepted and commanded a whole period: 59 such steps ran the
     # joints 2.4e-3 rad ahead of the target.
     c = bimanual.Controller("paper-rmrc", level="velocity")
     c.reset(c.initial_q)
     c.step(0.0)
-    for dt in (1e-12, 0.49 * c.period_s):
+    for dt in (1e-12, 0.24 * c.period_s):
         with pytest.raises(bimanual.ArgumentError, match=r"t_s: .* is only .* s after the last step \(0\.0 s\)"):
             c.step(dt)
-    c.step(0.5 * c.period_s)  # a jittery loop
+    c.step(0.25 * c.period_s)  # a jittery loop: one tick early ...
+    c.step(0.7 * c.period_s)  # ... and the next late by 0.3 of a period and early by 0.25
     c.step(3.0 * c.period_s)  # a late one
+
+
+@pytest.mark.parametrize("sns, bound_mm", [(False, 0.001), (True, 1.0)])
+def test_both_arms_slow_down_together_when_one_arm_is_slower(sns, bound_mm):
+    # A review: each arm slowed down for its own speed limits, so an arm with slower joints lagged
+    # the other and the commanded chain opened by 94 mm. Now the arm slowed less is stepped
+    # again with the other's factor. Measured: 0.000 mm without saturation in the null space,
+    # 0.60 mm with it (its joint switching still moves the hands apart a little).
+    import re
+
+    text = bimanual.assets.text("robots/humanoid.urdf")
+    slow = lambda m: re.sub(r'velocity="([0-9.]+)"', lambda v: f'velocity="{float(v.group(1)) * 0.3}"', m.group(0))  # noqa: E731
+    text = re.sub(r'<joint name="right_j\d"[^>]*>.*?</joint>', slow, text, flags=re.S)
+    tips = re.findall(r'<joint name="(left|right)_tool_joint".*?<child link="([^"]+)"', text, re.S)
+    robot = bimanual.Robot.from_urdf_string(text, arms={side: ("torso", link) for side, link in tips})
+    off = {k: float("inf") for k in ("max_residual_m", "max_residual_rad", "max_tracking_error_m", "max_tracking_error_rad")}
+    c = bimanual.Controller("paper-rmrc", robot=robot, level="velocity", health=off,
+                            control={"saturate_in_null_space": sns})
+    c.reset(c.initial_q)
+    grasp = bimanual.Grasp(c.grasp)
+    start = c.trajectory.start_pose
+    worst, slowed = 0.0, 0
+    for k in range(300):
+        pose = start.copy()
+        pose[0, 3] += 0.6 * k * c.period_s
+        cmd = c.step(k * c.period_s, payload_pose=pose, payload_twist=[0.6, 0, 0, 0, 0, 0])
+        left, right = (cmd.arm(a) for a in c.arm_names)
+        assert left["slowdown"] == right["slowdown"]
+        slowed += left["slowdown"] > 1.0
+        hands = np.array([robot.arm(a).fk(cmd.arm(a)["q"]) for a in c.arm_names])
+        worst = max(worst, np.linalg.norm(grasp.residual(hands)[:3]))
+    assert slowed > 100
+    assert worst * 1e3 < bound_mm
+
+
+def test_rates_that_switch_joints_take_the_jacobian_at_their_own_midpoint():
+    # Saturation in the null space switches joints in and out of the solve from one period to
+    # the next, so the midpoint predicted from the last rates was far from the one the new rates
+    # give; each hand then moved off its solved motion by its own amount and the commanded chain
+    # opened (0.33 mm in 120 periods of a 2 m/s target, 1.5 mm before both arms slowed down
+    # together). The Jacobian is now taken again at the new midpoint: 0.001 mm.
+    robot = bimanual.Robot.humanoid()
+    off = {k: float("inf") for k in ("max_residual_m", "max_residual_rad", "max_tracking_error_m", "max_tracking_error_rad")}
+    c = bimanual.Controller("paper-rmrc", level="velocity", health=off)
+    c.reset(c.initial_q)
+    grasp = bimanual.Grasp(c.grasp)
+    start = c.trajectory.start_pose
+    worst = 0.0
+    for k in range(120):
+        pose = start.copy()
+        pose[0, 3] += 2.0 * k * c.period_s
+        cmd = c.step(k * c.period_s, payload_pose=pose, payload_twist=[2.0, 0, 0, 0, 0, 0])
+        hands = np.array([robot.arm(a).fk(cmd.arm(a)["q"]) for a in c.arm_names])
+        worst = max(worst, np.linalg.norm(grasp.residual(hands)[:3]))
+    assert cmd.arm("left")["velocity_saturated"]
+    assert worst < 0.005e-3

@@ -175,3 +175,36 @@ def test_a_payload_lost_during_the_motion_stops_the_run_with_time_and_cause():
 def test_physics_counts_must_be_whole_positive_numbers(kwargs, name, exc):
     with pytest.raises(exc, match=f"{name}: expected a whole number"):
         bimanual.run("paper-rmpc", engine="rapier", progress=False, **kwargs)
+
+
+def test_commands_that_open_the_chain_stop_a_rapier_run_as_they_stop_a_kinematic_one():
+    # A review: on Rapier the weld held the hands together while their commands disagreed (two
+    # arms fighting through the payload with 45 N), and the run went on silently where the
+    # kinematic engine stopped. The paper's motion in 0.5 s saturates both arms.
+    fast = bimanual.Scenario.load("paper-rmrc").with_values({"trajectory.duration_s": 0.5})
+    stopped = {}
+    for engine in ("kinematic", "rapier"):
+        with pytest.raises(bimanual.SimulationError) as info:
+            bimanual.run(fast, level="velocity", engine=engine, progress=False)
+        stopped[engine] = info.value
+    kinematic, rapier = stopped["kinematic"], stopped["rapier"]
+    assert rapier.quantity == "command_residual_rad" and kinematic.quantity == "residual_rad"
+    assert rapier.time_s == kinematic.time_s and rapier.value == pytest.approx(kinematic.value, rel=1e-9)
+    assert "commanded closed-chain residual (angle)" in str(rapier)
+    # Not strict: recorded with the same peaks; the weld itself stays closed.
+    peaks = {}
+    for engine in ("kinematic", "rapier"):
+        s = bimanual.run(fast, level="velocity", engine=engine, progress=False, strict=False).summary()
+        peaks[engine] = {v["quantity"].replace("command_", ""): v["peak_value"] for v in s.violations}
+        if engine == "rapier":
+            assert s.max_residual_mm < 0.01
+    assert peaks["rapier"] == pytest.approx(peaks["kinematic"], rel=1e-9)
+
+
+def test_each_arms_trace_has_its_feed_forward_torques(runs):
+    # A review: the (K, 2, n) error for arms of unequal joint counts sent users to
+    # result.arm(name).joint_feedforward, which did not exist.
+    r = runs[("paper-rmrc", "velocity", True)]
+    for i, name in enumerate(r.arm_names):
+        np.testing.assert_array_equal(r.arm(name).joint_feedforward, r.joint_feedforward[:, i])
+    assert bimanual.run("paper-rmrc", level="velocity", progress=False).arm("left").joint_feedforward is None

@@ -96,6 +96,8 @@ class ArmTrace:
     wrench_torso: np.ndarray | None
     #: Actuator torques (N·m), (K, n), or None for the kinematic engine.
     joint_torque: np.ndarray | None
+    #: Their feed-forward part (gravity compensation and load sharing, N·m), (K, n), or None.
+    joint_feedforward: np.ndarray | None = None
 
     def __repr__(self) -> str:
         return f"ArmTrace(name={self.name!r}, samples={len(self.q)}, physics={self.wrench_sensor is not None})"
@@ -251,6 +253,7 @@ class RunResult:
             wrench_sensor=d["wrench_sensor"][:, i] if has_wrench else None,
             wrench_torso=d["wrench_torso"][:, i] if has_wrench else None,
             joint_torque=j("joint_torque") if has_wrench else None,
+            joint_feedforward=j("joint_feedforward") if has_wrench else None,
         )
 
     def __getitem__(self, name: str) -> ArmTrace:

@@ -16,6 +16,7 @@ import inspect
 import itertools
 import math
 import multiprocessing.context
+import multiprocessing.spawn
 import numbers
 import os
 import re
@@ -471,25 +472,42 @@ class _Serial(cf.Executor):
         return future
 
 
+_SPAWN_LOCK = threading.Lock()
+_spawning = 0
+
+
+def _without_main(name: str) -> dict[str, Any]:
+    """multiprocessing's preparation data for a spawned process, less the caller's main module."""
+    data = _spawn_preparation_data(name)
+    data.pop("init_main_from_name", None)
+    data.pop("init_main_from_path", None)
+    return data
+
+
+_spawn_preparation_data = multiprocessing.spawn.get_preparation_data
+
+
 @contextlib.contextmanager
-def _main_script_hidden():
-    """While a worker is spawned, the main module shows neither a file nor a module name, so
+def _main_script_not_rerun():
+    """While a worker is spawned, its preparation data leaves out the caller's main module, so
     the worker does not run the caller's script again (spawn re-imports it so that functions
     defined there unpickle; a worker here only needs ``bimanual._sweep``). A review found a
     script without ``if __name__ == "__main__":`` failing every run with BrokenProcessPool,
-    and a script read from standard input failing with FileNotFoundError."""
-    main = sys.modules.get("__main__")
-    if main is None:
-        yield
-        return
-    saved = {name: main.__dict__[name] for name in ("__file__", "__spec__") if name in main.__dict__}
-    main.__dict__.pop("__file__", None)
-    main.__dict__["__spec__"] = None
+    and a script read from standard input failing with FileNotFoundError. The main module
+    itself is not touched (a second review: hiding its ``__file__`` raced with other
+    threads); sweeps started from several threads share the one replacement."""
+    global _spawning
+    with _SPAWN_LOCK:
+        if _spawning == 0:
+            multiprocessing.spawn.get_preparation_data = _without_main
+        _spawning += 1
     try:
         yield
     finally:
-        main.__dict__.pop("__spec__", None)
-        main.__dict__.update(saved)
+        with _SPAWN_LOCK:
+            _spawning -= 1
+            if _spawning == 0:
+                multiprocessing.spawn.get_preparation_data = _spawn_preparation_data
 
 
 class _QuietStart(multiprocessing.context.SpawnProcess):
@@ -497,10 +515,10 @@ class _QuietStart(multiprocessing.context.SpawnProcess):
     comes (a terminal's, or `_interrupt_workers`) would print a KeyboardInterrupt traceback from
     the middle of its imports. An ignored SIGINT survives exec, and Python then leaves it
     ignored; `_worker_takes_ctrl_c` takes it back once the worker is up. The caller's main
-    script is not run again in the worker (`_main_script_hidden`)."""
+    script is not run again in the worker (`_main_script_not_rerun`)."""
 
     def start(self) -> None:
-        with _main_script_hidden():
+        with _main_script_not_rerun():
             if threading.current_thread() is not threading.main_thread():
                 return super().start()  # only the main thread may touch signal handlers
             previous = signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -758,8 +758,9 @@ impl<const N: usize> ArmController<N> {
         let f = self.factor(&s.damping);
         let mut qd_new = self.j.transpose() * f.chol.solve(&target.twist);
         // The rate commanded with the pose is within the speed limits too (a review: a fast
-        // target gave rates of 1.6x the limits while q itself kept to them).
-        let rate_scale = slow_down(&mut qd_new, &self.speed, slowdown);
+        // target gave rates of 1.6x the limits while q itself kept to them), and slowed as
+        // much as the step was, so both arms' rates agree (a review).
+        let rate_scale = slow_down(&mut qd_new, &self.speed, scale.max(1.0));
         info.velocity_saturated |= rate_scale > 1.0;
         info.slowdown = scale.max(rate_scale).max(1.0);
         let (bias, _) = self.chain.bias_acceleration(next.as_slice(), qd_new.as_slice())?;
@@ -788,6 +789,42 @@ impl<const N: usize> ArmController<N> {
             Discretization::Midpoint => (&target.mid, q + self.command.qd * (0.5 * dt)),
             Discretization::Euler => (&target.start, *q),
         };
+        let (mut qd_new, mut info) = self.rmrc_rates(s, target, feed_forward, q, &q_lin, dt, slowdown)?;
+        // The midpoint was predicted with the last period's rates. Where the new ones differ
+        // much (a limit switched joints in or out of the solve), the Jacobian is taken again at
+        // the midpoint they give: the hand then moves as solved for (a review: with saturation
+        // in the null space switching sets, each hand drifted off its solved motion by a
+        // different amount and the commanded chain opened by millimetres).
+        if s.discretization == Discretization::Midpoint
+            && ((qd_new - self.command.qd) * (0.5 * dt)).amax() > MIDPOINT_RECHECK_RAD
+        {
+            let q_lin = q + qd_new * (0.5 * dt);
+            (qd_new, info) = self.rmrc_rates(s, target, feed_forward, q, &q_lin, dt, slowdown)?;
+        }
+        let mut q_new = self.command.q + qd_new * dt;
+        info.position_saturated = self.clamp_position(&mut q_new, &mut qd_new);
+        let qdd = (qd_new - self.command.qd) / dt;
+        self.command = ArmCommand {
+            q: q_new,
+            qd: qd_new,
+            qdd,
+        };
+        Ok(info)
+    }
+
+    /// RMRC's joint rates with the Jacobian at `q_lin`: the task, the null-space motion, the
+    /// saturation and the slow-down (the command is not changed).
+    #[allow(clippy::too_many_arguments)]
+    fn rmrc_rates(
+        &mut self,
+        s: &ControlSettings,
+        target: &HandTargets,
+        feed_forward: &HandTarget,
+        q: &SVector<f64, N>,
+        q_lin: &SVector<f64, N>,
+        dt: f64,
+        slowdown: f64,
+    ) -> Result<(SVector<f64, N>, StepInfo), KinematicsError> {
         let tool = self.chain.fk(q.as_slice())?;
         let e = pose_error(&target.start.pose, &tool);
         self.chain
@@ -796,7 +833,7 @@ impl<const N: usize> ArmController<N> {
         let x = feed_forward.twist + e * s.gains.velocity_kp_per_s;
         let mut z = SVector::<f64, N>::zeros();
         if Self::REDUNDANT && s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
-            z = self.objective_gradient(s.null_space, &q_lin) * (s.gains.null_gain * s.null_weight(self.elapsed_s));
+            z = self.objective_gradient(s.null_space, q_lin) * (s.gains.null_gain * s.null_weight(self.elapsed_s));
         }
         let mut qd_new = self.j.transpose() * f.chol.solve(&x) + self.project_null(&f, &z);
         let mut info = StepInfo {
@@ -820,15 +857,7 @@ impl<const N: usize> ArmController<N> {
         }
         info.slowdown = slow_down(&mut qd_new, &self.speed, slowdown);
         info.velocity_saturated |= info.slowdown > 1.0;
-        let mut q_new = self.command.q + qd_new * dt;
-        info.position_saturated = self.clamp_position(&mut q_new, &mut qd_new);
-        let qdd = (qd_new - self.command.qd) / dt;
-        self.command = ArmCommand {
-            q: q_new,
-            qd: qd_new,
-            qdd,
-        };
-        Ok(info)
+        Ok((qd_new, info))
     }
 
     fn rmac(
@@ -1168,6 +1197,11 @@ fn within<const N: usize>(u: &SVector<f64, N>, lo: &SVector<f64, N>, hi: &SVecto
 }
 
 /// Scales `qd` down uniformly so no joint exceeds its speed limit; true if it had to.
+/// How far (rad) the predicted midpoint of a period may be from the one the new rates give
+/// before the Jacobian is taken again there (see `rmrc`): 1 µrad, about a 20 rad/s² change of
+/// rate in a 1 ms period, far more than a smooth motion's.
+const MIDPOINT_RECHECK_RAD: f64 = 1e-6;
+
 /// Divides `qd` by the larger of `slowdown` and what keeps every joint within `speed`, when
 /// that is above 1; returns the factor (1: unchanged).
 fn slow_down<const N: usize>(qd: &mut SVector<f64, N>, speed: &SVector<f64, N>, slowdown: f64) -> f64 {

@@ -87,15 +87,19 @@ impl Robot {
         if !passengers.is_empty() {
             // A mimic joint is locked where its master is (a review: a finger mimicking one
             // locked at 0.03 m stayed at 0, its frames 3 cm off).
-            let locked: Vec<(String, f64)> = passengers
+            let values: Vec<(String, (f64, f64))> = passengers
                 .iter()
                 .map(|j| (j.clone(), urdf::mimic_locked_value(&model, j, &overrides.locked)))
                 .collect();
-            let followers: Vec<String> = locked
+            let followers: Vec<String> = values
                 .iter()
-                .filter(|(j, v)| *v != 0.0 && urdf::mimics(&model, j).is_some())
-                .map(|(j, v)| format!("{j} at {v}"))
+                .filter(|(j, (wanted, taken))| (*wanted != 0.0 || *taken != 0.0) && urdf::mimics(&model, j).is_some())
+                .map(|(j, (wanted, taken))| match wanted == taken {
+                    true => format!("{j} at {taken}"),
+                    false => format!("{j} at {taken}, its limit (its master's lock gives {wanted})"),
+                })
                 .collect();
+            let locked: Vec<(String, f64)> = values.into_iter().map(|(j, (_, taken))| (j, taken)).collect();
             let except = if followers.is_empty() {
                 String::new()
             } else {

@@ -395,24 +395,42 @@ pub fn mimics(model: &urdf_rs::Robot, name: &str) -> Option<(String, f64, f64)> 
 }
 
 /// The value a joint off the arms' chains is locked at: the user's (`locked`), else, for a
-/// mimic joint, `multiplier · master + offset` with its master's locked value, else 0.
-pub fn mimic_locked_value(model: &urdf_rs::Robot, name: &str, locked: &[(String, f64)]) -> f64 {
+/// mimic joint, `multiplier · master + offset` with its master's locked value (a master not
+/// locked by the user is at 0), followed along a chain of mimics; a cycle of mimics has no
+/// value to follow, and its joints are locked at 0. Within the joint's limits: the value
+/// wanted and the one taken, which differ when the limits clip it.
+pub fn mimic_locked_value(model: &urdf_rs::Robot, name: &str, locked: &[(String, f64)]) -> (f64, f64) {
     let mut scale = 1.0;
     let mut shift = 0.0;
     let mut joint = name.to_string();
-    // A chain of mimics, followed a bounded number of links (a cycle ends there).
-    for _ in 0..=model.joints.len() {
+    let mut seen = vec![joint.clone()];
+    let wanted = loop {
         if let Some((_, v)) = locked.iter().find(|(l, _)| *l == joint) {
-            return scale * v + shift;
+            break scale * v + shift;
         }
         let Some((master, multiplier, offset)) = mimics(model, &joint) else {
-            break;
+            break shift;
         };
+        if seen.contains(&master) {
+            break 0.0; // a cycle of mimics (a review: it summed to 2.7e7 rad)
+        }
         shift += scale * offset;
         scale *= multiplier;
+        seen.push(master.clone());
         joint = master;
-    }
-    shift
+    };
+    let taken = match model.joints.iter().find(|j| j.name == name) {
+        Some(j)
+            if matches!(
+                j.joint_type,
+                urdf_rs::JointType::Revolute | urdf_rs::JointType::Prismatic
+            ) && j.limit.lower < j.limit.upper =>
+        {
+            wanted.clamp(j.limit.lower, j.limit.upper)
+        }
+        _ => wanted,
+    };
+    (wanted, taken)
 }
 
 /// Edits of a URDF model a user asks for instead of editing the file: joints locked at an angle

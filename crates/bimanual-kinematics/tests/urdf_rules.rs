@@ -91,6 +91,36 @@ fn a_mimic_off_the_chain_is_locked_where_its_master_is() {
     // The user's own lock of the mimic wins.
     let (z, _) = finger2_z(vec![("finger_joint".into(), 0.2), ("finger2_joint".into(), 0.0)]);
     assert!(z.abs() < 1e-12, "{z}");
+    // A master's lock that puts the mimic past its limit takes the limit, and says so (a
+    // second review: the robot failed to load, naming a joint the user never locked).
+    let (z, notes) = finger2_z(vec![("finger_joint".into(), 0.5)]);
+    assert!((z - 1.0).abs() < 1e-12, "{z}");
+    assert!(
+        notes.contains("finger2_joint at 1, its limit (its master's lock gives 1.1)"),
+        "{notes}"
+    );
+}
+
+#[test]
+fn a_cycle_of_mimics_is_locked_at_zero() {
+    // A review: two joints mimicking each other summed to a lock of 2.7e7 rad.
+    let cycle = ARM
+        .replace(r#"<link name="finger"/>"#, r#"<link name="finger"/><link name="finger2"/>"#)
+        .replace(
+            r#"effort="5" velocity="2"/></joint>"#,
+            r#"effort="5" velocity="2"/><mimic joint="finger2_joint" multiplier="2" offset="0.1"/></joint>"#,
+        )
+        .replace(
+            "</robot>",
+            r#"<joint name="finger2_joint" type="revolute"><parent link="b"/><child link="finger2"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="5" velocity="2"/><mimic joint="finger_joint" multiplier="2" offset="0.1"/></joint>
+</robot>"#,
+        );
+    let r = load(&cycle, "b").unwrap();
+    for frame in ["finger", "finger2"] {
+        let (_, pose) = r.arm("arm").unwrap().frame_on_link(frame).unwrap();
+        assert!(pose.rotation.angle() < 1e-12, "{frame}: {}", pose.rotation.angle());
+    }
 }
 
 #[test]

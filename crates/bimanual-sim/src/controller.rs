@@ -237,12 +237,13 @@ impl Controller {
         // Each step commands one control period ahead: the same instant twice would command
         // two periods' motion for one (a review: the command crept on while t_s stood still).
         // Nor may steps come much faster than the period (a review: 59 steps within 6e-11 s
-        // moved the joints 2.4e-3 rad ahead of the target). Half a period leaves room for a
-        // loop's jitter; a late step is allowed (documented: one period per call).
+        // moved the joints 2.4e-3 rad ahead of the target). A quarter of a period leaves room
+        // for a loop's jitter (a second review: one tick 0.3 period late and the next 0.25 early
+        // are 0.45 apart); a late step is allowed (documented: one period per call).
         let period = self.setup.control_period_s;
         if self.stepped
             && let Some(last) = self.last_t
-            && t_s - last < 0.5 * period
+            && t_s - last < 0.25 * period
         {
             let when = if t_s == last {
                 format!("t_s: {t_s:?} s was stepped already")
@@ -253,8 +254,8 @@ impl Controller {
                 )
             };
             return Err(SimError::Setup(format!(
-                "{when}; each step commands the next control period ({period:?} s), so step at least half a \
-                 period later"
+                "{when}; each step commands the next control period ({period:?} s), so step at least a \
+                 quarter of a period later"
             )));
         }
         Ok(())

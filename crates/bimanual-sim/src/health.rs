@@ -95,6 +95,11 @@ pub enum Quantity {
     ResidualPosition,
     /// Angle part (rad) of the closed-chain residual.
     ResidualAngle,
+    /// Position part (m) of the commanded hands' closed-chain residual, on a physics engine
+    /// (whose own residual is the weld's, closed by the physics however the commands disagree).
+    CommandResidualPosition,
+    /// Angle part (rad) of the commanded hands' closed-chain residual, on a physics engine.
+    CommandResidualAngle,
 }
 
 impl Quantity {
@@ -105,6 +110,8 @@ impl Quantity {
             Quantity::TrackingAttitude => "tracking_error_rad",
             Quantity::ResidualPosition => "residual_m",
             Quantity::ResidualAngle => "residual_rad",
+            Quantity::CommandResidualPosition => "command_residual_m",
+            Quantity::CommandResidualAngle => "command_residual_rad",
         }
     }
 
@@ -113,8 +120,8 @@ impl Quantity {
         match self {
             Quantity::TrackingPosition => "max_tracking_error_m",
             Quantity::TrackingAttitude => "max_tracking_error_rad",
-            Quantity::ResidualPosition => "max_residual_m",
-            Quantity::ResidualAngle => "max_residual_rad",
+            Quantity::ResidualPosition | Quantity::CommandResidualPosition => "max_residual_m",
+            Quantity::ResidualAngle | Quantity::CommandResidualAngle => "max_residual_rad",
         }
     }
 
@@ -122,16 +129,20 @@ impl Quantity {
         match self {
             Quantity::TrackingPosition => l.max_tracking_error_m,
             Quantity::TrackingAttitude => l.max_tracking_error_rad,
-            Quantity::ResidualPosition => l.max_residual_m,
-            Quantity::ResidualAngle => l.max_residual_rad,
+            Quantity::ResidualPosition | Quantity::CommandResidualPosition => l.max_residual_m,
+            Quantity::ResidualAngle | Quantity::CommandResidualAngle => l.max_residual_rad,
         }
     }
 
     /// `value` in the unit people read (mm, deg).
     pub fn readable(self, value: f64) -> String {
         match self {
-            Quantity::TrackingPosition | Quantity::ResidualPosition => format!("{:.3} mm", value * 1e3),
-            Quantity::TrackingAttitude | Quantity::ResidualAngle => format!("{:.3}°", value.to_degrees()),
+            Quantity::TrackingPosition | Quantity::ResidualPosition | Quantity::CommandResidualPosition => {
+                format!("{:.3} mm", value * 1e3)
+            }
+            Quantity::TrackingAttitude | Quantity::ResidualAngle | Quantity::CommandResidualAngle => {
+                format!("{:.3}°", value.to_degrees())
+            }
         }
     }
 
@@ -139,8 +150,10 @@ impl Quantity {
     /// (a value just over its limit must not read "3.000 mm exceeds the limit 3.000 mm").
     pub fn readable_pair(self, value: f64, threshold: f64) -> (String, String) {
         let (scale, unit) = match self {
-            Quantity::TrackingPosition | Quantity::ResidualPosition => (1e3, " mm"),
-            Quantity::TrackingAttitude | Quantity::ResidualAngle => (180.0 / std::f64::consts::PI, "°"),
+            Quantity::TrackingPosition | Quantity::ResidualPosition | Quantity::CommandResidualPosition => (1e3, " mm"),
+            Quantity::TrackingAttitude | Quantity::ResidualAngle | Quantity::CommandResidualAngle => {
+                (180.0 / std::f64::consts::PI, "°")
+            }
         };
         let (v, t) = (value * scale, threshold * scale);
         let mut digits = 3;
@@ -156,6 +169,8 @@ impl Quantity {
             Quantity::TrackingAttitude => "tracking error (attitude)",
             Quantity::ResidualPosition => "closed-chain residual (position)",
             Quantity::ResidualAngle => "closed-chain residual (angle)",
+            Quantity::CommandResidualPosition => "commanded closed-chain residual (position)",
+            Quantity::CommandResidualAngle => "commanded closed-chain residual (angle)",
         }
     }
 }
@@ -207,7 +222,7 @@ fn subject(arm: Option<usize>, arm_names: &[String; 2]) -> String {
 }
 
 /// Room for every (quantity, arm) pair, reserved up front so checks never allocate.
-const MAX_VIOLATIONS: usize = 6;
+const MAX_VIOLATIONS: usize = 8;
 
 /// The policy as a run applies it.
 #[derive(Debug, Clone)]
@@ -253,6 +268,14 @@ impl Health {
         let (p, r) = split_norms(residual);
         self.one(t, Quantity::ResidualPosition, None, p, arm_names)?;
         self.one(t, Quantity::ResidualAngle, None, r, arm_names)
+    }
+
+    /// Checks the commanded hands' closed-chain `residual` `[Δp; Δθ]` (a physics engine's own
+    /// residual is the weld's) against the residual limits.
+    pub fn check_command(&mut self, t: f64, residual: &Vector6<f64>, arm_names: &[String; 2]) -> Result<(), SimError> {
+        let (p, r) = split_norms(residual);
+        self.one(t, Quantity::CommandResidualPosition, None, p, arm_names)?;
+        self.one(t, Quantity::CommandResidualAngle, None, r, arm_names)
     }
 
     fn one(

@@ -284,6 +284,29 @@ impl Runner {
         self.health
             .check(t, desired, &by_arm, &residual, &self.controller.setup().arm_names)
             .map_err(|e| with_torque_context(e, sensing))?;
+        // A physics engine's weld holds the hands together however the commands disagree, so
+        // the commanded hands are checked as well, where a limit or the singularity damping
+        // shaped a command (elsewhere both follow one payload motion exactly; a review: two
+        // arms fought through the payload with 45 N, silently, where the kinematic engine
+        // stopped).
+        let shaped = |i: &bimanual_kinematics::control::StepInfo| {
+            i.velocity_saturated || i.position_saturated || i.damping > 0.0
+        };
+        if sensing.is_some() && info.iter().any(shaped) {
+            let commanded = |i: usize| {
+                chains[i]
+                    .fk(self.controller.command(i).q)
+                    .map_err(|e| SimError::Diverged {
+                        time_s: t,
+                        arm: Some(self.controller.setup().arm_names[i].clone()),
+                        cause: e.to_string(),
+                    })
+            };
+            let command_residual = grasp.residual(&[commanded(0)?, commanded(1)?]);
+            self.health
+                .check_command(t, &command_residual, &self.controller.setup().arm_names)
+                .map_err(|e| with_torque_context(e, sensing))?;
+        }
         let internal = sensing.map(|s| self.geometry.internal(&s.payload_pose, &s.on_payload));
         for (last, now) in self.last_qd.iter_mut().zip(state) {
             last.copy_from(&now.qd);

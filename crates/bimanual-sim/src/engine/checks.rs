@@ -36,18 +36,35 @@ pub fn joint_state_finite(t: f64, arm: &str, state: &JointState) -> Result<(), S
 }
 
 /// The hand's weld is open by no more than `max` (m, rad): otherwise the hand lost the payload
-/// (`saturated` of the arm's joints at their torque limit say why).
-pub fn weld_closed(t: f64, arm: &str, open: (f64, f64), max: (f64, f64), saturated: usize) -> Result<(), SimError> {
+/// (`saturated` of the arm's joints at their torque limit say why). `carrier`: the arm whose
+/// multibody carries the payload as a link, when the weld closes the loop to it, so that either
+/// hand's grasp can have opened it.
+pub fn weld_closed(
+    t: f64,
+    arm: &str,
+    open: (f64, f64),
+    max: (f64, f64),
+    saturated: usize,
+    carrier: Option<&str>,
+) -> Result<(), SimError> {
     let (dp, da) = open;
     if dp <= max.0 && da <= max.1 {
         return Ok(());
     }
     let why = torque_limit_context(" ", saturated);
+    // A review: a misplaced left grasp was reported as the right hand's loss.
+    let whose = match carrier {
+        Some(c) => format!(
+            "; the payload is a link of arm {c:?} and this weld joins it to the {arm:?} hand, so either hand can \
+             have let go (a grasp offset, a limit)"
+        ),
+        None => String::new(),
+    };
     Err(SimError::Diverged {
         time_s: t,
         arm: Some(arm.to_string()),
         cause: format!(
-            "the hand of arm {arm:?} lost the payload{why}: its weld is open by {dp:.4} m and {da:.4} rad (limits {} m, {} rad)",
+            "the hand of arm {arm:?} lost the payload{why}: its weld is open by {dp:.4} m and {da:.4} rad (limits {} m, {} rad){whose}",
             max.0, max.1
         ),
     })

@@ -355,7 +355,7 @@ fn key_at(text: &str, offset: usize) -> Option<String> {
 fn plain_types(message: &str) -> String {
     message
         // The range is checked after parsing, with its own message (substeps from 1).
-        .replace("expected usize", "expected a whole number")
+        .replace("expected usize", "expected a whole number ≥ 0")
         .replace("expected f64", "expected a number")
 }
 
@@ -440,7 +440,7 @@ end = { position_mm = [700, 0, 272], euler_xyz_deg = [0, 0, 10] }
         // A whole number asked for (a review: "expected usize" with only a position).
         let e = err(&format!("{GOOD}[simulation]\nsubsteps = 2.5\n"));
         assert!(e.starts_with("test.toml: simulation.substeps: "), "{e}");
-        assert!(e.contains("expected a whole number (line 12, column 12)"), "{e}");
+        assert!(e.contains("expected a whole number ≥ 0 (line 12, column 12)"), "{e}");
         // Inside an inline table, and an array's element.
         let e = err(&GOOD.replace("position_mm = [700, 0, 272]", "position_mm = [700, \"x\", 272]"));
         assert!(e.starts_with("test.toml: trajectory.end.position_mm[1]: "), "{e}");

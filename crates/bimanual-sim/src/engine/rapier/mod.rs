@@ -237,12 +237,14 @@ impl RapierEngine {
         for (i, arm) in self.arms.iter().enumerate() {
             checks::joint_state_finite(t, &arm.name, &arm.state)?;
             let saturated = self.sensing.torque_saturated[i];
+            let carrier = arm.weld.is_some().then(|| self.arms[CARRIER].name.as_str());
             checks::weld_closed(
                 t,
                 &arm.name,
                 self.sensing.weld_error[i],
                 self.settings.max_weld_error,
                 saturated,
+                carrier,
             )?;
             checks::joint_speeds_bounded(t, &arm.name, &arm.state, &arm.chain, saturated)?;
         }

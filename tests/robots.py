@@ -1,4 +1,4 @@
-"""Robots other than the built-in humanoid, for tests: TALOS, Baxter and a dual UR5.
+"""Robots other than the built-in humanoid, for tests: TALOS, Baxter, a dual UR5 and a dual Panda.
 
 The URDFs come from the ``example-robot-data`` wheel (a cmeel package: no Python module, the
 files sit under ``<site-packages>/cmeel.prefix/share/example-robot-data/robots``). Tests that
@@ -57,44 +57,64 @@ def ur5_urdf():
     return _robot_file("ur_description/urdf/ur5_robot.urdf")
 
 
-def dual_ur5_urdf(directory):
-    """Write ``dual_ur5.urdf`` into ``directory`` and return its path.
+def panda_urdf():
+    """One Franka Panda, ``panda.urdf``: root ``panda_link0``, flange ``panda_link8``, hand TCP
+    ``panda_hand_tcp``; the two fingers (the second mimics the first) are off the arm."""
+    return _robot_file("panda_description/urdf/panda.urdf")
 
-    Root link ``base`` (massless); two UR5s, every link and joint name prefixed ``left_`` or
-    ``right_``, their ``base_link`` fixed at y = +0.35 m (left) and y = -0.35 m (right) in
-    ``base``, unrotated, so both face +x. Inertials, limits (±2π, elbow ±π), axes and dynamics are
-    the UR5's; visuals, collisions (mesh paths that would not resolve), transmissions, gazebo
-    tags and the UR5's ``world`` link are dropped.
-    """
-    ur5 = ET.parse(ur5_urdf()).getroot()
-    robot = ET.Element("robot", name="dual_ur5")
+
+def _dual_urdf(source, name, arm_base, directory, mount_y):
+    """Two copies of the robot in ``source`` on a massless root ``base``, every link and joint
+    name (and mimic) prefixed ``left_`` or ``right_``, each copy's ``arm_base`` fixed at
+    y = ±``mount_y`` in ``base``, unrotated. Inertials, limits, axes and dynamics are kept;
+    visuals, collisions (mesh paths that would not resolve), transmissions, gazebo tags and a
+    ``world`` link are dropped. Writes ``<name>.urdf`` into ``directory``; returns its path."""
+    src = ET.parse(source).getroot()
+    robot = ET.Element("robot", name=name)
     ET.SubElement(robot, "link", name="base")
-    for side, y in (("left", DUAL_UR5_MOUNT_Y), ("right", -DUAL_UR5_MOUNT_Y)):
-        for link in ur5.findall("link"):
+    for side, y in (("left", mount_y), ("right", -mount_y)):
+        for link in src.findall("link"):
             if link.get("name") == "world":
                 continue
             new = ET.SubElement(robot, "link", name=f"{side}_{link.get('name')}")
             for inertial in link.findall("inertial"):
                 new.append(copy.deepcopy(inertial))
-        for joint in ur5.findall("joint"):
+        for joint in src.findall("joint"):
             if joint.find("parent").get("link") == "world":
                 continue
             new = ET.SubElement(robot, "joint", name=f"{side}_{joint.get('name')}", type=joint.get("type"))
             for child in joint:
                 if child.tag in ("parent", "child"):
                     ET.SubElement(new, child.tag, link=f"{side}_{child.get('link')}")
+                elif child.tag == "mimic":
+                    mimic = copy.deepcopy(child)
+                    mimic.set("joint", f"{side}_{child.get('joint')}")
+                    new.append(mimic)
                 else:
                     new.append(copy.deepcopy(child))
         mount = ET.SubElement(robot, "joint", name=f"{side}_mount", type="fixed")
         ET.SubElement(mount, "parent", link="base")
-        ET.SubElement(mount, "child", link=f"{side}_base_link")
+        ET.SubElement(mount, "child", link=f"{side}_{arm_base}")
         ET.SubElement(mount, "origin", xyz=f"0 {y!r} 0", rpy="0 0 0")
     directory = pathlib.Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    path = directory / "dual_ur5.urdf"
+    path = directory / f"{name}.urdf"
     ET.indent(robot)
     ET.ElementTree(robot).write(path, encoding="unicode", xml_declaration=True)
     return path
+
+
+def dual_ur5_urdf(directory):
+    """Write ``dual_ur5.urdf`` into ``directory`` and return its path: two UR5s, their
+    ``base_link`` at y = +0.35 m (left) and -0.35 m (right) in ``base``, both facing +x (limits
+    ±2π, elbow ±π)."""
+    return _dual_urdf(ur5_urdf(), "dual_ur5", "base_link", directory, DUAL_UR5_MOUNT_Y)
+
+
+def dual_panda_urdf(directory):
+    """Write ``dual_panda.urdf`` into ``directory`` and return its path: two Pandas, their
+    ``panda_link0`` at y = ±0.30 m in ``base``, both facing +x."""
+    return _dual_urdf(panda_urdf(), "dual_panda", "panda_link0", directory, 0.30)
 
 
 def _rot_y(angle):

@@ -219,12 +219,8 @@ def test_rmrc_first_step_is_the_pose_error_times_the_gain_through_the_jacobian(l
     target = left.fk(Q0)
     target[:3, 3] += [0.002, -0.001, 0.003]
     r = c.step(target, dt_s=0.001)
-    # J q̇ = K_p e whatever the null-space term adds (it lies in J's null space; at the first step
-    # its ramp has it at zero). J is taken at the period's midpoint: predicted from the last
-    # rates (at rest, Q0) and, as the new rates differ, again at the midpoint they give.
-    x = 20.0 * np.r_[0.002, -0.001, 0.003, 0, 0, 0]
-    first = np.linalg.pinv(left.jacobian(Q0)) @ x
-    np.testing.assert_allclose(left.jacobian(Q0 + 0.0005 * first) @ r["qd"], x, atol=1e-12)
+    # J q̇ = K_p e whatever the null-space term adds (it lies in J's null space).
+    np.testing.assert_allclose(left.jacobian(Q0) @ r["qd"], 20.0 * np.r_[0.002, -0.001, 0.003, 0, 0, 0], atol=1e-12)
     np.testing.assert_allclose(r["q"], Q0 + 0.001 * r["qd"], atol=1e-15)
     assert r["sigma_min"] > 0.05 and r["damping"] == 0.0 and not r["velocity_saturated"]
 
@@ -369,3 +365,28 @@ def test_saturation_in_the_null_space_never_does_worse_than_the_uniform_slow_dow
         assert reversals <= (20 if sns else 0), f"{level}, sns={sns}: {reversals} rate reversals"
     # Measured after 4 s: 1.9e-13 / 1.9e-13 m (velocity), 3.1e-11 / 5.4e-11 m (acceleration).
     assert final[True] < 1e-9 and final[False] < 1e-9, final
+
+
+def test_saturation_in_the_null_space_meets_the_task_when_the_elbow_reaches_its_speed_limit(left):
+    # A review: when the elbow reached its speed limit, saturation in the null space fixed it and
+    # solved the task with the other six joints, which cannot change the reach; undamped, that
+    # set still factored, by rounding, into accelerations whose hand acceleration was 300 and
+    # 447 rad/s² off the task's (about 9 m/s²). Every step's hand acceleration now stays at the
+    # task's size.
+    q0 = bimanual.Controller("paper-rmrc").initial_q["left"]
+    c = ArmController(left, q0, level="acceleration")
+    start = left.fk(q0)
+    v, dt = np.array([1.0, 0, 0, 0, 0, 0]), 0.001
+    previous, saturated = None, 0
+    for k in range(80):
+        target = start.copy()
+        target[:3, 3] += v[:3] * k * dt
+        r = c.step(target, dt_s=dt, target_twist=v, target_accel=np.zeros(6))
+        if previous is not None:
+            q, qd, qdd = previous["q"], previous["qd"], r["qdd"]
+            q_mid, qd_mid = q + qd * dt / 2 + qdd * dt * dt / 8, qd + qdd * dt / 2
+            hand_accel = left.jacobian(q_mid) @ qdd + left.jacobian_dot(q_mid, qd_mid) @ qd_mid
+            assert np.linalg.norm(hand_accel) < 50.0, (k, hand_accel)
+        saturated += r["velocity_saturated"]
+        previous = r
+    assert saturated > 20

@@ -426,6 +426,24 @@ def _speed_limits() -> np.ndarray:
     return np.array([robot.arm(name).velocity_limits for name in ("left", "right")])
 
 
+#: Health limits all off: a test that drives the arms past them measures instead.
+NO_HEALTH = {k: float("inf") for k in ("max_residual_m", "max_residual_rad", "max_tracking_error_m", "max_tracking_error_rad")}
+
+
+def _stream(c, speed_m_s, periods, robot=None):
+    """Steps `c` (reset first) after a payload target moving along x at `speed_m_s`; yields each
+    command and the closed-chain residual [Δp; Δθ] of the hands it commands."""
+    robot = robot or bimanual.Robot.humanoid()
+    grasp = bimanual.Grasp(c.grasp)
+    start = c.trajectory.start_pose
+    for k in range(periods):
+        pose = start.copy()
+        pose[0, 3] += speed_m_s * k * c.period_s
+        cmd = c.step(k * c.period_s, payload_pose=pose, payload_twist=[speed_m_s, 0, 0, 0, 0, 0])
+        hands = np.array([robot.arm(a).fk(cmd.arm(a)["q"]) for a in c.arm_names])
+        yield cmd, grasp.residual(hands)
+
+
 def test_an_rmac_command_never_moves_a_joint_faster_than_its_limit():
     # A review: a glitched velocity reading (1e4 rad/s), a reset at 1e6 rad/s or a streamed twist
     # of 1e6 m/s gave a command whose q was radians from the last one after a 1 ms period,
@@ -523,8 +541,9 @@ def test_a_refused_log_write_changes_nothing(tmp_path):
 
 @pytest.mark.parametrize("level", ["velocity", "acceleration"])
 def test_a_command_that_would_open_the_chain_is_refused_before_it_is_given(level):
-    # A review: a streamed 1 m/s step saturated both arms by different amounts; the command
-    # that opened the chain past 2.5 mm was returned, and only the next step raised.
+    # A review: with a streamed 1 m/s target the command that opened the chain past 2.5 mm was
+    # returned, and only the next step raised. Every command returned now holds the grasp, and
+    # the one that would leave the target (or the grasp) is refused.
     robot = bimanual.Robot.humanoid()
     c, twin = (bimanual.Controller("paper-rmrc", level=level) for _ in range(2))
     for controller in (c, twin):
@@ -544,7 +563,7 @@ def test_a_command_that_would_open_the_chain_is_refused_before_it_is_given(level
             hands = np.array([robot.arm(a).fk(cmd.arm(a)["q"]) for a in c.arm_names])
             r = grasp.residual(hands)
             assert np.linalg.norm(r[:3]) <= 2.5e-3 and np.linalg.norm(r[3:]) <= np.radians(0.25)
-    assert 20 < k < 100 and info.value.time_s == pytest.approx((k + 1) * c.period_s)
+    assert 20 < k and info.value.time_s == pytest.approx((k + 1) * c.period_s)
     # The refused step left no trace: taken again, and by a twin that never took it, it is
     # refused with the same numbers.
     for j in range(k):
@@ -560,12 +579,8 @@ def test_a_position_level_command_keeps_its_rates_within_the_speed_limits():
     limits = _speed_limits()
     c = bimanual.Controller("paper-rmrc", level="position")
     c.reset(c.initial_q)
-    start = c.trajectory.start_pose
     flagged = 0
-    for k in range(30):
-        pose = start.copy()
-        pose[0, 3] += 1.0 * k * c.period_s
-        cmd = c.step(k * c.period_s, payload_pose=pose, payload_twist=[1.0, 0, 0, 0, 0, 0])
+    for cmd, _ in _stream(c, 1.0, 30):
         assert np.all(np.abs(cmd.qd) <= limits * (1 + 1e-12))
         flagged += cmd.arm("left")["velocity_saturated"]
     assert flagged > 0
@@ -585,12 +600,12 @@ def test_steps_less_than_a_quarter_period_apart_are_refused():
     c.step(3.0 * c.period_s)  # a late one
 
 
-@pytest.mark.parametrize("sns, bound_mm", [(False, 0.001), (True, 1.0)])
-def test_both_arms_slow_down_together_when_one_arm_is_slower(sns, bound_mm):
+@pytest.mark.parametrize("sns", [False, True])
+def test_both_arms_slow_down_together_when_one_arm_is_slower(sns):
     # A review: each arm slowed down for its own speed limits, so an arm with slower joints lagged
     # the other and the commanded chain opened by 94 mm. Now the arm slowed less is stepped
-    # again with the other's factor. Measured: 0.000 mm without saturation in the null space,
-    # 0.60 mm with it (its joint switching still moves the hands apart a little).
+    # again with the other's factor. Measured: 0.000 mm with or without saturation in the null
+    # space.
     import re
 
     text = bimanual.assets.text("robots/humanoid.urdf")
@@ -598,44 +613,29 @@ def test_both_arms_slow_down_together_when_one_arm_is_slower(sns, bound_mm):
     text = re.sub(r'<joint name="right_j\d"[^>]*>.*?</joint>', slow, text, flags=re.S)
     tips = re.findall(r'<joint name="(left|right)_tool_joint".*?<child link="([^"]+)"', text, re.S)
     robot = bimanual.Robot.from_urdf_string(text, arms={side: ("torso", link) for side, link in tips})
-    off = {k: float("inf") for k in ("max_residual_m", "max_residual_rad", "max_tracking_error_m", "max_tracking_error_rad")}
-    c = bimanual.Controller("paper-rmrc", robot=robot, level="velocity", health=off,
+    c = bimanual.Controller("paper-rmrc", robot=robot, level="velocity", health=NO_HEALTH,
                             control={"saturate_in_null_space": sns})
     c.reset(c.initial_q)
-    grasp = bimanual.Grasp(c.grasp)
-    start = c.trajectory.start_pose
     worst, slowed = 0.0, 0
-    for k in range(300):
-        pose = start.copy()
-        pose[0, 3] += 0.6 * k * c.period_s
-        cmd = c.step(k * c.period_s, payload_pose=pose, payload_twist=[0.6, 0, 0, 0, 0, 0])
+    for cmd, residual in _stream(c, 0.6, 300, robot):
         left, right = (cmd.arm(a) for a in c.arm_names)
         assert left["slowdown"] == right["slowdown"]
         slowed += left["slowdown"] > 1.0
-        hands = np.array([robot.arm(a).fk(cmd.arm(a)["q"]) for a in c.arm_names])
-        worst = max(worst, np.linalg.norm(grasp.residual(hands)[:3]))
+        worst = max(worst, np.linalg.norm(residual[:3]))
     assert slowed > 100
-    assert worst * 1e3 < bound_mm
+    assert worst * 1e3 < 0.001
 
 
-def test_rates_that_switch_joints_take_the_jacobian_at_their_own_midpoint():
-    # Saturation in the null space switches joints in and out of the solve from one period to
-    # the next, so the midpoint predicted from the last rates was far from the one the new rates
-    # give; each hand then moved off its solved motion by its own amount and the commanded chain
-    # opened (0.33 mm in 120 periods of a 2 m/s target, 1.5 mm before both arms slowed down
-    # together). The Jacobian is now taken again at the new midpoint: 0.001 mm.
-    robot = bimanual.Robot.humanoid()
-    off = {k: float("inf") for k in ("max_residual_m", "max_residual_rad", "max_tracking_error_m", "max_tracking_error_rad")}
-    c = bimanual.Controller("paper-rmrc", level="velocity", health=off)
+@pytest.mark.parametrize("level, bound_mm", [("velocity", 0.001), ("acceleration", 0.01)])
+def test_saturation_in_the_null_space_keeps_the_commanded_chain_closed(level, bound_mm):
+    # A review: with saturation in the null space a 1 m/s target opened the commanded chain by
+    # 6 mm (RMRC) and 17 mm (RMAC) in 120 periods. The cause: fixing the elbow at its speed limit
+    # leaves a J_W that cannot change the reach, and without damping it still factored, by
+    # rounding, into rates that missed the task by far. Such a set is now refused. Measured:
+    # 0.0003 mm and 0.003 mm, as without saturation in the null space.
+    c = bimanual.Controller("paper-rmrc", level=level, health=NO_HEALTH)
     c.reset(c.initial_q)
-    grasp = bimanual.Grasp(c.grasp)
-    start = c.trajectory.start_pose
-    worst = 0.0
-    for k in range(120):
-        pose = start.copy()
-        pose[0, 3] += 2.0 * k * c.period_s
-        cmd = c.step(k * c.period_s, payload_pose=pose, payload_twist=[2.0, 0, 0, 0, 0, 0])
-        hands = np.array([robot.arm(a).fk(cmd.arm(a)["q"]) for a in c.arm_names])
-        worst = max(worst, np.linalg.norm(grasp.residual(hands)[:3]))
-    assert cmd.arm("left")["velocity_saturated"]
-    assert worst < 0.005e-3
+    steps = list(_stream(c, 1.0, 120))
+    worst = max(np.linalg.norm(r[:3]) for _, r in steps)
+    assert sum(cmd.arm("left")["velocity_saturated"] for cmd, _ in steps) > 50
+    assert worst * 1e3 < bound_mm

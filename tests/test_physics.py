@@ -177,30 +177,6 @@ def test_physics_counts_must_be_whole_positive_numbers(kwargs, name, exc):
         bimanual.run("paper-rmpc", engine="rapier", progress=False, **kwargs)
 
 
-def test_commands_that_open_the_chain_stop_a_rapier_run_as_they_stop_a_kinematic_one():
-    # A review: on Rapier the weld held the hands together while their commands disagreed (two
-    # arms fighting through the payload with 45 N), and the run went on silently where the
-    # kinematic engine stopped. The paper's motion in 0.5 s saturates both arms.
-    fast = bimanual.Scenario.load("paper-rmrc").with_values({"trajectory.duration_s": 0.5})
-    stopped = {}
-    for engine in ("kinematic", "rapier"):
-        with pytest.raises(bimanual.SimulationError) as info:
-            bimanual.run(fast, level="velocity", engine=engine, progress=False)
-        stopped[engine] = info.value
-    kinematic, rapier = stopped["kinematic"], stopped["rapier"]
-    assert rapier.quantity == "command_residual_rad" and kinematic.quantity == "residual_rad"
-    assert rapier.time_s == kinematic.time_s and rapier.value == pytest.approx(kinematic.value, rel=1e-9)
-    assert "commanded closed-chain residual (angle)" in str(rapier)
-    # Not strict: recorded with the same peaks; the weld itself stays closed.
-    peaks = {}
-    for engine in ("kinematic", "rapier"):
-        s = bimanual.run(fast, level="velocity", engine=engine, progress=False, strict=False).summary()
-        peaks[engine] = {v["quantity"].replace("command_", ""): v["peak_value"] for v in s.violations}
-        if engine == "rapier":
-            assert s.max_residual_mm < 0.01
-    assert peaks["rapier"] == pytest.approx(peaks["kinematic"], rel=1e-9)
-
-
 def test_each_arms_trace_has_its_feed_forward_torques(runs):
     # A review: the (K, 2, n) error for arms of unequal joint counts sent users to
     # result.arm(name).joint_feedforward, which did not exist.
@@ -208,3 +184,47 @@ def test_each_arms_trace_has_its_feed_forward_torques(runs):
     for i, name in enumerate(r.arm_names):
         np.testing.assert_array_equal(r.arm(name).joint_feedforward, r.joint_feedforward[:, i])
     assert bimanual.run("paper-rmrc", level="velocity", progress=False).arm("left").joint_feedforward is None
+
+
+def test_commands_that_open_the_chain_stop_a_rapier_run_as_they_stop_a_kinematic_one(tmp_path):
+    # A review: a 7-joint Panda and a 6-joint one (its wrist locked) walked into the 6-joint
+    # arm's wrist singularity. The damped commands opened the chain; the kinematic engine
+    # stopped, while on Rapier the weld held the hands together and the arms fought through the
+    # payload with 45 N, silently. The commanded hands are now checked on Rapier too.
+    from robots import dual_panda_urdf
+
+    urdf = dual_panda_urdf(tmp_path)
+    text = f"""name = "dual-panda"
+level = "velocity"
+[robot]
+urdf = "{urdf}"
+[robot.arms.left]
+base_link = "base"
+tip_link = "left_panda_hand_tcp"
+[robot.arms.right]
+base_link = "base"
+tip_link = "right_panda_hand_tcp"
+[robot.locked_deg]
+right_panda_joint7 = 0.0
+[payload]
+size_m = [0.3, 0.3, 0.3]
+mass_kg = 2.0
+inertia_kg_m2 = [0.03, 0.03, 0.03]
+[trajectory]
+duration_s = 4.0
+start = {{ position_mm = [500, 0, 350], euler_xyz_deg = [0, 0, 0] }}
+end = {{ position_mm = [550, 50, 450], euler_xyz_deg = [10, -10, 20] }}
+[grasp]
+kind = "side_faces"
+"""
+    scenario = bimanual.Scenario.from_string(text, source=str(tmp_path / "panda.toml"))
+    stopped = {}
+    with pytest.warns(UserWarning):  # the fingers are locked (a note)
+        for engine in ("kinematic", "rapier"):
+            with pytest.raises(bimanual.SimulationError) as info:
+                bimanual.run(scenario, engine=engine, progress=False)
+            stopped[engine] = info.value
+    kinematic, rapier = stopped["kinematic"], stopped["rapier"]
+    assert kinematic.quantity == "residual_m" and rapier.quantity == "command_residual_m"
+    assert rapier.time_s == kinematic.time_s and rapier.value == pytest.approx(kinematic.value, rel=1e-9)
+    assert "commanded closed-chain residual (position)" in str(rapier)

@@ -218,6 +218,7 @@ def test_cli_errors_name_the_flag_typed(capsys, tmp_path):
     from bimanual.cli import main
 
     for argv, says in [(["--rate", "0"], "control_rate_hz (--rate): "),
+                       (["--ra=0"], "control_rate_hz (--rate): "),
                        (["--record-rate", "10"], "record_rate_hz (--record-rate): "),
                        (["--log", str(tmp_path / "x.mcap"), "--log-rate", "joint=10"], "log_rate_hz (--log-rate): "),
                        (["--log-compression", "lz4"], "(--overwrite, --log-compression) apply to a log file"),

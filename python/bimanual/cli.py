@@ -492,7 +492,10 @@ def _with_flag(message: str, argv: list[str]) -> str:
     typed (a review: a rate from the scenario file was blamed on --rate)."""
     name = message.split(":", 1)[0].split("[", 1)[0].split(" ", 1)[0]
     flag = _RUN_FLAGS.get(name)
-    typed = flag is not None and any(a == flag or a.startswith(flag + "=") for a in argv)
+    # argparse takes an unambiguous prefix (--ra for --rate) as the flag.
+    typed = flag is not None and any(
+        a.startswith("--") and len(a.split("=", 1)[0]) > 2 and flag.startswith(a.split("=", 1)[0]) for a in argv
+    )
     if not typed or flag in message:
         return message
     return f"{name} ({flag}){message[len(name):]}"

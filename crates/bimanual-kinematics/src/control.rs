@@ -789,42 +789,6 @@ impl<const N: usize> ArmController<N> {
             Discretization::Midpoint => (&target.mid, q + self.command.qd * (0.5 * dt)),
             Discretization::Euler => (&target.start, *q),
         };
-        let (mut qd_new, mut info) = self.rmrc_rates(s, target, feed_forward, q, &q_lin, dt, slowdown)?;
-        // The midpoint was predicted with the last period's rates. Where the new ones differ
-        // much (a limit switched joints in or out of the solve), the Jacobian is taken again at
-        // the midpoint they give: the hand then moves as solved for (a review: with saturation
-        // in the null space switching sets, each hand drifted off its solved motion by a
-        // different amount and the commanded chain opened by millimetres).
-        if s.discretization == Discretization::Midpoint
-            && ((qd_new - self.command.qd) * (0.5 * dt)).amax() > MIDPOINT_RECHECK_RAD
-        {
-            let q_lin = q + qd_new * (0.5 * dt);
-            (qd_new, info) = self.rmrc_rates(s, target, feed_forward, q, &q_lin, dt, slowdown)?;
-        }
-        let mut q_new = self.command.q + qd_new * dt;
-        info.position_saturated = self.clamp_position(&mut q_new, &mut qd_new);
-        let qdd = (qd_new - self.command.qd) / dt;
-        self.command = ArmCommand {
-            q: q_new,
-            qd: qd_new,
-            qdd,
-        };
-        Ok(info)
-    }
-
-    /// RMRC's joint rates with the Jacobian at `q_lin`: the task, the null-space motion, the
-    /// saturation and the slow-down (the command is not changed).
-    #[allow(clippy::too_many_arguments)]
-    fn rmrc_rates(
-        &mut self,
-        s: &ControlSettings,
-        target: &HandTargets,
-        feed_forward: &HandTarget,
-        q: &SVector<f64, N>,
-        q_lin: &SVector<f64, N>,
-        dt: f64,
-        slowdown: f64,
-    ) -> Result<(SVector<f64, N>, StepInfo), KinematicsError> {
         let tool = self.chain.fk(q.as_slice())?;
         let e = pose_error(&target.start.pose, &tool);
         self.chain
@@ -833,7 +797,7 @@ impl<const N: usize> ArmController<N> {
         let x = feed_forward.twist + e * s.gains.velocity_kp_per_s;
         let mut z = SVector::<f64, N>::zeros();
         if Self::REDUNDANT && s.null_space != NullSpace::None && s.gains.null_gain != 0.0 {
-            z = self.objective_gradient(s.null_space, q_lin) * (s.gains.null_gain * s.null_weight(self.elapsed_s));
+            z = self.objective_gradient(s.null_space, &q_lin) * (s.gains.null_gain * s.null_weight(self.elapsed_s));
         }
         let mut qd_new = self.j.transpose() * f.chol.solve(&x) + self.project_null(&f, &z);
         let mut info = StepInfo {
@@ -857,7 +821,15 @@ impl<const N: usize> ArmController<N> {
         }
         info.slowdown = slow_down(&mut qd_new, &self.speed, slowdown);
         info.velocity_saturated |= info.slowdown > 1.0;
-        Ok((qd_new, info))
+        let mut q_new = self.command.q + qd_new * dt;
+        info.position_saturated = self.clamp_position(&mut q_new, &mut qd_new);
+        let qdd = (qd_new - self.command.qd) / dt;
+        self.command = ArmCommand {
+            q: q_new,
+            qd: qd_new,
+            qdd,
+        };
+        Ok(info)
     }
 
     fn rmac(
@@ -1102,6 +1074,13 @@ impl<const N: usize> ArmController<N> {
         let mut u = first;
         loop {
             if n_fixed > 0 && !outside(&u, &fixed) {
+                // Without damping, a set whose J_W has lost rank (the elbow fixed: shoulder and
+                // wrist alone cannot change the reach) still factors, by rounding, into an
+                // answer that misses the task by far (a review: 545 in a hand acceleration of
+                // 9 m/s², so the chain opened by millimetres). Such a set meets nothing.
+                if lambda_sq == 0.0 && (self.j * u - x).norm() > TASK_MISS_REL * (1.0 + x.norm()) {
+                    return None;
+                }
                 return Some(Saturated { u, chol, fixed });
             }
             // u(s) = s·a + b with this set; u(1) = a + b is `u`.
@@ -1196,11 +1175,9 @@ fn within<const N: usize>(u: &SVector<f64, N>, lo: &SVector<f64, N>, hi: &SVecto
     (0..N).all(|i| (lo[i] - u[i]).max(u[i] - hi[i]) <= within_tolerance(lo[i], hi[i]))
 }
 
-/// Scales `qd` down uniformly so no joint exceeds its speed limit; true if it had to.
-/// How far (rad) the predicted midpoint of a period may be from the one the new rates give
-/// before the Jacobian is taken again there (see `rmrc`): 1 µrad, about a 20 rad/s² change of
-/// rate in a 1 ms period, far more than a smooth motion's.
-const MIDPOINT_RECHECK_RAD: f64 = 1e-6;
+/// The largest miss `|J u − x|`, relative to `1 + |x|`, of an undamped saturated solution that
+/// is taken as meeting the task (rounding on a well-conditioned J_W is about 1e-13).
+const TASK_MISS_REL: f64 = 1e-8;
 
 /// Divides `qd` by the larger of `slowdown` and what keeps every joint within `speed`, when
 /// that is above 1; returns the factor (1: unchanged).
@@ -1214,6 +1191,7 @@ fn slow_down<const N: usize>(qd: &mut SVector<f64, N>, speed: &SVector<f64, N>, 
     }
 }
 
+/// Scales `qd` down uniformly so no joint exceeds its speed limit; true if it had to.
 fn limit_speed<const N: usize>(qd: &mut SVector<f64, N>, speed: &SVector<f64, N>) -> bool {
     let ratio = qd.abs().component_div(speed).amax();
     if ratio > 1.0 {

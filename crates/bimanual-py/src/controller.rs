@@ -372,26 +372,19 @@ impl PyController {
         measured: Option<[&JointState; 2]>,
         hands: [bimanual_kinematics::Pose; 2],
     ) -> PyCommand {
-        let outside = |i: usize| -> Vec<String> {
+        // The names of arm i's joints whose measured (angle, rate) `off` says is off its limits.
+        let joints_where = |i: usize, off: fn(&bimanual_kinematics::JointSpec, f64, f64) -> bool| -> Vec<String> {
             let Some(m) = measured else { return Vec::new() };
             c.setup().chains[i]
                 .joints()
                 .iter()
-                .zip(m[i].q.iter())
-                .filter(|(j, q)| **q < j.lower_rad || **q > j.upper_rad)
+                .zip(m[i].q.iter().zip(m[i].qd.iter()))
+                .filter(|(j, (q, qd))| off(j, **q, **qd))
                 .map(|(j, _)| j.name.clone())
                 .collect()
         };
-        let too_fast = |i: usize| -> Vec<String> {
-            let Some(m) = measured else { return Vec::new() };
-            c.setup().chains[i]
-                .joints()
-                .iter()
-                .zip(m[i].qd.iter())
-                .filter(|(j, qd)| qd.abs() > j.velocity_limit_rad_s)
-                .map(|(j, _)| j.name.clone())
-                .collect()
-        };
+        let outside = |i| joints_where(i, |j, q, _| q < j.lower_rad || q > j.upper_rad);
+        let too_fast = |i| joints_where(i, |j, _, qd| qd.abs() > j.velocity_limit_rad_s);
         let take = |f: fn(bimanual_kinematics::arm_control::CommandView<'_>) -> &[f64]| {
             [f(c.command(0)).to_vec(), f(c.command(1)).to_vec()]
         };

@@ -288,12 +288,17 @@ impl Runner {
         // the commanded hands are checked as well, where a limit or the singularity damping
         // shaped a command (elsewhere both follow one payload motion exactly; a review: two
         // arms fought through the payload with 45 N, silently, where the kinematic engine
-        // stopped).
+        // stopped). Commands closed on the measured joints disagree by design (each arm
+        // corrects its own measured error; the internal force shows what that costs), so they
+        // are not (a second review: the check then passed or failed a run on whether the
+        // damping happened to be on, not on the gap).
         let shaped = |i: &bimanual_kinematics::control::StepInfo| {
             i.velocity_saturated || i.position_saturated || i.damping > 0.0
         };
-        if sensing.is_some() && info.iter().any(shaped) {
-            let commanded = |i: usize| {
+        let commanded =
+            self.controller.coordinator().settings.feedback == bimanual_kinematics::control::Feedback::Commanded;
+        if sensing.is_some() && commanded && info.iter().any(shaped) {
+            let hand_commanded = |i: usize| {
                 chains[i]
                     .fk(self.controller.command(i).q)
                     .map_err(|e| SimError::Diverged {
@@ -302,7 +307,7 @@ impl Runner {
                         cause: e.to_string(),
                     })
             };
-            let command_residual = grasp.residual(&[commanded(0)?, commanded(1)?]);
+            let command_residual = grasp.residual(&[hand_commanded(0)?, hand_commanded(1)?]);
             self.health
                 .check_command(t, &command_residual, &self.controller.setup().arm_names)
                 .map_err(|e| with_torque_context(e, sensing))?;

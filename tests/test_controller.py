@@ -352,6 +352,13 @@ def test_a_loop_writes_the_same_log_a_run_does_and_an_interrupt_leaves_it_readab
             raise KeyboardInterrupt
     cut = read_log(tmp_path / "cut.mcap")
     assert cut.result["status"].startswith("interrupted: KeyboardInterrupt") and len(cut.time_s) == 50
+    # The exception's text is the status on one line, control characters escaped (a review: a
+    # newline and an ESC went into the log raw).
+    with pytest.raises(ValueError):
+        with c.open_log(tmp_path / "bad.mcap") as log:
+            log.write(1.0, commands[0])
+            raise ValueError("line one\nline two\x1b[31m red")
+    assert read_log(tmp_path / "bad.mcap").result["status"] == "interrupted: ValueError: line one\\nline two\\u{1b}[31m red"
 
 
 def test_a_loop_that_gives_no_velocities_logs_none_rather_than_zeros(tmp_path):

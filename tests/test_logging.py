@@ -823,3 +823,37 @@ def test_a_log_still_being_written_says_so(tmp_path):
     with pytest.raises(UnfinishedLogError, match=r"unfinished log \(the run was killed\) and holds no complete record "
                                                  r"yet; there is nothing to recover"):
         read_log(dead)
+
+
+def test_a_loops_log_that_runs_out_of_disk_says_so_at_the_next_write(tmp_path):
+    # A review: after ENOSPC the remaining 19,400 ControllerLog.write calls returned None and only
+    # close() raised, so a long loop ran for hours unlogged. A file-size limit stands in for a
+    # full disk.
+    import resource
+    import signal
+    import subprocess
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, 300_000))
+
+    code = f"""
+import bimanual
+c = bimanual.Controller("paper-rmrc", level="velocity")
+c.reset(c.initial_q)
+log = c.open_log({str(tmp_path / "loop.mcap")!r})
+for k in range(20000):
+    q = c.step(k * c.period_s).q
+    try:
+        log.write(k * c.period_s, q)
+    except bimanual.LogError as e:
+        print("refused at", k, e)
+        break
+else:
+    print("never refused")
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, preexec_fn=limit)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("refused at") and "writing the log failed: File too large" in r.stdout, r.stdout
+    assert "the samples from here on are not logged" in r.stdout
+    assert int(r.stdout.split()[2]) < 5000  # within a few batches of the failure, not at close

@@ -191,6 +191,14 @@ impl PyControllerLog {
         if let Some(why) = open.log.stopped() {
             return Err(error(Kind::Log, format!("{why}; close() keeps what the log holds")));
         }
+        // A writer that stopped (a full disk) is said at the write that finds it, and at every
+        // one after (a review: 19,400 writes after ENOSPC returned None, only close raised).
+        if let Some(why) = open.log.writer_failed() {
+            return Err(error(
+                Kind::Log,
+                format!("{why}; the samples from here on are not logged"),
+            ));
+        }
         if self.live_port.is_some() {
             // Your loop paces itself: a live view shows each period as it is written.
             open.log.flush();
@@ -233,7 +241,18 @@ impl PyControllerLog {
                 None => "complete".to_string(),
                 Some(k) => {
                     let name = k.getattr("__name__").map(|n| n.to_string()).unwrap_or_default();
-                    let why = value.map(|v| v.to_string()).unwrap_or_default();
+                    // The exception's text on one line, control characters written as escapes, as
+                    // close() requires of a status (a review: a newline and an ESC went to the
+                    // log, and `bimanual info` printed them raw).
+                    let why: String = value
+                        .map(|v| v.to_string())
+                        .unwrap_or_default()
+                        .chars()
+                        .flat_map(|c| match c.is_control() {
+                            true => c.escape_default().collect::<Vec<_>>(),
+                            false => vec![c],
+                        })
+                        .collect();
                     if why.is_empty() {
                         format!("interrupted: {name}")
                     } else {

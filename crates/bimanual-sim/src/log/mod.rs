@@ -390,6 +390,12 @@ impl RunLog {
         self.stopped.as_deref()
     }
 
+    /// Why the writer stopped (a full disk), once a sample handed to it found it gone; the
+    /// samples after that are dropped, and [`RunLog::finish`] reports it too.
+    pub fn writer_failed(&self) -> Option<&str> {
+        self.failed.as_deref()
+    }
+
     /// The log time (ns) of a sample at `t` (s), or why [`Self::push`] would refuse that time: a
     /// time the log cannot stamp, or one not at least 1 ns after the last sample's. Changes
     /// nothing, so a caller can check before it counts the sample.

@@ -195,6 +195,10 @@ fn read_records(src: &mut File, len: u64, shown: &str, s: &mut Salvage) -> Resul
                     .map_err(|e| log_error(format!("reading '{shown}' failed: {e}")))?;
                 reader.notify_read(n);
             }
+            // Opcode 0 is reserved: zeros where records should be (a file extended but never
+            // written, as a power loss leaves it) end the log there, as a torn tail does (a
+            // review: a zero-filled 20 GB tail was walked record by record for minutes).
+            Ok(LinearReadEvent::Record { opcode: 0, .. }) => break,
             Ok(LinearReadEvent::Record { opcode, data }) => {
                 let size = 9 + data.len() as u64; // opcode (1 byte), length (8 bytes), body
                 match s.take(opcode, data)? {
@@ -227,6 +231,26 @@ fn read_records(src: &mut File, len: u64, shown: &str, s: &mut Salvage) -> Resul
 mod tests {
     use super::*;
     use crate::log::test_util::{messages, metadata, scratch, write};
+
+    #[test]
+    fn a_zero_filled_tail_ends_the_log_where_the_zeros_start() {
+        // A review: zeros after a cut (a file extended but never written) were read as records
+        // of reserved opcode 0, the whole tail reported as 5 dropped bytes; 20 GB took minutes.
+        let dir = scratch("zeros");
+        let full = write(&dir.join("full.mcap"), 6000);
+        let bytes = std::fs::read(&full).unwrap();
+        let n = bytes.len() / 2;
+        let mut cut = bytes[..n].to_vec();
+        let zeros = 1 << 20;
+        cut.resize(n + zeros, 0);
+        let partial = dir.join("zeros.partial");
+        std::fs::write(&partial, &cut).unwrap();
+        let out = dir.join("out.mcap");
+        let report = recover(&partial, &out, true).unwrap();
+        assert!(report.messages > 0 && !report.was_complete);
+        assert!(report.dropped_bytes as usize >= zeros, "{}", report.dropped_bytes);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn a_truncated_log_recovers_every_complete_chunk_and_only_those() {

@@ -165,7 +165,10 @@ fn the_null_space_centres_the_joints_and_raises_manipulability_without_moving_th
 }
 
 #[test]
-fn rmpc_reports_unreachable_targets() {
+fn rmpc_commands_the_nearest_answer_to_an_unreachable_target() {
+    // 2 m beyond the hand: the IK does not converge. The step commands the best answer found,
+    // shortened to the speed limits, and says so; the run's health checks judge the miss (a
+    // review: a 7.7e-10 m miss near a singularity stopped runs even with strict=False).
     let arm = humanoid_arm("left");
     let q0 = [0.2, 0.1, -0.3, 1.2, 0.2, 0.3, 0.5];
     let mut c = ArmController::<7>::new(&arm, &SVector::from(q0)).unwrap();
@@ -176,19 +179,19 @@ fn rmpc_reports_unreachable_targets() {
         mid: rest(far),
         end: rest(far),
     };
-    let err = c
-        .step(
-            &ControlSettings::new(Level::Position),
-            &t,
-            &SVector::from(q0),
-            &SVector::zeros(),
-            1e-3,
-        )
-        .unwrap_err();
-    assert!(
-        matches!(err, bimanual_kinematics::KinematicsError::IkNotConverged { .. }),
-        "{err}"
-    );
+    let s = ControlSettings::new(Level::Position);
+    let dt = 1e-3;
+    let info = c.step(&s, &t, &SVector::from(q0), &SVector::zeros(), dt).unwrap();
+    assert_eq!(info.ik_iterations, s.ik.max_iterations);
+    assert!(info.velocity_saturated && info.slowdown > 1.0, "{info:?}");
+    let q = c.command().q;
+    arm.check_within_limits("q", q.as_slice(), 0.0).unwrap();
+    for (i, j) in arm.joints().iter().enumerate() {
+        assert!(
+            (q[i] - q0[i]).abs() <= j.velocity_limit_rad_s * dt * (1.0 + 1e-12),
+            "joint {i}"
+        );
+    }
 }
 
 #[test]

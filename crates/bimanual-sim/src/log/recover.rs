@@ -248,7 +248,9 @@ mod tests {
         let out = dir.join("out.mcap");
         let report = recover(&partial, &out, true).unwrap();
         assert!(report.messages > 0 && !report.was_complete);
-        assert!(report.dropped_bytes as usize >= zeros, "{}", report.dropped_bytes);
+        // The chunk torn by the cut may claim some of the zeros as its body (it is skipped as
+        // damaged); the rest end the log.
+        assert!(report.dropped_bytes as usize > zeros / 2, "{}", report.dropped_bytes);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

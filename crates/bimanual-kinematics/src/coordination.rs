@@ -42,6 +42,9 @@ pub struct Coordinator {
     targets: [HandTargets; 2],
     /// The targets before the last step ([`Self::undo_step`]).
     targets_before: [HandTargets; 2],
+    /// Whether the last call was a step that succeeded, so that [`Self::undo_step`] has one to
+    /// undo (after a failed step or a reset, an arm's own undo would go back a step further).
+    undoable: bool,
 }
 
 impl Coordinator {
@@ -64,6 +67,7 @@ impl Coordinator {
             arms,
             targets,
             targets_before: targets,
+            undoable: false,
         })
     }
 
@@ -79,6 +83,7 @@ impl Coordinator {
         }
         self.grasp = grasp;
         self.targets_before = self.targets;
+        self.undoable = false;
         Ok(())
     }
 
@@ -116,6 +121,7 @@ impl Coordinator {
         );
         let mut info = [StepInfo::default(); 2];
         self.targets_before = self.targets;
+        self.undoable = false;
         for i in 0..2 {
             self.targets[i] = HandTargets {
                 start: a[i],
@@ -142,6 +148,7 @@ impl Coordinator {
                 }
             }
         }
+        self.undoable = true;
         Ok(info)
     }
 
@@ -173,8 +180,12 @@ impl Coordinator {
     }
 
     /// Puts both arms and the targets back as they were before the last step (for a caller
-    /// that refuses the commands it gave); after a failed step it changes nothing.
+    /// that refuses the commands it gave); after a failed step, a reset or an undo it changes
+    /// nothing.
     pub fn undo_step(&mut self) {
+        if !std::mem::take(&mut self.undoable) {
+            return;
+        }
         for arm in &mut self.arms {
             arm.undo_step();
         }

@@ -91,19 +91,24 @@ impl Robot {
                 .iter()
                 .map(|j| (j.clone(), urdf::mimic_locked_value(&model, j, &overrides.locked)))
                 .collect();
+            // Those not at 0: mimics where their master is, and joints whose limits exclude the
+            // value (the nearest limit is taken).
             let followers: Vec<String> = values
                 .iter()
-                .filter(|(j, (wanted, taken))| (*wanted != 0.0 || *taken != 0.0) && urdf::mimics(&model, j).is_some())
+                .filter(|(_, (wanted, taken))| *wanted != 0.0 || *taken != 0.0)
                 .map(|(j, (wanted, taken))| match wanted == taken {
                     true => format!("{j} at {taken}"),
-                    false => format!("{j} at {taken}, its limit (its master's lock gives {wanted})"),
+                    false => format!("{j} at {taken}, its limit ({wanted} wanted)"),
                 })
                 .collect();
             let locked: Vec<(String, f64)> = values.into_iter().map(|(j, (_, taken))| (j, taken)).collect();
             let except = if followers.is_empty() {
                 String::new()
             } else {
-                format!(" (mimic joints where their master is: {})", followers.join(", "))
+                format!(
+                    " (except {}: mimics where their master is, or at a limit)",
+                    followers.join(", ")
+                )
             };
             notes.push(format!(
                 "joints {} move with an arm but are on no arm's chain: locked at 0{except}, so their links count in \

@@ -186,4 +186,29 @@ fn one_coordinated_step_moves_both_hands_along_the_payload_motion() {
     let after = chains[0].fk(c.command(0).q).unwrap();
     let e = pose_error(&traj.sample(t + dt).pose, &grasp.ref_from_payload_via_hand(0, &after));
     assert!(e.norm() < 1e-5, "{e}");
+    // An undo after a step that succeeded takes both arms back to before it, once.
+    c.undo_step();
+    c.undo_step();
+    for (i, q) in before.iter().enumerate() {
+        assert_eq!(c.command(i).q, q.as_slice(), "arm {i}");
+    }
+    // An undo after a failed step changes nothing (a review: arm 1, which had not stepped when
+    // arm 0 failed, would have gone back to before its last step).
+    let step = |c: &mut Coordinator| {
+        c.step(
+            &sample(t),
+            &sample(t + 0.5 * dt),
+            &sample(t + dt),
+            [&state[0], &state[1]],
+            dt,
+        )
+    };
+    step(&mut c).unwrap();
+    let stepped = [0, 1].map(|i| c.command(i).q.to_vec());
+    let (arm, _) = c.step(&huge, &huge, &huge, [&state[0], &state[1]], dt).unwrap_err();
+    assert_eq!(arm, 0);
+    c.undo_step();
+    for (i, q) in stepped.iter().enumerate() {
+        assert_eq!(c.command(i).q, q.as_slice(), "arm {i}");
+    }
 }

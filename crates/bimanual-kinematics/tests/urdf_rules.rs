@@ -95,10 +95,7 @@ fn a_mimic_off_the_chain_is_locked_where_its_master_is() {
     // second review: the robot failed to load, naming a joint the user never locked).
     let (z, notes) = finger2_z(vec![("finger_joint".into(), 0.5)]);
     assert!((z - 1.0).abs() < 1e-12, "{z}");
-    assert!(
-        notes.contains("finger2_joint at 1, its limit (its master's lock gives 1.1)"),
-        "{notes}"
-    );
+    assert!(notes.contains("finger2_joint at 1, its limit (1.1 wanted)"), "{notes}");
 }
 
 #[test]

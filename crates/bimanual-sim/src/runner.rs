@@ -247,13 +247,15 @@ impl Runner {
             }
         }
         let chains = &self.controller.setup().chains;
-        let hand = |i: usize| {
-            chains[i].fk(state[i].q.as_slice()).map_err(|e| SimError::Diverged {
+        // Arm i's hand at joint angles q.
+        let fk = |i: usize, q: &[f64]| {
+            chains[i].fk(q).map_err(|e| SimError::Diverged {
                 time_s: t,
                 arm: Some(self.controller.setup().arm_names[i].clone()),
                 cause: e.to_string(),
             })
         };
+        let hand = |i: usize| fk(i, state[i].q.as_slice());
         let sensing = self.engine.sensing();
         // A physics engine has the hands already, from the same joints (no second FK per step).
         let hands = match sensing {
@@ -295,19 +297,11 @@ impl Runner {
         let shaped = |i: &bimanual_kinematics::control::StepInfo| {
             i.velocity_saturated || i.position_saturated || i.damping > 0.0
         };
-        let commanded =
+        let own_state_feedback =
             self.controller.coordinator().settings.feedback == bimanual_kinematics::control::Feedback::Commanded;
-        if sensing.is_some() && commanded && info.iter().any(shaped) {
-            let hand_commanded = |i: usize| {
-                chains[i]
-                    .fk(self.controller.command(i).q)
-                    .map_err(|e| SimError::Diverged {
-                        time_s: t,
-                        arm: Some(self.controller.setup().arm_names[i].clone()),
-                        cause: e.to_string(),
-                    })
-            };
-            let command_residual = grasp.residual(&[hand_commanded(0)?, hand_commanded(1)?]);
+        if sensing.is_some() && own_state_feedback && info.iter().any(shaped) {
+            let commanded = |i: usize| fk(i, self.controller.command(i).q);
+            let command_residual = grasp.residual(&[commanded(0)?, commanded(1)?]);
             self.health
                 .check_command(t, &command_residual, &self.controller.setup().arm_names)
                 .map_err(|e| with_torque_context(e, sensing))?;
